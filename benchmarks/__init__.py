@@ -1,0 +1,1 @@
+"""Benchmarks (``make bench``): side-by-side measurements written to ``benchmarks/results``."""

@@ -1,0 +1,42 @@
+"""Run every benchmark module (``benchmarks/bench_*.py``) in turn: ``python -m benchmarks.run [NAME ...]``.
+
+Each module exposes ``main(argv) -> int``; results go to ``benchmarks/results/`` as JSON and PNG.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+import time
+
+import benchmarks
+
+
+def available() -> list[str]:
+    return sorted(m.name[len("bench_"):] for m in pkgutil.iter_modules(benchmarks.__path__)
+                  if m.name.startswith("bench_"))
+
+
+def run(names: list[str]) -> int:
+    status = 0
+    for name in names:
+        if name not in available():
+            print(f"benchmarks: no benchmark {name!r}; available: {available()}", file=sys.stderr)
+            return 2
+        print(f"=== bench {name} ===", flush=True)
+        t0 = time.perf_counter()
+        module = importlib.import_module(f"benchmarks.bench_{name}")
+        rc = int(module.main([]) or 0)
+        print(f"=== bench {name}: exit {rc}, {time.perf_counter() - t0:.1f} s ===", flush=True)
+        status = status or rc
+    return status
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    return run(argv or available())
+
+
+if __name__ == "__main__":
+    sys.exit(main())

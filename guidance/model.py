@@ -1,0 +1,128 @@
+"""The quadrotor model the guidance uses: hover linearization and its discretization.
+
+Thesis chapter 3, sections 3.3 and 3.4.
+
+Symbols (thesis -> code)
+    x  (3.9)   state [r_A (NED, m), phi, theta, psi (rad, 3-2-1), v_A (FRD, m/s), omega (FRD, rad/s)]
+    u  (3.10)  input [u1 (N, body z force; negative is upward thrust), u2, u3, u4 (N m)]
+    x_e, u_e (3.21)-(3.22)  hover equilibrium: x_e = [0, 0, -z_e, 0...], u_e = [-m g, 0, 0, 0]
+    A, B (3.23)  continuous Jacobians at hover
+    G(T), H(T) (3.24)-(3.27)  zero-order-hold discretization -> ``Ad``, ``Bd`` here
+
+Departures from the thesis
+    (3.24) as printed maps deviations to absolute states. Written correctly it is
+    x+ - x_e = G (x - x_e) + H (u - u_e). We keep absolute coordinates for the MPC, which
+    gives the affine model x+ = Ad x + Bd u + w_bar with w_bar = (I - Ad) x_e - Bd u_e.
+    Because every position is an equilibrium, (I - Ad) x_e = 0 and w_bar = -Bd u_e: the
+    gravity drift the thrust must cancel. This is the ``w_bar`` of (2.1)/(2.22).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from guidance.errors import InvalidInputError
+from guidance.validate import as_array, positive
+
+N_STATE = 12
+N_INPUT = 4
+G_STANDARD = 9.80665  # m/s^2
+
+# Named slices of the 12-state vector (3.9).
+POS = slice(0, 3)
+EULER = slice(3, 6)
+VEL = slice(6, 9)
+OMEGA = slice(9, 12)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Rigid-body parameters the linear model needs.
+
+    mass     kg
+    inertia  (3,) kg m^2, principal moments about body x, y, z (FRD)
+    g        m/s^2
+    """
+
+    mass: float
+    inertia: tuple[float, float, float]
+    g: float = G_STANDARD
+
+    def __post_init__(self) -> None:
+        positive("mass", self.mass)
+        positive("g", self.g)
+        inertia = as_array("inertia", self.inertia, (3,))
+        if np.any(inertia <= 0):
+            raise InvalidInputError(f"inertia: every principal moment must be > 0, got {tuple(inertia)}")
+        object.__setattr__(self, "inertia", tuple(float(v) for v in inertia))
+
+    @property
+    def hover_input(self) -> np.ndarray:
+        """u_e of (3.22): body-z force -m g (upward in FRD) and zero torques."""
+        return np.array([-self.mass * self.g, 0.0, 0.0, 0.0])
+
+
+# An F450-class vehicle (1.2 kg); the SITL's data files carry the full set with sources.
+F450 = VehicleParams(mass=1.2, inertia=(0.0123, 0.0123, 0.0224))
+
+
+def hover_jacobians(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time A (12x12) and B (12x4) of (3.23) at the hover point (3.21)-(3.22).
+
+    Zero-based, the thesis's one-based entries are: position and Euler rates equal
+    velocity and body rates; dvx/dtheta = -g, dvy/dphi = +g (NED/FRD); dvz/du1 = 1/m,
+    domega/du_{2,3,4} = I^-1.
+    """
+    A = np.zeros((N_STATE, N_STATE))
+    A[POS, VEL] = np.eye(3)
+    A[EULER, OMEGA] = np.eye(3)
+    A[6, 4] = -params.g
+    A[7, 3] = params.g
+    B = np.zeros((N_STATE, N_INPUT))
+    B[8, 0] = 1.0 / params.mass
+    B[9, 1], B[10, 2], B[11, 3] = (1.0 / i for i in params.inertia)
+    return A, B
+
+
+def discretize_zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization (3.25)-(3.27) through one matrix exponential.
+
+    exp([[A, B], [0, 0]] dt) = [[G, H], [0, I]], so G = e^{A dt} and
+    H = (integral_0^dt e^{A s} ds) B, exactly, with no inverse of A (A is singular here).
+    """
+    dt = positive("dt", dt)
+    A = as_array("A", A, (None, None))
+    n = A.shape[0]
+    B = as_array("B", B, (n, None))
+    m = B.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = expm(M * dt)
+    return E[:n, :n].copy(), E[:n, n:].copy()
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """x+ = Ad x + Bd u + w_bar, absolute coordinates (see module docstring)."""
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    w_bar: np.ndarray
+    dt: float
+    params: VehicleParams
+
+    @property
+    def hover_input(self) -> np.ndarray:
+        return self.params.hover_input
+
+
+def quadrotor_model(params: VehicleParams = F450, dt: float = 0.05) -> DiscreteModel:
+    """The discretized hover model of section 3.4 with its gravity drift w_bar."""
+    A, B = hover_jacobians(params)
+    Ad, Bd = discretize_zoh(A, B, dt)
+    w_bar = -Bd @ params.hover_input
+    return DiscreteModel(Ad=Ad, Bd=Bd, w_bar=w_bar, dt=float(dt), params=params)

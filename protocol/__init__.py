@@ -1,0 +1,1 @@
+"""Sans-I/O codecs and link state machines: MAVLink, motion capture, map payloads, worlds."""

@@ -1,0 +1,214 @@
+"""World files: small JSON scenes of axis-aligned boxes in NED metres.
+
+Shared by the SITL (collisions, mocap room frame) and the guidance (maps, scenarios).
+
+Format (every length in metres, NED: x north, y east, z down; the floor is z = 0 unless
+``bounds`` say otherwise; heights above the floor are negative z)::
+
+    {
+      "name": "lwall_cage",
+      "description": "free text",
+      "bounds": {"min": [x, y, z], "max": [x, y, z]},   # the flight volume (required)
+      "walls": false,            # true: the bounds' faces are obstacles (a closed room)
+      "obstacles": [{"name": "...", "min": [x, y, z], "max": [x, y, z]}, ...],
+      "start": [x, y, z],        # optional: where the vehicle starts
+      "goals": {"open": [x, y, z], ...},   # optional: named goals
+      "mocap": {"axes": "ENU", "origin_ned": [x, y, z]}   # optional: the mocap room frame
+    }
+
+``mocap.axes`` names the motion-capture room's axes: "NED" (identity), "ENU"
+((x, y, z)_NED = (y, x, -z)_ENU), or "YUP" (x east... see ``MOCAP_AXES``); ``origin_ned``
+is where the room origin lies in this world's NED frame.
+
+Unknown keys are rejected, with the key named, so a typo cannot silently drop an obstacle.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+
+class WorldError(ValueError):
+    """A world file is missing, malformed, or describes an impossible scene."""
+
+
+# Rotation from the mocap room's axes to NED: p_ned = R @ p_room + origin_ned.
+MOCAP_AXES: dict[str, np.ndarray] = {
+    "NED": np.eye(3),
+    # ENU room: x east, y north, z up.
+    "ENU": np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]),
+    # Y-up room (x east, y up, z south), as many capture suites default to.
+    "YUP": np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]),
+}
+
+_TOP_KEYS = {"name", "description", "bounds", "walls", "obstacles", "start", "goals", "mocap"}
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box, NED metres, ``min`` <= ``max`` componentwise."""
+
+    name: str
+    min: np.ndarray
+    max: np.ndarray
+
+    def contains(self, p: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Boolean per point (p is (3,) or (K, 3)): inside the box grown by ``margin``."""
+        p = np.atleast_2d(p)
+        return np.all((p >= self.min - margin) & (p <= self.max + margin), axis=1)
+
+    def distance(self, p: np.ndarray) -> np.ndarray:
+        """Euclidean distance from each point to the box (0 inside)."""
+        p = np.atleast_2d(p)
+        d = np.maximum(np.maximum(self.min - p, p - self.max), 0.0)
+        return np.linalg.norm(d, axis=1)
+
+
+@dataclass(frozen=True)
+class MocapFrame:
+    """The motion-capture room frame: p_ned = rotation @ p_room + origin_ned."""
+
+    axes: str = "NED"
+    origin_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return MOCAP_AXES[self.axes]
+
+    def room_to_ned(self, p_room: np.ndarray) -> np.ndarray:
+        return self.rotation @ np.asarray(p_room, float) + self.origin_ned
+
+    def ned_to_room(self, p_ned: np.ndarray) -> np.ndarray:
+        return self.rotation.T @ (np.asarray(p_ned, float) - self.origin_ned)
+
+
+@dataclass(frozen=True)
+class World:
+    name: str
+    bounds: Box
+    obstacles: tuple[Box, ...]
+    walls: bool = False
+    description: str = ""
+    start: np.ndarray | None = None
+    goals: dict[str, np.ndarray] = field(default_factory=dict)
+    mocap: MocapFrame = field(default_factory=MocapFrame)
+
+    def in_bounds(self, p: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Per point: inside the flight volume shrunk by ``margin``."""
+        return self.bounds.contains(p, -margin)
+
+    def collides(self, p: np.ndarray, radius: float = 0.0) -> np.ndarray:
+        """Per point: a sphere of ``radius`` at p touches an obstacle or leaves a walled room."""
+        p = np.atleast_2d(np.asarray(p, float))
+        hit = np.zeros(len(p), dtype=bool)
+        for box in self.obstacles:
+            hit |= box.distance(p) <= radius
+        if self.walls:
+            hit |= ~self.in_bounds(p, radius)
+        return hit
+
+    def goal(self, name: str) -> np.ndarray:
+        try:
+            return self.goals[name]
+        except KeyError:
+            raise WorldError(
+                f"world {self.name!r} has no goal {name!r}; it has: {sorted(self.goals) or 'none'}"
+            ) from None
+
+
+def _vec3(where: str, value) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise WorldError(f"{where}: expected [x, y, z] in metres, got {value!r}") from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise WorldError(f"{where}: expected three finite numbers [x, y, z], got {value!r}")
+    return arr
+
+
+def _box(where: str, obj, default_name: str) -> Box:
+    if not isinstance(obj, dict):
+        raise WorldError(f"{where}: expected an object with 'min' and 'max', got {obj!r}")
+    unknown = set(obj) - {"name", "min", "max"}
+    if unknown:
+        raise WorldError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: name, min, max")
+    for key in ("min", "max"):
+        if key not in obj:
+            raise WorldError(f"{where}: missing '{key}'")
+    lo, hi = _vec3(f"{where}.min", obj["min"]), _vec3(f"{where}.max", obj["max"])
+    if np.any(lo > hi):
+        raise WorldError(f"{where}: 'min' {lo.tolist()} exceeds 'max' {hi.tolist()} on some axis")
+    return Box(name=str(obj.get("name", default_name)), min=lo, max=hi)
+
+
+def parse_world(data: dict, source: str = "<world>") -> World:
+    """Build a ``World`` from decoded JSON, checking every field."""
+    if not isinstance(data, dict):
+        raise WorldError(f"{source}: the top level must be a JSON object")
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise WorldError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+    if "bounds" not in data:
+        raise WorldError(f"{source}: missing 'bounds' (the flight volume)")
+    bounds = _box(f"{source}: bounds", data["bounds"], "bounds")
+    obstacles = data.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise WorldError(f"{source}: 'obstacles' must be a list")
+    boxes = tuple(_box(f"{source}: obstacles[{i}]", o, f"obstacle{i}") for i, o in enumerate(obstacles))
+    start = _vec3(f"{source}: start", data["start"]) if "start" in data else None
+    goals_raw = data.get("goals", {})
+    if not isinstance(goals_raw, dict):
+        raise WorldError(f"{source}: 'goals' must be an object of name -> [x, y, z]")
+    goals = {str(k): _vec3(f"{source}: goals.{k}", v) for k, v in goals_raw.items()}
+    mocap_raw = data.get("mocap", {})
+    if not isinstance(mocap_raw, dict) or set(mocap_raw) - {"axes", "origin_ned"}:
+        raise WorldError(f"{source}: 'mocap' takes only 'axes' and 'origin_ned'")
+    axes = str(mocap_raw.get("axes", "NED")).upper()
+    if axes not in MOCAP_AXES:
+        raise WorldError(f"{source}: mocap.axes {axes!r} unknown; use one of {sorted(MOCAP_AXES)}")
+    origin = _vec3(f"{source}: mocap.origin_ned", mocap_raw.get("origin_ned", [0, 0, 0]))
+    world = World(
+        name=str(data.get("name", Path(source).stem)),
+        bounds=bounds,
+        obstacles=boxes,
+        walls=bool(data.get("walls", False)),
+        description=str(data.get("description", "")),
+        start=start,
+        goals=goals,
+        mocap=MocapFrame(axes=axes, origin_ned=origin),
+    )
+    for label, p in ([("start", start)] if start is not None else []) + list(goals.items()):
+        if not world.in_bounds(p)[0]:
+            raise WorldError(f"{source}: {label} {p.tolist()} lies outside the bounds")
+    return world
+
+
+def load_world(path_or_name: str | Path) -> World:
+    """Load a world from a file path, or a shipped world by name ("box_room", "lwall_cage")."""
+    path = Path(path_or_name)
+    if not path.exists() and path.suffix == "" and path.parent == Path("."):
+        shipped = resources.files("protocol") / "worlds" / f"{path.name}.json"
+        if shipped.is_file():
+            return parse_world(json.loads(shipped.read_text()), f"{path.name}.json")
+        names = sorted(p.name[:-5] for p in (resources.files("protocol") / "worlds").iterdir()
+                       if p.name.endswith(".json"))
+        raise WorldError(f"no world file {str(path)!r} and no shipped world of that name; shipped: {names}")
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise WorldError(f"cannot read world file {str(path)!r}: {exc.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise WorldError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    return parse_world(data, str(path))
+
+
+def shipped_worlds() -> list[str]:
+    return sorted(p.name[:-5] for p in (resources.files("protocol") / "worlds").iterdir()
+                  if p.name.endswith(".json"))

@@ -1,0 +1,1 @@
+"""The I/O side: the console script, asyncio adapters, sockets and zenoh sessions."""

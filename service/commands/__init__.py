@@ -1,0 +1,1 @@
+"""One module per ``tacguide`` subcommand; each exposes ``register(subparsers)``."""
