@@ -13,6 +13,22 @@ The vehicle radius is applied in one place, ``clearance``: what the planner and 
 collision checks use is ``distance - radius - half_diagonal``, where half a voxel diagonal
 accounts for an obstacle surface lying anywhere in its voxel (conservative, never optimistic).
 Outside the grid everything counts as not free.
+
+Incremental updates (``add_points``, ``remove_points_in_box``) change occupancy and the
+distance field only where they can change, and return the changed voxel box (``VoxelBox``)
+so a replanner (LPA*) can find its affected edges:
+
+    adding features only lowers distances; the voxels that change form a star-shaped set
+    around the new voxels (on the segment from a changed voxel to its nearest new voxel,
+    every point changes too), so the EDT to the new voxels alone is recomputed on a padded
+    sub-block and the pad grows until no voxel of the block's outer layer could have changed
+    (checked with a half-diagonal slack both sides, because the layer is sampled);
+    removing features only raises distances, and exactly the voxels whose nearest feature
+    (``nearest_index``, kept from the EDT) was removed change; their new distances come from
+    an EDT of a padded sub-block, exact where the found distance is no longer than the way
+    out of the block, and the pad grows until that holds for all of them.
+
+The KD-tree is rebuilt on every update (tens of milliseconds at 100k points).
 """
 
 from __future__ import annotations
@@ -56,6 +72,41 @@ class Grid:
         return 0.5 * np.sqrt(3.0) * self.resolution
 
 
+@dataclass(frozen=True)
+class VoxelBox:
+    """Voxel indices ``lo <= (i, j, k) < hi`` (``hi`` exclusive); empty when any hi <= lo."""
+
+    lo: tuple[int, int, int]
+    hi: tuple[int, int, int]
+
+    @staticmethod
+    def empty() -> VoxelBox:
+        return VoxelBox((0, 0, 0), (0, 0, 0))
+
+    @staticmethod
+    def bounding(idx: np.ndarray) -> VoxelBox:
+        """Smallest box holding the voxel indices idx (K, 3); empty for K = 0."""
+        if len(idx) == 0:
+            return VoxelBox.empty()
+        return VoxelBox(tuple(int(v) for v in idx.min(0)), tuple(int(v) + 1 for v in idx.max(0)))
+
+    @property
+    def is_empty(self) -> bool:
+        return any(h <= lo for lo, h in zip(self.lo, self.hi))
+
+    def union(self, other: VoxelBox) -> VoxelBox:
+        if self.is_empty:
+            return other
+        if other.is_empty:
+            return self
+        return VoxelBox(tuple(min(a, b) for a, b in zip(self.lo, other.lo)),
+                        tuple(max(a, b) for a, b in zip(self.hi, other.hi)))
+
+    @property
+    def slices(self) -> tuple[slice, slice, slice]:
+        return tuple(slice(lo, h) for lo, h in zip(self.lo, self.hi))
+
+
 class ObstacleMap:
     """Points + KD-tree + voxel occupancy + distance field, with one vehicle radius.
 
@@ -87,22 +138,30 @@ class ObstacleMap:
         self.grid = Grid.covering(lo, hi, self.resolution)
         self.points = pts
         self.tree = cKDTree(pts) if len(pts) else None
-        occupied = np.zeros(self.grid.shape, dtype=bool) if solid is None else solid.copy()
-        if occupied.shape != self.grid.shape:
-            raise InvalidInputError(f"solid: expected shape {self.grid.shape}, got {occupied.shape}")
+        self._solid = np.zeros(self.grid.shape, dtype=bool) if solid is None else np.array(solid, bool)
+        if self._solid.shape != self.grid.shape:
+            raise InvalidInputError(f"solid: expected shape {self.grid.shape}, got {self._solid.shape}")
+        occupied = self._solid.copy()
         if len(pts):
             idx = self.grid.index(pts)
             idx = idx[self.grid.inside(idx)]
             occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
         self.occupied = occupied
-        self.distance = self._distance_field(occupied)
+        self.distance, self.nearest_index = self._distance_field(occupied)
 
     # ---------------------------------------------------------------- construction
-    def _distance_field(self, occupied: np.ndarray) -> np.ndarray:
+    @property
+    def _empty_distance(self) -> float:
+        """The distance reported everywhere when nothing is occupied: the grid's diagonal."""
+        return float(np.linalg.norm(self.bounds_max - self.bounds_min))
+
+    def _distance_field(self, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance field (float32, metres) and nearest occupied voxel (3, *shape) int32, -1 if none."""
         if not occupied.any():
-            big = float(np.linalg.norm(self.bounds_max - self.bounds_min))
-            return np.full(self.grid.shape, big, dtype=np.float32)
-        return ndimage.distance_transform_edt(~occupied, sampling=self.resolution).astype(np.float32)
+            return (np.full(self.grid.shape, self._empty_distance, dtype=np.float32),
+                    np.full((3, *self.grid.shape), -1, dtype=np.int32))
+        d, idx = ndimage.distance_transform_edt(~occupied, sampling=self.resolution, return_indices=True)
+        return d.astype(np.float32), idx.astype(np.int32, copy=False)
 
     @classmethod
     def from_world(
@@ -132,6 +191,150 @@ class ObstacleMap:
             solid |= box.contains(centres).reshape(grid.shape)
         return cls(points, world.bounds.min, world.bounds.max, resolution=resolution,
                    vehicle_radius=vehicle_radius, solid=solid)
+
+    # ---------------------------------------------------------------- incremental updates
+    def add_points(self, points) -> VoxelBox:
+        """Add obstacle points (K, 3), NED metres; return the box of voxels whose state changed.
+
+        Occupancy and distances change only near the new voxels (see the module docstring);
+        points outside the grid go into the KD-tree only.
+        """
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3) if np.size(points) else np.zeros((0, 3))
+        pts = as_array("points", pts, (None, 3))
+        if len(pts) == 0:
+            return VoxelBox.empty()
+        self.points = np.concatenate([self.points, pts])
+        self.tree = cKDTree(self.points)
+        idx = self.grid.index(pts)
+        idx = np.unique(idx[self.grid.inside(idx)], axis=0)
+        if len(idx):
+            idx = idx[~self.occupied[idx[:, 0], idx[:, 1], idx[:, 2]]]
+        if len(idx) == 0:
+            return VoxelBox.empty()
+        self.occupied[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+        return self._lower_distances(idx)
+
+    def remove_points_in_box(self, lo, hi) -> VoxelBox:
+        """Remove every obstacle point in [lo, hi] (NED metres) and clear the solid voxels whose
+        centres lie there; return the box of voxels whose state changed."""
+        lo = as_array("lo", lo, (3,))
+        hi = as_array("hi", hi, (3,))
+        if np.any(hi < lo):
+            raise InvalidInputError(f"box: hi {hi.tolist()} must be >= lo {lo.tolist()} on every axis")
+        inside_box = np.all((self.points >= lo) & (self.points <= hi), axis=1)
+        if inside_box.any():
+            self.points = self.points[~inside_box]
+            self.tree = cKDTree(self.points) if len(self.points) else None
+        shape = np.array(self.grid.shape)
+        ilo = np.clip(self.grid.index(lo)[0], 0, shape)
+        ihi = np.clip(self.grid.index(hi)[0] + 1, 0, shape)
+        if np.any(ihi <= ilo):
+            return VoxelBox.empty()
+        box = VoxelBox(tuple(int(v) for v in ilo), tuple(int(v) for v in ihi))
+        sl = box.slices
+        ii = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(ilo, ihi)], indexing="ij"), -1)
+        centres = self.grid.centres(ii.reshape(-1, 3))
+        cleared = np.all((centres >= lo) & (centres <= hi), axis=1).reshape(ii.shape[:3])
+        self._solid[sl] &= ~cleared
+        occ = self._solid[sl].copy()
+        if len(self.points):
+            pidx = self.grid.index(self.points)
+            pidx = pidx[np.all((pidx >= ilo) & (pidx < ihi), axis=1)] - ilo
+            occ[pidx[:, 0], pidx[:, 1], pidx[:, 2]] = True
+        removed = self.occupied[sl] & ~occ
+        if not removed.any():
+            return VoxelBox.empty()
+        self.occupied[sl] = occ
+        return self._raise_distances(np.argwhere(removed) + ilo)
+
+    def _block(self, lo: np.ndarray, hi: np.ndarray, pad: int) -> tuple[np.ndarray, np.ndarray]:
+        shape = np.array(self.grid.shape)
+        return np.maximum(lo - pad, 0), np.minimum(hi + pad, shape)
+
+    def _lower_distances(self, new: np.ndarray) -> VoxelBox:
+        """New occupied voxels ``new`` (K, 3): lower the distances they reach."""
+        lo, hi = new.min(0), new.max(0) + 1
+        shape = np.array(self.grid.shape)
+        slack = 2.0 * self.grid.half_diagonal
+        pad = max(int(np.ceil(1.0 / self.resolution)), 2)
+        while True:
+            blo, bhi = self._block(lo, hi, pad)
+            feature = np.zeros(tuple(bhi - blo), dtype=bool)
+            rel = new - blo
+            feature[rel[:, 0], rel[:, 1], rel[:, 2]] = True
+            d_new, i_new = ndimage.distance_transform_edt(~feature, sampling=self.resolution,
+                                                           return_indices=True)
+            sl = tuple(slice(a, b) for a, b in zip(blo, bhi))
+            old = self.distance[sl]
+            if np.all(blo == 0) and np.all(bhi == shape):
+                break
+            if not self._outer_layer_may_change(d_new, old, blo, bhi, slack):
+                break
+            pad *= 2
+        changed = d_new.astype(np.float32) < old
+        old[changed] = d_new[changed]
+        for a in range(3):
+            self.nearest_index[a][sl][changed] = i_new[a][changed] + blo[a]
+        return VoxelBox.bounding(np.argwhere(changed) + blo)
+
+    def _outer_layer_may_change(self, d_new, old, blo, bhi, slack: float) -> bool:
+        shape = np.array(self.grid.shape)
+        for a in range(3):
+            for side, at_edge in ((0, blo[a] == 0), (-1, bhi[a] == shape[a])):
+                if at_edge:
+                    continue
+                if np.any(np.take(d_new, side, axis=a) < np.take(old, side, axis=a) + slack):
+                    return True
+        return False
+
+    def _raise_distances(self, removed: np.ndarray) -> VoxelBox:
+        """Voxels ``removed`` (K, 3) are free now: recompute every voxel that pointed at one."""
+        was_removed = np.zeros(self.grid.shape, dtype=bool)
+        was_removed[removed[:, 0], removed[:, 1], removed[:, 2]] = True
+        ni = self.nearest_index
+        stale = was_removed[ni[0], ni[1], ni[2]] & (ni[0] >= 0)
+        stale_idx = np.argwhere(stale)
+        changed_box = VoxelBox.bounding(stale_idx)
+        if not self.occupied.any():
+            self.distance[stale] = self._empty_distance
+            ni[:, stale] = -1
+            return changed_box
+        lo, hi = stale_idx.min(0), stale_idx.max(0) + 1
+        shape = np.array(self.grid.shape)
+        pad = max(int(np.ceil(0.5 / self.resolution)), 2)
+        while True:
+            blo, bhi = self._block(lo, hi, pad)
+            sl = tuple(slice(a, b) for a, b in zip(blo, bhi))
+            occ = self.occupied[sl]
+            rel = stale_idx - blo
+            whole = bool(np.all(blo == 0) and np.all(bhi == shape))
+            if occ.any():
+                d_blk, i_blk = ndimage.distance_transform_edt(~occ, sampling=self.resolution,
+                                                               return_indices=True)
+                d_s = d_blk[rel[:, 0], rel[:, 1], rel[:, 2]]
+                if whole or np.all(d_s <= self._way_out(stale_idx, blo, bhi)):
+                    break
+                need = int(np.ceil(d_s.max() / self.resolution)) + 1
+            elif whole:  # unreachable: occupied.any() was checked
+                raise AssertionError("no occupied voxel in the whole grid")
+            else:
+                need = 2 * pad
+            pad = max(2 * pad, need)
+        self.distance[stale] = d_s
+        for a in range(3):
+            ni[a][stale] = i_blk[a][rel[:, 0], rel[:, 1], rel[:, 2]] + blo[a]
+        return changed_box
+
+    def _way_out(self, idx: np.ndarray, blo: np.ndarray, bhi: np.ndarray) -> np.ndarray:
+        """Metres from voxels idx (K, 3) to the nearest voxel outside the block (inf at grid edges)."""
+        shape = np.array(self.grid.shape)
+        out = np.full(len(idx), np.inf)
+        for a in range(3):
+            if blo[a] > 0:
+                out = np.minimum(out, (idx[:, a] - blo[a] + 1) * self.resolution)
+            if bhi[a] < shape[a]:
+                out = np.minimum(out, (bhi[a] - idx[:, a]) * self.resolution)
+        return out
 
     # ---------------------------------------------------------------- queries
     def nearest(self, p) -> tuple[np.ndarray, np.ndarray]:

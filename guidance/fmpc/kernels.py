@@ -1,0 +1,292 @@
+"""Numba kernels of the infeasible-start primal barrier Newton method (thesis 2.23-2.33, 2.39-2.54).
+
+Layout. Every horizon quantity lives in one (T+1, n+m) stage array ``Y``: ``Y[t] = [x_t, u_t]``,
+with ``Y[0, :n] = x_0`` (data, never moved) and ``Y[T, n:]`` unused (zero). Flattened,
+``Y.ravel()[n : n + T (n+m)]`` is z of (2.13). Phi of (2.33)/(2.53) is block diagonal over the
+rows of Y (blocks u_0, (x_1, u_1), ..., x_T), so it is held as ``Phi[t]`` (T+1, n+m, n+m).
+Rows of P (2.18) and P~ (2.36) are grouped by stage and stored sparse, padded:
+``idx[t, i, :nnz[t, i]]`` are columns of Y[t], ``val`` their coefficients; ``nnz = 0`` marks an
+inactive row (padding, or a stage-0 row with no u part). ``G = [A B]`` is stored as triplets
+(Gi, Gj, Gv) so that x_{t+1} = G Y[t] + w; ``nu[t]`` (T, n) multiplies that dynamics row.
+
+Symbols: slack s = h - P z (so d = 1/s of (2.29)); for soft rows v = rho (p~ z - h~) = -rho s~,
+d~ = sigma(v) (2.48), d^ = sigma(v)(1 - sigma(v)) (2.51). ``Hc`` is 2H and ``gc`` is g (2.20)
+per stage, references folded in (4.1).
+
+Newton step: a Riccati recursion on the stage blocks (not the block Cholesky of
+Y = C Phi^-1 C'): with V_{t+1}(dx) = 1/2 dx' P_{t+1} dx + p_{t+1}' dx and c_t = -r_p,t,
+    Q_t = Phi_t + G' P_{t+1} G,   q_t = r_d,t + G' (P_{t+1} c_t + p_{t+1}),
+    du_t = K_t dx_t + k_t,  K_t = -Quu^-1 Qux,  k_t = -Quu^-1 q_u,
+    P_t = Qxx + Qux' K_t,  p_t = q_x + Qux' k_t,  P_T = Phi_T[x, x],  p_T = r_d,T[x],
+    dx_{t+1} = G [dx_t; du_t] + c_t,  dnu_t = -(P_{t+1} dx_{t+1} + p_{t+1}).
+It solves the same KKT system (2.32)/(2.52) in O(T (n+m)^3), with 2-3x fewer flops than forming
+and factoring Y, and needs only the m x m Cholesky of Quu (positive definite since R > 0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Status codes returned by ``newton_solve`` (mapped to SolveStatus by the solver).
+CODE_OK = 0
+CODE_CONVERGED = 1
+CODE_FACTORISATION_FAILED = 2
+
+
+@njit(cache=True)
+def stage_slacks(Y, idx, val, nnz, h, s):
+    """s = h - P z row by row (2.21); inactive rows get s = 1 (never read)."""
+    for t in range(idx.shape[0]):
+        for i in range(idx.shape[1]):
+            k = nnz[t, i]
+            if k == 0:
+                s[t, i] = 1.0
+                continue
+            acc = h[t, i]
+            for j in range(k):
+                acc -= val[t, i, j] * Y[t, idx[t, i, j]]
+            s[t, i] = acc
+
+
+@njit(cache=True)
+def stage_products(dY, idx, val, nnz, out):
+    """out = P dz row by row (zero on inactive rows)."""
+    for t in range(idx.shape[0]):
+        for i in range(idx.shape[1]):
+            acc = 0.0
+            for j in range(nnz[t, i]):
+                acc += val[t, i, j] * dY[t, idx[t, i, j]]
+            out[t, i] = acc
+
+
+@njit(cache=True)
+def linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd, rp, homogeneous):
+    """rd = 2H z + g + C' nu and rp = C z - b (2.30)-(2.31), per stage.
+
+    With ``homogeneous`` the constants g and w are left out (the change along a direction).
+    """
+    T = nu.shape[0]
+    n = nu.shape[1]
+    nz = Y.shape[1]
+    for t in range(T + 1):
+        for i in range(nz):
+            acc = 0.0 if homogeneous else gc[t, i]
+            for j in range(nz):
+                acc += Hc[t, i, j] * Y[t, j]
+            rd[t, i] = acc
+    for t in range(T):
+        for i in range(n):
+            rp[t, i] = Y[t + 1, i] - (0.0 if homogeneous else w[i])
+            rd[t + 1, i] += nu[t, i]
+        for k in range(Gv.shape[0]):
+            rp[t, Gi[k]] -= Gv[k] * Y[t, Gj[k]]
+            rd[t, Gj[k]] -= Gv[k] * nu[t, Gi[k]]
+
+
+@njit(cache=True)
+def add_barrier_gradient(s, ds, step, idx, val, nnz, kappa, rd):
+    """rd += kappa P' d (2.29) at the slacks s - step * ds."""
+    for t in range(idx.shape[0]):
+        for i in range(idx.shape[1]):
+            k = nnz[t, i]
+            if k == 0:
+                continue
+            d = kappa / (s[t, i] - step * ds[t, i])
+            for j in range(k):
+                rd[t, idx[t, i, j]] += d * val[t, i, j]
+
+
+@njit(cache=True)
+def sigmoid(v):
+    """1 / (1 + e^-v) without overflow: the e+/e- split of (2.45)-(2.48)."""
+    if v >= 0.0:
+        return 1.0 / (1.0 + np.exp(-v))
+    e = np.exp(v)
+    return e / (1.0 + e)
+
+
+@njit(cache=True)
+def add_soft_gradient(s, ds, step, idx, val, nnz, weight, rho, rd):
+    """rd += weight P~' d~ (2.47)-(2.49), at the soft slacks s - step * ds."""
+    for t in range(idx.shape[0]):
+        for i in range(idx.shape[1]):
+            k = nnz[t, i]
+            if k == 0:
+                continue
+            dt = weight * sigmoid(-rho * (s[t, i] - step * ds[t, i]))
+            for j in range(k):
+                rd[t, idx[t, i, j]] += dt * val[t, i, j]
+
+
+@njit(cache=True)
+def mask_residual(rd, n):
+    """x_0 and u_T are not variables: their entries of r_d are zero."""
+    T = rd.shape[0] - 1
+    for i in range(n):
+        rd[0, i] = 0.0
+    for i in range(n, rd.shape[1]):
+        rd[T, i] = 0.0
+
+
+@njit(cache=True)
+def sum_squares(a):
+    acc = 0.0
+    for v in a.ravel():
+        acc += v * v
+    return acc
+
+
+@njit(cache=True)
+def form_phi(Hc, s, idx, val, nnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi):
+    """Phi~ = 2H + kappa P' diag(d)^2 P + weight rho P~' diag(d^) P~ (2.33), (2.50)-(2.53)."""
+    Phi[:] = Hc
+    for t in range(idx.shape[0]):
+        for i in range(idx.shape[1]):
+            k = nnz[t, i]
+            if k == 0:
+                continue
+            d2 = kappa / (s[t, i] * s[t, i])
+            for a in range(k):
+                va = d2 * val[t, i, a]
+                for b in range(k):
+                    Phi[t, idx[t, i, a], idx[t, i, b]] += va * val[t, i, b]
+    for t in range(sidx.shape[0]):
+        for i in range(sidx.shape[1]):
+            k = snnz[t, i]
+            if k == 0:
+                continue
+            sg = sigmoid(-rho * ss[t, i])
+            dhat = weight * rho * sg * (1.0 - sg)
+            for a in range(k):
+                va = dhat * sval[t, i, a]
+                for b in range(k):
+                    Phi[t, sidx[t, i, a], sidx[t, i, b]] += va * sval[t, i, b]
+
+
+@njit(cache=True)
+def cholesky(M, L):
+    """L L' = M for a small symmetric M; False unless every pivot is finite and > 0."""
+    m = M.shape[0]
+    for j in range(m):
+        acc = M[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not (acc > 0.0) or not np.isfinite(acc):
+            return False
+        L[j, j] = np.sqrt(acc)
+        for i in range(j + 1, m):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def cholesky_solve(L, b):
+    """b <- (L L')^-1 b in place, b of shape (m,)."""
+    m = L.shape[0]
+    for i in range(m):
+        acc = b[i]
+        for k in range(i):
+            acc -= L[i, k] * b[k]
+        b[i] = acc / L[i, i]
+    for i in range(m - 1, -1, -1):
+        acc = b[i]
+        for k in range(i + 1, m):
+            acc -= L[k, i] * b[k]
+        b[i] = acc / L[i, i]
+
+
+@njit(cache=True)
+def riccati_direction(Phi, rd, rp, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, col, dY, dnu):
+    """The Newton step (dz, dnu) of (2.32)/(2.52) by the Riccati recursion (module docstring).
+
+    Returns False when a Quu factorisation fails (the direction is then undefined).
+    """
+    T = rp.shape[0]
+    n = rp.shape[1]
+    nz = Phi.shape[1]
+    m = nz - n
+    for i in range(n):
+        ps[T, i] = rd[T, i]
+        for j in range(n):
+            Ps[T, i, j] = Phi[T, i, j]
+    a = np.empty(n)
+    for t in range(T - 1, -1, -1):
+        # a = P c + p with c = -rp[t]; Mw = P G; Qw = Phi_t + G' Mw; q = rd_t + G' a.
+        for i in range(n):
+            acc = ps[t + 1, i]
+            for j in range(n):
+                acc -= Ps[t + 1, i, j] * rp[t, j]
+            a[i] = acc
+        Mw[:] = 0.0
+        for k in range(Gv.shape[0]):
+            gi, gj, gv = Gi[k], Gj[k], Gv[k]
+            for r in range(n):
+                Mw[r, gj] += Ps[t + 1, r, gi] * gv
+        Qw[:] = Phi[t]
+        qv[:] = rd[t]
+        for k in range(Gv.shape[0]):
+            gi, gj, gv = Gi[k], Gj[k], Gv[k]
+            for c in range(nz):
+                Qw[gj, c] += gv * Mw[gi, c]
+            qv[gj] += gv * a[gi]
+        if not cholesky(Qw[n:, n:], Lw):
+            return False
+        # K_t = -Quu^-1 Qux column by column, k_t = -Quu^-1 q_u.
+        for j in range(n):
+            for i in range(m):
+                col[i] = -Qw[n + i, j]
+            cholesky_solve(Lw, col)
+            for i in range(m):
+                Ks[t, i, j] = col[i]
+        for i in range(m):
+            col[i] = -qv[n + i]
+        cholesky_solve(Lw, col)
+        for i in range(m):
+            ks[t, i] = col[i]
+        if t > 0:
+            for i in range(n):
+                acc = qv[i]
+                for c in range(m):
+                    acc += Qw[n + c, i] * ks[t, c]
+                ps[t, i] = acc
+                for j in range(i + 1):
+                    acc = Qw[i, j]
+                    for c in range(m):
+                        acc += Qw[n + c, i] * Ks[t, c, j]
+                    Ps[t, i, j] = acc
+            for i in range(n):
+                for j in range(i + 1, n):
+                    Ps[t, i, j] = Ps[t, j, i]
+    # Forward pass.
+    for i in range(n):
+        dY[0, i] = 0.0
+    for t in range(T):
+        for i in range(m):
+            acc = ks[t, i]
+            for j in range(n):
+                acc += Ks[t, i, j] * dY[t, j]
+            dY[t, n + i] = acc
+        for i in range(n):
+            a[i] = -rp[t, i]
+        for k in range(Gv.shape[0]):
+            a[Gi[k]] += Gv[k] * dY[t, Gj[k]]
+        for i in range(n):
+            dY[t + 1, i] = a[i]
+        for i in range(n):
+            acc = ps[t + 1, i]
+            for j in range(n):
+                acc += Ps[t + 1, i, j] * a[j]
+            dnu[t, i] = -acc
+    for i in range(n, nz):
+        dY[T, i] = 0.0
+    for t in range(T + 1):
+        for i in range(nz):
+            if not np.isfinite(dY[t, i]):
+                return False
+    return True

@@ -1,0 +1,217 @@
+"""FastMPC: Wang & Boyd's fixed-kappa, fixed-budget barrier method (thesis 2.23-2.33, 2.39-2.54).
+
+Symbols (thesis -> code)
+    kappa (2.23)          ``kappa``: barrier weight (fixed real-time setting)
+    r_d, r_p (2.30-2.31)  dual / primal residuals; r~_d (2.54) with the soft term
+    Phi, Phi~ (2.33/2.53) stage blocks ``Phi[t]`` (kernels)
+    d, d~, d^ (2.29, 2.48, 2.51)  barrier and soft-penalty weights
+    alpha, beta           line search constants (Boyd & Vandenberghe 9.2 / Wang & Boyd 2010)
+
+Departures from the thesis
+    - The Newton step uses a Riccati recursion over the stage blocks instead of the block
+      Cholesky of Y = C Phi^-1 C' (same KKT solution, fewer flops; see ``kernels``).
+    - The soft penalty is soft_weight * theta (2.39); its Hessian is soft_weight * rho *
+      P~' diag(d^) P~ of (2.50)-(2.51), the true Hessian, not (4.8)'s rho P~' diag(d~)^2 P~.
+    - The line search of (2.33) is written out: shrink by beta until strictly feasible, then by
+      beta until ||r(z + s dz, nu + s dnu)|| <= (1 - alpha s) ||r||.
+    - On a cold start (first solve, after ``reset`` or after a failure) kappa is continued down
+      in decades from ``cold_kappa`` to ``kappa`` with ``cold_iterations`` Newton steps each,
+      then ``iterations`` steps at ``kappa``: from a poor point a small kappa crawls.
+    - An initial iterate outside P z < h is pulled inside (``start``); stage-0 rows without a
+      u part are constants and dropped (``problem``).
+
+Failures: bad x0 raises InvalidInputError; a failed factorisation returns status FAILED with the
+warm start (the previous plan shifted) as the plan and drops the warm start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from time import perf_counter
+
+import numpy as np
+
+from guidance.errors import InvalidInputError
+from guidance.fmpc import layout
+from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FACTORISATION_FAILED
+from guidance.fmpc.newton import newton_solve
+from guidance.fmpc.problem import MpcProblem
+from guidance.fmpc.solution import MpcSolution, SolveStatus
+from guidance.fmpc.start import cold_start, pull_inside, shift_plan
+from guidance.validate import as_array, positive
+
+_DYNAMICS = ("A", "B", "w")
+_COST = ("Q", "R", "Qf")
+_REFS = ("x_ref", "u_ref", "q", "r")
+_HARD = ("Fx", "Fu", "f", "Ff", "ff")
+_SOFT = ("Fx_soft", "Fu_soft", "f_soft", "Ff_soft", "ff_soft")
+
+
+@dataclass(frozen=True)
+class FastMpcSettings:
+    kappa: float
+    iterations: int
+    tol: float
+    feas_tol: float
+    alpha: float
+    beta: float
+    cold_kappa: float
+    cold_iterations: int
+    interior_margin: float
+    sweeps: int
+
+
+class FastMPC:
+    """The fast MPC solver of one problem shape (n, m, T); data may change every ``solve``.
+
+    kappa            barrier weight (2.23), in cost units
+    iterations       Newton steps per warm-started solve
+    tol              stop early when ||[r~_d, r_p]|| <= tol
+    feas_tol         ||r_p|| above this at the end means the plan misses the dynamics (INFEASIBLE)
+    alpha, beta      line search: sufficient decrease and shrink factor
+    cold_kappa       first kappa of the cold-start continuation (decades down to ``kappa``)
+    cold_iterations  Newton steps per continuation level
+    interior_margin  distance inside a violated hard row where the initial iterate is put
+    sweeps           cyclic projection sweeps per stage for that
+    """
+
+    def __init__(self, problem: MpcProblem, kappa: float = 1e-3, iterations: int = 5, *,
+                 tol: float = 1e-9, feas_tol: float = 1e-6, alpha: float = 0.01,
+                 beta: float = 0.5, cold_kappa: float = 100.0, cold_iterations: int = 5,
+                 interior_margin: float = 1e-3, sweeps: int = 50) -> None:
+        if not isinstance(problem, MpcProblem):
+            raise InvalidInputError(f"problem: expected an MpcProblem, got {type(problem).__name__}")
+        for name, value in (("iterations", iterations), ("cold_iterations", cold_iterations),
+                            ("sweeps", sweeps)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+                raise InvalidInputError(f"{name}: expected an integer >= 0, got {value!r}")
+        if not 0.0 < alpha < 0.5:
+            raise InvalidInputError(f"alpha: expected 0 < alpha < 0.5, got {alpha!r}")
+        if not 0.0 < beta < 1.0:
+            raise InvalidInputError(f"beta: expected 0 < beta < 1, got {beta!r}")
+        self.settings = FastMpcSettings(
+            kappa=positive("kappa", kappa), iterations=int(iterations), tol=positive("tol", tol),
+            feas_tol=positive("feas_tol", feas_tol), alpha=float(alpha), beta=float(beta),
+            cold_kappa=positive("cold_kappa", cold_kappa), cold_iterations=int(cold_iterations),
+            interior_margin=positive("interior_margin", interior_margin), sweeps=int(sweeps))
+        s = self.settings
+        self._warm_schedule = (np.array([s.kappa]), np.array([s.iterations], dtype=np.int64))
+        levels = []
+        k = s.cold_kappa
+        while k > s.kappa * (1.0 + 1e-9):
+            levels.append(k)
+            k /= 10.0
+        self._cold_schedule = (np.array(levels + [s.kappa]),
+                               np.array([s.cold_iterations] * len(levels) + [s.iterations],
+                                        dtype=np.int64))
+        self.problem: MpcProblem | None = None
+        self._load(problem)
+        self._warm = False
+
+    # ------------------------------------------------------------------ data
+    def _changed(self, problem: MpcProblem, names: tuple[str, ...]) -> bool:
+        old = self.problem
+        return old is None or any(getattr(problem, k) is not getattr(old, k) for k in names)
+
+    def _load(self, problem: MpcProblem) -> None:
+        """Rebuild the kernel arrays whose source fields changed (identity of the arrays)."""
+        old = self.problem
+        if old is not None and (problem.n, problem.m, problem.T) != (old.n, old.m, old.T):
+            raise InvalidInputError(
+                f"problem: expected the dimensions (n, m, T) = {(old.n, old.m, old.T)} of this "
+                f"solver, got {(problem.n, problem.m, problem.T)}")
+        n, m, T = problem.n, problem.m, problem.T
+        if self._changed(problem, _DYNAMICS):
+            self._G = layout.dynamics_triplets(problem)
+            self._w = np.ascontiguousarray(problem.w)
+        if self._changed(problem, _COST):
+            self._Hc = layout.cost_hessian(problem)
+        if self._changed(problem, _COST + _REFS):
+            self._gc = layout.cost_gradient(problem, self._Hc)
+        if self._changed(problem, _HARD):
+            self._hard = layout.stage_rows(problem, soft=False)
+            self._h_work = self._hard.h.copy()
+        if self._changed(problem, _SOFT):
+            self._soft = layout.stage_rows(problem, soft=True)
+        self._weight = problem.soft_weight
+        self._rho = problem.soft_rho
+        self.problem = problem
+        nz = n + m
+        L, Ls = self._hard.h.shape[1], self._soft.h.shape[1]
+        if old is None:
+            self._Y = np.zeros((T + 1, nz))
+            self._nu = np.zeros((T, n))
+            self._stats = np.zeros(4)
+        if old is None or getattr(self, "_ws_rows", None) != (L, Ls):
+            self._ws_rows = (L, Ls)
+            self._ws = (
+                np.zeros((T + 1, nz)), np.zeros((T, n)),  # rd, rp
+                np.zeros((T + 1, nz)), np.zeros((T, n)),  # rd_lin, rp_lin
+                np.zeros((T + 1, nz)), np.zeros((T, n)),  # drd, drp
+                np.zeros((T + 1, L)), np.zeros((T + 1, L)),  # s, ds
+                np.zeros((T + 1, Ls)), np.zeros((T + 1, Ls)),  # ss, dss
+                np.zeros((T + 1, nz, nz)),  # Phi
+                np.zeros((T + 1, n, n)), np.zeros((T + 1, n)),  # Ps, ps
+                np.zeros((T, m, n)), np.zeros((T, m)),  # Ks, ks
+                np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros((m, m)),  # Qw, Mw, Lw
+                np.zeros(nz), np.zeros(nz),  # qv, col
+                np.zeros((T + 1, nz)), np.zeros((T, n)),  # dY, dnu
+            )
+
+    # ------------------------------------------------------------------ solving
+    def reset(self) -> None:
+        """Drop the warm start: the next solve starts cold (with kappa continuation)."""
+        self._warm = False
+
+    def _check_x0(self, x0) -> np.ndarray:
+        n = self.problem.n
+        if isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.shape == (n,):
+            if not np.isfinite(x0).all():
+                raise InvalidInputError("x0: contains NaN or infinite values")
+            return x0
+        return as_array("x0", x0, (n,))
+
+    def solve(self, x0, problem: MpcProblem | None = None) -> MpcSolution:
+        """Plan from state x0 (n,); ``problem`` swaps in new data of the same dimensions."""
+        t_start = perf_counter()
+        x0 = self._check_x0(x0)
+        if problem is not None and problem is not self.problem:
+            if not isinstance(problem, MpcProblem):
+                raise InvalidInputError(f"problem: expected an MpcProblem, got {type(problem).__name__}")
+            self._load(problem)
+        p, s = self.problem, self.settings
+        Y, nu = self._Y, self._nu
+        Gi, Gj, Gv = self._G
+        if self._warm:
+            shift_plan(Y, nu, Gi, Gj, Gv, self._w, x0)
+            kappas, budgets = self._warm_schedule
+        else:
+            cold_start(Y, nu, p.A, p.B, p.w, x0, p.u_ref)
+            kappas, budgets = self._cold_schedule
+        Y_start = Y.copy()
+        hard, soft = self._hard, self._soft
+        h = self._h_work
+        h[:] = hard.h
+        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
+        stats = self._stats
+        newton_solve(Y, nu, self._Hc, self._gc, Gi, Gj, Gv, self._w, hard.idx, hard.val, hard.nnz,
+                     h, soft.idx, soft.val, soft.nnz, soft.h, self._weight, self._rho, kappas,
+                     budgets, s.tol, s.alpha, s.beta, self._ws, stats)
+        code = int(stats[0])
+        n, T = p.n, p.T
+        if code == CODE_FACTORISATION_FAILED:
+            Y[:] = Y_start
+            self._warm = False
+            status = SolveStatus.FAILED
+        else:
+            self._warm = True
+            if relaxed > 0 or not stats[3] <= s.feas_tol:
+                status = SolveStatus.INFEASIBLE
+            elif code == CODE_CONVERGED:
+                status = SolveStatus.SOLVED
+            else:
+                status = SolveStatus.ITERATION_LIMIT
+        return MpcSolution(
+            u=Y[:T, n:].copy(), x=Y[1:, :n].copy(), status=status, iterations=int(stats[1]),
+            residual_primal=float(stats[3]), residual_dual=float(stats[2]),
+            solve_time=perf_counter() - t_start, n_relaxed=int(relaxed), kappa=float(kappas[-1]))

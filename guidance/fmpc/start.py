@@ -1,0 +1,107 @@
+"""The initial iterate of the barrier method: warm start shift, cold start, and the pull inside.
+
+The infeasible-start method (2.26)-(2.33) lets C z = b fail but needs P z < h strictly.
+
+Warm start: the previous plan moved one stage earlier; the last stage repeats u_{T-1} and
+pads x_T <- A x_{T-1} + B u_{T-1} + w (the dynamics), never zeros. nu is shifted the same way.
+Cold start: u_t = u_ref_t and the states rolled out through the dynamics from x_0.
+
+Pull inside: on each stage, every hard row with s = h - p z <= 0 is projected onto
+p z = h - margin |p| by moving the stage's own variables (u_0 only at t = 0, x_T only at T),
+sweeping the rows cyclically (Agmon-Motzkin relaxation) until none is violated. Rows still
+violated after ``sweeps`` sweeps (an empty stage polytope, or a stage-0 row that no u_0 can meet
+because of x_0) get their right-hand side moved to p z + margin |p| for this solve: they are
+"relaxed", counted, and the solve reports SolveStatus.INFEASIBLE.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
+    """Warm start in place: stage t <- stage t+1, last stage padded with the dynamics."""
+    T = nu.shape[0]
+    n = nu.shape[1]
+    nz = Y.shape[1]
+    u_last = Y[T - 1, n:].copy()
+    for t in range(T):
+        for i in range(nz):
+            Y[t, i] = Y[t + 1, i]
+    for i in range(n, nz):
+        Y[T - 1, i] = u_last[i - n]
+        Y[T, i] = 0.0
+    for i in range(n):
+        Y[T, i] = w[i]
+    for k in range(Gv.shape[0]):
+        Y[T, Gi[k]] += Gv[k] * Y[T - 1, Gj[k]]
+    for i in range(n):
+        Y[0, i] = x0[i]
+    for t in range(T - 1):
+        for i in range(n):
+            nu[t, i] = nu[t + 1, i]
+
+
+@njit(cache=True)
+def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
+    """Make every active hard row strictly satisfied (module docstring); returns rows relaxed.
+
+    ``h`` is the solve's working copy of the right-hand sides: relaxed rows are changed in it.
+    """
+    T = Y.shape[0] - 1
+    nz = Y.shape[1]
+    relaxed = 0
+    for t in range(T + 1):
+        lo = n if t == 0 else 0
+        hi = n if t == T else nz
+        for _ in range(sweeps):
+            moved = False
+            for i in range(idx.shape[1]):
+                k = nnz[t, i]
+                if k == 0:
+                    continue
+                s = h[t, i]
+                norm2 = 0.0
+                for j in range(k):
+                    c = idx[t, i, j]
+                    s -= val[t, i, j] * Y[t, c]
+                    if lo <= c < hi:
+                        norm2 += val[t, i, j] * val[t, i, j]
+                if s > 0.0 or norm2 == 0.0:
+                    continue
+                step = (s - margin * np.sqrt(norm2)) / norm2
+                for j in range(k):
+                    c = idx[t, i, j]
+                    if lo <= c < hi:
+                        Y[t, c] += step * val[t, i, j]
+                moved = True
+            if not moved:
+                break
+        for i in range(idx.shape[1]):
+            k = nnz[t, i]
+            if k == 0:
+                continue
+            pz = 0.0
+            norm2 = 0.0
+            for j in range(k):
+                pz += val[t, i, j] * Y[t, idx[t, i, j]]
+                norm2 += val[t, i, j] * val[t, i, j]
+            if h[t, i] - pz <= 0.0:
+                h[t, i] = pz + margin * max(np.sqrt(norm2), 1.0)
+                relaxed += 1
+    return relaxed
+
+
+def cold_start(Y: np.ndarray, nu: np.ndarray, A: np.ndarray, B: np.ndarray, w: np.ndarray,
+               x0: np.ndarray, u_ref: np.ndarray) -> None:
+    """Y <- [x_t, u_ref_t] rolled out from x0 through the dynamics; nu <- 0 (numpy, in place)."""
+    n = A.shape[0]
+    T = nu.shape[0]
+    Y[:] = 0.0
+    Y[0, :n] = x0
+    Y[:T, n:] = u_ref
+    for t in range(T):
+        Y[t + 1, :n] = A @ Y[t, :n] + B @ Y[t, n:] + w
+    nu[:] = 0.0

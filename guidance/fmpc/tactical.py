@@ -1,0 +1,275 @@
+"""The tactical cost: goal tracking, obstacle attraction and a capped goal pull (thesis 4.2).
+
+Each tick this turns (goal, the previous predicted trajectory, the obstacle points) into
+the per-stage cost data of an ``MpcProblem`` (per-stage ``Q``, ``Qf`` and ``x_ref``), so the
+fast MPC itself stays a pure QP solver.
+
+Symbols (thesis -> code)
+    z_goal (4.1)-(4.2)   ``goal_ned`` (3,) or (T, 3), the goal position per stage; the goal
+                         state is that position with zero attitude, velocity and rates
+    H on z_g (4.2)       ``Q`` (stages x_1..x_{T-1}) and ``Qf`` (x_T): the goal weights
+    z_obs (4.3)-(4.4)    ``obstacle_ned`` (T, 3): nearest obstacle point of each predicted stage
+                         position, from the map's KD-tree, held constant within a solve
+    H-bar (4.3)          ``w_obs`` * S'S, S the position selector: w_obs ||p_t - p_obs,t||^2
+                         (``Attraction.POINT``), or w_obs S'NS with N = n n', n the unit normal
+                         (p_t - p_obs,t)/||.||: w_obs (n'(p_t - p_obs,t))^2 (``Attraction.SURFACE``)
+    gamma (4.9)          ``gamma`` (m): radius beyond which the goal pull is capped
+    s_t                  ``goal_scale`` (T,): the reweighting factor min(1, gamma / ||e_t||)
+
+One quadratic per stage. Goal tracking plus attraction is a sum of two quadratics in x_t,
+    (x - x_g)' W (x - x_g) + w (p - o)' N (p - o) = (x - c)' (W + w S'NS) (x - c) + const,
+(N = I for POINT, n n' for SURFACE) with the combined reference c = x_g + delta,
+(W + w S'NS) delta = w S'N(o - g). The right side lies in the range of W + w S'NS (which
+contains the range of S'NS), so delta exists even when W is only semidefinite; with W's
+position block decoupled from the other states delta is a 3x3 (pseudo-)solve in position
+only, otherwise a 12x12 pseudo-inverse. The constant is dropped (it does not move the
+minimiser).
+
+Departures from the thesis
+    (4.9) taken literally caps z_g itself, so the goal term becomes the constant gamma^2
+    weight outside the radius and its pull vanishes far from the goal; the thesis's stated
+    intent is a pull of bounded magnitude. We implement that intent as a Huber-like cost on
+    the position error e_t = p_t - g_t: e'We within gamma, linear growth beyond. It stays a
+    QP each tick through the half-quadratic (IRLS) majorizer: beyond gamma, the goal
+    position weight becomes W * gamma / ||e_t|| at the previous plan's e_t, whose gradient
+    there, 2 gamma W e_t / ||e_t||, has the capped magnitude (exactly 2 q gamma for W = q I,
+    the gradient of the Huber cost huber_goal_cost). The cap is per stage and on position
+    only (the thesis norms the whole stacked z); velocity and attitude weights are kept, so
+    they still damp the motion far from the goal.
+    ``Attraction.SURFACE`` is our addition: a point cloud samples the surface, and the isotropic
+    pull of (4.3) toward a sample point also anchors the vehicle along the surface (to the
+    sample nearest the previous plan), which stalls wall following once the goal's pull along
+    the wall falls below w_obs times half the sample spacing. The normal-only quadratic has the
+    same value and gradient as (4.3) at the plan's position (it is the distance to the tangent
+    plane, as in point-to-plane ICP) and no tangential anchor. POINT stays the default.
+    The thesis's (4.8) uses diag(d~)^2 for the soft term; that belongs to the solver
+    (guidance.fmpc.solver), not to this cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from guidance.errors import InvalidInputError
+from guidance.model import POS
+from guidance.obstacle_map import ObstacleMap
+from guidance.validate import as_array
+
+
+class Attraction(Enum):
+    """Shape of the attraction quadratic (see the module docstring)."""
+
+    POINT = "point"  # (4.3): w ||p - p_obs||^2
+    SURFACE = "surface"  # w (n'(p - p_obs))^2, n the unit normal at the plan's position
+
+
+@dataclass(frozen=True)
+class TacticalWeights:
+    """Knobs of the tactical cost.
+
+    w_obs             weight of the attraction w_obs ||p_t - p_obs,t||^2 (4.3); 0 disables it
+                      (same units as the goal position weight: cost per m^2)
+    gamma             m, radius of the capped goal pull (4.9); inf disables the cap
+    attraction_range  m, obstacle points farther than this from a stage position do not attract
+    attraction        Attraction.POINT (thesis (4.3)) or Attraction.SURFACE
+    """
+
+    w_obs: float = 0.0
+    gamma: float = float("inf")
+    attraction_range: float = float("inf")
+    attraction: Attraction = Attraction.POINT
+
+    def __post_init__(self) -> None:
+        w = float(self.w_obs)
+        if not np.isfinite(w) or w < 0.0:
+            raise InvalidInputError(f"w_obs: must be a finite number >= 0, got {self.w_obs!r}")
+        for name in ("gamma", "attraction_range"):
+            v = float(getattr(self, name))
+            if np.isnan(v) or v <= 0.0:
+                raise InvalidInputError(f"{name}: must be > 0 (inf allowed), got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        object.__setattr__(self, "w_obs", w)
+        try:
+            object.__setattr__(self, "attraction", Attraction(self.attraction))
+        except ValueError:
+            raise InvalidInputError(f"attraction: expected one of {[a.value for a in Attraction]}, "
+                                    f"got {self.attraction!r}") from None
+
+
+@dataclass(frozen=True)
+class TacticalTerms:
+    """The per-stage cost data of one tick, plus what it was built from.
+
+    Q             (T-1, n, n) weights of x_1..x_{T-1}      -> MpcProblem.Q
+    Qf            (n, n) weight of x_T                    -> MpcProblem.Qf
+    x_ref         (T, n) combined references of x_1..x_T  -> MpcProblem.x_ref
+    goal_ned      (T, 3) m, goal position of each stage
+    plan_pos_ned  (T, 3) m, predicted positions the terms were linearised at
+    obstacle_ned  (T, 3) m, attracting obstacle point per stage (NaN: none)
+    obstacle_distance (T,) m, distance from plan_pos_ned to it (inf: none)
+    goal_scale    (T,) IRLS factor s_t in (0, 1] on the goal position weight
+    """
+
+    Q: np.ndarray
+    Qf: np.ndarray
+    x_ref: np.ndarray
+    goal_ned: np.ndarray
+    plan_pos_ned: np.ndarray
+    obstacle_ned: np.ndarray
+    obstacle_distance: np.ndarray
+    goal_scale: np.ndarray
+
+    def stage_weight(self, t: int) -> np.ndarray:
+        """Weight matrix of x_{t+1} (t = 0..T-1): Q[t] for t < T-1, Qf for the last."""
+        return self.Q[t] if t < len(self.Q) else self.Qf
+
+
+def huber_goal_cost(e: np.ndarray, q: float, gamma: float) -> float:
+    """The capped-pull cost the reweighting majorizes, for isotropic weight W = q I.
+
+    q ||e||^2 within gamma; q (2 gamma ||e|| - gamma^2) beyond (continuous, C^1), so the
+    gradient magnitude never exceeds 2 q gamma.
+    """
+    r = float(np.linalg.norm(e))
+    return q * r * r if r <= gamma else q * (2.0 * gamma * r - gamma * gamma)
+
+
+def shift_plan(x_prev: np.ndarray) -> np.ndarray:
+    """Previous tick's x_1..x_T re-indexed for this tick: old x_{t+1} predicts new x_t.
+
+    The last stage is repeated (the cost linearisation only needs positions).
+    """
+    return np.concatenate([x_prev[1:], x_prev[-1:]], axis=0)
+
+
+class TacticalCost:
+    """Builds per-stage Q, Qf, x_ref from goal weights, a goal, a plan and obstacle points.
+
+    Q, Qf       (n, n) goal-tracking weights (symmetric PSD) of the stages and the terminal
+    weights     TacticalWeights
+    obstacles   an ObstacleMap, an (K, 3) array of obstacle points (NED m), or None
+    pos         slice of the position in the state (default: guidance.model.POS)
+    """
+
+    def __init__(self, Q, Qf, weights: TacticalWeights, obstacles=None, *, pos: slice = POS) -> None:
+        Q = as_array("Q", Q, (None, None))
+        n = Q.shape[0]
+        Qf = as_array("Qf", Qf, (n, n))
+        for name, W in (("Q", Q), ("Qf", Qf)):
+            if W.shape != (n, n) or not np.allclose(W, W.T, atol=1e-12 * max(1.0, np.abs(W).max())):
+                raise InvalidInputError(f"{name}: expected a symmetric ({n}, {n}) matrix")
+            if np.linalg.eigvalsh(W).min() < -1e-10 * max(1.0, np.abs(W).max()):
+                raise InvalidInputError(f"{name}: must be positive semidefinite")
+        if not isinstance(weights, TacticalWeights):
+            raise InvalidInputError(f"weights: expected TacticalWeights, got {type(weights).__name__}")
+        idx = np.arange(n)[pos]
+        if len(idx) != 3:
+            raise InvalidInputError(f"pos: expected a slice of 3 state entries, got {pos!r}")
+        self.Q, self.Qf, self.weights, self.n = Q, Qf, weights, n
+        self._pos = idx
+        self._tree, self._points = _as_tree(obstacles)
+        other = np.setdiff1d(np.arange(n), idx)
+        self._decoupled = all(np.all(W[np.ix_(idx, other)] == 0.0) for W in (Q, Qf))
+
+    # ------------------------------------------------------------------ queries
+    def nearest_obstacles(self, pos_ned: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Distance (T,) and nearest obstacle point (T, 3); inf / NaN where none attracts."""
+        T = len(pos_ned)
+        dist, point = np.full(T, np.inf), np.full((T, 3), np.nan)
+        if self._tree is None or self.weights.w_obs == 0.0:
+            return dist, point
+        d, i = self._tree.query(pos_ned)
+        near = d <= self.weights.attraction_range
+        dist[near], point[near] = d[near], self._points[i[near]]
+        return dist, point
+
+    def goal_scale(self, plan_pos_ned: np.ndarray, goal_ned: np.ndarray) -> np.ndarray:
+        """IRLS factor s_t = min(1, gamma / ||p_t - g_t||) of the capped pull (4.9)."""
+        err = np.linalg.norm(plan_pos_ned - goal_ned, axis=1)
+        gamma = self.weights.gamma
+        return np.where(err > gamma, gamma / np.maximum(err, np.finfo(float).tiny), 1.0)
+
+    # ------------------------------------------------------------------ the tick
+    def terms(self, x0, goal_ned, T: int, previous_x=None) -> TacticalTerms:
+        """Cost data of one tick.
+
+        x0          (n,) current state
+        goal_ned    (3,) fixed goal or (T, 3) per-stage (moving) reference, NED m
+        T           horizon
+        previous_x  the previous tick's predicted x_1..x_T (MpcSolution.x, (T, n)); it is
+                    shifted one stage (shift_plan). None (first tick): x0 at every stage.
+        """
+        if not isinstance(T, int | np.integer) or T < 1:
+            raise InvalidInputError(f"T: expected an integer >= 1, got {T!r}")
+        x0 = as_array("x0", x0, (self.n,))
+        goal = as_array("goal_ned", goal_ned)
+        if goal.shape == (3,):
+            goal = np.broadcast_to(goal, (T, 3)).copy()
+        elif goal.shape != (T, 3):
+            raise InvalidInputError(f"goal_ned: expected shape (3,) or ({T}, 3), got {goal.shape}")
+        if previous_x is None:
+            plan = np.broadcast_to(x0[self._pos], (T, 3)).copy()
+        else:
+            prev = as_array("previous_x", previous_x, (T, self.n))
+            plan = shift_plan(prev)[:, self._pos]
+        return self._build(goal, plan)
+
+    def _build(self, goal: np.ndarray, plan: np.ndarray) -> TacticalTerms:
+        T, n, p = len(goal), self.n, self._pos
+        dist, obs = self.nearest_obstacles(plan)
+        w = np.where(np.isfinite(dist), self.weights.w_obs, 0.0)
+        s = self.goal_scale(plan, goal)
+        W = np.concatenate([np.broadcast_to(self.Q, (T - 1, n, n)), self.Qf[None]], axis=0)
+        # Scale the goal position block by s_t (and the position cross terms by sqrt(s_t)):
+        # a congruence D W D, so each stage stays symmetric PSD.
+        d = np.ones((T, n))
+        d[:, p] = np.sqrt(s)[:, None]
+        W = W * d[:, :, None] * d[:, None, :]
+        attracted = w > 0.0
+        N = np.zeros((T, 3, 3))
+        if self.weights.attraction is Attraction.POINT:
+            N[attracted] = np.eye(3)
+        else:
+            normal = plan[attracted] - obs[attracted]
+            normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), np.finfo(float).tiny)
+            N[attracted] = normal[:, :, None] * normal[:, None, :]
+        W[np.ix_(np.arange(T), p, p)] += w[:, None, None] * N  # attraction w S'NS
+        x_ref = np.zeros((T, n))
+        x_ref[:, p] = goal
+        if attracted.any():
+            rhs = np.zeros((T, n))
+            gap = np.where(attracted[:, None], obs - goal, 0.0)
+            rhs[:, p] = w[:, None] * np.einsum("tij,tj->ti", N, gap)
+            x_ref += self._solve_delta(W, rhs)
+        return TacticalTerms(Q=W[:-1].copy(), Qf=W[-1].copy(), x_ref=x_ref, goal_ned=goal,
+                             plan_pos_ned=plan, obstacle_ned=obs, obstacle_distance=dist,
+                             goal_scale=s)
+
+    def _solve_delta(self, W: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """delta_t with W_t delta_t = rhs_t (combined reference shift, see module docstring)."""
+        p = self._pos
+        if self._decoupled:
+            delta = np.zeros_like(rhs)
+            rows = np.flatnonzero(np.abs(rhs[:, p]).sum(axis=1) > 0.0)
+            Wpp_pinv = np.linalg.pinv(W[np.ix_(rows, p, p)], hermitian=True)
+            delta[np.ix_(rows, p)] = np.einsum("tij,tj->ti", Wpp_pinv, rhs[np.ix_(rows, p)])
+            return delta
+        return np.einsum("tij,tj->ti", np.linalg.pinv(W, hermitian=True), rhs)
+
+    def apply(self, problem, x0, goal_ned, previous_x=None):
+        """``problem`` with this tick's Q, Qf and x_ref: returns (MpcProblem, TacticalTerms)."""
+        terms = self.terms(x0, goal_ned, problem.T, previous_x)
+        return problem.replace(Q=terms.Q, Qf=terms.Qf, x_ref=terms.x_ref), terms
+
+
+def _as_tree(obstacles) -> tuple[cKDTree | None, np.ndarray]:
+    if obstacles is None:
+        return None, np.zeros((0, 3))
+    if isinstance(obstacles, ObstacleMap):
+        return obstacles.tree, obstacles.points
+    pts = as_array("obstacles", obstacles, (None, 3))
+    return (cKDTree(pts) if len(pts) else None), pts

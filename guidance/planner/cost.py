@@ -1,0 +1,107 @@
+"""The edge cost of the cover-seeking planner: (6.3) with a sound, non-negative cover term.
+
+Symbols (thesis -> code)
+    J_q                 smoothness, int |u|^2 dt (6.8)                       ``j_q``
+    rho_T, T            time weight and duration (6.3)                      ``rho_t``
+    rho_c, J_c          cover weight and the potential integral (6.9)       ``rho_c``
+    U(s), F(d)          potential (6.10)-(6.11): F = F_max (1 - d/d_thr)^k   ``potential``
+    d_thr, k, F_max     range, exponent, peak of F                          ``d_thr, k, f_max``
+    I, dt               samples per primitive and their spacing (6.12)
+
+Derivation of the searched cost. MPL (and (6.3) as printed) adds rho_c J_c, which *penalises*
+nearness. Section 6.3 negates it to reward cover, giving the tactical objective
+
+    J_tac = J_q + rho_T T - rho_c int_0^T F(d(p(t))) dt .                              (a)
+
+An edge of (a) can be negative, and A* with negative edges is neither optimal nor sure to
+stop. Since F_max is a constant, add and subtract rho_c F_max T:
+
+    J_tac = J_q + (rho_T - rho_c F_max) T + rho_c int_0^T (F_max - F(d)) dt .          (b)
+
+(b) equals (a) for every trajectory, so both have the same minimiser, and every term of (b)
+is >= 0 when rho_T' = rho_T - rho_c F_max >= 0 (F <= F_max). ``CoverCost`` validates that:
+with rho_T' < 0 the search would be paid for every second spent near cover and could loiter
+forever. Collisions stay forbidden by the hard clearance check, not by the cost.
+
+Departures. (6.9)/(6.12) integrate U over arc length (|v| dt) while the time term of (6.3) is
+over time; the two can only be traded exactly when both are over time, so the cover term
+here is the time integral int F dt (a reward per second in cover, which is what "stay in
+cover" means; the arc-length form would reward crawling fast past a wall as much as
+hovering at it). The integral is sampled as (6.12) with I points at dt = tau / (I - 1), with
+trapezoid weights (ends halved) so the weights sum to tau exactly and (b) = (a) holds sample
+for sample. F is applied to the distance field value d (metres to the nearest occupied voxel).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.errors import InvalidInputError
+
+
+@dataclass(frozen=True)
+class CoverCost:
+    """Weights of (6.3) and the potential (6.11). rho_c = 0 is the shortest-time baseline.
+
+    rho_t   weight on time, per s (MPL's default w = 10)
+    rho_c   weight on cover (per s of F)
+    f_max   F_max, peak of the potential (dimensionless)
+    d_thr   m, distance beyond which F = 0
+    k       exponent of (6.11), > 0
+    """
+
+    rho_t: float = 10.0
+    rho_c: float = 8.0
+    f_max: float = 1.0
+    d_thr: float = 1.5
+    k: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("rho_t", "rho_c", "f_max", "d_thr", "k"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not np.isfinite(v):
+                raise InvalidInputError(f"{name}: expected a finite number, got {v!r}")
+        if self.rho_t < 0 or self.rho_c < 0:
+            raise InvalidInputError(f"rho_t, rho_c: must be >= 0 (6.3), got {self.rho_t}, {self.rho_c}")
+        if self.f_max <= 0 or self.d_thr <= 0 or self.k <= 0:
+            raise InvalidInputError(
+                f"f_max, d_thr, k: must be > 0 (6.11), got {self.f_max}, {self.d_thr}, {self.k}")
+        if self.rho_time < -1e-12:
+            raise InvalidInputError(
+                f"rho_t: must be >= rho_c * f_max = {self.rho_c * self.f_max:g} (got {self.rho_t:g}): "
+                "the cover reward is searched as a non-negative 'far from cover' cost with time weight "
+                "rho_t - rho_c * f_max, and a negative time weight would pay the planner to loiter "
+                "(negative edge costs: A* neither optimal nor sure to stop)")
+
+    @property
+    def rho_time(self) -> float:
+        """rho_T' = rho_T - rho_c F_max, the time weight of the searched form (b)."""
+        return self.rho_t - self.rho_c * self.f_max
+
+    def potential(self, d) -> np.ndarray:
+        """F(d) of (6.10)-(6.11), zero beyond d_thr and clipped to F_max below d = 0."""
+        d = np.asarray(d, float)
+        x = np.clip(1.0 - d / self.d_thr, 0.0, 1.0)
+        return self.f_max * x**self.k
+
+    def far_rate_floor(self, d_min: float) -> float:
+        """Lower bound of rho_T' + rho_c (F_max - F(d)) over d >= d_min (cost per second).
+
+        Every collision-free sample has d > d_min (the clearance threshold), so this bounds the
+        searched cost per second from below: the heuristic's rate.
+        """
+        return self.rho_time + self.rho_c * (self.f_max - float(self.potential(d_min)))
+
+    def baseline(self) -> CoverCost:
+        """The same weights without cover (rho_c = 0): the shortest-time baseline."""
+        return CoverCost(rho_t=self.rho_t, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr, k=self.k)
+
+
+def trapezoid_weights(n_samples: int, tau: float) -> np.ndarray:
+    """Weights of the sampled integral (6.12) over one primitive: dt with the ends halved."""
+    dt = tau / (n_samples - 1)
+    w = np.full(n_samples, dt)
+    w[0] = w[-1] = dt / 2.0
+    return w

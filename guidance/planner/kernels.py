@@ -1,0 +1,346 @@
+"""Numba kernels of the planner: edge evaluation (collision, cost, keys, heuristic) and Dijkstra.
+
+The search loop stays in Python (heapq, dicts); everything done per primitive sample is here.
+One call evaluates all edges out of a node (``expand``) or into one (``predecessors``).
+Lattice nodes are packed into one int64 (``encode``), so the Python side hashes plain ints.
+
+``edge`` per primitive (state p0, v0, a0, held input u for tau):
+    samples t_i = i tau / (I - 1), i = 0..I-1, I chosen so the spacing along the path is
+    below resolution / 2 (thin walls cannot fall between samples);
+    valid      every sample inside the flight box, clearance d(p_i) - d_min > 0, |v_i| <= v_max,
+               and (JRK) |a| <= a_max per axis at the end (a is linear in t);
+    j_q        |u|^2 tau                                              (6.8)
+    far        sum_i w_i (F_max - F(d(p_i))), trapezoid weights      (6.12), cost.py (b)
+    cost       j_q + rho_time tau + rho_c far
+    keys       integer lattice keys of the end state (rounded; exact on the lattice)
+    h          heuristic of the end state: rate * max(|p - goal| - tol, (D(p) - slack) / ratio)
+               / v_max, D the distance-to-goal field (heuristic.py), or inf when D says the
+               goal is unreachable from there.
+The trilinear interpolation matches ``ObstacleMap.distance_at`` (scipy map_coordinates,
+order 1, mode "nearest", -inf outside the bounds).
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def trilinear(dist, origin, res, lo, hi, p0, p1, p2):
+    """Distance field at (p0, p1, p2) (m); -inf outside [lo, hi]."""
+    if p0 < lo[0] or p0 > hi[0] or p1 < lo[1] or p1 > hi[1] or p2 < lo[2] or p2 > hi[2]:
+        return -np.inf
+    nx, ny, nz = dist.shape
+    u0 = (p0 - origin[0]) / res - 0.5
+    u1 = (p1 - origin[1]) / res - 0.5
+    u2 = (p2 - origin[2]) / res - 0.5
+    i0 = int(np.floor(u0))
+    i1 = int(np.floor(u1))
+    i2 = int(np.floor(u2))
+    f0, f1, f2 = u0 - i0, u1 - i1, u2 - i2
+    a0, b0 = min(max(i0, 0), nx - 1), min(max(i0 + 1, 0), nx - 1)
+    a1, b1 = min(max(i1, 0), ny - 1), min(max(i1 + 1, 0), ny - 1)
+    a2, b2 = min(max(i2, 0), nz - 1), min(max(i2 + 1, 0), nz - 1)
+    c00 = dist[a0, a1, a2] * (1 - f0) + dist[b0, a1, a2] * f0
+    c10 = dist[a0, b1, a2] * (1 - f0) + dist[b0, b1, a2] * f0
+    c01 = dist[a0, a1, b2] * (1 - f0) + dist[b0, a1, b2] * f0
+    c11 = dist[a0, b1, b2] * (1 - f0) + dist[b0, b1, b2] * f0
+    c0 = c00 * (1 - f1) + c10 * f1
+    c1 = c01 * (1 - f1) + c11 * f1
+    return c0 * (1 - f2) + c1 * f2
+
+
+# Indices into the float parameter vector ``fp`` and the integer one ``ip`` (lattice.py fills
+# them); the geometry ``geo`` rows are origin, map lo, map hi, box lo, box hi, anchor, goal.
+F_TAU, F_RES, F_DMIN, F_VMAX, F_AMAX, F_FMAX, F_DTHR, F_K, F_RHOC, F_RHOT = range(10)
+F_DP, F_DV, F_DA, F_TOLP, F_TOLV, F_TOLA, F_SLACK, F_RATIO, F_HRATE = range(10, 19)
+N_FP = 19
+I_JERK, I_BP, I_BV, I_BA, I_FIELD = range(5)
+N_IP = 5
+G_ORIGIN, G_LO, G_HI, G_BOXLO, G_BOXHI, G_ANCHOR, G_GOAL = range(7)
+SQRT3 = np.sqrt(3.0)
+
+
+@njit(cache=True)
+def encode(kp, kv, ka, ip):
+    """Pack integer keys into one int64 (offset binary fields); -1 when a field overflows."""
+    key = 0
+    for ax in range(3):
+        for val, bits in ((kp[ax], ip[I_BP]), (kv[ax], ip[I_BV]), (ka[ax], ip[I_BA])):
+            half = 1 << (bits - 1)
+            if val < -half or val >= half:
+                return -1
+            key = (key << bits) | (val + half)
+    return key
+
+
+@njit(cache=True)
+def decode(key, ip):
+    kp = np.empty(3, np.int64)
+    kv = np.empty(3, np.int64)
+    ka = np.empty(3, np.int64)
+    for ax in range(2, -1, -1):
+        for which in range(2, -1, -1):
+            bits = ip[I_BP] if which == 0 else (ip[I_BV] if which == 1 else ip[I_BA])
+            half = 1 << (bits - 1)
+            val = (key & ((1 << bits) - 1)) - half
+            key >>= bits
+            if which == 0:
+                kp[ax] = val
+            elif which == 1:
+                kv[ax] = val
+            else:
+                ka[ax] = val
+    return kp, kv, ka
+
+
+@njit(cache=True)
+def key_state(key, fp, ip, geo):
+    """Continuous (p, v, a) of a packed lattice key."""
+    kp, kv, ka = decode(key, ip)
+    p = geo[G_ANCHOR] + fp[F_DP] * kp
+    v = fp[F_DV] * kv
+    a = fp[F_DA] * ka if ip[I_JERK] else np.zeros(3)
+    return p, v, a
+
+
+@njit(cache=True)
+def edge(p0, v0, a0, u, fp, ip, geo, dist, out_p, out_v, out_a):
+    """One primitive from (p0, v0, a0) holding u for tau. Returns (valid, j_q, far) and writes
+    the end state. Samples are uniform in time, at most resolution / 2 apart along the path;
+    where the field shows d > d_thr the next samples within (d - d_thr) / sqrt(3) of path
+    (the interpolant's Lipschitz bound) are known free with F = 0 and are not interpolated."""
+    jerk = ip[I_JERK] == 1
+    tau = fp[F_TAU]
+    vmax = fp[F_VMAX]
+    if jerk:
+        j0, j1, j2 = u[0], u[1], u[2]
+        b0, b1, b2 = a0[0], a0[1], a0[2]
+    else:
+        j0 = j1 = j2 = 0.0
+        b0, b1, b2 = u[0], u[1], u[2]
+    e0 = v0[0] + b0 * tau + j0 * tau * tau / 2
+    e1 = v0[1] + b1 * tau + j1 * tau * tau / 2
+    e2 = v0[2] + b2 * tau + j2 * tau * tau / 2
+    if jerk:
+        speed = vmax
+    else:
+        speed = max(np.sqrt(v0[0] ** 2 + v0[1] ** 2 + v0[2] ** 2), np.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
+        if speed > vmax * (1 + 1e-9):
+            return False, 0.0, 0.0
+    n = max(int(np.ceil(speed * tau / (0.5 * fp[F_RES]) - 1e-9)) + 1, 5)
+    dt = tau / (n - 1)
+    step = speed * dt  # path length bound between samples
+    lo, hi = geo[G_LO], geo[G_HI]
+    blo, bhi = geo[G_BOXLO], geo[G_BOXHI]
+    fmax, dthr, kpow, dmin = fp[F_FMAX], fp[F_DTHR], fp[F_K], fp[F_DMIN]
+    vmax2 = vmax * vmax * (1 + 1e-9)
+    far = 0.0
+    free_for = -1.0  # path length still known free and beyond d_thr
+    for i in range(n):
+        t = i * dt
+        t2 = t * t / 2
+        t3 = t * t * t / 6
+        x0 = p0[0] + v0[0] * t + b0 * t2 + j0 * t3
+        x1 = p0[1] + v0[1] * t + b1 * t2 + j1 * t3
+        x2 = p0[2] + v0[2] * t + b2 * t2 + j2 * t3
+        if x0 < blo[0] or x0 > bhi[0] or x1 < blo[1] or x1 > bhi[1] or x2 < blo[2] or x2 > bhi[2]:
+            return False, 0.0, 0.0
+        if jerk:
+            w0 = v0[0] + b0 * t + j0 * t * t / 2
+            w1 = v0[1] + b1 * t + j1 * t * t / 2
+            w2 = v0[2] + b2 * t + j2 * t * t / 2
+            if w0 * w0 + w1 * w1 + w2 * w2 > vmax2:
+                return False, 0.0, 0.0
+        w = dt / 2 if (i == 0 or i == n - 1) else dt
+        if free_for >= 0.0:
+            free_for -= step
+            if free_for >= 0.0:
+                far += w * fmax
+                continue
+        d = trilinear(dist, geo[G_ORIGIN], fp[F_RES], lo, hi, x0, x1, x2)
+        if d - dmin <= 0.0:
+            return False, 0.0, 0.0
+        if d > dthr:
+            free_for = (d - dthr) / SQRT3
+            far += w * fmax
+        else:
+            free_for = -1.0
+            far += w * (fmax - fmax * (1.0 - d / dthr) ** kpow)
+    out_p[0] = p0[0] + v0[0] * tau + b0 * tau * tau / 2 + j0 * tau**3 / 6
+    out_p[1] = p0[1] + v0[1] * tau + b1 * tau * tau / 2 + j1 * tau**3 / 6
+    out_p[2] = p0[2] + v0[2] * tau + b2 * tau * tau / 2 + j2 * tau**3 / 6
+    out_v[0], out_v[1], out_v[2] = e0, e1, e2
+    amax = fp[F_AMAX] * (1 + 1e-9)
+    if jerk:
+        out_a[0], out_a[1], out_a[2] = b0 + j0 * tau, b1 + j1 * tau, b2 + j2 * tau
+        if abs(out_a[0]) > amax or abs(out_a[1]) > amax or abs(out_a[2]) > amax:
+            return False, 0.0, 0.0
+    else:
+        out_a[0] = out_a[1] = out_a[2] = 0.0
+    jq = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * tau
+    return True, jq, far
+
+
+@njit(cache=True)
+def heuristic_at(p, fp, ip, geo, field):
+    """h(p) (heuristic.py): inf when the distance-to-goal field says unreachable."""
+    g = geo[G_GOAL]
+    lb = max(np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2) - fp[F_TOLP], 0.0)
+    if ip[I_FIELD]:
+        nx, ny, nz = field.shape
+        o = geo[G_ORIGIN]
+        res = fp[F_RES]
+        ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
+        iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
+        iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
+        D = field[ix, iy, iz]
+        if not np.isfinite(D):
+            return np.inf
+        lb = max(lb, (D - fp[F_SLACK]) / fp[F_RATIO])
+    return fp[F_HRATE] * lb / fp[F_VMAX]
+
+
+@njit(cache=True)
+def in_goal(p, v, a, fp, geo):
+    g = geo[G_GOAL]
+    dp2 = (p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2
+    v2 = v[0] ** 2 + v[1] ** 2 + v[2] ** 2
+    a2 = a[0] ** 2 + a[1] ** 2 + a[2] ** 2
+    return dp2 <= fp[F_TOLP] ** 2 and v2 <= fp[F_TOLV] ** 2 and a2 <= fp[F_TOLA] ** 2
+
+
+@njit(cache=True)
+def expand(p, v, a, U, fp, ip, geo, dist, field):
+    """All edges out of state (p, v, a) under inputs U (M, 3).
+
+    Returns (valid, keys, cost, j_q, far, h, goal) per input; ``keys`` are the packed end keys.
+    """
+    M = U.shape[0]
+    valid = np.zeros(M, np.bool_)
+    keys = np.full(M, -1, np.int64)
+    cost = np.full(M, np.inf)
+    jq = np.zeros(M)
+    far = np.zeros(M)
+    h = np.full(M, np.inf)
+    goal = np.zeros(M, np.bool_)
+    p1 = np.empty(3)
+    v1 = np.empty(3)
+    a1 = np.empty(3)
+    kp = np.empty(3, np.int64)
+    kv = np.empty(3, np.int64)
+    ka = np.empty(3, np.int64)
+    anchor = geo[G_ANCHOR]
+    for m in range(M):
+        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, p1, v1, a1)
+        if not ok:
+            continue
+        hm = heuristic_at(p1, fp, ip, geo, field)
+        if not np.isfinite(hm):
+            continue  # the relaxed voxel graph cannot reach the goal from there: prune
+        for ax in range(3):
+            kp[ax] = int(np.round((p1[ax] - anchor[ax]) / fp[F_DP]))
+            kv[ax] = int(np.round(v1[ax] / fp[F_DV]))
+            ka[ax] = int(np.round(a1[ax] / fp[F_DA])) if ip[I_JERK] else 0
+        k = encode(kp, kv, ka, ip)
+        if k < 0:
+            continue
+        valid[m] = True
+        keys[m] = k
+        jq[m], far[m], h[m] = q, f, hm
+        cost[m] = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f
+        goal[m] = in_goal(p1, v1, a1, fp, geo)
+    return valid, keys, cost, jq, far, h, goal
+
+
+@njit(cache=True)
+def expand_key(key, U, fp, ip, geo, dist, field):
+    """``expand`` from a packed lattice key."""
+    p, v, a = key_state(key, fp, ip, geo)
+    return expand(p, v, a, U, fp, ip, geo, dist, field)
+
+
+@njit(cache=True)
+def predecessors(key, KU, U, fp, ip, geo, dist, field):
+    """Lattice predecessors of ``key``: under input m, pred m reaches key (inverse step).
+
+    Returns (valid (M,), pred keys (M,), cost (M,)) of the edges pred -> key."""
+    M = U.shape[0]
+    kp, kv, ka = decode(key, ip)
+    valid = np.zeros(M, np.bool_)
+    pk = np.full(M, -1, np.int64)
+    cost = np.full(M, np.inf)
+    p1 = np.empty(3)
+    v1 = np.empty(3)
+    a1 = np.empty(3)
+    kp0 = np.empty(3, np.int64)
+    kv0 = np.empty(3, np.int64)
+    ka0 = np.empty(3, np.int64)
+    if not np.isfinite(heuristic_at(key_state(key, fp, ip, geo)[0], fp, ip, geo, field)):
+        return valid, pk, cost  # pruned node: no edges into it (as in ``expand``)
+    for m in range(M):
+        for ax in range(3):
+            if ip[I_JERK]:
+                ka0[ax] = ka[ax] - KU[m, ax]
+                kv0[ax] = kv[ax] - 2 * ka0[ax] - KU[m, ax]
+                kp0[ax] = kp[ax] - 3 * kv0[ax] - 3 * ka0[ax] - KU[m, ax]
+            else:
+                ka0[ax] = 0
+                kv0[ax] = kv[ax] - KU[m, ax]
+                kp0[ax] = kp[ax] - 2 * kv0[ax] - KU[m, ax]
+        k0 = encode(kp0, kv0, ka0, ip)
+        if k0 < 0:
+            continue
+        p, v, a = key_state(k0, fp, ip, geo)
+        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, p1, v1, a1)
+        if not ok:
+            continue
+        valid[m] = True
+        pk[m] = k0
+        cost[m] = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f
+    return valid, pk, cost
+
+
+@njit(cache=True)
+def grid_dijkstra(traversable, sources, res):
+    """Shortest 26-connected path length (m) from any source voxel over traversable voxels.
+
+    traversable (nx, ny, nz) bool; sources (S, 3) int64. Unreached voxels stay +inf.
+    """
+    nx, ny, nz = traversable.shape
+    out = np.full((nx, ny, nz), np.inf)
+    heap = [(0.0, 0)]
+    heap.pop()
+    for s in range(sources.shape[0]):
+        i, j, k = sources[s, 0], sources[s, 1], sources[s, 2]
+        if traversable[i, j, k] and out[i, j, k] > 0.0:
+            out[i, j, k] = 0.0
+            heap.append((0.0, (i * ny + j) * nz + k))
+    heapq.heapify(heap)
+    w = np.empty(27)
+    for n in range(27):
+        di, dj, dk = n // 9 - 1, (n // 3) % 3 - 1, n % 3 - 1
+        w[n] = res * np.sqrt(di * di + dj * dj + dk * dk)
+    while len(heap) > 0:
+        d, flat = heapq.heappop(heap)
+        i = flat // (ny * nz)
+        j = (flat // nz) % ny
+        k = flat % nz
+        if d > out[i, j, k]:
+            continue
+        for n in range(27):
+            if n == 13:
+                continue
+            a, b, c = i + n // 9 - 1, j + (n // 3) % 3 - 1, k + n % 3 - 1
+            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
+                continue
+            if not traversable[a, b, c]:
+                continue
+            nd = d + w[n]
+            if nd < out[a, b, c]:
+                out[a, b, c] = nd
+                heapq.heappush(heap, (nd, (a * ny + b) * nz + c))
+    return out

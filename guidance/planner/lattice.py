@@ -1,0 +1,167 @@
+"""The search graph: lattice nodes, their successors and predecessors, on one obstacle map.
+
+A node is a packed int64 of integer lattice keys (k_p, k_v, k_a) (primitives.py, kernels.encode),
+or ``START`` (-2) for a start off the lattice. Edges are the primitives; their cost, validity,
+goal flag and the end node's heuristic come from the kernels. The graph is implicit: nothing is
+stored but the map arrays, so A*, LPA* and brute-force Dijkstra all search the very same graph.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from guidance.errors import InvalidInputError
+from guidance.obstacle_map import ObstacleMap
+from guidance.planner import kernels as K
+from guidance.planner.cost import CoverCost
+from guidance.planner.heuristic import GoalRegion, Heuristic, HeuristicKind
+from guidance.planner.primitives import ControlSpace, PrimitiveSet, start_step
+
+START = -2
+
+
+def _bits(max_abs: float) -> int:
+    """Bits of an offset-binary field holding integers in [-max_abs, max_abs]."""
+    return int(np.ceil(np.log2(2 * (int(np.ceil(max_abs)) + 1)))) + 1
+
+
+class LatticeGraph:
+    """Successors / predecessors of lattice nodes on ``omap`` (see the module docstring).
+
+    box_min, box_max: optional flight box (NED m) tighter than the map bounds, e.g. an
+    altitude cap (z >= box_min[2] keeps the vehicle below -box_min[2] m of height).
+    """
+
+    def __init__(self, omap: ObstacleMap, prims: PrimitiveSet, cost: CoverCost, goal: GoalRegion,
+                 heuristic: Heuristic, start_p, start_v, start_a=None, box_min=None, box_max=None):
+        self.prims, self.cost, self.goal = prims, cost, goal
+        self.step = start_step(prims, start_p, start_v, start_a)
+        self.start_p = np.asarray(start_p, float)
+        self.start_v = np.asarray(start_v, float)
+        self.start_a = np.zeros(3) if start_a is None else np.asarray(start_a, float)
+        self.anchor = self.step.anchor
+        self.jerk = prims.control is ControlSpace.JRK
+        lim = prims.limits
+        extent = float(np.max(omap.bounds_max - omap.bounds_min))
+        bp = _bits(extent / prims.dp + 2)
+        bv = _bits(lim.v_max / prims.dv + 1)
+        ba = _bits(lim.a_max / prims.da + 1) if self.jerk else 1
+        if 3 * (bp + bv + ba) > 63:
+            raise InvalidInputError(
+                f"tau: the lattice is too fine to key ({bp}+{bv}+{ba} bits per axis > 21); "
+                "use a longer tau or a coarser input set")
+        self.ip = np.zeros(K.N_IP, np.int64)
+        self.ip[[K.I_JERK, K.I_BP, K.I_BV, K.I_BA]] = [int(self.jerk), bp, bv, ba]
+        self.U = np.ascontiguousarray(prims.u, float)
+        self.KU = np.ascontiguousarray(prims.k_u, np.int64)
+        self._box = (box_min, box_max)
+        self._omap = omap
+        self.set_heuristic(heuristic)
+        self.set_map(omap)
+        if self.step.on_lattice:
+            kv0 = np.round(self.start_v / prims.dv).astype(np.int64)
+            ka0 = (np.round(self.start_a / prims.da).astype(np.int64) if self.jerk
+                   else np.zeros(3, np.int64))
+            self.start_key = int(K.encode(np.zeros(3, np.int64), kv0, ka0, self.ip))
+        else:
+            self.start_key = START
+        self._start_succ: dict[int, int] | None = None
+
+    # ------------------------------------------------------------------ map and heuristic
+    def set_map(self, omap: ObstacleMap) -> None:
+        """Use a new map (same grid); edge costs are re-evaluated on demand from now on."""
+        self.omap = omap
+        box_min, box_max = self._box
+        g = omap.grid
+        self.geo = np.zeros((7, 3))
+        self.geo[K.G_ORIGIN] = g.origin
+        self.geo[K.G_LO], self.geo[K.G_HI] = omap.bounds_min, omap.bounds_max
+        self.geo[K.G_BOXLO] = omap.bounds_min if box_min is None else box_min
+        self.geo[K.G_BOXHI] = omap.bounds_max if box_max is None else box_max
+        self.geo[K.G_ANCHOR] = self.anchor
+        self.geo[K.G_GOAL] = self.goal.p
+        self.d_min = omap.vehicle_radius + g.half_diagonal
+        c, pr, lim = self.cost, self.prims, self.prims.limits
+        fp = np.zeros(K.N_FP)
+        fp[[K.F_TAU, K.F_RES, K.F_DMIN, K.F_VMAX, K.F_AMAX]] = [pr.tau, omap.resolution, self.d_min,
+                                                                 lim.v_max, lim.a_max]
+        fp[[K.F_FMAX, K.F_DTHR, K.F_K, K.F_RHOC, K.F_RHOT]] = [c.f_max, c.d_thr, c.k, c.rho_c,
+                                                                 c.rho_time]
+        fp[[K.F_DP, K.F_DV, K.F_DA]] = [pr.dp, pr.dv, pr.da if self.jerk else 1.0]
+        fp[[K.F_TOLP, K.F_TOLV, K.F_TOLA]] = [self.goal.tol_p, self.goal.tol_v, self.goal.tol_a]
+        hz = self.heuristic
+        fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE]] = [hz.slack, hz.ratio, hz.rate]
+        self.fp = fp
+        self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
+
+    def set_heuristic(self, heuristic: Heuristic) -> None:
+        self.heuristic = heuristic
+        self.field = np.ascontiguousarray(heuristic.field, dtype=np.float64)
+        self.ip[K.I_FIELD] = int(heuristic.kind is HeuristicKind.OBSTACLE_AWARE)
+        if hasattr(self, "fp"):
+            self.fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE]] = [heuristic.slack, heuristic.ratio,
+                                                           heuristic.rate]
+
+    # ------------------------------------------------------------------ nodes
+    def state(self, key: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p, v, a) of a node, NED m, m/s, m/s^2."""
+        if key == START:
+            return self.start_p, self.start_v, self.start_a
+        return K.key_state(key, self.fp, self.ip, self.geo)
+
+    def inputs(self, key: int) -> np.ndarray:
+        """The held inputs of the edges out of ``key`` (M, 3)."""
+        return self.step.u if key == START else self.U
+
+    def is_goal(self, key: int) -> bool:
+        p, v, a = self.state(key)
+        return bool(K.in_goal(p, v, a, self.fp, self.geo))
+
+    def h(self, key: int) -> float:
+        p, _, _ = self.state(key)
+        return float(K.heuristic_at(np.asarray(p, float), self.fp, self.ip, self.geo, self.field))
+
+    # ------------------------------------------------------------------ edges
+    def expand(self, key: int):
+        """Kernel output for every input out of ``key``: (valid, keys, cost, j_q, far, h, goal)."""
+        if key == START:
+            return K.expand(self.start_p, self.start_v, self.start_a, self.step.u, self.fp,
+                            self.ip, self.geo, self.dist, self.field)
+        return K.expand_key(key, self.U, self.fp, self.ip, self.geo, self.dist, self.field)
+
+    def successors(self, key: int):
+        """(keys, costs, h, goal flags, input indices) of the valid edges out of ``key``."""
+        valid, keys, cost, _, _, h, goal = self.expand(key)
+        idx = np.flatnonzero(valid)
+        return keys[idx].tolist(), cost[idx].tolist(), h[idx].tolist(), goal[idx].tolist(), idx.tolist()
+
+    def predecessors(self, key: int) -> list[tuple[int, float, int]]:
+        """(predecessor, edge cost, input index) of every valid edge into ``key``."""
+        if key == START:
+            return []  # nothing leads back into an off-lattice start
+        valid, pk, cost = K.predecessors(key, self.KU, self.U, self.fp, self.ip, self.geo,
+                                         self.dist, self.field)
+        idx = np.flatnonzero(valid)
+        out = list(zip(pk[idx].tolist(), cost[idx].tolist(), idx.tolist()))
+        if self.start_key == START:
+            j = self.start_successors().get(key)
+            if j is not None:
+                c = self.edge_cost(START, j)
+                if math.isfinite(c):
+                    out.append((START, c, j))
+        return out
+
+    def start_successors(self) -> dict[int, int]:
+        """Lattice node -> index of the first-step input reaching it (off-lattice start)."""
+        if self._start_succ is None:
+            self._start_succ = {}
+            for i in range(len(self.step.u)):
+                k = int(K.encode(self.step.k_p[i], self.step.k_v[i], self.step.k_a[i], self.ip))
+                self._start_succ[k] = i
+        return self._start_succ
+
+    def edge_cost(self, key: int, u_index: int) -> float:
+        valid, _, cost, *_ = self.expand(key)
+        return float(cost[u_index]) if valid[u_index] else math.inf

@@ -1,0 +1,153 @@
+"""One call from (map, start, goal) to a plan: checks, lattice, heuristic, search, trajectory.
+
+``plan`` is what the command line, the benchmark and the guidance stack call. Every outcome
+(including a start or goal in collision or out of bounds) is a ``PlanResult``; only malformed
+arguments (wrong shapes, NaN, impossible weights) raise ``InvalidInputError``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from guidance.obstacle_map import ObstacleMap
+from guidance.planner.astar import astar, check_epsilon
+from guidance.planner.cost import CoverCost
+from guidance.planner.heuristic import GoalRegion, HeuristicKind, build_heuristic
+from guidance.planner.lattice import LatticeGraph
+from guidance.planner.primitives import ControlSpace, Limits, make_primitives
+from guidance.planner.result import PlanResult, PlanStatus, SearchResult
+from guidance.planner.trajectory import CostTerms, Segment, Trajectory
+from guidance.validate import as_array
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Everything that shapes the search. Defaults: 27 ACC primitives of 0.5 s, cover cost on.
+
+    goal_tol_p m, goal_tol_v m/s: the goal region. box_min / box_max: optional flight box
+    (NED m) inside the map bounds, e.g. an altitude cap.
+    """
+
+    control: ControlSpace = ControlSpace.ACC
+    limits: Limits = field(default_factory=Limits)
+    tau: float = 0.5
+    n_per_axis: int = 3
+    cost: CoverCost = field(default_factory=CoverCost)
+    heuristic: HeuristicKind = HeuristicKind.OBSTACLE_AWARE
+    epsilon: float = 2.0
+    max_expansions: int = 200_000
+    time_budget: float | None = None  # s on the caller's clock; needs ``now``
+    goal_tol_p: float = 0.3
+    goal_tol_v: float = 0.1
+    box_min: tuple | None = None
+    box_max: tuple | None = None
+
+    def baseline(self) -> PlannerConfig:
+        """The shortest-time baseline: the same search with rho_c = 0."""
+        return replace(self, cost=self.cost.baseline())
+
+
+def make_graph(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig, start_v=None,
+               start_a=None) -> tuple[LatticeGraph, float | None]:
+    """The lattice graph of one problem (the heuristic field is built here)."""
+    prims = make_primitives(config.control, config.limits, config.tau, config.n_per_axis)
+    goal = GoalRegion(p=np.asarray(goal_p, float), tol_p=config.goal_tol_p,
+                      tol_v=config.goal_tol_v, tol_a=config.goal_tol_v)
+    d_min = omap.vehicle_radius + omap.grid.half_diagonal
+    rate = config.cost.far_rate_floor(d_min)
+    heur = build_heuristic(omap, goal, config.heuristic, rate, config.limits.v_max)
+    graph = LatticeGraph(omap, prims, config.cost, goal, heur, start_p,
+                         np.zeros(3) if start_v is None else start_v, start_a,
+                         box_min=config.box_min, box_max=config.box_max)
+    return graph, None
+
+
+def check_endpoints(omap: ObstacleMap, start_p, goal_p, box_min=None, box_max=None):
+    """A failing ``PlanResult`` when the start or goal cannot be flown at all, else None."""
+    lo = np.asarray(omap.bounds_min if box_min is None else box_min, float)
+    hi = np.asarray(omap.bounds_max if box_max is None else box_max, float)
+    for name, p, out_status, hit_status in (
+        ("start", start_p, PlanStatus.START_OUT_OF_BOUNDS, PlanStatus.START_IN_COLLISION),
+        ("goal", goal_p, PlanStatus.GOAL_OUT_OF_BOUNDS, PlanStatus.GOAL_IN_COLLISION),
+    ):
+        if np.any(p < lo) or np.any(p > hi):
+            return PlanResult(out_status, f"{name} {np.round(p, 3).tolist()} is outside the flight "
+                              f"volume {lo.tolist()} .. {hi.tolist()}")
+        c = float(omap.clearance(p)[0])
+        if c <= 0.0:
+            return PlanResult(hit_status, f"{name} {np.round(p, 3).tolist()} is in collision: the "
+                              f"vehicle (radius {omap.vehicle_radius} m) lacks {-c:.3f} m of clearance")
+    return None
+
+
+def plan(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig | None = None, *,
+         start_v=None, start_a=None, now: Callable[[], float] | None = None) -> PlanResult:
+    """Plan from (start_p, start_v) to rest at goal_p. ``now``: the caller's clock (s), for the
+    time cap and the reported times; without it no time is measured."""
+    config = config or PlannerConfig()
+    start_p = as_array("start_p", start_p, (3,))
+    goal_p = as_array("goal_p", goal_p, (3,))
+    if start_v is not None:
+        start_v = as_array("start_v", start_v, (3,))
+    check_epsilon(config.epsilon)
+    bad = check_endpoints(omap, start_p, goal_p, config.box_min, config.box_max)
+    if bad is not None:
+        return bad
+    t0 = now() if now is not None else None
+    graph, _ = make_graph(omap, start_p, goal_p, config, start_v, start_a)
+    t_h = now() - t0 if now is not None else None
+    if not graph.heuristic.reachable(start_p):
+        return PlanResult(PlanStatus.NO_PATH, "no path: the goal is walled off from the start "
+                          "(no free voxel path connects them)", heuristic_time=t_h)
+    deadline = None
+    if config.time_budget is not None and now is not None:
+        deadline = now() + float(config.time_budget)
+    res = astar(graph, epsilon=config.epsilon, max_expansions=config.max_expansions,
+                deadline=deadline, now=now)
+    return finish(graph, res, t_h)
+
+
+def finish(graph: LatticeGraph, res: SearchResult, heuristic_time: float | None = None) -> PlanResult:
+    """Turn a search result into a ``PlanResult`` (trajectory and cost terms when OK)."""
+    common = dict(expansions=res.expansions, generated=res.generated, plan_time=res.elapsed,
+                  heuristic_time=heuristic_time, search=res)
+    if res.status is not PlanStatus.OK:
+        why = {
+            PlanStatus.NO_PATH: "no path: every reachable state was searched",
+            PlanStatus.EXPANSION_CAP: f"no plan within the expansion cap ({res.expansions})",
+            PlanStatus.TIME_CAP: "no plan within the time budget",
+        }[res.status]
+        return PlanResult(res.status, why, **common)
+    traj, terms = build_trajectory(graph, res.path)
+    return PlanResult(PlanStatus.OK, f"plan of {traj.duration:.2f} s, {len(traj.segments)} "
+                      "primitives", trajectory=traj, cost=terms, **common)
+
+
+def build_trajectory(graph: LatticeGraph, path: list) -> tuple[Trajectory, CostTerms]:
+    """Segments and cost terms of a searched path [(node, input index), ..., (goal, -1)]."""
+    tau = graph.prims.tau
+    segs: list[Segment] = []
+    j_q = j_far = 0.0
+    for n, (key, i) in enumerate(path[:-1]):
+        p, v, a = graph.state(key)
+        u = graph.inputs(key)[i]
+        _, _, _, jq, far, _, _ = graph.expand(key)
+        j_q += float(jq[i])
+        j_far += float(far[i])
+        if graph.jerk:
+            segs.append(Segment(n * tau, tau, p, v, a, np.array(u, float)))
+        else:
+            segs.append(Segment(n * tau, tau, p, v, np.array(u, float), np.zeros(3)))
+    if not segs:  # already at the goal: a zero-length hold
+        p, v, a = graph.state(path[0][0])
+        segs.append(Segment(0.0, 0.0, p, v, a, np.zeros(3)))
+    c = graph.cost
+    T = len(path[:-1]) * tau
+    j_c = c.f_max * T - j_far
+    total = j_q + c.rho_time * T + c.rho_c * j_far
+    tactical = j_q + c.rho_t * T - c.rho_c * j_c
+    return Trajectory(tuple(segs)), CostTerms(j_q=j_q, time=T, j_c=j_c, j_far=j_far, total=total,
+                                              tactical=tactical)

@@ -1,0 +1,4 @@
+"""Closed-loop scenarios of the thesis, run on the linear model (sans-I/O, deterministic).
+
+``guidance.scenarios.box``: the 8 ft box room of section 4.3 (figures 4.1-4.3).
+"""

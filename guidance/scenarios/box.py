@@ -1,0 +1,325 @@
+"""The box-room scenario of thesis section 4.3 (figures 4.1-4.3), closed loop on the linear model.
+
+In the 8 ft square room (``protocol/worlds/box_room.json``) the vehicle flies corner to corner
+three ways (``Behaviour``): (a) plain goal tracking (4.1)-(4.2), (b) obstacle attraction
+(4.3)-(4.4) without the cap, (c) attraction with the capped goal pull (4.9). The plant is the
+same discrete linear model the MPC predicts with (section 3.4), so differences between the runs
+come from the cost alone.
+
+Constraints, per stage and at the terminal state:
+    hard  position box: the room shrunk by ``hard_margin``; roll/pitch, speed, thrust in
+          [-2 m g, 0] and torques bounded
+    soft  the position box shrunk by a further ``soft_margin`` (the safety margin delta of
+          (5.45)-(5.47)), with the problem's exact-penalty weight ``soft_weight``
+
+Departures from the thesis
+    - The thesis's figures are a 2-D top view; we fly in 3-D at the start altitude, and only the
+      four side walls attract (``wall_points``): the floor and ceiling are not cover, and the
+      nearest surface of a point 1 m above the floor would otherwise often be the floor.
+    - (4.9) is implemented as the bounded-magnitude pull of ``guidance.fmpc.tactical`` (see there).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from guidance.errors import InvalidInputError
+from guidance.fmpc import MpcProblem, MpcSolution
+from guidance.fmpc.tactical import Attraction, TacticalCost, TacticalWeights
+from guidance.model import EULER, N_INPUT, N_STATE, POS, VEL, DiscreteModel, quadrotor_model
+from guidance.obstacle_map import ObstacleMap, sample_box_surface
+from guidance.validate import positive
+from protocol.world import World, load_world
+
+
+class Behaviour(Enum):
+    """The three runs of figures 4.1-4.3."""
+
+    GOAL = "goal"  # (a) plain goal tracking
+    ATTRACT = "attract"  # (b) obstacle attraction, uncapped goal
+    CAPPED = "capped"  # (c) attraction with the capped goal pull
+
+
+class Controller(Enum):
+    """Which solver closes the loop."""
+
+    FAST = "fast"  # guidance.fmpc.FastMPC (barrier method, fixed budget)
+    CLARABEL = "clarabel"  # exact MPC (guidance.fmpc.reference_mpc)
+    OSQP = "osqp"
+
+
+@dataclass(frozen=True)
+class BoxScenarioConfig:
+    """Every knob of the scenario (SI units; weights in the thesis's convention, no 1/2)."""
+
+    T: int = 30  # horizon, stages
+    dt: float = 0.05  # s
+    max_time: float = 15.0  # s, a run stops here if it has not reached the goal
+    hard_margin: float = 0.30  # m, hard position box inside the walls
+    soft_margin: float = 0.05  # m, delta of (5.47): soft box inside the hard one
+    soft_weight: float = 20.0  # exact-penalty weight of the soft rows (per metre)
+    max_tilt: float = 0.35  # rad, roll and pitch
+    max_speed: float = 1.0  # m/s, each velocity component
+    max_torque: tuple[float, float, float] = (1.0, 1.0, 0.2)  # N m
+    q_pos: float = 10.0
+    q_att: float = 1.0
+    q_vel: float = 2.0
+    q_rate: float = 0.1
+    r_thrust: float = 0.05
+    r_torque: float = 5.0
+    terminal_factor: float = 5.0  # Qf = terminal_factor * Q
+    w_obs: float = 10.0  # attraction weight of (b) and (c)
+    gamma: float = 0.3  # m, cap radius of (c)
+    attraction: Attraction = Attraction.SURFACE  # see guidance.fmpc.tactical
+    goal_tolerance: float = 0.1  # m: "reached"
+    hold_time: float = 1.0  # s flown on after first reaching the goal (shows the arrival)
+    wall_spacing: float = 0.05  # m, spacing of the wall sample points
+    controller: Controller = Controller.FAST
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.T, int) or self.T < 2:
+            raise InvalidInputError(f"T: expected an integer >= 2, got {self.T!r}")
+        for name in ("dt", "max_time", "hard_margin", "soft_margin", "soft_weight", "max_tilt",
+                     "max_speed", "q_pos", "q_att", "q_vel", "q_rate", "r_thrust", "r_torque",
+                     "terminal_factor", "gamma", "goal_tolerance", "hold_time", "wall_spacing"):
+            positive(name, getattr(self, name))
+        if self.w_obs < 0 or not np.isfinite(self.w_obs):
+            raise InvalidInputError(f"w_obs: must be a finite number >= 0, got {self.w_obs!r}")
+        object.__setattr__(self, "controller", Controller(self.controller))
+        object.__setattr__(self, "attraction", Attraction(self.attraction))
+
+    def tactical_weights(self, behaviour: Behaviour) -> TacticalWeights:
+        if behaviour is Behaviour.GOAL:
+            return TacticalWeights()
+        if behaviour is Behaviour.ATTRACT:
+            return TacticalWeights(w_obs=self.w_obs, attraction=self.attraction)
+        return TacticalWeights(w_obs=self.w_obs, gamma=self.gamma, attraction=self.attraction)
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    """Per-solve wall times of one run, ms."""
+
+    median: float
+    p90: float
+    max: float
+
+    @staticmethod
+    def of(times_s: np.ndarray) -> SolveStats:
+        ms = 1e3 * np.asarray(times_s)
+        return SolveStats(float(np.median(ms)), float(np.percentile(ms, 90)), float(ms.max()))
+
+
+@dataclass(frozen=True)
+class BoxRun:
+    """One closed-loop flight.
+
+    time_s (K+1,), pos_ned (K+1, 3) m, u (K, 4), wall_distance (K+1,) m (horizontal, to the
+    nearest side wall); mean_wall_distance averages it up to the goal (or over the whole run);
+    time_to_goal s (None: never within goal_tolerance); min_wall_distance over the run.
+    """
+
+    behaviour: Behaviour
+    time_s: np.ndarray
+    pos_ned: np.ndarray
+    u: np.ndarray
+    wall_distance: np.ndarray
+    mean_wall_distance: float
+    min_wall_distance: float
+    time_to_goal: float | None
+    left_room: bool
+    solve_stats: SolveStats
+    n_unusable: int  # solves whose status was not usable
+
+    @property
+    def reached(self) -> bool:
+        return self.time_to_goal is not None
+
+
+@dataclass(frozen=True)
+class BoxScenarioResult:
+    world: World
+    config: BoxScenarioConfig
+    start_ned: np.ndarray
+    goal_ned: np.ndarray
+    runs: dict[Behaviour, BoxRun] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        """Plain data (lists, floats) for a JSON file."""
+        lo, hi = self.world.bounds.min, self.world.bounds.max
+        return {
+            "world": self.world.name,
+            "room_min_ned": lo.tolist(), "room_max_ned": hi.tolist(),
+            "start_ned": self.start_ned.tolist(), "goal_ned": self.goal_ned.tolist(),
+            "controller": self.config.controller.value,
+            "dt": self.config.dt, "hard_margin": self.config.hard_margin,
+            "runs": {b.value: {
+                "time_s": r.time_s.tolist(), "pos_ned": r.pos_ned.tolist(),
+                "mean_wall_distance": r.mean_wall_distance,
+                "min_wall_distance": r.min_wall_distance,
+                "time_to_goal": r.time_to_goal, "reached": r.reached, "left_room": r.left_room,
+                "solve_ms": {"median": r.solve_stats.median, "p90": r.solve_stats.p90,
+                             "max": r.solve_stats.max},
+                "n_unusable": r.n_unusable,
+            } for b, r in self.runs.items()},
+        }
+
+
+# ---------------------------------------------------------------------------- geometry
+def wall_points(world: World, spacing: float) -> np.ndarray:
+    """Sample points (K, 3) on the four side walls of the room (x and y faces of the bounds)."""
+    lo, hi = world.bounds.min, world.bounds.max
+    pts = sample_box_surface(lo, hi, spacing)
+    on_side = np.isclose(pts[:, 0], lo[0]) | np.isclose(pts[:, 0], hi[0])
+    on_side |= np.isclose(pts[:, 1], lo[1]) | np.isclose(pts[:, 1], hi[1])
+    return pts[on_side]
+
+
+def horizontal_wall_distance(world: World, pos_ned: np.ndarray) -> np.ndarray:
+    """Exact distance (K,) m from each position to the nearest side wall, in the top view."""
+    p = np.atleast_2d(pos_ned)
+    lo, hi = world.bounds.min, world.bounds.max
+    return np.min(np.stack([p[:, 0] - lo[0], hi[0] - p[:, 0], p[:, 1] - lo[1], hi[1] - p[:, 1]]),
+                  axis=0)
+
+
+# ---------------------------------------------------------------------------- the MPC problem
+def weights(config: BoxScenarioConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Goal-tracking Q, Qf (12 x 12) and input weight R (4 x 4) of the configuration."""
+    q = np.zeros(N_STATE)
+    q[POS], q[EULER], q[VEL], q[9:12] = config.q_pos, config.q_att, config.q_vel, config.q_rate
+    Q = np.diag(q)
+    R = np.diag([config.r_thrust] + [config.r_torque] * 3)
+    return Q, config.terminal_factor * Q, R
+
+
+def _box_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position rows (6, 12) and right-hand sides: lo <= p <= hi."""
+    Fx = np.zeros((6, N_STATE))
+    Fx[0:3, POS], Fx[3:6, POS] = np.eye(3), -np.eye(3)
+    return Fx, np.concatenate([hi, -lo])
+
+
+def build_problem(world: World, config: BoxScenarioConfig, model: DiscreteModel,
+                  goal_ned: np.ndarray) -> MpcProblem:
+    """The base problem: constraints, goal weights, hover input reference (per-tick terms apart)."""
+    lo = world.bounds.min + config.hard_margin
+    hi = world.bounds.max - config.hard_margin
+    Fx_pos, f_pos = _box_rows(lo, hi)
+    rows_x, rows_u, rhs = [Fx_pos], [np.zeros((6, N_INPUT))], [f_pos]
+    tilt = np.zeros((4, N_STATE))
+    tilt[[0, 1], [EULER.start, EULER.start + 1]] = 1.0
+    tilt[[2, 3], [EULER.start, EULER.start + 1]] = -1.0
+    speed = np.zeros((6, N_STATE))
+    speed[0:3, VEL], speed[3:6, VEL] = np.eye(3), -np.eye(3)
+    rows_x += [tilt, speed]
+    rows_u += [np.zeros((4, N_INPUT)), np.zeros((6, N_INPUT))]
+    rhs += [np.full(4, config.max_tilt), np.full(6, config.max_speed)]
+    mg = model.params.mass * model.params.g
+    Fu = np.vstack([np.eye(N_INPUT), -np.eye(N_INPUT)])
+    rows_x.append(np.zeros((8, N_STATE)))
+    rows_u.append(Fu)
+    rhs.append(np.concatenate([[0.0], config.max_torque, [2.0 * mg], config.max_torque]))
+    Fx, Fu_all, f = np.vstack(rows_x), np.vstack(rows_u), np.concatenate(rhs)
+    state_rows = slice(0, 16)  # position, tilt, speed: also the terminal rows
+    Fs, fs = _box_rows(lo + config.soft_margin, hi - config.soft_margin)
+    Q, Qf, R = weights(config)
+    T = config.T
+    x_goal = np.zeros(N_STATE)
+    x_goal[POS] = goal_ned
+    return MpcProblem(
+        model.Ad, model.Bd, Q, R, Qf, T, Fx, Fu_all, f, Fx[state_rows], f[state_rows],
+        w=model.w_bar, x_ref=np.tile(x_goal, (T, 1)), u_ref=np.tile(model.hover_input, (T, 1)),
+        Fx_soft=Fs, Fu_soft=np.zeros((6, N_INPUT)), f_soft=fs, Ff_soft=Fs, ff_soft=fs,
+        soft_weight=config.soft_weight,
+    )
+
+
+def make_controller(problem: MpcProblem, controller: Controller):
+    """A solver with ``solve(x0, problem=None) -> MpcSolution``."""
+    if controller is Controller.FAST:
+        from guidance.fmpc import FastMPC
+
+        return FastMPC(problem)
+    from guidance.fmpc.reference_mpc import ExactMPC
+
+    return ExactMPC(problem, controller.value)
+
+
+# ---------------------------------------------------------------------------- closed loop
+def run_behaviour(behaviour: Behaviour, config: BoxScenarioConfig | None = None,
+                  world: World | None = None, progress=None) -> BoxRun:
+    """Fly one behaviour from the world's start to its corner goal; ``progress(str)`` is told."""
+    config = config or BoxScenarioConfig()
+    world = world or load_world("box_room")
+    start, goal = world.start, world.goal("corner")
+    model = quadrotor_model(dt=config.dt)
+    base = build_problem(world, config, model, goal)
+    Q, Qf, _ = weights(config)
+    omap = ObstacleMap(wall_points(world, config.wall_spacing), world.bounds.min, world.bounds.max,
+                       resolution=config.wall_spacing * 2, vehicle_radius=0.0)
+    tactical = TacticalCost(Q, Qf, config.tactical_weights(behaviour), omap)
+    ctrl = make_controller(base, config.controller)
+
+    x = np.zeros(N_STATE)
+    x[POS] = start
+    steps = int(round(config.max_time / config.dt))
+    pos, inputs, times = [x[POS].copy()], [], []
+    previous: MpcSolution | None = None
+    reached_at, unusable = None, 0
+    for k in range(steps):
+        problem, _ = tactical.apply(base, x, goal, None if previous is None else previous.x)
+        sol = ctrl.solve(x, problem)
+        times.append(sol.solve_time)
+        unusable += int(not getattr(sol.status, "usable", True))
+        u = sol.u[0]
+        x = model.Ad @ x + model.Bd @ u + model.w_bar
+        previous = sol
+        pos.append(x[POS].copy())
+        inputs.append(u.copy())
+        err = float(np.linalg.norm(x[POS] - goal))
+        if reached_at is None and err < config.goal_tolerance:
+            reached_at = k + 1
+        if progress is not None and (k + 1) % 50 == 0:
+            progress(f"  {behaviour.value}: t = {(k + 1) * config.dt:4.1f} s, {err:.2f} m to goal")
+        if reached_at is not None and (k + 1 - reached_at) * config.dt >= config.hold_time:
+            break
+    pos_ned = np.array(pos)
+    wall = horizontal_wall_distance(world, pos_ned)
+    upto = len(pos_ned) if reached_at is None else reached_at + 1
+    return BoxRun(
+        behaviour=behaviour,
+        time_s=config.dt * np.arange(len(pos_ned)),
+        pos_ned=pos_ned,
+        u=np.array(inputs),
+        wall_distance=wall,
+        mean_wall_distance=float(np.mean(wall[:upto])),
+        min_wall_distance=float(wall.min()),
+        time_to_goal=None if reached_at is None else reached_at * config.dt,
+        left_room=bool(np.any(~world.in_bounds(pos_ned))),
+        solve_stats=SolveStats.of(np.array(times)),
+        n_unusable=unusable,
+    )
+
+
+def run_box_scenario(config: BoxScenarioConfig | None = None,
+                     behaviours: tuple[Behaviour, ...] = tuple(Behaviour),
+                     progress=None) -> BoxScenarioResult:
+    """All three behaviours (or the ones given), in order; ``progress(str)`` gets status lines."""
+    config = config or BoxScenarioConfig()
+    world = load_world("box_room")
+    result = BoxScenarioResult(world=world, config=config, start_ned=world.start.copy(),
+                               goal_ned=world.goal("corner").copy())
+    for b in behaviours:
+        if progress is not None:
+            progress(f"box scenario: flying '{b.value}' with the {config.controller.value} controller")
+        run = run_behaviour(b, config, world, progress)
+        result.runs[b] = run
+        if progress is not None:
+            ttg = "not reached" if run.time_to_goal is None else f"goal at {run.time_to_goal:.2f} s"
+            progress(f"  {b.value}: mean wall distance {run.mean_wall_distance:.3f} m, {ttg}, "
+                     f"solve median {run.solve_stats.median:.2f} ms")
+    return result

@@ -1,0 +1,177 @@
+"""The asyncio UDP adapter around ``sitl.simulator.Simulator`` (all the SITL's I/O is here).
+
+Links are spelled as pymavlink and MAVSDK spell them:
+    udpout:HOST:PORT   we send to HOST:PORT from an ephemeral port and take replies there
+                       (PX4 SITL's 14550-style link to a ground station listening with udpin)
+    udpin:HOST:PORT    we listen on HOST:PORT and answer whoever sends to us
+Several --mavlink links see one vehicle; the Vicon stream goes to one udpout destination.
+Pacing: sim time = speed x wall time since start (real time at speed 1); each loop turn
+delivers what arrived, advances the simulator, and sends what it produced. A one-line status
+is printed every wall second. ``stop`` (set by the command's SIGINT/SIGTERM handlers) ends it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ipaddress
+import socket
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sitl.simulator import Simulator
+
+TICK_S = 0.002  # wall seconds between loop turns when nothing arrives
+MAX_ADVANCE_S = 0.05  # sim seconds advanced per turn at most, so I/O stays responsive
+
+
+class UrlError(ValueError):
+    """A --mavlink / --mocap URL that is not udpout:HOST:PORT or udpin:HOST:PORT."""
+
+
+@dataclass(frozen=True)
+class UdpUrl:
+    mode: str  # "udpout" or "udpin"
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.mode}:{self.host}:{self.port}"
+
+
+def parse_udp_url(text: str, what: str = "--mavlink", allow=("udpout", "udpin")) -> UdpUrl:
+    spelled = " or ".join(f"{m}:HOST:PORT" for m in allow)
+    parts = text.rsplit(":", 2)
+    if len(parts) != 3 or parts[0] not in allow or not parts[1]:
+        raise UrlError(f"{what} {text!r}: expected {spelled} (e.g. {allow[0]}:127.0.0.1:14550)")
+    mode, host, port_text = parts
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise UrlError(f"{what} {text!r}: port {port_text!r} is not a number") from None
+    if not 0 < port < 65536:
+        raise UrlError(f"{what} {text!r}: port {port} outside 1..65535")
+    return UdpUrl(mode, host, port)
+
+
+def resolve(url: UdpUrl) -> tuple[str, int]:
+    """The IPv4 address of the URL's host (raises UrlError if it does not resolve)."""
+    try:
+        return socket.gethostbyname(url.host), url.port
+    except OSError:
+        raise UrlError(f"{url}: host {url.host!r} does not resolve to an IPv4 address") from None
+
+
+class _Datagrams(asyncio.DatagramProtocol):
+    def __init__(self, on_datagram: Callable[[bytes, tuple], None]):
+        self.on_datagram = on_datagram
+        self.errors = 0
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.on_datagram(data, addr[:2])
+
+    def error_received(self, exc: Exception) -> None:
+        self.errors += 1  # e.g. ICMP port unreachable while nobody listens on a udpout port
+
+
+def _local_for(ip: str) -> tuple[str, int]:
+    return ("127.0.0.1", 0) if ipaddress.ip_address(ip).is_loopback else ("0.0.0.0", 0)
+
+
+@dataclass
+class RunSummary:
+    sim_time: float
+    wall_time: float
+    received: int
+    sent: int
+    mocap_sent: int
+
+
+async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None = None,
+                   speed: float = 1.0, duration: float | None = None,
+                   stop: asyncio.Event | None = None,
+                   status: Callable[[str], None] | None = None) -> RunSummary:
+    """Run until ``stop`` is set or sim time reaches ``duration`` [s]; closes every socket."""
+    if not speed > 0:
+        raise ValueError(f"speed: expected > 0, got {speed}")
+    loop = asyncio.get_running_loop()
+    stop = stop or asyncio.Event()
+    say = status or (lambda line: print(line, file=sys.stderr, flush=True))
+    inbox: list[tuple[bytes, tuple]] = []
+    woke = asyncio.Event()
+    transports: list[asyncio.DatagramTransport] = []
+    counts = {"rx": 0, "tx": 0, "mocap": 0}
+
+    def on_datagram(index: int):
+        def handle(data: bytes, addr: tuple) -> None:
+            inbox.append((data, (index, addr)))
+            woke.set()
+        return handle
+
+    try:
+        for i, url in enumerate(mavlink):
+            addr = resolve(url)
+            if url.mode == "udpout":
+                t, _ = await loop.create_datagram_endpoint(
+                    lambda i=i: _Datagrams(on_datagram(i)), local_addr=_local_for(addr[0]),
+                    family=socket.AF_INET)
+                sim.add_mavlink_peer((i, addr))
+            else:
+                t, _ = await loop.create_datagram_endpoint(
+                    lambda i=i: _Datagrams(on_datagram(i)), local_addr=addr,
+                    family=socket.AF_INET)
+            transports.append(t)
+        mocap_t, mocap_addr = None, None
+        if mocap is not None:
+            mocap_addr = resolve(mocap)
+            mocap_t, _ = await loop.create_datagram_endpoint(
+                lambda: _Datagrams(lambda d, a: None), local_addr=_local_for(mocap_addr[0]),
+                family=socket.AF_INET)
+        wall0 = loop.time()
+        last_status, last_status_sim = wall0, sim.time
+        while not stop.is_set():
+            target = (loop.time() - wall0) * speed
+            if duration is not None:
+                target = min(target, duration)
+            batch, inbox[:] = list(inbox), []
+            for data, peer in batch:
+                sim.receive_mavlink(data, peer)
+            counts["rx"] += len(batch)
+            sim.advance(min(target, sim.time + MAX_ADVANCE_S))
+            for data, (index, addr) in sim.mavlink_datagrams():
+                transports[index].sendto(data, addr)
+                counts["tx"] += 1
+            if mocap_t is not None:
+                for data in sim.mocap_datagrams():
+                    mocap_t.sendto(data, mocap_addr)
+                    counts["mocap"] += 1
+            now = loop.time()
+            if now - last_status >= 1.0:
+                say(status_line(sim, (sim.time - last_status_sim) / (now - last_status), counts))
+                last_status, last_status_sim = now, sim.time
+            if duration is not None and sim.time >= duration - 0.5 * sim.dt:
+                break
+            if sim.time < target - 1e-9:
+                await asyncio.sleep(0)  # behind: keep stepping, but let I/O in
+                continue
+            woke.clear()
+            try:
+                await asyncio.wait_for(woke.wait(), TICK_S)
+            except TimeoutError:
+                pass
+        return RunSummary(sim.time, loop.time() - wall0, counts["rx"], counts["tx"],
+                          counts["mocap"])
+    finally:
+        for t in transports:
+            t.close()
+        if mocap is not None and mocap_t is not None:
+            mocap_t.close()
+
+
+def status_line(sim: Simulator, rate: float, counts: dict) -> str:
+    ap, p = sim.autopilot, sim.state.pos_ned
+    fs = " FAILSAFE" if ap.failsafe else ""
+    return (f"sitl t={sim.time:8.2f}s x{rate:4.1f} {ap.mode.px4_name:<12} "
+            f"{'ARMED' if ap.armed else 'disarmed'}{fs} pos_ned=({p[0]:+6.2f},{p[1]:+6.2f},"
+            f"{p[2]:+6.2f}) links={len(sim.endpoint.links)} rx={counts['rx']} tx={counts['tx']}"
+            f" mocap={counts['mocap']} collisions={sim.collisions.count}")

@@ -1,0 +1,262 @@
+"""The quadrotor's nonlinear equations of motion, thesis (3.1)-(3.13), integrated with RK4.
+
+Symbols (thesis -> code), NED world frame, FRD body frame
+    r_A (3.1)        pos_ned              position of the reference point A, m
+    v_A (3.1)        vel_ned = R v_A      we integrate A's velocity in NED, not FRD (below)
+    phi, theta, psi  q = [w, x, y, z]     body -> NED quaternion instead of (3.3)'s Euler angles
+    omega (3.3)      omega_frd            body rates, rad/s
+    Omega_P,i (3.7)  rotor_speed          rad/s (magnitudes; spin direction d_i from params)
+    F_g (3.6)        F_g = m R^T g e3     weight in FRD
+    -F_T             [0, 0, -sum T_i]     rotor thrust in FRD (u1 = -sum T_i, see rotors.py)
+    F (3.5)          drag                 environment.drag_force_frd
+    M_T (3.7)        rotor moment         [u2, u3, u4] of (3.10) with the rotor geometry
+    M_g (3.8)        r_C x F_g
+    I_P sum Omega_dot  counter_torque     I_P sum d_i Omega_dot_i e3
+    w x I_P sum Omega  gyroscopic         omega x (I_P sum d_i Omega_i e3)
+
+Rigid body with a centre-of-mass offset, (3.5) and (3.7) with r_C constant in FRD
+(r_C_dot = r_C_ddot = 0), written with a_A = v_A_dot + omega x v_A (A's inertial
+acceleration in FRD):
+    m (a_A + w_dot x r_C + w x (w x r_C)) = F_g - F_T + F                          (3.5)
+    I w_dot + w x I w + counter_torque + gyroscopic + m r_C x a_A = M_T + M_g + M   (3.7)
+Eliminating a_A gives (I + m [r_C]x [r_C]x) w_dot = ..., the inertia about C; with r_C = 0
+these are (3.12)-(3.13). Then r_dot = R v_A = vel_ned and vel_ned_dot = R a_A, and
+q_dot = 1/2 q (x) [0, omega].
+
+Departures from the thesis, and why
+- Quaternion attitude: (3.4)'s Gamma is singular at theta = +-pi/2; a quaternion is not.
+  It is renormalised after each RK4 step.
+- NED velocity state: it is what telemetry, the controller and PX4 use, and it makes
+  v_dot a rotation of a_A. The thesis's v_A (FRD) is R^T vel_ned.
+- Rotor speeds are states with a first-order motor lag (rotors.py), so counter_torque uses
+  the lag's Omega_dot; the thesis leaves Omega_P,i as given inputs.
+- Drag, wind, the floor and solid obstacles are added (environment.py, collision.py).
+
+Flat state x (17,): pos_ned 0:3, vel_ned 3:6, q 6:10, omega_frd 10:13, rotor_speed 13:17.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from sitl.attitude import add, cross, dot, quat_normalize, scale, sub, to_frd, to_ned, vec
+from sitl.collision import NO_HIT, CollisionLog, ObstacleSet, resolve
+from sitl.environment import floor_height, ground_contact
+from sitl.params import QuadParams
+from sitl.types import VehicleState
+
+N_X = 17
+POS, VEL, QUAT, OMEGA, ROTOR = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
+
+# The parameters the kernels read, packed once per vehicle into one flat array p
+# (one cheap argument per call); offsets of the scalars and of the 3-vectors / 3x3 matrices.
+MASS, G, K_THRUST, C_TORQUE, ROTOR_INERTIA, MOTOR_TAU, OMEGA_MAX, RADIUS, FRICTION = range(9)
+R_C, DRAG, INERTIA, INERTIA_C_INV, ROTOR_X, ROTOR_Y, ROTOR_DIR = 9, 12, 15, 24, 33, 37, 41
+N_P = 45
+
+
+def pack_params(params: QuadParams) -> np.ndarray:
+    """QuadParams -> the flat parameter array p of the kernels."""
+    p = np.zeros(N_P)
+    p[MASS], p[G], p[K_THRUST], p[C_TORQUE] = params.mass, params.g, params.k_thrust, params.c_torque
+    p[ROTOR_INERTIA], p[MOTOR_TAU], p[OMEGA_MAX] = (params.rotor_inertia, params.motor_time_constant,
+                                                     params.omega_max)
+    p[RADIUS], p[FRICTION] = params.collision_radius, params.ground_friction
+    p[R_C:R_C + 3], p[DRAG:DRAG + 3] = params.r_C, params.drag_linear
+    p[INERTIA:INERTIA + 9] = params.inertia.ravel()
+    p[INERTIA_C_INV:INERTIA_C_INV + 9] = np.linalg.inv(params.inertia_about_C).ravel()
+    pos = params.rotor_positions
+    p[ROTOR_X:ROTOR_X + 4], p[ROTOR_Y:ROTOR_Y + 4] = pos[:, 0], pos[:, 1]
+    p[ROTOR_DIR:ROTOR_DIR + 4] = params.rotor_directions
+    return p
+
+
+@njit(cache=True, inline="always")
+def _matvec(p: np.ndarray, off: int, a):
+    """The row-major 3x3 matrix stored at p[off:off+9] times a."""
+    return (p[off] * a[0] + p[off + 1] * a[1] + p[off + 2] * a[2],
+            p[off + 3] * a[0] + p[off + 4] * a[1] + p[off + 5] * a[2],
+            p[off + 6] * a[0] + p[off + 7] * a[1] + p[off + 8] * a[2])
+
+
+@njit(cache=True)
+def rigid_body_rhs(x: np.ndarray, force_frd, moment_frd, h_rotor_frd, h_rotor_dot_frd,
+                   p: np.ndarray, out: np.ndarray) -> None:
+    """out[0:13] = d/dt x[0:13] under a non-gravity force and moment about A, (3.1), (3.5)-(3.8).
+
+    force_frd   -F_T + F, N;  moment_frd  M_T + M, N m (3-tuples, FRD, about A)
+    h_rotor_frd  I_P sum d_i Omega_i e3 (rotor angular momentum), h_rotor_dot_frd its rate.
+    """
+    q = (x[6], x[7], x[8], x[9])
+    w = vec(x, 10)
+    m, r_C = p[MASS], vec(p, R_C)
+    F_g = to_frd(q, (0.0, 0.0, m * p[G]))  # (3.6)
+    F = add(F_g, force_frd)  # F_g - F_T + F of (3.5)
+    M_g = cross(r_C, F_g)  # (3.8)
+    gyroscopic = cross(w, h_rotor_frd)
+    counter_torque = h_rotor_dot_frd
+    w_x_Iw = cross(w, _matvec(p, INERTIA, w))
+    w_x_rC = cross(w, r_C)
+    offset_terms = sub(scale(m, cross(r_C, cross(w, w_x_rC))), cross(r_C, F))  # r_C of (3.5)-(3.7)
+    rhs_w = add(sub(sub(sub(add(moment_frd, M_g), w_x_Iw), gyroscopic), counter_torque), offset_terms)
+    w_dot = _matvec(p, INERTIA_C_INV, rhs_w)
+    a_A = sub(sub(scale(1.0 / m, F), cross(w_dot, r_C)), cross(w, w_x_rC))
+    v_dot_ned = to_ned(q, a_A)
+    # q_dot = 1/2 q (x) [0, w]
+    out[0], out[1], out[2] = x[3], x[4], x[5]  # (3.1): r_dot = R v_A = vel_ned
+    out[3], out[4], out[5] = v_dot_ned
+    out[6] = 0.5 * (-q[1] * w[0] - q[2] * w[1] - q[3] * w[2])
+    out[7] = 0.5 * (q[0] * w[0] + q[2] * w[2] - q[3] * w[1])
+    out[8] = 0.5 * (q[0] * w[1] - q[1] * w[2] + q[3] * w[0])
+    out[9] = 0.5 * (q[0] * w[2] + q[1] * w[1] - q[2] * w[0])
+    out[10], out[11], out[12] = w_dot
+
+
+@njit(cache=True)
+def rhs(x: np.ndarray, omega_cmd: np.ndarray, wind_ned, p: np.ndarray, out: np.ndarray) -> None:
+    """out = d/dt x (17,): motor lag, rotor thrust (3.11), mixer moments (3.10), drag, rigid body."""
+    q = (x[6], x[7], x[8], x[9])
+    rotor_thrust_sum = 0.0
+    M_T = (0.0, 0.0, 0.0)
+    h, h_dot = 0.0, 0.0
+    for i in range(4):
+        omega_i = x[13 + i]
+        omega_dot_i = (omega_cmd[i] - omega_i) / p[MOTOR_TAU]  # motor lag
+        out[13 + i] = omega_dot_i
+        T_i = p[K_THRUST] * omega_i * omega_i  # (3.11)
+        d_i = p[ROTOR_DIR + i]
+        rotor_thrust_sum += T_i
+        # p_i x [0, 0, -T_i] and the drag torque reacting against the spin: the rows of (3.10)
+        M_T = add(M_T, (-p[ROTOR_Y + i] * T_i, p[ROTOR_X + i] * T_i, -d_i * p[C_TORQUE] * T_i))
+        h += p[ROTOR_INERTIA] * d_i * omega_i
+        h_dot += p[ROTOR_INERTIA] * d_i * omega_dot_i
+    rotor_thrust = (0.0, 0.0, -rotor_thrust_sum)  # -F_T = [0, 0, u1], u1 = -sum T_i
+    v_air_frd = to_frd(q, sub(vec(x, 3), wind_ned))
+    drag = (-p[DRAG] * v_air_frd[0], -p[DRAG + 1] * v_air_frd[1], -p[DRAG + 2] * v_air_frd[2])
+    rigid_body_rhs(x, add(rotor_thrust, drag), M_T, (0.0, 0.0, h), (0.0, 0.0, h_dot), p, out)
+
+
+@njit(cache=True)
+def rk4_step(x: np.ndarray, omega_cmd: np.ndarray, wind_ned, dt: float, p: np.ndarray) -> np.ndarray:
+    """One classical Runge-Kutta step; the wind and commands are held over the step."""
+    k1, k2, k3, k4 = np.empty(N_X), np.empty(N_X), np.empty(N_X), np.empty(N_X)
+    rhs(x, omega_cmd, wind_ned, p, k1)
+    rhs(x + 0.5 * dt * k1, omega_cmd, wind_ned, p, k2)
+    rhs(x + 0.5 * dt * k2, omega_cmd, wind_ned, p, k3)
+    rhs(x + dt * k3, omega_cmd, wind_ned, p, k4)
+    x_next = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    x_next[6:10] = quat_normalize(x_next[6:10])
+    for i in range(13, 17):  # rotors cannot exceed their limit or reverse
+        x_next[i] = min(p[OMEGA_MAX], max(0.0, x_next[i]))
+    return x_next
+
+
+@njit(cache=True)
+def physics_step(x, motor_cmd, wind_ned, dt, p, floor_z, boxes, bounds, walls):
+    """RK4, then the floor and the obstacles. Returns (x, on_floor, normal_load N, hit)."""
+    omega_cmd = np.empty(4)
+    for i in range(4):  # normalised command, linear in thrust -> rotor speed set-point
+        omega_cmd[i] = p[OMEGA_MAX] * np.sqrt(min(1.0, max(0.0, motor_cmd[i])))
+    x = rk4_step(x, omega_cmd, (wind_ned[0], wind_ned[1], wind_ned[2]), dt, p)
+    thrust = 0.0
+    for i in range(4):
+        thrust += p[K_THRUST] * x[13 + i] * x[13 + i]
+    thrust_up = thrust * to_ned((x[6], x[7], x[8], x[9]), (0.0, 0.0, 1.0))[2]
+    normal_load = p[MASS] * p[G] - thrust_up
+    on_floor = ground_contact(x, floor_z, normal_load, p[FRICTION], p[MASS], dt)
+    hit = resolve(x, p[RADIUS], boxes, bounds, walls)
+    return x, on_floor, (normal_load if on_floor else 0.0), hit
+
+
+def state_to_array(state: VehicleState) -> np.ndarray:
+    x = np.empty(N_X)
+    x[POS], x[VEL], x[OMEGA], x[ROTOR] = state.pos_ned, state.vel_ned, state.omega_frd, state.rotor_speed
+    q = np.asarray(state.q_wxyz, float)
+    x[QUAT] = q / np.linalg.norm(q)
+    return x
+
+
+class QuadrotorPhysics:
+    """The simulated vehicle: call ``step(motor_cmd, dt)``; read ``state`` when needed.
+
+    params   QuadParams (sitl.params.load_vehicle)
+    world    protocol.world.World or None: floor height, obstacles (solid), walls
+    state    initial VehicleState (default: at rest at the origin, or at world.start;
+             rotors stopped). Starting on or below the floor puts the vehicle on it.
+    wind     object with velocity_ned(t) -> (3,) m/s (e.g. environment.Wind), or None
+    """
+
+    LANDED_AFTER_S = 0.1  # on the floor and pressed onto it this long -> landed
+
+    def __init__(self, params: QuadParams, world=None, state: VehicleState | None = None, wind=None):
+        self.params = params
+        self.world = world
+        self.wind = wind
+        self.p = pack_params(params)
+        self.obstacles = ObstacleSet.from_world(world)
+        self.floor_z = floor_height(world)
+        if state is None:
+            state = VehicleState()
+            if world is not None and world.start is not None:
+                state.pos_ned = np.array(world.start, float)
+        self._x = state_to_array(state)
+        for name, arr in (("pos_ned", self._x[POS]), ("vel_ned", self._x[VEL]), ("q_wxyz", self._x[QUAT]),
+                          ("omega_frd", self._x[OMEGA]), ("rotor_speed", self._x[ROTOR])):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"state.{name}: expected finite numbers, got {arr.tolist()}")
+        self.time = float(state.time)
+        self.collisions = CollisionLog()
+        self.on_floor = self._x[2] >= self.floor_z
+        self._x[2] = min(self._x[2], self.floor_z)
+        self._pressed_s = self.LANDED_AFTER_S if self.on_floor else 0.0
+        self._zero_wind = np.zeros(3)
+        self._cmd = np.zeros(4)
+
+    @property
+    def state(self) -> VehicleState:
+        """A copy of the current state (built on demand)."""
+        x = self._x
+        return VehicleState(x[POS].copy(), x[VEL].copy(), x[QUAT].copy(), x[OMEGA].copy(),
+                            x[ROTOR].copy(), self.time)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The flat state (read-only view): pos 0:3, vel_ned 3:6, q 6:10, omega 10:13, rotors 13:17."""
+        v = self._x.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def landed(self) -> bool:
+        """On the floor, pressed onto it (thrust below weight) for LANDED_AFTER_S."""
+        return self._pressed_s >= self.LANDED_AFTER_S
+
+    def wind_ned(self, t: float) -> np.ndarray:
+        return self._zero_wind if self.wind is None else np.asarray(self.wind.velocity_ned(t), float)
+
+    def step(self, motor_cmd, dt: float) -> None:
+        """Advance by dt (s) with motor commands held (normalised 0..1, saturated)."""
+        if not dt > 0.0:
+            raise ValueError(f"dt: must be a time step > 0 s, got {dt!r}")
+        cmd = self._cmd
+        cmd[:] = motor_cmd
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"motor_cmd: expected 4 finite commands in 0..1, got {cmd.tolist()}")
+        ob = self.obstacles
+        self._x, on_floor, load, hit = physics_step(
+            self._x, cmd, self.wind_ned(self.time + 0.5 * dt), dt, self.p, self.floor_z,
+            ob.boxes, ob.bounds, ob.walls)
+        self.time += dt
+        self.on_floor = on_floor
+        self._pressed_s = self._pressed_s + dt if (on_floor and load > 0.0) else 0.0
+        log = self.collisions
+        if hit != NO_HIT:
+            if not log.in_contact:
+                log.count += 1
+                log.last_obstacle = ob.name(hit)
+                log.last_time = self.time
+                log.last_pos_ned = self._x[POS].copy()
+            log.in_contact = True
+        else:
+            log.in_contact = False

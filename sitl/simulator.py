@@ -1,0 +1,146 @@
+"""The whole simulated vehicle, sans-I/O: physics + controller + autopilot + endpoint + mocap.
+
+    sim = Simulator(world)                   # boots at t = 0, on the floor below world.start
+    sim.receive_mavlink(data, peer)          # a datagram arrived (at the current sim time)
+    sim.advance(t)                           # integrate to sim time t [s] at the physics rate
+    sim.mavlink_datagrams() -> [(bytes, peer)]
+    sim.mocap_datagrams()   -> [bytes]
+    sim.next_timer()                         # when something is next due [s]
+
+Rates: physics and controller at ``physics_rate_hz`` (default 1 kHz, fixed step); the
+commander (autopilot mode logic) at COMMANDER_RATE_HZ, as PX4's runs far slower than its rate
+loop; mocap frames at their own rate, captured on the physics step that reaches them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from protocol.world import World
+from sitl.autopilot import Autopilot
+from sitl.controller import CascadedController
+from sitl.endpoint import Endpoint, SigningSetup
+from sitl.environment import floor_height
+from sitl.faults import FaultConfig, LinkFaults
+from sitl.mocap import MocapConfig, MocapEmitter
+from sitl.params import load_vehicle
+from sitl.params_store import ParamStore
+from sitl.physics import QuadrotorPhysics
+from sitl.types import VehicleState
+
+COMMANDER_RATE_HZ = 100.0
+
+
+class Simulator:
+    def __init__(self, world: World, vehicle: str = "f450", physics_rate_hz: float = 1000.0,
+                 params: dict[str, float] | None = None, signing: SigningSetup | None = None,
+                 mocap: MocapConfig | None = MocapConfig(), link_faults: FaultConfig | None = None,
+                 start_ned: np.ndarray | None = None, wind=None, seed: int = 0):
+        """``start_ned``: initial position (default: the floor below ``world.start``, or the
+        floor at the bounds' centre); ``mocap`` None: no Vicon stream; ``link_faults``
+        impair MAVLink both ways (seeded)."""
+        if not physics_rate_hz > 0:
+            raise ValueError(f"physics_rate_hz: expected > 0, got {physics_rate_hz}")
+        self.world = world
+        self.vehicle = load_vehicle(vehicle)
+        self.dt = 1.0 / physics_rate_hz
+        self.time = 0.0
+        floor = floor_height(world)
+        if start_ned is None:
+            xy = world.start[:2] if world.start is not None else \
+                0.5 * (world.bounds.min[:2] + world.bounds.max[:2])
+            start_ned = np.array([xy[0], xy[1], floor])
+        start_ned = np.asarray(start_ned, float)
+        self.physics = QuadrotorPhysics(self.vehicle, world=world,
+                                        state=VehicleState(pos_ned=start_ned.copy()), wind=wind)
+        self.controller = CascadedController(self.vehicle)
+        hover = min(0.9, max(0.1, self.vehicle.hover_thrust_fraction))
+        self.params = ParamStore({"MPC_THR_HOVER": hover, **(params or {})})
+        self.autopilot = Autopilot(self.params, pose_fault=self._pose_fault(world, start_ned))
+        self.endpoint = Endpoint(self.autopilot, self.params, signing=signing)
+        self.mocap = None if mocap is None else MocapEmitter(world.mocap, mocap, seed=seed)
+        faults = link_faults if link_faults is not None and not link_faults.perfect else None
+        self._faults_in = LinkFaults(faults, seed + 10) if faults else None
+        self._faults_out = LinkFaults(faults, seed + 11) if faults else None
+        self._commander_every = max(1, round(physics_rate_hz / COMMANDER_RATE_HZ))
+        self._step = 0
+        self._setpoint = None
+        self._zero = np.zeros(4)
+        self.state = self.physics.state
+        self.endpoint.state = self.state
+
+    @staticmethod
+    def _pose_fault(world: World, p: np.ndarray) -> str | None:
+        hit = [b.name for b in world.obstacles if b.contains(p)[0]]
+        if hit:
+            return f"vehicle starts inside obstacle {hit[0]!r}"
+        if not world.in_bounds(p)[0]:
+            return f"vehicle starts outside the world bounds at {np.round(p, 2).tolist()}"
+        return None
+
+    # -- inputs ----------------------------------------------------------------------------
+    def receive_mavlink(self, data: bytes, peer) -> None:
+        if self._faults_in is None:
+            self.endpoint.receive_datagram(data, peer, self.time)
+        else:
+            self._faults_in.push((data, peer), self.time)
+
+    def add_mavlink_peer(self, peer) -> None:
+        self.endpoint.add_peer(peer, self.time)
+
+    # -- time ------------------------------------------------------------------------------
+    def advance(self, until: float) -> None:
+        """Step the physics at the fixed rate until sim time reaches ``until`` [s]."""
+        n = int(math.floor((until - self.time) / self.dt + 1e-9))
+        physics, controller, autopilot, mocap = self.physics, self.controller, self.autopilot, \
+            self.mocap
+        dt = self.dt
+        for _ in range(n):
+            if self._faults_in is not None:
+                for data, peer in self._faults_in.pop_due(self.time):
+                    self.endpoint.receive_datagram(data, peer, self.time)
+            state = physics.state
+            if self._step % self._commander_every == 0:
+                was_armed = autopilot.armed
+                sp = autopilot.update(state, physics.landed, self.time)
+                if sp is None and self._setpoint is not None or not was_armed and autopilot.armed:
+                    controller.reset()
+                self._setpoint = sp
+                if autopilot.armed:
+                    self.endpoint.armed_time += dt * self._commander_every
+            if mocap is not None and mocap.capture_due(self.time):
+                mocap.capture(state, self.time)
+            sp = self._setpoint
+            cmd = self._zero if sp is None else controller.update(state, sp, dt)
+            physics.step(cmd, dt)
+            self._step += 1
+            self.time = self._step * dt
+        self.state = physics.state
+        self.endpoint.state = self.state
+
+    # -- outputs ---------------------------------------------------------------------------
+    def mavlink_datagrams(self) -> list[tuple[bytes, object]]:
+        out = self.endpoint.datagrams_to_send(self.time)
+        if self._faults_out is None:
+            return out
+        for item in out:
+            self._faults_out.push(item, self.time)
+        return self._faults_out.pop_due(self.time)
+
+    def mocap_datagrams(self) -> list[bytes]:
+        return [] if self.mocap is None else self.mocap.datagrams_due(self.time)
+
+    def next_timer(self) -> float:
+        times = [self.endpoint.next_timer()]
+        if self.mocap is not None:
+            times.append(self.mocap.next_timer())
+        for f in (self._faults_in, self._faults_out):
+            if f is not None:
+                times.append(f.next_time())
+        return min(times)
+
+    @property
+    def collisions(self):
+        return self.physics.collisions

@@ -1,0 +1,106 @@
+"""The box-room scenario (thesis 4.3, figures 4.1-4.3) on the fast MPC, closed loop."""
+
+import numpy as np
+import pytest
+
+from guidance.errors import InvalidInputError
+from guidance.scenarios.box import (
+    Behaviour,
+    BoxScenarioConfig,
+    Controller,
+    build_problem,
+    horizontal_wall_distance,
+    run_behaviour,
+    run_box_scenario,
+    wall_points,
+)
+from guidance.model import quadrotor_model
+from protocol.world import load_world
+
+
+@pytest.fixture(scope="module")
+def result():
+    return run_box_scenario(BoxScenarioConfig())
+
+
+def flight(run):
+    """Samples from the start up to the first arrival at the goal."""
+    k = int(round(run.time_to_goal / (run.time_s[1] - run.time_s[0])))
+    return run.pos_ned[: k + 1], run.wall_distance[: k + 1]
+
+
+def test_all_three_reach_the_goal_and_stay_inside_the_hard_box(result):
+    cfg = result.config
+    for behaviour, run in result.runs.items():
+        assert run.reached, behaviour
+        assert not run.left_room
+        assert run.n_unusable == 0
+        # The plant is the prediction model: the hard position box holds exactly (up to the
+        # solver's feasibility tolerance), not only "inside the room".
+        assert run.min_wall_distance >= cfg.hard_margin - 1e-6
+        lo, hi = result.world.bounds.min, result.world.bounds.max
+        assert np.all(run.pos_ned >= lo + cfg.hard_margin - 1e-6)
+        assert np.all(run.pos_ned <= hi - cfg.hard_margin + 1e-6)
+        assert np.linalg.norm(run.pos_ned[-1] - result.goal_ned) < cfg.goal_tolerance
+
+
+def test_plain_goal_tracking_flies_the_diagonal(result):
+    pos, _ = flight(result.runs[Behaviour.GOAL])
+    a, b = result.start_ned, result.goal_ned
+    axis = (b - a) / np.linalg.norm(b - a)
+    rel = pos - a
+    off_line = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
+    assert off_line.max() < 0.05
+
+
+def test_capped_attraction_hugs_the_walls_from_the_start(result):
+    goal_run, capped = result.runs[Behaviour.GOAL], result.runs[Behaviour.CAPPED]
+    assert capped.mean_wall_distance < 0.7 * goal_run.mean_wall_distance
+    _, wall_c = flight(capped)
+    _, wall_a = flight(goal_run)
+    hug = result.config.hard_margin + 0.15
+    # Over the first third of its flight (c) never leaves the wall, while (a) heads for the
+    # middle of the room; and (c) spends most of the flight along a wall.
+    first = wall_c[: max(len(wall_c) // 3, 1)]
+    assert first.max() < hug
+    assert wall_a[: max(len(wall_a) // 2, 1)].max() > 2 * hug
+    assert np.mean(wall_c < hug) > 0.8
+
+
+def test_uncapped_attraction_bends_toward_the_wall_only_near_the_goal(result):
+    attract, goal_run = result.runs[Behaviour.ATTRACT], result.runs[Behaviour.GOAL]
+    pos_b, _ = flight(attract)
+    # Far from the goal the uncapped quadratic pull dominates: (b) starts like (a)...
+    far = np.linalg.norm(pos_b - result.goal_ned, axis=1) > 1.0
+    d_b = horizontal_wall_distance(result.world, pos_b[far])
+    assert d_b.max() > 0.8
+    # ...and its mean wall distance is no better than (c)'s.
+    assert attract.mean_wall_distance > result.runs[Behaviour.CAPPED].mean_wall_distance
+    assert attract.mean_wall_distance <= goal_run.mean_wall_distance + 0.02
+
+
+def test_exact_controller_gives_the_same_behaviour():
+    cfg = BoxScenarioConfig(controller=Controller.OSQP, max_time=10.0, hold_time=0.1)
+    run = run_behaviour(Behaviour.CAPPED, cfg)
+    goal_run = run_behaviour(Behaviour.GOAL, cfg)
+    assert run.reached and not run.left_room
+    assert run.mean_wall_distance < 0.7 * goal_run.mean_wall_distance
+
+
+def test_scenario_geometry_and_problem():
+    world = load_world("box_room")
+    pts = wall_points(world, 0.1)
+    lo, hi = world.bounds.min, world.bounds.max
+    # Only the four side walls: every point lies on an x or y face, none only on the floor.
+    on_side = (np.isclose(pts[:, 0], lo[0]) | np.isclose(pts[:, 0], hi[0])
+               | np.isclose(pts[:, 1], lo[1]) | np.isclose(pts[:, 1], hi[1]))
+    assert on_side.all() and len(pts) > 100
+    assert horizontal_wall_distance(world, [1.0, 0.3, -1.0])[0] == pytest.approx(0.3)
+    cfg = BoxScenarioConfig()
+    problem = build_problem(world, cfg, quadrotor_model(dt=cfg.dt), world.goal("corner"))
+    # The soft box sits soft_margin inside the hard one on every side.
+    np.testing.assert_allclose(problem.f[:6] - problem.f_soft, cfg.soft_margin)
+    with pytest.raises(InvalidInputError, match="hard_margin"):
+        BoxScenarioConfig(hard_margin=-0.1)
+    with pytest.raises(InvalidInputError, match="w_obs"):
+        BoxScenarioConfig(w_obs=float("nan"))

@@ -1,0 +1,174 @@
+"""The tactical cost (thesis 4.2): one quadratic per stage, capped goal pull, attraction."""
+
+import numpy as np
+import pytest
+
+from guidance.errors import InvalidInputError
+from guidance.fmpc.tactical import (
+    TacticalCost,
+    TacticalWeights,
+    huber_goal_cost,
+    shift_plan,
+)
+from guidance.model import N_STATE, POS
+from guidance.obstacle_map import ObstacleMap
+from protocol.world import load_world
+
+n = N_STATE
+
+
+def diag_Q(q_pos=4.0, q_vel=1.0, q_rest=0.5):
+    d = np.full(n, q_rest)
+    d[0:3], d[6:9] = q_pos, q_vel
+    return np.diag(d)
+
+
+def coupled_Q(seed):
+    """A PSD weight whose position block couples with the velocity (and is singular elsewhere)."""
+    rng = np.random.default_rng(seed)
+    L = rng.normal(size=(n, 8))
+    return L @ L.T
+
+
+def quad(x, W, ref):
+    e = x - ref
+    return float(e @ W @ e)
+
+
+@pytest.mark.parametrize("Q", [diag_Q(), coupled_Q(1)], ids=["decoupled", "coupled"])
+def test_combined_quadratic_equals_goal_plus_attraction_up_to_a_constant(Q):
+    rng = np.random.default_rng(0)
+    T, w_obs = 6, 2.5
+    pts = rng.uniform(-3, 3, size=(40, 3))
+    cost = TacticalCost(Q, 3.0 * Q, TacticalWeights(w_obs=w_obs), pts)
+    goal = rng.uniform(-1, 1, size=(T, 3))
+    prev = rng.normal(size=(T, n))
+    terms = cost.terms(np.zeros(n), goal, T, previous_x=prev)
+    # The attracting points are the true nearest points of the shifted plan's positions.
+    plan = shift_plan(prev)[:, POS]
+    d_true = np.linalg.norm(plan[:, None, :] - pts[None], axis=2)
+    np.testing.assert_allclose(terms.obstacle_distance, d_true.min(axis=1))
+    np.testing.assert_allclose(terms.obstacle_ned, pts[d_true.argmin(axis=1)])
+    for t in range(T):
+        W_goal = Q if t < T - 1 else 3.0 * Q
+        x_goal = np.zeros(n)
+        x_goal[POS] = goal[t]
+        o = terms.obstacle_ned[t]
+        diffs = []
+        for _ in range(5):
+            x = rng.normal(scale=2.0, size=n)
+            separate = quad(x, W_goal, x_goal) + w_obs * float(np.sum((x[POS] - o) ** 2))
+            combined = quad(x, terms.stage_weight(t), terms.x_ref[t])
+            diffs.append(combined - separate)
+        np.testing.assert_allclose(diffs, diffs[0], atol=1e-8 * max(1.0, abs(diffs[0])))
+
+
+def test_isotropic_minimizer_is_the_weighted_mean_of_goal_and_obstacle():
+    q, w = 4.0, 1.0
+    pts = np.array([[0.0, 1.0, -1.0]])
+    cost = TacticalCost(diag_Q(q_pos=q), diag_Q(q_pos=q), TacticalWeights(w_obs=w), pts)
+    goal = np.array([2.0, 1.0, -1.0])
+    terms = cost.terms(np.zeros(n), goal, 3)
+    expected = (q * goal + w * pts[0]) / (q + w)
+    np.testing.assert_allclose(terms.x_ref[:, POS], np.broadcast_to(expected, (3, 3)))
+    np.testing.assert_allclose(terms.x_ref[:, 6:], 0.0)  # velocity, rates: still the goal's zero
+
+
+def test_capped_goal_pull_has_bounded_gradient_and_is_plain_within_gamma():
+    q, gamma, T = 3.0, 0.5, 40
+    Q = diag_Q(q_pos=q)
+    cost = TacticalCost(Q, Q, TacticalWeights(gamma=gamma))
+    goal = np.zeros(3)
+    rng = np.random.default_rng(2)
+    prev = np.zeros((T, n))
+    direction = rng.normal(size=(T, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    radius = np.linspace(0.01, 5.0, T)
+    prev[:, POS] = direction * radius[:, None]
+    terms = cost.terms(np.zeros(n), goal, T, previous_x=prev)
+    e = terms.plan_pos_ned - goal
+    r = np.linalg.norm(e, axis=1)
+    for t in range(T):
+        W = terms.stage_weight(t)
+        grad = 2.0 * W[POS, POS] @ e[t]
+        if r[t] < gamma:
+            np.testing.assert_allclose(W, Q)  # the plain quadratic, untouched
+            np.testing.assert_allclose(grad, 2.0 * q * e[t])
+        else:
+            # Capped magnitude 2 q gamma, pointing along the error.
+            assert np.linalg.norm(grad) == pytest.approx(2.0 * q * gamma, rel=1e-12)
+            np.testing.assert_allclose(grad / np.linalg.norm(grad), e[t] / r[t], atol=1e-12)
+            # Velocity and attitude weights are not capped.
+            np.testing.assert_allclose(np.diag(W)[3:], np.diag(Q)[3:])
+        assert np.linalg.norm(grad) <= 2.0 * q * gamma * (1 + 1e-12)
+
+
+def test_reweighting_is_a_tangent_majorizer_of_the_huber_cost():
+    q, gamma = 2.0, 0.4
+    Q = diag_Q(q_pos=q)
+    cost = TacticalCost(Q, Q, TacticalWeights(gamma=gamma))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        e0 = rng.normal(size=3) * rng.uniform(0.1, 4.0)
+        prev = np.zeros((2, n))
+        prev[:, POS] = e0
+        s = cost.terms(np.zeros(n), np.zeros(3), 2, previous_x=prev).goal_scale[0]
+        # Gradient of the reweighted quadratic at e0 equals the Huber gradient (finite differences).
+        h = 1e-6
+        fd = np.array([(huber_goal_cost(e0 + h * u, q, gamma) - huber_goal_cost(e0 - h * u, q, gamma))
+                       / (2 * h) for u in np.eye(3)])
+        np.testing.assert_allclose(2.0 * s * q * e0, fd, rtol=1e-6, atol=1e-6)
+        # Majorizer: s q |e|^2 + c >= huber(e) everywhere, equality at e0.
+        c = huber_goal_cost(e0, q, gamma) - s * q * float(e0 @ e0)
+        for e in rng.normal(size=(50, 3)) * 3.0:
+            assert s * q * float(e @ e) + c >= huber_goal_cost(e, q, gamma) - 1e-9
+
+
+def test_attraction_follows_the_room_walls_and_respects_the_range():
+    world = load_world("box_room")
+    omap = ObstacleMap.from_world(world, resolution=0.05)
+    Q = diag_Q()
+    prev = np.zeros((4, n))
+    prev[1:, POS] = [[0.3, 1.2, -1.2], [0.3, 1.0, -1.2], [1.2, 1.2, -1.2]]  # shifted: stages 0..2
+    terms = TacticalCost(Q, Q, TacticalWeights(w_obs=1.0, attraction_range=0.5), omap).terms(
+        np.zeros(n), [1.2, 1.2, -1.2], 4, previous_x=prev)
+    # Stages 0 and 1 sit 0.3 m from the x = 0 wall: attracted to it; stages 2 and 3 (the room
+    # centre, 1.2 m from every wall) are out of range and keep the plain goal reference.
+    np.testing.assert_allclose(terms.obstacle_ned[:2, 0], 0.0)
+    np.testing.assert_allclose(terms.obstacle_distance[:2], 0.3, atol=0.03)
+    assert np.all(np.isinf(terms.obstacle_distance[2:])) and np.isnan(terms.obstacle_ned[2:]).all()
+    np.testing.assert_allclose(terms.x_ref[2:, POS], [[1.2, 1.2, -1.2]] * 2)
+    assert np.all(terms.x_ref[:2, 0] < 1.2)  # the combined reference moved toward the wall
+
+
+def test_moving_reference_and_first_tick():
+    Q = diag_Q()
+    cost = TacticalCost(Q, Q, TacticalWeights())
+    T = 5
+    goal = np.linspace([0, 0, -1], [1, 2, -1], T)
+    x0 = np.arange(n, dtype=float)
+    terms = cost.terms(x0, goal, T)
+    np.testing.assert_allclose(terms.x_ref[:, POS], goal)
+    np.testing.assert_allclose(terms.plan_pos_ned, np.broadcast_to(x0[POS], (T, 3)))
+    assert terms.Q.shape == (T - 1, n, n) and terms.Qf.shape == (n, n)
+
+
+def test_bad_inputs_are_named():
+    Q = diag_Q()
+    with pytest.raises(InvalidInputError, match="w_obs"):
+        TacticalWeights(w_obs=-1.0)
+    with pytest.raises(InvalidInputError, match="gamma"):
+        TacticalWeights(gamma=0.0)
+    with pytest.raises(InvalidInputError, match="attraction_range"):
+        TacticalWeights(attraction_range=float("nan"))
+    with pytest.raises(InvalidInputError, match="Qf"):
+        TacticalCost(Q, -Q, TacticalWeights())
+    with pytest.raises(InvalidInputError, match="weights"):
+        TacticalCost(Q, Q, {"w_obs": 1.0})
+    cost = TacticalCost(Q, Q, TacticalWeights())
+    with pytest.raises(InvalidInputError, match="goal_ned"):
+        cost.terms(np.zeros(n), np.zeros((4, 3)), 5)
+    with pytest.raises(InvalidInputError, match="previous_x"):
+        cost.terms(np.zeros(n), np.zeros(3), 5, previous_x=np.zeros((4, n)))
+    with pytest.raises(InvalidInputError, match="x0"):
+        cost.terms(np.full(n, np.nan), np.zeros(3), 5)

@@ -1,0 +1,48 @@
+"""``tacguide demo`` through service.cli.main: the files it writes describe the right flights."""
+
+import json
+
+import numpy as np
+import pytest
+
+from service.cli import main
+
+
+def test_demo_writes_the_three_flights(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out)]) == 0
+    data = json.loads((out / "box_scenario.json").read_text())
+    png = (out / "box_scenario.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+    lo, hi = np.array(data["room_min_ned"]), np.array(data["room_max_ned"])
+    start, goal = np.array(data["start_ned"]), np.array(data["goal_ned"])
+    runs = data["runs"]
+    assert set(runs) == {"goal", "attract", "capped"}
+    for name, run in runs.items():
+        pos = np.array(run["pos_ned"])
+        assert pos.shape[1] == 3
+        np.testing.assert_allclose(pos[0], start)
+        assert np.all(pos >= lo) and np.all(pos <= hi), name  # inside the room
+        assert run["reached"] and np.linalg.norm(pos[-1] - goal) < 0.1
+        # The reported mean wall distance is the mean of the path's distances up to arrival.
+        k = int(round(run["time_to_goal"] / data["dt"]))
+        p = pos[: k + 1]
+        d = np.min(np.stack([p[:, 0] - lo[0], hi[0] - p[:, 0], p[:, 1] - lo[1], hi[1] - p[:, 1]]), 0)
+        assert run["mean_wall_distance"] == pytest.approx(d.mean(), rel=1e-9)
+    assert runs["capped"]["mean_wall_distance"] < 0.7 * runs["goal"]["mean_wall_distance"]
+
+    printed = capsys.readouterr().out
+    for name in runs:
+        assert f"{runs[name]['mean_wall_distance']:.3f}" in printed
+
+
+def test_demo_help_and_bad_out(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["demo", "--help"])
+    assert exc.value.code == 0
+    assert "--out" in capsys.readouterr().out
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert main(["demo", "--out", str(blocker / "sub")]) == 2
+    assert "--out" in capsys.readouterr().err
