@@ -28,7 +28,8 @@ so a replanner (LPA*) can find its affected edges:
     an EDT of a padded sub-block, exact where the found distance is no longer than the way
     out of the block, and the pad grows until that holds for all of them.
 
-The KD-tree is rebuilt on every update (tens of milliseconds at 100k points).
+The KD-tree is rebuilt after an update, lazily: on the first use of ``tree`` (or
+``nearest``), so a burst of updates pays for one build (about 50 ms at 100k points).
 """
 
 from __future__ import annotations
@@ -55,7 +56,11 @@ class Grid:
     @staticmethod
     def covering(lo: np.ndarray, hi: np.ndarray, resolution: float) -> Grid:
         shape = np.maximum(np.ceil((hi - lo) / resolution - 1e-9).astype(int), 1)
-        return Grid(origin=np.asarray(lo, float), resolution=float(resolution), shape=tuple(int(s) for s in shape))
+        return Grid(
+            origin=np.asarray(lo, float),
+            resolution=float(resolution),
+            shape=tuple(int(s) for s in shape),
+        )
 
     def index(self, p: np.ndarray) -> np.ndarray:
         """Integer voxel indices of points (K, 3); may be out of range."""
@@ -92,19 +97,21 @@ class VoxelBox:
 
     @property
     def is_empty(self) -> bool:
-        return any(h <= lo for lo, h in zip(self.lo, self.hi))
+        return any(h <= lo for lo, h in zip(self.lo, self.hi, strict=True))
 
     def union(self, other: VoxelBox) -> VoxelBox:
         if self.is_empty:
             return other
         if other.is_empty:
             return self
-        return VoxelBox(tuple(min(a, b) for a, b in zip(self.lo, other.lo)),
-                        tuple(max(a, b) for a, b in zip(self.hi, other.hi)))
+        return VoxelBox(
+            tuple(min(a, b) for a, b in zip(self.lo, other.lo, strict=True)),
+            tuple(max(a, b) for a, b in zip(self.hi, other.hi, strict=True)),
+        )
 
     @property
     def slices(self) -> tuple[slice, slice, slice]:
-        return tuple(slice(lo, h) for lo, h in zip(self.lo, self.hi))
+        return tuple(slice(lo, h) for lo, h in zip(self.lo, self.hi, strict=True))
 
 
 class ObstacleMap:
@@ -123,24 +130,37 @@ class ObstacleMap:
         vehicle_radius: float = 0.25,
         solid: np.ndarray | None = None,
     ) -> None:
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3) if np.size(points) else np.zeros((0, 3))
+        pts = (
+            np.asarray(points, dtype=np.float64).reshape(-1, 3)
+            if np.size(points)
+            else np.zeros((0, 3))
+        )
         pts = as_array("points", pts, (None, 3))
         lo = as_array("bounds_min", bounds_min, (3,))
         hi = as_array("bounds_max", bounds_max, (3,))
         if np.any(hi <= lo):
-            raise InvalidInputError(f"bounds: max {hi.tolist()} must exceed min {lo.tolist()} on every axis")
+            raise InvalidInputError(
+                f"bounds: max {hi.tolist()} must exceed min {lo.tolist()} on every axis"
+            )
         self.resolution = positive("resolution", resolution)
         radius = float(vehicle_radius)
         if not np.isfinite(radius) or radius < 0:
-            raise InvalidInputError(f"vehicle_radius: must be a finite number >= 0, got {vehicle_radius!r}")
+            raise InvalidInputError(
+                f"vehicle_radius: must be a finite number >= 0, got {vehicle_radius!r}"
+            )
         self.vehicle_radius = radius
         self.bounds_min, self.bounds_max = lo, hi
         self.grid = Grid.covering(lo, hi, self.resolution)
         self.points = pts
-        self.tree = cKDTree(pts) if len(pts) else None
-        self._solid = np.zeros(self.grid.shape, dtype=bool) if solid is None else np.array(solid, bool)
+        self._tree = cKDTree(pts) if len(pts) else None
+        self._tree_stale = False
+        self._solid = (
+            np.zeros(self.grid.shape, dtype=bool) if solid is None else np.array(solid, bool)
+        )
         if self._solid.shape != self.grid.shape:
-            raise InvalidInputError(f"solid: expected shape {self.grid.shape}, got {self._solid.shape}")
+            raise InvalidInputError(
+                f"solid: expected shape {self.grid.shape}, got {self._solid.shape}"
+            )
         occupied = self._solid.copy()
         if len(pts):
             idx = self.grid.index(pts)
@@ -149,6 +169,14 @@ class ObstacleMap:
         self.occupied = occupied
         self.distance, self.nearest_index = self._distance_field(occupied)
 
+    @property
+    def tree(self) -> cKDTree | None:
+        """The KD-tree over ``points`` (None when there are none), rebuilt after updates."""
+        if self._tree_stale:
+            self._tree = cKDTree(self.points) if len(self.points) else None
+            self._tree_stale = False
+        return self._tree
+
     # ---------------------------------------------------------------- construction
     @property
     def _empty_distance(self) -> float:
@@ -156,11 +184,15 @@ class ObstacleMap:
         return float(np.linalg.norm(self.bounds_max - self.bounds_min))
 
     def _distance_field(self, occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distance field (float32, metres) and nearest occupied voxel (3, *shape) int32, -1 if none."""
+        """Distance field (float32, metres), nearest occupied voxel (3, *shape) int32 (-1: none)."""
         if not occupied.any():
-            return (np.full(self.grid.shape, self._empty_distance, dtype=np.float32),
-                    np.full((3, *self.grid.shape), -1, dtype=np.int32))
-        d, idx = ndimage.distance_transform_edt(~occupied, sampling=self.resolution, return_indices=True)
+            return (
+                np.full(self.grid.shape, self._empty_distance, dtype=np.float32),
+                np.full((3, *self.grid.shape), -1, dtype=np.int32),
+            )
+        d, idx = ndimage.distance_transform_edt(
+            ~occupied, sampling=self.resolution, return_indices=True
+        )
         return d.astype(np.float32), idx.astype(np.int32, copy=False)
 
     @classmethod
@@ -189,8 +221,14 @@ class ObstacleMap:
         centres = grid.centres(np.stack([ii, jj, kk], axis=-1).reshape(-1, 3))
         for box in boxes:
             solid |= box.contains(centres).reshape(grid.shape)
-        return cls(points, world.bounds.min, world.bounds.max, resolution=resolution,
-                   vehicle_radius=vehicle_radius, solid=solid)
+        return cls(
+            points,
+            world.bounds.min,
+            world.bounds.max,
+            resolution=resolution,
+            vehicle_radius=vehicle_radius,
+            solid=solid,
+        )
 
     # ---------------------------------------------------------------- incremental updates
     def add_points(self, points) -> VoxelBox:
@@ -199,12 +237,16 @@ class ObstacleMap:
         Occupancy and distances change only near the new voxels (see the module docstring);
         points outside the grid go into the KD-tree only.
         """
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 3) if np.size(points) else np.zeros((0, 3))
+        pts = (
+            np.asarray(points, dtype=np.float64).reshape(-1, 3)
+            if np.size(points)
+            else np.zeros((0, 3))
+        )
         pts = as_array("points", pts, (None, 3))
         if len(pts) == 0:
             return VoxelBox.empty()
         self.points = np.concatenate([self.points, pts])
-        self.tree = cKDTree(self.points)
+        self._tree_stale = True
         idx = self.grid.index(pts)
         idx = np.unique(idx[self.grid.inside(idx)], axis=0)
         if len(idx):
@@ -220,11 +262,13 @@ class ObstacleMap:
         lo = as_array("lo", lo, (3,))
         hi = as_array("hi", hi, (3,))
         if np.any(hi < lo):
-            raise InvalidInputError(f"box: hi {hi.tolist()} must be >= lo {lo.tolist()} on every axis")
+            raise InvalidInputError(
+                f"box: hi {hi.tolist()} must be >= lo {lo.tolist()} on every axis"
+            )
         inside_box = np.all((self.points >= lo) & (self.points <= hi), axis=1)
         if inside_box.any():
             self.points = self.points[~inside_box]
-            self.tree = cKDTree(self.points) if len(self.points) else None
+            self._tree_stale = True
         shape = np.array(self.grid.shape)
         ilo = np.clip(self.grid.index(lo)[0], 0, shape)
         ihi = np.clip(self.grid.index(hi)[0] + 1, 0, shape)
@@ -232,7 +276,10 @@ class ObstacleMap:
             return VoxelBox.empty()
         box = VoxelBox(tuple(int(v) for v in ilo), tuple(int(v) for v in ihi))
         sl = box.slices
-        ii = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(ilo, ihi)], indexing="ij"), -1)
+        ii = np.stack(
+            np.meshgrid(*[np.arange(a, b) for a, b in zip(ilo, ihi, strict=True)], indexing="ij"),
+            -1,
+        )
         centres = self.grid.centres(ii.reshape(-1, 3))
         cleared = np.all((centres >= lo) & (centres <= hi), axis=1).reshape(ii.shape[:3])
         self._solid[sl] &= ~cleared
@@ -262,9 +309,10 @@ class ObstacleMap:
             feature = np.zeros(tuple(bhi - blo), dtype=bool)
             rel = new - blo
             feature[rel[:, 0], rel[:, 1], rel[:, 2]] = True
-            d_new, i_new = ndimage.distance_transform_edt(~feature, sampling=self.resolution,
-                                                           return_indices=True)
-            sl = tuple(slice(a, b) for a, b in zip(blo, bhi))
+            d_new, i_new = ndimage.distance_transform_edt(
+                ~feature, sampling=self.resolution, return_indices=True
+            )
+            sl = tuple(slice(a, b) for a, b in zip(blo, bhi, strict=True))
             old = self.distance[sl]
             if np.all(blo == 0) and np.all(bhi == shape):
                 break
@@ -304,13 +352,14 @@ class ObstacleMap:
         pad = max(int(np.ceil(0.5 / self.resolution)), 2)
         while True:
             blo, bhi = self._block(lo, hi, pad)
-            sl = tuple(slice(a, b) for a, b in zip(blo, bhi))
+            sl = tuple(slice(a, b) for a, b in zip(blo, bhi, strict=True))
             occ = self.occupied[sl]
             rel = stale_idx - blo
             whole = bool(np.all(blo == 0) and np.all(bhi == shape))
             if occ.any():
-                d_blk, i_blk = ndimage.distance_transform_edt(~occ, sampling=self.resolution,
-                                                               return_indices=True)
+                d_blk, i_blk = ndimage.distance_transform_edt(
+                    ~occ, sampling=self.resolution, return_indices=True
+                )
                 d_s = d_blk[rel[:, 0], rel[:, 1], rel[:, 2]]
                 if whole or np.all(d_s <= self._way_out(stale_idx, blo, bhi)):
                     break
@@ -326,7 +375,7 @@ class ObstacleMap:
         return changed_box
 
     def _way_out(self, idx: np.ndarray, blo: np.ndarray, bhi: np.ndarray) -> np.ndarray:
-        """Metres from voxels idx (K, 3) to the nearest voxel outside the block (inf at grid edges)."""
+        """Metres from voxels idx (K, 3) to the nearest voxel outside the block (inf: grid edge)."""
         shape = np.array(self.grid.shape)
         out = np.full(len(idx), np.inf)
         for a in range(3):
@@ -355,7 +404,9 @@ class ObstacleMap:
         out = np.full(len(p), -np.inf)
         inside = np.all((p >= self.bounds_min) & (p <= self.bounds_max), axis=1)
         if inside.any():
-            out[inside] = ndimage.map_coordinates(self.distance, u[inside].T, order=1, mode="nearest")
+            out[inside] = ndimage.map_coordinates(
+                self.distance, u[inside].T, order=1, mode="nearest"
+            )
         return out
 
     def clearance(self, p) -> np.ndarray:
@@ -369,7 +420,10 @@ class ObstacleMap:
 def sample_box_surface(lo, hi, spacing: float) -> np.ndarray:
     """Points on the six faces of the box [lo, hi], at most ``spacing`` apart."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    axes = [np.linspace(lo[a], hi[a], max(int(np.ceil((hi[a] - lo[a]) / spacing)) + 1, 2)) for a in range(3)]
+    axes = [
+        np.linspace(lo[a], hi[a], max(int(np.ceil((hi[a] - lo[a]) / spacing)) + 1, 2))
+        for a in range(3)
+    ]
     faces = []
     for a in range(3):
         b, c = [k for k in range(3) if k != a]

@@ -62,7 +62,8 @@ def load_signing_key(path: str | Path) -> bytes:
     try:
         text = p.read_text()
     except OSError as exc:
-        raise MavlinkError(f"signing key file {str(p)!r}: cannot read it ({exc.strerror})") from None
+        raise MavlinkError(f"signing key file {str(p)!r}: cannot read it "
+                           f"({exc.strerror})") from None
     hex_text = "".join(text.split())
     if len(hex_text) != 64:
         raise MavlinkError(f"signing key file {str(p)!r}: expected 64 hexadecimal characters "

@@ -6,7 +6,8 @@ Spec (shared/reference/px4-mavlink.md, "Identity and heartbeat"):
     AUTO sub-modes: READY 1, TAKEOFF 2, LOITER (Hold) 3, MISSION 4, RTL 5, LAND 6
     base_mode = CUSTOM_MODE_ENABLED (1) | SAFETY_ARMED (128 when armed)
     system_status: STANDBY 3 disarmed, ACTIVE 4 armed, CRITICAL 5 in failsafe
-Clients read the mode from ``custom_mode`` only; the armed bit of a DO_SET_MODE's base_mode is ignored.
+Clients read the mode from ``custom_mode`` only; the armed bit of a DO_SET_MODE's base_mode is
+ignored.
 """
 
 from __future__ import annotations

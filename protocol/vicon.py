@@ -95,7 +95,8 @@ def decode_frame(data: bytes) -> ViconFrame:
             raise ViconError(f"item {i}: ItemDataSize {size} runs past the datagram end")
         if item_id == ITEM_OBJECT:
             if size < _OBJECT.size:
-                raise ViconError(f"item {i}: object ItemDataSize {size}, expected {OBJECT_DATA_SIZE}")
+                raise ViconError(f"item {i}: object ItemDataSize {size}, "
+                                 f"expected {OBJECT_DATA_SIZE}")
             raw_name, *vals = _OBJECT.unpack_from(data, off)
             name = raw_name.split(b"\x00", 1)[0].decode("ascii", errors="replace")
             objects.append(ViconObject(name, np.array(vals[:3]), np.array(vals[3:])))
@@ -105,7 +106,10 @@ def decode_frame(data: bytes) -> ViconFrame:
 
 # -- rotations --------------------------------------------------------------------------------
 def quat_to_matrix(q_wxyz) -> np.ndarray:
-    w, x, y, z = np.asarray(q_wxyz, float) / np.linalg.norm(q_wxyz)
+    """R(q) for [w, x, y, z] (normalised here): v_parent = R v_child."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -137,7 +141,8 @@ def matrix_to_quat(r: np.ndarray) -> np.ndarray:
 def euler_xyz_to_matrix(rot_xyz) -> np.ndarray:
     """Rx(a) Ry(b) Rz(c) for (a, b, c) = rot_xyz [rad]."""
     a, b, c = (float(v) for v in rot_xyz)
-    ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    cc, sc = math.cos(c), math.sin(c)
     rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
     ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
     rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
@@ -145,15 +150,19 @@ def euler_xyz_to_matrix(rot_xyz) -> np.ndarray:
 
 
 def matrix_to_euler_xyz(r: np.ndarray) -> np.ndarray:
-    """The inverse of ``euler_xyz_to_matrix``; b in [-pi/2, pi/2] (c = 0 at gimbal lock)."""
+    """The inverse of ``euler_xyz_to_matrix``; b in [-pi/2, pi/2].
+
+    c first, then a and b from N = R Rz(c)^T = Rx(a) Ry(b), whose entries are O(1): stable
+    next to gimbal lock (b = +-pi/2), where c = 0 and a carries a +- c.
+    """
     r = np.asarray(r, float)
-    b = math.asin(max(-1.0, min(1.0, r[0, 2])))
-    if abs(r[0, 2]) < 1.0 - 1e-12:
-        a = math.atan2(-r[1, 2], r[2, 2])
-        c = math.atan2(-r[0, 1], r[0, 0])
-    else:  # gimbal lock: only a +/- c is defined
-        a = math.atan2(r[2, 1], r[1, 1])
-        c = 0.0
+    c = math.atan2(-r[0, 1], r[0, 0])
+    cc, sc = math.cos(c), math.sin(c)
+    n00 = r[0, 0] * cc - r[0, 1] * sc
+    n11 = r[1, 0] * sc + r[1, 1] * cc
+    n21 = r[2, 0] * sc + r[2, 1] * cc
+    a = math.atan2(n21, n11)
+    b = math.atan2(r[0, 2], n00)
     return np.array([a, b, c])
 
 

@@ -19,12 +19,14 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a (x) b."""
     aw, ax, ay, az = a[0], a[1], a[2], a[3]
     bw, bx, by, bz = b[0], b[1], b[2], b[3]
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
 
 
 @njit(cache=True)
@@ -41,11 +43,13 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
     """R(q): rotation matrix body FRD -> NED (the R of (3.1)-(3.2))."""
     w, x, y, z = q[0], q[1], q[2], q[3]
-    return np.array([
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+        ]
+    )
 
 
 @njit(cache=True)
@@ -88,12 +92,14 @@ def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cr, sr = np.cos(0.5 * roll), np.sin(0.5 * roll)
     cp, sp = np.cos(0.5 * pitch), np.sin(0.5 * pitch)
     cy, sy = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-    return np.array([
-        cy * cp * cr + sy * sp * sr,
-        cy * cp * sr - sy * sp * cr,
-        cy * sp * cr + sy * cp * sr,
-        sy * cp * cr - cy * sp * sr,
-    ])
+    return np.array(
+        [
+            cy * cp * cr + sy * sp * sr,
+            cy * cp * sr - sy * sp * cr,
+            cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr,
+        ]
+    )
 
 
 @njit(cache=True)
@@ -123,7 +129,9 @@ def wrap_pi(angle: float) -> float:
 def quat_from_two_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Shortest rotation taking unit vector a onto unit vector b (any axis if opposite)."""
     c = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-    cross = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    cross = np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
     if c < -1.0 + 1e-9:
         # opposite: rotate pi about any axis normal to a
         axis = np.array([0.0, -a[2], a[1]]) if abs(a[0]) < 0.9 else np.array([-a[2], 0.0, a[0]])
@@ -140,46 +148,48 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 # --- 3-vectors as tuples: no heap allocation inside the 1 kHz kernels ---
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def vec(a: np.ndarray, i: int = 0):
     """The 3-vector a[i:i+3] as a tuple."""
     return (a[i], a[i + 1], a[i + 2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def scale(s: float, a):
     return (s * a[0], s * a[1], s * a[2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def dot(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def matvec(M: np.ndarray, a):
     """M @ a for a (3, 3) array M."""
-    return (M[0, 0] * a[0] + M[0, 1] * a[1] + M[0, 2] * a[2],
-            M[1, 0] * a[0] + M[1, 1] * a[1] + M[1, 2] * a[2],
-            M[2, 0] * a[0] + M[2, 1] * a[1] + M[2, 2] * a[2])
+    return (
+        M[0, 0] * a[0] + M[0, 1] * a[1] + M[0, 2] * a[2],
+        M[1, 0] * a[0] + M[1, 1] * a[1] + M[1, 2] * a[2],
+        M[2, 0] * a[0] + M[2, 1] * a[1] + M[2, 2] * a[2],
+    )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def to_ned(q, v):
     """R(q) v: an FRD vector expressed in NED (q a 4-tuple or array)."""
     u = (q[1], q[2], q[3])
@@ -187,7 +197,7 @@ def to_ned(q, v):
     return add(add(v, scale(q[0], t)), cross(u, t))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def to_frd(q, v):
     """R(q)^T v: an NED vector expressed in FRD."""
     u = (-q[1], -q[2], -q[3])

@@ -124,6 +124,10 @@ class Autopilot:
     def armable(self, now: float) -> bool:
         return not self.armed and self.pose_reason(now) is None
 
+    @property
+    def has_texts(self) -> bool:
+        return bool(self._texts)
+
     def pop_texts(self) -> list[tuple[Severity, str]]:
         out, self._texts = self._texts, []
         return out

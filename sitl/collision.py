@@ -58,8 +58,9 @@ class ObstacleSet:
 
 
 @njit(cache=True)
-def first_hit(p: np.ndarray, radius: float, boxes: np.ndarray, bounds: np.ndarray,
-              walls: bool) -> int:
+def first_hit(
+    p: np.ndarray, radius: float, boxes: np.ndarray, bounds: np.ndarray, walls: bool
+) -> int:
     """Index of the first box the sphere (p, radius) touches, len(boxes) for the walls, or -1."""
     for k in range(boxes.shape[0]):
         d2 = 0.0
@@ -89,8 +90,9 @@ def _push_out(x: np.ndarray, n: np.ndarray, depth: float) -> None:
 
 
 @njit(cache=True)
-def resolve(x: np.ndarray, radius: float, boxes: np.ndarray, bounds: np.ndarray,
-            walls: bool) -> int:
+def resolve(
+    x: np.ndarray, radius: float, boxes: np.ndarray, bounds: np.ndarray, walls: bool
+) -> int:
     """Push the state (in place) out of every obstacle it penetrates; return the first hit."""
     hit = NO_HIT
     n = np.zeros(3)

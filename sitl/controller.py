@@ -15,13 +15,12 @@ Setpoints (sitl/types.py; NaN = not controlled, per axis, as PX4's trajectory_se
     acceleration with position/velocity -> feed-forward
     yaw given -> yaw; yaw NaN and yaw_rate given -> yaw integrates the rate; both NaN -> the
     last yaw set-point is held (the current yaw at first).
-    AttitudeSetpoint: q_wxyz (or None: rates only) and thrust 0..1 of the maximum collective
-    thrust; finite body rates replace the attitude loop's on their axes.
+    AttitudeSetpoint: q_wxyz (or None: rates only, NaN rates = 0) and thrust 0..1 of the
+    maximum collective thrust (NaN: the hover thrust); finite body rates replace the attitude
+    loop's on their axes.
 
-Velocity control (PX4 PositionControl): PI in acceleration, then acceleration -> thrust
-with the hover thrust (MPC_THR_HOVER): thrust_z = a_z thr_hover / g - thr_hover, projected
-on the tilted thrust axis; tilt, collective thrust limits with vertical priority; vertical
-anti-windup by saturation, horizontal by tracking.
+The loops' mathematics: sitl/controller_position.py (position, velocity, thrust vector,
+attitude set-point) and sitl/controller_attitude.py (attitude, rates, mixer).
 
 Units: thrust normalised 0..1 of params.max_thrust; angles rad; rates rad/s.
 """
@@ -33,8 +32,12 @@ from enum import Enum
 
 import numpy as np
 
-from sitl.attitude import quat_from_rot, quat_normalize, wrap_pi, yaw_from_quat
+from sitl.attitude import quat_normalize, wrap_pi, yaw_from_quat
 from sitl.controller_attitude import attitude_rates, rates_to_motors
+from sitl.controller_position import (
+    position_velocity_control,
+    thrust_to_attitude,
+)
 from sitl.params import QuadParams
 from sitl.rotors import mixer_matrix
 from sitl.types import AttitudeSetpoint, TrajectorySetpoint, VehicleState
@@ -51,7 +54,11 @@ class ControllerLimits:
     thrust_min: float = 0.12  # MPC_THR_MIN, normalised
     thrust_max: float = 1.0  # MPC_THR_MAX, normalised
     hover_thrust: float | None = None  # MPC_THR_HOVER; None: the vehicle's true value
-    rate_max: tuple[float, float, float] = (np.radians(220.0), np.radians(220.0), np.radians(200.0))  # MC_*RATE_MAX
+    rate_max: tuple[float, float, float] = (
+        np.radians(220.0),
+        np.radians(220.0),
+        np.radians(200.0),
+    )  # MC_*RATE_MAX
 
     def __post_init__(self) -> None:
         for name in ("tilt_max", "vel_xy_max", "vel_up_max", "vel_down_max", "thrust_max"):
@@ -59,12 +66,19 @@ class ControllerLimits:
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
         if not 0.0 <= self.thrust_min < self.thrust_max <= 1.0:
-            raise ValueError(f"thrust_min, thrust_max: expected 0 <= min < max <= 1, got "
-                             f"{self.thrust_min}, {self.thrust_max}")
+            raise ValueError(
+                f"thrust_min, thrust_max: expected 0 <= min < max <= 1, got "
+                f"{self.thrust_min}, {self.thrust_max}"
+            )
         if self.tilt_max >= np.pi / 2:
             raise ValueError(f"tilt_max: must be below pi/2 rad, got {self.tilt_max}")
-        if self.hover_thrust is not None and not self.thrust_min < self.hover_thrust < self.thrust_max:
-            raise ValueError(f"hover_thrust: must lie between thrust_min and thrust_max, got {self.hover_thrust}")
+        if (
+            self.hover_thrust is not None
+            and not self.thrust_min < self.hover_thrust < self.thrust_max
+        ):
+            raise ValueError(
+                f"hover_thrust: must lie between thrust_min and thrust_max, got {self.hover_thrust}"
+            )
 
 
 @dataclass(frozen=True)
@@ -104,43 +118,29 @@ class ControllerOutput:
     saturated: bool = False
 
 
-def thrust_to_attitude(thr_ned: np.ndarray, yaw: float) -> np.ndarray:
-    """q whose FRD z axis is along -thr_ned (thrust pushes along -z) with heading yaw."""
-    norm = np.linalg.norm(thr_ned)
-    body_z = -thr_ned / norm if norm > 1e-9 else np.array([0.0, 0.0, 1.0])
-    y_c = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
-    body_x = np.cross(y_c, body_z)
-    if body_z[2] < 0.0:
-        body_x = -body_x
-    if np.linalg.norm(body_x) < 1e-9:  # thrust horizontal: no heading information
-        body_x = np.array([0.0, 0.0, 1.0])
-    body_x /= np.linalg.norm(body_x)
-    body_y = np.cross(body_z, body_x)
-    return quat_from_rot(np.column_stack([body_x, body_y, body_z]))
-
-
-def limit_tilt(body_z: np.ndarray, tilt_max: float) -> np.ndarray:
-    """Rotate the unit vector body_z towards NED down until its angle from it is <= tilt_max."""
-    angle = np.arccos(np.clip(body_z[2], -1.0, 1.0))
-    if angle <= tilt_max:
-        return body_z
-    xy = np.hypot(body_z[0], body_z[1])
-    if xy < 1e-12:
-        return np.array([0.0, 0.0, 1.0])
-    s = np.sin(tilt_max) / xy
-    return np.array([body_z[0] * s, body_z[1] * s, np.cos(tilt_max)])
-
-
 class CascadedController:
-    """``update(state, setpoint, dt) -> motor_cmd (4,)``; ``reset()`` clears integrators and holds."""
+    """``update(state, setpoint, dt) -> motor_cmd (4,)``; ``reset()`` clears integrators, holds.
 
-    def __init__(self, params: QuadParams, limits: ControllerLimits = ControllerLimits(),
-                 gains: ControllerGains = ControllerGains()):
+    ``hover_thrust`` (normalised, PX4's MPC_THR_HOVER) may be assigned at run time, e.g. from
+    a parameter store; ``last`` holds the loops' latest outputs (ControllerOutput).
+    """
+
+    def __init__(
+        self,
+        params: QuadParams,
+        limits: ControllerLimits = ControllerLimits(),
+        gains: ControllerGains = ControllerGains(),
+    ):
         self.params, self.limits, self.gains = params, limits, gains
-        self.hover_thrust = params.hover_thrust_fraction if limits.hover_thrust is None else limits.hover_thrust
+        self.hover_thrust = (
+            params.hover_thrust_fraction if limits.hover_thrust is None else limits.hover_thrust
+        )
         self._mix_inv = np.linalg.inv(mixer_matrix(params))
         self._rotor_max = params.max_rotor_thrust
         self._inertia = np.ascontiguousarray(params.inertia)
+        self._pos_p, self._vel_p, self._vel_i = (
+            np.array(v, float) for v in (gains.pos_p, gains.vel_p, gains.vel_i)
+        )
         self._att_p = np.array(gains.att_p, float)
         self._rate_p = np.array(gains.rate_p, float)
         self._rate_i = np.array(gains.rate_i, float)
@@ -157,22 +157,32 @@ class CascadedController:
         self._next_pos = -np.inf
         self._next_att = -np.inf
         self._last_pos_t: float | None = None
+        self._last_t: float | None = None
         self._saturated = False
         self.last = ControllerOutput()
 
     # --- the loops ---
-    def update(self, state: VehicleState, setpoint: TrajectorySetpoint | AttitudeSetpoint, dt: float) -> np.ndarray:
+    def update(
+        self, state: VehicleState, setpoint: TrajectorySetpoint | AttitudeSetpoint, dt: float
+    ) -> np.ndarray:
         """Motor commands 0..1 for this state and setpoint; dt (s) is the rate loop's step."""
         if not dt > 0.0:
             raise ValueError(f"dt: must be a time step > 0 s, got {dt!r}")
         t = float(state.time)
+        if self._last_t is not None and t < self._last_t:  # time went back (a new run): re-arm
+            self._next_pos = self._next_att = -np.inf
+            self._last_pos_t = None
+        self._last_t = t
         out = self.last
         if isinstance(setpoint, TrajectorySetpoint):
             kind = SetpointKind.TRAJECTORY
         elif isinstance(setpoint, AttitudeSetpoint):
             kind = SetpointKind.ATTITUDE
         else:
-            raise TypeError(f"setpoint: expected TrajectorySetpoint or AttitudeSetpoint, got {type(setpoint).__name__}")
+            raise TypeError(
+                "setpoint: expected TrajectorySetpoint or AttitudeSetpoint, "
+                f"got {type(setpoint).__name__}"
+            )
         if kind is not self._kind:  # a new kind of control: start the outer loops afresh
             self._vel_int[:] = 0.0
             self._next_pos = self._next_att = -np.inf
@@ -190,17 +200,36 @@ class CascadedController:
             elif np.any(np.isfinite(rates)):
                 rate_override = rates
         if t >= self._next_att - 1e-9:
-            out.rate_sp_frd = attitude_rates(np.asarray(state.q_wxyz, float), out.q_sp, self._yaw_rate_ff,
-                                             self._att_p, self.gains.yaw_weight, self._rate_max)
+            out.rate_sp_frd = attitude_rates(
+                np.asarray(state.q_wxyz, float),
+                out.q_sp,
+                self._yaw_rate_ff,
+                self._att_p,
+                self.gains.yaw_weight,
+                self._rate_max,
+            )
             self._next_att = t + 1.0 / self.gains.attitude_hz
         rate_sp = out.rate_sp_frd
         if rate_override is not None:
-            rate_sp = np.where(np.isfinite(rate_override), np.clip(rate_override, -self._rate_max, self._rate_max),
-                               rate_sp)
+            rate_sp = np.where(
+                np.isfinite(rate_override),
+                np.clip(rate_override, -self._rate_max, self._rate_max),
+                rate_sp,
+            )
         cmd, torque, self._saturated = rates_to_motors(
-            np.asarray(state.omega_frd, float), rate_sp, out.thrust * self.params.max_thrust, self._rate_int,
-            self._rate_p, self._rate_i, self._rate_int_max, self._inertia, self._mix_inv, self._rotor_max,
-            float(dt), self._saturated)
+            np.asarray(state.omega_frd, float),
+            rate_sp,
+            out.thrust * self.params.max_thrust,
+            self._rate_int,
+            self._rate_p,
+            self._rate_i,
+            self._rate_int_max,
+            self._inertia,
+            self._mix_inv,
+            self._rotor_max,
+            float(dt),
+            self._saturated,
+        )
         out.torque_frd, out.motor_cmd, out.saturated = torque, cmd, self._saturated
         return cmd
 
@@ -211,7 +240,9 @@ class CascadedController:
         if sp.q_wxyz is not None:
             q = np.asarray(sp.q_wxyz, float)
             if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-6:
-                raise ValueError(f"setpoint.q_wxyz: expected a finite non-zero quaternion [w, x, y, z], got {q}")
+                raise ValueError(
+                    f"setpoint.q_wxyz: expected a finite non-zero quaternion [w, x, y, z], got {q}"
+                )
             out.q_sp = quat_normalize(q)
         else:
             out.q_sp = np.asarray(state.q_wxyz, float).copy()
@@ -231,46 +262,32 @@ class CascadedController:
             self._yaw_rate_ff = 0.0
         return self._yaw_sp
 
-    def _position_loop(self, state: VehicleState, sp: TrajectorySetpoint, t: float, dt_rate: float) -> None:
-        g, lim, gains, out = self.params.g, self.limits, self.gains, self.last
+    def _position_loop(
+        self, state: VehicleState, sp: TrajectorySetpoint, t: float, dt_rate: float
+    ) -> None:
+        g, lim, out = self.params.g, self.limits, self.last
         dt = dt_rate if self._last_pos_t is None else min(max(t - self._last_pos_t, dt_rate), 0.1)
         self._last_pos_t = t
-        pos, vel = np.asarray(state.pos_ned, float), np.asarray(state.vel_ned, float)
-        pos_sp, vel_ff, acc_ff = (np.asarray(a, float) for a in (sp.pos_ned, sp.vel_ned, sp.acc_ned))
-        has_pos, has_vel, has_acc = np.isfinite(pos_sp), np.isfinite(vel_ff), np.isfinite(acc_ff)
-        # position -> velocity set-point; axes with nothing at all brake to zero velocity
-        vel_sp = np.where(has_pos, np.array(gains.pos_p) * (np.where(has_pos, pos_sp, 0.0) - pos)
-                          + np.where(has_vel, vel_ff, 0.0), np.where(has_vel, vel_ff, np.nan))
-        vel_sp = np.where(~has_pos & ~has_vel & ~has_acc, 0.0, vel_sp)
-        speed_xy = np.hypot(np.nan_to_num(vel_sp[0]), np.nan_to_num(vel_sp[1]))
-        if speed_xy > lim.vel_xy_max:
-            vel_sp[:2] *= lim.vel_xy_max / speed_xy
-        vel_sp[2] = np.clip(vel_sp[2], -lim.vel_up_max, lim.vel_down_max)  # NaN stays NaN
-        vel_controlled = np.isfinite(vel_sp)
-        vel_err = np.where(vel_controlled, vel_sp - vel, 0.0)
-        acc_sp = np.where(vel_controlled, np.array(gains.vel_p) * vel_err + self._vel_int, 0.0)
-        acc_sp = acc_sp + np.where(has_acc, acc_ff, 0.0)
-        # acceleration -> thrust vector (normalised, NED; points up at hover)
-        hover = self.hover_thrust
-        body_z = np.array([-acc_sp[0], -acc_sp[1], g])
-        body_z = limit_tilt(body_z / np.linalg.norm(body_z), lim.tilt_max)
-        collective = (acc_sp[2] * hover / g - hover) / body_z[2]
-        collective = min(collective, -lim.thrust_min)
-        thr = body_z * collective
-        # vertical priority within thrust_min..thrust_max, then the horizontal margin left
-        thr[2] = np.clip(thr[2], -lim.thrust_max, -lim.thrust_min)
-        thr_xy_max = np.sqrt(max(lim.thrust_max**2 - thr[2] ** 2, 0.0))
-        thr_xy = np.hypot(thr[0], thr[1])
-        if thr_xy > thr_xy_max:
-            thr[:2] *= thr_xy_max / thr_xy
-        # anti-windup: vertical by saturation, horizontal by tracking the produced acceleration
-        if (thr[2] >= -lim.thrust_min and vel_err[2] >= 0.0) or (thr[2] <= -lim.thrust_max and vel_err[2] <= 0.0):
-            vel_err[2] = 0.0
-        acc_produced_xy = thr[:2] * (g / hover)
-        acc_limited_xy = acc_produced_xy if acc_sp[:2] @ acc_sp[:2] > acc_produced_xy @ acc_produced_xy else acc_sp[:2]
-        vel_err[:2] -= (2.0 / gains.vel_p[0]) * (acc_sp[:2] - acc_limited_xy) * vel_controlled[:2]
-        self._vel_int += np.array(gains.vel_i) * vel_err * dt
-        self._vel_int[2] = np.clip(self._vel_int[2], -g, g)
+        vel_sp, acc_sp, thr = position_velocity_control(
+            np.asarray(state.pos_ned, float),
+            np.asarray(state.vel_ned, float),
+            np.asarray(sp.pos_ned, float),
+            np.asarray(sp.vel_ned, float),
+            np.asarray(sp.acc_ned, float),
+            self._pos_p,
+            self._vel_p,
+            self._vel_i,
+            self._vel_int,
+            lim.tilt_max,
+            lim.vel_xy_max,
+            lim.vel_up_max,
+            lim.vel_down_max,
+            lim.thrust_min,
+            lim.thrust_max,
+            self.hover_thrust,
+            g,
+            dt,
+        )
         yaw_sp = self._yaw_setpoint(state, sp, dt)
         out.vel_sp_ned, out.acc_sp_ned, out.yaw_sp = vel_sp, acc_sp, yaw_sp
         out.thrust = float(np.linalg.norm(thr))

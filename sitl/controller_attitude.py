@@ -20,13 +20,29 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sitl.attitude import add, cross, matvec, quat_conj, quat_from_two_vectors, quat_mul, quat_normalize, to_frd, to_ned
+from sitl.attitude import (
+    add,
+    cross,
+    matvec,
+    quat_conj,
+    quat_from_two_vectors,
+    quat_mul,
+    quat_normalize,
+    to_frd,
+    to_ned,
+)
 from sitl.rotors import allocate
 
 
 @njit(cache=True)
-def attitude_rates(q: np.ndarray, q_sp: np.ndarray, yaw_rate_ff: float, att_p: np.ndarray,
-                   yaw_weight: float, rate_max: np.ndarray) -> np.ndarray:
+def attitude_rates(
+    q: np.ndarray,
+    q_sp: np.ndarray,
+    yaw_rate_ff: float,
+    att_p: np.ndarray,
+    yaw_weight: float,
+    rate_max: np.ndarray,
+) -> np.ndarray:
     """Body-rate set-point (FRD, rad/s) steering attitude q towards q_sp."""
     e_z = to_ned(q, (0.0, 0.0, 1.0))
     e_z_d = to_ned(q_sp, (0.0, 0.0, 1.0))
@@ -40,8 +56,19 @@ def attitude_rates(q: np.ndarray, q_sp: np.ndarray, yaw_rate_ff: float, att_p: n
         q_mix = -q_mix
     w_mix = min(1.0, max(-1.0, q_mix[0]))
     z_mix = min(1.0, max(-1.0, q_mix[3]))
-    q_d = quat_normalize(quat_mul(q_red, np.array([np.cos(yaw_weight * np.arccos(w_mix)), 0.0, 0.0,
-                                                   np.sin(yaw_weight * np.arcsin(z_mix))])))
+    q_d = quat_normalize(
+        quat_mul(
+            q_red,
+            np.array(
+                [
+                    np.cos(yaw_weight * np.arccos(w_mix)),
+                    0.0,
+                    0.0,
+                    np.sin(yaw_weight * np.arcsin(z_mix)),
+                ]
+            ),
+        )
+    )
     q_e = quat_mul(quat_conj(q), q_d)
     sign = 1.0 if q_e[0] >= 0.0 else -1.0
     rate_sp = np.empty(3)
@@ -54,10 +81,20 @@ def attitude_rates(q: np.ndarray, q_sp: np.ndarray, yaw_rate_ff: float, att_p: n
 
 
 @njit(cache=True)
-def rates_to_motors(omega: np.ndarray, rate_sp: np.ndarray, thrust_N: float, integral: np.ndarray,
-                    rate_p: np.ndarray, rate_i: np.ndarray, integral_max: np.ndarray,
-                    inertia: np.ndarray, mix_inv: np.ndarray, rotor_max: float, dt: float,
-                    frozen: bool):
+def rates_to_motors(
+    omega: np.ndarray,
+    rate_sp: np.ndarray,
+    thrust_N: float,
+    integral: np.ndarray,
+    rate_p: np.ndarray,
+    rate_i: np.ndarray,
+    integral_max: np.ndarray,
+    inertia: np.ndarray,
+    mix_inv: np.ndarray,
+    rotor_max: float,
+    dt: float,
+    frozen: bool,
+):
     """Rate PI -> torque -> rotor thrusts -> normalised motor commands (4,).
 
     Updates ``integral`` (angular acceleration, rad/s^2) in place. Returns
@@ -68,8 +105,12 @@ def rates_to_motors(omega: np.ndarray, rate_sp: np.ndarray, thrust_N: float, int
         e = rate_sp[a] - omega[a]
         alpha[a] = rate_p[a] * e + integral[a]
         if not frozen:
-            integral[a] = min(integral_max[a], max(-integral_max[a], integral[a] + rate_i[a] * e * dt))
+            integral[a] = min(
+                integral_max[a], max(-integral_max[a], integral[a] + rate_i[a] * e * dt)
+            )
     w = (omega[0], omega[1], omega[2])
-    torque = np.array(add(matvec(inertia, (alpha[0], alpha[1], alpha[2])), cross(w, matvec(inertia, w))))
+    torque = np.array(
+        add(matvec(inertia, (alpha[0], alpha[1], alpha[2])), cross(w, matvec(inertia, w)))
+    )
     T, saturated = allocate(thrust_N, torque, mix_inv, rotor_max)
     return T / rotor_max, torque, saturated

@@ -17,6 +17,7 @@ dropped before they reach any handler, and counted.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -66,6 +67,8 @@ class Endpoint:
         self._broadcast: list = []
         self._text_id = 0
         self._last_reject: dict[str, float] = {}
+        self._pending = False
+        self.on_param_set: Callable[[str, float], None] | None = None  # after a PARAM_SET took
 
     # -- links -----------------------------------------------------------------------------
     def add_peer(self, peer, now: float = 0.0) -> None:
@@ -94,6 +97,7 @@ class Endpoint:
             self.dropped[reason] += n - before[reason]
         if messages:
             link.last_heard = now
+            self._pending = True  # replies may be queued: send on the next call
         for msg in messages:
             self._handle(msg, link, now)
 
@@ -140,7 +144,7 @@ class Endpoint:
             last = self._last_reject.get(decoded.reason, -math.inf)
             if now - last >= REJECT_TEXT_PERIOD_S:
                 self._last_reject[decoded.reason] = now
-                self.say(Severity.WARNING, f"Setpoint rejected: {decoded.reason}")
+                self.say(Severity.WARNING, f"Rejected {decoded.reason}")
             return
         self.autopilot.offboard_setpoint_received(decoded, now)
 
@@ -157,12 +161,13 @@ class Endpoint:
         try:
             if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
                 if p[0] not in (0.0, 1.0):
-                    return self._refuse(MavResult.DENIED, f"ARM_DISARM: param1 {p[0]} is not 0 or 1")
+                    return self._refuse(MavResult.DENIED,
+                                        f"ARM_DISARM: param1 {p[0]} is not 0 or 1")
                 return ap.command_arm(p[0] == 1.0, round(p[1]) == FORCE_MAGIC, now)
             if cmd == M.MAV_CMD_DO_SET_MODE:
                 if not int(p[0]) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-                    return self._refuse(MavResult.DENIED, "DO_SET_MODE: set base_mode bit 1 "
-                                                          "(custom mode) and use PX4 main/sub modes")
+                    return self._refuse(MavResult.DENIED, "DO_SET_MODE: set base_mode bit 1 (custom"
+                                                          " mode) and use PX4 main/sub modes")
                 mode = flight_mode_of(int(p[1]), int(p[2]))
                 if mode is None:
                     return self._refuse(MavResult.DENIED, f"Mode {mode_name(int(p[1]), int(p[2]))}"
@@ -191,7 +196,7 @@ class Endpoint:
             return self._refuse(MavResult.DENIED, f"command {cmd}: a parameter is not a number")
 
     def _request_message(self, msg_id: int, link: _Link, now: float) -> Outcome:
-        if msg_id == M.MAVLINK_MSG_ID_PROTOCOL_VERSION or msg_id not in STREAMABLE:
+        if msg_id not in STREAMABLE:
             return self._refuse(MavResult.DENIED, f"REQUEST_MESSAGE: message id {msg_id} "
                                                   "not available")
         link.outbox.append(build(link.codec.mav, msg_id, self.view(now)))
@@ -232,14 +237,18 @@ class Endpoint:
             reason = self.params.set(name, msg.param_value)
         if reason:
             self.say(Severity.WARNING, f"PARAM_SET refused: {reason}")
-        elif name == "SIM_TEL_RATE":
-            self.telemetry.set_fast_rate(self.params.get(name))
+        else:
+            if name == "SIM_TEL_RATE":
+                self.telemetry.set_fast_rate(self.params.get(name))
+            if self.on_param_set is not None:
+                self.on_param_set(name, self.params.get(name))
         link.outbox.append(self._param_value(index))  # echo the value now in force
 
     # -- send ------------------------------------------------------------------------------
     def say(self, severity: Severity, text: str) -> None:
         """Queue a STATUSTEXT for every link (chunked past 50 characters, MAVLink 2 style)."""
         self._broadcast.append((severity, text))
+        self._pending = True
 
     def _statustexts(self, mav, severity: int, text: str) -> list:
         raw = text.encode("ascii", errors="replace")
@@ -258,6 +267,10 @@ class Endpoint:
                            ap.pose_reason(now) is None, ap.home_ned, self.armed_time)
 
     def datagrams_to_send(self, now: float) -> list[tuple[bytes, object]]:
+        if now < self.next_timer() and not self.autopilot.has_texts:
+            return []
+        self._pending = False
+        self.on_param_set: Callable[[str, float], None] | None = None  # after a PARAM_SET took
         for severity, text in self.autopilot.pop_texts():
             self.say(severity, text)
         texts, self._broadcast = self._broadcast, []
@@ -278,9 +291,8 @@ class Endpoint:
         return out
 
     def next_timer(self) -> float:
-        if self._broadcast or any(link.outbox for link in self.links.values()):
-            return -math.inf
-        return self.telemetry.next_time()
+        """When ``datagrams_to_send`` next has something: -inf when replies are queued."""
+        return -math.inf if self._pending else self.telemetry.next_time()
 
 
 def _param_id(raw) -> str:

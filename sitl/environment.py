@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from sitl.attitude import euler_from_quat, quat_from_euler
+from sitl.attitude import euler_from_quat, quat_from_euler, sub, to_frd
 
 
 class WindError(ValueError):
@@ -73,20 +73,36 @@ class Wind:
         """Wind velocity at time t (s), NED m/s."""
         if not self._gusty:
             return self.steady_ned.copy()
-        return self.steady_ned + np.sum(self._amp * np.sin(self._omega * t + self._phase), axis=1)
+        return _gust_sum(float(t), self.steady_ned, self._amp, self._omega, self._phase)
 
 
 @njit(cache=True)
-def drag_force_frd(R: np.ndarray, vel_ned: np.ndarray, wind_ned: np.ndarray,
-                   drag_linear: np.ndarray) -> np.ndarray:
-    """F of (3.5): linear drag on the body-axis air velocity, FRD N."""
-    v_air_frd = R.T @ (vel_ned - wind_ned)
-    return -drag_linear * v_air_frd
+def _gust_sum(
+    t: float, steady: np.ndarray, amp: np.ndarray, omega: np.ndarray, phase: np.ndarray
+) -> np.ndarray:
+    """steady + sum_k amp_k sin(omega_k t + phase_k), per axis."""
+    out = steady.copy()
+    for a in range(3):
+        for k in range(amp.shape[1]):
+            out[a] += amp[a, k] * np.sin(omega[a, k] * t + phase[a, k])
+    return out
 
 
 @njit(cache=True)
-def ground_contact(x: np.ndarray, floor_z: float, normal_load: float, friction: float,
-                   mass: float, dt: float) -> bool:
+def drag_force_frd(q, vel_ned, wind_ned, drag_linear: np.ndarray):
+    """F of (3.5): linear drag on the body-axis air velocity, FRD N (3-tuples in and out)."""
+    v_air_frd = to_frd(q, sub(vel_ned, wind_ned))
+    return (
+        -drag_linear[0] * v_air_frd[0],
+        -drag_linear[1] * v_air_frd[1],
+        -drag_linear[2] * v_air_frd[2],
+    )
+
+
+@njit(cache=True)
+def ground_contact(
+    x: np.ndarray, floor_z: float, normal_load: float, friction: float, mass: float, dt: float
+) -> bool:
     """Project the state onto the floor (in place); True while touching it.
 
     The floor (z = floor_z, NED down) is a unilateral constraint on the reference point A:

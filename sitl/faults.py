@@ -53,8 +53,10 @@ class LinkFaults:
         self._count += 1
 
     def pop_due(self, now: float) -> list[Any]:
+        if not self._heap or self._heap[0][0] > now + 1e-9:
+            return []
         out = []
-        while self._heap and self._heap[0][0] <= now:
+        while self._heap and self._heap[0][0] <= now + 1e-9:  # exact instants are due
             out.append(heapq.heappop(self._heap)[2])
         self.delivered += len(out)
         return out

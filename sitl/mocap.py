@@ -13,10 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from protocol.vicon import ViconFrame, encode_frame, matrix_to_quat, pose_to_object, quat_to_matrix
+from protocol.vicon import ViconFrame, encode_frame, pose_to_object
 from protocol.world import MocapFrame
 from sitl.faults import FaultConfig, LinkFaults
 from sitl.types import VehicleState
+
+NOISE_BLOCK = 1024  # frames of noise drawn at once
 
 
 @dataclass(frozen=True)
@@ -32,14 +34,16 @@ class MocapConfig:
             raise ValueError(f"rate_hz: expected > 0, got {self.rate_hz}")
 
 
-def _small_rotation(rotvec: np.ndarray) -> np.ndarray:
-    """exp([rotvec]x) as a matrix (Rodrigues)."""
-    angle = float(np.linalg.norm(rotvec))
+def _perturb(q_wxyz: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    """q composed with the rotation exp(rotvec) in the body frame: q (x) [cos(a/2), sin(a/2) k]."""
+    angle = math.sqrt(rotvec[0] ** 2 + rotvec[1] ** 2 + rotvec[2] ** 2)
     if angle < 1e-12:
-        return np.eye(3)
-    k = rotvec / angle
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
+        return q_wxyz
+    c, s = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+    bw, bx, by, bz = c, s * rotvec[0], s * rotvec[1], s * rotvec[2]
+    aw, ax, ay, az = q_wxyz
+    return np.array([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
 
 
 class MocapEmitter:
@@ -50,6 +54,9 @@ class MocapEmitter:
         self._faults = LinkFaults(config.faults, seed=seed + 1)
         self._period = 1.0 / config.rate_hz
         self._next_capture = 0.0
+        self._t0, self._captures = 0.0, 0
+        self._noise = np.empty((0, 6))
+        self._noise_used = 0
         self.frame_number = 0
 
     @property
@@ -57,21 +64,26 @@ class MocapEmitter:
         return self._faults.dropped
 
     def capture_due(self, now: float) -> bool:
-        return now >= self._next_capture
+        return now >= self._next_capture - 1e-9  # a physics step that lands on the instant
 
     def capture(self, state: VehicleState, now: float) -> None:
         """Take one frame of ``state`` at time ``now`` (call when ``capture_due``)."""
         c = self.config
-        pos = state.pos_ned + self._rng.normal(0.0, c.pos_noise_m, 3) if c.pos_noise_m else \
-            state.pos_ned
-        q = state.q_wxyz
-        if c.rot_noise_rad:
-            q = matrix_to_quat(quat_to_matrix(q) @ _small_rotation(self._rng.normal(0, c.rot_noise_rad, 3)))
+        if self._noise_used == len(self._noise):  # draw noise in blocks: cheaper per frame
+            self._noise = self._rng.standard_normal((NOISE_BLOCK, 6))
+            self._noise_used = 0
+        n = self._noise[self._noise_used]
+        self._noise_used += 1
+        pos = state.pos_ned + c.pos_noise_m * n[:3] if c.pos_noise_m else state.pos_ned
+        q = _perturb(state.q_wxyz, c.rot_noise_rad * n[3:]) if c.rot_noise_rad else state.q_wxyz
         frame = ViconFrame(self.frame_number & 0xFFFFFFFF,
                            (pose_to_object(c.object_name, pos, q, self.room),))
         self.frame_number += 1
-        nxt = self._next_capture + self._period
-        self._next_capture = nxt if nxt > now else now + self._period
+        self._captures += 1
+        nxt = self._t0 + self._captures * self._period  # no accumulated rounding
+        if nxt <= now:  # fell behind (a coarse caller): restart the grid from here
+            self._t0, self._captures, nxt = now, 1, now + self._period
+        self._next_capture = nxt
         self._faults.push(encode_frame(frame), now)
 
     def datagrams_due(self, now: float) -> list[bytes]:

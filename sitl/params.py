@@ -50,8 +50,14 @@ _QUANTITIES: dict[str, tuple[str, tuple[int, ...]]] = {
     "ground_friction": ("ground_friction", ()),
     "g_m_s2": ("g", ()),
 }
-_OPTIONAL = {"r_C_m", "drag_linear_N_s_m", "g_m_s2", "ground_friction", "collision_radius_m",
-             "rotor_directions"}
+_OPTIONAL = {
+    "r_C_m",
+    "drag_linear_N_s_m",
+    "g_m_s2",
+    "ground_friction",
+    "collision_radius_m",
+    "rotor_directions",
+}
 _TOP_KEYS = {"name", "description", "layout"} | set(_QUANTITIES)
 LAYOUTS = ("plus", "x")
 
@@ -93,8 +99,16 @@ class QuadParams:
     description: str = ""
 
     def __post_init__(self) -> None:
-        for name in ("mass", "arm_length", "k_thrust", "c_torque", "rotor_inertia",
-                     "motor_time_constant", "omega_max", "g"):
+        for name in (
+            "mass",
+            "arm_length",
+            "k_thrust",
+            "c_torque",
+            "rotor_inertia",
+            "motor_time_constant",
+            "omega_max",
+            "g",
+        ):
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
                 raise VehicleParamsError(f"{name}: must be a finite number > 0, got {v!r}")
@@ -108,27 +122,40 @@ class QuadParams:
         if inertia.shape == (3,):
             inertia = np.diag(inertia)
         if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
-            raise VehicleParamsError(f"inertia: expected 3 principal moments or a 3x3 matrix, got {self.inertia!r}")
+            raise VehicleParamsError(
+                f"inertia: expected 3 principal moments or a 3x3 matrix, got {self.inertia!r}"
+            )
         if not np.allclose(inertia, inertia.T) or np.any(np.linalg.eigvalsh(inertia) <= 0):
             raise VehicleParamsError("inertia: must be symmetric positive definite")
         object.__setattr__(self, "inertia", inertia)
         for name, n in (("drag_linear", 3), ("r_C", 3), ("rotor_directions", 4)):
             arr = np.asarray(getattr(self, name), float)
             if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-                raise VehicleParamsError(f"{name}: expected {n} finite numbers, got {getattr(self, name)!r}")
+                raise VehicleParamsError(
+                    f"{name}: expected {n} finite numbers, got {getattr(self, name)!r}"
+                )
             object.__setattr__(self, name, arr)
         if np.any(self.drag_linear < 0):
-            raise VehicleParamsError(f"drag_linear: coefficients must be >= 0, got {self.drag_linear.tolist()}")
+            raise VehicleParamsError(
+                f"drag_linear: coefficients must be >= 0, got {self.drag_linear.tolist()}"
+            )
         if set(np.abs(self.rotor_directions).tolist()) != {1.0} or self.rotor_directions.sum() != 0:
-            raise VehicleParamsError("rotor_directions: expected two +1 and two -1 (balanced yaw torques), "
-                                     f"got {self.rotor_directions.tolist()}")
+            raise VehicleParamsError(
+                "rotor_directions: expected two +1 and two -1 (balanced yaw torques), "
+                f"got {self.rotor_directions.tolist()}"
+            )
         rotor_positions(self.layout, self.arm_length)  # checks the layout name
         if np.any(np.linalg.eigvalsh(self.inertia_about_C) <= 0):
-            raise VehicleParamsError(f"r_C: {self.r_C.tolist()} m is too far from A for this inertia "
-                                     "(the inertia about the centre of mass would not be positive)")
+            raise VehicleParamsError(
+                f"r_C: {self.r_C.tolist()} m is too far from A for this inertia "
+                "(the inertia about the centre of mass would not be positive)"
+            )
         if self.hover_thrust_fraction >= 0.95:
-            raise VehicleParamsError(f"the rotors cannot lift the vehicle: hover needs "
-                                     f"{self.hover_thrust_fraction:.2f} of the maximum thrust (k_thrust, omega_max, mass)")
+            raise VehicleParamsError(
+                f"the rotors cannot lift the vehicle: hover needs "
+                f"{self.hover_thrust_fraction:.2f} of the maximum thrust "
+                "(check k_thrust, omega_max, mass)"
+            )
 
     # --- derived quantities ---
     @property
@@ -177,7 +204,9 @@ def parse_vehicle(data: dict, source: str = "<vehicle>") -> QuadParams:
         raise VehicleParamsError(f"{source}: the top level must be a JSON object")
     unknown = set(data) - _TOP_KEYS
     if unknown:
-        raise VehicleParamsError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+        raise VehicleParamsError(
+            f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}"
+        )
     kwargs: dict = {}
     for key, (name, shape) in _QUANTITIES.items():
         if key not in data:
@@ -186,22 +215,31 @@ def parse_vehicle(data: dict, source: str = "<vehicle>") -> QuadParams:
             raise VehicleParamsError(f"{source}: missing '{key}'")
         entry = data[key]
         if not isinstance(entry, dict) or "value" not in entry:
-            raise VehicleParamsError(f"{source}: '{key}' must be an object with 'value' and 'source'")
+            raise VehicleParamsError(
+                f"{source}: '{key}' must be an object with 'value' and 'source'"
+            )
         extra = set(entry) - {"value", "source", "guessed"}
         if extra:
             raise VehicleParamsError(f"{source}: '{key}' has unknown key(s) {sorted(extra)}")
         try:
             value = np.asarray(entry["value"], float)
         except (TypeError, ValueError):
-            raise VehicleParamsError(f"{source}: '{key}' value must be numeric, got {entry['value']!r}") from None
+            raise VehicleParamsError(
+                f"{source}: '{key}' value must be numeric, got {entry['value']!r}"
+            ) from None
         ok_shape = value.shape == shape or (name == "inertia" and value.shape == (3, 3))
         if not ok_shape:
-            raise VehicleParamsError(f"{source}: '{key}' expected shape {shape or 'scalar'}, got {value.shape}")
+            raise VehicleParamsError(
+                f"{source}: '{key}' expected shape {shape or 'scalar'}, got {value.shape}"
+            )
         kwargs[name] = float(value) if shape == () else value
     try:
-        return QuadParams(name=str(data.get("name", Path(source).stem)),
-                          layout=str(data.get("layout", "plus")),
-                          description=str(data.get("description", "")), **kwargs)
+        return QuadParams(
+            name=str(data.get("name", Path(source).stem)),
+            layout=str(data.get("layout", "plus")),
+            description=str(data.get("description", "")),
+            **kwargs,
+        )
     except VehicleParamsError as exc:
         raise VehicleParamsError(f"{source}: {exc}") from None
 
@@ -213,12 +251,16 @@ def load_vehicle(name_or_path: str | Path = "f450") -> QuadParams:
         shipped = resources.files("sitl") / "params" / f"{path.name}.json"
         if shipped.is_file():
             return parse_vehicle(json.loads(shipped.read_text()), f"{path.name}.json")
-        raise VehicleParamsError(f"no vehicle file {str(path)!r} and no shipped vehicle of that name; "
-                                 f"shipped: {shipped_vehicles()}")
+        raise VehicleParamsError(
+            f"no vehicle file {str(path)!r} and no shipped vehicle of that name; "
+            f"shipped: {shipped_vehicles()}"
+        )
     try:
         text = path.read_text()
     except OSError as exc:
-        raise VehicleParamsError(f"cannot read vehicle file {str(path)!r}: {exc.strerror}") from None
+        raise VehicleParamsError(
+            f"cannot read vehicle file {str(path)!r}: {exc.strerror}"
+        ) from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -227,5 +269,8 @@ def load_vehicle(name_or_path: str | Path = "f450") -> QuadParams:
 
 
 def shipped_vehicles() -> list[str]:
-    return sorted(p.name[:-5] for p in (resources.files("sitl") / "params").iterdir()
-                  if p.name.endswith(".json"))
+    return sorted(
+        p.name[:-5]
+        for p in (resources.files("sitl") / "params").iterdir()
+        if p.name.endswith(".json")
+    )

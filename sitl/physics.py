@@ -40,10 +40,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sitl.attitude import add, cross, dot, quat_normalize, scale, sub, to_frd, to_ned, vec
+from sitl.attitude import add, cross, quat_normalize, scale, sub, to_frd, to_ned, vec
 from sitl.collision import NO_HIT, CollisionLog, ObstacleSet, resolve
-from sitl.environment import floor_height, ground_contact
+from sitl.environment import drag_force_frd, floor_height, ground_contact
 from sitl.params import QuadParams
+from sitl.rotors import commanded_speed, motor_lag, rotor_moment, rotor_thrust
 from sitl.types import VehicleState
 
 N_X = 17
@@ -59,30 +60,45 @@ N_P = 45
 def pack_params(params: QuadParams) -> np.ndarray:
     """QuadParams -> the flat parameter array p of the kernels."""
     p = np.zeros(N_P)
-    p[MASS], p[G], p[K_THRUST], p[C_TORQUE] = params.mass, params.g, params.k_thrust, params.c_torque
-    p[ROTOR_INERTIA], p[MOTOR_TAU], p[OMEGA_MAX] = (params.rotor_inertia, params.motor_time_constant,
-                                                     params.omega_max)
-    p[RADIUS], p[FRICTION] = params.collision_radius, params.ground_friction
-    p[R_C:R_C + 3], p[DRAG:DRAG + 3] = params.r_C, params.drag_linear
-    p[INERTIA:INERTIA + 9] = params.inertia.ravel()
-    p[INERTIA_C_INV:INERTIA_C_INV + 9] = np.linalg.inv(params.inertia_about_C).ravel()
-    pos = params.rotor_positions
-    p[ROTOR_X:ROTOR_X + 4], p[ROTOR_Y:ROTOR_Y + 4] = pos[:, 0], pos[:, 1]
-    p[ROTOR_DIR:ROTOR_DIR + 4] = params.rotor_directions
+    scalars = {
+        MASS: params.mass, G: params.g, K_THRUST: params.k_thrust, C_TORQUE: params.c_torque,
+        ROTOR_INERTIA: params.rotor_inertia, MOTOR_TAU: params.motor_time_constant,
+        OMEGA_MAX: params.omega_max, RADIUS: params.collision_radius,
+        FRICTION: params.ground_friction,
+    }  # fmt: skip
+    for index, value in scalars.items():
+        p[index] = value
+    rotors = params.rotor_positions
+    blocks = {
+        R_C: params.r_C, DRAG: params.drag_linear, INERTIA: params.inertia.ravel(),
+        INERTIA_C_INV: np.linalg.inv(params.inertia_about_C).ravel(),
+        ROTOR_X: rotors[:, 0], ROTOR_Y: rotors[:, 1], ROTOR_DIR: params.rotor_directions,
+    }  # fmt: skip
+    for offset, values in blocks.items():
+        p[offset : offset + len(values)] = values
     return p
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _matvec(p: np.ndarray, off: int, a):
     """The row-major 3x3 matrix stored at p[off:off+9] times a."""
-    return (p[off] * a[0] + p[off + 1] * a[1] + p[off + 2] * a[2],
-            p[off + 3] * a[0] + p[off + 4] * a[1] + p[off + 5] * a[2],
-            p[off + 6] * a[0] + p[off + 7] * a[1] + p[off + 8] * a[2])
+    return (
+        p[off] * a[0] + p[off + 1] * a[1] + p[off + 2] * a[2],
+        p[off + 3] * a[0] + p[off + 4] * a[1] + p[off + 5] * a[2],
+        p[off + 6] * a[0] + p[off + 7] * a[1] + p[off + 8] * a[2],
+    )
 
 
 @njit(cache=True)
-def rigid_body_rhs(x: np.ndarray, force_frd, moment_frd, h_rotor_frd, h_rotor_dot_frd,
-                   p: np.ndarray, out: np.ndarray) -> None:
+def rigid_body_rhs(
+    x: np.ndarray,
+    force_frd,
+    moment_frd,
+    h_rotor_frd,
+    h_rotor_dot_frd,
+    p: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """out[0:13] = d/dt x[0:13] under a non-gravity force and moment about A, (3.1), (3.5)-(3.8).
 
     force_frd   -F_T + F, N;  moment_frd  M_T + M, N m (3-tuples, FRD, about A)
@@ -98,8 +114,15 @@ def rigid_body_rhs(x: np.ndarray, force_frd, moment_frd, h_rotor_frd, h_rotor_do
     counter_torque = h_rotor_dot_frd
     w_x_Iw = cross(w, _matvec(p, INERTIA, w))
     w_x_rC = cross(w, r_C)
-    offset_terms = sub(scale(m, cross(r_C, cross(w, w_x_rC))), cross(r_C, F))  # r_C of (3.5)-(3.7)
-    rhs_w = add(sub(sub(sub(add(moment_frd, M_g), w_x_Iw), gyroscopic), counter_torque), offset_terms)
+    # (3.7) solved for w_dot, a_A eliminated with (3.5):
+    # I_C w_dot = M_T + M + M_g - w x I w - gyroscopic - counter_torque - r_C x F
+    #             + m r_C x (w x (w x r_C))
+    rhs_w = add(moment_frd, M_g)
+    rhs_w = sub(rhs_w, w_x_Iw)
+    rhs_w = sub(rhs_w, gyroscopic)
+    rhs_w = sub(rhs_w, counter_torque)
+    rhs_w = sub(rhs_w, cross(r_C, F))
+    rhs_w = add(rhs_w, scale(m, cross(r_C, cross(w, w_x_rC))))
     w_dot = _matvec(p, INERTIA_C_INV, rhs_w)
     a_A = sub(sub(scale(1.0 / m, F), cross(w_dot, r_C)), cross(w, w_x_rC))
     v_dot_ned = to_ned(q, a_A)
@@ -115,30 +138,30 @@ def rigid_body_rhs(x: np.ndarray, force_frd, moment_frd, h_rotor_frd, h_rotor_do
 
 @njit(cache=True)
 def rhs(x: np.ndarray, omega_cmd: np.ndarray, wind_ned, p: np.ndarray, out: np.ndarray) -> None:
-    """out = d/dt x (17,): motor lag, rotor thrust (3.11), mixer moments (3.10), drag, rigid body."""
+    """out = d/dt x (17,): motor lag, thrust (3.11), mixer moments (3.10), drag, rigid body."""
     q = (x[6], x[7], x[8], x[9])
     rotor_thrust_sum = 0.0
     M_T = (0.0, 0.0, 0.0)
     h, h_dot = 0.0, 0.0
     for i in range(4):
-        omega_i = x[13 + i]
-        omega_dot_i = (omega_cmd[i] - omega_i) / p[MOTOR_TAU]  # motor lag
-        out[13 + i] = omega_dot_i
-        T_i = p[K_THRUST] * omega_i * omega_i  # (3.11)
-        d_i = p[ROTOR_DIR + i]
+        omega_i, d_i = x[13 + i], p[ROTOR_DIR + i]
+        omega_dot_i = motor_lag(omega_cmd[i], omega_i, p[MOTOR_TAU])
+        T_i = rotor_thrust(p[K_THRUST], omega_i)  # (3.11); its moment is a column of (3.10)
+        moment_i = rotor_moment(p[ROTOR_X + i], p[ROTOR_Y + i], d_i, p[C_TORQUE], T_i)
+        M_T = add(M_T, moment_i)
         rotor_thrust_sum += T_i
-        # p_i x [0, 0, -T_i] and the drag torque reacting against the spin: the rows of (3.10)
-        M_T = add(M_T, (-p[ROTOR_Y + i] * T_i, p[ROTOR_X + i] * T_i, -d_i * p[C_TORQUE] * T_i))
         h += p[ROTOR_INERTIA] * d_i * omega_i
         h_dot += p[ROTOR_INERTIA] * d_i * omega_dot_i
-    rotor_thrust = (0.0, 0.0, -rotor_thrust_sum)  # -F_T = [0, 0, u1], u1 = -sum T_i
-    v_air_frd = to_frd(q, sub(vec(x, 3), wind_ned))
-    drag = (-p[DRAG] * v_air_frd[0], -p[DRAG + 1] * v_air_frd[1], -p[DRAG + 2] * v_air_frd[2])
-    rigid_body_rhs(x, add(rotor_thrust, drag), M_T, (0.0, 0.0, h), (0.0, 0.0, h_dot), p, out)
+        out[13 + i] = omega_dot_i
+    thrust_force = (0.0, 0.0, -rotor_thrust_sum)  # -F_T = [0, 0, u1], u1 = -sum T_i
+    drag = drag_force_frd(q, vec(x, 3), wind_ned, p[DRAG : DRAG + 3])
+    rigid_body_rhs(x, add(thrust_force, drag), M_T, (0.0, 0.0, h), (0.0, 0.0, h_dot), p, out)
 
 
 @njit(cache=True)
-def rk4_step(x: np.ndarray, omega_cmd: np.ndarray, wind_ned, dt: float, p: np.ndarray) -> np.ndarray:
+def rk4_step(
+    x: np.ndarray, omega_cmd: np.ndarray, wind_ned, dt: float, p: np.ndarray
+) -> np.ndarray:
     """One classical Runge-Kutta step; the wind and commands are held over the step."""
     k1, k2, k3, k4 = np.empty(N_X), np.empty(N_X), np.empty(N_X), np.empty(N_X)
     rhs(x, omega_cmd, wind_ned, p, k1)
@@ -156,12 +179,12 @@ def rk4_step(x: np.ndarray, omega_cmd: np.ndarray, wind_ned, dt: float, p: np.nd
 def physics_step(x, motor_cmd, wind_ned, dt, p, floor_z, boxes, bounds, walls):
     """RK4, then the floor and the obstacles. Returns (x, on_floor, normal_load N, hit)."""
     omega_cmd = np.empty(4)
-    for i in range(4):  # normalised command, linear in thrust -> rotor speed set-point
-        omega_cmd[i] = p[OMEGA_MAX] * np.sqrt(min(1.0, max(0.0, motor_cmd[i])))
+    for i in range(4):
+        omega_cmd[i] = commanded_speed(motor_cmd[i], p[OMEGA_MAX])
     x = rk4_step(x, omega_cmd, (wind_ned[0], wind_ned[1], wind_ned[2]), dt, p)
     thrust = 0.0
     for i in range(4):
-        thrust += p[K_THRUST] * x[13 + i] * x[13 + i]
+        thrust += rotor_thrust(p[K_THRUST], x[13 + i])
     thrust_up = thrust * to_ned((x[6], x[7], x[8], x[9]), (0.0, 0.0, 1.0))[2]
     normal_load = p[MASS] * p[G] - thrust_up
     on_floor = ground_contact(x, floor_z, normal_load, p[FRICTION], p[MASS], dt)
@@ -171,7 +194,12 @@ def physics_step(x, motor_cmd, wind_ned, dt, p, floor_z, boxes, bounds, walls):
 
 def state_to_array(state: VehicleState) -> np.ndarray:
     x = np.empty(N_X)
-    x[POS], x[VEL], x[OMEGA], x[ROTOR] = state.pos_ned, state.vel_ned, state.omega_frd, state.rotor_speed
+    x[POS], x[VEL], x[OMEGA], x[ROTOR] = (
+        state.pos_ned,
+        state.vel_ned,
+        state.omega_frd,
+        state.rotor_speed,
+    )
     q = np.asarray(state.q_wxyz, float)
     x[QUAT] = q / np.linalg.norm(q)
     return x
@@ -182,27 +210,36 @@ class QuadrotorPhysics:
 
     params   QuadParams (sitl.params.load_vehicle)
     world    protocol.world.World or None: floor height, obstacles (solid), walls
-    state    initial VehicleState (default: at rest at the origin, or at world.start;
-             rotors stopped). Starting on or below the floor puts the vehicle on it.
+    state    initial VehicleState (default: at rest on the floor below world.start, or at
+             the origin; rotors stopped). Starting on or below the floor puts it on the floor.
     wind     object with velocity_ned(t) -> (3,) m/s (e.g. environment.Wind), or None
     """
 
     LANDED_AFTER_S = 0.1  # on the floor and pressed onto it this long -> landed
+    MAX_SUBSTEP_S = 0.0025  # longer steps are split (RK4 accuracy, contact resolution)
 
-    def __init__(self, params: QuadParams, world=None, state: VehicleState | None = None, wind=None):
+    def __init__(
+        self, params: QuadParams, world=None, state: VehicleState | None = None, wind=None
+    ):
         self.params = params
         self.world = world
         self.wind = wind
         self.p = pack_params(params)
         self.obstacles = ObstacleSet.from_world(world)
         self.floor_z = floor_height(world)
-        if state is None:
+        if state is None:  # at rest on the floor, below the world's start if it has one
             state = VehicleState()
             if world is not None and world.start is not None:
                 state.pos_ned = np.array(world.start, float)
+            state.pos_ned[2] = floor_height(world)
         self._x = state_to_array(state)
-        for name, arr in (("pos_ned", self._x[POS]), ("vel_ned", self._x[VEL]), ("q_wxyz", self._x[QUAT]),
-                          ("omega_frd", self._x[OMEGA]), ("rotor_speed", self._x[ROTOR])):
+        for name, arr in (
+            ("pos_ned", self._x[POS]),
+            ("vel_ned", self._x[VEL]),
+            ("q_wxyz", self._x[QUAT]),
+            ("omega_frd", self._x[OMEGA]),
+            ("rotor_speed", self._x[ROTOR]),
+        ):
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"state.{name}: expected finite numbers, got {arr.tolist()}")
         self.time = float(state.time)
@@ -217,12 +254,18 @@ class QuadrotorPhysics:
     def state(self) -> VehicleState:
         """A copy of the current state (built on demand)."""
         x = self._x
-        return VehicleState(x[POS].copy(), x[VEL].copy(), x[QUAT].copy(), x[OMEGA].copy(),
-                            x[ROTOR].copy(), self.time)
+        return VehicleState(
+            x[POS].copy(),
+            x[VEL].copy(),
+            x[QUAT].copy(),
+            x[OMEGA].copy(),
+            x[ROTOR].copy(),
+            self.time,
+        )
 
     @property
     def x(self) -> np.ndarray:
-        """The flat state (read-only view): pos 0:3, vel_ned 3:6, q 6:10, omega 10:13, rotors 13:17."""
+        """The flat state (read-only): pos 0:3, vel_ned 3:6, q 6:10, omega 10:13, rotors 13:17."""
         v = self._x.view()
         v.flags.writeable = False
         return v
@@ -233,20 +276,35 @@ class QuadrotorPhysics:
         return self._pressed_s >= self.LANDED_AFTER_S
 
     def wind_ned(self, t: float) -> np.ndarray:
-        return self._zero_wind if self.wind is None else np.asarray(self.wind.velocity_ned(t), float)
+        return (
+            self._zero_wind if self.wind is None else np.asarray(self.wind.velocity_ned(t), float)
+        )
 
     def step(self, motor_cmd, dt: float) -> None:
-        """Advance by dt (s) with motor commands held (normalised 0..1, saturated)."""
-        if not dt > 0.0:
-            raise ValueError(f"dt: must be a time step > 0 s, got {dt!r}")
+        """Advance by dt (s) with motor commands held (normalised 0..1, saturated).
+
+        Steps longer than MAX_SUBSTEP_S are split into equal RK4 sub-steps, so any dt keeps
+        the floor, the obstacles and the motor lag resolved.
+        """
+        if not dt > 0.0 or not np.isfinite(dt):
+            raise ValueError(f"dt: must be a finite time step > 0 s, got {dt!r}")
         cmd = self._cmd
-        cmd[:] = motor_cmd
+        try:
+            cmd[:] = motor_cmd
+        except (TypeError, ValueError):
+            raise ValueError(f"motor_cmd: expected 4 commands in 0..1, got {motor_cmd!r}") from None
         if not np.all(np.isfinite(cmd)):
             raise ValueError(f"motor_cmd: expected 4 finite commands in 0..1, got {cmd.tolist()}")
+        n = max(1, int(np.ceil(dt / self.MAX_SUBSTEP_S - 1e-9)))
+        for _ in range(n):
+            self._substep(cmd, dt / n)
+
+    def _substep(self, cmd: np.ndarray, dt: float) -> None:
         ob = self.obstacles
         self._x, on_floor, load, hit = physics_step(
             self._x, cmd, self.wind_ned(self.time + 0.5 * dt), dt, self.p, self.floor_z,
-            ob.boxes, ob.bounds, ob.walls)
+            ob.boxes, ob.bounds, ob.walls,
+        )  # fmt: skip
         self.time += dt
         self.on_floor = on_floor
         self._pressed_s = self._pressed_s + dt if (on_floor and load > 0.0) else 0.0

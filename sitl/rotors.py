@@ -14,7 +14,8 @@ u1 = -m g at hover (3.22); the rotors push along -z (FRD up), so in the model's 
 u1 = -sum T_i. We keep the mixer's first row as the positive collective thrust and
 apply the sign where the force enters the dynamics.
 
-Motor commands are normalised 0..1 and linear in thrust (PX4's THR_MDL_FAC = 1):
+Motor commands are normalised 0..1 and linear in thrust, as PX4's actuator_motors (the
+mixer's output, before THR_MDL_FAC shapes it into a motor signal):
 T_cmd,i = cmd_i k Omega_max^2, so Omega_cmd,i = Omega_max sqrt(cmd_i).
 """
 
@@ -34,25 +35,30 @@ def mixer_matrix(params: QuadParams) -> np.ndarray:
 
 
 @njit(cache=True)
-def rotor_thrust(k_thrust: float, omega_rotor: np.ndarray) -> np.ndarray:
+def rotor_thrust(k_thrust: float, omega_i: float) -> float:
     """T_i = k Omega_i^2 (3.11), N."""
-    return k_thrust * omega_rotor * omega_rotor
+    return k_thrust * omega_i * omega_i
 
 
 @njit(cache=True)
-def commanded_speed(motor_cmd: np.ndarray, omega_max: float) -> np.ndarray:
-    """Rotor speed set-points from normalised commands (saturated to 0..1), rad/s."""
-    out = np.empty(4)
-    for i in range(4):
-        c = min(1.0, max(0.0, motor_cmd[i]))
-        out[i] = omega_max * np.sqrt(c)
-    return out
+def rotor_moment(x_i: float, y_i: float, d_i: float, c_torque: float, T_i: float):
+    """One rotor's column of (3.10), times T_i: (p_i x [0, 0, -T_i]) + the spin drag torque.
+
+    The drag torque on a rotor opposes its spin (d_i e3), so the body feels -d_i c_T T_i e3.
+    """
+    return (-y_i * T_i, x_i * T_i, -d_i * c_torque * T_i)
 
 
 @njit(cache=True)
-def motor_lag(omega_cmd: np.ndarray, omega_rotor: np.ndarray, tau: float) -> np.ndarray:
+def commanded_speed(motor_cmd: float, omega_max: float) -> float:
+    """Rotor speed set-point from a normalised command (saturated to 0..1), rad/s."""
+    return omega_max * np.sqrt(min(1.0, max(0.0, motor_cmd)))
+
+
+@njit(cache=True)
+def motor_lag(omega_cmd: float, omega_i: float, tau: float) -> float:
     """Omega_dot of a first-order motor, rad/s^2."""
-    return (omega_cmd - omega_rotor) / tau
+    return (omega_cmd - omega_i) / tau
 
 
 @njit(cache=True)

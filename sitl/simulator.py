@@ -31,12 +31,13 @@ from sitl.physics import QuadrotorPhysics
 from sitl.types import VehicleState
 
 COMMANDER_RATE_HZ = 100.0
+DEFAULT_MOCAP = MocapConfig()
 
 
 class Simulator:
     def __init__(self, world: World, vehicle: str = "f450", physics_rate_hz: float = 1000.0,
                  params: dict[str, float] | None = None, signing: SigningSetup | None = None,
-                 mocap: MocapConfig | None = MocapConfig(), link_faults: FaultConfig | None = None,
+                 mocap: MocapConfig | None = DEFAULT_MOCAP, link_faults: FaultConfig | None = None,
                  start_ned: np.ndarray | None = None, wind=None, seed: int = 0):
         """``start_ned``: initial position (default: the floor below ``world.start``, or the
         floor at the bounds' centre); ``mocap`` None: no Vicon stream; ``link_faults``
@@ -60,6 +61,8 @@ class Simulator:
         self.params = ParamStore({"MPC_THR_HOVER": hover, **(params or {})})
         self.autopilot = Autopilot(self.params, pose_fault=self._pose_fault(world, start_ned))
         self.endpoint = Endpoint(self.autopilot, self.params, signing=signing)
+        self.endpoint.on_param_set = self._param_set
+        self.controller.hover_thrust = self.params.get("MPC_THR_HOVER")
         self.mocap = None if mocap is None else MocapEmitter(world.mocap, mocap, seed=seed)
         faults = link_faults if link_faults is not None and not link_faults.perfect else None
         self._faults_in = LinkFaults(faults, seed + 10) if faults else None
@@ -68,8 +71,10 @@ class Simulator:
         self._step = 0
         self._setpoint = None
         self._zero = np.zeros(4)
-        self.state = self.physics.state
-        self.endpoint.state = self.state
+
+    def _param_set(self, name: str, value: float) -> None:
+        if name == "MPC_THR_HOVER":  # the controller's thrust feed-forward follows the parameter
+            self.controller.hover_thrust = value
 
     @staticmethod
     def _pose_fault(world: World, p: np.ndarray) -> str | None:
@@ -83,6 +88,7 @@ class Simulator:
     # -- inputs ----------------------------------------------------------------------------
     def receive_mavlink(self, data: bytes, peer) -> None:
         if self._faults_in is None:
+            self.endpoint.state = self.physics.state  # BODY_NED setpoints rotate by yaw now
             self.endpoint.receive_datagram(data, peer, self.time)
         else:
             self._faults_in.push((data, peer), self.time)
@@ -97,31 +103,37 @@ class Simulator:
         physics, controller, autopilot, mocap = self.physics, self.controller, self.autopilot, \
             self.mocap
         dt = self.dt
+        faults_in, every = self._faults_in, self._commander_every
         for _ in range(n):
-            if self._faults_in is not None:
-                for data, peer in self._faults_in.pop_due(self.time):
-                    self.endpoint.receive_datagram(data, peer, self.time)
+            t = self.time
+            if faults_in is not None:
+                for data, peer in faults_in.pop_due(t):
+                    self.endpoint.state = physics.state
+                    self.endpoint.receive_datagram(data, peer, t)
             state = physics.state
-            if self._step % self._commander_every == 0:
-                was_armed = autopilot.armed
-                sp = autopilot.update(state, physics.landed, self.time)
-                if sp is None and self._setpoint is not None or not was_armed and autopilot.armed:
-                    controller.reset()
+            if self._step % every == 0:
+                sp = autopilot.update(state, physics.landed, t)
+                if sp is not None and self._setpoint is None:
+                    controller.reset()  # motors start: no integrator state from before
                 self._setpoint = sp
                 if autopilot.armed:
-                    self.endpoint.armed_time += dt * self._commander_every
-            if mocap is not None and mocap.capture_due(self.time):
-                mocap.capture(state, self.time)
+                    self.endpoint.armed_time += dt * every
+            if mocap is not None and mocap.capture_due(t):
+                mocap.capture(state, t)
             sp = self._setpoint
-            cmd = self._zero if sp is None else controller.update(state, sp, dt)
-            physics.step(cmd, dt)
+            physics.step(self._zero if sp is None else controller.update(state, sp, dt), dt)
             self._step += 1
             self.time = self._step * dt
-        self.state = physics.state
-        self.endpoint.state = self.state
+
+    @property
+    def state(self) -> VehicleState:
+        """The vehicle's current state (a copy, built on demand)."""
+        return self.physics.state
 
     # -- outputs ---------------------------------------------------------------------------
     def mavlink_datagrams(self) -> list[tuple[bytes, object]]:
+        if self.endpoint.links and self.endpoint.next_timer() <= self.time:
+            self.endpoint.state = self.physics.state  # telemetry describes the state now
         out = self.endpoint.datagrams_to_send(self.time)
         if self._faults_out is None:
             return out

@@ -33,10 +33,13 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_P
                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                 | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
 SENSORS = (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-           | M.MAV_SYS_STATUS_SENSOR_VISION_POSITION | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-           | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
+           | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+           | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
            | M.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
 FLIGHT_SW_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 0  # 0.1.0, FIRMWARE_VERSION_TYPE_DEV
+_UNKNOWN_COVARIANCE = [math.nan] + [0.0] * 20  # NaN in [0]: covariance unknown
 BATTERY_ENDURANCE_S = 900.0  # a guessed 15-minute flight battery, drained while armed
 
 
@@ -44,20 +47,23 @@ class TelemetrySchedule:
     """Per message id: the interval [s] (None: off) and the next time it is due."""
 
     def __init__(self, fast_rate_hz: float):
-        self._default: dict[int, float | None] = {}
-        self.set_fast_rate(fast_rate_hz)
+        self._default = self._defaults(fast_rate_hz)
         self.interval: dict[int, float | None] = dict(self._default)
         self._next: dict[int, float] = {mid: 0.0 for mid in self.interval}
+        self._earliest = 0.0
+
+    @staticmethod
+    def _defaults(fast_rate_hz: float) -> dict[int, float | None]:
+        return {**{m: 1.0 / v for m, v in SLOW_HZ.items()},
+                **{m: 1.0 / fast_rate_hz for m in FAST}, **{m: None for m in ON_REQUEST}}
 
     def set_fast_rate(self, hz: float) -> None:
         """The default rate of the fast messages (SIM_TEL_RATE); explicit intervals stay."""
-        old = dict(self._default)
-        self._default = {**{m: 1.0 / v for m, v in SLOW_HZ.items()},
-                         **{m: 1.0 / hz for m in FAST}, **{m: None for m in ON_REQUEST}}
-        if hasattr(self, "interval"):
-            for mid in FAST:
-                if self.interval[mid] == old.get(mid):
-                    self.interval[mid] = self._default[mid]
+        old, self._default = self._default, self._defaults(hz)
+        for mid in FAST:
+            if self.interval[mid] == old[mid]:
+                self.interval[mid] = self._default[mid]
+        self._earliest = self._recompute()
 
     def set_message_interval(self, msg_id: int, interval_us: float, now: float) -> str | None:
         """MAV_CMD_SET_MESSAGE_INTERVAL; None on success, else why it was refused."""
@@ -72,6 +78,7 @@ class TelemetrySchedule:
         else:
             return f"interval {interval_us} us invalid (-1 off, 0 default, > 0 us)"
         self._next[msg_id] = now
+        self._earliest = self._recompute()
         return None
 
     def interval_us(self, msg_id: int) -> int:
@@ -82,17 +89,23 @@ class TelemetrySchedule:
         return -1 if iv is None else int(round(iv * 1e6))
 
     def due(self, now: float) -> list[int]:
+        if now < self._earliest:
+            return []
         out = []
         for mid, iv in self.interval.items():
             if iv is not None and now >= self._next[mid]:
                 out.append(mid)
                 nxt = self._next[mid] + iv
                 self._next[mid] = nxt if nxt > now else now + iv  # never burst to catch up
+        self._earliest = self._recompute()
         return out
 
-    def next_time(self) -> float:
+    def _recompute(self) -> float:
         times = [self._next[m] for m, iv in self.interval.items() if iv is not None]
         return min(times) if times else math.inf
+
+    def next_time(self) -> float:
+        return self._earliest
 
 
 @dataclass
@@ -148,7 +161,7 @@ def build(mav, msg_id: int, v: VehicleView):
                                              *(float(c) for c in s.vel_ned))
     if msg_id == M.MAVLINK_MSG_ID_ODOMETRY:
         vel_frd = quat_to_matrix(s.q_wxyz).T @ s.vel_ned
-        cov = [math.nan] + [0.0] * 20
+        cov = _UNKNOWN_COVARIANCE
         return mav.odometry_encode(int(v.now * 1e6), M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
                                    *(float(c) for c in s.pos_ned), [float(q) for q in s.q_wxyz],
                                    *(float(c) for c in vel_frd), *(float(w) for w in s.omega_frd),

@@ -9,7 +9,7 @@ Symbols (thesis -> code)
 
 The problem solved here (all points relative to the vehicle position, metres)::
 
-    minimise    trace P                       (makes the ellipsoid large: its axes are sqrt(k/lambda_i))
+    minimise    trace P                       (a large ellipsoid: its axes are sqrt(k/lambda_i))
     subject to  f(x_i) <= -1,  i = 1..N      (vehicle points strictly inside; fixes the scale)
                 f(y_j) >=  0,  j = 1..M      (obstacle points, and virtual points on the local box)
                 P >= eps I
@@ -51,8 +51,21 @@ def lift(points: np.ndarray) -> np.ndarray:
     """(5.13): rows lift(y) with f(y) = lift(y) . z, for points (K, 3)."""
     y = np.atleast_2d(points)
     y1, y2, y3 = y[:, 0], y[:, 1], y[:, 2]
-    return np.stack([y1 * y1, y2 * y2, y3 * y3, 2 * y1 * y2, 2 * y1 * y3, 2 * y2 * y3,
-                     y1, y2, y3, np.ones(len(y))], axis=1)
+    return np.stack(
+        [
+            y1 * y1,
+            y2 * y2,
+            y3 * y3,
+            2 * y1 * y2,
+            2 * y1 * y3,
+            2 * y2 * y3,
+            y1,
+            y2,
+            y3,
+            np.ones(len(y)),
+        ],
+        axis=1,
+    )
 
 
 def unpack(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -64,7 +77,9 @@ def unpack(z: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
 # svec of P for Clarabel's PSD triangle cone: upper triangle by columns, off-diagonals * sqrt 2:
 # [P11, sqrt2 P12, P22, sqrt2 P13, sqrt2 P23, P33] in terms of z.
 _SVEC_OF_Z = np.zeros((6, N_Z))
-for row, (col, scale) in enumerate([(0, 1.0), (3, SQRT2), (1, 1.0), (4, SQRT2), (5, SQRT2), (2, 1.0)]):
+for row, (col, scale) in enumerate(
+    [(0, 1.0), (3, SQRT2), (1, 1.0), (4, SQRT2), (5, SQRT2), (2, 1.0)]
+):
     _SVEC_OF_Z[row, col] = scale
 _SVEC_I = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 1.0])
 _TRACE = np.array([1.0, 1.0, 1.0, 0, 0, 0, 0, 0, 0, 0])
@@ -79,9 +94,14 @@ def solve_clarabel(X: np.ndarray, Y: np.ndarray, eps: float = EPS_P) -> Quadrati
     b = np.concatenate([-np.ones(len(Lx)), np.zeros(len(Ly)), -eps * _SVEC_I])
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    solver = clarabel.DefaultSolver(sparse.csc_matrix((N_Z, N_Z)), _TRACE, sparse.csc_matrix(A), b,
-                                    [clarabel.NonnegativeConeT(len(Lx) + len(Ly)),
-                                     clarabel.PSDTriangleConeT(3)], settings)
+    solver = clarabel.DefaultSolver(
+        sparse.csc_matrix((N_Z, N_Z)),
+        _TRACE,
+        sparse.csc_matrix(A),
+        b,
+        [clarabel.NonnegativeConeT(len(Lx) + len(Ly)), clarabel.PSDTriangleConeT(3)],
+        settings,
+    )
     sol = solver.solve()
     status = str(sol.status).split(".")[-1]
     z = np.asarray(sol.x, float)
@@ -90,8 +110,9 @@ def solve_clarabel(X: np.ndarray, Y: np.ndarray, eps: float = EPS_P) -> Quadrati
     return QuadraticSolution(ok, P, q, r, status, "clarabel")
 
 
-def solve_cvxpy(X: np.ndarray, Y: np.ndarray, solver: str = "CLARABEL", eps: float = EPS_P,
-                **solver_options) -> QuadraticSolution:
+def solve_cvxpy(
+    X: np.ndarray, Y: np.ndarray, solver: str = "CLARABEL", eps: float = EPS_P, **solver_options
+) -> QuadraticSolution:
     """The same SDP stated in cvxpy (``solver`` "CLARABEL" or "SCS")."""
     import cvxpy as cp
 
@@ -104,14 +125,27 @@ def solve_cvxpy(X: np.ndarray, Y: np.ndarray, solver: str = "CLARABEL", eps: flo
     try:
         prob.solve(solver=solver, **solver_options)
     except cp.error.SolverError as exc:
-        return QuadraticSolution(False, np.full((3, 3), np.nan), np.full(3, np.nan), float("nan"),
-                                 f"solver error: {exc}", solver.lower())
+        return QuadraticSolution(
+            False,
+            np.full((3, 3), np.nan),
+            np.full(3, np.nan),
+            float("nan"),
+            f"solver error: {exc}",
+            solver.lower(),
+        )
     ok = prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and P.value is not None
     if not ok:
-        return QuadraticSolution(False, np.full((3, 3), np.nan), np.full(3, np.nan), float("nan"),
-                                 str(prob.status), solver.lower())
-    return QuadraticSolution(True, np.array(P.value), np.array(q.value), float(r.value),
-                             str(prob.status), solver.lower())
+        return QuadraticSolution(
+            False,
+            np.full((3, 3), np.nan),
+            np.full(3, np.nan),
+            float("nan"),
+            str(prob.status),
+            solver.lower(),
+        )
+    return QuadraticSolution(
+        True, np.array(P.value), np.array(q.value), float(r.value), str(prob.status), solver.lower()
+    )
 
 
 def solve(X: np.ndarray, Y: np.ndarray) -> QuadraticSolution:
@@ -122,33 +156,49 @@ def solve(X: np.ndarray, Y: np.ndarray) -> QuadraticSolution:
     second = solve_cvxpy(X, Y, "SCS", eps_abs=1e-7, eps_rel=1e-7, max_iters=20000)
     if second.ok:
         return second
-    return QuadraticSolution(False, first.P, first.q, first.r,
-                             f"clarabel: {first.status}; scs: {second.status}", "clarabel+scs")
+    return QuadraticSolution(
+        False,
+        first.P,
+        first.q,
+        first.r,
+        f"clarabel: {first.status}; scs: {second.status}",
+        "clarabel+scs",
+    )
 
 
-def separate_with_cuts(X: np.ndarray, Y: np.ndarray, Y_virtual: np.ndarray, k_nearest: int = 64,
-                       k_cut: int = 32, tol: float = 1e-6, max_rounds: int = 20
-                       ) -> tuple[QuadraticSolution, int]:
-    """Solve on the nearest ``k_nearest`` of Y (rows sorted nearest first), then add the
-    ``k_cut`` most violated points (f(y) < -tol) and re-solve until none violate.
+def quadratic_at(P: np.ndarray, q: np.ndarray, r: float, T: np.ndarray) -> np.ndarray:
+    """f (5.3) at the columns of T (3, K)."""
+    return ((P @ T) * T).sum(axis=0) + q @ T + r
 
-    Returns the solution and the number of re-solves. The final f separates every y in Y
+
+def separate_with_cuts(
+    X: np.ndarray,
+    T: np.ndarray,
+    Y_virtual: np.ndarray,
+    near: np.ndarray,
+    k_cut: int = 32,
+    tol: float = 1e-6,
+    max_rounds: int = 20,
+) -> tuple[QuadraticSolution, int]:
+    """Solve on the points ``near`` (column indices into T (3, M), e.g. the nearest K), then
+    add the ``k_cut`` most violated points (f(y) < -tol) and re-solve until none violate.
+
+    Returns the solution and the number of re-solves. The final f separates every column
     (f(y) >= -tol) unless the solution is not ok.
     """
-    active = np.zeros(len(Y), dtype=bool)
-    active[:k_nearest] = True
+    active = np.zeros(T.shape[1], dtype=bool)
+    active[near] = True
     for rounds in range(max_rounds + 1):
-        sol = solve(X, np.concatenate([Y[active], Y_virtual]))
+        sol = solve(X, np.concatenate([T[:, active].T, Y_virtual]))
         if not sol.ok:
             return sol, rounds
-        z = np.concatenate([[sol.P[0, 0], sol.P[1, 1], sol.P[2, 2], sol.P[0, 1], sol.P[0, 2],
-                             sol.P[1, 2]], sol.q, [sol.r]])
-        f = lift(Y) @ z
+        f = quadratic_at(sol.P, sol.q, sol.r, T)
         f[active] = np.inf
         violated = np.flatnonzero(f < -tol)
         if len(violated) == 0:
             return sol, rounds
         worst = violated[np.argsort(f[violated])[:k_cut]]
         active[worst] = True
-    return QuadraticSolution(False, sol.P, sol.q, sol.r, f"still violated after {max_rounds} cut rounds",
-                             sol.solver), max_rounds
+    return QuadraticSolution(
+        False, sol.P, sol.q, sol.r, f"still violated after {max_rounds} cut rounds", sol.solver
+    ), max_rounds

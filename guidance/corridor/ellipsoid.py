@@ -30,13 +30,17 @@ def ellipsoid_from_quadratic(P: np.ndarray, q: np.ndarray, r: float) -> Ellipsoi
     if not np.all(np.isfinite(P)) or not np.all(np.isfinite(q)) or not np.isfinite(r):
         return Failure(FailureReason.NOT_AN_ELLIPSOID, "the quadratic has non-finite coefficients")
     if eig[0] <= 0.0:
-        return Failure(FailureReason.NOT_AN_ELLIPSOID, f"P is not positive definite (eigenvalue {eig[0]:.3g})")
+        return Failure(
+            FailureReason.NOT_AN_ELLIPSOID, f"P is not positive definite (eigenvalue {eig[0]:.3g})"
+        )
     Pinv_q = np.linalg.solve(P, q)
     centre = -0.5 * Pinv_q  # (5.29)
     k = -float(r) + 0.25 * float(q @ Pinv_q)  # (5.31)
     if k <= 0.0:
-        return Failure(FailureReason.NOT_AN_ELLIPSOID,
-                       f"k = {k:.3g} <= 0 (5.31): the vehicle points are not separated from an obstacle point")
+        return Failure(
+            FailureReason.NOT_AN_ELLIPSOID,
+            f"k = {k:.3g} <= 0 (5.31): the vehicle points are not separated from an obstacle point",
+        )
     return Ellipsoid(P=P, q=q, r=float(r), centre=centre, k=k)
 
 
@@ -62,5 +66,7 @@ def sample_angles(n_theta: int, n_phi: int) -> tuple[np.ndarray, np.ndarray]:
 def sample_boundary(e: Ellipsoid, n_theta: int, n_phi: int) -> np.ndarray:
     """(5.38) at Algorithm 2's angles: points (1 + (n_theta-1)(n_phi-1), 3) on the boundary."""
     theta, phi = sample_angles(n_theta, n_phi)
-    unit = np.stack([np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi), np.sin(theta)], axis=1)
+    unit = np.stack(
+        [np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi), np.sin(theta)], axis=1
+    )
     return unit @ root_shape_inverse(e).T + e.centre

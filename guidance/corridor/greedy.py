@@ -4,7 +4,8 @@ Not in the thesis; it is the alternative chapter 5 is compared against in the be
 
     1. Seed ellipsoid at the vehicle: its first axis reaches the nearest point y_1
        (a_1 = |y_1|, along u_1); the second and third axes grow until they touch a point
-       (each capped at the local box's half-diagonal). This is the metric C^-T C^-1 = R diag(1/a^2) R^T.
+       (each capped at the local box's half-diagonal).
+       This is the metric C^-T C^-1 = R diag(1/a^2) R^T.
     2. Repeat while points remain: take the closest remaining point in that metric, put the
        plane through it tangent to the ellipsoid scaled to touch it (normal C^-T C^-1 y),
        move it toward the vehicle by the radius, and drop every point whose ball is beyond it.
@@ -16,17 +17,21 @@ Not in the thesis; it is the alternative chapter 5 is compared against in the be
     3. The local box closes the region.
 
 Every point of the crop is dropped only when a plane keeps its ball out, so the region
-excludes every inflated obstacle point by construction. Coordinates relative to the vehicle.
+excludes every inflated obstacle point by construction. Coordinates relative to the vehicle;
+point sets are (3, M) column arrays in the loops (numpy is several times faster on them
+than on (M, 3) rows with an inner dimension of 3).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from guidance.corridor.kernels import unseparated_mask
+
 
 def seed_metric(Y: np.ndarray, cap: float) -> tuple[np.ndarray, np.ndarray]:
     """Rotation R (columns u_1, u_2, u_3) and semi-axes a (3,) of the seed ellipsoid."""
-    y1 = Y[0]  # the crop is sorted nearest first
+    y1 = Y[0]  # nearest first
     a1 = float(np.linalg.norm(y1))
     u1 = y1 / a1
     t1 = Y @ u1
@@ -57,58 +62,65 @@ def seed_metric(Y: np.ndarray, cap: float) -> tuple[np.ndarray, np.ndarray]:
 PATCH_RADIUS = 0.3  # metres: the neighbourhood whose best-fit plane is a candidate
 
 
-def _candidate(Y: np.ndarray, n: np.ndarray, off: float, radius: float):
-    keep = Y @ n - off < radius - 1e-9
-    return n, off, keep
+def metric_sq(M: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """y^T M y for the columns y of T (3, K)."""
+    return ((M @ T) * T).sum(axis=0)
 
 
-def best_plane_through(Y: np.ndarray, y: np.ndarray, n_metric: np.ndarray, radius: float,
-                       margin: float) -> tuple[np.ndarray, float, np.ndarray]:
+def best_plane_through(
+    T: np.ndarray, y: np.ndarray, n_metric: np.ndarray, radius: float, margin: float
+) -> tuple[np.ndarray, float, np.ndarray]:
     """A plane keeping the ball of ``radius`` around y out and the vehicle (the origin) in.
 
-    Candidates: the metric normal through y, the Euclidean normal (along y), and the
-    best-fit plane of the points within PATCH_RADIUS of y (normal: the patch's least
-    principal direction, offset: so the whole patch is out). The candidate keeping the most
-    of Y's balls out wins among those leaving the vehicle ``margin`` inside; the Euclidean one
-    is used if none does (it always leaves the vehicle inside). Returns normal, offset and
-    the mask of points of Y still not kept out.
+    T (3, K) holds the points still to keep out, as columns. Candidates: the metric normal
+    through y, the Euclidean normal (along y), and the best-fit plane of the points within
+    PATCH_RADIUS of y (normal: the patch's least principal direction, offset: so the whole
+    patch is out). The candidate keeping the most balls out wins among those leaving the
+    vehicle ``margin`` inside; the Euclidean one is used if none does (it always leaves the
+    vehicle inside). Returns normal, offset and the mask of columns still not kept out.
     """
     cands = []
     for n in (n_metric, y):
         n = n / np.linalg.norm(n)
         cands.append((n, float(n @ y - radius)))
-    patch = Y[np.einsum("ki,ki->k", Y - y, Y - y) <= PATCH_RADIUS**2]
-    if len(patch) >= 3:
-        _, _, vt = np.linalg.svd(patch - patch.mean(axis=0), full_matrices=False)
+    d = T - y[:, None]
+    patch = T[:, (d * d).sum(axis=0) <= PATCH_RADIUS**2]
+    if patch.shape[1] >= 3:
+        _, _, vt = np.linalg.svd((patch - patch.mean(axis=1, keepdims=True)).T, full_matrices=False)
         n = vt[-1] if vt[-1] @ y >= 0 else -vt[-1]
-        cands.append((n, float(np.min(patch @ n) - radius)))
+        cands.append((n, float(np.min(n @ patch) - radius)))
     best = None
     for n, off in cands:
         if off < margin:
             continue
-        c = _candidate(Y, n, off, radius)
-        if best is None or c[2].sum() < best[2].sum():
-            best = c
+        keep = n @ T - off < radius - 1e-9
+        if best is None or keep.sum() < best[2].sum():
+            best = (n, off, keep)
     if best is None:  # only the Euclidean plane is sure to leave the vehicle inside
         n = y / np.linalg.norm(y)
-        best = _candidate(Y, n, float(n @ y - radius), radius)
+        off = float(n @ y - radius)
+        best = (n, off, n @ T - off < radius - 1e-9)
     return best
 
 
-def greedy_planes(Y: np.ndarray, radius: float, box_half: float, margin: float = 0.02
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def greedy_planes(
+    T: np.ndarray, near: np.ndarray, radius: float, box_half: float, margin: float = 0.02
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Planes (unit rows A, b, relative to the vehicle) excluding every ball of ``radius``
-    around the points Y (sorted nearest first, all farther than ``radius``); also returns the
-    seed ellipsoid's R and semi-axes."""
-    R, a = seed_metric(Y, cap=np.sqrt(3.0) * box_half)
+    around the points T (3, M) (all farther than ``radius``). ``near`` indexes the nearest
+    points, nearest first: the seed and the first pass use them; then every point still
+    inside is handled the same way until none is. Also returns the seed's R and semi-axes."""
+    R, a = seed_metric(T[:, near].T, cap=np.sqrt(3.0) * box_half)
     M = (R / a**2) @ R.T
     rows, offs = [], []
-    todo = Y
-    while len(todo):
-        j = int(np.argmin(np.einsum("ki,ij,kj->k", todo, M, todo)))
-        n, off, keep = best_plane_through(todo, todo[j], M @ todo[j], radius, margin)
-        rows.append(n)
-        offs.append(off)
-        todo = todo[keep]
-    A = np.array(rows).reshape(-1, 3)
-    return A, np.array(offs), R, a
+    todo = T[:, near]
+    while todo.shape[1]:
+        while todo.shape[1]:
+            j = int(np.argmin(metric_sq(M, todo)))
+            y = todo[:, j].copy()
+            n, off, keep = best_plane_through(todo, y, M @ y, radius, margin)
+            rows.append(n)
+            offs.append(off)
+            todo = todo[:, keep]
+        todo = T[:, unseparated_mask(np.array(rows), np.array(offs), T, radius - 1e-9)]
+    return np.array(rows).reshape(-1, 3), np.array(offs), R, a

@@ -23,7 +23,9 @@ def volume(A: np.ndarray, b: np.ndarray, interior: np.ndarray) -> float:
         return 0.0
 
 
-def slice_polygon(A: np.ndarray, b: np.ndarray, point: np.ndarray, axes: tuple[int, int]) -> np.ndarray:
+def slice_polygon(
+    A: np.ndarray, b: np.ndarray, point: np.ndarray, axes: tuple[int, int]
+) -> np.ndarray:
     """The polygon (K, 2), counter-clockwise, where the plane through ``point`` spanned by the
     two coordinate ``axes`` cuts the polytope; ``point`` must be strictly inside."""
     point = np.asarray(point, float)

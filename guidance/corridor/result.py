@@ -25,7 +25,11 @@ class Method(Enum):
 class FailureReason(Enum):
     INVALID_INPUT = "invalid_input"  # non-finite obstacle points or position
     EMPTY_CLOUD = "empty_cloud"  # no obstacle point near enough to matter: A, b = the local box
-    OBSTACLE_IN_VEHICLE = "obstacle_in_vehicle"  # a point within the vehicle radius (5.3): collision or false positive
+    # a point within the vehicle radius (5.3): a collision or a false positive
+    OBSTACLE_IN_VEHICLE = "obstacle_in_vehicle"
+    OUTSIDE_BOUNDS = (
+        "outside_bounds"  # the position is not inside the flight volume shrunk by the radius
+    )
     SOLVER_FAILED = "solver_failed"  # Clarabel and the SCS fallback both failed
     NOT_AN_ELLIPSOID = "not_an_ellipsoid"  # k <= 0 in (5.31) (Algorithm 2's abort)
 
@@ -73,9 +77,10 @@ class RegionResult:
 
     Every obstacle point inflated by the vehicle radius lies outside the region (some row
     has a_i . y - b_i >= radius), and the position is strictly inside. ``A_soft p <= b_soft``
-    are the soft rows (5.45)-(5.47): the obstacle rows moved inward by ``delta``; the local
-    box rows have no soft partner (the box is not an obstacle). ``timing`` holds seconds per
-    phase (profiling only; it never changes the region).
+    are the soft rows (5.45)-(5.47): the obstacle rows moved inward by ``delta``, and the
+    box faces cut by the flight volume's bounds; the local box's own faces have no soft
+    partner (the box is not an obstacle). The first 6 hard rows are always the box's.
+    ``timing`` holds seconds per phase (profiling only; it never changes the region).
     """
 
     ok: bool

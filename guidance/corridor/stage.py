@@ -27,7 +27,9 @@ class StageConstraints:
     f_soft: np.ndarray  # (ls,)
 
 
-def stage_constraints(region: RegionResult, n_state: int = N_STATE, n_input: int = N_INPUT) -> StageConstraints:
+def stage_constraints(
+    region: RegionResult, n_state: int = N_STATE, n_input: int = N_INPUT
+) -> StageConstraints:
     def lift(A: np.ndarray) -> np.ndarray:
         F = np.zeros((len(A), n_state))
         F[:, POS] = A
@@ -35,6 +37,13 @@ def stage_constraints(region: RegionResult, n_state: int = N_STATE, n_input: int
 
     Fx = lift(region.A)
     Fx_soft = lift(region.A_soft)
-    return StageConstraints(Fx=Fx, Fu=np.zeros((len(Fx), n_input)), f=region.b.copy(),
-                            Ff=Fx.copy(), ff=region.b.copy(), Fx_soft=Fx_soft,
-                            Fu_soft=np.zeros((len(Fx_soft), n_input)), f_soft=region.b_soft.copy())
+    return StageConstraints(
+        Fx=Fx,
+        Fu=np.zeros((len(Fx), n_input)),
+        f=region.b.copy(),
+        Ff=Fx.copy(),
+        ff=region.b.copy(),
+        Fx_soft=Fx_soft,
+        Fu_soft=np.zeros((len(Fx_soft), n_input)),
+        f_soft=region.b_soft.copy(),
+    )

@@ -23,6 +23,10 @@ N_BOX_ROWS = 18
 MAX_TILT = 0.35  # rad, roll and pitch
 MAX_VEL = (2.0, 2.0, 1.0)  # m/s, north, east, down
 MAX_TORQUE = (1.0, 1.0, 0.2)  # N m, roll, pitch, yaw
+TERMINAL_REST = False
+TERMINAL_LQR = False
+TERMINAL_VEL = 0.1  # m/s, each axis, at x_T
+TERMINAL_TILT = 0.05  # rad, roll and pitch at x_T
 
 # Weights in the thesis's convention (no 1/2): position heavy.
 Q_DIAG = np.array([10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
@@ -59,6 +63,20 @@ def _box_rows(params: VehicleParams) -> tuple[np.ndarray, np.ndarray, np.ndarray
         input_row(1 + k, 1.0, tmax)
         input_row(1 + k, -1.0, tmax)
     return np.array(Fx), np.array(Fu), np.array(f)
+
+
+def _terminal_rows(Fx_pos: np.ndarray, f_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Position polytope, |v| <= TERMINAL_VEL and |roll|, |pitch| <= TERMINAL_TILT at x_T."""
+    rows, rhs = [Fx_pos], [f_pos]
+    for i, bound in [(EULER.start, TERMINAL_TILT), (EULER.start + 1, TERMINAL_TILT)] + [
+        (VEL.start + k, TERMINAL_VEL) for k in range(3)
+    ]:
+        for sign in (1.0, -1.0):
+            row = np.zeros((1, N_STATE))
+            row[0, i] = sign
+            rows.append(row)
+            rhs.append(np.array([bound]))
+    return np.vstack(rows), np.concatenate(rhs)
 
 
 def random_quadrotor_problem(
@@ -99,7 +117,13 @@ def random_quadrotor_problem(
     Fx = np.vstack([Fx_pos, Fx_box])
     Fu = np.vstack([np.zeros((n_poly, N_INPUT)), Fu_box])
     f = np.concatenate([f_pos, f_box])
-    state_only = ~np.any(Fu != 0.0, axis=1)
+    # Terminal set: inside the position polytope, at rest (|v| <= TERMINAL_VEL, level): a set the
+    # vehicle can stay in, so the shifted plan stays feasible (recursive feasibility).
+    if TERMINAL_REST:
+        Ff, ff = _terminal_rows(Fx_pos, f_pos)
+    else:
+        state_only = ~np.any(Fu != 0.0, axis=1)
+        Ff, ff = Fx[state_only], f[state_only]
 
     direction = rng.normal(size=3)
     direction /= np.linalg.norm(direction)
@@ -108,14 +132,14 @@ def random_quadrotor_problem(
 
     Q = np.diag(Q_DIAG)
     R = np.diag(R_DIAG)
-    Qf = solve_discrete_are(model.Ad, model.Bd, Q, R)  # the LQR cost-to-go x' P x
+    Qf = solve_discrete_are(model.Ad, model.Bd, Q, R) if TERMINAL_LQR else 10.0 * Q
     Qf = 0.5 * (Qf + Qf.T)
 
     soft = {}
     if soft_margin is not None:
         soft = dict(Fx_soft=Fx_pos, f_soft=f_pos - soft_margin, Ff_soft=Fx_pos, ff_soft=f_pos - soft_margin)
     problem = MpcProblem(
-        model.Ad, model.Bd, Q, R, Qf, T, Fx, Fu, f, Fx[state_only], f[state_only],
+        model.Ad, model.Bd, Q, R, Qf, T, Fx, Fu, f, Ff, ff,
         w=model.w_bar,
         x_ref=np.tile(x_goal, (T, 1)),
         u_ref=np.tile(model.hover_input, (T, 1)),

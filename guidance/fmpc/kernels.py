@@ -85,8 +85,8 @@ def linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd, rp, homogeneous):
 
 
 @njit(cache=True)
-def add_barrier_gradient(s, ds, step, idx, val, nnz, kappa, rd):
-    """rd += kappa P' d (2.29) at the slacks s - step * ds."""
+def add_barrier_gradient(s, ds, step, idx, val, nnz, kappa, kscale, rd):
+    """rd += kappa P' d (2.29) at the slacks s - step * ds (row i weighted kappa * kscale_i)."""
     for t in range(idx.shape[0]):
         for i in range(idx.shape[1]):
             k = nnz[t, i]
@@ -138,7 +138,7 @@ def sum_squares(a):
 
 
 @njit(cache=True)
-def form_phi(Hc, s, idx, val, nnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi):
+def form_phi(Hc, s, idx, val, nnz, kappa, kscale, ss, sidx, sval, snnz, weight, rho, Phi):
     """Phi~ = 2H + kappa P' diag(d)^2 P + weight rho P~' diag(d^) P~ (2.33), (2.50)-(2.53)."""
     Phi[:] = Hc
     for t in range(idx.shape[0]):
@@ -146,7 +146,7 @@ def form_phi(Hc, s, idx, val, nnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi
             k = nnz[t, i]
             if k == 0:
                 continue
-            d2 = kappa / (s[t, i] * s[t, i])
+            d2 = kappa * kscale[t, i] / (s[t, i] * s[t, i])
             for a in range(k):
                 va = d2 * val[t, i, a]
                 for b in range(k):

@@ -41,11 +41,11 @@ MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0
 
 @njit(cache=True)
 def residual_at(step, rd_lin, drd, rp_lin, drp, s, ds, ss, dss, fidx, fval, fnnz, sidx, sval,
-                snnz, kappa, weight, rho, n, rd, rp):
+                snnz, kappa, kscale, weight, rho, n, rd, rp):
     """r at (z + step dz, nu + step dnu) into rd, rp; returns (||r_d||^2, ||r_p||^2)."""
     rd[:] = rd_lin + step * drd
     rp[:] = rp_lin + step * drp
-    add_barrier_gradient(s, ds, step, fidx, fval, fnnz, kappa, rd)
+    add_barrier_gradient(s, ds, step, fidx, fval, fnnz, kappa, kscale, rd)
     add_soft_gradient(ss, dss, step, sidx, sval, snnz, weight, rho, rd)
     mask_residual(rd, n)
     return sum_squares(rd), sum_squares(rp)
@@ -63,8 +63,8 @@ def max_feasible_step(s, ds, fnnz):
 
 
 @njit(cache=True)
-def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sval, snnz, sh,
-                 weight, rho, kappas, budgets, tol, alpha, beta, ws, stats):
+def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, kscale, sidx, sval, snnz,
+                 sh, weight, rho, kappas, budgets, tol, alpha, beta, ws, stats):
     """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||] at the end."""
     (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, col,
      dY, dnu) = ws
@@ -81,13 +81,13 @@ def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sval,
             stage_slacks(Y, sidx, sval, snnz, sh, ss)
             linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
             nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx,
-                                  fval, fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
+                                  fval, fnnz, sidx, sval, snnz, kappa, kscale, weight, rho, n, rd, rp)
             norm0 = np.sqrt(nd + np_)
             if norm0 <= tol:
                 if last:
                     code = CODE_CONVERGED
                 break
-            form_phi(Hc, s, fidx, fval, fnnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi)
+            form_phi(Hc, s, fidx, fval, fnnz, kappa, kscale, ss, sidx, sval, snnz, weight, rho, Phi)
             if not riccati_direction(Phi, rd, rp, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, col,
                                      dY, dnu):
                 stats[0] = CODE_FACTORISATION_FAILED
@@ -109,7 +109,7 @@ def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sval,
             accepted = False
             while halvings < MAX_HALVINGS:
                 nd, np_ = residual_at(step, rd_lin, drd, rp_lin, drp, s, ds, ss, dss, fidx, fval,
-                                      fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
+                                      fnnz, sidx, sval, snnz, kappa, kscale, weight, rho, n, rd, rp)
                 if np.sqrt(nd + np_) <= (1.0 - alpha * step) * norm0:
                     accepted = True
                     break
@@ -120,12 +120,13 @@ def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sval,
             Y += step * dY
             nu += step * dnu
             iterations += 1
+            kscale[:] = 1.0  # pulled rows are boosted for the first step only
     kappa = kappas[kappas.shape[0] - 1]
     stage_slacks(Y, fidx, fval, fnnz, fh, s)
     stage_slacks(Y, sidx, sval, snnz, sh, ss)
     linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
     nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx, fval, fnnz,
-                          sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
+                          sidx, sval, snnz, kappa, kscale, weight, rho, n, rd, rp)
     stats[0] = code
     stats[1] = iterations
     stats[2] = np.sqrt(nd)

@@ -14,7 +14,8 @@ Backends (``QpBackend``), each fed the OSQP form  min 1/2 z'Pz + q'z,  l <= A z 
     PIQP      proximal interior point, sparse; ``update`` of the data, no warm start.
     DAQP      dual active set on the condensed problem (states eliminated through the
               dynamics, z = M v + c, v = inputs and slacks), warm-started from the previous
-              active set via ``primal_start``. Dense, so best at small horizons.
+              solution via ``primal_start`` (which seeds the active set). Dense, so best at
+              small horizons; soft-constraint slacks become dense variables too (slow).
 
 Symbols: z (2.13) = [u_0, x_1, ..., u_{T-1}, x_T] (+ slacks of the soft constraints, after
 z); C z = b (2.16) are the rows of A with l = u; P z <= h (2.15) and the soft rows the rest.
@@ -22,7 +23,9 @@ z); C z = b (2.16) are the rows of A with l = u; P z <= h (2.15) and the soft ro
 Departures: none from the thesis (this is the exact problem (2.14)-(2.16) with (2.37)).
 ``residual_primal`` is ||max(A z - u, 0) + max(l - A z, 0)|| on the solver's answer;
 ``residual_dual`` is what the backend reports (NaN for DAQP, whose dual lives in the condensed
-space); ``iterations`` the backend's count; ``solve_time`` perf_counter around the call.
+space); ``iterations`` the backend's count; ``solve_time`` perf_counter around the backend's
+own work only (its setup or data update, and its solve), not this adapter's conversions of the
+QP (triangles, row splits, DAQP's condensing), which a tuned caller would do once.
 """
 
 from __future__ import annotations
@@ -69,8 +72,8 @@ class ExactMPC:
         try:
             self.backend = QpBackend(backend)
         except ValueError:
-            raise InvalidInputError(
-                f"backend: expected one of {[b.value for b in QpBackend]}, got {backend!r}") from None
+            names = [b.value for b in QpBackend]
+            raise InvalidInputError(f"backend: expected one of {names}, got {backend!r}") from None
         self.eps = DEFAULT_EPS[self.backend] if eps is None else float(eps)
         if not np.isfinite(self.eps) or self.eps <= 0:
             raise InvalidInputError(f"eps: must be a finite number > 0, got {eps!r}")
@@ -86,22 +89,23 @@ class ExactMPC:
         """Solve the QP at state x0 (n,); ``problem`` swaps in new data of the same size."""
         if problem is not None:
             if not isinstance(problem, MpcProblem):
-                raise InvalidInputError(f"problem: expected MpcProblem, got {type(problem).__name__}")
-            if (problem.T, problem.n, problem.m) != (self.problem.T, self.problem.n, self.problem.m):
+                kind = type(problem).__name__
+                raise InvalidInputError(f"problem: expected MpcProblem, got {kind}")
+            old = self.problem
+            if (problem.T, problem.n, problem.m) != (old.T, old.n, old.m):
                 raise InvalidInputError("problem: must keep T, n and m of the solver's problem")
             self.problem = problem
         x0 = as_array("x0", x0, (self.problem.n,))
         qp = self.problem.to_qp(x0)
-        t0 = time.perf_counter()
-        z, status, iters, r_dual = self._impl.solve(qp)
-        elapsed = time.perf_counter() - t0
+        z, status, iters, r_dual, elapsed = self._impl.solve(qp)
         if z is None or not np.all(np.isfinite(z)):
             raise SolverError(f"{self.backend.value}: no solution (status {status.value})")
         Az = qp.A @ z
         viol = np.maximum(Az - qp.u, 0.0) + np.maximum(qp.l - Az, 0.0)
         u, x = qp.split(z)
-        return MpcSolution(u=u, x=x, iterations=int(iters), residual_primal=float(np.linalg.norm(viol)),
-                           residual_dual=float(r_dual), solve_time=elapsed, status=status)
+        return MpcSolution(u=u, x=x, status=status, iterations=int(iters),
+                           residual_primal=float(np.linalg.norm(viol)),
+                           residual_dual=float(r_dual), solve_time=elapsed)
 
 
 # ---------------------------------------------------------------------------- backends
@@ -147,6 +151,7 @@ class _Clarabel:
         import clarabel
 
         P, A, b, key = self._data(qp)
+        t0 = time.perf_counter()
         if (self.solver is not None and key == self.key and _same_pattern(P, self.P)
                 and _same_pattern(A, self.A)):
             self.solver.update(P=P.data, q=qp.q, A=A.data, b=b)
@@ -157,11 +162,13 @@ class _Clarabel:
             s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = self.owner.eps
             s.max_iter = min(self.owner.max_iter, 500)
             cones = [clarabel.ZeroConeT(key[0]), clarabel.NonnegativeConeT(key[1])]
+            t0 = time.perf_counter()
             self.solver = clarabel.DefaultSolver(P, qp.q, A, b, cones, s)
         self.P, self.A, self.key = P, A, key
         r = self.solver.solve()
-        status = str(r.status)
-        return np.asarray(r.x), _status(status, "Solved"), r.iterations, r.r_dual
+        seconds = time.perf_counter() - t0
+        status = _status(str(r.status), "Solved")
+        return np.asarray(r.x), status, r.iterations, r.r_dual, seconds
 
 
 class _Osqp:
@@ -173,6 +180,7 @@ class _Osqp:
 
         P, A = _triu(qp.P), sp.csc_matrix(qp.A)
         A.sort_indices()
+        t0 = time.perf_counter()
         if self.solver is not None and _same_pattern(P, self.P) and _same_pattern(A, self.A):
             self.solver.update(q=qp.q, l=qp.l, u=qp.u, Px=P.data, Ax=A.data)
         else:
@@ -182,7 +190,9 @@ class _Osqp:
                               polishing=False, warm_starting=True, max_iter=self.owner.max_iter)
         self.P, self.A = P, A
         r = self.solver.solve(raise_error=False)  # failures are statuses here
-        return np.asarray(r.x), _status(r.info.status, "solved"), r.info.iter, r.info.dual_res
+        seconds = time.perf_counter() - t0
+        status = _status(r.info.status, "solved")
+        return np.asarray(r.x), status, r.info.iter, r.info.dual_res, seconds
 
 
 class _Piqp:
@@ -201,6 +211,7 @@ class _Piqp:
         for M in (Aeq, G):
             M.sort_indices()
         data = dict(c=qp.q, b=qp.u[eq], h_l=qp.l[~eq], h_u=qp.u[~eq])
+        t0 = time.perf_counter()
         if (self.solver is not None and np.array_equal(eq, self.eq) and _same_pattern(P, self.P)
                 and _same_pattern(Aeq, self.Aeq) and _same_pattern(G, self.G)):
             self.solver.update(P=P, A=Aeq, G=G, **data)
@@ -213,9 +224,10 @@ class _Piqp:
             self.solver.setup(P, A=Aeq, G=G, **data)
         self.P, self.Aeq, self.G, self.eq = P, Aeq, G, eq
         status = self.solver.solve()
+        seconds = time.perf_counter() - t0
         info = self.solver.result.info
         status = _status(str(status), str(piqp.PIQP_SOLVED))
-        return np.asarray(self.solver.result.x), status, info.iter, info.dual_res
+        return np.asarray(self.solver.result.x), status, info.iter, info.dual_res, seconds
 
 
 class _Daqp:
@@ -231,6 +243,7 @@ class _Daqp:
         self.owner = owner
         self.cache = None
         self.v_prev = None
+        self.model = None
 
     def _layout(self, qp):
         pr = self.owner.problem
@@ -258,9 +271,11 @@ class _Daqp:
             M[v_idx] = np.eye(len(v_idx))
             M[s_idx] = -lu.solve(Ev)
             self.cache = (key, A, lu, M, s_idx, A[~eq].toarray() @ M, None, None)
+            self.model = None
         key, A_, lu, M, s_idx, AinM, P_prev, H = self.cache
         Pd = qp.P.toarray()
-        if P_prev is None or not np.array_equal(Pd, P_prev):
+        new_H = P_prev is None or not np.array_equal(Pd, P_prev)
+        if new_H:
             H = M.T @ Pd @ M
             H = 0.5 * (H + H.T)
             self.cache = (key, A_, lu, M, s_idx, AinM, Pd, H)
@@ -270,18 +285,26 @@ class _Daqp:
         Ac = A[~eq] @ c
         bu = np.minimum(qp.u[~eq] - Ac, BIG)
         bl = np.maximum(qp.l[~eq] - Ac, -BIG)
-        sense = np.zeros(len(bu), dtype=np.int32)
-        kw = dict(primal_tol=self.owner.eps, iter_limit=self.owner.max_iter)
-        if self.v_prev is not None:
-            kw["primal_start"] = self.v_prev
-        v, _, flag, info = daqp.solve(H, f, AinM, bu, bl, sense, **kw)
+        t0 = time.perf_counter()
+        if self.model is None or new_H:
+            # A fresh workspace, seeded with the previous solution's active set.
+            self.model = daqp.Model()
+            self.model.setup(H, f, AinM, bu, bl, np.zeros(len(bu), dtype=np.int32),
+                             primal_start=self.v_prev)
+            self.model.settings = {"primal_tol": self.owner.eps,
+                                   "iter_limit": self.owner.max_iter}
+        else:
+            # Same H and A: new f and bounds; the workspace keeps its working set (warm start).
+            self.model.update(f=f, bupper=bu, blower=bl)
+        v, _, flag, info = self.model.solve()
+        seconds = time.perf_counter() - t0
         v = np.asarray(v)
         self.v_prev = v
         # DAQP exit flags: 1 optimal, 2 soft optimal, -1 infeasible, -2 cycling, -3 unbounded,
         # -4 iteration limit.
         status = {1: SolveStatus.SOLVED, 2: SolveStatus.SOLVED, -1: SolveStatus.INFEASIBLE,
                   -4: SolveStatus.ITERATION_LIMIT}.get(int(flag), SolveStatus.FAILED)
-        return M @ v + c, status, info["iterations"], np.nan
+        return M @ v + c, status, info["iterations"], np.nan, seconds
 
 
 _BACKENDS = {QpBackend.CLARABEL: _Clarabel, QpBackend.OSQP: _Osqp, QpBackend.PIQP: _Piqp,

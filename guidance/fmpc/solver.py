@@ -104,6 +104,7 @@ class FastMPC:
         self._cold_schedule = (np.array(levels + [s.kappa]),
                                np.array([s.cold_iterations] * len(levels) + [s.iterations],
                                         dtype=np.int64))
+        self.boost = 1e5
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
@@ -131,6 +132,7 @@ class FastMPC:
         if self._changed(problem, _HARD):
             self._hard = layout.stage_rows(problem, soft=False)
             self._h_work = self._hard.h.copy()
+            self._kscale = np.ones_like(self._h_work)
         if self._changed(problem, _SOFT):
             self._soft = layout.stage_rows(problem, soft=True)
         self._weight = problem.soft_weight
@@ -192,10 +194,13 @@ class FastMPC:
         hard, soft = self._hard, self._soft
         h = self._h_work
         h[:] = hard.h
-        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
+        kscale = self._kscale
+        kscale[:] = 1.0
+        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps,
+                              kscale, self.boost)
         stats = self._stats
         newton_solve(Y, nu, self._Hc, self._gc, Gi, Gj, Gv, self._w, hard.idx, hard.val, hard.nnz,
-                     h, soft.idx, soft.val, soft.nnz, soft.h, self._weight, self._rho, kappas,
+                     h, kscale, soft.idx, soft.val, soft.nnz, soft.h, self._weight, self._rho, kappas,
                      budgets, s.tol, s.alpha, s.beta, self._ws, stats)
         code = int(stats[0])
         n, T = p.n, p.T

@@ -19,6 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+MIRROR = False
+
 
 @njit(cache=True)
 def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
@@ -45,7 +47,7 @@ def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
 
 
 @njit(cache=True)
-def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
+def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps, kscale, boost):
     """Make every active hard row strictly satisfied (module docstring); returns rows relaxed.
 
     ``h`` is the solve's working copy of the right-hand sides: relaxed rows are changed in it.
@@ -56,7 +58,7 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
     for t in range(T + 1):
         lo = n if t == 0 else 0
         hi = n if t == T else nz
-        for _ in range(sweeps):
+        for sweep in range(sweeps):
             moved = False
             for i in range(idx.shape[1]):
                 k = nnz[t, i]
@@ -71,7 +73,11 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
                         norm2 += val[t, i, j] * val[t, i, j]
                 if s > 0.0 or norm2 == 0.0:
                     continue
-                step = (s - margin * np.sqrt(norm2)) / norm2
+                target = margin * np.sqrt(norm2)
+                if sweep == 0 and MIRROR:
+                    target -= s  # mirror the violation: room for the step that restores C z = b
+                step = (s - target) / norm2
+                kscale[t, i] = boost
                 for j in range(k):
                     c = idx[t, i, j]
                     if lo <= c < hi:

@@ -16,6 +16,10 @@ Symbols (thesis -> code)
     gamma (4.9)          ``gamma`` (m): radius beyond which the goal pull is capped
     s_t                  ``goal_scale`` (T,): the reweighting factor min(1, gamma / ||e_t||)
 
+The obstacle points are those nearest the previous plan's stage positions and are held
+constant within a solve, as the thesis does; the hard and soft constraints of the problem
+(a room box, later the corridor) keep the vehicle from touching what attracts it.
+
 One quadratic per stage. Goal tracking plus attraction is a sum of two quadratics in x_t,
     (x - x_g)' W (x - x_g) + w (p - o)' N (p - o) = (x - c)' (W + w S'NS) (x - c) + const,
 (N = I for POINT, n n' for SURFACE) with the combined reference c = x_g + delta,
@@ -26,9 +30,9 @@ only, otherwise a 12x12 pseudo-inverse. The constant is dropped (it does not mov
 minimiser).
 
 Departures from the thesis
-    (4.9) taken literally caps z_g itself, so the goal term becomes the constant gamma^2
-    weight outside the radius and its pull vanishes far from the goal; the thesis's stated
-    intent is a pull of bounded magnitude. We implement that intent as a Huber-like cost on
+    (4.9) taken literally caps z_g itself: outside the radius ||z_g|| = gamma whatever z is,
+    so (for an isotropic H) the goal term is constant there and its pull vanishes far from
+    the goal; the thesis's stated intent (section 4.3) is a pull of bounded magnitude. We implement that intent as a Huber-like cost on
     the position error e_t = p_t - g_t: e'We within gamma, linear growth beyond. It stays a
     QP each tick through the half-quadratic (IRLS) majorizer: beyond gamma, the goal
     position weight becomes W * gamma / ||e_t|| at the previous plan's e_t, whose gradient
@@ -39,7 +43,9 @@ Departures from the thesis
     ``Attraction.SURFACE`` is our addition: a point cloud samples the surface, and the isotropic
     pull of (4.3) toward a sample point also anchors the vehicle along the surface (to the
     sample nearest the previous plan), which stalls wall following once the goal's pull along
-    the wall falls below w_obs times half the sample spacing. The normal-only quadratic has the
+    the wall falls below 2 w_obs times half the sample spacing (in the box scenario, 5 cm
+    samples: stuck 8 cm short of the first corner, never turning it; tests/guidance/
+    test_box_scenario.py). The normal-only quadratic has the
     same value and gradient as (4.3) at the plan's position (it is the distance to the tangent
     plane, as in point-to-plane ICP) and no tangential anchor. POINT stays the default.
     The thesis's (4.8) uses diag(d~)^2 for the soft term; that belongs to the solver
@@ -90,7 +96,8 @@ class TacticalWeights:
         for name in ("gamma", "attraction_range"):
             v = float(getattr(self, name))
             if np.isnan(v) or v <= 0.0:
-                raise InvalidInputError(f"{name}: must be > 0 (inf allowed), got {getattr(self, name)!r}")
+                raise InvalidInputError(
+                    f"{name}: must be > 0 (inf allowed), got {getattr(self, name)!r}")
             object.__setattr__(self, name, v)
         object.__setattr__(self, "w_obs", w)
         try:
@@ -155,7 +162,8 @@ class TacticalCost:
     pos         slice of the position in the state (default: guidance.model.POS)
     """
 
-    def __init__(self, Q, Qf, weights: TacticalWeights, obstacles=None, *, pos: slice = POS) -> None:
+    def __init__(self, Q, Qf, weights: TacticalWeights, obstacles=None, *,
+                 pos: slice = POS) -> None:
         Q = as_array("Q", Q, (None, None))
         n = Q.shape[0]
         Qf = as_array("Qf", Qf, (n, n))
@@ -165,7 +173,8 @@ class TacticalCost:
             if np.linalg.eigvalsh(W).min() < -1e-10 * max(1.0, np.abs(W).max()):
                 raise InvalidInputError(f"{name}: must be positive semidefinite")
         if not isinstance(weights, TacticalWeights):
-            raise InvalidInputError(f"weights: expected TacticalWeights, got {type(weights).__name__}")
+            kind = type(weights).__name__
+            raise InvalidInputError(f"weights: expected TacticalWeights, got {kind}")
         idx = np.arange(n)[pos]
         if len(idx) != 3:
             raise InvalidInputError(f"pos: expected a slice of 3 state entries, got {pos!r}")
@@ -174,6 +183,10 @@ class TacticalCost:
         self._tree, self._points = _as_tree(obstacles)
         other = np.setdiff1d(np.arange(n), idx)
         self._decoupled = all(np.all(W[np.ix_(idx, other)] == 0.0) for W in (Q, Qf))
+        # Position blocks positive definite: every stage's block stays so (s_t > 0), and the
+        # 3x3 systems are solved directly rather than by pseudo-inverse.
+        self._pos_definite = all(np.linalg.eigvalsh(W[np.ix_(idx, idx)]).min() > 0.0
+                                 for W in (Q, Qf))
 
     # ------------------------------------------------------------------ queries
     def nearest_obstacles(self, pos_ned: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -235,7 +248,8 @@ class TacticalCost:
             N[attracted] = np.eye(3)
         else:
             normal = plan[attracted] - obs[attracted]
-            normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), np.finfo(float).tiny)
+            length = np.linalg.norm(normal, axis=1, keepdims=True)
+            normal /= np.maximum(length, np.finfo(float).tiny)
             N[attracted] = normal[:, :, None] * normal[:, None, :]
         W[np.ix_(np.arange(T), p, p)] += w[:, None, None] * N  # attraction w S'NS
         x_ref = np.zeros((T, n))
@@ -254,9 +268,11 @@ class TacticalCost:
         p = self._pos
         if self._decoupled:
             delta = np.zeros_like(rhs)
-            rows = np.flatnonzero(np.abs(rhs[:, p]).sum(axis=1) > 0.0)
-            Wpp_pinv = np.linalg.pinv(W[np.ix_(rows, p, p)], hermitian=True)
-            delta[np.ix_(rows, p)] = np.einsum("tij,tj->ti", Wpp_pinv, rhs[np.ix_(rows, p)])
+            Wpp, b = W[:, p][:, :, p], rhs[:, p]
+            if self._pos_definite:
+                delta[:, p] = np.linalg.solve(Wpp, b[..., None])[..., 0]
+            else:
+                delta[:, p] = np.einsum("tij,tj->ti", np.linalg.pinv(Wpp, hermitian=True), b)
             return delta
         return np.einsum("tij,tj->ti", np.linalg.pinv(W, hermitian=True), rhs)
 

@@ -53,9 +53,9 @@ class CoverCost:
     """
 
     rho_t: float = 10.0
-    rho_c: float = 8.0
+    rho_c: float = 9.0
     f_max: float = 1.0
-    d_thr: float = 1.5
+    d_thr: float = 2.0
     k: float = 1.0
 
     def __post_init__(self) -> None:

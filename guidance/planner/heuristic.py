@@ -1,30 +1,36 @@
-"""Heuristics of the planner: a straight-line time bound and an obstacle-aware one.
+"""Heuristics of the planner: a straight-line time bound and an obstacle-aware cost-to-go field.
 
 Symbols
-    D(p)      distance-to-goal field: 26-connected Dijkstra (m) over traversable voxels, from every
-              voxel within tol + half a voxel diagonal of the goal (computed once per goal)
+    rate(d)   the searched cost per second at distance d is rho_T' + rho_c (F_max - F(d)) (cost.py);
+              rate_min = rate(d_min), d_min = vehicle radius + half a voxel diagonal, the least
+              distance of any collision-free sample
+    W(c)      cost-to-goal field: 26-connected Dijkstra over traversable voxels from every voxel
+              within tol + half a voxel diagonal of the goal, a step a -> b costing
+              |b - a| min(r(a), r(b)) / v_max with r(c) = rate(max(D(c) - sqrt3 res, d_min)) and
+              D the map's distance field (computed once per goal)
     ratio     the most a 26-connected (chamfer) path can exceed the straight line: the max over
               directions of (d1 - d2) + sqrt2 (d2 - d3) + sqrt3 d3 with d sorted (~1.0824)
-    slack     sqrt(3) res: the start's voxel centre and the goal's seeds sit up to half a voxel
-              diagonal each from the true points
-    rate      the searched cost per second is at least rho_T' + rho_c (F_max - F(d_min))
-              (cost.py): every free sample has d > d_min = vehicle radius + half diagonal
-    h(p)      rate * max(|p - goal| - tol, (D(p) - slack) / ratio) / v_max
+    slack     sqrt(3) res rate_max / v_max: the start's voxel centre and the goal's seeds sit up
+              to half a voxel diagonal each from the true points
+    h(p)      EUCLIDEAN: rate_min (|p - goal| - tol) / v_max  (MPL's straight-line time bound)
+              OBSTACLE_AWARE: max(that, (W(p) - slack) / ratio)
 
-Why it is a lower bound. |v| <= v_max, so covering a path of length L takes at least L / v_max
-seconds, each costing at least ``rate``. The Euclidean term is exact. For the field: a point q
-the vehicle may occupy has interpolated distance > r + hd; its own voxel's centre is within
-sqrt(3) res of every corner of the interpolation stencil and the distance field is 1-Lipschitz,
-so that voxel has distance > r - hd. Voxels with distance > r - hd are therefore a superset of
-every voxel a flyable path visits ("traversable"), and D over them is a relaxation. The chamfer
-metric exceeds the Euclidean one by at most ``ratio``. (A path grazing a voxel corner can
-visit a zig-zag of voxels; that the chamfer length of the shortest traversable chain stays
-within ratio * L + slack is the approximation here. tests/guidance/test_planner_heuristic.py
-checks h against the true cost-to-go on sampled lattice nodes.)
+Why it is a lower bound. |v| <= v_max, so a path of length L takes at least L / v_max seconds;
+a second spent at distance d costs at least rate(d). A point q the vehicle may occupy has
+interpolated distance > r + hd, and every stencil value is within sqrt(3) res of its own
+voxel's (the field is 1-Lipschitz), so that voxel has D > r - hd ("traversable": a superset of
+every voxel a flyable path visits) and q's distance is >= D(c) - sqrt3 res (so r(c) bounds the
+rate there from below). W over traversable voxels is thus a relaxation, and the chamfer metric
+exceeds the Euclidean one by at most ``ratio``. (A path grazing voxel corners can visit a
+zig-zag of voxels; that the shortest traversable chain stays within ratio * L + slack is the
+approximation here. tests/guidance/test_planner_heuristic.py checks h against the true
+cost-to-go on sampled lattice nodes.) Departure from MPL: its heuristics ignore obstacles and
+the potential; with the cover cost the plain bound (rate_min, ~1/5 of the rate in the open)
+leaves A* exploring most of the room, which this field avoids.
 
 The obstacle-aware h is admissible but not exactly consistent (voxel quantisation lets it
-drop by up to about sqrt(3) res between neighbours); the A* here re-opens nodes, so it stays
-optimal. LPA* is exact with the Euclidean h (consistent), see lpastar.py.
+drop by a little more than an edge costs); the A* here re-opens nodes, so it stays optimal.
+LPA* is exact with the Euclidean h (consistent), see lpastar.py.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from enum import Enum
 import numpy as np
 
 from guidance.obstacle_map import ObstacleMap
+from guidance.planner.cost import CoverCost
 from guidance.planner.kernels import grid_dijkstra
 
 
@@ -74,34 +81,30 @@ class Heuristic:
     """What the kernel needs to evaluate h at any point (see the module docstring)."""
 
     kind: HeuristicKind
-    field: np.ndarray  # (nx, ny, nz) metres; (1, 1, 1) zeros for EUCLIDEAN
+    field: np.ndarray  # (nx, ny, nz) cost-to-goal W; (1, 1, 1) zeros for EUCLIDEAN
     goal: np.ndarray
     tol: float
-    rate: float
+    rate: float  # rate_min, cost per s
     v_max: float
-    slack: float
+    slack: float  # cost units
     ratio: float
     origin: np.ndarray
     resolution: float
 
-    def distance_bound(self, p) -> np.ndarray:
-        """Lower bound (m) on the flyable path length from points p (K, 3) to the goal ball."""
+    def value(self, p) -> np.ndarray:
+        """h at points p (K, 3), cost units; inf where the field shows no path."""
         p = np.atleast_2d(np.asarray(p, float))
-        lb = np.maximum(np.linalg.norm(p - self.goal, axis=1) - self.tol, 0.0)
+        h = self.rate * np.maximum(np.linalg.norm(p - self.goal, axis=1) - self.tol, 0.0) / self.v_max
         if self.kind is HeuristicKind.OBSTACLE_AWARE:
             idx = np.floor((p - self.origin) / self.resolution).astype(np.int64)
             idx = np.clip(idx, 0, np.array(self.field.shape) - 1)
-            D = self.field[idx[:, 0], idx[:, 1], idx[:, 2]]
-            lb = np.maximum(lb, (D - self.slack) / self.ratio)
-        return lb
-
-    def value(self, p) -> np.ndarray:
-        """h(p), cost units."""
-        return self.rate * self.distance_bound(p) / self.v_max
+            W = self.field[idx[:, 0], idx[:, 1], idx[:, 2]]
+            h = np.maximum(h, (W - self.slack) / self.ratio)
+        return h
 
     def reachable(self, p) -> bool:
         """False when the relaxed voxel graph already shows no path from p to the goal."""
-        return bool(np.all(np.isfinite(self.distance_bound(p))))
+        return bool(np.all(np.isfinite(self.value(p))))
 
 
 def traversable(omap: ObstacleMap) -> np.ndarray:
@@ -109,22 +112,32 @@ def traversable(omap: ObstacleMap) -> np.ndarray:
     return omap.distance > omap.vehicle_radius - omap.grid.half_diagonal - 1e-6
 
 
-def build_heuristic(omap: ObstacleMap, goal: GoalRegion, kind: HeuristicKind, rate: float,
-                    v_max: float) -> Heuristic:
-    """The heuristic for one goal: computes the distance-to-goal field when obstacle-aware."""
+def build_heuristic(omap: ObstacleMap, goal: GoalRegion, kind: HeuristicKind, cost: CoverCost,
+                    v_max: float, region: np.ndarray | None = None) -> Heuristic:
+    """The heuristic for one goal: computes the cost-to-goal field when obstacle-aware.
+
+    ``region``: optional grid-shaped bool mask the search is confined to (a refinement tube).
+    """
     res = omap.resolution
+    g = omap.grid
+    d_min = omap.vehicle_radius + g.half_diagonal
+    rate_min = cost.far_rate_floor(d_min)
+    rate_max = cost.rho_time + cost.rho_c * cost.f_max
     if kind is HeuristicKind.OBSTACLE_AWARE:
-        trav = traversable(omap)
-        g = omap.grid
+        trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
         hi = np.minimum(g.index(goal.p + goal.tol_p + res)[0] + 1, np.array(g.shape))
         ii, jj, kk = np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij")
         cand = np.stack([ii.ravel(), jj.ravel(), kk.ravel()], axis=1)
         near = np.linalg.norm(g.centres(cand) - goal.p, axis=1) <= goal.tol_p + g.half_diagonal
         sources = cand[near].astype(np.int64)
-        field = grid_dijkstra(trav, sources, res) if len(sources) else np.full(g.shape, np.inf)
+        d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
+        rate = (cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))) / v_max
+        field = (grid_dijkstra(trav, sources, res, rate) if len(sources)
+                 else np.full(g.shape, np.inf))
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(kind=kind, field=field, goal=np.asarray(goal.p, float), tol=float(goal.tol_p),
-                     rate=float(rate), v_max=float(v_max), slack=np.sqrt(3) * res,
-                     ratio=CHAMFER_RATIO, origin=omap.grid.origin, resolution=res)
+                     rate=float(rate_min), v_max=float(v_max),
+                     slack=np.sqrt(3) * res * rate_max / v_max, ratio=CHAMFER_RATIO,
+                     origin=g.origin, resolution=res)

@@ -5,17 +5,18 @@ One call evaluates all edges out of a node (``expand``) or into one (``predecess
 Lattice nodes are packed into one int64 (``encode``), so the Python side hashes plain ints.
 
 ``edge`` per primitive (state p0, v0, a0, held input u for tau):
-    samples t_i = i tau / (I - 1), i = 0..I-1, I chosen so the spacing along the path is
-    below resolution / 2 (thin walls cannot fall between samples);
+    collision samples uniform in time, spaced below resolution / 2 along the path (thin walls
+    cannot fall between them), skipped where the last interpolated clearance already covers
+    them; cover samples t_i = i tau / (I - 1), i = 0..I-1 (I = COVER_SAMPLES);
     valid      every sample inside the flight box, clearance d(p_i) - d_min > 0, |v_i| <= v_max,
                and (JRK) |a| <= a_max per axis at the end (a is linear in t);
     j_q        |u|^2 tau                                              (6.8)
     far        sum_i w_i (F_max - F(d(p_i))), trapezoid weights      (6.12), cost.py (b)
     cost       j_q + rho_time tau + rho_c far
     keys       integer lattice keys of the end state (rounded; exact on the lattice)
-    h          heuristic of the end state: rate * max(|p - goal| - tol, (D(p) - slack) / ratio)
-               / v_max, D the distance-to-goal field (heuristic.py), or inf when D says the
-               goal is unreachable from there.
+    h          heuristic of the end state: max(rate (|p - goal| - tol) / v_max, (W(p) - slack) /
+               ratio), W the cost-to-goal field (heuristic.py), or inf when W says the goal is
+               unreachable from there.
 The trilinear interpolation matches ``ObstacleMap.distance_at`` (scipy map_coordinates,
 order 1, mode "nearest", -inf outside the bounds).
 """
@@ -58,10 +59,11 @@ def trilinear(dist, origin, res, lo, hi, p0, p1, p2):
 F_TAU, F_RES, F_DMIN, F_VMAX, F_AMAX, F_FMAX, F_DTHR, F_K, F_RHOC, F_RHOT = range(10)
 F_DP, F_DV, F_DA, F_TOLP, F_TOLV, F_TOLA, F_SLACK, F_RATIO, F_HRATE = range(10, 19)
 N_FP = 19
-I_JERK, I_BP, I_BV, I_BA, I_FIELD = range(5)
-N_IP = 5
+I_JERK, I_BP, I_BV, I_BA, I_FIELD, I_TUBE = range(6)
+N_IP = 6
 G_ORIGIN, G_LO, G_HI, G_BOXLO, G_BOXHI, G_ANCHOR, G_GOAL = range(7)
 SQRT3 = np.sqrt(3.0)
+COVER_SAMPLES = 5  # I of (6.12): samples of the cover integral per primitive
 
 
 @njit(cache=True)
@@ -108,11 +110,13 @@ def key_state(key, fp, ip, geo):
 
 
 @njit(cache=True)
-def edge(p0, v0, a0, u, fp, ip, geo, dist, out_p, out_v, out_a):
+def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     """One primitive from (p0, v0, a0) holding u for tau. Returns (valid, j_q, far) and writes
-    the end state. Samples are uniform in time, at most resolution / 2 apart along the path;
-    where the field shows d > d_thr the next samples within (d - d_thr) / sqrt(3) of path
-    (the interpolant's Lipschitz bound) are known free with F = 0 and are not interpolated."""
+    the end state. Collision samples are uniform in time, at most resolution / 2 apart along
+    the path; a sample within (d - d_min) / sqrt(3) of path length of the last interpolated one
+    (the interpolant's Lipschitz bound) is known free and not interpolated. Every m-th sample
+    is one of the COVER_SAMPLES samples of the cover integral (6.12).
+    With ip[I_TUBE] set, every sample's voxel must also be set in ``tube`` (refine.py)."""
     jerk = ip[I_JERK] == 1
     tau = fp[F_TAU]
     vmax = fp[F_VMAX]
@@ -131,15 +135,20 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, out_p, out_v, out_a):
         speed = max(np.sqrt(v0[0] ** 2 + v0[1] ** 2 + v0[2] ** 2), np.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
         if speed > vmax * (1 + 1e-9):
             return False, 0.0, 0.0
-    n = max(int(np.ceil(speed * tau / (0.5 * fp[F_RES]) - 1e-9)) + 1, 5)
+    # n = m (I - 1) + 1 collision samples, every m-th one also a cover sample of (6.12)
+    n_cover = COVER_SAMPLES
+    m = max(int(np.ceil(speed * tau / (0.5 * fp[F_RES]) / (n_cover - 1) - 1e-9)), 1)
+    n = m * (n_cover - 1) + 1
     dt = tau / (n - 1)
+    dt_c = tau / (n_cover - 1)
     step = speed * dt  # path length bound between samples
     lo, hi = geo[G_LO], geo[G_HI]
     blo, bhi = geo[G_BOXLO], geo[G_BOXHI]
     fmax, dthr, kpow, dmin = fp[F_FMAX], fp[F_DTHR], fp[F_K], fp[F_DMIN]
     vmax2 = vmax * vmax * (1 + 1e-9)
     far = 0.0
-    free_for = -1.0  # path length still known free and beyond d_thr
+    safe = -1.0  # path length from the last interpolated sample known collision-free
+    since = 0.0
     for i in range(n):
         t = i * dt
         t2 = t * t / 2
@@ -155,21 +164,31 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, out_p, out_v, out_a):
             w2 = v0[2] + b2 * t + j2 * t * t / 2
             if w0 * w0 + w1 * w1 + w2 * w2 > vmax2:
                 return False, 0.0, 0.0
-        w = dt / 2 if (i == 0 or i == n - 1) else dt
-        if free_for >= 0.0:
-            free_for -= step
-            if free_for >= 0.0:
-                far += w * fmax
-                continue
+        if ip[I_TUBE]:
+            o = geo[G_ORIGIN]
+            r = fp[F_RES]
+            ix = min(max(int(np.floor((x0 - o[0]) / r)), 0), tube.shape[0] - 1)
+            iy = min(max(int(np.floor((x1 - o[1]) / r)), 0), tube.shape[1] - 1)
+            iz = min(max(int(np.floor((x2 - o[2]) / r)), 0), tube.shape[2] - 1)
+            if not tube[ix, iy, iz]:
+                return False, 0.0, 0.0
+        cover = i % m == 0
+        since += step
+        if not cover and since < safe:
+            continue  # within the clearance of the last interpolated sample: free
         d = trilinear(dist, geo[G_ORIGIN], fp[F_RES], lo, hi, x0, x1, x2)
         if d - dmin <= 0.0:
             return False, 0.0, 0.0
-        if d > dthr:
-            free_for = (d - dthr) / SQRT3
-            far += w * fmax
-        else:
-            free_for = -1.0
-            far += w * (fmax - fmax * (1.0 - d / dthr) ** kpow)
+        safe = (d - dmin) / SQRT3
+        since = 0.0
+        if cover:
+            w = dt_c / 2 if (i == 0 or i == n - 1) else dt_c
+            if d >= dthr:
+                far += w * fmax
+            elif kpow == 1.0:
+                far += w * fmax * d / dthr
+            else:
+                far += w * (fmax - fmax * (1.0 - d / dthr) ** kpow)
     out_p[0] = p0[0] + v0[0] * tau + b0 * tau * tau / 2 + j0 * tau**3 / 6
     out_p[1] = p0[1] + v0[1] * tau + b1 * tau * tau / 2 + j1 * tau**3 / 6
     out_p[2] = p0[2] + v0[2] * tau + b2 * tau * tau / 2 + j2 * tau**3 / 6
@@ -187,9 +206,10 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, out_p, out_v, out_a):
 
 @njit(cache=True)
 def heuristic_at(p, fp, ip, geo, field):
-    """h(p) (heuristic.py): inf when the distance-to-goal field says unreachable."""
+    """h(p) (heuristic.py): inf when the cost-to-goal field says unreachable."""
     g = geo[G_GOAL]
     lb = max(np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2) - fp[F_TOLP], 0.0)
+    h = fp[F_HRATE] * lb / fp[F_VMAX]
     if ip[I_FIELD]:
         nx, ny, nz = field.shape
         o = geo[G_ORIGIN]
@@ -200,8 +220,8 @@ def heuristic_at(p, fp, ip, geo, field):
         D = field[ix, iy, iz]
         if not np.isfinite(D):
             return np.inf
-        lb = max(lb, (D - fp[F_SLACK]) / fp[F_RATIO])
-    return fp[F_HRATE] * lb / fp[F_VMAX]
+        h = max(h, (D - fp[F_SLACK]) / fp[F_RATIO])
+    return h
 
 
 @njit(cache=True)
@@ -214,7 +234,7 @@ def in_goal(p, v, a, fp, geo):
 
 
 @njit(cache=True)
-def expand(p, v, a, U, fp, ip, geo, dist, field):
+def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
     """All edges out of state (p, v, a) under inputs U (M, 3).
 
     Returns (valid, keys, cost, j_q, far, h, goal) per input; ``keys`` are the packed end keys.
@@ -235,7 +255,7 @@ def expand(p, v, a, U, fp, ip, geo, dist, field):
     ka = np.empty(3, np.int64)
     anchor = geo[G_ANCHOR]
     for m in range(M):
-        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, p1, v1, a1)
+        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
         if not ok:
             continue
         hm = heuristic_at(p1, fp, ip, geo, field)
@@ -257,14 +277,14 @@ def expand(p, v, a, U, fp, ip, geo, dist, field):
 
 
 @njit(cache=True)
-def expand_key(key, U, fp, ip, geo, dist, field):
+def expand_key(key, U, fp, ip, geo, dist, field, tube):
     """``expand`` from a packed lattice key."""
     p, v, a = key_state(key, fp, ip, geo)
-    return expand(p, v, a, U, fp, ip, geo, dist, field)
+    return expand(p, v, a, U, fp, ip, geo, dist, field, tube)
 
 
 @njit(cache=True)
-def predecessors(key, KU, U, fp, ip, geo, dist, field):
+def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
     """Lattice predecessors of ``key``: under input m, pred m reaches key (inverse step).
 
     Returns (valid (M,), pred keys (M,), cost (M,)) of the edges pred -> key."""
@@ -295,7 +315,7 @@ def predecessors(key, KU, U, fp, ip, geo, dist, field):
         if k0 < 0:
             continue
         p, v, a = key_state(k0, fp, ip, geo)
-        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, p1, v1, a1)
+        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
         if not ok:
             continue
         valid[m] = True
@@ -305,10 +325,12 @@ def predecessors(key, KU, U, fp, ip, geo, dist, field):
 
 
 @njit(cache=True)
-def grid_dijkstra(traversable, sources, res):
-    """Shortest 26-connected path length (m) from any source voxel over traversable voxels.
+def grid_dijkstra(traversable, sources, res, rate):
+    """Cheapest 26-connected path from any source voxel over traversable voxels.
 
-    traversable (nx, ny, nz) bool; sources (S, 3) int64. Unreached voxels stay +inf.
+    traversable (nx, ny, nz) bool; sources (S, 3) int64; rate (nx, ny, nz) cost per metre of
+    each voxel (ones: path length in m). A step between neighbours a, b costs
+    |b - a| min(rate[a], rate[b]). Unreached voxels stay +inf.
     """
     nx, ny, nz = traversable.shape
     out = np.full((nx, ny, nz), np.inf)
@@ -339,7 +361,7 @@ def grid_dijkstra(traversable, sources, res):
                 continue
             if not traversable[a, b, c]:
                 continue
-            nd = d + w[n]
+            nd = d + w[n] * min(rate[i, j, k], rate[a, b, c])
             if nd < out[a, b, c]:
                 out[a, b, c] = nd
                 heapq.heappush(heap, (nd, (a * ny + b) * nz + c))

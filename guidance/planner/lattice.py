@@ -57,7 +57,7 @@ class LatticeGraph:
         self.U = np.ascontiguousarray(prims.u, float)
         self.KU = np.ascontiguousarray(prims.k_u, np.int64)
         self._box = (box_min, box_max)
-        self._omap = omap
+        self.set_tube(None)
         self.set_heuristic(heuristic)
         self.set_map(omap)
         if self.step.on_lattice:
@@ -96,6 +96,11 @@ class LatticeGraph:
         self.fp = fp
         self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
 
+    def set_tube(self, tube: np.ndarray | None) -> None:
+        """Restrict every sample to voxels set in ``tube`` (grid-shaped bool), or lift it (None)."""
+        self.tube = np.ones((1, 1, 1), np.bool_) if tube is None else np.ascontiguousarray(tube, np.bool_)
+        self.ip[K.I_TUBE] = int(tube is not None)
+
     def set_heuristic(self, heuristic: Heuristic) -> None:
         self.heuristic = heuristic
         self.field = np.ascontiguousarray(heuristic.field, dtype=np.float64)
@@ -128,8 +133,9 @@ class LatticeGraph:
         """Kernel output for every input out of ``key``: (valid, keys, cost, j_q, far, h, goal)."""
         if key == START:
             return K.expand(self.start_p, self.start_v, self.start_a, self.step.u, self.fp,
-                            self.ip, self.geo, self.dist, self.field)
-        return K.expand_key(key, self.U, self.fp, self.ip, self.geo, self.dist, self.field)
+                            self.ip, self.geo, self.dist, self.field, self.tube)
+        return K.expand_key(key, self.U, self.fp, self.ip, self.geo, self.dist, self.field,
+                            self.tube)
 
     def successors(self, key: int):
         """(keys, costs, h, goal flags, input indices) of the valid edges out of ``key``."""
@@ -142,7 +148,7 @@ class LatticeGraph:
         if key == START:
             return []  # nothing leads back into an off-lattice start
         valid, pk, cost = K.predecessors(key, self.KU, self.U, self.fp, self.ip, self.geo,
-                                         self.dist, self.field)
+                                         self.dist, self.field, self.tube)
         idx = np.flatnonzero(valid)
         out = list(zip(pk[idx].tolist(), cost[idx].tolist(), idx.tolist()))
         if self.start_key == START:

@@ -56,9 +56,7 @@ def make_graph(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig, start_
     prims = make_primitives(config.control, config.limits, config.tau, config.n_per_axis)
     goal = GoalRegion(p=np.asarray(goal_p, float), tol_p=config.goal_tol_p,
                       tol_v=config.goal_tol_v, tol_a=config.goal_tol_v)
-    d_min = omap.vehicle_radius + omap.grid.half_diagonal
-    rate = config.cost.far_rate_floor(d_min)
-    heur = build_heuristic(omap, goal, config.heuristic, rate, config.limits.v_max)
+    heur = build_heuristic(omap, goal, config.heuristic, config.cost, config.limits.v_max)
     graph = LatticeGraph(omap, prims, config.cost, goal, heur, start_p,
                          np.zeros(3) if start_v is None else start_v, start_a,
                          box_min=config.box_min, box_max=config.box_max)

@@ -58,9 +58,12 @@ class BoxScenarioConfig:
     T: int = 30  # horizon, stages
     dt: float = 0.05  # s
     max_time: float = 15.0  # s, a run stops here if it has not reached the goal
-    hard_margin: float = 0.30  # m, hard position box inside the walls
+    # The corner goal is 0.35 m from both walls: it lies 2 cm inside the soft box, several
+    # 1/soft_rho, so the fast MPC's smoothed penalty (2.39) does not push the vehicle off it.
+    hard_margin: float = 0.28  # m, hard position box inside the walls
     soft_margin: float = 0.05  # m, delta of (5.47): soft box inside the hard one
     soft_weight: float = 20.0  # exact-penalty weight of the soft rows (per metre)
+    soft_rho: float = 200.0  # 1/m, smoothing of the soft penalty in the fast MPC (2.39)
     max_tilt: float = 0.35  # rad, roll and pitch
     max_speed: float = 1.0  # m/s, each velocity component
     max_torque: tuple[float, float, float] = (1.0, 1.0, 0.2)  # N m
@@ -82,7 +85,7 @@ class BoxScenarioConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.T, int) or self.T < 2:
             raise InvalidInputError(f"T: expected an integer >= 2, got {self.T!r}")
-        for name in ("dt", "max_time", "hard_margin", "soft_margin", "soft_weight", "max_tilt",
+        for name in ("dt", "max_time", "hard_margin", "soft_margin", "soft_weight", "soft_rho", "max_tilt",
                      "max_speed", "q_pos", "q_att", "q_vel", "q_rate", "r_thrust", "r_torque",
                      "terminal_factor", "gamma", "goal_tolerance", "hold_time", "wall_spacing"):
             positive(name, getattr(self, name))
@@ -234,7 +237,7 @@ def build_problem(world: World, config: BoxScenarioConfig, model: DiscreteModel,
         model.Ad, model.Bd, Q, R, Qf, T, Fx, Fu_all, f, Fx[state_rows], f[state_rows],
         w=model.w_bar, x_ref=np.tile(x_goal, (T, 1)), u_ref=np.tile(model.hover_input, (T, 1)),
         Fx_soft=Fs, Fu_soft=np.zeros((6, N_INPUT)), f_soft=fs, Ff_soft=Fs, ff_soft=fs,
-        soft_weight=config.soft_weight,
+        soft_weight=config.soft_weight, soft_rho=config.soft_rho,
     )
 
 
@@ -315,7 +318,8 @@ def run_box_scenario(config: BoxScenarioConfig | None = None,
                                goal_ned=world.goal("corner").copy())
     for b in behaviours:
         if progress is not None:
-            progress(f"box scenario: flying '{b.value}' with the {config.controller.value} controller")
+            progress(f"box scenario: flying '{b.value}' "
+                     f"with the {config.controller.value} controller")
         run = run_behaviour(b, config, world, progress)
         result.runs[b] = run
         if progress is not None:

@@ -67,7 +67,8 @@ def plot_box_scenario(result, path: Path) -> None:
                            hi[0] - lo[0] - 2 * margin, fill=False, ls="--", color="0.6",
                            label=f"hard limit ({margin:.2f} m)"))
     for behaviour, run in result.runs.items():
-        label = f"{LABELS.get(behaviour.value, behaviour.value)}: mean {run.mean_wall_distance:.2f} m"
+        name = LABELS.get(behaviour.value, behaviour.value)
+        label = f"{name}: mean {run.mean_wall_distance:.2f} m"
         ax.plot(run.pos_ned[:, 1], run.pos_ned[:, 0], lw=2, label=label)
     ax.plot(result.start_ned[1], result.start_ned[0], "ko", label="start")
     ax.plot(result.goal_ned[1], result.goal_ned[0], "k*", ms=14, label="goal")

@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 
 from guidance.errors import InvalidInputError
+from guidance.fmpc.tactical import Attraction
+from guidance.model import quadrotor_model
 from guidance.scenarios.box import (
     Behaviour,
     BoxScenarioConfig,
@@ -14,7 +16,6 @@ from guidance.scenarios.box import (
     run_box_scenario,
     wall_points,
 )
-from guidance.model import quadrotor_model
 from protocol.world import load_world
 
 
@@ -85,6 +86,18 @@ def test_exact_controller_gives_the_same_behaviour():
     goal_run = run_behaviour(Behaviour.GOAL, cfg)
     assert run.reached and not run.left_room
     assert run.mean_wall_distance < 0.7 * goal_run.mean_wall_distance
+
+
+def test_point_attraction_stalls_on_sampled_walls_where_surface_attraction_does_not():
+    """Why the scenario uses Attraction.SURFACE (guidance.fmpc.tactical): with the thesis's
+    isotropic pull toward the nearest wall sample, the tangential anchor to that sample stops
+    the vehicle before the corner; the goal is never reached."""
+    cfg = BoxScenarioConfig(attraction=Attraction.POINT, max_time=8.0)
+    stuck = run_behaviour(Behaviour.CAPPED, cfg)
+    assert not stuck.reached
+    tail = stuck.pos_ned[-40:]
+    assert np.ptp(tail, axis=0).max() < 1e-3  # at rest
+    assert np.linalg.norm(tail[-1] - load_world("box_room").goal("corner")) > 1.0
 
 
 def test_scenario_geometry_and_problem():

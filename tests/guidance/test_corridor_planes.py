@@ -42,8 +42,9 @@ def test_samples_lie_on_the_boundary_at_algorithm_2_angles():
     assert len(x) == 1 + (n_theta - 1) * (n_phi - 1)
     np.testing.assert_allclose(e.f(x), 0.0, atol=1e-10)  # on (5.23)
     theta, phi = sample_angles(n_theta, n_phi)
-    expected = CENTRE + AXES * np.stack([np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi),
-                                         np.sin(theta)], axis=1)
+    expected = CENTRE + AXES * np.stack(
+        [np.cos(theta) * np.cos(phi), np.cos(theta) * np.sin(phi), np.sin(theta)], axis=1
+    )
     np.testing.assert_allclose(x, expected, atol=1e-12)  # (5.38) for a diagonal P
     assert theta.min() == pytest.approx(-np.pi / 2) and theta.max() == pytest.approx(0.0)
     assert len(np.unique(np.round(x, 9), axis=0)) == len(x)  # no duplicate samples
@@ -54,8 +55,14 @@ def test_tangent_planes_are_the_closed_form_ones():
     x = sample_boundary(e, 3, 5)
     A, b = tangent_plane(e, x)
     theta, phi = sample_angles(3, 5)
-    n = np.stack([np.cos(theta) * np.cos(phi) / AXES[0], np.cos(theta) * np.sin(phi) / AXES[1],
-                  np.sin(theta) / AXES[2]], axis=1)
+    n = np.stack(
+        [
+            np.cos(theta) * np.cos(phi) / AXES[0],
+            np.cos(theta) * np.sin(phi) / AXES[1],
+            np.sin(theta) / AXES[2],
+        ],
+        axis=1,
+    )
     n_unit = n / np.linalg.norm(n, axis=1, keepdims=True)
     np.testing.assert_allclose(A, n_unit, atol=1e-12)
     np.testing.assert_allclose(b, n_unit @ CENTRE + 1.0 / np.linalg.norm(n, axis=1), atol=1e-12)

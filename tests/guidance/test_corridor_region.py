@@ -3,8 +3,13 @@
 import numpy as np
 import pytest
 
-from guidance.corridor import (FailureReason, Method, RegionKeeper, generate_region,
-                               stage_constraints)
+from guidance.corridor import (
+    FailureReason,
+    Method,
+    RegionKeeper,
+    generate_region,
+    stage_constraints,
+)
 from guidance.corridor.polytope import depth_inside, volume
 from guidance.errors import InvalidInputError
 from guidance.model import N_INPUT, N_STATE
@@ -25,9 +30,18 @@ def _assert_safe(region, points, radius=RADIUS):
     # The region stays in the local box.
     box = np.abs(region.A @ np.eye(3)).max()
     assert box == pytest.approx(1.0)
-    # Soft rows (5.47): the obstacle rows moved in by delta.
-    np.testing.assert_allclose(region.b_soft, region.b[6:] - 0.1)
-    np.testing.assert_array_equal(region.A_soft, region.A[6:])
+    # Soft rows (5.47): hard rows (all the obstacle rows) moved in by delta.
+    n_obstacle_rows = region.n_planes - 6
+    assert len(region.b_soft) >= n_obstacle_rows
+    np.testing.assert_allclose(
+        region.b_soft[-n_obstacle_rows:] if n_obstacle_rows else [], region.b[6:] - 0.1
+    )
+    np.testing.assert_array_equal(
+        region.A_soft[len(region.b_soft) - n_obstacle_rows :], region.A[6:]
+    )
+    for a, b in zip(region.A_soft, region.b_soft, strict=True):
+        match = np.all(np.isclose(region.A, a), axis=1) & np.isclose(region.b, b + 0.1)
+        assert match.any()
 
 
 def _free_positions(world, m, n, seed, clearance):
@@ -44,7 +58,9 @@ def test_shipped_scenes_at_many_positions(name, method):
     m = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=RADIUS, surface_spacing=0.05)
     positions = _free_positions(world, m, 25, seed=7, clearance=RADIUS + 0.01)
     if name == "lwall_cage":  # and the corner where the legs meet, on the open side
-        positions = np.vstack([positions, [[5.6, 4.2, -0.8], [6.8, 3.8, -1.0], [6.7, 3.9, -0.6], [5.7, 4.9, -1.2]]])
+        positions = np.vstack(
+            [positions, [[5.6, 4.2, -0.8], [6.8, 3.8, -1.0], [6.7, 3.9, -0.6], [5.7, 4.9, -1.2]]]
+        )
     assert len(positions) >= 20
     for p in positions:
         region = generate_region(m, p, method=method)
@@ -53,8 +69,14 @@ def test_shipped_scenes_at_many_positions(name, method):
         _assert_safe(region, m.points)
         # Every world box point is separated too (not just the samples): the box corners.
         for box in world.obstacles:
-            corners = np.array([[x, y, z] for x in (box.min[0], box.max[0])
-                                for y in (box.min[1], box.max[1]) for z in (box.min[2], box.max[2])])
+            corners = np.array(
+                [
+                    [x, y, z]
+                    for x in (box.min[0], box.max[0])
+                    for y in (box.min[1], box.max[1])
+                    for z in (box.min[2], box.max[2])
+                ]
+            )
             assert not np.any(region.contains(corners))
 
 
@@ -75,7 +97,9 @@ def test_sdp_ellipsoid_separates_every_cropped_point_and_holds_the_vehicle():
     rng = np.random.default_rng(5)
     cloud = rng.uniform(-2.0, 2.0, size=(300, 3))
     cloud = cloud[np.linalg.norm(cloud, axis=1) > 0.5]
-    region = generate_region(cloud, np.zeros(3), method="sdp", vehicle_radius=RADIUS, k_nearest=3, k_cut=4)
+    region = generate_region(
+        cloud, np.zeros(3), method="sdp", vehicle_radius=RADIUS, k_nearest=3, k_cut=4
+    )
     e = region.ellipsoid
     near = cloud[np.max(np.abs(cloud), axis=1) <= 2.0 + RADIUS]
     assert np.all(e.f(near) >= -1e-6 * e.k)
@@ -111,8 +135,14 @@ def test_solver_failure_is_a_typed_value(monkeypatch):
     from guidance.corridor import discrimination
 
     def broken(X, Y):
-        return discrimination.QuadraticSolution(False, np.full((3, 3), np.nan), np.full(3, np.nan),
-                                                float("nan"), "NumericalError", "clarabel+scs")
+        return discrimination.QuadraticSolution(
+            False,
+            np.full((3, 3), np.nan),
+            np.full(3, np.nan),
+            float("nan"),
+            "NumericalError",
+            "clarabel+scs",
+        )
 
     monkeypatch.setattr(discrimination, "solve", broken)
     out = generate_region(np.array([[1.0, 0.0, 0.0]]), np.zeros(3), method="sdp")
@@ -149,3 +179,25 @@ def test_stage_constraints_act_on_position_only():
         assert np.all(s.Fx @ x <= s.f) == region.contains(x[:3])[0]
     np.testing.assert_allclose(s.Fx_soft[:, :3], region.A_soft)
     np.testing.assert_allclose(s.f_soft, region.b_soft)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_bounds_cut_the_local_box_to_the_flight_volume(method):
+    world = load_world("lwall_cage")  # its floor z = 0 is a bound, not an obstacle
+    m = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=RADIUS)
+    bounds = (world.bounds.min, world.bounds.max)
+    p = np.array([6.8, 3.8, -0.5])
+    region = generate_region(m, p, method=method, bounds=bounds)
+    _assert_safe(region, m.points)
+    # Every vertex of the region keeps the vehicle's ball inside the flight volume.
+    from guidance.corridor.polytope import vertices
+
+    v = vertices(region.A, region.b, p)
+    assert np.all(v >= world.bounds.min + RADIUS - 1e-9) and np.all(
+        v <= world.bounds.max - RADIUS + 1e-9
+    )
+    assert v[:, 2].max() == pytest.approx(-RADIUS)  # the floor, moved up by the radius
+    floor_soft = np.all(np.isclose(region.A_soft, [0.0, 0.0, 1.0]), axis=1)
+    assert region.b_soft[floor_soft] == pytest.approx(-RADIUS - 0.1)  # and it has a soft partner
+    out = generate_region(m, np.array([6.8, 3.8, -0.1]), method=method, bounds=bounds)
+    assert not out.ok and out.reason.code is FailureReason.OUTSIDE_BOUNDS

@@ -2,9 +2,15 @@
 
 import numpy as np
 
-from guidance.corridor.discrimination import lift, separate_with_cuts, solve_clarabel, solve_cvxpy, unpack
+from guidance.corridor.discrimination import (
+    lift,
+    separate_with_cuts,
+    solve_clarabel,
+    solve_cvxpy,
+    unpack,
+)
 from guidance.corridor.ellipsoid import ellipsoid_from_quadratic
-from guidance.corridor.pruning import box_points, crop, vehicle_points
+from guidance.corridor.pruning import box_points, crop, nearest_first, vehicle_points
 
 
 def _cloud(seed: int, n: int) -> np.ndarray:
@@ -12,7 +18,12 @@ def _cloud(seed: int, n: int) -> np.ndarray:
     # Two walls meeting in a corner, with noise: the free space is a corner, not a sphere.
     a = np.column_stack([rng.uniform(-1.5, 1.5, n), np.full(n, 0.7), rng.uniform(-1.5, 1.5, n)])
     b = np.column_stack([np.full(n, -0.5), rng.uniform(-1.5, 1.5, n), rng.uniform(-1.5, 1.5, n)])
-    return crop(np.vstack([a, b]) + rng.normal(scale=0.02, size=(2 * n, 3)), np.zeros(3), 2.3)
+    return crop(
+        np.vstack([a, b]) + rng.normal(scale=0.02, size=(2 * n, 3)),
+        np.zeros(3),
+        np.full(3, -2.3),
+        np.full(3, 2.3),
+    ).T
 
 
 def _normalised(sol):
@@ -25,11 +36,13 @@ def test_lift_evaluates_the_quadratic():
     z = rng.normal(size=10)
     P, q, r = unpack(z)
     y = rng.normal(size=(7, 3))
-    np.testing.assert_allclose(lift(y) @ z, np.einsum("ki,ij,kj->k", y, P, y) + y @ q + r, atol=1e-12)
+    np.testing.assert_allclose(
+        lift(y) @ z, np.einsum("ki,ij,kj->k", y, P, y) + y @ q + r, atol=1e-12
+    )
 
 
 def test_clarabel_direct_cvxpy_clarabel_and_scs_agree():
-    Y = np.vstack([_cloud(2, 40), box_points(2.25)])
+    Y = np.vstack([_cloud(2, 40), box_points(-2.25, 2.25)])
     X = vehicle_points(0.2)
     direct = solve_clarabel(X, Y)
     via_cvxpy = solve_cvxpy(X, Y, "CLARABEL")
@@ -41,8 +54,20 @@ def test_clarabel_direct_cvxpy_clarabel_and_scs_agree():
         np.testing.assert_allclose(c, c0, atol=2e-3)
         np.testing.assert_allclose(S, S0, atol=2e-3 * np.abs(S0).max())
     # The solution satisfies its constraints and is optimal against a feasible competitor.
-    z = np.concatenate([[direct.P[0, 0], direct.P[1, 1], direct.P[2, 2], direct.P[0, 1],
-                         direct.P[0, 2], direct.P[1, 2]], direct.q, [direct.r]])
+    z = np.concatenate(
+        [
+            [
+                direct.P[0, 0],
+                direct.P[1, 1],
+                direct.P[2, 2],
+                direct.P[0, 1],
+                direct.P[0, 2],
+                direct.P[1, 2],
+            ],
+            direct.q,
+            [direct.r],
+        ]
+    )
     assert np.all(lift(X) @ z <= -1 + 1e-6) and np.all(lift(Y) @ z >= -1e-6)
     assert np.linalg.eigvalsh(direct.P)[0] >= 0.01 - 1e-7
     d_min = np.linalg.norm(Y, axis=1).min()
@@ -52,8 +77,9 @@ def test_clarabel_direct_cvxpy_clarabel_and_scs_agree():
 
 def test_the_optimum_moves_with_the_points():
     # trace P and the constraints do not change under a translation, so the optimum of the
-    # translated problem is the translated ellipsoid (the literal thesis form has no unique optimum).
-    Y = np.vstack([_cloud(3, 30), box_points(2.25)])
+    # translated problem is the translated ellipsoid (the literal thesis form has no unique
+    # optimum).
+    Y = np.vstack([_cloud(3, 30), box_points(-2.25, 2.25)])
     X = vehicle_points(0.2)
     shift = np.array([3.0, -1.0, 0.5])
     a = solve_clarabel(X, Y)
@@ -66,12 +92,17 @@ def test_the_optimum_moves_with_the_points():
 
 def test_cuts_reproduce_the_full_solve_and_separate_every_point():
     Y = _cloud(4, 600)
-    X, V = vehicle_points(0.2), box_points(2.25)
-    cut, rounds = separate_with_cuts(X, Y, V, k_nearest=16, k_cut=8)
+    X, V = vehicle_points(0.2), box_points(-2.25, 2.25)
+    cut, rounds = separate_with_cuts(X, Y.T, V, near=nearest_first(Y.T, 16), k_cut=8)
     full = solve_clarabel(X, np.vstack([Y, V]))
     assert cut.ok and full.ok
-    z = np.concatenate([[cut.P[0, 0], cut.P[1, 1], cut.P[2, 2], cut.P[0, 1], cut.P[0, 2], cut.P[1, 2]],
-                        cut.q, [cut.r]])
+    z = np.concatenate(
+        [
+            [cut.P[0, 0], cut.P[1, 1], cut.P[2, 2], cut.P[0, 1], cut.P[0, 2], cut.P[1, 2]],
+            cut.q,
+            [cut.r],
+        ]
+    )
     assert np.all(lift(Y) @ z >= -1e-6)
     c0, S0 = _normalised(full)
     c, S = _normalised(cut)

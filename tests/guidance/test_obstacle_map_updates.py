@@ -11,8 +11,14 @@ LO, HI = np.array([0.0, 0.0, -2.0]), np.array([4.0, 3.0, 0.0])
 
 
 def _rebuilt(m: ObstacleMap) -> ObstacleMap:
-    return ObstacleMap(m.points, m.bounds_min, m.bounds_max, resolution=m.resolution,
-                       vehicle_radius=m.vehicle_radius, solid=m._solid)
+    return ObstacleMap(
+        m.points,
+        m.bounds_min,
+        m.bounds_max,
+        resolution=m.resolution,
+        vehicle_radius=m.vehicle_radius,
+        solid=m._solid,
+    )
 
 
 def _assert_same_as_rebuild(m: ObstacleMap) -> None:
@@ -34,8 +40,10 @@ def _box_of_differences(before: np.ndarray, after: np.ndarray) -> VoxelBox:
 
 
 def _contains(outer: VoxelBox, inner: VoxelBox) -> bool:
-    return inner.is_empty or (all(a <= b for a, b in zip(outer.lo, inner.lo))
-                              and all(a >= b for a, b in zip(outer.hi, inner.hi)))
+    return inner.is_empty or (
+        all(a <= b for a, b in zip(outer.lo, inner.lo, strict=True))
+        and all(a >= b for a, b in zip(outer.hi, inner.hi, strict=True))
+    )
 
 
 def test_random_adds_and_removals_equal_full_rebuild():
@@ -49,7 +57,9 @@ def test_random_adds_and_removals_equal_full_rebuild():
             change = m.add_points(cluster)
         else:
             c = rng.uniform(LO, HI)
-            change = m.remove_points_in_box(c - rng.uniform(0.1, 0.8, 3), c + rng.uniform(0.1, 0.8, 3))
+            change = m.remove_points_in_box(
+                c - rng.uniform(0.1, 0.8, 3), c + rng.uniform(0.1, 0.8, 3)
+            )
         _assert_same_as_rebuild(m)
         # The returned box covers every voxel whose occupancy or distance changed.
         assert _contains(change, _box_of_differences(before_d, m.distance))

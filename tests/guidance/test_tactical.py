@@ -5,6 +5,7 @@ import pytest
 
 from guidance.errors import InvalidInputError
 from guidance.fmpc.tactical import (
+    Attraction,
     TacticalCost,
     TacticalWeights,
     huber_goal_cost,
@@ -35,12 +36,14 @@ def quad(x, W, ref):
     return float(e @ W @ e)
 
 
-@pytest.mark.parametrize("Q", [diag_Q(), coupled_Q(1)], ids=["decoupled", "coupled"])
-def test_combined_quadratic_equals_goal_plus_attraction_up_to_a_constant(Q):
+@pytest.mark.parametrize("attraction", list(Attraction), ids=lambda a: a.value)
+@pytest.mark.parametrize("Q", [diag_Q(), diag_Q(q_pos=0.0), coupled_Q(1)],
+                         ids=["decoupled", "no-position-weight", "coupled"])
+def test_combined_quadratic_equals_goal_plus_attraction_up_to_a_constant(Q, attraction):
     rng = np.random.default_rng(0)
     T, w_obs = 6, 2.5
     pts = rng.uniform(-3, 3, size=(40, 3))
-    cost = TacticalCost(Q, 3.0 * Q, TacticalWeights(w_obs=w_obs), pts)
+    cost = TacticalCost(Q, 3.0 * Q, TacticalWeights(w_obs=w_obs, attraction=attraction), pts)
     goal = rng.uniform(-1, 1, size=(T, 3))
     prev = rng.normal(size=(T, n))
     terms = cost.terms(np.zeros(n), goal, T, previous_x=prev)
@@ -54,13 +57,43 @@ def test_combined_quadratic_equals_goal_plus_attraction_up_to_a_constant(Q):
         x_goal = np.zeros(n)
         x_goal[POS] = goal[t]
         o = terms.obstacle_ned[t]
+        normal = (plan[t] - o) / np.linalg.norm(plan[t] - o)
+        N = np.eye(3) if attraction is Attraction.POINT else np.outer(normal, normal)
         diffs = []
         for _ in range(5):
             x = rng.normal(scale=2.0, size=n)
-            separate = quad(x, W_goal, x_goal) + w_obs * float(np.sum((x[POS] - o) ** 2))
+            separate = quad(x, W_goal, x_goal) + w_obs * float((x[POS] - o) @ N @ (x[POS] - o))
             combined = quad(x, terms.stage_weight(t), terms.x_ref[t])
             diffs.append(combined - separate)
         np.testing.assert_allclose(diffs, diffs[0], atol=1e-8 * max(1.0, abs(diffs[0])))
+
+
+def test_surface_attraction_matches_point_attraction_at_the_plan():
+    """Same value and gradient at the linearisation point; no pull along the surface."""
+    Q = diag_Q(q_pos=2.0)
+    pts = np.array([[0.0, 0.0, -1.0]])
+    prev = np.zeros((3, n))
+    prev[:, POS] = [0.3, 0.4, -1.0]
+    goal = np.array([3.0, -1.0, -1.0])
+    t_point, t_surf = (TacticalCost(Q, Q, TacticalWeights(w_obs=1.5, attraction=a), pts)
+                       .terms(np.zeros(n), goal, 3, previous_x=prev) for a in Attraction)
+
+    def value_and_gradient(terms, p):
+        x = np.zeros(n)
+        x[POS] = p
+        W, e = terms.stage_weight(0), x - terms.x_ref[0]
+        return float(e @ W @ e), (2.0 * W @ e)[POS]
+
+    p0 = prev[0, POS]
+    (v1, g1), (v2, g2) = value_and_gradient(t_point, p0), value_and_gradient(t_surf, p0)
+    np.testing.assert_allclose(g1, g2, atol=1e-12)
+    # Values differ only by the constants each combination dropped: compare differences.
+    p1 = p0 + np.array([0.04, -0.03, 0.0])  # a step along the wall's tangent plane
+    dv_point = value_and_gradient(t_point, p1)[0] - v1
+    dv_surf = value_and_gradient(t_surf, p1)[0] - v2
+    # Along the tangent the surface form adds no curvature from the attraction: only the goal's.
+    step = p1 - p0
+    assert dv_point - dv_surf == pytest.approx(1.5 * float(step @ step), rel=1e-9)
 
 
 def test_isotropic_minimizer_is_the_weighted_mean_of_goal_and_obstacle():
@@ -115,8 +148,8 @@ def test_reweighting_is_a_tangent_majorizer_of_the_huber_cost():
         s = cost.terms(np.zeros(n), np.zeros(3), 2, previous_x=prev).goal_scale[0]
         # Gradient of the reweighted quadratic at e0 equals the Huber gradient (finite differences).
         h = 1e-6
-        fd = np.array([(huber_goal_cost(e0 + h * u, q, gamma) - huber_goal_cost(e0 - h * u, q, gamma))
-                       / (2 * h) for u in np.eye(3)])
+        fd = np.array([huber_goal_cost(e0 + h * u, q, gamma) - huber_goal_cost(e0 - h * u, q, gamma)
+                       for u in np.eye(3)]) / (2 * h)
         np.testing.assert_allclose(2.0 * s * q * e0, fd, rtol=1e-6, atol=1e-6)
         # Majorizer: s q |e|^2 + c >= huber(e) everywhere, equality at e0.
         c = huber_goal_cost(e0, q, gamma) - s * q * float(e0 @ e0)
@@ -172,3 +205,91 @@ def test_bad_inputs_are_named():
         cost.terms(np.zeros(n), np.zeros(3), 5, previous_x=np.zeros((4, n)))
     with pytest.raises(InvalidInputError, match="x0"):
         cost.terms(np.full(n, np.nan), np.zeros(3), 5)
+
+
+# ---------------------------------------------------------------- the exact reference controller
+# (guidance.fmpc.reference_mpc: what the tactical cost's problems are checked against)
+from guidance.fmpc.examples import random_quadrotor_problem  # noqa: E402
+from guidance.fmpc.reference import solve_clarabel  # noqa: E402
+from guidance.fmpc.reference_mpc import ExactMPC, QpBackend  # noqa: E402
+
+BACKEND_TOL = {QpBackend.CLARABEL: 1e-6, QpBackend.PIQP: 1e-5, QpBackend.DAQP: 1e-6,
+               QpBackend.OSQP: 2e-3}
+
+
+@pytest.mark.parametrize("soft", [None, 0.2], ids=["hard", "soft"])
+@pytest.mark.parametrize("backend", list(QpBackend), ids=lambda b: b.value)
+def test_every_backend_solves_the_exact_qp(backend, soft):
+    for seed in (0, 1):
+        problem, x0 = random_quadrotor_problem(seed, T=10, soft_margin=soft)
+        qp = problem.to_qp(x0)
+        ref = solve_clarabel(qp)
+        sol = ExactMPC(problem, backend).solve(x0)
+        scale = np.linalg.norm(ref.u[0])
+        assert np.linalg.norm(sol.u[0] - ref.u[0]) <= BACKEND_TOL[backend] * scale
+        assert sol.status.usable and sol.residual_primal < 1e-3
+        # The plan meets the dynamics and its cost is the optimum's.
+        xs = np.vstack([x0, sol.x])
+        np.testing.assert_allclose(xs[1:], xs[:-1] @ problem.A.T + sol.u @ problem.B.T + problem.w,
+                                   atol=1e-3)
+        J = problem.cost(x0, sol.u, sol.x)
+        assert J == pytest.approx(ref.cost, rel=10 * BACKEND_TOL[backend])
+
+
+@pytest.mark.parametrize("backend", list(QpBackend), ids=lambda b: b.value)
+def test_updated_solver_matches_a_fresh_one(backend):
+    """New references and a new x0 go through the backend's update path, same answer."""
+    problem, x0 = random_quadrotor_problem(3, T=12)
+    ctrl = ExactMPC(problem, backend)
+    ctrl.solve(x0)
+    moved = problem.replace(x_ref=problem.x_ref + 0.3, Q=2.0 * problem.Q)
+    x1 = x0 + 0.01
+    warm = ctrl.solve(x1, moved)
+    fresh = ExactMPC(moved, backend).solve(x1)
+    scale = np.linalg.norm(fresh.u[0])
+    assert np.linalg.norm(warm.u[0] - fresh.u[0]) <= 5 * BACKEND_TOL[backend] * scale
+
+
+def test_tactical_problem_through_the_exact_controller():
+    """apply() yields a problem whose optimum minimises goal + attraction (checked by its cost)."""
+    problem, x0 = random_quadrotor_problem(4, T=8)
+    pts = np.random.default_rng(4).uniform(-3, 3, size=(30, 3)) + x0[POS]
+    cost = TacticalCost(problem.Q, problem.Qf, TacticalWeights(w_obs=1.0, gamma=0.5), pts)
+    goal = problem.x_ref[0, POS]
+    tactical, terms = cost.apply(problem, x0, goal)
+    sol = ExactMPC(tactical).solve(x0)
+
+    def separate(u, x):  # goal term (reweighted) + attraction + inputs, without combining
+        J = 0.0
+        for t in range(problem.T):
+            W = terms.stage_weight(t)
+            e = x[t].copy()
+            e[POS] -= goal
+            J += float(e @ (W - 1.0 * np.pad(np.eye(3), ((0, n - 3), (0, n - 3)))) @ e)
+            J += float(np.sum((x[t, POS] - terms.obstacle_ned[t]) ** 2))
+            du = u[t] - problem.u_ref[t]
+            J += float(du @ problem.R_stages()[t] @ du)
+        return J
+
+    # Perturbing the optimum along feasible directions never lowers the separate-terms cost
+    # (same minimiser): compare against plans that are the optimum blended with a feasible one.
+    other = ExactMPC(problem).solve(x0)
+    J_opt = separate(sol.u, sol.x)
+    for lam in (0.05, 0.2, 0.5):
+        u_mix = (1 - lam) * sol.u + lam * other.u
+        x_mix = (1 - lam) * sol.x + lam * other.x
+        assert separate(u_mix, x_mix) >= J_opt - 1e-6 * abs(J_opt)
+
+
+def test_exact_controller_bad_input():
+    problem, x0 = random_quadrotor_problem(0, T=5)
+    with pytest.raises(InvalidInputError, match="backend"):
+        ExactMPC(problem, "gurobi")
+    with pytest.raises(InvalidInputError, match="problem"):
+        ExactMPC("not a problem")
+    ctrl = ExactMPC(problem)
+    with pytest.raises(InvalidInputError, match="x0"):
+        ctrl.solve(np.zeros(3))
+    other, _ = random_quadrotor_problem(0, T=6)
+    with pytest.raises(InvalidInputError, match="problem"):
+        ctrl.solve(x0, other)

@@ -140,7 +140,8 @@ def test_attitude_target_decodes_quaternion_rates_and_thrust():
     assert np.allclose(sp.body_rates_frd, [0.1, -0.2, 0.3], atol=1e-6)
     rates_only = decode_attitude_target(attitude_target(AttMask.ATTITUDE_IGNORE | AttMask.YAW_RATE))
     assert rates_only.q_wxyz is None
-    assert np.isnan(rates_only.body_rates_frd[2]) and np.isfinite(rates_only.body_rates_frd[:2]).all()
+    rates = rates_only.body_rates_frd
+    assert np.isnan(rates[2]) and np.isfinite(rates[:2]).all()
 
 
 @pytest.mark.parametrize("mask,kw,word", [

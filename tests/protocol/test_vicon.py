@@ -122,3 +122,9 @@ def test_ned_room_reports_frd_attitude_directly():
     obj = pose_to_object("x", [1, 2, -3], matrix_to_quat(r), room)
     np.testing.assert_allclose(euler_xyz_to_matrix(obj.rot_xyz_rad), r, atol=1e-12)
     np.testing.assert_allclose(obj.trans_mm, [1000, 2000, -3000])
+
+
+@pytest.mark.parametrize("b", [math.pi / 2, -math.pi / 2, math.pi / 2 - 1e-7, -math.pi / 2 + 1e-9])
+def test_euler_extraction_is_stable_at_gimbal_lock(b):
+    r = euler_xyz_to_matrix([0.4, b, -0.3])
+    np.testing.assert_allclose(euler_xyz_to_matrix(matrix_to_euler_xyz(r)), r, atol=1e-12)

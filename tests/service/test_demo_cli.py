@@ -28,7 +28,8 @@ def test_demo_writes_the_three_flights(tmp_path, capsys):
         # The reported mean wall distance is the mean of the path's distances up to arrival.
         k = int(round(run["time_to_goal"] / data["dt"]))
         p = pos[: k + 1]
-        d = np.min(np.stack([p[:, 0] - lo[0], hi[0] - p[:, 0], p[:, 1] - lo[1], hi[1] - p[:, 1]]), 0)
+        sides = [p[:, 0] - lo[0], hi[0] - p[:, 0], p[:, 1] - lo[1], hi[1] - p[:, 1]]
+        d = np.min(np.stack(sides), axis=0)
         assert run["mean_wall_distance"] == pytest.approx(d.mean(), rel=1e-9)
     assert runs["capped"]["mean_wall_distance"] < 0.7 * runs["goal"]["mean_wall_distance"]
 

@@ -81,7 +81,7 @@ def test_jacobian_at_hover_matches_thesis_model(vehicle):
 
 
 def test_jacobian_with_a_heading_is_the_rotated_model():
-    """At hover with psi_e != 0 only r_dot = R_z(psi) v_A changes ((3.23) is written at psi_e = 0)."""
+    """At hover with psi_e != 0 only r_dot = R_z(psi) v_A changes ((3.23) is at psi_e = 0)."""
     params = load_vehicle("f450")
     p = pack_params(params)
     x_e = np.zeros(12)

@@ -1,0 +1,208 @@
+"""FastMPC against general QP solvers, closed loop, side by side: ``python -m benchmarks.run fmpc``.
+
+For each horizon T (10, 20, 30, 50) one random quadrotor problem (``random_quadrotor_problem``,
+n = 12, m = 4, 26 half-spaces a stage) is flown for ``steps`` closed-loop steps by every solver;
+the plant is the prediction model. The reference toggles between the problem's goal and the
+start position every ``toggle`` steps, so the loop keeps meeting transients with active limits.
+
+Solvers: FastMPC (default kappa and iterations), OSQP warm-started (eps 1e-3, 1e-4), Clarabel
+(``update`` of the data, no rebuild), DAQP (condensed, ``daqp.Model`` kept warm), PIQP (sparse,
+``update``), and the exact MPC (Clarabel, eps 1e-10) whose closed-loop cost is the reference.
+
+Times are per solve, the minimum over ``repeats`` identical runs of the same step (the loop
+is deterministic, so a repeat replays the same solves; the minimum drops spikes from other
+processes on this shared machine, while a slow step of the algorithm itself recurs in every
+repeat and stays). FastMPC's own ``solve_time`` (everything inside ``solve``); for the QP
+solvers the backend's own work only, its data update (or setup) and solve (building the QP
+from the problem and the adapter's conversions, DAQP's condensing included, are not counted,
+which favours them; see guidance.fmpc.reference_mpc). The first solve of each run is a cold
+start and reported apart (``first_ms``), not in the distribution. Closed-loop cost: sum over
+the run of (x - x_ref)'Q(x - x_ref) + (u - u_ref)'R(u - u_ref), relative to the exact MPC's.
+
+Targets at T = 30 for FastMPC: median <= 0.4 ms, max <= 1.5 ms, cost within 1e-3, T50/T10 <= 6.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+HORIZONS = (10, 20, 30, 50)
+QUICK_HORIZONS = (10, 30)
+TARGETS = {"median_ms": 0.4, "max_ms": 1.5, "rel_cost": 1e-3, "t50_t10": 6.0}
+
+
+def solver_factories():
+    """name -> (problem -> controller). Imported lazily so --help stays light."""
+    from guidance.fmpc import FastMPC
+    from guidance.fmpc.reference_mpc import ExactMPC
+
+    return {
+        "fmpc": lambda p: FastMPC(p),
+        "osqp_1e-3": lambda p: ExactMPC(p, "osqp", eps=1e-3),
+        "osqp_1e-4": lambda p: ExactMPC(p, "osqp", eps=1e-4),
+        "clarabel": lambda p: ExactMPC(p, "clarabel", eps=1e-8),
+        "daqp": lambda p: ExactMPC(p, "daqp"),
+        "piqp": lambda p: ExactMPC(p, "piqp", eps=1e-6),
+        "exact": lambda p: ExactMPC(p, "clarabel", eps=1e-10),
+    }
+
+
+def closed_loop(make, problem, x0, steps: int, toggle: int) -> dict:
+    """Fly ``steps`` steps; returns times (s), cost, statuses, final state."""
+    refs = [problem.x_ref, np.tile(np.r_[x0[:3], np.zeros(problem.n - 3)], (problem.T, 1))]
+    ctrl = make(problem)
+    Q, R = problem.Q_stages()[1], problem.R_stages()[0]
+    x, cost, times, bad = x0.copy(), 0.0, [], 0
+    for k in range(steps):
+        pr = problem.replace(x_ref=refs[(k // toggle) % 2])
+        sol = ctrl.solve(x, pr)
+        times.append(sol.solve_time)
+        bad += int(not sol.status.usable)
+        u = sol.u[0]
+        e, du = x - pr.x_ref[0], u - pr.u_ref[0]
+        cost += float(e @ Q @ e + du @ R @ du)
+        x = problem.A @ x + problem.B @ u + problem.w
+    return {"times": np.array(times), "cost": cost, "unusable": bad}
+
+
+def stats(times_s: np.ndarray) -> dict:
+    warm = 1e3 * times_s[1:]
+    return {"median_ms": float(np.median(warm)), "p90_ms": float(np.percentile(warm, 90)),
+            "max_ms": float(warm.max()), "first_ms": float(1e3 * times_s[0])}
+
+
+def repeated_loop(make, problem, x0, steps: int, toggle: int, repeats: int) -> dict:
+    """``closed_loop`` ``repeats`` times; per-step time is the minimum over the repeats."""
+    runs = [closed_loop(make, problem, x0, steps, toggle) for _ in range(max(repeats, 1))]
+    same = all(r["cost"] == runs[0]["cost"] for r in runs[1:])
+    if not same:
+        print("    note: the repeats differed (a non-deterministic solver); times are still "
+              "the per-step minimum", flush=True)
+    return {**runs[0], "times": np.min([r["times"] for r in runs], axis=0), "deterministic": same}
+
+
+def run(horizons, steps: int, toggle: int, seed: int, only=None, repeats: int = 2) -> dict:
+    from guidance.fmpc.examples import random_quadrotor_problem
+
+    factories = solver_factories()
+    names = [n for n in factories if only is None or n in only or n == "exact"]
+    out = {"steps": steps, "toggle": toggle, "seed": seed, "repeats": repeats,
+           "horizons": list(horizons),
+           "solvers": [n for n in names if n != "exact"], "by_T": {}, "targets": TARGETS}
+    for T in horizons:
+        problem, x0 = random_quadrotor_problem(seed, T=T)
+        rows = {}
+        for name in ["exact"] + [n for n in names if n != "exact"]:
+            t0 = time.perf_counter()
+            res = repeated_loop(factories[name], problem, x0, steps, toggle, repeats)
+            rows[name] = {**stats(res["times"]), "cost": res["cost"], "unusable": res["unusable"],
+                          "times_ms": (1e3 * res["times"]).round(5).tolist()}
+            ref = rows["exact"]["cost"]
+            rows[name]["rel_cost"] = (res["cost"] - ref) / abs(ref)
+            r = rows[name]
+            print(f"  T={T:2d} {name:10s} median {r['median_ms']:8.3f}  p90 {r['p90_ms']:8.3f}  "
+                  f"max {r['max_ms']:8.3f} ms  first {r['first_ms']:7.2f} ms  "
+                  f"cost {r['rel_cost']:+.2e}  unusable {r['unusable']}  "
+                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+        out["by_T"][str(T)] = rows
+    return out
+
+
+def summary(out: dict) -> dict:
+    by = out["by_T"]
+    s = {}
+    if "fmpc" in out["solvers"] and "30" in by:
+        f = by["30"]["fmpc"]
+        s = {"fmpc_T30_median_ms": f["median_ms"], "fmpc_T30_max_ms": f["max_ms"],
+             "fmpc_T30_rel_cost": f["rel_cost"]}
+        for name in out["solvers"]:
+            if name != "fmpc":
+                s[f"{name}_over_fmpc_median_T30"] = by["30"][name]["median_ms"] / f["median_ms"]
+    if "fmpc" in out["solvers"] and "10" in by and "50" in by:
+        s["fmpc_t50_t10"] = by["50"]["fmpc"]["median_ms"] / by["10"]["fmpc"]["median_ms"]
+    return s
+
+
+def plot(out: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names, horizons = out["solvers"], out["horizons"]
+    T_show = "30" if "30" in out["by_T"] else str(horizons[-1])
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
+    data = [np.array(out["by_T"][T_show][n]["times_ms"][1:]) for n in names]
+    ax1.boxplot(data, whis=(0, 100))
+    ax1.set_xticks(range(1, len(names) + 1), names, rotation=30)
+    ax1.set_yscale("log")
+    ax1.set_ylabel("ms per solve (warm)")
+    ax1.set_title(f"Solve time distribution, T = {T_show} (whiskers: min / max)")
+    for n in names:
+        med = [out["by_T"][str(T)][n]["median_ms"] for T in horizons]
+        mx = [out["by_T"][str(T)][n]["max_ms"] for T in horizons]
+        line, = ax2.plot(horizons, med, "o-", label=n)
+        ax2.plot(horizons, mx, ":", color=line.get_color())
+    ax2.set_xscale("log")
+    ax2.set_yscale("log")
+    ax2.set_xticks(horizons, [str(T) for T in horizons])
+    ax2.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax2.set_xlabel("horizon T")
+    ax2.set_ylabel("ms per solve (solid: median, dotted: max)")
+    ax2.set_title("Time vs horizon")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_fmpc", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="T = 10, 30 and 60 steps (a short run)")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="closed-loop steps per run (default 200)")
+    ap.add_argument("--seed", type=int, default=0, help="problem seed")
+    ap.add_argument("--repeats", type=int, default=None,
+                    help="identical runs per solver, min time per step (default 2, quick 1)")
+    ap.add_argument("--solvers", nargs="*", default=None,
+                    help="subset of solvers (exact always runs)")
+    ap.add_argument("--out", type=Path, default=RESULTS, help="results directory")
+    args = ap.parse_args(argv if argv is not None else sys.argv[1:])
+    horizons = QUICK_HORIZONS if args.quick else HORIZONS
+    steps = args.steps or (60 if args.quick else 200)
+    toggle = max(steps // 4, 1)
+    repeats = args.repeats or (1 if args.quick else 2)
+    print(f"bench fmpc: T in {list(horizons)}, {steps} closed-loop steps, reference toggled every "
+          f"{toggle} steps, seed {args.seed}, {repeats} repeat(s)", flush=True)
+    t0 = time.perf_counter()
+    out = run(horizons, steps, toggle, args.seed, args.solvers, repeats)
+    out["summary"] = summary(out)
+    out["elapsed_s"] = time.perf_counter() - t0
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "fmpc.json").write_text(json.dumps(out, indent=1))
+    plot(out, args.out / "fmpc.png")
+    print("summary:")
+    for k, v in out["summary"].items():
+        print(f"  {k:34s} {v:.4g}")
+    s = out["summary"]
+    if "fmpc_T30_median_ms" in s:
+        met = {"median": s["fmpc_T30_median_ms"] <= TARGETS["median_ms"],
+               "max": s["fmpc_T30_max_ms"] <= TARGETS["max_ms"],
+               "cost": abs(s["fmpc_T30_rel_cost"]) <= TARGETS["rel_cost"]}
+        if "fmpc_t50_t10" in s:
+            met["T50/T10"] = s["fmpc_t50_t10"] <= TARGETS["t50_t10"]
+        verdict = ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in met.items())
+        print(f"targets at T = 30: {verdict}")
+    print(f"wrote {args.out / 'fmpc.json'} and {args.out / 'fmpc.png'} ({out['elapsed_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,294 @@
+"""The SITL over real UDP on 127.0.0.1, with pymavlink's mavutil as the ground station.
+
+The vehicle runs in a background thread under the asyncio runner at --speed; the client is
+blocking pymavlink, connected the way a ground station or SDK connects to PX4 SITL. Every
+wait is bounded; every socket is closed at the end.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from protocol.px4_modes import decode_custom_mode  # noqa: E402
+from protocol.vicon import decode_frame, object_to_pose  # noqa: E402
+from protocol.world import load_world  # noqa: E402
+from service.cli import main as cli_main  # noqa: E402
+from service.sitl_runner import UdpUrl, run_sitl  # noqa: E402
+from sitl.simulator import Simulator  # noqa: E402
+
+mavutil.set_dialect("common")
+M = mavutil.mavlink
+SPEED = 5.0
+HOLD, OFFBOARD = (4, 3), (6, 0)
+REPO = Path(__file__).resolve().parents[2]
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def drain(sock: socket.socket) -> list[bytes]:
+    """Every datagram queued on ``sock`` (waits up to its timeout for the first)."""
+    out = [sock.recvfrom(2048)[0]]
+    sock.setblocking(False)
+    try:
+        while True:
+            out.append(sock.recvfrom(2048)[0])
+    except BlockingIOError:
+        return out
+    finally:
+        sock.settimeout(2.0)
+
+
+class BackgroundSitl:
+    """run_sitl in its own thread and event loop; ``close`` stops it (bounded)."""
+
+    def __init__(self, sim, links, mocap=None, speed=SPEED):
+        self.sim, self.links, self.mocap, self.speed = sim, links, mocap, speed
+        self.ready = threading.Event()
+        self.summary = None
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._main, daemon=True)
+        self.thread.start()
+        assert self.ready.wait(5.0), "the runner did not start"
+
+    def _main(self):
+        async def amain():
+            self.loop, self.stop = asyncio.get_running_loop(), asyncio.Event()
+            self.ready.set()
+            self.summary = await run_sitl(self.sim, self.links, self.mocap, speed=self.speed,
+                                          duration=300.0, stop=self.stop, status=lambda _: None)
+        try:
+            asyncio.run(amain())
+        except BaseException as exc:  # surfaced by close()
+            self.error = exc
+            self.ready.set()
+
+    def close(self):
+        if self.thread.is_alive():
+            self.loop.call_soon_threadsafe(self.stop.set)
+            self.thread.join(5.0)
+        assert not self.thread.is_alive(), "the runner did not stop"
+        if self.error:
+            raise self.error
+
+
+class Client:
+    """A blocking pymavlink ground station with bounded waits."""
+
+    def __init__(self, url: str):
+        self.conn = mavutil.mavlink_connection(url, source_system=255, source_component=190)
+        self.streaming = None  # a setpoint to keep sending at 50 Hz wall (10 Hz sim at x5)
+        self._last_stream = 0.0
+        self._last_heartbeat = 0.0
+        self.texts: list[str] = []
+        self.heartbeat = None
+
+    def close(self):
+        self.conn.close()
+
+    def _tick(self):
+        if time.monotonic() - self._last_heartbeat >= 1.0:  # a ground station's 1 Hz heartbeat
+            self.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self._last_heartbeat = time.monotonic()
+        if self.streaming is not None and time.monotonic() - self._last_stream >= 0.02:
+            x, y, z = self.streaming
+            self.conn.mav.set_position_target_local_ned_send(
+                0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x09F8, x, y, z, 0, 0, 0, 0, 0, 0, 0.0, 0)
+            self._last_stream = time.monotonic()
+
+    def wait(self, predicate, timeout: float, what: str, also=()):
+        """Receive until ``predicate(msg)`` is truthy; keep streaming (here and ``also``)."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            self._tick()
+            for other in also:
+                other._tick()
+            msg = self.conn.recv_match(blocking=True, timeout=0.01)
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind == "STATUSTEXT":
+                self.texts.append(msg.text)
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                self.heartbeat = msg
+            if predicate(msg):
+                return msg
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def pump(self, seconds: float) -> None:
+        """Receive (and stream) for ``seconds`` without waiting for anything in particular."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self._tick()
+            self.conn.recv_match(blocking=True, timeout=0.01)
+
+    def mode(self, msg=None):
+        return decode_custom_mode((msg or self.heartbeat).custom_mode)
+
+    def command(self, cmd, *params, timeout=5.0):
+        p = list(params) + [0.0] * (7 - len(params))
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:  # resend every 0.5 s, as real clients do
+            self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
+            try:
+                return self.wait(lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd,
+                                 0.5, f"ack of {cmd}")
+            except AssertionError:
+                continue
+        raise AssertionError(f"no COMMAND_ACK for {cmd}")
+
+    def local_position(self, timeout=3.0):
+        m = self.wait(lambda m: m.get_type() == "LOCAL_POSITION_NED", timeout, "position")
+        return np.array([m.x, m.y, m.z])
+
+
+@pytest.fixture
+def rig():
+    gcs = Client("udpin:127.0.0.1:0")
+    gcs_port = gcs.conn.port.getsockname()[1]
+    vehicle_in_port = free_udp_port()
+    mocap_rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    mocap_rx.bind(("127.0.0.1", 0))
+    mocap_rx.settimeout(2.0)
+    sim = Simulator(load_world("lwall_cage"), seed=3)
+    links = [UdpUrl("udpout", "127.0.0.1", gcs_port), UdpUrl("udpin", "127.0.0.1", vehicle_in_port)]
+    mocap = UdpUrl("udpout", "127.0.0.1", mocap_rx.getsockname()[1])
+    runner = BackgroundSitl(sim, links, mocap)
+    second = Client(f"udpout:127.0.0.1:{vehicle_in_port}")
+    try:
+        yield gcs, second, mocap_rx, sim
+    finally:
+        gcs.close()
+        second.close()
+        mocap_rx.close()
+        runner.close()
+
+
+@pytest.mark.network
+def test_fly_offboard_over_udp_and_see_the_failsafe(rig):
+    gcs, second, mocap_rx, sim = rig
+    hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT", 5.0, "a heartbeat")
+    assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
+    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4)
+    p0 = gcs.local_position()
+    np.testing.assert_allclose(p0, [1.5, 3.0, 0.0], atol=0.05)  # on the floor below start
+
+    # The udpin link: the vehicle answers whoever speaks to it first.
+    second.wait(lambda m: m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1, 5.0,
+                "a heartbeat on the udpin link")
+
+    gcs.wait(lambda m: m.get_type() == "SYS_STATUS" and
+             m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK, 5.0, "armable")
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_ACCEPTED
+    hold_alt = sim.params.get("MIS_TAKEOFF_ALT")
+    gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and gcs.mode(m) == HOLD and
+             m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, 10.0, "Hold after takeoff")
+    assert gcs.local_position()[2] == pytest.approx(-hold_alt, abs=0.3)
+
+    # Stream first, then ask for OFFBOARD; confirm from the heartbeat, not the ack.
+    target = np.array([4.0, 2.0, -2.0])
+    gcs.streaming = tuple(target)
+    gcs.pump(0.1)
+    assert gcs.command(M.MAV_CMD_DO_SET_MODE, 129, 6).result == M.MAV_RESULT_ACCEPTED
+    gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and gcs.mode(m) == OFFBOARD, 3.0,
+             "OFFBOARD in the heartbeat")
+    # The other link sees the same vehicle.
+    second.wait(lambda m: m.get_type() == "HEARTBEAT" and second.mode(m) == OFFBOARD, 3.0,
+                "OFFBOARD on the udpin link", also=[gcs])
+    gcs.wait(lambda m: m.get_type() == "LOCAL_POSITION_NED" and
+             np.linalg.norm([m.x - target[0], m.y - target[1], m.z - target[2]]) < 0.15,
+             8.0, "the position to converge")
+
+    # The Vicon stream: decode a datagram and compare with the vehicle's own position.
+    stale = [decode_frame(d) for d in drain(mocap_rx)]  # queued since boot (buffer-limited)
+    assert len(stale) > 10
+    fresh = [decode_frame(mocap_rx.recvfrom(2048)[0]) for _ in range(5)]
+    numbers = [f.frame_number for f in stale + fresh]
+    assert numbers == sorted(numbers) and len(set(numbers)) == len(numbers)
+    frame = fresh[-1]
+    pos_ned, q = object_to_pose(frame.objects[0], sim.world.mocap)
+    np.testing.assert_allclose(pos_ned, target, atol=0.3)
+    assert abs(np.linalg.norm(q) - 1) < 1e-9
+
+    gcs.streaming = None  # the stream stops: failsafe Hold, CRITICAL, with a STATUSTEXT
+    hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and gcs.mode(m) == HOLD, 5.0,
+                  "the failsafe mode")
+    if hb.system_status != M.MAV_STATE_CRITICAL:
+        hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT", 2.0, "a heartbeat")
+    assert hb.system_status == M.MAV_STATE_CRITICAL
+    gcs.wait(lambda m: any("Failsafe" in t for t in gcs.texts), 3.0, "the failsafe STATUSTEXT")
+    assert sim.collisions.count == 0
+
+
+def test_cli_help_lists_the_options(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["sitl", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--world", "--mavlink", "--mocap", "--speed", "--vehicle", "--signing-key",
+                "--duration"):
+        assert opt in out
+
+
+@pytest.mark.parametrize("argv,words", [
+    (["--world", "lwall_cage", "--mavlink", "tcp:127.0.0.1:5760"], "expected udpout:HOST:PORT"),
+    (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:99999"], "outside 1..65535"),
+    (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:14550", "--mocap",
+      "udpin:127.0.0.1:51001"], "--mocap"),
+    (["--world", "/nonexistent/world.json", "--mavlink", "udpout:127.0.0.1:14550"],
+     "cannot read world file"),
+    (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:14550", "--speed", "0"],
+     "--speed"),
+    (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:14550", "--signing-key",
+      "/nonexistent/key"], "signing key file"),
+])
+def test_cli_bad_input_gives_one_line_errors(argv, words, capsys):
+    assert cli_main(["sitl", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("tacguide: error:") and words in err and "\n" not in err
+
+
+@pytest.mark.network
+def test_cli_subprocess_runs_for_its_duration_and_stops_on_sigterm(tmp_path):
+    port = free_udp_port()
+    key = tmp_path / "key"
+    key.write_text("ab" * 32)
+    base = [sys.executable, "-m", "service.cli", "sitl", "--world", "lwall_cage", "--mavlink",
+            f"udpout:127.0.0.1:{port}", "--speed", "5", "--signing-key", str(key)]
+    done = subprocess.run(base + ["--duration", "2"], cwd=REPO, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert "stopped at t=2.00 s" in done.stdout
+    proc = subprocess.Popen(base, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        first = proc.stdout.readline()  # the banner: the loop is about to start
+        assert "tacguide sitl: world lwall_cage" in first and "signed" in first
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert "stopped at t=" in out and not math.isnan(float(out.split("stopped at t=")[1][:5]))
