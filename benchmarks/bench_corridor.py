@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from guidance.corridor import Method, generate_region
 from guidance.corridor.discrimination import solve_cvxpy
@@ -38,6 +37,7 @@ RADIUS = 0.25
 BOX_HALF = 2.0
 SIZES = (1_000, 5_000, 20_000, 100_000)
 FULL_LIMIT_S = 10.0
+REPEATS = 3  # timing passes over the positions
 
 
 def surface_cloud(world, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -82,10 +82,13 @@ def stats(values) -> dict:
 
 
 def thesis_depth(region, points: np.ndarray) -> float:
-    """How deep (m) obstacle points lie inside the thesis's tangent polytope (unrepaired)."""
+    """How deep (m) the cropped obstacle points (those the SDP saw) lie inside the thesis's
+    tangent polytope: 14 planes from Algorithms 2-3, no repair, no radius."""
     e = region.ellipsoid
     A, b = ellipsoid_planes(e, sample_boundary(e, 3, 5), 5)
-    return float(max(depth_inside(A, b, points, 0.0).max(), 0.0))
+    reach = region.box_half + region.vehicle_radius
+    seen = points[np.max(np.abs(points - region.position), axis=1) <= reach]
+    return float(max(depth_inside(A, b, seen, 0.0).max(), 0.0))
 
 
 def full_solve(points: np.ndarray, p: np.ndarray) -> float:
@@ -101,22 +104,28 @@ def full_solve(points: np.ndarray, p: np.ndarray) -> float:
     return time.perf_counter() - t
 
 
-def bench_size(world, n: int, positions: np.ndarray, rng, run_full: bool, n_full: int) -> dict:
+def bench_size(
+    world, n: int, positions: np.ndarray, rng, run_full: bool, n_full: int, rows_done: int
+) -> dict:
     pts = surface_cloud(world, n, rng)
-    tree = cKDTree(pts)
 
-    class Cloud:  # what generate_region reads from an ObstacleMap
+    class Cloud:  # what generate_region reads from an ObstacleMap (finite points, a radius)
         points, vehicle_radius = pts, RADIUS
 
-    Cloud.tree = tree
     row: dict = {"points": n}
     for method in (Method.SDP, Method.GREEDY):
         generate_region(Cloud, positions[0], method=method, box_half=BOX_HALF)  # warm
-        times, planes, vols, depth, cuts, repair, tdepth = [], [], [], [], [], [], []
+        # Timing passes first, with nothing in between (a quality check over every point
+        # between calls evicts the cloud from the caches and doubles the time at 100k).
+        times = []
+        for _ in range(REPEATS):
+            for p in positions:
+                t = time.perf_counter()
+                generate_region(Cloud, p, method=method, box_half=BOX_HALF)
+                times.append(time.perf_counter() - t)
+        planes, vols, depth, cuts, repair, tdepth = [], [], [], [], [], []
         for p in positions:
-            t = time.perf_counter()
             r = generate_region(Cloud, p, method=method, box_half=BOX_HALF)
-            times.append(time.perf_counter() - t)
             if not r.ok:
                 raise RuntimeError(f"{method.value} failed at {p}: {r.reason}")
             planes.append(r.n_planes)
@@ -143,6 +152,8 @@ def bench_size(world, n: int, positions: np.ndarray, rng, run_full: bool, n_full
             flush=True,
         )
     if run_full:
+        if not rows_done:
+            full_solve(pts, positions[0])  # warm cvxpy's first canonicalisation
         times = [full_solve(pts, p) for p in positions[:n_full]]
         row["full"] = {"time_s": stats(times)}
         print(
@@ -217,7 +228,11 @@ def bench_box_room(n_pos: int) -> dict:
             vols.append(volume(r.A, r.b, q))
             planes.append(r.n_planes)
             times.append(r.timing["total"])
-        out[method.value] = {"volume_m3": stats(vols), "planes": stats(planes), "time_s": stats(times)}
+        out[method.value] = {
+            "volume_m3": stats(vols),
+            "planes": stats(planes),
+            "time_s": stats(times),
+        }
         print(
             f"  box_room {method.value:>6}: volume {np.median(vols):.2f} m^3 (free space for the "
             f"centre {np.prod(world.bounds.max - world.bounds.min - 2 * RADIUS):.2f}), planes "
@@ -256,11 +271,13 @@ def draw(results: dict, path: Path) -> None:
         ax[1].plot(n, [r[key]["volume_m3"]["median"] for r in rows], "o-", label=key)
         ax[2].plot(n, [r[key]["planes"]["median"] for r in rows], "o-", label=key)
     ax[1].set(xscale="log", xlabel="obstacle points", ylabel="m^3", title="region volume (median)")
+    ax[1].set_ylim(bottom=0)
+    ax[2].set_ylim(bottom=0)
     ax[2].set(
         xscale="log",
         xlabel="obstacle points",
         ylabel="planes",
-        title="planes incl. 6 box planes (median)",
+        title="planes incl. the local box's 6 (median)",
     )
     ax[1].legend()
     ax[2].legend()
@@ -295,6 +312,7 @@ def main(argv: list[str] | None = None) -> int:
             rng,
             run_full=predicted <= FULL_LIMIT_S,
             n_full=3 if n >= 20_000 else 5,
+            rows_done=len(rows),
         )
         if "time_s" in row["full"]:
             full_s = row["full"]["time_s"]["median"]

@@ -18,6 +18,8 @@ from the problem and the adapter's conversions, DAQP's condensing included, are 
 which favours them; see guidance.fmpc.reference_mpc). The first solve of each run is a cold
 start and reported apart (``first_ms``), not in the distribution. Closed-loop cost: sum over
 the run of (x - x_ref)'Q(x - x_ref) + (u - u_ref)'R(u - u_ref), relative to the exact MPC's.
+``tick`` is the median with our adapter's conversions added (``ExactMPC.last_tick_time``: all
+but building the QP; for FastMPC the same as its solve time).
 
 Targets at T = 30 for FastMPC: median <= 0.4 ms, max <= 1.5 ms, cost within 1e-3, T50/T10 <= 6.
 """
@@ -59,17 +61,18 @@ def closed_loop(make, problem, x0, steps: int, toggle: int) -> dict:
     refs = [problem.x_ref, np.tile(np.r_[x0[:3], np.zeros(problem.n - 3)], (problem.T, 1))]
     ctrl = make(problem)
     Q, R = problem.Q_stages()[1], problem.R_stages()[0]
-    x, cost, times, bad = x0.copy(), 0.0, [], 0
+    x, cost, times, ticks, bad = x0.copy(), 0.0, [], [], 0
     for k in range(steps):
         pr = problem.replace(x_ref=refs[(k // toggle) % 2])
         sol = ctrl.solve(x, pr)
         times.append(sol.solve_time)
+        ticks.append(getattr(ctrl, "last_tick_time", sol.solve_time))
         bad += int(not sol.status.usable)
         u = sol.u[0]
         e, du = x - pr.x_ref[0], u - pr.u_ref[0]
         cost += float(e @ Q @ e + du @ R @ du)
         x = problem.A @ x + problem.B @ u + problem.w
-    return {"times": np.array(times), "cost": cost, "unusable": bad}
+    return {"times": np.array(times), "ticks": np.array(ticks), "cost": cost, "unusable": bad}
 
 
 def stats(times_s: np.ndarray) -> dict:
@@ -85,7 +88,8 @@ def repeated_loop(make, problem, x0, steps: int, toggle: int, repeats: int) -> d
     if not same:
         print("    note: the repeats differed (a non-deterministic solver); times are still "
               "the per-step minimum", flush=True)
-    return {**runs[0], "times": np.min([r["times"] for r in runs], axis=0), "deterministic": same}
+    return {**runs[0], "times": np.min([r["times"] for r in runs], axis=0),
+            "ticks": np.min([r["ticks"] for r in runs], axis=0), "deterministic": same}
 
 
 def run(horizons, steps: int, toggle: int, seed: int, only=None, repeats: int = 2) -> dict:
@@ -103,12 +107,14 @@ def run(horizons, steps: int, toggle: int, seed: int, only=None, repeats: int = 
             t0 = time.perf_counter()
             res = repeated_loop(factories[name], problem, x0, steps, toggle, repeats)
             rows[name] = {**stats(res["times"]), "cost": res["cost"], "unusable": res["unusable"],
+                          "tick_median_ms": float(np.median(1e3 * res["ticks"][1:])),
                           "times_ms": (1e3 * res["times"]).round(5).tolist()}
             ref = rows["exact"]["cost"]
             rows[name]["rel_cost"] = (res["cost"] - ref) / abs(ref)
             r = rows[name]
             print(f"  T={T:2d} {name:10s} median {r['median_ms']:8.3f}  p90 {r['p90_ms']:8.3f}  "
                   f"max {r['max_ms']:8.3f} ms  first {r['first_ms']:7.2f} ms  "
+                  f"tick {r['tick_median_ms']:7.3f} ms  "
                   f"cost {r['rel_cost']:+.2e}  unusable {r['unusable']}  "
                   f"({time.perf_counter() - t0:.1f} s)", flush=True)
         out["by_T"][str(T)] = rows

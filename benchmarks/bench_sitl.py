@@ -168,7 +168,7 @@ def draw(rows: list[dict], samples: dict, path: Path) -> None:
                label=f"{REQUIRED_RTF:.0f}x real-time budget ({1e6 * DT / REQUIRED_RTF:.0f} us)")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("time per 1 ms physics step [us]")
+    ax.set_xlabel("wall time per 1 ms physics step [us] (legend: real-time factor on CPU time)")
     ax.set_ylabel("steps")
     ax.set_title("SITL at 1 kHz: cost per step (20 s hover + offboard flight)")
     ax.legend(fontsize=8)

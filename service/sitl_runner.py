@@ -13,7 +13,9 @@ is printed every wall second. ``stop`` (set by the command's SIGINT/SIGTERM hand
 from __future__ import annotations
 
 import asyncio
+import functools
 import ipaddress
+import re
 import socket
 import sys
 from collections.abc import Callable
@@ -39,19 +41,25 @@ class UdpUrl:
         return f"{self.mode}:{self.host}:{self.port}"
 
 
+_URL = re.compile(r"^(?P<mode>[a-z]+):(?://)?(?P<host>[^:/]*):(?P<port>[^:]*)$")
+
+
 def parse_udp_url(text: str, what: str = "--mavlink", allow=("udpout", "udpin")) -> UdpUrl:
+    """``udpout:HOST:PORT`` / ``udpin:HOST:PORT`` (pymavlink), or with ``//`` (MAVSDK 2).
+
+    An empty udpin host (MAVSDK's ``udpin://:14540``) listens on every interface.
+    """
     spelled = " or ".join(f"{m}:HOST:PORT" for m in allow)
-    parts = text.rsplit(":", 2)
-    if len(parts) != 3 or parts[0] not in allow or not parts[1]:
+    m = _URL.match(text)
+    if m is None or m["mode"] not in allow or (not m["host"] and m["mode"] != "udpin"):
         raise UrlError(f"{what} {text!r}: expected {spelled} (e.g. {allow[0]}:127.0.0.1:14550)")
-    mode, host, port_text = parts
     try:
-        port = int(port_text)
+        port = int(m["port"])
     except ValueError:
-        raise UrlError(f"{what} {text!r}: port {port_text!r} is not a number") from None
+        raise UrlError(f"{what} {text!r}: port {m['port']!r} is not a number") from None
     if not 0 < port < 65536:
         raise UrlError(f"{what} {text!r}: port {port} outside 1..65535")
-    return UdpUrl(mode, host, port)
+    return UdpUrl(m["mode"], m["host"] or "0.0.0.0", port)
 
 
 def resolve(url: UdpUrl) -> tuple[str, int]:
@@ -100,6 +108,7 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
     inbox: list[tuple[bytes, tuple]] = []
     woke = asyncio.Event()
     transports: list[asyncio.DatagramTransport] = []
+    mocap_t = None
     counts = {"rx": 0, "tx": 0, "mocap": 0}
 
     def on_datagram(index: int):
@@ -108,25 +117,28 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
             woke.set()
         return handle
 
+    async def open_socket(url: UdpUrl, factory, local_addr):
+        try:
+            t, _ = await loop.create_datagram_endpoint(factory, local_addr=local_addr,
+                                                       family=socket.AF_INET)
+        except OSError as exc:
+            raise UrlError(f"{url}: cannot open a UDP socket ({exc.strerror or exc})") from None
+        return t
+
     try:
         for i, url in enumerate(mavlink):
             addr = resolve(url)
+            factory = functools.partial(_Datagrams, on_datagram(i))
             if url.mode == "udpout":
-                t, _ = await loop.create_datagram_endpoint(
-                    lambda i=i: _Datagrams(on_datagram(i)), local_addr=_local_for(addr[0]),
-                    family=socket.AF_INET)
+                transports.append(await open_socket(url, factory, _local_for(addr[0])))
                 sim.add_mavlink_peer((i, addr))
             else:
-                t, _ = await loop.create_datagram_endpoint(
-                    lambda i=i: _Datagrams(on_datagram(i)), local_addr=addr,
-                    family=socket.AF_INET)
-            transports.append(t)
+                transports.append(await open_socket(url, factory, addr))
         mocap_t, mocap_addr = None, None
         if mocap is not None:
             mocap_addr = resolve(mocap)
-            mocap_t, _ = await loop.create_datagram_endpoint(
-                lambda: _Datagrams(lambda d, a: None), local_addr=_local_for(mocap_addr[0]),
-                family=socket.AF_INET)
+            mocap_t = await open_socket(mocap, lambda: _Datagrams(lambda d, a: None),
+                                        _local_for(mocap_addr[0]))
         wall0 = loop.time()
         last_status, last_status_sim = wall0, sim.time
         while not stop.is_set():
@@ -164,7 +176,7 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
     finally:
         for t in transports:
             t.close()
-        if mocap is not None and mocap_t is not None:
+        if mocap_t is not None:
             mocap_t.close()
 
 

@@ -11,7 +11,8 @@ Spec: shared/reference/px4-mavlink.md ("Commands", "Offboard, as PX4 decides it"
     reason (PX4 #20371, px4_ros_com #197: PX4 gives none).
 Modes: POSCTL (no sticks: holds position), AUTO.LOITER "Hold" (holds the position and yaw it
 was entered at), AUTO.TAKEOFF (climbs MIS_TAKEOFF_ALT above home at MPC_TKO_SPEED, then Hold),
-AUTO.LAND (descends at MPC_LAND_SPEED, disarms on touchdown), OFFBOARD.
+AUTO.LAND (descends at MPC_LAND_SPEED, disarms on touchdown), OFFBOARD. Armed on the ground
+without taking off for COM_DISARM_PRFLT seconds -> disarmed (PX4's pre-flight auto-disarm).
 
 Sans-I/O: ``now`` [s] is always a parameter. The simulator calls ``update`` at the commander
 rate and gives the returned setpoint to the controller; None means motors off (disarmed) or idle
@@ -102,6 +103,9 @@ class Autopilot:
         self._hold_yaw = 0.0
         self._mode_since = 0.0
         self._landed_since: float | None = None
+        self._armed_at = 0.0
+        self._flew_since_arming = False
+        self._flew_in_mode = False
         self._output: Setpoint | None = None
         self._texts: list[tuple[Severity, str]] = []
 
@@ -153,6 +157,7 @@ class Autopilot:
             if not self.landed and not force:
                 return self._refuse(MavResult.DENIED, "Arming denied: vehicle not on the ground")
             self.armed = True
+            self._armed_at, self._flew_since_arming = now, False
             self.home_ned = self._state.pos_ned.copy()
             self._capture_hold()
             self.say(Severity.INFO, "Armed")
@@ -212,9 +217,15 @@ class Autopilot:
             if landed else None
         if self.armed and self.mode == FlightMode.OFFBOARD and not self._offboard_fresh(now):
             self._offboard_lost(now)
-        if self.armed and self.mode == FlightMode.LAND and landed and \
-                now - self._landed_since >= TOUCHDOWN_CONFIRM_S and now - self._mode_since > 0.5:
+        if not landed:
+            self._flew_since_arming = self._flew_in_mode = True
+        if self.armed and self.mode == FlightMode.LAND and landed and self._flew_in_mode and \
+                now - self._landed_since >= TOUCHDOWN_CONFIRM_S:
             self._disarm("Landing complete: disarmed")
+        prflt = self.params.get("COM_DISARM_PRFLT")
+        if self.armed and landed and not self._flew_since_arming and prflt > 0 and \
+                now - self._armed_at > prflt:
+            self._disarm(f"Disarmed: no takeoff within COM_DISARM_PRFLT={prflt:g} s")
         self._output = self._setpoint(state, landed, now) if self.armed else None
         return self._output
 
@@ -224,7 +235,8 @@ class Autopilot:
             return self.offboard_setpoint
         if mode == FlightMode.TAKEOFF:
             return self._takeoff_setpoint(state, now)
-        if landed and mode in (FlightMode.HOLD, FlightMode.POSCTL):
+        if landed and (mode in (FlightMode.HOLD, FlightMode.POSCTL) or
+                       mode == FlightMode.LAND and not self._flew_in_mode):
             self._capture_hold()  # should it lift off, it holds where it left the ground
             return None  # armed on the ground: idle, as PX4 waits for a takeoff
         if mode == FlightMode.LAND:
@@ -242,7 +254,7 @@ class Autopilot:
                                now - self._mode_since)
         if done and abs(state.pos_ned[2] - target_z) < TAKEOFF_TOLERANCE_M:
             self._hold_pos = np.array([*self._hold_pos[:2], target_z])
-            self.mode, self._mode_since = FlightMode.HOLD, now
+            self.mode, self._mode_since, self._flew_in_mode = FlightMode.HOLD, now, True
             self.say(Severity.INFO, f"Takeoff complete at {-target_z:.2f} m: holding")
             return TrajectorySetpoint(pos_ned=self._hold_pos.copy(), vel_ned=np.zeros(3),
                                       yaw=self._hold_yaw)
@@ -257,6 +269,7 @@ class Autopilot:
     def _enter(self, mode: FlightMode, now: float, failsafe: bool = False) -> None:
         self._capture_hold()
         self.mode, self._mode_since = mode, now
+        self._flew_in_mode = not self.landed
         self.failsafe = failsafe
         if not failsafe:
             self.say(Severity.INFO, f"Mode: {mode.px4_name}")

@@ -68,6 +68,7 @@ class Endpoint:
         self._text_id = 0
         self._last_reject: dict[str, float] = {}
         self._pending = False
+        self._home_sent = None
         self.on_param_set: Callable[[str, float], None] | None = None  # after a PARAM_SET took
 
     # -- links -----------------------------------------------------------------------------
@@ -270,11 +271,14 @@ class Endpoint:
         if now < self.next_timer() and not self.autopilot.has_texts:
             return []
         self._pending = False
-        self.on_param_set: Callable[[str, float], None] | None = None  # after a PARAM_SET took
         for severity, text in self.autopilot.pop_texts():
             self.say(severity, text)
         texts, self._broadcast = self._broadcast, []
         due = self.telemetry.due(now)
+        home = self.autopilot.home_ned
+        if home is not None and (self._home_sent is None or not (home == self._home_sent).all()):
+            due.append(M.MAVLINK_MSG_ID_HOME_POSITION)  # a new home is announced, as PX4 does
+            self._home_sent = home.copy()
         view = self.view(now) if due else None
         out = []
         for peer, link in list(self.links.items()):

@@ -48,6 +48,8 @@ PARAMS: tuple[ParamSpec, ...] = (
               choices=tuple(int(a) for a in OffboardLossAction)),
     ParamSpec("MPC_THR_HOVER", 0.5, ParamType.REAL32, 0.1, 0.9,
               "hover thrust, normalised 0..1 (set from the airframe at start)"),
+    ParamSpec("COM_DISARM_PRFLT", 10.0, ParamType.REAL32, -1.0, 600.0,
+              "armed on the ground without a takeoff this long -> disarm [s]; <= 0 never"),
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, ParamType.REAL32, 0.5, 100.0,
               "takeoff altitude above home [m]"),
     ParamSpec("MPC_TKO_SPEED", 1.5, ParamType.REAL32, 0.3, 5.0, "takeoff climb speed [m/s]"),
@@ -56,8 +58,6 @@ PARAMS: tuple[ParamSpec, ...] = (
               "time after boot before the simulated estimator reports a valid pose [s]"),
     ParamSpec("SIM_TEL_RATE", 30.0, ParamType.REAL32, 1.0, 250.0,
               "default rate of ATTITUDE, LOCAL_POSITION_NED, ODOMETRY [Hz]"),
-    ParamSpec("SIM_MOCAP_RATE", 100.0, ParamType.REAL32, 1.0, 500.0,
-              "Vicon stream rate [Hz]"),
     ParamSpec("MAV_SYS_ID", 1, ParamType.INT32, 1, 1, "MAVLink system id (fixed at 1)"),
 )
 

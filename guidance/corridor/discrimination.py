@@ -22,7 +22,9 @@ Departures from the thesis
     obstacles. eps is 0.01 (1/m^2 per unit of f), not 1, so long thin free space is allowed.
     We solve with Clarabel's own API (no per-call modelling); ``solve_cvxpy`` states the same
     problem in cvxpy for the SCS fallback and as the reference the tests and benchmark compare
-    against.
+    against. Algorithm 1 puts every point in the SDP; ``separate_with_cuts`` starts from the
+    nearest points (overall and per direction) and adds violated ones until none is left, which
+    gives the same optimum (the dropped constraints are inactive) at a fraction of the cost.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
+
+from guidance.corridor.kernels import lowest_per_direction
 
 SQRT2 = np.sqrt(2.0)
 N_Z = 10
@@ -179,25 +183,32 @@ def separate_with_cuts(
     k_cut: int = 32,
     tol: float = 1e-6,
     max_rounds: int = 20,
+    n_side: int = 4,
 ) -> tuple[QuadraticSolution, int]:
-    """Solve on the points ``near`` (column indices into T (3, M), e.g. the nearest K), then
-    add the ``k_cut`` most violated points (f(y) < -tol) and re-solve until none violate.
+    """Solve on the points ``near`` (column indices into T (3, M), e.g. the nearest K) and the
+    nearest point in each of 6 n_side^2 direction bins around the vehicle; then add violated
+    points (f(y) < -tol) as cuts, the most violated per direction bin (up to ``k_cut``, so the
+    cuts spread over the cloud instead of crowding one spot), and re-solve until none violate.
 
     Returns the solution and the number of re-solves. The final f separates every column
     (f(y) >= -tol) unless the solution is not ok.
     """
     active = np.zeros(T.shape[1], dtype=bool)
     active[near] = True
+    d2 = (T * T).sum(axis=0)
+    first = lowest_per_direction(T, d2, np.ones(T.shape[1], dtype=np.bool_), n_side)
+    active[first[first >= 0]] = True
     for rounds in range(max_rounds + 1):
         sol = solve(X, np.concatenate([T[:, active].T, Y_virtual]))
         if not sol.ok:
             return sol, rounds
         f = quadratic_at(sol.P, sol.q, sol.r, T)
-        f[active] = np.inf
-        violated = np.flatnonzero(f < -tol)
-        if len(violated) == 0:
+        violated = (f < -tol) & ~active
+        if not violated.any():
             return sol, rounds
-        worst = violated[np.argsort(f[violated])[:k_cut]]
+        worst = lowest_per_direction(T, f, violated, n_side)
+        worst = worst[worst >= 0]
+        worst = worst[np.argsort(f[worst])[:k_cut]]
         active[worst] = True
     return QuadraticSolution(
         False, sol.P, sol.q, sol.r, f"still violated after {max_rounds} cut rounds", sol.solver

@@ -4,7 +4,7 @@ Not in the thesis; it is the alternative chapter 5 is compared against in the be
 
     1. Seed ellipsoid at the vehicle: its first axis reaches the nearest point y_1
        (a_1 = |y_1|, along u_1); the second and third axes grow until they touch a point
-       (each capped at the local box's half-diagonal).
+       (each capped at the local box's half-diagonal, and none shorter than a_1).
        This is the metric C^-T C^-1 = R diag(1/a^2) R^T.
     2. Repeat while points remain: take the closest remaining point in that metric, put the
        plane through it tangent to the ellipsoid scaled to touch it (normal C^-T C^-1 y),
@@ -14,6 +14,8 @@ Not in the thesis; it is the alternative chapter 5 is compared against in the be
        drops the most points is kept (on a sampled flat wall the fit is the wall itself:
        6 planes in a box room instead of about 26). The Euclidean one is the fallback when
        no other leaves the vehicle inside; it always does.
+       The first pass takes only the nearest K points; then one check over the whole crop
+       finds the points still inside, and the same loop runs on them, until none is.
     3. The local box closes the region.
 
 Every point of the crop is dropped only when a plane keeps its ball out, so the region

@@ -47,3 +47,36 @@ def unseparated_mask(A: np.ndarray, b: np.ndarray, T: np.ndarray, threshold: flo
         out,
     )
     return out
+
+
+@njit(cache=True)
+def _direction_bin(x, y, z, n_side):
+    """Bin of the direction of (x, y, z): the cube face it points at (6) times an
+    n_side x n_side grid on that face."""
+    ax, ay, az = abs(x), abs(y), abs(z)
+    if ax >= ay and ax >= az:
+        face, u, v, m = (0 if x > 0 else 1), y, z, ax
+    elif ay >= az:
+        face, u, v, m = (2 if y > 0 else 3), x, z, ay
+    else:
+        face, u, v, m = (4 if z > 0 else 5), x, y, az
+    if m == 0.0:
+        return 0
+    i = min(int((u / m + 1.0) * 0.5 * n_side), n_side - 1)
+    j = min(int((v / m + 1.0) * 0.5 * n_side), n_side - 1)
+    return (face * n_side + i) * n_side + j
+
+
+@njit(cache=True)
+def lowest_per_direction(T, key, mask, n_side):
+    """Per direction bin of the columns of T (origin at the vehicle), the column with the
+    lowest ``key`` among those with ``mask``; -1 for empty bins. Returns (6 n_side^2,) ints."""
+    n_bins = 6 * n_side * n_side
+    best = np.full(n_bins, -1, dtype=np.int64)
+    for j in range(T.shape[1]):
+        if not mask[j]:
+            continue
+        b = _direction_bin(T[0, j], T[1, j], T[2, j], n_side)
+        if best[b] < 0 or key[j] < key[best[b]]:
+            best[b] = j
+    return best

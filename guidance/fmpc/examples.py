@@ -11,7 +11,6 @@ construction (the limits leave room to stop within the margin).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_discrete_are
 
 from guidance.errors import InvalidInputError
 from guidance.fmpc.problem import MpcProblem
@@ -23,14 +22,11 @@ N_BOX_ROWS = 18
 MAX_TILT = 0.35  # rad, roll and pitch
 MAX_VEL = (2.0, 2.0, 1.0)  # m/s, north, east, down
 MAX_TORQUE = (1.0, 1.0, 0.2)  # N m, roll, pitch, yaw
-TERMINAL_REST = False
-TERMINAL_LQR = False
-TERMINAL_VEL = 0.1  # m/s, each axis, at x_T
-TERMINAL_TILT = 0.05  # rad, roll and pitch at x_T
 
 # Weights in the thesis's convention (no 1/2): position heavy.
 Q_DIAG = np.array([10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
 R_DIAG = np.array([0.05, 5.0, 5.0, 5.0])
+QF_SCALE = 10.0  # Qf = QF_SCALE * Q
 
 
 def _box_rows(params: VehicleParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -65,20 +61,6 @@ def _box_rows(params: VehicleParams) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return np.array(Fx), np.array(Fu), np.array(f)
 
 
-def _terminal_rows(Fx_pos: np.ndarray, f_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Position polytope, |v| <= TERMINAL_VEL and |roll|, |pitch| <= TERMINAL_TILT at x_T."""
-    rows, rhs = [Fx_pos], [f_pos]
-    for i, bound in [(EULER.start, TERMINAL_TILT), (EULER.start + 1, TERMINAL_TILT)] + [
-        (VEL.start + k, TERMINAL_VEL) for k in range(3)
-    ]:
-        for sign in (1.0, -1.0):
-            row = np.zeros((1, N_STATE))
-            row[0, i] = sign
-            rows.append(row)
-            rhs.append(np.array([bound]))
-    return np.vstack(rows), np.concatenate(rhs)
-
-
 def random_quadrotor_problem(
     seed: int,
     T: int = 30,
@@ -94,7 +76,8 @@ def random_quadrotor_problem(
     that margin (a safety margin, section 2.4), at every stage and at the terminal state.
     """
     if n_halfspaces < N_BOX_ROWS:
-        raise InvalidInputError(f"n_halfspaces: expected >= {N_BOX_ROWS} (the box rows), got {n_halfspaces}")
+        raise InvalidInputError(
+            f"n_halfspaces: expected >= {N_BOX_ROWS} (the box rows), got {n_halfspaces}")
     model = quadrotor_model(params, dt) if params is not None else quadrotor_model(dt=dt)
     params = model.params
     rng = np.random.default_rng(seed)
@@ -117,27 +100,26 @@ def random_quadrotor_problem(
     Fx = np.vstack([Fx_pos, Fx_box])
     Fu = np.vstack([np.zeros((n_poly, N_INPUT)), Fu_box])
     f = np.concatenate([f_pos, f_box])
-    # Terminal set: inside the position polytope, at rest (|v| <= TERMINAL_VEL, level): a set the
-    # vehicle can stay in, so the shifted plan stays feasible (recursive feasibility).
-    if TERMINAL_REST:
-        Ff, ff = _terminal_rows(Fx_pos, f_pos)
-    else:
-        state_only = ~np.any(Fu != 0.0, axis=1)
-        Ff, ff = Fx[state_only], f[state_only]
+    state_only = ~np.any(Fu != 0.0, axis=1)
+    Ff, ff = Fx[state_only], f[state_only]  # x_T keeps the stage's state limits
 
     direction = rng.normal(size=3)
     direction /= np.linalg.norm(direction)
     x_goal = np.zeros(N_STATE)
     x_goal[POS] = x0[POS] + direction * rng.uniform(0.5, 3.0)
+    x_goal[2] = min(x_goal[2], -0.3)  # NED: the goal stays at least 0.3 m up
 
     Q = np.diag(Q_DIAG)
     R = np.diag(R_DIAG)
-    Qf = solve_discrete_are(model.Ad, model.Bd, Q, R) if TERMINAL_LQR else 10.0 * Q
-    Qf = 0.5 * (Qf + Qf.T)
+    # Not the LQR cost-to-go (solve_discrete_are): it assumes an unconstrained future, so with
+    # the goal outside the polytope the plan would launch toward it at the last stage, a tail
+    # that changes every tick and that the shifted warm start cannot follow.
+    Qf = QF_SCALE * Q
 
     soft = {}
     if soft_margin is not None:
-        soft = dict(Fx_soft=Fx_pos, f_soft=f_pos - soft_margin, Ff_soft=Fx_pos, ff_soft=f_pos - soft_margin)
+        f_soft = f_pos - soft_margin
+        soft = dict(Fx_soft=Fx_pos, f_soft=f_soft, Ff_soft=Fx_pos, ff_soft=f_soft)
     problem = MpcProblem(
         model.Ad, model.Bd, Q, R, Qf, T, Fx, Fu, f, Ff, ff,
         w=model.w_bar,

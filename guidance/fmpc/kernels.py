@@ -85,8 +85,8 @@ def linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd, rp, homogeneous):
 
 
 @njit(cache=True)
-def add_barrier_gradient(s, ds, step, idx, val, nnz, kappa, kscale, rd):
-    """rd += kappa P' d (2.29) at the slacks s - step * ds (row i weighted kappa * kscale_i)."""
+def add_barrier_gradient(s, ds, step, idx, val, nnz, kappa, rd):
+    """rd += kappa P' d (2.29) at the slacks s - step * ds."""
     for t in range(idx.shape[0]):
         for i in range(idx.shape[1]):
             k = nnz[t, i]
@@ -138,7 +138,7 @@ def sum_squares(a):
 
 
 @njit(cache=True)
-def form_phi(Hc, s, idx, val, nnz, kappa, kscale, ss, sidx, sval, snnz, weight, rho, Phi):
+def form_phi(Hc, s, idx, val, nnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi):
     """Phi~ = 2H + kappa P' diag(d)^2 P + weight rho P~' diag(d^) P~ (2.33), (2.50)-(2.53)."""
     Phi[:] = Hc
     for t in range(idx.shape[0]):
@@ -146,7 +146,7 @@ def form_phi(Hc, s, idx, val, nnz, kappa, kscale, ss, sidx, sval, snnz, weight, 
             k = nnz[t, i]
             if k == 0:
                 continue
-            d2 = kappa * kscale[t, i] / (s[t, i] * s[t, i])
+            d2 = kappa / (s[t, i] * s[t, i])
             for a in range(k):
                 va = d2 * val[t, i, a]
                 for b in range(k):
@@ -202,68 +202,82 @@ def cholesky_solve(L, b):
 
 
 @njit(cache=True)
-def riccati_direction(Phi, rd, rp, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, col, dY, dnu):
+def cholesky_inverse(L, out):
+    """out = (L L')^-1 for a small lower-triangular L."""
+    m = L.shape[0]
+    for j in range(m):
+        for i in range(m):
+            out[i, j] = 1.0 if i == j else 0.0
+        cholesky_solve(L, out[:, j])
+
+
+@njit(cache=True)
+def riccati_direction(Phi, rd, rp, G, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv, qv, a, dY, dnu):
     """The Newton step (dz, dnu) of (2.32)/(2.52) by the Riccati recursion (module docstring).
 
+    G = [A B] dense (n, n+m); the inner loops run over contiguous rows so that they vectorise.
     Returns False when a Quu factorisation fails (the direction is then undefined).
     """
     T = rp.shape[0]
     n = rp.shape[1]
     nz = Phi.shape[1]
     m = nz - n
-    for i in range(n):
-        ps[T, i] = rd[T, i]
-        for j in range(n):
-            Ps[T, i, j] = Phi[T, i, j]
-    a = np.empty(n)
+    Ps[T] = Phi[T, :n, :n]
+    ps[T] = rd[T, :n]
     for t in range(T - 1, -1, -1):
-        # a = P c + p with c = -rp[t]; Mw = P G; Qw = Phi_t + G' Mw; q = rd_t + G' a.
+        P = Ps[t + 1]
+        # a = P c + p with c = -rp[t]
         for i in range(n):
             acc = ps[t + 1, i]
             for j in range(n):
-                acc -= Ps[t + 1, i, j] * rp[t, j]
+                acc -= P[i, j] * rp[t, j]
             a[i] = acc
+        # Mw = P G (n, nz)
         Mw[:] = 0.0
-        for k in range(Gv.shape[0]):
-            gi, gj, gv = Gi[k], Gj[k], Gv[k]
-            for r in range(n):
-                Mw[r, gj] += Ps[t + 1, r, gi] * gv
+        for r in range(n):
+            for k in range(n):
+                pk = P[r, k]
+                if pk != 0.0:
+                    for j in range(nz):
+                        Mw[r, j] += pk * G[k, j]
+        # Qw = Phi_t + G' Mw, qv = rd_t + G' a
         Qw[:] = Phi[t]
         qv[:] = rd[t]
-        for k in range(Gv.shape[0]):
-            gi, gj, gv = Gi[k], Gj[k], Gv[k]
-            for c in range(nz):
-                Qw[gj, c] += gv * Mw[gi, c]
-            qv[gj] += gv * a[gi]
+        for k in range(n):
+            ak = a[k]
+            for i in range(nz):
+                gki = G[k, i]
+                if gki != 0.0:
+                    qv[i] += gki * ak
+                    for j in range(nz):
+                        Qw[i, j] += gki * Mw[k, j]
         if not cholesky(Qw[n:, n:], Lw):
             return False
-        # K_t = -Quu^-1 Qux column by column, k_t = -Quu^-1 q_u.
-        for j in range(n):
-            for i in range(m):
-                col[i] = -Qw[n + i, j]
-            cholesky_solve(Lw, col)
-            for i in range(m):
-                Ks[t, i, j] = col[i]
+        cholesky_inverse(Lw, Quu_inv)
+        # K_t = -Quu^-1 Qux (m, n), k_t = -Quu^-1 q_u
         for i in range(m):
-            col[i] = -qv[n + i]
-        cholesky_solve(Lw, col)
-        for i in range(m):
-            ks[t, i] = col[i]
+            for j in range(n):
+                Ks[t, i, j] = 0.0
+            acc = 0.0
+            for c in range(m):
+                q = -Quu_inv[i, c]
+                acc += q * qv[n + c]
+                for j in range(n):
+                    Ks[t, i, j] += q * Qw[n + c, j]
+            ks[t, i] = acc
         if t > 0:
+            # P_t = Qxx + Qux' K_t, p_t = q_x + Qux' k_t
             for i in range(n):
                 acc = qv[i]
+                for j in range(n):
+                    Ps[t, i, j] = Qw[i, j]
                 for c in range(m):
-                    acc += Qw[n + c, i] * ks[t, c]
+                    qci = Qw[n + c, i]
+                    acc += qci * ks[t, c]
+                    for j in range(n):
+                        Ps[t, i, j] += qci * Ks[t, c, j]
                 ps[t, i] = acc
-                for j in range(i + 1):
-                    acc = Qw[i, j]
-                    for c in range(m):
-                        acc += Qw[n + c, i] * Ks[t, c, j]
-                    Ps[t, i, j] = acc
-            for i in range(n):
-                for j in range(i + 1, n):
-                    Ps[t, i, j] = Ps[t, j, i]
-    # Forward pass.
+    # Forward pass: du_t = K_t dx_t + k_t, dx_{t+1} = G dy_t + c_t, dnu_t = -(P dx + p)_{t+1}.
     for i in range(n):
         dY[0, i] = 0.0
     for t in range(T):
@@ -273,15 +287,14 @@ def riccati_direction(Phi, rd, rp, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, c
                 acc += Ks[t, i, j] * dY[t, j]
             dY[t, n + i] = acc
         for i in range(n):
-            a[i] = -rp[t, i]
-        for k in range(Gv.shape[0]):
-            a[Gi[k]] += Gv[k] * dY[t, Gj[k]]
-        for i in range(n):
-            dY[t + 1, i] = a[i]
+            acc = -rp[t, i]
+            for j in range(nz):
+                acc += G[i, j] * dY[t, j]
+            dY[t + 1, i] = acc
         for i in range(n):
             acc = ps[t + 1, i]
             for j in range(n):
-                acc += Ps[t + 1, i, j] * a[j]
+                acc += Ps[t + 1, i, j] * dY[t + 1, j]
             dnu[t, i] = -acc
     for i in range(n, nz):
         dY[T, i] = 0.0

@@ -37,15 +37,16 @@ from guidance.fmpc.kernels import (
 )
 
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
+FRACTION_TO_BOUNDARY = 0.99  # restoration steps stop at 99 % of the way to the nearest wall
 
 
 @njit(cache=True)
 def residual_at(step, rd_lin, drd, rp_lin, drp, s, ds, ss, dss, fidx, fval, fnnz, sidx, sval,
-                snnz, kappa, kscale, weight, rho, n, rd, rp):
+                snnz, kappa, weight, rho, n, rd, rp):
     """r at (z + step dz, nu + step dnu) into rd, rp; returns (||r_d||^2, ||r_p||^2)."""
     rd[:] = rd_lin + step * drd
     rp[:] = rp_lin + step * drp
-    add_barrier_gradient(s, ds, step, fidx, fval, fnnz, kappa, kscale, rd)
+    add_barrier_gradient(s, ds, step, fidx, fval, fnnz, kappa, rd)
     add_soft_gradient(ss, dss, step, sidx, sval, snnz, weight, rho, rd)
     mask_residual(rd, n)
     return sum_squares(rd), sum_squares(rp)
@@ -63,11 +64,15 @@ def max_feasible_step(s, ds, fnnz):
 
 
 @njit(cache=True)
-def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, kscale, sidx, sval, snnz,
-                 sh, weight, rho, kappas, budgets, tol, alpha, beta, ws, stats):
-    """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||] at the end."""
-    (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, col,
-     dY, dnu) = ws
+def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sval, snnz,
+                 sh, weight, rho, kappas, budgets, tol, feas_tol, alpha, beta, ws, stats):
+    """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||] at the end.
+
+    The first step of a solve whose start misses the dynamics by more than ``feas_tol`` is a
+    restoration step (see ``restoration_step``); it counts as an iteration.
+    """
+    (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv,
+     qv, a, dY, dnu) = ws
     n = nu.shape[1]
     zero_s = np.zeros_like(s)
     zero_ss = np.zeros_like(ss)
@@ -81,21 +86,28 @@ def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, kscale, sid
             stage_slacks(Y, sidx, sval, snnz, sh, ss)
             linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
             nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx,
-                                  fval, fnnz, sidx, sval, snnz, kappa, kscale, weight, rho, n, rd, rp)
+                                  fval, fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
             norm0 = np.sqrt(nd + np_)
             if norm0 <= tol:
                 if last:
                     code = CODE_CONVERGED
                 break
-            form_phi(Hc, s, fidx, fval, fnnz, kappa, kscale, ss, sidx, sval, snnz, weight, rho, Phi)
-            if not riccati_direction(Phi, rd, rp, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, col,
-                                     dY, dnu):
+            form_phi(Hc, s, fidx, fval, fnnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi)
+            restore = iterations == 0 and np.sqrt(np_) > feas_tol
+            if restore:
+                drd[:] = 0.0  # r_d left out: the direction only restores C z = b
+            if not riccati_direction(Phi, drd if restore else rd, rp, G, Ps, ps, Ks, ks, Qw, Mw,
+                                     Lw, Quu_inv, qv, a, dY, dnu):
                 stats[0] = CODE_FACTORISATION_FAILED
                 stats[1] = iterations
                 stats[2] = np.nan
                 stats[3] = np.nan
                 return
             stage_products(dY, fidx, fval, fnnz, ds)
+            if restore:
+                Y += min(1.0, FRACTION_TO_BOUNDARY * max_feasible_step(s, ds, fnnz)) * dY
+                iterations += 1
+                continue
             stage_products(dY, sidx, sval, snnz, dss)
             linear_residual(dY, dnu, Hc, gc, Gi, Gj, Gv, w, drd, drp, True)
             # Phase 1: shrink until strictly feasible.
@@ -109,7 +121,7 @@ def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, kscale, sid
             accepted = False
             while halvings < MAX_HALVINGS:
                 nd, np_ = residual_at(step, rd_lin, drd, rp_lin, drp, s, ds, ss, dss, fidx, fval,
-                                      fnnz, sidx, sval, snnz, kappa, kscale, weight, rho, n, rd, rp)
+                                      fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
                 if np.sqrt(nd + np_) <= (1.0 - alpha * step) * norm0:
                     accepted = True
                     break
@@ -120,13 +132,12 @@ def newton_solve(Y, nu, Hc, gc, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, kscale, sid
             Y += step * dY
             nu += step * dnu
             iterations += 1
-            kscale[:] = 1.0  # pulled rows are boosted for the first step only
     kappa = kappas[kappas.shape[0] - 1]
     stage_slacks(Y, fidx, fval, fnnz, fh, s)
     stage_slacks(Y, sidx, sval, snnz, sh, ss)
     linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
     nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx, fval, fnnz,
-                          sidx, sval, snnz, kappa, kscale, weight, rho, n, rd, rp)
+                          sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
     stats[0] = code
     stats[1] = iterations
     stats[2] = np.sqrt(nd)

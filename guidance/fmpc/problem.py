@@ -1,4 +1,4 @@
-"""The MPC problem of thesis section 2.2 (with the soft constraints of 2.4 and the references of 4.2).
+"""The MPC problem of thesis section 2.2, with the soft rows of 2.4 and the references of 4.2.
 
 Symbols (thesis -> code)
     A, B, w_bar (2.1)        ``A`` (n, n), ``B`` (n, m), ``w`` (n,): x_{t+1} = A x_t + B u_t + w
@@ -15,7 +15,8 @@ Symbols (thesis -> code)
 
 Index map: ``x_ref[t-1]`` and ``q[t-1]`` belong to x_t (t = 1..T, so ``x_ref[T-1]`` is the terminal
 reference); ``u_ref[t]``, ``r[t]``, ``R[t]`` belong to u_t (t = 0..T-1); a per-stage ``Q[t-1]``
-weights x_t for t = 1..T-1 and ``Qf`` weights x_T; per-stage ``Fx[t]``, ``Fu[t]``, ``f[t]`` are stage t.
+weights x_t for t = 1..T-1 and ``Qf`` weights x_T; per-stage ``Fx[t]``, ``Fu[t]``, ``f[t]`` are
+stage t. Rows whose coefficients are all zero are constants and are ignored by the solver.
 
 Cost, in the thesis's convention (no 1/2), with the x_0 terms (constants) dropped:
     sum_{t=0}^{T-1} (u_t - ur_t)' R_t (u_t - ur_t) + r_t' u_t
@@ -57,9 +58,11 @@ def _check_symmetric_psd(name: str, M: np.ndarray, definite: bool) -> None:
         raise InvalidInputError(f"{name}: must be symmetric (max |M - M'| = {asym:.3g})")
     eig_min = float(np.min(np.linalg.eigvalsh(M))) if M.size else 0.0
     if definite and eig_min <= 1e-12 * scale:
-        raise InvalidInputError(f"{name}: must be positive definite (smallest eigenvalue {eig_min:.3g})")
+        raise InvalidInputError(
+            f"{name}: must be positive definite (smallest eigenvalue {eig_min:.3g})")
     if not definite and eig_min < -1e-9 * scale:
-        raise InvalidInputError(f"{name}: must be positive semidefinite (smallest eigenvalue {eig_min:.3g})")
+        raise InvalidInputError(
+            f"{name}: must be positive semidefinite (smallest eigenvalue {eig_min:.3g})")
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -119,7 +122,8 @@ class MpcProblem:
             A = as_array("A", self.A, (None, None))
             n = A.shape[0]
             if A.shape != (n, n) or n == 0:
-                raise InvalidInputError(f"A: expected a square (n, n) array with n >= 1, got {A.shape}")
+                raise InvalidInputError(
+                    f"A: expected a square (n, n) array with n >= 1, got {A.shape}")
             B = as_array("B", self.B, (n, None))
             if B.shape[1] == 0:
                 raise InvalidInputError("B: expected shape (n, m) with m >= 1, got m = 0")
@@ -133,7 +137,8 @@ class MpcProblem:
         if todo("Q"):
             Q = as_array("Q", self.Q)
             if Q.shape not in ((n, n), (T - 1, n, n)):
-                raise InvalidInputError(f"Q: expected shape ({n}, {n}) or ({T - 1}, {n}, {n}), got {Q.shape}")
+                raise InvalidInputError(
+                    f"Q: expected shape ({n}, {n}) or ({T - 1}, {n}, {n}), got {Q.shape}")
             _check_symmetric_psd("Q", Q, definite=False)
             self._set("Q", _frozen(Q))
         if todo("Qf"):
@@ -143,14 +148,17 @@ class MpcProblem:
         if todo("R"):
             R = as_array("R", self.R)
             if R.shape not in ((m, m), (T, m, m)):
-                raise InvalidInputError(f"R: expected shape ({m}, {m}) or ({T}, {m}, {m}), got {R.shape}")
+                raise InvalidInputError(
+                    f"R: expected shape ({m}, {m}) or ({T}, {m}, {m}), got {R.shape}")
             _check_symmetric_psd("R", R, definite=True)
             self._set("R", _frozen(R))
 
-        for name, shape in (("w", (n,)), ("x_ref", (T, n)), ("u_ref", (T, m)), ("q", (T, n)), ("r", (T, m))):
+        vectors = (("w", (n,)), ("x_ref", (T, n)), ("u_ref", (T, m)), ("q", (T, n)), ("r", (T, m)))
+        for name, shape in vectors:
             if todo(name):
                 value = getattr(self, name)
-                self._set(name, _frozen(np.zeros(shape) if value is None else as_array(name, value, shape)))
+                value = np.zeros(shape) if value is None else as_array(name, value, shape)
+                self._set(name, _frozen(value))
 
         if todo("Fx", "Fu", "f"):
             Fx, Fu, f = self._stage_rows("Fx", "Fu", "f")
@@ -191,9 +199,11 @@ class MpcProblem:
         Fx = np.zeros((l, n)) if Fx is None else as_array(nx, Fx)
         Fu = np.zeros((l, m)) if Fu is None else as_array(nu, Fu)
         if Fx.shape not in ((l, n), (T, l, n)):
-            raise InvalidInputError(f"{nx}: expected shape ({l}, {n}) or ({T}, {l}, {n}), got {Fx.shape}")
+            raise InvalidInputError(
+                f"{nx}: expected shape ({l}, {n}) or ({T}, {l}, {n}), got {Fx.shape}")
         if Fu.shape not in ((l, m), (T, l, m)):
-            raise InvalidInputError(f"{nu}: expected shape ({l}, {m}) or ({T}, {l}, {m}), got {Fu.shape}")
+            raise InvalidInputError(
+                f"{nu}: expected shape ({l}, {m}) or ({T}, {l}, {m}), got {Fu.shape}")
         return _frozen(Fx), _frozen(Fu), _frozen(f)
 
     def _terminal_rows(self, nF: str, nf: str) -> tuple[np.ndarray, np.ndarray]:
@@ -217,7 +227,7 @@ class MpcProblem:
         return self.B.shape[1]
 
     @property
-    def l(self) -> int:
+    def l(self) -> int:  # noqa: E743 (the thesis's symbol)
         """Hard stage rows per stage."""
         return self.f.shape[-1]
 
@@ -238,7 +248,10 @@ class MpcProblem:
 
     def stage_rows(self, soft: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(T, l, n), (T, l, m), (T, l): the stage rows of (2.5) (or the soft ones), per stage."""
-        Fx, Fu, f = (self.Fx_soft, self.Fu_soft, self.f_soft) if soft else (self.Fx, self.Fu, self.f)
+        if soft:
+            Fx, Fu, f = self.Fx_soft, self.Fu_soft, self.f_soft
+        else:
+            Fx, Fu, f = self.Fx, self.Fu, self.f
         T, l = self.T, f.shape[-1]
         return (
             np.broadcast_to(Fx, (T, l, self.n)),
@@ -294,5 +307,6 @@ class MpcProblem:
             viol = np.einsum("tli,ti->tl", Fx, xs) + np.einsum("tli,ti->tl", Fu, u) - f
             viol[0, ~np.any(Fu[0] != 0.0, axis=1)] = 0.0  # stage-0 state-only rows are dropped
             term = self.Ff_soft @ x[-1] - self.ff_soft
-            J += self.soft_weight * float(np.sum(np.maximum(viol, 0.0)) + np.sum(np.maximum(term, 0.0)))
+            excess = np.sum(np.maximum(viol, 0.0)) + np.sum(np.maximum(term, 0.0))
+            J += self.soft_weight * float(excess)
         return J

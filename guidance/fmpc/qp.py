@@ -74,7 +74,7 @@ class QpForm:
         return split_z(v, self.T, self.n, self.m)
 
     def objective(self, v: np.ndarray) -> float:
-        """1/2 v' P v + q' v + constant: the ``MpcProblem.cost`` of a feasible v (slacks minimal)."""
+        """1/2 v' P v + q' v + constant: ``MpcProblem.cost`` of a feasible v with minimal slacks."""
         v = np.asarray(v, dtype=np.float64)
         return float(0.5 * v @ (self.P @ v) + self.q @ v + self.constant)
 

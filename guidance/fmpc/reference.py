@@ -18,7 +18,7 @@ from guidance.fmpc.qp import QpForm
 
 @dataclass(frozen=True)
 class ReferenceSolution:
-    """v = [z, slacks]; u (T, m) = u_0..u_{T-1}; x (T, n) = x_1..x_T; ``cost`` includes the constant."""
+    """v = [z, slacks]; u (T, m) = u_0..u_{T-1}; x (T, n) = x_1..x_T; ``cost`` with the constant."""
 
     v: np.ndarray
     u: np.ndarray

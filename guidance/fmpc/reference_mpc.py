@@ -25,7 +25,8 @@ Departures: none from the thesis (this is the exact problem (2.14)-(2.16) with (
 ``residual_dual`` is what the backend reports (NaN for DAQP, whose dual lives in the condensed
 space); ``iterations`` the backend's count; ``solve_time`` perf_counter around the backend's
 own work only (its setup or data update, and its solve), not this adapter's conversions of the
-QP (triangles, row splits, DAQP's condensing), which a tuned caller would do once.
+QP (triangles, row splits, DAQP's condensing), which a tuned caller would mostly do once;
+``last_tick_time`` adds those conversions (everything but ``to_qp``).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from guidance.errors import InvalidInputError, SolverError
+from guidance.errors import GuidanceError, InvalidInputError, SolverError
 from guidance.fmpc import MpcProblem, MpcSolution, SolveStatus
 from guidance.validate import as_array
 
@@ -63,6 +64,11 @@ class ExactMPC:
     backend   QpBackend (or its name)
     eps       solver tolerance; default DEFAULT_EPS[backend]
     max_iter  iteration cap of the backend
+
+    Status: SOLVED when the backend says solved; INFEASIBLE when it reports (primal or dual)
+    infeasibility; ITERATION_LIMIT for anything else it returns a point for (iteration cap,
+    "almost solved", "solved inaccurate"). A backend exception, or a non-finite answer, raises
+    SolverError (with the backend's message).
     """
 
     def __init__(self, problem: MpcProblem, backend: QpBackend | str = QpBackend.CLARABEL, *,
@@ -77,9 +83,12 @@ class ExactMPC:
         self.eps = DEFAULT_EPS[self.backend] if eps is None else float(eps)
         if not np.isfinite(self.eps) or self.eps <= 0:
             raise InvalidInputError(f"eps: must be a finite number > 0, got {eps!r}")
+        if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
+            raise InvalidInputError(f"max_iter: expected an integer >= 1, got {max_iter!r}")
         self.max_iter = int(max_iter)
         self.problem = problem
         self._impl = _BACKENDS[self.backend](self)
+        self.last_tick_time = 0.0  # s, adapter + backend of the last solve (not to_qp)
 
     def reset(self) -> None:
         """Forget warm starts and solver state (the next solve sets up from scratch)."""
@@ -97,9 +106,16 @@ class ExactMPC:
             self.problem = problem
         x0 = as_array("x0", x0, (self.problem.n,))
         qp = self.problem.to_qp(x0)
-        z, status, iters, r_dual, elapsed = self._impl.solve(qp)
+        t_adapter = time.perf_counter()
+        try:
+            z, status, iters, r_dual, elapsed = self._impl.solve(qp)
+        except GuidanceError:
+            raise
+        except Exception as exc:  # a backend's own error type: re-raised as ours
+            raise SolverError(f"{self.backend.value}: {type(exc).__name__}: {exc}") from exc
         if z is None or not np.all(np.isfinite(z)):
             raise SolverError(f"{self.backend.value}: no solution (status {status.value})")
+        self.last_tick_time = time.perf_counter() - t_adapter
         Az = qp.A @ z
         viol = np.maximum(Az - qp.u, 0.0) + np.maximum(qp.l - Az, 0.0)
         u, x = qp.split(z)
@@ -122,6 +138,10 @@ def _status(reported: str, solved: str) -> SolveStatus:
 def _same_pattern(a: sp.csc_matrix, b: sp.csc_matrix) -> bool:
     return (a.shape == b.shape and a.nnz == b.nnz and np.array_equal(a.indptr, b.indptr)
             and np.array_equal(a.indices, b.indices))
+
+
+def _same_data(a: sp.csc_matrix, b: sp.csc_matrix) -> bool:
+    return _same_pattern(a, b) and np.array_equal(a.data, b.data)
 
 
 def _triu(P) -> sp.csc_matrix:
@@ -258,11 +278,12 @@ class _Daqp:
         import daqp
 
         eq = qp.l == qp.u
-        A = sp.csr_matrix(qp.A)
-        key = (eq.tobytes(), A.shape)
-        if self.cache is None or self.cache[0] != key or (A != self.cache[1]).nnz:
+        A = sp.csc_matrix(qp.A)
+        if self.cache is None or not _same_data(A, self.cache["A"]) or \
+                not np.array_equal(eq, self.cache["eq"]):
             s_idx, v_idx = self._layout(qp)
-            E = sp.csc_matrix(A[eq])
+            Ar = A.tocsr()
+            E = Ar[eq].tocsc()
             Es, Ev = E[:, s_idx].tocsc(), E[:, v_idx].toarray()
             if Es.shape[0] != Es.shape[1]:
                 raise SolverError("daqp: the equality rows do not determine the states")
@@ -270,21 +291,23 @@ class _Daqp:
             M = np.zeros((qp.P.shape[0], len(v_idx)))
             M[v_idx] = np.eye(len(v_idx))
             M[s_idx] = -lu.solve(Ev)
-            self.cache = (key, A, lu, M, s_idx, A[~eq].toarray() @ M, None, None)
+            A_in = Ar[~eq]
+            self.cache = {"A": A, "eq": eq, "lu": lu, "M": M, "s_idx": s_idx, "A_in": A_in,
+                          "AinM": A_in @ M, "P": None, "H": None}
             self.model = None
-        key, A_, lu, M, s_idx, AinM, P_prev, H = self.cache
-        Pd = qp.P.toarray()
-        new_H = P_prev is None or not np.array_equal(Pd, P_prev)
+        C = self.cache
+        P = sp.csc_matrix(qp.P)
+        new_H = C["P"] is None or not _same_data(P, C["P"])
         if new_H:
-            H = M.T @ Pd @ M
-            H = 0.5 * (H + H.T)
-            self.cache = (key, A_, lu, M, s_idx, AinM, Pd, H)
+            H = C["M"].T @ (P @ C["M"])
+            C["P"], C["H"] = P, 0.5 * (H + H.T)
         c = np.zeros(qp.P.shape[0])
-        c[s_idx] = lu.solve(qp.u[eq])
-        f = M.T @ (Pd @ c + qp.q)
-        Ac = A[~eq] @ c
+        c[C["s_idx"]] = C["lu"].solve(qp.u[eq])
+        f = C["M"].T @ (P @ c + qp.q)
+        Ac = C["A_in"] @ c
         bu = np.minimum(qp.u[~eq] - Ac, BIG)
         bl = np.maximum(qp.l[~eq] - Ac, -BIG)
+        H, AinM, M = C["H"], C["AinM"], C["M"]
         t0 = time.perf_counter()
         if self.model is None or new_H:
             # A fresh workspace, seeded with the previous solution's active set.

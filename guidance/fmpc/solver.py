@@ -80,7 +80,8 @@ class FastMPC:
                  beta: float = 0.5, cold_kappa: float = 100.0, cold_iterations: int = 5,
                  interior_margin: float = 1e-3, sweeps: int = 50) -> None:
         if not isinstance(problem, MpcProblem):
-            raise InvalidInputError(f"problem: expected an MpcProblem, got {type(problem).__name__}")
+            raise InvalidInputError(
+                f"problem: expected an MpcProblem, got {type(problem).__name__}")
         for name, value in (("iterations", iterations), ("cold_iterations", cold_iterations),
                             ("sweeps", sweeps)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
@@ -104,7 +105,6 @@ class FastMPC:
         self._cold_schedule = (np.array(levels + [s.kappa]),
                                np.array([s.cold_iterations] * len(levels) + [s.iterations],
                                         dtype=np.int64))
-        self.boost = 1e5
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
@@ -124,6 +124,7 @@ class FastMPC:
         n, m, T = problem.n, problem.m, problem.T
         if self._changed(problem, _DYNAMICS):
             self._G = layout.dynamics_triplets(problem)
+            self._Gd = np.hstack([problem.A, problem.B])
             self._w = np.ascontiguousarray(problem.w)
         if self._changed(problem, _COST):
             self._Hc = layout.cost_hessian(problem)
@@ -132,7 +133,6 @@ class FastMPC:
         if self._changed(problem, _HARD):
             self._hard = layout.stage_rows(problem, soft=False)
             self._h_work = self._hard.h.copy()
-            self._kscale = np.ones_like(self._h_work)
         if self._changed(problem, _SOFT):
             self._soft = layout.stage_rows(problem, soft=True)
         self._weight = problem.soft_weight
@@ -156,7 +156,7 @@ class FastMPC:
                 np.zeros((T + 1, n, n)), np.zeros((T + 1, n)),  # Ps, ps
                 np.zeros((T, m, n)), np.zeros((T, m)),  # Ks, ks
                 np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros((m, m)),  # Qw, Mw, Lw
-                np.zeros(nz), np.zeros(nz),  # qv, col
+                np.zeros((m, m)), np.zeros(nz), np.zeros(n),  # Quu_inv, qv, a
                 np.zeros((T + 1, nz)), np.zeros((T, n)),  # dY, dnu
             )
 
@@ -179,7 +179,8 @@ class FastMPC:
         x0 = self._check_x0(x0)
         if problem is not None and problem is not self.problem:
             if not isinstance(problem, MpcProblem):
-                raise InvalidInputError(f"problem: expected an MpcProblem, got {type(problem).__name__}")
+                raise InvalidInputError(
+                f"problem: expected an MpcProblem, got {type(problem).__name__}")
             self._load(problem)
         p, s = self.problem, self.settings
         Y, nu = self._Y, self._nu
@@ -194,14 +195,11 @@ class FastMPC:
         hard, soft = self._hard, self._soft
         h = self._h_work
         h[:] = hard.h
-        kscale = self._kscale
-        kscale[:] = 1.0
-        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps,
-                              kscale, self.boost)
+        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
         stats = self._stats
-        newton_solve(Y, nu, self._Hc, self._gc, Gi, Gj, Gv, self._w, hard.idx, hard.val, hard.nnz,
-                     h, kscale, soft.idx, soft.val, soft.nnz, soft.h, self._weight, self._rho, kappas,
-                     budgets, s.tol, s.alpha, s.beta, self._ws, stats)
+        newton_solve(Y, nu, self._Hc, self._gc, self._Gd, Gi, Gj, Gv, self._w, hard.idx, hard.val, hard.nnz,
+                     h, soft.idx, soft.val, soft.nnz, soft.h, self._weight, self._rho, kappas,
+                     budgets, s.tol, s.feas_tol, s.alpha, s.beta, self._ws, stats)
         code = int(stats[0])
         n, T = p.n, p.T
         if code == CODE_FACTORISATION_FAILED:

@@ -47,7 +47,7 @@ def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
 
 
 @njit(cache=True)
-def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps, kscale, boost):
+def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
     """Make every active hard row strictly satisfied (module docstring); returns rows relaxed.
 
     ``h`` is the solve's working copy of the right-hand sides: relaxed rows are changed in it.
@@ -77,7 +77,6 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps, kscale, boost):
                 if sweep == 0 and MIRROR:
                     target -= s  # mirror the violation: room for the step that restores C z = b
                 step = (s - target) / norm2
-                kscale[t, i] = boost
                 for j in range(k):
                     c = idx[t, i, j]
                     if lo <= c < hi:

@@ -32,22 +32,25 @@ minimiser).
 Departures from the thesis
     (4.9) taken literally caps z_g itself: outside the radius ||z_g|| = gamma whatever z is,
     so (for an isotropic H) the goal term is constant there and its pull vanishes far from
-    the goal; the thesis's stated intent (section 4.3) is a pull of bounded magnitude. We implement that intent as a Huber-like cost on
-    the position error e_t = p_t - g_t: e'We within gamma, linear growth beyond. It stays a
-    QP each tick through the half-quadratic (IRLS) majorizer: beyond gamma, the goal
-    position weight becomes W * gamma / ||e_t|| at the previous plan's e_t, whose gradient
-    there, 2 gamma W e_t / ||e_t||, has the capped magnitude (exactly 2 q gamma for W = q I,
-    the gradient of the Huber cost huber_goal_cost). The cap is per stage and on position
-    only (the thesis norms the whole stacked z); velocity and attitude weights are kept, so
-    they still damp the motion far from the goal.
-    ``Attraction.SURFACE`` is our addition: a point cloud samples the surface, and the isotropic
-    pull of (4.3) toward a sample point also anchors the vehicle along the surface (to the
-    sample nearest the previous plan), which stalls wall following once the goal's pull along
-    the wall falls below 2 w_obs times half the sample spacing (in the box scenario, 5 cm
-    samples: stuck 8 cm short of the first corner, never turning it; tests/guidance/
-    test_box_scenario.py). The normal-only quadratic has the
-    same value and gradient as (4.3) at the plan's position (it is the distance to the tangent
+    the goal; the thesis's stated intent (section 4.3) is a pull of bounded magnitude. We
+    implement that intent as a Huber-like cost on the position error e_t = p_t - g_t: e'We
+    within gamma, linear growth beyond. It stays a QP each tick through the half-quadratic
+    (IRLS) majorizer: beyond gamma, the goal position weight becomes W * gamma / ||e_t|| at
+    the previous plan's e_t, whose gradient there, 2 gamma W e_t / ||e_t||, has the capped
+    magnitude (exactly 2 q gamma for W = q I, the gradient of the Huber cost
+    ``huber_goal_cost``). The cap is per stage and on position only (the thesis norms the
+    whole stacked z); velocity and attitude weights are kept, so they still damp the motion
+    far from the goal.
+
+    ``Attraction.SURFACE`` is our addition. A point cloud samples the surface, and the
+    isotropic pull of (4.3) toward a sample point also anchors the vehicle along the surface
+    (to the sample nearest the previous plan), which stalls wall following once the goal's
+    pull along the wall falls below 2 w_obs times half the sample spacing (box scenario, 5 cm
+    samples: stuck 8 cm short of the first corner, never turning it; see
+    tests/guidance/test_box_scenario.py). The normal-only quadratic has the same value and
+    gradient as (4.3) at the plan's position (it is the squared distance to the tangent
     plane, as in point-to-plane ICP) and no tangential anchor. POINT stays the default.
+
     The thesis's (4.8) uses diag(d~)^2 for the soft term; that belongs to the solver
     (guidance.fmpc.solver), not to this cost.
 """

@@ -10,18 +10,20 @@ Nodes are re-opened when a cheaper g is found after their expansion, so an admis
 exactly consistent h (the obstacle-aware one) keeps A* optimal at epsilon = 1. The goal test
 is applied when a node is popped. Ties in f go to the larger g (deeper nodes first).
 
-Caps: ``max_expansions``; and ``deadline`` (s, on the caller's clock ``now``), checked every
-64 expansions. The search never reads a clock of its own.
+Caps: ``max_expansions``; and ``deadline`` (s, on the caller's clock ``now``), checked between
+chunks of ``chunk`` expansions. The search never reads a clock of its own. The loop itself is
+compiled (search_kernel.py); this module owns the contract and the result.
 """
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Callable
-from itertools import count
+
+import numpy as np
 
 from guidance.errors import InvalidInputError
+from guidance.planner import search_kernel as SK
 from guidance.planner.lattice import LatticeGraph
 from guidance.planner.result import PlanStatus, SearchResult
 
@@ -37,50 +39,52 @@ def check_epsilon(epsilon: float) -> float:
 
 
 def astar(graph: LatticeGraph, *, epsilon: float = 1.0, max_expansions: int = 200_000,
-          deadline: float | None = None, now: Callable[[], float] | None = None) -> SearchResult:
-    """Search ``graph`` from its start to its goal region."""
+          deadline: float | None = None, now: Callable[[], float] | None = None,
+          chunk: int = 256) -> SearchResult:
+    """Search ``graph`` from its start to its goal region (loop: search_kernel.astar_run)."""
     eps = check_epsilon(epsilon)
     t0 = now() if now is not None else None
     start = graph.start_key
-    g: dict = {start: 0.0}
-    parent: dict = {}
-    tie = count()
-    h0 = graph.h(start)
-    heap = [(eps * h0, 0.0, next(tie), start, graph.is_goal(start))]
-    expansions = generated = 0
+    g, parent = SK.astar_init(start)
+    cap = 4096
+    hf, hg = np.zeros(cap), np.zeros(cap)
+    ht, hk, hq = (np.zeros(cap, np.int64) for _ in range(3))
+    state = np.zeros(4, np.int64)  # heap size, expansions, generated, tie
+    state[0] = SK.heap_push(hf, hg, ht, hk, hq, 0, eps * graph.h(start), -0.0, 0, start,
+                            int(graph.is_goal(start)))
+    out = np.zeros(1, np.int64)
+    sp, sv, sa = (np.asarray(x, float) for x in (graph.start_p, graph.start_v, graph.start_a))
+    su = np.ascontiguousarray(graph.step.u, float)
 
     def done(status: PlanStatus, cost=math.inf, path=None) -> SearchResult:
         elapsed = now() - t0 if now is not None else None
-        return SearchResult(status=status, cost=cost, path=path or [], expansions=expansions,
-                            generated=generated, elapsed=elapsed)
+        return SearchResult(status=status, cost=cost, path=path or [], expansions=int(state[1]),
+                            generated=int(state[2]), elapsed=elapsed)
 
-    while heap:
-        _, neg_g, _, key, is_goal = heapq.heappop(heap)
-        gk = g[key]
-        if -neg_g > gk:
-            continue  # stale entry
-        if is_goal:
-            return done(PlanStatus.OK, gk, _path(parent, key))
-        if expansions >= max_expansions:
+    while True:
+        n = min(int(chunk), int(max_expansions) - int(state[1]))
+        code = SK.astar_run(g, parent, hf, hg, ht, hk, hq, state, out, n, eps, sp, sv, sa, su,
+                            graph.U, graph.fp, graph.ip, graph.geo, graph.dist, graph.field,
+                            graph.tube)
+        if code == SK.GROW:
+            hf, hg, ht, hk, hq = (np.concatenate([x, np.zeros_like(x)]) for x in (hf, hg, ht, hk, hq))
+            continue
+        if code == SK.FOUND:
+            goal = int(out[0])
+            return done(PlanStatus.OK, float(g[goal]), _path(parent, goal, start))
+        if code == SK.EMPTY:
+            return done(PlanStatus.NO_PATH)
+        if state[1] >= max_expansions:
             return done(PlanStatus.EXPANSION_CAP)
-        if now is not None and deadline is not None and expansions % 64 == 0 and now() > deadline:
+        if now is not None and deadline is not None and now() > deadline:
             return done(PlanStatus.TIME_CAP)
-        expansions += 1
-        for s, c, hs, gs, i in zip(*graph.successors(key)):
-            ng = gk + c
-            if ng < g.get(s, math.inf):
-                g[s] = ng
-                parent[s] = (key, i)
-                generated += 1
-                heapq.heappush(heap, (ng + eps * hs, -ng, next(tie), s, gs))
-    return done(PlanStatus.NO_PATH)
 
 
-def _path(parent: dict, goal) -> list:
+def _path(parent, goal: int, start: int) -> list:
     out = [(goal, -1)]
     key = goal
-    while key in parent:
+    while key != start:
         key, i = parent[key]
-        out.append((key, i))
+        out.append((int(key), int(i)))
     out.reverse()
     return out

@@ -34,10 +34,16 @@ def trilinear(dist, origin, res, lo, hi, p0, p1, p2):
     """Distance field at (p0, p1, p2) (m); -inf outside [lo, hi]."""
     if p0 < lo[0] or p0 > hi[0] or p1 < lo[1] or p1 > hi[1] or p2 < lo[2] or p2 > hi[2]:
         return -np.inf
+    return trilinear_in(dist, origin[0], origin[1], origin[2], res, p0, p1, p2)
+
+
+@njit(cache=True, inline="always")
+def trilinear_in(dist, o0, o1, o2, res, p0, p1, p2):
+    """``trilinear`` for a point known to be inside the bounds."""
     nx, ny, nz = dist.shape
-    u0 = (p0 - origin[0]) / res - 0.5
-    u1 = (p1 - origin[1]) / res - 0.5
-    u2 = (p2 - origin[2]) / res - 0.5
+    u0 = (p0 - o0) / res - 0.5
+    u1 = (p1 - o1) / res - 0.5
+    u2 = (p2 - o2) / res - 0.5
     i0 = int(np.floor(u0))
     i1 = int(np.floor(u1))
     i2 = int(np.floor(u2))
@@ -142,44 +148,54 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     dt = tau / (n - 1)
     dt_c = tau / (n_cover - 1)
     step = speed * dt  # path length bound between samples
-    lo, hi = geo[G_LO], geo[G_HI]
-    blo, bhi = geo[G_BOXLO], geo[G_BOXHI]
+    # scalars once (the flight box is clipped to the map bounds: outside them d = -inf)
+    bl0, bl1, bl2 = max(geo[G_BOXLO, 0], geo[G_LO, 0]), max(geo[G_BOXLO, 1], geo[G_LO, 1]), \
+        max(geo[G_BOXLO, 2], geo[G_LO, 2])
+    bh0, bh1, bh2 = min(geo[G_BOXHI, 0], geo[G_HI, 0]), min(geo[G_BOXHI, 1], geo[G_HI, 1]), \
+        min(geo[G_BOXHI, 2], geo[G_HI, 2])
+    o0, o1, o2 = geo[G_ORIGIN, 0], geo[G_ORIGIN, 1], geo[G_ORIGIN, 2]
+    res = fp[F_RES]
+    pa0, pa1, pa2 = p0[0], p0[1], p0[2]
+    va0, va1, va2 = v0[0], v0[1], v0[2]
     fmax, dthr, kpow, dmin = fp[F_FMAX], fp[F_DTHR], fp[F_K], fp[F_DMIN]
     vmax2 = vmax * vmax * (1 + 1e-9)
     far = 0.0
     safe = -1.0  # path length from the last interpolated sample known collision-free
     since = 0.0
+    simple = not jerk and not ip[I_TUBE]  # only the clearance and the box to check
     for i in range(n):
+        cover = i % m == 0
+        since += step
+        if simple and not cover and since < safe:
+            continue  # within the clearance (and box margin) of the last interpolated sample
         t = i * dt
         t2 = t * t / 2
         t3 = t * t * t / 6
-        x0 = p0[0] + v0[0] * t + b0 * t2 + j0 * t3
-        x1 = p0[1] + v0[1] * t + b1 * t2 + j1 * t3
-        x2 = p0[2] + v0[2] * t + b2 * t2 + j2 * t3
-        if x0 < blo[0] or x0 > bhi[0] or x1 < blo[1] or x1 > bhi[1] or x2 < blo[2] or x2 > bhi[2]:
+        x0 = pa0 + va0 * t + b0 * t2 + j0 * t3
+        x1 = pa1 + va1 * t + b1 * t2 + j1 * t3
+        x2 = pa2 + va2 * t + b2 * t2 + j2 * t3
+        if x0 < bl0 or x0 > bh0 or x1 < bl1 or x1 > bh1 or x2 < bl2 or x2 > bh2:
             return False, 0.0, 0.0
         if jerk:
-            w0 = v0[0] + b0 * t + j0 * t * t / 2
-            w1 = v0[1] + b1 * t + j1 * t * t / 2
-            w2 = v0[2] + b2 * t + j2 * t * t / 2
+            w0 = va0 + b0 * t + j0 * t * t / 2
+            w1 = va1 + b1 * t + j1 * t * t / 2
+            w2 = va2 + b2 * t + j2 * t * t / 2
             if w0 * w0 + w1 * w1 + w2 * w2 > vmax2:
                 return False, 0.0, 0.0
         if ip[I_TUBE]:
-            o = geo[G_ORIGIN]
-            r = fp[F_RES]
-            ix = min(max(int(np.floor((x0 - o[0]) / r)), 0), tube.shape[0] - 1)
-            iy = min(max(int(np.floor((x1 - o[1]) / r)), 0), tube.shape[1] - 1)
-            iz = min(max(int(np.floor((x2 - o[2]) / r)), 0), tube.shape[2] - 1)
+            ix = min(max(int(np.floor((x0 - o0) / res)), 0), tube.shape[0] - 1)
+            iy = min(max(int(np.floor((x1 - o1) / res)), 0), tube.shape[1] - 1)
+            iz = min(max(int(np.floor((x2 - o2) / res)), 0), tube.shape[2] - 1)
             if not tube[ix, iy, iz]:
                 return False, 0.0, 0.0
-        cover = i % m == 0
-        since += step
         if not cover and since < safe:
-            continue  # within the clearance of the last interpolated sample: free
-        d = trilinear(dist, geo[G_ORIGIN], fp[F_RES], lo, hi, x0, x1, x2)
+            continue
+        d = trilinear_in(dist, o0, o1, o2, res, x0, x1, x2)
         if d - dmin <= 0.0:
             return False, 0.0, 0.0
         safe = (d - dmin) / SQRT3
+        if simple:
+            safe = min(safe, x0 - bl0, bh0 - x0, x1 - bl1, bh1 - x1, x2 - bl2, bh2 - x2)
         since = 0.0
         if cover:
             w = dt_c / 2 if (i == 0 or i == n - 1) else dt_c

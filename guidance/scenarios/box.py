@@ -17,6 +17,14 @@ Departures from the thesis
       four side walls attract (``wall_points``): the floor and ceiling are not cover, and the
       nearest surface of a point 1 m above the floor would otherwise often be the floor.
     - (4.9) is implemented as the bounded-magnitude pull of ``guidance.fmpc.tactical`` (see there).
+    - The attraction is ``Attraction.SURFACE`` (normal-only) by default: with the thesis's
+      isotropic (4.3) the vehicle stalls on the sampled wall before the first corner.
+
+Tuning (defaults of ``BoxScenarioConfig``). Along a wall at distance d the attraction pulls
+with 2 w_obs d (= 7 at d = 0.35 m) and the capped goal with at most 2 q_pos gamma (= 6), so the
+vehicle hugs the wall while the goal lies mostly along it, and leaves for the next wall near
+the corner, where the goal's pull turns perpendicular (helped by the soft margin's push).
+Uncapped, the goal pull 2 q_pos ||e|| dominates far from the goal and (b) flies nearly straight.
 """
 
 from __future__ import annotations
@@ -85,14 +93,20 @@ class BoxScenarioConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.T, int) or self.T < 2:
             raise InvalidInputError(f"T: expected an integer >= 2, got {self.T!r}")
-        for name in ("dt", "max_time", "hard_margin", "soft_margin", "soft_weight", "soft_rho", "max_tilt",
-                     "max_speed", "q_pos", "q_att", "q_vel", "q_rate", "r_thrust", "r_torque",
-                     "terminal_factor", "gamma", "goal_tolerance", "hold_time", "wall_spacing"):
+        for name in ("dt", "max_time", "hard_margin", "soft_margin", "soft_weight", "soft_rho",
+                     "max_tilt", "max_speed", "q_pos", "q_att", "q_vel", "q_rate", "r_thrust",
+                     "r_torque", "terminal_factor", "gamma", "goal_tolerance", "hold_time",
+                     "wall_spacing"):
             positive(name, getattr(self, name))
-        if self.w_obs < 0 or not np.isfinite(self.w_obs):
+        w = float(self.w_obs)
+        if w < 0 or not np.isfinite(w):
             raise InvalidInputError(f"w_obs: must be a finite number >= 0, got {self.w_obs!r}")
-        object.__setattr__(self, "controller", Controller(self.controller))
-        object.__setattr__(self, "attraction", Attraction(self.attraction))
+        for name, kind in (("controller", Controller), ("attraction", Attraction)):
+            try:
+                object.__setattr__(self, name, kind(getattr(self, name)))
+            except ValueError:
+                raise InvalidInputError(f"{name}: expected one of {[k.value for k in kind]}, "
+                                        f"got {getattr(self, name)!r}") from None
 
     def tactical_weights(self, behaviour: Behaviour) -> TacticalWeights:
         if behaviour is Behaviour.GOAL:

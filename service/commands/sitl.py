@@ -67,8 +67,8 @@ def _run(args) -> int:
           f", speed x{args.speed:g}" + (", signed" if signing else ""), flush=True)
     try:
         summary = asyncio.run(_serve(sim, links, mocap, args.speed, args.duration))
-    except OSError as exc:
-        return fail(f"cannot open a UDP socket: {exc.strerror or exc}")
+    except UrlError as exc:
+        return fail(str(exc))
     print(f"tacguide sitl: stopped at t={summary.sim_time:.2f} s (wall {summary.wall_time:.2f} s,"
           f" rx {summary.received}, tx {summary.sent}, mocap {summary.mocap_sent})", flush=True)
     return 0

@@ -117,3 +117,5 @@ def test_scenario_geometry_and_problem():
         BoxScenarioConfig(hard_margin=-0.1)
     with pytest.raises(InvalidInputError, match="w_obs"):
         BoxScenarioConfig(w_obs=float("nan"))
+    with pytest.raises(InvalidInputError, match="controller"):
+        BoxScenarioConfig(controller="gurobi")

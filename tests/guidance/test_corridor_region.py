@@ -95,8 +95,8 @@ def test_random_clouds(method):
 
 def test_sdp_ellipsoid_separates_every_cropped_point_and_holds_the_vehicle():
     rng = np.random.default_rng(5)
-    cloud = rng.uniform(-2.0, 2.0, size=(300, 3))
-    cloud = cloud[np.linalg.norm(cloud, axis=1) > 0.5]
+    cloud = rng.uniform(-2.0, 2.0, size=(3000, 3))
+    cloud = cloud[np.linalg.norm(cloud, axis=1) > 0.6]
     region = generate_region(
         cloud, np.zeros(3), method="sdp", vehicle_radius=RADIUS, k_nearest=3, k_cut=4
     )
@@ -179,6 +179,11 @@ def test_stage_constraints_act_on_position_only():
         assert np.all(s.Fx @ x <= s.f) == region.contains(x[:3])[0]
     np.testing.assert_allclose(s.Fx_soft[:, :3], region.A_soft)
     np.testing.assert_allclose(s.f_soft, region.b_soft)
+    np.testing.assert_allclose(s.Ff_soft, s.Fx_soft)
+    assert set(s.problem_fields()) >= {"Fx", "Fu", "f", "Ff", "ff", "Fx_soft", "f_soft"}
+    failed = generate_region(cloud, np.array([0.9, 0.0, 0.0]))
+    with pytest.raises(InvalidInputError, match="region"):
+        stage_constraints(failed)
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -209,6 +209,7 @@ def test_bad_inputs_are_named():
 
 # ---------------------------------------------------------------- the exact reference controller
 # (guidance.fmpc.reference_mpc: what the tactical cost's problems are checked against)
+from guidance.fmpc import SolveStatus  # noqa: E402
 from guidance.fmpc.examples import random_quadrotor_problem  # noqa: E402
 from guidance.fmpc.reference import solve_clarabel  # noqa: E402
 from guidance.fmpc.reference_mpc import ExactMPC, QpBackend  # noqa: E402
@@ -281,12 +282,28 @@ def test_tactical_problem_through_the_exact_controller():
         assert separate(u_mix, x_mix) >= J_opt - 1e-6 * abs(J_opt)
 
 
+@pytest.mark.parametrize("backend", list(QpBackend), ids=lambda b: b.value)
+def test_infeasible_problem_is_a_status_not_a_crash(backend):
+    problem, x0 = random_quadrotor_problem(0, T=5)
+    # Contradictory thrust rows: u1 <= -30 N and u1 >= -20 N at every stage.
+    Fu = np.vstack([problem.Fu, [[1.0, 0, 0, 0], [-1.0, 0, 0, 0]]])
+    Fx = np.vstack([problem.Fx, np.zeros((2, n))])
+    bad = problem.replace(Fx=Fx, Fu=Fu, f=np.r_[problem.f, -30.0, -20.0])
+    sol = ExactMPC(bad, backend).solve(x0)
+    assert sol.status is SolveStatus.INFEASIBLE and not sol.status.usable
+    assert sol.residual_primal > 1.0  # the answer really violates the rows
+
+
 def test_exact_controller_bad_input():
     problem, x0 = random_quadrotor_problem(0, T=5)
     with pytest.raises(InvalidInputError, match="backend"):
         ExactMPC(problem, "gurobi")
     with pytest.raises(InvalidInputError, match="problem"):
         ExactMPC("not a problem")
+    with pytest.raises(InvalidInputError, match="eps"):
+        ExactMPC(problem, eps=0.0)
+    with pytest.raises(InvalidInputError, match="max_iter"):
+        ExactMPC(problem, max_iter=0)
     ctrl = ExactMPC(problem)
     with pytest.raises(InvalidInputError, match="x0"):
         ctrl.solve(np.zeros(3))

@@ -1,6 +1,8 @@
 """The sans-I/O MAVLink codec: sequence numbers, signing and its drop counters, key files."""
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from protocol.mavlink import (
     SIGNING_EPOCH_UNIX,
@@ -88,3 +90,13 @@ def test_key_file_loader(tmp_path):
         load_signing_key(f)
     with pytest.raises(MavlinkError, match="cannot read"):
         load_signing_key(tmp_path / "missing")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=300), st.integers(0, 40))
+def test_garbage_never_raises_and_the_next_frame_still_parses(junk, cut):
+    gcs, vehicle = MavlinkCodec(255, 190), MavlinkCodec(1, 1)
+    frame = heartbeat(gcs)
+    vehicle.parse(junk)
+    vehicle.parse(frame[:cut])  # a truncated datagram
+    assert [m.get_type() for m in vehicle.parse(heartbeat(gcs))] == ["HEARTBEAT"]

@@ -292,3 +292,64 @@ def test_cli_subprocess_runs_for_its_duration_and_stops_on_sigterm(tmp_path):
             proc.communicate(timeout=10)
     assert proc.returncode == 0, err
     assert "stopped at t=" in out and not math.isnan(float(out.split("stopped at t=")[1][:5]))
+
+
+@pytest.mark.parametrize("text,expect", [
+    ("udpout:127.0.0.1:14550", ("udpout", "127.0.0.1", 14550)),
+    ("udpin:0.0.0.0:14540", ("udpin", "0.0.0.0", 14540)),
+    ("udpout://localhost:14550", ("udpout", "localhost", 14550)),  # MAVSDK 2 spelling
+    ("udpin://:14540", ("udpin", "0.0.0.0", 14540)),
+])
+def test_url_spellings(text, expect):
+    from service.sitl_runner import parse_udp_url
+
+    u = parse_udp_url(text)
+    assert (u.mode, u.host, u.port) == expect
+
+
+@pytest.mark.parametrize("text", ["udp:127.0.0.1:14550", "udpout::14550", "udpout:host",
+                                  "serial:/dev/ttyUSB0:57600", "udpin:1.2.3.4:port"])
+def test_bad_url_spellings(text):
+    from service.sitl_runner import UrlError, parse_udp_url
+
+    with pytest.raises(UrlError, match=repr(text)):
+        parse_udp_url(text)
+
+
+@pytest.mark.network
+def test_signed_link_over_udp_with_a_pymavlink_client():
+    from protocol.mavlink import DropReason
+    from sitl.endpoint import SigningSetup
+
+    key = bytes(range(100, 132))
+    gcs = Client("udpin:127.0.0.1:0")
+    sim = Simulator(load_world("lwall_cage"), mocap=None,
+                    signing=SigningSetup(key, time.time()))
+    runner = BackgroundSitl(sim, [UdpUrl("udpout", "127.0.0.1", gcs.conn.port.getsockname()[1])])
+    try:
+        hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT", 5.0, "a heartbeat")
+        assert gcs.conn.mav.signing.sig_count > 0  # signed frames (not verified yet: no key)
+        gcs.conn.setup_signing(key, sign_outgoing=True)
+        hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT", 5.0, "a verified heartbeat")
+        assert hb._signed and gcs.conn.mav.signing.goodsig_count > 0
+        gcs.wait(lambda m: m.get_type() == "SYS_STATUS" and
+                 m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK, 5.0, "armable")
+        assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+        gcs.conn.mav.signing.sign_outgoing = False  # now unsigned: dropped, never acked
+        with pytest.raises(AssertionError, match="no COMMAND_ACK"):
+            gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, timeout=1.0)
+        assert sim.autopilot.armed and sim.endpoint.dropped[DropReason.UNSIGNED] >= 1
+    finally:
+        gcs.close()
+        runner.close()
+
+
+@pytest.mark.network
+def test_cli_port_in_use_gives_a_one_line_error(capsys):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        url = f"udpin:127.0.0.1:{busy.getsockname()[1]}"
+        assert cli_main(["sitl", "--world", "lwall_cage", "--mavlink", url,
+                         "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"tacguide: error: {url}: cannot open a UDP socket (Address already in use)"

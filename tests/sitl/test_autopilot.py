@@ -193,3 +193,35 @@ def test_trapezoid_profile_is_consistent(d, v, a):
     assert s[-1] == pytest.approx(d) and vel.max() <= v + 1e-12
     np.testing.assert_allclose(np.gradient(s, ts)[1:-1], vel[1:-1], atol=2e-3)
     assert np.all(np.abs(np.diff(vel)) <= a * (ts[1] - ts[0]) + 1e-9)
+
+
+def test_simulated_takeoff_hold_and_land_with_physics():
+    """The commander on the real physics and controller: climb, hold, land, disarm."""
+    from protocol.world import load_world
+    from sitl.simulator import Simulator
+
+    sim = Simulator(load_world("lwall_cage"), mocap=None)
+    sim.advance(1.5)
+    ap = sim.autopilot
+    assert ap.command_arm(True, False, sim.time).result == MavResult.ACCEPTED
+    assert ap.command_takeoff(sim.time).result == MavResult.ACCEPTED
+    sim.advance(9.0)
+    alt = sim.params.get("MIS_TAKEOFF_ALT")
+    assert ap.mode == FlightMode.HOLD and not sim.physics.landed
+    np.testing.assert_allclose(sim.state.pos_ned, [1.5, 3.0, -alt], atol=0.1)
+    assert ap.command_land(sim.time).result == MavResult.ACCEPTED
+    sim.advance(16.0)
+    assert not ap.armed and sim.physics.landed and "Landing complete" in texts(ap)
+    assert abs(sim.state.pos_ned[2]) < 0.01 and sim.collisions.count == 0
+    np.testing.assert_allclose(sim.state.pos_ned[:2], [1.5, 3.0], atol=0.1)
+
+
+def test_preflight_auto_disarm_and_land_mode_on_the_ground():
+    ap = armed_on_ground(ParamStore({"COM_DISARM_PRFLT": 5.0}))
+    ap.command_land(T_READY)  # LAND while still on the ground: idles, no touchdown disarm
+    assert ap.update(GROUND, True, T_READY + 1.0) is None and ap.armed
+    ap.update(GROUND, True, T_READY + 5.5)
+    assert not ap.armed and "no takeoff within COM_DISARM_PRFLT=5 s" in texts(ap)
+    never = armed_on_ground(ParamStore({"COM_DISARM_PRFLT": 0.0}))
+    never.update(GROUND, True, 500.0)
+    assert never.armed

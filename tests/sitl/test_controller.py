@@ -15,6 +15,7 @@ from sitl.attitude import (
 )
 from sitl.controller import CascadedController, ControllerLimits
 from sitl.controller_position import limit_tilt, thrust_to_attitude
+from sitl.environment import Wind
 from sitl.params import load_vehicle
 from sitl.physics import QuadrotorPhysics
 from sitl.types import AttitudeSetpoint, TrajectorySetpoint, VehicleState
@@ -234,3 +235,22 @@ def test_acceleration_only_tilts_the_thrust_by_atan_a_over_g():
     # the vertical thrust still carries the weight: collective = hover / cos(pitch)
     assert ctl.last.thrust == pytest.approx(ctl.hover_thrust / np.cos(pitch), rel=1e-9)
     assert np.isnan(ctl.last.vel_sp_ned[0]) and ctl.last.vel_sp_ned[1] == 0.0
+
+
+def test_position_is_held_in_gusty_wind():
+    wind = Wind(steady_ned=[1.5, -0.5, 0.0], gust_std=[0.5, 0.5, 0.2], seed=3)
+    state = VehicleState(
+        pos_ned=np.array([0.0, 0.0, -2.0]), rotor_speed=np.full(4, F450.hover_rotor_speed)
+    )
+    sim = QuadrotorPhysics(F450, state=state, wind=wind)
+    ctl = CascadedController(F450)
+    sp = TrajectorySetpoint(pos_ned=np.array([0.0, 0.0, -2.0]), yaw=0.0)
+    worst = 0.0
+    for i in range(10000):
+        s = sim.state
+        sim.step(ctl.update(s, sp, DT), DT)
+        if i >= 5000:  # after the integrator has taken up the steady wind
+            worst = max(worst, np.linalg.norm(s.pos_ned - sp.pos_ned))
+    assert worst < 0.15
+    # the air moves north: drag pushes +x, so the thrust leans south, i.e. nose up (+pitch)
+    assert euler_from_quat(sim.state.q_wxyz)[1] > 0

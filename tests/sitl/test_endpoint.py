@@ -19,6 +19,19 @@ KEY = bytes(range(1, 33))
 UNIX0 = SIGNING_EPOCH_UNIX + 3.5e8
 
 
+def joined_texts(msgs) -> str:
+    """Every STATUSTEXT in ``msgs``, chunks (same id, chunk_seq order) joined."""
+    whole, parts = [], {}
+    for m in msgs:
+        if m.get_type() == "STATUSTEXT":
+            if m.id == 0:
+                whole.append(m.text)
+            else:
+                parts.setdefault(m.id, []).append((m.chunk_seq, m.text))
+    whole += ["".join(t for _, t in sorted(p)) for p in parts.values()]
+    return " | ".join(whole)
+
+
 class World:
     """An endpoint plus a hand-driven vehicle state (no physics), and one ground station."""
 
@@ -68,17 +81,9 @@ class World:
         return [m for m in self.pump() if m.get_type() == "COMMAND_ACK"]
 
     def texts(self) -> str:
-        """Every STATUSTEXT received so far, chunks (same id, chunk_seq order) joined."""
-        whole, parts = [], {}
-        for m in self.inbox:
-            if m.get_type() == "STATUSTEXT":
-                if m.id == 0:
-                    whole.append(m.text)
-                else:
-                    parts.setdefault(m.id, []).append((m.chunk_seq, m.text))
-        whole += ["".join(t for _, t in sorted(p)) for p in parts.values()]
+        t = joined_texts(self.inbox)
         self.inbox.clear()
-        return " | ".join(whole)
+        return t
 
     def last(self, kind: str, msgs=None):
         return [m for m in (msgs if msgs is not None else self.inbox) if m.get_type() == kind][-1]
@@ -324,3 +329,61 @@ def test_signing_accepts_signed_and_drops_and_counts_the_rest():
     assert w.ep.dropped[DropReason.REPLAYED] == 1
     assert w.ep.dropped[DropReason.UNSIGNED] == 1
     assert w.ep.dropped[DropReason.BAD_SIGNATURE] == 1
+
+
+def test_home_position_is_announced_when_armed():
+    w = ready_world()
+    w.inbox.clear()
+    w.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    w.run(2.0)
+    homes = [m for m in w.inbox if m.get_type() == "HOME_POSITION"]
+    assert len(homes) == 1  # once, when home is set; later on request
+    assert (homes[0].x, homes[0].y, homes[0].z) == (1.0, 2.0, 0.0)
+
+
+def simulator_gcs():
+    from protocol.world import load_world
+    from sitl.simulator import Simulator
+
+    return load_world("lwall_cage"), Simulator
+
+
+def test_a_vehicle_starting_inside_an_obstacle_refuses_to_arm():
+    world, Simulator = simulator_gcs()
+    inside = np.array([6.2, 3.0, 0.0])  # in the long leg of the L wall, on the floor
+    sim = Simulator(world, start_ned=inside, mocap=None)
+    gcs = MavlinkCodec(255, 190)
+    sim.advance(2.0)
+    sim.receive_mavlink(gcs.pack(gcs.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0,
+                                                             0)), PEER)
+    got = [m for d, _ in sim.mavlink_datagrams() for m in gcs.parse(d)]
+    ack = [m for m in got if m.get_type() == "COMMAND_ACK"][0]
+    assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED and not sim.autopilot.armed
+    assert "Arming denied: vehicle starts inside obstacle 'long_leg'" in joined_texts(got)
+
+
+def test_simulated_link_faults_delay_and_drop_datagrams():
+    from sitl.faults import FaultConfig
+
+    world, Simulator = simulator_gcs()
+    lossy = Simulator(world, mocap=None, link_faults=FaultConfig(loss=1.0))
+    lossy.add_mavlink_peer(PEER)
+    lossy.advance(1.0)
+    assert lossy.mavlink_datagrams() == []
+    slow = Simulator(world, mocap=None, link_faults=FaultConfig(latency_s=0.2))
+    slow.add_mavlink_peer(PEER)
+    slow.advance(0.1)
+    assert slow.mavlink_datagrams() == []  # the t = 0 burst is still on its way
+    slow.advance(0.3)
+    assert [m.get_type() for d, _ in slow.mavlink_datagrams()
+            for m in MavlinkCodec(255, 190).parse(d)].count("HEARTBEAT") == 1
+
+
+def test_hover_thrust_parameter_reaches_the_controller():
+    world, Simulator = simulator_gcs()
+    sim = Simulator(world, mocap=None)
+    assert sim.controller.hover_thrust == pytest.approx(sim.params.get("MPC_THR_HOVER"))
+    gcs = MavlinkCodec(255, 190)
+    sim.receive_mavlink(gcs.pack(gcs.mav.param_set_encode(1, 1, b"MPC_THR_HOVER", 0.42,
+                                                          M.MAV_PARAM_TYPE_REAL32)), PEER)
+    assert sim.controller.hover_thrust == pytest.approx(0.42)

@@ -431,3 +431,13 @@ def test_one_long_step_matches_many_short_ones():
     coarse.step(cmd, 0.05)
     assert coarse.time == pytest.approx(fine.time)
     np.testing.assert_allclose(coarse.x, fine.x, rtol=1e-7, atol=1e-7)
+
+
+def test_the_walls_of_a_closed_room_are_solid():
+    world = load_world("box_room")
+    state = flying(F450, pos=(1.2, 1.2, -1.0), vel_ned=np.array([0.0, -3.0, 0.0]))
+    sim = QuadrotorPhysics(F450, world=world, state=state)
+    run(sim, np.full(4, F450.hover_thrust_fraction), 1.0)
+    assert sim.collisions.count == 1 and sim.collisions.last_obstacle == "walls"
+    assert sim.state.pos_ned[1] == pytest.approx(F450.collision_radius)  # against the y = 0 wall
+    assert sim.state.vel_ned[1] >= -1e-9

@@ -1,0 +1,157 @@
+"""``tacguide plan``: plan offline on a world file and write / draw the plan (figures 6.2, 6.3).
+
+    tacguide plan --world FILE --start x,y,z --goal x,y,z [--goal-name NAME] [--baseline]
+                  [--json FILE] [--png FILE] [--epsilon E]
+
+NED metres. --start defaults to the world's start; --goal-name takes a named goal of the world.
+The JSON holds the plan sampled every 0.05 s ({"samples": [{"t", "p", "v"}, ...]}) with its
+cost terms, expansions, planning time and cover figures (time within 1 m of an obstacle);
+with --baseline (and always with --png) the shortest-time baseline (rho_c = 0) too.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from service.errors import fail
+
+SAMPLE_DT = 0.05  # s, JSON sample spacing
+COVER_WITHIN = 1.0  # m, "in cover" for the reported figures
+
+
+def register(sub) -> None:
+    p = sub.add_parser("plan", help="plan a cover-seeking path offline and draw it",
+                       description="Plan with the cover-seeking motion-primitive planner (thesis "
+                       "ch. 6) on a world file; NED metres.")
+    p.add_argument("--world", required=True, help="world JSON file or shipped world name")
+    p.add_argument("--start", help="x,y,z start (default: the world's start)")
+    p.add_argument("--goal", help="x,y,z goal")
+    p.add_argument("--goal-name", help="a named goal of the world (e.g. open, hidden, behind)")
+    p.add_argument("--baseline", action="store_true", help="also plan the shortest-time baseline")
+    p.add_argument("--json", help="write the plan (samples, cost terms, cover figures) here")
+    p.add_argument("--png", help="draw top and side views with the baseline here")
+    p.add_argument("--epsilon", type=float, default=2.0, help="heuristic inflation (>= 1)")
+    p.add_argument("--resolution", type=float, default=0.1, help="map voxel size, m")
+    p.set_defaults(func=_run)
+
+
+def parse_point(name: str, text: str) -> np.ndarray:
+    parts = text.split(",")
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3 or not np.all(np.isfinite(vals)):
+        raise ValueError(f"--{name}: expected three numbers x,y,z (NED metres), got {text!r}")
+    return np.array(vals)
+
+
+def _run(args) -> int:
+    from guidance.errors import GuidanceError
+    from guidance.obstacle_map import ObstacleMap
+    from guidance.planner import PlannerConfig, cover_time, plan
+    from protocol.world import WorldError, load_world
+
+    try:
+        world = load_world(args.world)
+    except WorldError as exc:
+        return fail(str(exc))
+    try:
+        start = parse_point("start", args.start) if args.start else world.start
+        if start is None:
+            raise ValueError(f"--start: world {world.name!r} has no start; give --start x,y,z")
+        if args.goal and args.goal_name:
+            raise ValueError("--goal and --goal-name: give one of them, not both")
+        if args.goal:
+            goal = parse_point("goal", args.goal)
+        elif args.goal_name:
+            goal = world.goal(args.goal_name)
+        else:
+            raise ValueError(f"--goal: required (or --goal-name, one of {sorted(world.goals)})")
+    except (ValueError, WorldError) as exc:
+        return fail(str(exc))
+    try:
+        omap = ObstacleMap.from_world(world, resolution=args.resolution)
+        config = PlannerConfig(epsilon=args.epsilon)
+        runs = {"plan": plan(omap, start, goal, config, now=time.perf_counter)}
+        if args.baseline or args.png:
+            runs["baseline"] = plan(omap, start, goal, config.baseline(), now=time.perf_counter)
+    except GuidanceError as exc:
+        return fail(str(exc))
+    main = runs["plan"]
+    if not main.ok:
+        return fail(f"no plan ({main.status.value}): {main.message}", code=1)
+    report = {"world": world.name, "start": start.tolist(), "goal": goal.tolist(),
+              "epsilon": args.epsilon}
+    for name, res in runs.items():
+        report[name] = _summary(res, omap, cover_time)
+        line = (f"{name}: {res.status.value}" if not res.ok else
+                f"{name}: {res.trajectory.duration:.2f} s, cost {res.cost.total:.2f}, "
+                f"{res.expansions} expansions in {res.plan_time * 1e3:.1f} ms, "
+                f"{report[name]['cover']['seconds']:.2f} s in cover")
+        print(line)
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    if args.png:
+        draw(world, runs, goal, start, args.png)
+    return 0
+
+
+def _summary(res, omap, cover_time) -> dict:
+    out = {"status": res.status.value, "message": res.message, "expansions": res.expansions,
+           "planning_time_s": res.plan_time, "heuristic_time_s": res.heuristic_time}
+    if not res.ok:
+        return out
+    tr = res.trajectory
+    t = tr.times(SAMPLE_DT)
+    p, v, _ = tr.sample(t)
+    seconds, fraction = cover_time(tr, omap.distance_at, within=COVER_WITHIN)
+    c = res.cost
+    out.update(
+        duration_s=tr.duration,
+        cost={"total": c.total, "j_q": c.j_q, "time": c.time, "j_c": c.j_c, "j_far": c.j_far,
+              "tactical": c.tactical},
+        cover={"within_m": COVER_WITHIN, "seconds": seconds, "fraction": fraction},
+        samples=[{"t": float(ti), "p": pi.tolist(), "v": vi.tolist()}
+                 for ti, pi, vi in zip(t, np.round(p, 5), np.round(v, 5))],
+    )
+    return out
+
+
+def draw(world, runs, goal, start, path) -> None:
+    """Top (x north up, y east right) and side (x, height) views of the plan and baseline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
+    for box in world.obstacles:
+        top.add_patch(Rectangle((box.min[1], box.min[0]), *(box.max - box.min)[[1, 0]], color="0.6"))
+        side.add_patch(Rectangle((box.min[0], -box.max[2]), box.max[0] - box.min[0],
+                                 box.max[2] - box.min[2], color="0.6"))
+    styles = {"plan": ("tab:blue", "cover-seeking plan"), "baseline": ("tab:orange", "baseline rho_c = 0")}
+    for name, res in runs.items():
+        if not res.ok:
+            continue
+        p, _, _ = res.trajectory.sample(res.trajectory.times(0.02))
+        color, label = styles[name]
+        top.plot(p[:, 1], p[:, 0], color=color, label=label)
+        side.plot(p[:, 0], -p[:, 2], color=color, label=label)
+    for ax in (top, side):
+        ax.set_aspect("equal")
+    top.plot(start[1], start[0], "o", color="tab:blue")
+    top.plot(goal[1], goal[0], "o", color="tab:red")
+    top.set(xlim=(world.bounds.min[1], world.bounds.max[1]), ylim=(world.bounds.min[0], world.bounds.max[0]),
+            xlabel="east y (m)", ylabel="north x (m)", title=f"{world.name}: top view")
+    side.set(xlim=(world.bounds.min[0], world.bounds.max[0]), ylim=(-world.bounds.max[2], -world.bounds.min[2]),
+             xlabel="north x (m)", ylabel="height -z (m)", title="side view")
+    top.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
