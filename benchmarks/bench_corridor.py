@@ -8,8 +8,9 @@ samples, seeded). For each size, regions at the same positions near the corner:
   greedy  generate_region(method="greedy"): plane-only
   full    the SDP on every point with cvxpy + Clarabel (no crop, no pruning), as in the thesis
           (skipped when the previous size predicts more than ~10 s per solve)
-Reports time per region (median / p90 / max), planes, region volume, the depth the thesis's
-tangent polytope (before repair) lets points in, and the map build time at 100k.
+Reports time per region (median / p90 / max over 3 passes of 30 positions), planes, region
+volume, the depth the thesis's tangent polytope (before repair) lets cropped points in, the
+map build and update times at 100k, and both methods' volume in the closed box room.
 Writes benchmarks/results/corridor.json and corridor.png.
 """
 

@@ -131,8 +131,9 @@ def summary(out: dict) -> dict:
         for name in out["solvers"]:
             if name != "fmpc":
                 s[f"{name}_over_fmpc_median_T30"] = by["30"][name]["median_ms"] / f["median_ms"]
-    if "fmpc" in out["solvers"] and "10" in by and "50" in by:
-        s["fmpc_t50_t10"] = by["50"]["fmpc"]["median_ms"] / by["10"]["fmpc"]["median_ms"]
+    if "10" in by and "50" in by:
+        for name in out["solvers"]:
+            s[f"{name}_t50_t10"] = by["50"][name]["median_ms"] / by["10"][name]["median_ms"]
     return s
 
 

@@ -212,10 +212,11 @@ def cholesky_inverse(L, out):
 
 
 @njit(cache=True)
-def riccati_direction(Phi, rd, rp, G, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv, qv, a, dY, dnu):
+def riccati_direction(Phi, rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv, qv, a, dY, dnu):
     """The Newton step (dz, dnu) of (2.32)/(2.52) by the Riccati recursion (module docstring).
 
-    G = [A B] dense (n, n+m); the inner loops run over contiguous rows so that they vectorise.
+    G = [A B] dense (n, n+m) and as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over
+    contiguous rows where they can, so that they vectorise.
     Returns False when a Quu factorisation fails (the direction is then undefined).
     """
     T = rp.shape[0]
@@ -232,25 +233,20 @@ def riccati_direction(Phi, rd, rp, G, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv, qv, a
             for j in range(n):
                 acc -= P[i, j] * rp[t, j]
             a[i] = acc
-        # Mw = P G (n, nz)
+        # Mw = P G (n, nz) over the nonzeros of G (P is symmetric: column gj += g P[gi, :]).
         Mw[:] = 0.0
-        for r in range(n):
-            for k in range(n):
-                pk = P[r, k]
-                if pk != 0.0:
-                    for j in range(nz):
-                        Mw[r, j] += pk * G[k, j]
-        # Qw = Phi_t + G' Mw, qv = rd_t + G' a
+        for k in range(Gv.shape[0]):
+            gi, gj, gv = Gi[k], Gj[k], Gv[k]
+            for r in range(n):
+                Mw[r, gj] += gv * P[gi, r]
+        # Qw = Phi_t + G' Mw, qv = rd_t + G' a (row gj += g Mw[gi, :]).
         Qw[:] = Phi[t]
         qv[:] = rd[t]
-        for k in range(n):
-            ak = a[k]
-            for i in range(nz):
-                gki = G[k, i]
-                if gki != 0.0:
-                    qv[i] += gki * ak
-                    for j in range(nz):
-                        Qw[i, j] += gki * Mw[k, j]
+        for k in range(Gv.shape[0]):
+            gi, gj, gv = Gi[k], Gj[k], Gv[k]
+            qv[gj] += gv * a[gi]
+            for j in range(nz):
+                Qw[gj, j] += gv * Mw[gi, j]
         if not cholesky(Qw[n:, n:], Lw):
             return False
         cholesky_inverse(Lw, Quu_inv)

@@ -96,7 +96,7 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
             restore = iterations == 0 and np.sqrt(np_) > feas_tol
             if restore:
                 drd[:] = 0.0  # r_d left out: the direction only restores C z = b
-            if not riccati_direction(Phi, drd if restore else rd, rp, G, Ps, ps, Ks, ks, Qw, Mw,
+            if not riccati_direction(Phi, drd if restore else rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw,
                                      Lw, Quu_inv, qv, a, dY, dnu):
                 stats[0] = CODE_FACTORISATION_FAILED
                 stats[1] = iterations

@@ -1,0 +1,91 @@
+"""One Newton system of a FastMPC at a given iterate, in z order (2.13): for tests and debugging.
+
+Not on the hot path: it allocates and assembles the dense Phi~ from its stage blocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidance.errors import InvalidInputError, SolverError
+from guidance.fmpc.kernels import (
+    add_barrier_gradient,
+    add_soft_gradient,
+    form_phi,
+    linear_residual,
+    mask_residual,
+    riccati_direction,
+    stage_slacks,
+)
+from guidance.validate import as_array
+
+
+@dataclass(frozen=True)
+class NewtonSystem:
+    """r_d~ (2.54), r_p (2.27), Phi~ (2.53) dense, and the step (dz, dnu) of (2.52); z order."""
+
+    r_d: np.ndarray
+    r_p: np.ndarray
+    Phi: np.ndarray
+    dz: np.ndarray
+    dnu: np.ndarray
+    slack: np.ndarray  # h - P z of the active hard rows, stage by stage
+
+
+def stage_array(problem, x0, u, x) -> np.ndarray:
+    """Y (T+1, n+m) of the kernels' layout from x0 (n,), u (T, m), x (T, n)."""
+    n, m, T = problem.n, problem.m, problem.T
+    Y = np.zeros((T + 1, n + m))
+    Y[0, :n] = as_array("x0", x0, (n,))
+    Y[:T, n:] = as_array("u", u, (T, m))
+    Y[1:, :n] = as_array("x", x, (T, n))
+    return Y
+
+
+def newton_system(solver, x0, u, x, nu, kappa: float) -> NewtonSystem:
+    """The Newton system of ``solver``'s current problem at (x0, u, x, nu) for barrier ``kappa``.
+
+    Raises InvalidInputError when the iterate is not strictly inside the hard rows.
+    """
+    p = solver.problem
+    n, m, T = p.n, p.m, p.T
+    Y = stage_array(p, x0, u, x)
+    nu = as_array("nu", nu, (T, n)).copy()
+    hard, soft = solver._hard, solver._soft
+    s = np.zeros_like(hard.h)
+    ss = np.zeros_like(soft.h)
+    stage_slacks(Y, hard.idx, hard.val, hard.nnz, hard.h, s)
+    stage_slacks(Y, soft.idx, soft.val, soft.nnz, soft.h, ss)
+    active = hard.nnz > 0
+    if np.any(s[active] <= 0.0):
+        raise InvalidInputError("u, x: the iterate must satisfy the hard rows strictly")
+    rd = np.zeros_like(Y)
+    rp = np.zeros((T, n))
+    Gi, Gj, Gv = solver._G
+    linear_residual(Y, nu, solver._Hc, solver._gc, Gi, Gj, Gv, solver._w, rd, rp, False)
+    add_barrier_gradient(s, np.zeros_like(s), 0.0, hard.idx, hard.val, hard.nnz, kappa, rd)
+    add_soft_gradient(ss, np.zeros_like(ss), 0.0, soft.idx, soft.val, soft.nnz, p.soft_weight,
+                      p.soft_rho, rd)
+    mask_residual(rd, n)
+    Phi = np.zeros((T + 1, n + m, n + m))
+    form_phi(solver._Hc, s, hard.idx, hard.val, hard.nnz, kappa, ss, soft.idx, soft.val,
+             soft.nnz, p.soft_weight, p.soft_rho, Phi)
+    nz = n + m
+    dY = np.zeros_like(Y)
+    dnu = np.zeros((T, n))
+    ok = riccati_direction(Phi, rd, rp, solver._Gd, Gi, Gj, Gv, np.zeros((T + 1, n, n)),
+                           np.zeros((T + 1, n)), np.zeros((T, m, n)), np.zeros((T, m)),
+                           np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros((m, m)),
+                           np.zeros((m, m)), np.zeros(nz), np.zeros(n), dY, dnu)
+    if not ok:
+        raise SolverError("newton_system: the Riccati factorisation failed")
+    N = T * nz
+    # Dense Phi in z order: stage block t covers Y.ravel()[t nz : (t+1) nz], shifted by n.
+    full = np.zeros(((T + 1) * nz, (T + 1) * nz))
+    for t in range(T + 1):
+        full[t * nz : (t + 1) * nz, t * nz : (t + 1) * nz] = Phi[t]
+    sl = slice(n, n + N)
+    return NewtonSystem(r_d=rd.ravel()[sl].copy(), r_p=rp.ravel().copy(), Phi=full[sl, sl].copy(),
+                        dz=dY.ravel()[sl].copy(), dnu=dnu.ravel().copy(), slack=s[active].copy())

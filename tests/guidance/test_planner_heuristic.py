@@ -1,0 +1,52 @@
+"""Heuristics never exceed the true cost-to-go; the obstacle-aware one is much tighter."""
+
+import numpy as np
+import pytest
+
+from guidance.obstacle_map import ObstacleMap, sample_box_surface
+from guidance.planner import CoverCost, HeuristicKind, Limits, PlannerConfig, make_graph
+from guidance.planner.astar import astar
+from guidance.planner.heuristic import CHAMFER_RATIO
+
+LO, HI = np.array([0.0, 0.0, -1.0]), np.array([4.0, 3.0, 0.0])
+WALL = (np.array([1.8, 0.0, -1.0]), np.array([2.2, 2.2, 0.0]))  # open only at the top end
+SLAB = dict(box_min=(0.0, 0.0, -0.55), box_max=(4.0, 3.0, -0.45))
+GOAL = np.array([3.2, 0.8, -0.5])
+
+
+def test_chamfer_ratio_bounds_every_direction():
+    d = np.abs(np.random.default_rng(0).normal(size=(20000, 3)))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d = -np.sort(-d, axis=1)
+    cham = (d[:, 0] - d[:, 1]) + np.sqrt(2) * (d[:, 1] - d[:, 2]) + np.sqrt(3) * d[:, 2]
+    assert cham.max() <= CHAMFER_RATIO
+    assert cham.max() > CHAMFER_RATIO - 0.01  # and it is tight
+
+
+@pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
+def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
+    omap = ObstacleMap(sample_box_surface(*WALL, 0.05), LO, HI, resolution=0.1, vehicle_radius=0.2)
+    cfg = PlannerConfig(limits=Limits(v_max=1.0, a_max=1.0), cost=CoverCost(rho_c=9.0, d_thr=1.0),
+                        heuristic=kind, epsilon=1.0, goal_tol_p=0.2, **SLAB)
+    graph, _ = make_graph(omap, [0.6, 0.8, -0.5], GOAL, cfg)
+    # sample lattice nodes the search generates, moving ones included
+    rng = np.random.default_rng(3)
+    frontier, seen = [graph.start_key], []
+    while frontier and len(seen) < 400:
+        key = frontier.pop(rng.integers(len(frontier)))
+        seen.append(key)
+        frontier.extend(graph.successors(key)[0])
+    ratios, gain = [], []
+    blind, _ = make_graph(omap, [0.6, 0.8, -0.5], GOAL,
+                          PlannerConfig(**{**cfg.__dict__, "heuristic": HeuristicKind.EUCLIDEAN}))
+    for key in rng.choice(seen, size=12, replace=False):
+        p, v, _ = graph.state(int(key))
+        sub, _ = make_graph(omap, p, GOAL, cfg, start_v=v)
+        true = astar(sub, epsilon=1.0)
+        h = graph.h(int(key))
+        assert h <= true.cost + 1e-9, (p, v, h, true.cost)
+        ratios.append(h / true.cost if true.cost > 0 else 1.0)
+        gain.append(h - blind.h(int(key)))
+    assert max(ratios) > 0.1  # not the trivial h = 0
+    if kind is HeuristicKind.OBSTACLE_AWARE:
+        assert min(gain) >= 0.0 and np.mean(gain) > 0.0  # it knows about the wall

@@ -1,0 +1,145 @@
+"""A* on the lattice: optimal against brute-force Dijkstra; typed failures; thin walls."""
+
+import heapq
+import math
+
+import numpy as np
+import pytest
+
+from guidance.errors import InvalidInputError
+from guidance.obstacle_map import ObstacleMap, sample_box_surface
+from guidance.planner import (
+    CoverCost,
+    HeuristicKind,
+    Limits,
+    PlannerConfig,
+    PlanStatus,
+    make_graph,
+    plan,
+)
+from guidance.planner.astar import astar
+
+# A 4 x 3 m room, one slab of 1 m wide box in the middle; the search is held in a thin
+# horizontal slab (flight box) so the lattice is effectively 2-D and brute force is cheap.
+LO, HI = np.array([0.0, 0.0, -1.0]), np.array([4.0, 3.0, 0.0])
+BOX = (np.array([1.8, 0.6, -1.0]), np.array([2.2, 2.0, 0.0]))
+SLAB = dict(box_min=(0.0, 0.0, -0.55), box_max=(4.0, 3.0, -0.45))
+START, GOAL = np.array([0.6, 1.5, -0.5]), np.array([3.4, 1.5, -0.5])
+
+
+def small_map(extra=()):
+    boxes = [BOX, *extra]
+    pts = np.concatenate([sample_box_surface(lo, hi, 0.05) for lo, hi in boxes])
+    return ObstacleMap(pts, LO, HI, resolution=0.1, vehicle_radius=0.2)
+
+
+def config(**kw):
+    base = dict(limits=Limits(v_max=1.0, a_max=1.0), tau=0.5, cost=CoverCost(rho_t=10, rho_c=9,
+                d_thr=1.0), epsilon=1.0, goal_tol_p=0.2, **SLAB)
+    base.update(kw)
+    return PlannerConfig(**base)
+
+
+def dijkstra(graph):
+    """Brute force over the same lattice: no heuristic, first goal popped."""
+    g = {graph.start_key: 0.0}
+    heap = [(0.0, graph.start_key)]
+    done = set()
+    while heap:
+        gk, key = heapq.heappop(heap)
+        if key in done:
+            continue
+        done.add(key)
+        if graph.is_goal(key):
+            return gk, len(done)
+        for s, c, _, _, _ in zip(*graph.successors(key)):
+            if gk + c < g.get(s, math.inf):
+                g[s] = gk + c
+                heapq.heappush(heap, (gk + c, s))
+    return math.inf, len(done)
+
+
+@pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
+def test_astar_is_optimal_against_brute_force_dijkstra(kind):
+    omap = small_map()
+    cfg = config(heuristic=kind)
+    graph, _ = make_graph(omap, START, GOAL, cfg)
+    best, settled = dijkstra(graph)
+    res = astar(graph, epsilon=1.0)
+    assert res.status is PlanStatus.OK
+    assert res.cost == pytest.approx(best, rel=1e-12)
+    assert res.expansions < settled
+    inflated = astar(graph, epsilon=2.0)
+    assert best - 1e-9 <= inflated.cost <= 2.0 * best + 1e-9
+    assert inflated.expansions <= res.expansions
+
+
+def test_plan_cost_terms_add_up_to_the_searched_cost():
+    omap = small_map()
+    res = plan(omap, START, GOAL, config())
+    assert res.ok
+    c = res.cost
+    graph, _ = make_graph(omap, START, GOAL, config())
+    assert c.total == pytest.approx(astar(graph).cost, rel=1e-12)
+    # (b) = (a) of cost.py: the non-negative form equals the thesis's negated form
+    assert c.tactical == pytest.approx(c.total, rel=1e-12)
+    assert c.j_c == pytest.approx(config().cost.f_max * c.time - c.j_far)
+    assert c.time == pytest.approx(res.trajectory.duration)
+    end = res.trajectory.end
+    assert np.linalg.norm(end - GOAL) <= 0.2 + 1e-9
+
+
+def test_goal_in_obstacle_out_of_bounds_and_start_in_collision_are_typed():
+    omap = small_map()
+    inside = (BOX[0] + BOX[1]) / 2
+    inside[2] = -0.5
+    assert plan(omap, START, inside, config()).status is PlanStatus.GOAL_IN_COLLISION
+    assert plan(omap, START, [9.0, 1.0, -0.5], config()).status is PlanStatus.GOAL_OUT_OF_BOUNDS
+    assert plan(omap, inside, GOAL, config()).status is PlanStatus.START_IN_COLLISION
+    r = plan(omap, START, inside, config())
+    assert "collision" in r.message and r.trajectory is None
+
+
+def test_goal_in_a_closed_box_fails_quickly():
+    shell_lo, shell_hi = np.array([2.8, 0.9, -1.0]), np.array([3.9, 2.1, 0.0])
+    pts = np.concatenate([sample_box_surface(*BOX, 0.05), sample_box_surface(shell_lo, shell_hi, 0.05)])
+    omap = ObstacleMap(pts, LO, HI, resolution=0.1, vehicle_radius=0.2)
+    goal = np.array([3.35, 1.5, -0.5])
+    aware = plan(omap, START, goal, config(heuristic=HeuristicKind.OBSTACLE_AWARE))
+    assert aware.status is PlanStatus.NO_PATH and aware.expansions == 0
+    blind = plan(omap, START, goal, config(heuristic=HeuristicKind.EUCLIDEAN, max_expansions=500))
+    assert blind.status in (PlanStatus.NO_PATH, PlanStatus.EXPANSION_CAP)
+    assert blind.expansions <= 500
+
+
+def test_time_cap_uses_the_callers_clock():
+    omap = small_map()
+    ticks = iter(np.arange(0.0, 1e6, 1.0))  # every reading is one second later
+    res = plan(omap, START, GOAL, config(heuristic=HeuristicKind.EUCLIDEAN, time_budget=0.5),
+               now=lambda: float(next(ticks)))
+    assert res.status is PlanStatus.TIME_CAP
+
+
+def test_collision_check_catches_a_thin_wall_between_knots():
+    # a 1 cm wall at x = 2.0: fast primitives cross it with their end points clear of it
+    wall = np.array([[2.0, y, z] for y in np.arange(0, 3.01, 0.05) for z in np.arange(-1, 0.01, 0.05)])
+    omap = ObstacleMap(wall, LO, HI, resolution=0.1, vehicle_radius=0.2)
+    cfg = config(limits=Limits(v_max=3.0, a_max=2.0), box_min=None, box_max=None)
+    graph, _ = make_graph(omap, [1.2, 1.5, -0.5], [3.0, 1.5, -0.5], cfg, start_v=[2.8, 0, 0])
+    valid, keys, *_ = graph.expand(graph.start_key)
+    crossing = 0
+    for i, u in enumerate(graph.inputs(graph.start_key)):
+        p_end = graph.start_p + graph.start_v * 0.5 + u * 0.125
+        if p_end[0] > 2.5 and omap.is_free(p_end[None])[0]:
+            crossing += 1
+            assert not valid[i]
+    assert crossing > 0
+    res = plan(omap, [1.2, 1.5, -0.5], [3.0, 1.5, -0.5], cfg)
+    assert res.status is PlanStatus.NO_PATH  # the wall spans the room
+
+
+def test_bad_weights_are_rejected_with_the_reason():
+    with pytest.raises(InvalidInputError, match="loiter"):
+        CoverCost(rho_t=1.0, rho_c=2.0, f_max=1.0)
+    with pytest.raises(InvalidInputError, match="epsilon"):
+        plan(small_map(), START, GOAL, config(epsilon=0.5))
