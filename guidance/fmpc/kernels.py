@@ -31,7 +31,7 @@ from numba import njit
 # Status codes returned by ``newton_solve`` (mapped to SolveStatus by the solver).
 CODE_OK = 0
 CODE_CONVERGED = 1
-CODE_FACTORISATION_FAILED = 2
+CODE_FAILED = 2  # a factorisation failed or a residual went non-finite
 
 
 @njit(cache=True)
@@ -212,7 +212,8 @@ def cholesky_inverse(L, out):
 
 
 @njit(cache=True)
-def riccati_direction(Phi, rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv, qv, a, dY, dnu):
+def riccati_direction(Phi, rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv, qv, a, dY,
+                      dnu):
     """The Newton step (dz, dnu) of (2.32)/(2.52) by the Riccati recursion (module docstring).
 
     G = [A B] dense (n, n+m) and as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over

@@ -5,15 +5,17 @@
             s, s~      slacks h - P z, h~ - P~ z
             r          [r~_d; r_p] (2.42)-(2.43), stop if ||r|| <= tol
             Phi~       (2.53)
-            dz, dnu    Riccati recursion (kernels.riccati_direction)
-            step       shrink by beta until P (z + step dz) < h strictly, then by beta until
-                       ||r(z + step dz, nu + step dnu)|| <= (1 - alpha step) ||r||
-            z, nu      += step (dz, dnu)
+            dz, dnu    Riccati recursion (kernels.riccati_direction) on (2.52)
+            first step of the solve, if ||r_p|| > feas_tol:  restoration
+                       dz from (2.52) with r~_d left out (the Phi~-weighted least change that
+                       restores C z = b); z += min(1, 0.99 step_to_wall) dz; nu unchanged
+            otherwise  step: shrink by beta until P (z + step dz) < h strictly, then by beta
+                       until ||r(z + step dz, nu + step dnu)|| <= (1 - alpha step) ||r||;
+                       z, nu += step (dz, dnu)
 
 The line search evaluates r at trial points cheaply: the linear part of r and its change along
 the direction are computed once, and the slacks along the direction are s - step P dz.
-
-Also here: the warm start shift and the pull of an initial iterate strictly inside P z < h.
+Why the restoration step exists is said in ``solver`` (departures).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from numba import njit
 
 from guidance.fmpc.kernels import (
     CODE_CONVERGED,
-    CODE_FACTORISATION_FAILED,
+    CODE_FAILED,
     CODE_OK,
     add_barrier_gradient,
     add_soft_gradient,
@@ -37,6 +39,8 @@ from guidance.fmpc.kernels import (
 )
 
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
+FTB = True
+RESTORE_EVERY = False
 FRACTION_TO_BOUNDARY = 0.99  # restoration steps stop at 99 % of the way to the nearest wall
 
 
@@ -69,7 +73,8 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
     """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||] at the end.
 
     The first step of a solve whose start misses the dynamics by more than ``feas_tol`` is a
-    restoration step (see ``restoration_step``); it counts as an iteration.
+    restoration step (module docstring); it counts as an iteration. A non-finite residual or a
+    failed factorisation ends the solve with CODE_FAILED.
     """
     (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv,
      qv, a, dY, dnu) = ws
@@ -88,17 +93,19 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
             nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx,
                                   fval, fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
             norm0 = np.sqrt(nd + np_)
+            if not np.isfinite(norm0):
+                break  # reported as a failure below
             if norm0 <= tol:
                 if last:
                     code = CODE_CONVERGED
                 break
             form_phi(Hc, s, fidx, fval, fnnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi)
-            restore = iterations == 0 and np.sqrt(np_) > feas_tol
+            restore = (iterations == 0 or RESTORE_EVERY) and np.sqrt(np_) > feas_tol
             if restore:
                 drd[:] = 0.0  # r_d left out: the direction only restores C z = b
-            if not riccati_direction(Phi, drd if restore else rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw,
-                                     Lw, Quu_inv, qv, a, dY, dnu):
-                stats[0] = CODE_FACTORISATION_FAILED
+            if not riccati_direction(Phi, drd if restore else rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks,
+                                     ks, Qw, Mw, Lw, Quu_inv, qv, a, dY, dnu):
+                stats[0] = CODE_FAILED
                 stats[1] = iterations
                 stats[2] = np.nan
                 stats[3] = np.nan
@@ -114,6 +121,8 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
             step = 1.0
             step_max = max_feasible_step(s, ds, fnnz)
             halvings = 0
+            if FTB and step_max <= 1.0:
+                step = FRACTION_TO_BOUNDARY * step_max
             while step >= step_max and halvings < MAX_HALVINGS:
                 step *= beta
                 halvings += 1
@@ -138,6 +147,8 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
     linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
     nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx, fval, fnnz,
                           sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
+    if not np.isfinite(nd + np_):
+        code = CODE_FAILED
     stats[0] = code
     stats[1] = iterations
     stats[2] = np.sqrt(nd)

@@ -19,6 +19,14 @@ Departures from the thesis
       then ``iterations`` steps at ``kappa``: from a poor point a small kappa crawls.
     - An initial iterate outside P z < h is pulled inside (``start``); stage-0 rows without a
       u part are constants and dropped (``problem``).
+    - Restoration step (not in the thesis or in Wang & Boyd): when the start misses the
+      dynamics (||r_p|| > feas_tol: a pulled-in padded stage, a new x_0 off the plan), the first
+      step solves (2.52) with r~_d left out, i.e. the Phi~-weighted least change that restores
+      C z = b, and goes 99 % of the way to the nearest wall (fraction to the boundary) instead of
+      the beta line search. The plain infeasible-start step is pulled back by the dynamics
+      correction straight into the walls near which a small-kappa plan lives and crawls (steps
+      of 1-5 %, r_p stuck for tens of iterations on the example problems); this step lets the
+      next Newton steps start (nearly) feasible, where full steps are the rule.
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation returns status FAILED with the
 warm start (the previous plan shifted) as the plan and drops the warm start.
@@ -33,7 +41,7 @@ import numpy as np
 
 from guidance.errors import InvalidInputError
 from guidance.fmpc import layout
-from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FACTORISATION_FAILED
+from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED
 from guidance.fmpc.newton import newton_solve
 from guidance.fmpc.problem import MpcProblem
 from guidance.fmpc.solution import MpcSolution, SolveStatus
@@ -105,9 +113,13 @@ class FastMPC:
         self._cold_schedule = (np.array(levels + [s.kappa]),
                                np.array([s.cold_iterations] * len(levels) + [s.iterations],
                                         dtype=np.int64))
+        self.slack_floor = 0.0
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
+        # Load the warm-start kernel now (numba's cache loads lazily: a few ms on first call).
+        Gi, Gj, Gv = self._G
+        shift_plan(self._Y.copy(), self._nu.copy(), Gi, Gj, Gv, self._w, np.zeros(problem.n))
 
     # ------------------------------------------------------------------ data
     def _changed(self, problem: MpcProblem, names: tuple[str, ...]) -> bool:
@@ -165,6 +177,20 @@ class FastMPC:
         """Drop the warm start: the next solve starts cold (with kappa continuation)."""
         self._warm = False
 
+    def warm_start(self, x0) -> tuple[np.ndarray, np.ndarray] | None:
+        """The (u, x) the next solve from x0 would start from before the pull inside, or None.
+
+        None after ``reset``, before the first solve and after a FAILED solve (cold start).
+        """
+        if not self._warm:
+            return None
+        x0 = self._check_x0(x0)
+        Y, nu = self._Y.copy(), self._nu.copy()
+        Gi, Gj, Gv = self._G
+        shift_plan(Y, nu, Gi, Gj, Gv, self._w, x0)
+        n, T = self.problem.n, self.problem.T
+        return Y[:T, n:].copy(), Y[1:, :n].copy()
+
     def _check_x0(self, x0) -> np.ndarray:
         n = self.problem.n
         if isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.shape == (n,):
@@ -189,20 +215,22 @@ class FastMPC:
             shift_plan(Y, nu, Gi, Gj, Gv, self._w, x0)
             kappas, budgets = self._warm_schedule
         else:
-            cold_start(Y, nu, p.A, p.B, p.w, x0, p.u_ref)
+            cold_start(Y, nu, x0, p.u_ref)
             kappas, budgets = self._cold_schedule
         Y_start = Y.copy()
         hard, soft = self._hard, self._soft
         h = self._h_work
         h[:] = hard.h
-        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
+        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps,
+                              self.slack_floor)
         stats = self._stats
-        newton_solve(Y, nu, self._Hc, self._gc, self._Gd, Gi, Gj, Gv, self._w, hard.idx, hard.val, hard.nnz,
-                     h, soft.idx, soft.val, soft.nnz, soft.h, self._weight, self._rho, kappas,
-                     budgets, s.tol, s.feas_tol, s.alpha, s.beta, self._ws, stats)
+        newton_solve(Y, nu, self._Hc, self._gc, self._Gd, Gi, Gj, Gv, self._w, hard.idx,
+                     hard.val, hard.nnz, h, soft.idx, soft.val, soft.nnz, soft.h, self._weight,
+                     self._rho, kappas, budgets, s.tol, s.feas_tol, s.alpha, s.beta, self._ws,
+                     stats)
         code = int(stats[0])
         n, T = p.n, p.T
-        if code == CODE_FACTORISATION_FAILED:
+        if code == CODE_FAILED:
             Y[:] = Y_start
             self._warm = False
             status = SolveStatus.FAILED

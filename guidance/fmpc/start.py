@@ -4,7 +4,7 @@ The infeasible-start method (2.26)-(2.33) lets C z = b fail but needs P z < h st
 
 Warm start: the previous plan moved one stage earlier; the last stage repeats u_{T-1} and
 pads x_T <- A x_{T-1} + B u_{T-1} + w (the dynamics), never zeros. nu is shifted the same way.
-Cold start: u_t = u_ref_t and the states rolled out through the dynamics from x_0.
+Cold start: u_t = u_ref_t and every state held at x_0 (``cold_start`` says why not a rollout).
 
 Pull inside: on each stage, every hard row with s = h - p z <= 0 is projected onto
 p z = h - margin |p| by moving the stage's own variables (u_0 only at t = 0, x_T only at T),
@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-MIRROR = False
 
 
 @njit(cache=True)
@@ -47,7 +45,7 @@ def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
 
 
 @njit(cache=True)
-def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
+def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps, floor=0.0):
     """Make every active hard row strictly satisfied (module docstring); returns rows relaxed.
 
     ``h`` is the solve's working copy of the right-hand sides: relaxed rows are changed in it.
@@ -58,7 +56,7 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
     for t in range(T + 1):
         lo = n if t == 0 else 0
         hi = n if t == T else nz
-        for sweep in range(sweeps):
+        for _ in range(sweeps):
             moved = False
             for i in range(idx.shape[1]):
                 k = nnz[t, i]
@@ -71,11 +69,14 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
                     s -= val[t, i, j] * Y[t, c]
                     if lo <= c < hi:
                         norm2 += val[t, i, j] * val[t, i, j]
-                if s > 0.0 or norm2 == 0.0:
+                if norm2 == 0.0:
                     continue
-                target = margin * np.sqrt(norm2)
-                if sweep == 0 and MIRROR:
-                    target -= s  # mirror the violation: room for the step that restores C z = b
+                if s <= 0.0:
+                    target = margin * np.sqrt(norm2)
+                elif s < floor * np.sqrt(norm2):
+                    target = floor * np.sqrt(norm2)
+                else:
+                    continue
                 step = (s - target) / norm2
                 for j in range(k):
                     c = idx[t, i, j]
@@ -99,14 +100,16 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
     return relaxed
 
 
-def cold_start(Y: np.ndarray, nu: np.ndarray, A: np.ndarray, B: np.ndarray, w: np.ndarray,
-               x0: np.ndarray, u_ref: np.ndarray) -> None:
-    """Y <- [x_t, u_ref_t] rolled out from x0 through the dynamics; nu <- 0 (numpy, in place)."""
-    n = A.shape[0]
+def cold_start(Y: np.ndarray, nu: np.ndarray, x0: np.ndarray, u_ref: np.ndarray) -> None:
+    """Y <- [x_0, u_ref_t] at every stage (the state held at x_0); nu <- 0 (numpy, in place).
+
+    Not a rollout: the open-loop hover model drifts (x_0's rates integrate into tilt, tilt into
+    velocity), and over a long horizon a rollout leaves every limit by metres, which the pull
+    inside turns into a large r_p on every stage. Holding x_0 keeps r_p at one step of drift.
+    """
+    n = x0.shape[0]
     T = nu.shape[0]
     Y[:] = 0.0
-    Y[0, :n] = x0
+    Y[:, :n] = x0
     Y[:T, n:] = u_ref
-    for t in range(T):
-        Y[t + 1, :n] = A @ Y[t, :n] + B @ Y[t, n:] + w
     nu[:] = 0.0

@@ -39,7 +39,9 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+from scipy import ndimage
 
+from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
 from guidance.planner.kernels import grid_dijkstra
@@ -89,7 +91,7 @@ class Heuristic:
     slack: float  # cost units
     ratio: float
     origin: np.ndarray
-    resolution: float
+    resolution: float  # m, the field's voxel size (coarsen x the map's)
 
     def value(self, p) -> np.ndarray:
         """h at points p (K, 3), cost units; inf where the field shows no path."""
@@ -112,17 +114,32 @@ def traversable(omap: ObstacleMap) -> np.ndarray:
     return omap.distance > omap.vehicle_radius - omap.grid.half_diagonal - 1e-6
 
 
+def _coarsen(a: np.ndarray, c: int, fill, reduce) -> np.ndarray:
+    """Blocks of c^3 voxels reduced to one (``reduce`` = np.any / np.min); edges padded."""
+    pad = [(0, (-n) % c) for n in a.shape]
+    a = np.pad(a, pad, constant_values=fill)
+    nx, ny, nz = (n // c for n in a.shape)
+    return reduce(a.reshape(nx, c, ny, c, nz, c), axis=(1, 3, 5))
+
+
 def build_heuristic(omap: ObstacleMap, goal: GoalRegion, kind: HeuristicKind, cost: CoverCost,
-                    v_max: float, region: np.ndarray | None = None) -> Heuristic:
+                    v_max: float, region: np.ndarray | None = None, coarsen: int = 2) -> Heuristic:
     """The heuristic for one goal: computes the cost-to-goal field when obstacle-aware.
 
     ``region``: optional grid-shaped bool mask the search is confined to (a refinement tube).
+    ``coarsen``: the field is solved on blocks of coarsen^3 map voxels (8x fewer voxels at 2):
+    a block is traversable when any of its voxels is and costs the least of their rates, so
+    it stays a relaxation; the slack grows with the block size.
     """
     res = omap.resolution
     g = omap.grid
+    c = int(coarsen)
+    if c < 1:
+        raise InvalidInputError(f"coarsen: expected an integer >= 1, got {coarsen!r}")
     d_min = omap.vehicle_radius + g.half_diagonal
     rate_min = cost.far_rate_floor(d_min)
     rate_max = cost.rho_time + cost.rho_c * cost.f_max
+    res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -130,14 +147,24 @@ def build_heuristic(omap: ObstacleMap, goal: GoalRegion, kind: HeuristicKind, co
         ii, jj, kk = np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij")
         cand = np.stack([ii.ravel(), jj.ravel(), kk.ravel()], axis=1)
         near = np.linalg.norm(g.centres(cand) - goal.p, axis=1) <= goal.tol_p + g.half_diagonal
-        sources = cand[near].astype(np.int64)
+        sources = cand[near]
+        sources = sources[trav[sources[:, 0], sources[:, 1], sources[:, 2]]]
+        # keep only the voxels connected to the goal (26-connected, on the fine grid) so that
+        # coarse blocks cannot join regions a thin wall separates
+        labels, _ = ndimage.label(trav, structure=np.ones((3, 3, 3), bool))
+        keep = np.unique(labels[sources[:, 0], sources[:, 1], sources[:, 2]])
+        trav = np.isin(labels, keep[keep > 0])
         d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
         rate = (cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))) / v_max
-        field = (grid_dijkstra(trav, sources, res, rate) if len(sources)
-                 else np.full(g.shape, np.inf))
+        rate = np.where(trav, rate, np.inf)
+        trav_c = _coarsen(trav, c, False, np.any)
+        rate_c = _coarsen(rate, c, np.inf, np.min)
+        src_c = np.unique(sources // c, axis=0).astype(np.int64)
+        field = (grid_dijkstra(trav_c, src_c, res_h, rate_c) if len(src_c)
+                 else np.full(trav_c.shape, np.inf))
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(kind=kind, field=field, goal=np.asarray(goal.p, float), tol=float(goal.tol_p),
                      rate=float(rate_min), v_max=float(v_max),
-                     slack=np.sqrt(3) * res * rate_max / v_max, ratio=CHAMFER_RATIO,
-                     origin=g.origin, resolution=res)
+                     slack=np.sqrt(3) * res_h * rate_max / v_max, ratio=CHAMFER_RATIO,
+                     origin=g.origin, resolution=res_h)

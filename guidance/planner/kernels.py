@@ -63,8 +63,8 @@ def trilinear_in(dist, o0, o1, o2, res, p0, p1, p2):
 # Indices into the float parameter vector ``fp`` and the integer one ``ip`` (lattice.py fills
 # them); the geometry ``geo`` rows are origin, map lo, map hi, box lo, box hi, anchor, goal.
 F_TAU, F_RES, F_DMIN, F_VMAX, F_AMAX, F_FMAX, F_DTHR, F_K, F_RHOC, F_RHOT = range(10)
-F_DP, F_DV, F_DA, F_TOLP, F_TOLV, F_TOLA, F_SLACK, F_RATIO, F_HRATE = range(10, 19)
-N_FP = 19
+F_DP, F_DV, F_DA, F_TOLP, F_TOLV, F_TOLA, F_SLACK, F_RATIO, F_HRATE, F_HRES = range(10, 20)
+N_FP = 20
 I_JERK, I_BP, I_BV, I_BA, I_FIELD, I_TUBE = range(6)
 N_IP = 6
 G_ORIGIN, G_LO, G_HI, G_BOXLO, G_BOXHI, G_ANCHOR, G_GOAL = range(7)
@@ -229,7 +229,7 @@ def heuristic_at(p, fp, ip, geo, field):
     if ip[I_FIELD]:
         nx, ny, nz = field.shape
         o = geo[G_ORIGIN]
-        res = fp[F_RES]
+        res = fp[F_HRES]  # the field's own voxel size (it may be coarser than the map's)
         ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
         iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
         iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)

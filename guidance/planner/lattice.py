@@ -92,7 +92,8 @@ class LatticeGraph:
         fp[[K.F_DP, K.F_DV, K.F_DA]] = [pr.dp, pr.dv, pr.da if self.jerk else 1.0]
         fp[[K.F_TOLP, K.F_TOLV, K.F_TOLA]] = [self.goal.tol_p, self.goal.tol_v, self.goal.tol_a]
         hz = self.heuristic
-        fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE]] = [hz.slack, hz.ratio, hz.rate]
+        fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE, K.F_HRES]] = [hz.slack, hz.ratio, hz.rate,
+                                                          hz.resolution]
         self.fp = fp
         self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
 
@@ -106,8 +107,8 @@ class LatticeGraph:
         self.field = np.ascontiguousarray(heuristic.field, dtype=np.float64)
         self.ip[K.I_FIELD] = int(heuristic.kind is HeuristicKind.OBSTACLE_AWARE)
         if hasattr(self, "fp"):
-            self.fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE]] = [heuristic.slack, heuristic.ratio,
-                                                           heuristic.rate]
+            self.fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE, K.F_HRES]] = [
+                heuristic.slack, heuristic.ratio, heuristic.rate, heuristic.resolution]
 
     # ------------------------------------------------------------------ nodes
     def state(self, key: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

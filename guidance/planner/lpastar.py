@@ -25,7 +25,6 @@ too (the kernel prunes edges into nodes the field marks unreachable).
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Callable
 
@@ -33,156 +32,96 @@ import numpy as np
 from scipy import ndimage
 
 from guidance.obstacle_map import ObstacleMap
+from guidance.planner import lpastar_kernel as LK
 from guidance.planner.astar import check_epsilon
 from guidance.planner.heuristic import HeuristicKind, build_heuristic
 from guidance.planner.lattice import START, LatticeGraph
 from guidance.planner.result import PlanStatus, SearchResult
 
-GOAL = -3
+GOAL = LK.GOAL
 INF = math.inf
 
 
 class LPAStar:
-    """Incremental planner on one start and goal; ``update_map`` then ``compute`` again."""
+    """Incremental planner on one start and goal; ``update_map`` then ``compute`` again.
 
-    def __init__(self, graph: LatticeGraph, *, epsilon: float = 1.0, max_expansions: int = 200_000):
+    The loop runs compiled (lpastar_kernel.py); this class owns the contract, the clock and
+    the map diff.
+    """
+
+    def __init__(self, graph: LatticeGraph, *, epsilon: float = 1.0, max_expansions: int = 200_000,
+                 chunk: int = 256):
         self.graph = graph
         self.eps = check_epsilon(epsilon)
         self.max_expansions = int(max_expansions)
-        self.g: dict[int, float] = {}
-        self.rhs: dict[int, float] = {graph.start_key: 0.0}
-        self.bp: dict[int, tuple[int, int]] = {}
-        self.hv: dict[int, float] = {GOAL: 0.0}
-        self.goal_nodes: set[int] = set()
-        self.heap: list = []
-        self.queued: dict[int, tuple[float, float, int]] = {}
+        self.chunk = int(chunk)
+        self.g, self.rhs, self.bp, self.queued, self.goal, self.dirty = LK.lpa_init(graph.start_key)
+        cap = 4096
+        self.H = (np.zeros(cap), np.zeros(cap), np.zeros(cap, np.int64), np.zeros(cap, np.int64),
+                  np.zeros(cap, np.int64))
+        self.state = np.zeros(2, np.int64)  # heap size, expansions (all calls)
         self.total_expansions = 0
+        self._start_edges()
         if graph.is_goal(graph.start_key):
-            self.goal_nodes.add(graph.start_key)
-        self._update(graph.start_key)
+            self.goal[graph.start_key] = 1
+        LK._update(graph.start_key, self.g, self.rhs, self.queued, self.H, self.state, self.eps,
+                   self._sp, graph.fp, graph.ip, graph.geo, graph.field)
 
-    # ------------------------------------------------------------------ LPA* primitives
-    def _h(self, s: int) -> float:
-        h = self.hv.get(s)
-        if h is None:
-            h = self.hv[s] = self.graph.h(s)
-        return h
-
-    def _key(self, s: int) -> tuple[float, float, int]:
-        # The third entry sorts GOAL after real nodes of an equal key: a goal-region node with
-        # a stale g can tie with GOAL, and must be repaired before the search may stop.
-        m = min(self.g.get(s, INF), self.rhs.get(s, INF))
-        return (m + self.eps * self._h(s), m, int(s == GOAL))
-
-    def _update(self, s: int) -> None:
-        if self.g.get(s, INF) != self.rhs.get(s, INF):
-            k = self._key(s)
-            self.queued[s] = k
-            heapq.heappush(self.heap, (k, s))
+    # ------------------------------------------------------------------ plumbing
+    def _start_edges(self) -> None:
+        """Costs and end nodes of an off-lattice start's first step, on the current map."""
+        gr = self.graph
+        self._sp = np.asarray(gr.start_p, float)
+        if gr.start_key == START:
+            valid, keys, cost, *_ = gr.expand(START)
+            self.start_keys = np.where(valid, keys, -1).astype(np.int64)
+            self.start_cost = np.where(valid, cost, np.inf)
         else:
-            self.queued.pop(s, None)
+            self.start_keys = np.zeros(0, np.int64)
+            self.start_cost = np.zeros(0)
 
-    def _top(self):
-        while self.heap:
-            k, s = self.heap[0]
-            if self.queued.get(s) == k:
-                return k, s
-            heapq.heappop(self.heap)
-        return (INF, INF, 2), None
-
-    def _recompute_rhs(self, s: int) -> None:
-        if s == self.graph.start_key:
-            return
-        if s == GOAL:
-            best, arg = INF, None
-            for n in self.goal_nodes:
-                gn = self.g.get(n, INF)
-                if gn < best:
-                    best, arg = gn, n
-            self.rhs[s] = best
-            if arg is not None:
-                self.bp[s] = (arg, -1)
-            return
-        best, arg = INF, None
-        for pred, c, i in self.graph.predecessors(s):
-            v = self.g.get(pred, INF) + c
-            if v < best:
-                best, arg = v, (pred, i)
-        self.rhs[s] = best
-        if arg is None:
-            self.bp.pop(s, None)
-        else:
-            self.bp[s] = arg
+    def _grow(self) -> None:
+        self.H = tuple(np.concatenate([x, np.zeros_like(x)]) for x in self.H)
 
     # ------------------------------------------------------------------ search
     def compute(self, *, deadline: float | None = None,
                 now: Callable[[], float] | None = None) -> SearchResult:
         """Repair g until the goal is consistent and no queued key is below it."""
+        gr = self.graph
         t0 = now() if now is not None else None
-        expansions = 0
+        first = int(self.state[1])
 
         def done(status, cost=INF, path=None):
-            self.total_expansions += expansions
-            return SearchResult(status=status, cost=cost, path=path or [], expansions=expansions,
+            n = int(self.state[1]) - first
+            self.total_expansions += n
+            return SearchResult(status=status, cost=cost, path=path or [], expansions=n,
                                 elapsed=(now() - t0) if now is not None else None)
 
+        su = np.ascontiguousarray(gr.step.u, float)
         while True:
-            k, u = self._top()
-            gk = self._key(GOAL)
-            if not (k < gk or self.rhs.get(GOAL, INF) != self.g.get(GOAL, INF)):
-                break
-            if u is None:
-                break
-            if expansions >= self.max_expansions:
-                return done(PlanStatus.EXPANSION_CAP)
-            if now is not None and deadline is not None and expansions % 64 == 0 and now() > deadline:
-                return done(PlanStatus.TIME_CAP)
-            heapq.heappop(self.heap)
-            del self.queued[u]
-            expansions += 1
-            gu, ru = self.g.get(u, INF), self.rhs.get(u, INF)
-            if u == GOAL:
-                self.g[GOAL] = ru if gu > ru else INF
-                if gu <= ru:
-                    self._recompute_rhs(GOAL)
-                self._update(GOAL)
+            n = min(self.chunk, self.max_expansions - (int(self.state[1]) - first))
+            code = LK.lpa_run(gr.start_key, self.g, self.rhs, self.bp, self.queued, self.goal,
+                              self.dirty, self.H, self.state, n, self.eps, self.start_keys, self.start_cost,
+                              self._sp, np.asarray(gr.start_v, float), np.asarray(gr.start_a, float),
+                              su, gr.KU, gr.U, gr.fp, gr.ip, gr.geo, gr.dist, gr.field, gr.tube)
+            if code == LK.GROW:
+                self._grow()
                 continue
-            if gu > ru:
-                self.g[u] = ru
-                for s, c, hs, goal, i in zip(*self.graph.successors(u)):
-                    self.hv.setdefault(s, hs)
-                    if goal:
-                        self.goal_nodes.add(s)
-                    if ru + c < self.rhs.get(s, INF):
-                        self.rhs[s] = ru + c
-                        self.bp[s] = (u, i)
-                        self._update(s)
-                if u in self.goal_nodes and ru < self.rhs.get(GOAL, INF):
-                    self.rhs[GOAL] = ru
-                    self.bp[GOAL] = (u, -1)
-                    self._update(GOAL)
-            else:
-                self.g[u] = INF
-                for s, _, hs, goal, _ in zip(*self.graph.successors(u)):
-                    if goal:
-                        self.goal_nodes.add(s)
-                    if self.bp.get(s, (None,))[0] == u:
-                        self._recompute_rhs(s)
-                        self._update(s)
-                self._recompute_rhs(u)
-                self._update(u)
-                if u in self.goal_nodes and self.bp.get(GOAL, (None,))[0] == u:
-                    self._recompute_rhs(GOAL)
-                    self._update(GOAL)
+            if code == LK.DONE:
+                break
+            if int(self.state[1]) - first >= self.max_expansions:
+                return done(PlanStatus.EXPANSION_CAP)
+            if now is not None and deadline is not None and now() > deadline:
+                return done(PlanStatus.TIME_CAP)
         cost = self.g.get(GOAL, INF)
         if not math.isfinite(cost):
             return done(PlanStatus.NO_PATH)
-        return done(PlanStatus.OK, cost, self.path())
+        return done(PlanStatus.OK, float(cost), self.path())
 
     def path(self) -> list:
         """[(node, input index), ..., (goal node, -1)], greedily back from the goal along
         argmin g(pred) + k(pred, n): g falls strictly at every step, so this cannot cycle."""
-        node = self.bp[GOAL][0]
+        node = int(self.bp[GOAL][0])
         out = [(node, -1)]
         while node != self.graph.start_key:
             best, arg = INF, None
@@ -205,40 +144,33 @@ class LPAStar:
         cap = max(graph.cost.d_thr, graph.d_min) + 1e-6
         diff = np.minimum(old.distance, cap) != np.minimum(omap.distance, cap)
         graph.set_map(omap)
-        affected: set[int] = set()
-        known = set(self.g) | set(self.rhs)
-        known.discard(GOAL)
+        self._start_edges()
+        res = omap.resolution
+        hd = omap.grid.half_diagonal
+        touched = []
         if graph.heuristic.kind is HeuristicKind.OBSTACLE_AWARE:
             old_field = graph.heuristic.field
             heur = build_heuristic(omap, graph.goal, HeuristicKind.OBSTACLE_AWARE, graph.cost,
                                    graph.prims.limits.v_max)
             graph.set_heuristic(heur)
             flipped = np.isfinite(old_field) != np.isfinite(heur.field)
-            self.hv = {GOAL: 0.0}
             if flipped.any():
-                affected |= self._nodes_in(known, flipped, 0.0)
+                near = ndimage.distance_transform_edt(~flipped, sampling=res)
+                touched.append(LK.lpa_known_near(self.g, self.rhs, near, 2 * hd, self._sp,
+                                                 graph.fp, graph.ip, graph.geo))
         if diff.any():
             diff = ndimage.binary_dilation(diff, structure=np.ones((3, 3, 3), bool))
-            affected |= self._nodes_in(known, diff, graph.prims.reach + omap.resolution)
-        for s in affected:
-            if s != graph.start_key:
-                self._recompute_rhs(s)
-                self._update(s)
-        # re-key the queue (the heuristic may have changed)
-        self.heap = [(self._key(s), s) for s in self.queued]
-        self.queued = {s: k for k, s in self.heap}
-        heapq.heapify(self.heap)
-        return len(affected)
-
-    def _nodes_in(self, nodes: set[int], mask: np.ndarray, grow: float) -> set[int]:
-        """Nodes whose position lies within ``grow`` m (+ a voxel diagonal) of a voxel of ``mask``."""
-        g = self.graph.omap.grid
-        near = ndimage.distance_transform_edt(~mask, sampling=g.resolution)
-        order = list(nodes)
-        if not order:
-            return set()
-        P = np.array([self.graph.state(s)[0] for s in order])
-        idx = np.clip(g.index(P), 0, np.array(g.shape) - 1)
-        d = near[idx[:, 0], idx[:, 1], idx[:, 2]]
-        hit = d <= grow + 2 * g.half_diagonal
-        return {s for s, h in zip(order, hit.tolist()) if h}
+            near = ndimage.distance_transform_edt(~diff, sampling=res)
+            touched.append(LK.lpa_known_near(self.g, self.rhs, near, graph.prims.reach + 2 * hd,
+                                             self._sp, graph.fp, graph.ip, graph.geo))
+        nodes = np.unique(np.concatenate(touched)) if touched else np.zeros(0, np.int64)
+        if len(self.H[0]) < 2 * (len(self.queued) + len(nodes)) + 64:
+            while len(self.H[0]) < 2 * (len(self.queued) + len(nodes)) + 64:
+                self._grow()
+        # re-key first (the heuristic may have changed), then queue the touched nodes
+        LK.lpa_rekey(self.g, self.rhs, self.queued, self.H, self.state, self.eps, self._sp,
+                     graph.fp, graph.ip, graph.geo, graph.field)
+        LK.lpa_touch(nodes, graph.start_key, self.g, self.rhs, self.bp, self.queued, self.goal,
+                     self.dirty, self.H, self.state, self.eps, self.start_keys, self.start_cost,
+                     self._sp, graph.KU, graph.fp, graph.ip, graph.geo, graph.field)
+        return int(len(nodes))

@@ -1,4 +1,4 @@
-"""MpcProblem (2.11), its stacked QP (2.13)-(2.22) and the OSQP form with exact soft penalty (2.37)."""
+"""MpcProblem (2.11), its stacked QP (2.13)-(2.22), the OSQP form with the exact penalty (2.37)."""
 
 import numpy as np
 import pytest

@@ -1,0 +1,200 @@
+"""Planner benchmark: the L-wall cage at 0.1 m, 27 acceleration primitives of 0.5 s.
+
+Side by side, per goal and repeated: the cover-seeking plan at epsilon 2 and 1 with the
+obstacle-aware heuristic, MPL's straight-line heuristic at epsilon 2 (expansion-capped), the
+shortest-time baseline, and an LPA* replan after a local map change (a 0.4 m box appearing
+beside the plan) against a fresh plan on the changed map. Reports medians / p90 / max, ratios,
+expansions per second beside MPL's ~65k/s (about 15 us an expansion in C++); writes
+benchmarks/results/planner.json and planner.png.
+
+    python -m benchmarks.run planner          (or: python -m benchmarks.bench_planner --quick)
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results"
+MPL_EXPANSIONS_PER_S = 1.0 / 15e-6
+GOALS = {"open": None, "hidden": None, "behind": None,
+         "far_east": [10.5, 1.0, -1.0], "north_pocket": [7.6, 3.6, -0.8]}
+
+
+def _stats(xs) -> dict:
+    a = np.asarray([x for x in xs if x is not None], float)
+    if a.size == 0:
+        return {"median": None, "p90": None, "max": None, "n": 0}
+    return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)),
+            "max": float(a.max()), "n": int(a.size)}
+
+
+def _plan(omap, start, goal, cfg):
+    from guidance.planner import plan
+
+    t0 = time.perf_counter()
+    r = plan(omap, start, goal, cfg, now=time.perf_counter)
+    total = time.perf_counter() - t0
+    return {"status": r.status.value, "search_s": r.plan_time, "heuristic_s": r.heuristic_time,
+            "total_s": total, "expansions": r.expansions,
+            "cost": r.cost.total if r.ok else None, "result": r}
+
+
+def _replan(world, omap, start, goal, cfg, res):
+    """LPA* on the original map, then a box appears beside the plan: replan vs fresh."""
+    from guidance.obstacle_map import ObstacleMap
+    from guidance.planner import LPAStar, make_graph
+    from protocol.world import Box
+
+    graph, _ = make_graph(omap, start, goal, cfg)
+    lpa = LPAStar(graph, epsilon=cfg.epsilon)
+    first = lpa.compute()
+    tr = res.trajectory
+    t = 0.6 * tr.duration
+    p, v, _ = tr.sample([t])
+    side = np.cross(v[0], [0.0, 0.0, 1.0])
+    side = side / (np.linalg.norm(side) + 1e-12)
+    centre = p[0] + 0.9 * side
+    box = Box("new", centre - 0.2, centre + 0.2)
+    m1 = ObstacleMap.from_world(dataclasses.replace(world, obstacles=world.obstacles + (box,)),
+                                resolution=omap.resolution)
+    t0 = time.perf_counter()
+    touched = lpa.update_map(m1)
+    re = lpa.compute()
+    replan_s = time.perf_counter() - t0
+    fresh = _plan(m1, start, goal, cfg)
+    return {"first_expansions": first.expansions, "touched_nodes": touched,
+            "replan_s": replan_s, "replan_expansions": re.expansions,
+            "replan_cost": re.cost, "fresh_s": fresh["total_s"],
+            "fresh_expansions": fresh["expansions"], "fresh_cost": fresh["cost"],
+            "ratio": replan_s / fresh["total_s"],
+            "same_cost": bool(re.cost is not None and fresh["cost"] is not None
+                              and abs(re.cost - fresh["cost"]) <= 1e-6 * max(1.0, fresh["cost"]))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_planner")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="one repeat, three goals, no LPA*")
+    args = ap.parse_args(argv or [])
+    from guidance.obstacle_map import ObstacleMap
+    from guidance.planner import HeuristicKind, PlannerConfig
+    from protocol.world import load_world
+
+    world = load_world("lwall_cage")
+    omap = ObstacleMap.from_world(world, resolution=0.1)
+    start = world.start
+    goals = {k: (world.goal(k) if v is None else np.asarray(v, float)) for k, v in GOALS.items()}
+    if args.quick:
+        goals = {k: goals[k] for k in ("open", "hidden", "behind")}
+    repeats = 1 if args.quick else args.repeats
+    variants = {
+        "cover_eps2": PlannerConfig(epsilon=2.0),
+        "cover_eps1": PlannerConfig(epsilon=1.0),
+        "cover_eps2_straight_line_h": PlannerConfig(epsilon=2.0, heuristic=HeuristicKind.EUCLIDEAN,
+                                                    max_expansions=60_000),
+        "baseline_eps2": PlannerConfig(epsilon=2.0).baseline(),
+    }
+    print("planner: warming up (numba compile / cache load)", flush=True)
+    _plan(omap, start, goals["open"], variants["cover_eps2"])
+    runs: dict[str, list[dict]] = {k: [] for k in variants}
+    for name, goal in goals.items():
+        for vname, cfg in variants.items():
+            for _ in range(repeats if vname != "cover_eps2_straight_line_h" else 1):
+                r = _plan(omap, start, goal, cfg)
+                r.pop("result")
+                r["goal"] = name
+                runs[vname].append(r)
+            last = runs[vname][-1]
+            print(f"  {name:13s} {vname:27s} {last['status']:13s} search {last['search_s'] * 1e3:8.1f} ms"
+                  f"  field {last['heuristic_s'] * 1e3:6.1f} ms  {last['expansions']:6d} exp"
+                  f"  cost {last['cost'] if last['cost'] is None else round(last['cost'], 2)}", flush=True)
+    replans = []
+    if not args.quick:
+        for name in ("open", "hidden", "behind"):
+            cfg = PlannerConfig(epsilon=1.0)
+            res = _plan(omap, start, goals[name], cfg)["result"]
+            rp = _replan(world, omap, start, goals[name], cfg, res)
+            rp["goal"] = name
+            replans.append(rp)
+            print(f"  LPA* {name:8s} replan {rp['replan_s'] * 1e3:7.1f} ms ({rp['replan_expansions']} exp,"
+                  f" {rp['touched_nodes']} nodes touched) vs fresh {rp['fresh_s'] * 1e3:7.1f} ms "
+                  f"({rp['fresh_expansions']} exp): ratio {rp['ratio']:.2f}, same cost {rp['same_cost']}",
+                  flush=True)
+    summary = {}
+    for vname, rs in runs.items():
+        ok = [r for r in rs if r["status"] == "ok"]
+        rate = [r["expansions"] / r["search_s"] for r in ok if r["search_s"]]
+        summary[vname] = {
+            "search_s": _stats(r["search_s"] for r in ok),
+            "total_s": _stats(r["total_s"] for r in ok),
+            "heuristic_s": _stats(r["heuristic_s"] for r in ok),
+            "expansions": _stats(r["expansions"] for r in ok),
+            "expansions_per_s": _stats(rate),
+            "ok": f"{len(ok)}/{len(rs)}",
+        }
+    if replans:
+        summary["lpastar_replan"] = {"ratio": _stats(r["ratio"] for r in replans),
+                                     "all_same_cost": all(r["same_cost"] for r in replans)}
+    e2, e1 = summary["cover_eps2"], summary["cover_eps1"]
+    summary["expansions_per_s_vs_mpl"] = (e2["expansions_per_s"]["median"] or 0) / MPL_EXPANSIONS_PER_S
+    targets = {
+        "cover_eps2_search_median_le_0.100s": e2["search_s"]["median"] <= 0.100,
+        "cover_eps1_search_median_le_2s": e1["search_s"]["median"] <= 2.0,
+    }
+    if replans:
+        targets["lpastar_replan_median_ratio_le_0.30"] = summary["lpastar_replan"]["ratio"]["median"] <= 0.30
+    out = {"setup": {"world": "lwall_cage", "resolution_m": 0.1, "primitives": 27, "tau_s": 0.5,
+                     "repeats": repeats, "goals": {k: v.tolist() for k, v in goals.items()},
+                     "mpl_expansions_per_s": MPL_EXPANSIONS_PER_S},
+           "summary": summary, "targets": targets, "runs": runs, "replans": replans}
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / "planner.json").write_text(json.dumps(out, indent=1))
+    _draw(runs, RESULTS / "planner.png")
+    print("planner summary (medians):")
+    for vname, s in summary.items():
+        if isinstance(s, dict) and "search_s" in s:
+            print(f"  {vname:27s} search {s['search_s']['median'] * 1e3:8.1f} ms (p90 "
+                  f"{s['search_s']['p90'] * 1e3:.1f}, max {s['search_s']['max'] * 1e3:.1f})  field "
+                  f"{s['heuristic_s']['median'] * 1e3:.1f} ms  {s['expansions_per_s']['median']:,.0f} exp/s  ok {s['ok']}")
+    if replans:
+        print(f"  LPA* replan / fresh: median {summary['lpastar_replan']['ratio']['median']:.2f}")
+    print(f"  expansions/s vs MPL (~65k/s): {summary['expansions_per_s_vs_mpl']:.2f}x")
+    print("  targets:", targets)
+    return 0
+
+
+def _draw(runs, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    names = list(runs)
+    goals = sorted({r["goal"] for rs in runs.values() for r in rs})
+    width = 0.8 / len(names)
+    for i, n in enumerate(names):
+        med = [np.median([r["search_s"] for r in runs[n] if r["goal"] == g and r["status"] == "ok"] or [np.nan])
+               for g in goals]
+        ax.bar(np.arange(len(goals)) + i * width, np.array(med) * 1e3, width, label=n)
+    ax.axhline(100, color="k", ls="--", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(len(goals)) + 0.4 - width / 2, goals)
+    ax.set_ylabel("search time, median (ms)")
+    ax.set_title("cover-seeking planner, L-wall cage 0.1 m, 27 primitives")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main(sys.argv[1:]))

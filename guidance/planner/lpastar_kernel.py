@@ -1,0 +1,321 @@
+"""The LPA* loop in numba (lpastar.py holds the contract, the map diff and the docs).
+
+Search state lives in typed dicts created here and handed back to Python untouched between
+calls: g, rhs, bp (node -> (predecessor, input index)), queued (node -> its current key),
+goal (the goal-region nodes seen). The queue is search_kernel's array heap holding
+(k1, k2, GOAL flag, node); an entry is live only while it equals ``queued[node]`` (lazy
+deletion). ``ctx`` bundles the graph arrays so the signatures stay short.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, types
+from numba.typed import Dict
+
+from guidance.planner.kernels import (
+    F_HRATE,
+    F_RHOC,
+    F_RHOT,
+    F_TAU,
+    I_JERK,
+    decode,
+    edge,
+    encode,
+    expand,
+    expand_key,
+    heuristic_at,
+    key_state,
+)
+from guidance.planner.search_kernel import heap_pop, heap_push
+
+START, GOAL = -2, -3
+RUNNING, DONE, GROW = 0, 1, 3
+_BP = types.UniTuple(types.int64, 2)
+_KEY = types.UniTuple(types.float64, 3)
+
+
+@njit(cache=True)
+def lpa_init(start_key):
+    g = Dict.empty(key_type=types.int64, value_type=types.float64)
+    rhs = Dict.empty(key_type=types.int64, value_type=types.float64)
+    bp = Dict.empty(key_type=types.int64, value_type=_BP)
+    queued = Dict.empty(key_type=types.int64, value_type=_KEY)
+    goal = Dict.empty(key_type=types.int64, value_type=types.int64)
+    dirty = Dict.empty(key_type=types.int64, value_type=types.int64)
+    rhs[start_key] = 0.0
+    return g, rhs, bp, queued, goal, dirty
+
+
+@njit(cache=True)
+def _h(s, start_p, fp, ip, geo, field):
+    if s == GOAL:
+        return 0.0
+    if s == START:
+        return heuristic_at(start_p, fp, ip, geo, field)
+    p, _, _ = key_state(s, fp, ip, geo)
+    return heuristic_at(p, fp, ip, geo, field)
+
+
+@njit(cache=True)
+def _key(s, g, rhs, eps, start_p, fp, ip, geo, field):
+    m = min(g.get(s, np.inf), rhs.get(s, np.inf))
+    return (m + eps * _h(s, start_p, fp, ip, geo, field), m, 1.0 if s == GOAL else 0.0)
+
+
+@njit(cache=True)
+def _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
+    hf, hg, ht, hk, hq = H
+    if g.get(s, np.inf) != rhs.get(s, np.inf):
+        k = _key(s, g, rhs, eps, start_p, fp, ip, geo, field)
+        queued[s] = k
+        state[0] = heap_push(hf, hg, ht, hk, hq, state[0], k[0], k[1], np.int64(k[2]), s, 0)
+    elif s in queued:
+        del queued[s]
+
+
+@njit(cache=True)
+def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
+    """Predecessor keys of (kp, kv, ka) under input ku (primitives.lattice_unstep)."""
+    for ax in range(3):
+        if ip[I_JERK]:
+            ka0[ax] = ka[ax] - ku[ax]
+            kv0[ax] = kv[ax] - 2 * ka0[ax] - ku[ax]
+            kp0[ax] = kp[ax] - 3 * kv0[ax] - 3 * ka0[ax] - ku[ax]
+        else:
+            ka0[ax] = 0
+            kv0[ax] = kv[ax] - ku[ax]
+            kp0[ax] = kp[ax] - 2 * kv0[ax] - ku[ax]
+
+
+@njit(cache=True)
+def _recompute(s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist,
+               field, tube):
+    if s == start_key:
+        return
+    best = np.inf
+    arg = (np.int64(-1), np.int64(-1))
+    if s == GOAL:
+        for n in goal:
+            gn = g.get(n, np.inf)
+            if gn < best:
+                best = gn
+                arg = (n, np.int64(-1))
+    elif s != START:
+        # only predecessors with a finite g can matter, and only if they could beat ``best``:
+        # most of the 27 lattice predecessors are never reached, so most edges are skipped
+        p_s, _, _ = key_state(s, fp, ip, geo)
+        if np.isfinite(heuristic_at(p_s, fp, ip, geo, field)):  # else pruned: no edges in
+            kp, kv, ka = decode(s, ip)
+            c_floor = fp[F_HRATE] * fp[F_TAU]
+            kp0 = np.empty(3, np.int64)
+            kv0 = np.empty(3, np.int64)
+            ka0 = np.empty(3, np.int64)
+            p1 = np.empty(3)
+            v1 = np.empty(3)
+            a1 = np.empty(3)
+            for m in range(KU.shape[0]):
+                _unstep(kp, kv, ka, KU[m], ip, kp0, kv0, ka0)
+                k0 = encode(kp0, kv0, ka0, ip)
+                if k0 < 0:
+                    continue
+                gp = g.get(k0, np.inf)
+                if not gp + c_floor < best:
+                    continue
+                p, v, a = key_state(k0, fp, ip, geo)
+                ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
+                if ok:
+                    c = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f
+                    if gp + c < best:
+                        best = gp + c
+                        arg = (k0, np.int64(m))
+        for m in range(start_keys.shape[0]):  # the edges out of an off-lattice start
+            if start_keys[m] == s and np.isfinite(start_cost[m]):
+                v = g.get(START, np.inf) + start_cost[m]
+                if v < best:
+                    best = v
+                    arg = (np.int64(START), np.int64(m))
+    rhs[s] = best
+    if arg[0] == -1 and s in bp:
+        del bp[s]
+    elif arg[0] != -1:
+        bp[s] = arg
+
+
+@njit(cache=True)
+def _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field):
+    """Queue ``s`` under a lower bound ``lb`` of min(g, rhs) unless it is queued lower."""
+    hf, hg, ht, hk, hq = H
+    k = (lb + eps * _h(s, start_p, fp, ip, geo, field), lb, 0.0)
+    if s in queued and not (k < queued[s]):
+        return
+    queued[s] = k
+    state[0] = heap_push(hf, hg, ht, hk, hq, state[0], k[0], k[1], np.int64(0), s, 0)
+
+
+@njit(cache=True)
+def lpa_touch(nodes, start_key, g, rhs, bp, queued, goal, dirty, H, state, eps, start_keys,
+              start_cost, start_p, KU, fp, ip, geo, field):
+    """After a map change: mark ``nodes`` dirty (their rhs is stale) and queue each under a
+    lower bound of its key: min(g, min over predecessors g(p) + c_floor), c_floor = rate_min tau
+    (every edge costs at least that). The exact rhs is computed only when a node is popped."""
+    c_floor = fp[F_HRATE] * fp[F_TAU]
+    kp0 = np.empty(3, np.int64)
+    kv0 = np.empty(3, np.int64)
+    ka0 = np.empty(3, np.int64)
+    for s in nodes:
+        if s == start_key or s == START:
+            continue
+        dirty[s] = 1
+        lb = np.inf
+        kp, kv, ka = decode(s, ip)
+        for m in range(KU.shape[0]):
+            _unstep(kp, kv, ka, KU[m], ip, kp0, kv0, ka0)
+            k0 = encode(kp0, kv0, ka0, ip)
+            if k0 >= 0:
+                lb = min(lb, g.get(k0, np.inf) + c_floor)
+        for m in range(start_keys.shape[0]):
+            if start_keys[m] == s:
+                lb = min(lb, g.get(START, np.inf) + c_floor)
+        lb = min(lb, g.get(s, np.inf))
+        if np.isfinite(lb):
+            _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field)
+        else:  # no predecessor has a path: its exact rhs is inf, settle it now
+            del dirty[s]
+            rhs[s] = np.inf
+            if s in bp:
+                del bp[s]
+            _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
+
+
+@njit(cache=True)
+def lpa_rekey(g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
+    """Rebuild the heap from ``queued`` with fresh keys (after the heuristic changed)."""
+    state[0] = 0
+    hf, hg, ht, hk, hq = H
+    for s in queued:
+        k = _key(s, g, rhs, eps, start_p, fp, ip, geo, field)
+        queued[s] = k
+        state[0] = heap_push(hf, hg, ht, hk, hq, state[0], k[0], k[1], np.int64(k[2]), s, 0)
+
+
+@njit(cache=True)
+def lpa_known_near(g, rhs, near, grow, start_p, fp, ip, geo):
+    """Known nodes whose position has ``near`` (m to the changed voxels) <= grow."""
+    out = []
+    nx, ny, nz = near.shape
+    o, res = geo[0], fp[1]
+    for d in (g, rhs):
+        for s in d:
+            if s == GOAL:
+                continue
+            if s == START:
+                p = start_p
+            else:
+                p, _, _ = key_state(s, fp, ip, geo)
+            ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
+            iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
+            iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
+            if near[ix, iy, iz] <= grow:
+                out.append(s)
+    return np.unique(np.array(out, dtype=np.int64)) if len(out) else np.zeros(0, np.int64)
+
+
+@njit(cache=True)
+def lpa_run(start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, start_keys, start_cost,
+            start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, field, tube):
+    """Up to ``n_max`` expansions; state = [heap size, expansions]. DONE when the goal is
+    consistent and no live key is below its key (cost g[GOAL], inf when there is no path)."""
+    hf, hg, ht, hk, hq = H
+    M = max(start_u.shape[0], U.shape[0])
+    done = 0
+    while True:
+        if state[0] + M + 2 > hf.shape[0]:
+            return GROW
+        # live top of the queue
+        top = (np.inf, np.inf, 2.0)
+        u = np.int64(-1)
+        while state[0] > 0:
+            if hk[0] in queued:
+                k = queued[hk[0]]
+                if k[0] == hf[0] and k[1] == hg[0] and k[2] == ht[0]:
+                    top = k
+                    u = hk[0]
+                    break
+            state[0] = heap_pop(hf, hg, ht, hk, hq, state[0])
+        kg = _key(GOAL, g, rhs, eps, start_p, fp, ip, geo, field)
+        if not (top < kg or rhs.get(GOAL, np.inf) != g.get(GOAL, np.inf)) or u == -1:
+            return DONE
+        if done >= n_max:
+            return RUNNING
+        state[0] = heap_pop(hf, hg, ht, hk, hq, state[0])
+        del queued[u]
+        if u in dirty:  # queued under a bound: settle its rhs now, then re-queue or expand
+            del dirty[u]
+            _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo,
+                       dist, field, tube)
+            if g.get(u, np.inf) == rhs.get(u, np.inf):
+                continue
+            k = _key(u, g, rhs, eps, start_p, fp, ip, geo, field)
+            if top < k:
+                queued[u] = k
+                state[0] = heap_push(hf, hg, ht, hk, hq, state[0], k[0], k[1], np.int64(k[2]), u, 0)
+                continue
+        done += 1
+        state[1] += 1
+        gu, ru = g.get(u, np.inf), rhs.get(u, np.inf)
+        if u == GOAL:
+            if gu > ru:
+                g[GOAL] = ru
+            else:
+                g[GOAL] = np.inf
+                _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp,
+                           ip, geo, dist, field, tube)
+            _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
+            continue
+        if u == START:
+            valid, keys, cost, _, _, _, isg = expand(start_p, start_v, start_a, start_u, fp, ip,
+                                                     geo, dist, field, tube)
+        else:
+            valid, keys, cost, _, _, _, isg = expand_key(u, U, fp, ip, geo, dist, field, tube)
+        if gu > ru:
+            g[u] = ru
+            for m in range(valid.shape[0]):
+                if not valid[m]:
+                    continue
+                s = keys[m]
+                if isg[m]:
+                    goal[s] = 1
+                if s in dirty:  # its rhs is stale: only lower its bound
+                    _push_bound(s, min(g.get(s, np.inf), ru + cost[m]), queued, H, state, eps,
+                                start_p, fp, ip, geo, field)
+                    continue
+                if ru + cost[m] < rhs.get(s, np.inf):
+                    rhs[s] = ru + cost[m]
+                    bp[s] = (u, np.int64(m))
+                    _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
+            if u in goal and ru < rhs.get(GOAL, np.inf):
+                rhs[GOAL] = ru
+                bp[GOAL] = (u, np.int64(-1))
+                _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
+        else:
+            g[u] = np.inf
+            for m in range(valid.shape[0]):
+                if not valid[m]:
+                    continue
+                s = keys[m]
+                if isg[m]:
+                    goal[s] = 1
+                if s in bp and bp[s][0] == u:
+                    if s in dirty:
+                        del dirty[s]
+                    _recompute(s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp,
+                               ip, geo, dist, field, tube)
+                    _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
+            _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo,
+                       dist, field, tube)
+            _update(u, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
+            if u in goal and GOAL in bp and bp[GOAL][0] == u:
+                _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp,
+                           ip, geo, dist, field, tube)
+                _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)

@@ -1,0 +1,109 @@
+"""The barrier method's Newton system: residuals (2.30)-(2.31), (2.54), Phi~ (2.53), step (2.52)."""
+
+import numpy as np
+import pytest
+
+from guidance.fmpc import FastMPC
+from guidance.fmpc.diagnostics import newton_system
+from guidance.fmpc.examples import random_quadrotor_problem
+
+KAPPA = 0.05
+
+
+def interior_iterate(problem, x0, seed):
+    """A strictly feasible, dynamics-inconsistent iterate near hover, and a random nu."""
+    rng = np.random.default_rng(seed)
+    T, n, m = problem.T, problem.n, problem.m
+    u = problem.u_ref + rng.normal(size=(T, m)) * [0.5, 0.02, 0.02, 0.01]
+    x = np.tile(x0, (T, 1)) + 0.01 * rng.normal(size=(T, n))
+    nu = rng.normal(size=(T, n))
+    return u, x, nu
+
+
+def barrier_objective(S, z, kappa, rho):
+    """z' H z + g' z + kappa phi(z) (2.25) + soft_weight theta(z) (2.39), from the stacked QP."""
+    s = S.h - S.P @ z
+    if np.any(s <= 0):
+        return np.inf
+    v = rho * (S.P_soft @ z - S.h_soft)
+    theta = np.sum(np.logaddexp(0.0, v)) / rho
+    return z @ (S.H @ z) + S.g @ z - kappa * np.sum(np.log(s)) + S.soft_weight * theta
+
+
+@pytest.fixture(scope="module", params=[None, 0.3], ids=["hard", "soft"])
+def case(request):
+    problem, x0 = random_quadrotor_problem(5, T=6, soft_margin=request.param)
+    problem = problem.replace(soft_rho=20.0)
+    solver = FastMPC(problem, kappa=KAPPA)
+    u, x, nu = interior_iterate(problem, x0, seed=1)
+    return problem, x0, solver, u, x, nu
+
+
+def test_direction_equals_dense_kkt_solve(case):
+    problem, x0, solver, u, x, nu = case
+    sys_ = newton_system(solver, x0, u, x, nu, KAPPA)
+    S = problem.stacked(x0)
+    C = S.C.toarray()
+    N, M = C.shape[1], C.shape[0]
+    kkt = np.block([[sys_.Phi, C.T], [C, np.zeros((M, M))]])
+    sol = np.linalg.solve(kkt, -np.concatenate([sys_.r_d, sys_.r_p]))
+    np.testing.assert_allclose(sys_.dz, sol[:N], rtol=1e-8, atol=1e-9 * np.abs(sol[:N]).max())
+    np.testing.assert_allclose(sys_.dnu, sol[N:], rtol=1e-8, atol=1e-9 * np.abs(sol[N:]).max())
+
+
+def test_residuals_match_their_definitions(case):
+    problem, x0, solver, u, x, nu = case
+    sys_ = newton_system(solver, x0, u, x, nu, KAPPA)
+    S = problem.stacked(x0)
+    z = np.hstack([u, x]).ravel()
+    d = 1.0 / (S.h - S.P @ z)
+    dt = 1.0 / (1.0 + np.exp(-problem.soft_rho * (S.P_soft @ z - S.h_soft)))
+    r_d = 2 * S.H @ z + S.g + KAPPA * S.P.T @ d + S.soft_weight * S.P_soft.T @ dt
+    r_d += S.C.T @ nu.ravel()
+    np.testing.assert_allclose(sys_.r_d, r_d, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(sys_.r_p, S.C @ z - S.b, atol=1e-12)
+
+
+def test_gradient_and_hessian_equal_finite_differences(case):
+    problem, x0, solver, u, x, _ = case
+    S = problem.stacked(x0)
+    zero_nu = np.zeros((problem.T, problem.n))
+    sys_ = newton_system(solver, x0, u, x, zero_nu, KAPPA)  # r_d = gradient at nu = 0
+    z = np.hstack([u, x]).ravel()
+    rng = np.random.default_rng(7)
+    h = 1e-6
+    for _ in range(6):
+        e = rng.normal(size=z.size)
+        e /= np.linalg.norm(e)
+        f_plus = barrier_objective(S, z + h * e, KAPPA, problem.soft_rho)
+        f_minus = barrier_objective(S, z - h * e, KAPPA, problem.soft_rho)
+        fd = (f_plus - f_minus) / (2 * h)
+        assert fd == pytest.approx(sys_.r_d @ e, rel=1e-5, abs=1e-6)
+        # Hessian: central difference of the gradient along e.
+        zp, zm = z + h * e, z - h * e
+        up, xp = S.split(zp)
+        um, xm = S.split(zm)
+        gp = newton_system(solver, x0, up, xp, zero_nu, KAPPA).r_d
+        gm = newton_system(solver, x0, um, xm, zero_nu, KAPPA).r_d
+        np.testing.assert_allclose((gp - gm) / (2 * h), sys_.Phi @ e, rtol=1e-4,
+                                   atol=1e-5 * np.abs(sys_.Phi @ e).max())
+
+
+def test_full_newton_step_restores_the_dynamics(case):
+    problem, x0, solver, u, x, nu = case
+    sys_ = newton_system(solver, x0, u, x, nu, KAPPA)
+    S = problem.stacked(x0)
+    z = np.hstack([u, x]).ravel() + sys_.dz
+    np.testing.assert_allclose(S.C @ z, S.b, atol=1e-10)  # r_p is affine: a full step zeroes it
+
+
+def test_residuals_decrease_along_the_iterations():
+    problem, x0 = random_quadrotor_problem(2)
+    norms = []
+    for k in range(1, 12):
+        s = FastMPC(problem, kappa=1e-2, iterations=k, cold_iterations=0, tol=1e-12)
+        sol = s.solve(x0)
+        norms.append((sol.residual_primal, sol.residual_dual))
+    r = np.array([np.hypot(a, b) for a, b in norms])
+    assert np.all(np.diff(r) <= 1e-12 * r[0])  # the line search never lets ||r|| grow
+    assert norms[-1][0] < 1e-9 and norms[-1][1] < 1e-6 * max(1.0, norms[0][1])

@@ -1,0 +1,58 @@
+"""The thesis scenarios on the L-wall cage (figures 6.3, 7.1-7.3)."""
+
+import numpy as np
+import pytest
+
+from guidance.obstacle_map import ObstacleMap
+from guidance.planner import PlannerConfig, cover_time, make_graph, plan
+from protocol.world import load_world
+
+WALL_TOP = -1.5  # NED z of the L's top
+
+
+@pytest.fixture(scope="module")
+def cage():
+    world = load_world("lwall_cage")
+    return world, ObstacleMap.from_world(world, resolution=0.1)
+
+
+def test_open_goal_keeps_near_the_wall(cage):
+    world, omap = cage
+    goal = world.goal("open")
+    line = world.start + np.linspace(0, 1, 200)[:, None] * (goal - world.start)
+    assert not world.collides(line, radius=0.3).any()  # the goal is in plain view
+    cover = plan(omap, world.start, goal, PlannerConfig())
+    base = plan(omap, world.start, goal, PlannerConfig().baseline())
+    assert cover.ok and base.ok
+    t_cover, _ = cover_time(cover.trajectory, omap.distance_at, within=1.0)
+    t_base, _ = cover_time(base.trajectory, omap.distance_at, within=1.0)
+    assert t_cover >= 2.0 * t_base and t_cover >= 1.0
+    # the detour takes longer but is cheaper in the tactical cost than the baseline's path
+    # priced with the cover cost (both paths live on the same lattice)
+    assert cover.cost.time >= base.cost.time
+    graph, _ = make_graph(omap, world.start, goal, PlannerConfig())
+    base_priced = sum(graph.edge_cost(k, i) for k, i in base.search.path[:-1])
+    assert cover.cost.total <= base_priced + 1e-9
+
+
+def test_hidden_goal_is_reached_around_the_wall(cage):
+    world, omap = cage
+    res = plan(omap, world.start, world.goal("hidden"), PlannerConfig())
+    assert res.ok
+    p, _, _ = res.trajectory.sample(res.trajectory.times(0.02))
+    assert np.all(omap.is_free(p))
+    assert p[:, 2].min() > WALL_TOP  # never above the wall's top: around it
+    assert np.linalg.norm(p[-1] - world.goal("hidden")) <= 0.3 + 1e-9
+
+
+def test_goal_behind_goes_over_the_wall_when_that_is_cheaper(cage):
+    world, omap = cage
+    goal = world.goal("behind")
+    free = plan(omap, world.start, goal, PlannerConfig())
+    capped = plan(omap, world.start, goal, PlannerConfig(box_min=(0.0, 0.0, -1.4)))
+    assert free.ok and capped.ok
+    zf = free.trajectory.sample(free.trajectory.times(0.02))[0][:, 2]
+    zc = capped.trajectory.sample(capped.trajectory.times(0.02))[0][:, 2]
+    assert zf.min() < WALL_TOP - omap.vehicle_radius  # over the top
+    assert zc.min() >= -1.4 - 1e-9  # the cap holds, so it must go around
+    assert free.cost.total < capped.cost.total
