@@ -22,16 +22,25 @@ import numpy as np
 
 RESULTS = Path(__file__).resolve().parent / "results"
 MPL_EXPANSIONS_PER_S = 1.0 / 15e-6
-GOALS = {"open": None, "hidden": None, "behind": None,
-         "far_east": [10.5, 1.0, -1.0], "north_pocket": [7.6, 3.6, -0.8]}
+GOALS = {
+    "open": None,
+    "hidden": None,
+    "behind": None,
+    "far_east": [10.5, 1.0, -1.0],
+    "north_pocket": [7.6, 3.6, -0.8],
+}
 
 
 def _stats(xs) -> dict:
     a = np.asarray([x for x in xs if x is not None], float)
     if a.size == 0:
         return {"median": None, "p90": None, "max": None, "n": 0}
-    return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)),
-            "max": float(a.max()), "n": int(a.size)}
+    return {
+        "median": float(np.median(a)),
+        "p90": float(np.percentile(a, 90)),
+        "max": float(a.max()),
+        "n": int(a.size),
+    }
 
 
 def _plan(omap, start, goal, cfg):
@@ -40,13 +49,20 @@ def _plan(omap, start, goal, cfg):
     t0 = time.perf_counter()
     r = plan(omap, start, goal, cfg, now=time.perf_counter)
     total = time.perf_counter() - t0
-    return {"status": r.status.value, "search_s": r.plan_time, "heuristic_s": r.heuristic_time,
-            "total_s": total, "expansions": r.expansions,
-            "cost": r.cost.total if r.ok else None, "result": r}
+    return {
+        "status": r.status.value,
+        "search_s": r.plan_time,
+        "heuristic_s": r.heuristic_time,
+        "total_s": total,
+        "expansions": r.expansions,
+        "cost": r.cost.total if r.ok else None,
+        "result": r,
+    }
 
 
-def _replan(world, omap, start, goal, cfg, res):
-    """LPA* on the original map, then a box appears beside the plan: replan vs fresh."""
+def _replan(world, omap, start, goal, cfg, res, where: float = 0.6):
+    """LPA* on the original map, then a box appears beside the plan at ``where`` of its
+    duration: replan vs a fresh plan (field + search) on the changed map."""
     from guidance.obstacle_map import ObstacleMap
     from guidance.planner import LPAStar, make_graph
     from protocol.world import Box
@@ -55,26 +71,36 @@ def _replan(world, omap, start, goal, cfg, res):
     lpa = LPAStar(graph, epsilon=cfg.epsilon)
     first = lpa.compute()
     tr = res.trajectory
-    t = 0.6 * tr.duration
+    t = where * tr.duration
     p, v, _ = tr.sample([t])
     side = np.cross(v[0], [0.0, 0.0, 1.0])
     side = side / (np.linalg.norm(side) + 1e-12)
     centre = p[0] + 0.9 * side
     box = Box("new", centre - 0.2, centre + 0.2)
-    m1 = ObstacleMap.from_world(dataclasses.replace(world, obstacles=world.obstacles + (box,)),
-                                resolution=omap.resolution)
+    m1 = ObstacleMap.from_world(
+        dataclasses.replace(world, obstacles=world.obstacles + (box,)), resolution=omap.resolution
+    )
     t0 = time.perf_counter()
     touched = lpa.update_map(m1)
     re = lpa.compute()
     replan_s = time.perf_counter() - t0
     fresh = _plan(m1, start, goal, cfg)
-    return {"first_expansions": first.expansions, "touched_nodes": touched,
-            "replan_s": replan_s, "replan_expansions": re.expansions,
-            "replan_cost": re.cost, "fresh_s": fresh["total_s"],
-            "fresh_expansions": fresh["expansions"], "fresh_cost": fresh["cost"],
-            "ratio": replan_s / fresh["total_s"],
-            "same_cost": bool(re.cost is not None and fresh["cost"] is not None
-                              and abs(re.cost - fresh["cost"]) <= 1e-6 * max(1.0, fresh["cost"]))}
+    return {
+        "first_expansions": first.expansions,
+        "touched_nodes": touched,
+        "replan_s": replan_s,
+        "replan_expansions": re.expansions,
+        "replan_cost": re.cost,
+        "fresh_s": fresh["total_s"],
+        "fresh_expansions": fresh["expansions"],
+        "fresh_cost": fresh["cost"],
+        "ratio": replan_s / fresh["total_s"],
+        "same_cost": bool(
+            re.cost is not None
+            and fresh["cost"] is not None
+            and abs(re.cost - fresh["cost"]) <= 1e-6 * max(1.0, fresh["cost"])
+        ),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,8 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     variants = {
         "cover_eps2": PlannerConfig(epsilon=2.0),
         "cover_eps1": PlannerConfig(epsilon=1.0),
-        "cover_eps2_straight_line_h": PlannerConfig(epsilon=2.0, heuristic=HeuristicKind.EUCLIDEAN,
-                                                    max_expansions=60_000),
+        "cover_eps2_straight_line_h": PlannerConfig(
+            epsilon=2.0, heuristic=HeuristicKind.EUCLIDEAN, max_expansions=60_000
+        ),
         "baseline_eps2": PlannerConfig(epsilon=2.0).baseline(),
     }
     print("planner: warming up (numba compile / cache load)", flush=True)
@@ -111,21 +138,33 @@ def main(argv: list[str] | None = None) -> int:
                 r["goal"] = name
                 runs[vname].append(r)
             last = runs[vname][-1]
-            print(f"  {name:13s} {vname:27s} {last['status']:13s} search {last['search_s'] * 1e3:8.1f} ms"
-                  f"  field {last['heuristic_s'] * 1e3:6.1f} ms  {last['expansions']:6d} exp"
-                  f"  cost {last['cost'] if last['cost'] is None else round(last['cost'], 2)}", flush=True)
+            print(
+                f"  {name:13s} {vname:27s} {last['status']:13s} "
+                f"search {last['search_s'] * 1e3:8.1f} ms"
+                f"  field {last['heuristic_s'] * 1e3:6.1f} ms  {last['expansions']:6d} exp"
+                f"  cost {last['cost'] if last['cost'] is None else round(last['cost'], 2)}",
+                flush=True,
+            )
     replans = []
     if not args.quick:
+        cfg = PlannerConfig(epsilon=1.0)
+        warm = _plan(omap, start, goals["open"], cfg)["result"]
+        _replan(world, omap, start, goals["open"], cfg, warm)  # compile / load the LPA* kernels
         for name in ("open", "hidden", "behind"):
-            cfg = PlannerConfig(epsilon=1.0)
             res = _plan(omap, start, goals[name], cfg)["result"]
-            rp = _replan(world, omap, start, goals[name], cfg, res)
-            rp["goal"] = name
-            replans.append(rp)
-            print(f"  LPA* {name:8s} replan {rp['replan_s'] * 1e3:7.1f} ms ({rp['replan_expansions']} exp,"
-                  f" {rp['touched_nodes']} nodes touched) vs fresh {rp['fresh_s'] * 1e3:7.1f} ms "
-                  f"({rp['fresh_expansions']} exp): ratio {rp['ratio']:.2f}, same cost {rp['same_cost']}",
-                  flush=True)
+            for where in (0.3, 0.6, 0.9):
+                rp = _replan(world, omap, start, goals[name], cfg, res, where)
+                rp["goal"], rp["where"] = name, where
+                replans.append(rp)
+                print(
+                    f"  LPA* {name:8s} box at {where:.0%} of the plan: "
+                    f"replan {rp['replan_s'] * 1e3:7.1f} ms"
+                    f" ({rp['replan_expansions']} exp,"
+                    f" {rp['touched_nodes']} nodes touched) vs fresh {rp['fresh_s'] * 1e3:7.1f} ms "
+                    f"({rp['fresh_expansions']} exp): ratio {rp['ratio']:.2f}, "
+                    f"same cost {rp['same_cost']}",
+                    flush=True,
+                )
     summary = {}
     for vname, rs in runs.items():
         ok = [r for r in rs if r["status"] == "ok"]
@@ -139,31 +178,61 @@ def main(argv: list[str] | None = None) -> int:
             "ok": f"{len(ok)}/{len(rs)}",
         }
     if replans:
-        summary["lpastar_replan"] = {"ratio": _stats(r["ratio"] for r in replans),
-                                     "all_same_cost": all(r["same_cost"] for r in replans)}
+        summary["lpastar_replan"] = {
+            "ratio": _stats(r["ratio"] for r in replans),
+            "all_same_cost": all(r["same_cost"] for r in replans),
+        }
+        for where in (0.3, 0.6, 0.9):
+            summary["lpastar_replan"][f"ratio_box_at_{int(where * 100)}pct"] = _stats(
+                r["ratio"] for r in replans if r["where"] == where
+            )
     e2, e1 = summary["cover_eps2"], summary["cover_eps1"]
-    summary["expansions_per_s_vs_mpl"] = (e2["expansions_per_s"]["median"] or 0) / MPL_EXPANSIONS_PER_S
+    summary["expansions_per_s_vs_mpl"] = (
+        e2["expansions_per_s"]["median"] or 0
+    ) / MPL_EXPANSIONS_PER_S
     targets = {
         "cover_eps2_search_median_le_0.100s": e2["search_s"]["median"] <= 0.100,
         "cover_eps1_search_median_le_2s": e1["search_s"]["median"] <= 2.0,
     }
     if replans:
-        targets["lpastar_replan_median_ratio_le_0.30"] = summary["lpastar_replan"]["ratio"]["median"] <= 0.30
-    out = {"setup": {"world": "lwall_cage", "resolution_m": 0.1, "primitives": 27, "tau_s": 0.5,
-                     "repeats": repeats, "goals": {k: v.tolist() for k, v in goals.items()},
-                     "mpl_expansions_per_s": MPL_EXPANSIONS_PER_S},
-           "summary": summary, "targets": targets, "runs": runs, "replans": replans}
+        targets["lpastar_replan_median_ratio_le_0.30"] = (
+            summary["lpastar_replan"]["ratio"]["median"] <= 0.30
+        )
+    out = {
+        "setup": {
+            "world": "lwall_cage",
+            "resolution_m": 0.1,
+            "primitives": 27,
+            "tau_s": 0.5,
+            "repeats": repeats,
+            "goals": {k: v.tolist() for k, v in goals.items()},
+            "mpl_expansions_per_s": MPL_EXPANSIONS_PER_S,
+        },
+        "summary": summary,
+        "targets": targets,
+        "runs": runs,
+        "replans": replans,
+    }
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "planner.json").write_text(json.dumps(out, indent=1))
     _draw(runs, RESULTS / "planner.png")
     print("planner summary (medians):")
     for vname, s in summary.items():
         if isinstance(s, dict) and "search_s" in s:
-            print(f"  {vname:27s} search {s['search_s']['median'] * 1e3:8.1f} ms (p90 "
-                  f"{s['search_s']['p90'] * 1e3:.1f}, max {s['search_s']['max'] * 1e3:.1f})  field "
-                  f"{s['heuristic_s']['median'] * 1e3:.1f} ms  {s['expansions_per_s']['median']:,.0f} exp/s  ok {s['ok']}")
+            print(
+                f"  {vname:27s} search {s['search_s']['median'] * 1e3:8.1f} ms (p90 "
+                f"{s['search_s']['p90'] * 1e3:.1f}, max {s['search_s']['max'] * 1e3:.1f})  field "
+                f"{s['heuristic_s']['median'] * 1e3:.1f} ms  "
+                f"{s['expansions_per_s']['median']:,.0f} exp/s  ok {s['ok']}"
+            )
     if replans:
-        print(f"  LPA* replan / fresh: median {summary['lpastar_replan']['ratio']['median']:.2f}")
+        lp = summary["lpastar_replan"]
+        print(
+            f"  LPA* replan / fresh: median {lp['ratio']['median']:.2f} (box at 30 / 60 / 90 % "
+            f"of the plan: {lp['ratio_box_at_30pct']['median']:.2f} / "
+            f"{lp['ratio_box_at_60pct']['median']:.2f} / {lp['ratio_box_at_90pct']['median']:.2f});"
+            f" same cost as fresh: {lp['all_same_cost']}"
+        )
     print(f"  expansions/s vs MPL (~65k/s): {summary['expansions_per_s_vs_mpl']:.2f}x")
     print("  targets:", targets)
     return 0
@@ -180,8 +249,13 @@ def _draw(runs, path) -> None:
     goals = sorted({r["goal"] for rs in runs.values() for r in rs})
     width = 0.8 / len(names)
     for i, n in enumerate(names):
-        med = [np.median([r["search_s"] for r in runs[n] if r["goal"] == g and r["status"] == "ok"] or [np.nan])
-               for g in goals]
+        med = [
+            np.median(
+                [r["search_s"] for r in runs[n] if r["goal"] == g and r["status"] == "ok"]
+                or [np.nan]
+            )
+            for g in goals
+        ]
         ax.bar(np.arange(len(goals)) + i * width, np.array(med) * 1e3, width, label=n)
     ax.axhline(100, color="k", ls="--", lw=0.8)
     ax.set_yscale("log")

@@ -64,7 +64,7 @@ def newton_system(solver, x0, u, x, nu, kappa: float) -> NewtonSystem:
     rd = np.zeros_like(Y)
     rp = np.zeros((T, n))
     Gi, Gj, Gv = solver._G
-    linear_residual(Y, nu, solver._Hc, solver._gc, Gi, Gj, Gv, solver._w, rd, rp, False)
+    linear_residual(Y, nu, *solver._H_rows, solver._gc, Gi, Gj, Gv, solver._w, rd, rp, False)
     add_barrier_gradient(s, np.zeros_like(s), 0.0, hard.idx, hard.val, hard.nnz, kappa, rd)
     add_soft_gradient(ss, np.zeros_like(ss), 0.0, soft.idx, soft.val, soft.nnz, p.soft_weight,
                       p.soft_rho, rd)
@@ -78,7 +78,7 @@ def newton_system(solver, x0, u, x, nu, kappa: float) -> NewtonSystem:
     ok = riccati_direction(Phi, rd, rp, solver._Gd, Gi, Gj, Gv, np.zeros((T + 1, n, n)),
                            np.zeros((T + 1, n)), np.zeros((T, m, n)), np.zeros((T, m)),
                            np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros((m, m)),
-                           np.zeros((m, m)), np.zeros(nz), np.zeros(n), dY, dnu)
+                           np.zeros(nz), np.zeros(n), dY, dnu)
     if not ok:
         raise SolverError("newton_system: the Riccati factorisation failed")
     N = T * nz

@@ -5,7 +5,8 @@ torques) and ``n_halfspaces - 18`` half-spaces on position that form a random po
 the start with a margin of 0.6-2 m. The goal is 0.5-3 m away in a random direction, so it is
 often outside the polytope and the position rows become active; x_0 moves and tilts a little,
 strictly inside every limit. Staying at hover from x_0 after braking is feasible by
-construction (the limits leave room to stop within the margin).
+construction (the limits leave room to stop within the margin). x_T keeps the stage's state
+limits; Qf = 10 Q (see the comment at Qf for why not the LQR cost-to-go); u_ref is hover.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ inactive row (padding, or a stage-0 row with no u part). ``G = [A B]`` is stored
 
 Symbols: slack s = h - P z (so d = 1/s of (2.29)); for soft rows v = rho (p~ z - h~) = -rho s~,
 d~ = sigma(v) (2.48), d^ = sigma(v)(1 - sigma(v)) (2.51). ``Hc`` is 2H and ``gc`` is g (2.20)
-per stage, references folded in (4.1).
+per stage, references folded in (4.1); the residuals read 2H through its nonzero rows.
 
 Newton step: a Riccati recursion on the stage blocks (not the block Cholesky of
 Y = C Phi^-1 C'): with V_{t+1}(dx) = 1/2 dx' P_{t+1} dx + p_{t+1}' dx and c_t = -r_p,t,
@@ -61,9 +61,10 @@ def stage_products(dY, idx, val, nnz, out):
 
 
 @njit(cache=True)
-def linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd, rp, homogeneous):
+def linear_residual(Y, nu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, rd, rp, homogeneous):
     """rd = 2H z + g + C' nu and rp = C z - b (2.30)-(2.31), per stage.
 
+    2H is given by the nonzeros of its rows (Hidx, Hval, Hnnz), as the constraint rows are.
     With ``homogeneous`` the constants g and w are left out (the change along a direction).
     """
     T = nu.shape[0]
@@ -72,8 +73,8 @@ def linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd, rp, homogeneous):
     for t in range(T + 1):
         for i in range(nz):
             acc = 0.0 if homogeneous else gc[t, i]
-            for j in range(nz):
-                acc += Hc[t, i, j] * Y[t, j]
+            for k in range(Hnnz[t, i]):
+                acc += Hval[t, i, k] * Y[t, Hidx[t, i, k]]
             rd[t, i] = acc
     for t in range(T):
         for i in range(n):
@@ -165,55 +166,26 @@ def form_phi(Hc, s, idx, val, nnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi
 
 
 @njit(cache=True)
-def cholesky(M, L):
-    """L L' = M for a small symmetric M; False unless every pivot is finite and > 0."""
-    m = M.shape[0]
+def cholesky_uu(Qw, n, L):
+    """L L' = Qw[n:, n:] (the Quu block, read in place); False unless every pivot is > 0."""
+    m = Qw.shape[0] - n
     for j in range(m):
-        acc = M[j, j]
+        acc = Qw[n + j, n + j]
         for k in range(j):
             acc -= L[j, k] * L[j, k]
         if not (acc > 0.0) or not np.isfinite(acc):
             return False
         L[j, j] = np.sqrt(acc)
         for i in range(j + 1, m):
-            acc = M[i, j]
+            acc = Qw[n + i, n + j]
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = acc / L[j, j]
-        for i in range(j):
-            L[i, j] = 0.0
     return True
 
 
 @njit(cache=True)
-def cholesky_solve(L, b):
-    """b <- (L L')^-1 b in place, b of shape (m,)."""
-    m = L.shape[0]
-    for i in range(m):
-        acc = b[i]
-        for k in range(i):
-            acc -= L[i, k] * b[k]
-        b[i] = acc / L[i, i]
-    for i in range(m - 1, -1, -1):
-        acc = b[i]
-        for k in range(i + 1, m):
-            acc -= L[k, i] * b[k]
-        b[i] = acc / L[i, i]
-
-
-@njit(cache=True)
-def cholesky_inverse(L, out):
-    """out = (L L')^-1 for a small lower-triangular L."""
-    m = L.shape[0]
-    for j in range(m):
-        for i in range(m):
-            out[i, j] = 1.0 if i == j else 0.0
-        cholesky_solve(L, out[:, j])
-
-
-@njit(cache=True)
-def riccati_direction(Phi, rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv, qv, a, dY,
-                      dnu):
+def riccati_direction(Phi, rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, a, dY, dnu):
     """The Newton step (dz, dnu) of (2.32)/(2.52) by the Riccati recursion (module docstring).
 
     G = [A B] dense (n, n+m) and as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over
@@ -248,20 +220,29 @@ def riccati_direction(Phi, rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, Qu
             qv[gj] += gv * a[gi]
             for j in range(nz):
                 Qw[gj, j] += gv * Mw[gi, j]
-        if not cholesky(Qw[n:, n:], Lw):
+        if not cholesky_uu(Qw, n, Lw):
             return False
-        cholesky_inverse(Lw, Quu_inv)
-        # K_t = -Quu^-1 Qux (m, n), k_t = -Quu^-1 q_u
+        # [K_t k_t] = -Quu^-1 [Qux q_u]: forward then back substitution on the n + 1 columns.
         for i in range(m):
             for j in range(n):
-                Ks[t, i, j] = 0.0
-            acc = 0.0
-            for c in range(m):
-                q = -Quu_inv[i, c]
-                acc += q * qv[n + c]
-                for j in range(n):
-                    Ks[t, i, j] += q * Qw[n + c, j]
-            ks[t, i] = acc
+                acc = -Qw[n + i, j]
+                for c in range(i):
+                    acc -= Lw[i, c] * Ks[t, c, j]
+                Ks[t, i, j] = acc / Lw[i, i]
+            acc = -qv[n + i]
+            for c in range(i):
+                acc -= Lw[i, c] * ks[t, c]
+            ks[t, i] = acc / Lw[i, i]
+        for i in range(m - 1, -1, -1):
+            for j in range(n):
+                acc = Ks[t, i, j]
+                for c in range(i + 1, m):
+                    acc -= Lw[c, i] * Ks[t, c, j]
+                Ks[t, i, j] = acc / Lw[i, i]
+            acc = ks[t, i]
+            for c in range(i + 1, m):
+                acc -= Lw[c, i] * ks[t, c]
+            ks[t, i] = acc / Lw[i, i]
         if t > 0:
             # P_t = Qxx + Qux' K_t, p_t = q_x + Qux' k_t
             for i in range(n):

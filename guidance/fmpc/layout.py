@@ -62,9 +62,15 @@ def stage_rows(problem: MpcProblem, soft: bool) -> StageRows:
     h = np.ones((T + 1, L))
     h[:T, :l] = f
     h[T, :k] = ff
+    idx, val, nnz = sparse_rows(F)
+    return StageRows(idx=idx, val=val, nnz=nnz, h=h)
+
+
+def sparse_rows(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(S, R, C) stage matrices -> padded row lists (idx, val, nnz) of their nonzeros."""
     mask = F != 0.0
     nnz = mask.sum(axis=2).astype(np.int64)
-    K = max(int(nnz.max()), 1)
+    K = max(int(nnz.max()), 1) if nnz.size else 1
     order = np.argsort(~mask, axis=2, kind="stable")[:, :, :K]
     val = np.take_along_axis(F, order, axis=2)
-    return StageRows(idx=order.astype(np.int64), val=np.ascontiguousarray(val), nnz=nnz, h=h)
+    return order.astype(np.int64), np.ascontiguousarray(val), nnz

@@ -39,8 +39,6 @@ from guidance.fmpc.kernels import (
 )
 
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
-FTB = True
-RESTORE_EVERY = False
 FRACTION_TO_BOUNDARY = 0.99  # restoration steps stop at 99 % of the way to the nearest wall
 
 
@@ -68,16 +66,17 @@ def max_feasible_step(s, ds, fnnz):
 
 
 @njit(cache=True)
-def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sval, snnz,
-                 sh, weight, rho, kappas, budgets, tol, feas_tol, alpha, beta, ws, stats):
+def newton_solve(Y, nu, Hc, Hidx, Hval, Hnnz, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx,
+                 sval, snnz, sh, weight, rho, kappas, budgets, tol, feas_tol, alpha, beta, ws,
+                 stats):
     """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||] at the end.
 
     The first step of a solve whose start misses the dynamics by more than ``feas_tol`` is a
     restoration step (module docstring); it counts as an iteration. A non-finite residual or a
     failed factorisation ends the solve with CODE_FAILED.
     """
-    (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, Quu_inv,
-     qv, a, dY, dnu) = ws
+    (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, a, dY,
+     dnu) = ws
     n = nu.shape[1]
     zero_s = np.zeros_like(s)
     zero_ss = np.zeros_like(ss)
@@ -89,7 +88,7 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
         for _ in range(budgets[level]):
             stage_slacks(Y, fidx, fval, fnnz, fh, s)
             stage_slacks(Y, sidx, sval, snnz, sh, ss)
-            linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
+            linear_residual(Y, nu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
             nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx,
                                   fval, fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
             norm0 = np.sqrt(nd + np_)
@@ -100,11 +99,11 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
                     code = CODE_CONVERGED
                 break
             form_phi(Hc, s, fidx, fval, fnnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi)
-            restore = (iterations == 0 or RESTORE_EVERY) and np.sqrt(np_) > feas_tol
+            restore = iterations == 0 and np.sqrt(np_) > feas_tol
             if restore:
                 drd[:] = 0.0  # r_d left out: the direction only restores C z = b
             if not riccati_direction(Phi, drd if restore else rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks,
-                                     ks, Qw, Mw, Lw, Quu_inv, qv, a, dY, dnu):
+                                     ks, Qw, Mw, Lw, qv, a, dY, dnu):
                 stats[0] = CODE_FAILED
                 stats[1] = iterations
                 stats[2] = np.nan
@@ -116,13 +115,11 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
                 iterations += 1
                 continue
             stage_products(dY, sidx, sval, snnz, dss)
-            linear_residual(dY, dnu, Hc, gc, Gi, Gj, Gv, w, drd, drp, True)
+            linear_residual(dY, dnu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, drd, drp, True)
             # Phase 1: shrink until strictly feasible.
             step = 1.0
             step_max = max_feasible_step(s, ds, fnnz)
             halvings = 0
-            if FTB and step_max <= 1.0:
-                step = FRACTION_TO_BOUNDARY * step_max
             while step >= step_max and halvings < MAX_HALVINGS:
                 step *= beta
                 halvings += 1
@@ -144,7 +141,7 @@ def newton_solve(Y, nu, Hc, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx, sv
     kappa = kappas[kappas.shape[0] - 1]
     stage_slacks(Y, fidx, fval, fnnz, fh, s)
     stage_slacks(Y, sidx, sval, snnz, sh, ss)
-    linear_residual(Y, nu, Hc, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
+    linear_residual(Y, nu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
     nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx, fval, fnnz,
                           sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
     if not np.isfinite(nd + np_):

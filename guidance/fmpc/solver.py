@@ -27,6 +27,8 @@ Departures from the thesis
       correction straight into the walls near which a small-kappa plan lives and crawls (steps
       of 1-5 %, r_p stuck for tens of iterations on the example problems); this step lets the
       next Newton steps start (nearly) feasible, where full steps are the rule.
+    - Optional ``warm_decades``: a short kappa continuation inside the same budget on warm
+      solves (off by default, so kappa stays fixed as in the thesis).
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation returns status FAILED with the
 warm start (the previous plan shifted) as the plan and drops the warm start.
@@ -65,6 +67,7 @@ class FastMpcSettings:
     beta: float
     cold_kappa: float
     cold_iterations: int
+    warm_decades: int
     interior_margin: float
     sweeps: int
 
@@ -79,6 +82,9 @@ class FastMPC:
     alpha, beta      line search: sufficient decrease and shrink factor
     cold_kappa       first kappa of the cold-start continuation (decades down to ``kappa``)
     cold_iterations  Newton steps per continuation level
+    warm_decades     d > 0: warm solves take one step at each of kappa 10^d .. kappa 10 before
+                     the rest of the budget at kappa (same budget; walls are felt from farther,
+                     which helps after large reference jumps); 0 (default): kappa fixed
     interior_margin  distance inside a violated hard row where the initial iterate is put
     sweeps           cyclic projection sweeps per stage for that
     """
@@ -86,12 +92,12 @@ class FastMPC:
     def __init__(self, problem: MpcProblem, kappa: float = 1e-3, iterations: int = 5, *,
                  tol: float = 1e-9, feas_tol: float = 1e-6, alpha: float = 0.01,
                  beta: float = 0.5, cold_kappa: float = 100.0, cold_iterations: int = 5,
-                 interior_margin: float = 1e-3, sweeps: int = 50) -> None:
+                 warm_decades: int = 0, interior_margin: float = 1e-3, sweeps: int = 50) -> None:
         if not isinstance(problem, MpcProblem):
             raise InvalidInputError(
                 f"problem: expected an MpcProblem, got {type(problem).__name__}")
         for name, value in (("iterations", iterations), ("cold_iterations", cold_iterations),
-                            ("sweeps", sweeps)):
+                            ("sweeps", sweeps), ("warm_decades", warm_decades)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
                 raise InvalidInputError(f"{name}: expected an integer >= 0, got {value!r}")
         if not 0.0 < alpha < 0.5:
@@ -102,9 +108,17 @@ class FastMPC:
             kappa=positive("kappa", kappa), iterations=int(iterations), tol=positive("tol", tol),
             feas_tol=positive("feas_tol", feas_tol), alpha=float(alpha), beta=float(beta),
             cold_kappa=positive("cold_kappa", cold_kappa), cold_iterations=int(cold_iterations),
+            warm_decades=int(warm_decades),
             interior_margin=positive("interior_margin", interior_margin), sweeps=int(sweeps))
+        if warm_decades and warm_decades >= iterations:
+            raise InvalidInputError(
+                f"warm_decades: expected < iterations = {iterations}, got {warm_decades}")
         s = self.settings
-        self._warm_schedule = (np.array([s.kappa]), np.array([s.iterations], dtype=np.int64))
+        # Warm solves: one step at each of kappa 10^d, ..., kappa 10, the rest at kappa.
+        warm = [s.kappa * 10.0**d for d in range(warm_decades, 0, -1)] + [s.kappa]
+        self._warm_schedule = (np.array(warm),
+                               np.array([1] * warm_decades + [s.iterations - warm_decades],
+                                        dtype=np.int64))
         levels = []
         k = s.cold_kappa
         while k > s.kappa * (1.0 + 1e-9):
@@ -113,7 +127,6 @@ class FastMPC:
         self._cold_schedule = (np.array(levels + [s.kappa]),
                                np.array([s.cold_iterations] * len(levels) + [s.iterations],
                                         dtype=np.int64))
-        self.slack_floor = 0.0
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
@@ -140,6 +153,7 @@ class FastMPC:
             self._w = np.ascontiguousarray(problem.w)
         if self._changed(problem, _COST):
             self._Hc = layout.cost_hessian(problem)
+            self._H_rows = layout.sparse_rows(self._Hc)
         if self._changed(problem, _COST + _REFS):
             self._gc = layout.cost_gradient(problem, self._Hc)
         if self._changed(problem, _HARD):
@@ -168,7 +182,7 @@ class FastMPC:
                 np.zeros((T + 1, n, n)), np.zeros((T + 1, n)),  # Ps, ps
                 np.zeros((T, m, n)), np.zeros((T, m)),  # Ks, ks
                 np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros((m, m)),  # Qw, Mw, Lw
-                np.zeros((m, m)), np.zeros(nz), np.zeros(n),  # Quu_inv, qv, a
+                np.zeros(nz), np.zeros(n),  # qv, a
                 np.zeros((T + 1, nz)), np.zeros((T, n)),  # dY, dnu
             )
 
@@ -221,13 +235,12 @@ class FastMPC:
         hard, soft = self._hard, self._soft
         h = self._h_work
         h[:] = hard.h
-        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps,
-                              self.slack_floor)
+        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
         stats = self._stats
-        newton_solve(Y, nu, self._Hc, self._gc, self._Gd, Gi, Gj, Gv, self._w, hard.idx,
-                     hard.val, hard.nnz, h, soft.idx, soft.val, soft.nnz, soft.h, self._weight,
-                     self._rho, kappas, budgets, s.tol, s.feas_tol, s.alpha, s.beta, self._ws,
-                     stats)
+        newton_solve(Y, nu, self._Hc, *self._H_rows, self._gc, self._Gd, Gi, Gj, Gv, self._w,
+                     hard.idx, hard.val, hard.nnz, h, soft.idx, soft.val, soft.nnz, soft.h,
+                     self._weight, self._rho, kappas, budgets, s.tol, s.feas_tol, s.alpha, s.beta,
+                     self._ws, stats)
         code = int(stats[0])
         n, T = p.n, p.T
         if code == CODE_FAILED:

@@ -45,7 +45,7 @@ def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
 
 
 @njit(cache=True)
-def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps, floor=0.0):
+def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
     """Make every active hard row strictly satisfied (module docstring); returns rows relaxed.
 
     ``h`` is the solve's working copy of the right-hand sides: relaxed rows are changed in it.
@@ -69,15 +69,9 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps, floor=0.0):
                     s -= val[t, i, j] * Y[t, c]
                     if lo <= c < hi:
                         norm2 += val[t, i, j] * val[t, i, j]
-                if norm2 == 0.0:
+                if s > 0.0 or norm2 == 0.0:
                     continue
-                if s <= 0.0:
-                    target = margin * np.sqrt(norm2)
-                elif s < floor * np.sqrt(norm2):
-                    target = floor * np.sqrt(norm2)
-                else:
-                    continue
-                step = (s - target) / norm2
+                step = (s - margin * np.sqrt(norm2)) / norm2
                 for j in range(k):
                     c = idx[t, i, j]
                     if lo <= c < hi:

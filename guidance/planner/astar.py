@@ -34,13 +34,21 @@ def check_epsilon(epsilon: float) -> float:
     except (TypeError, ValueError):
         raise InvalidInputError(f"epsilon: expected a number >= 1, got {epsilon!r}") from None
     if not math.isfinite(e) or e < 1.0:
-        raise InvalidInputError(f"epsilon: must be a finite number >= 1 (heuristic inflation), got {epsilon!r}")
+        raise InvalidInputError(
+            f"epsilon: must be a finite number >= 1 (heuristic inflation), got {epsilon!r}"
+        )
     return e
 
 
-def astar(graph: LatticeGraph, *, epsilon: float = 1.0, max_expansions: int = 200_000,
-          deadline: float | None = None, now: Callable[[], float] | None = None,
-          chunk: int = 256) -> SearchResult:
+def astar(
+    graph: LatticeGraph,
+    *,
+    epsilon: float = 1.0,
+    max_expansions: int = 200_000,
+    deadline: float | None = None,
+    now: Callable[[], float] | None = None,
+    chunk: int = 256,
+) -> SearchResult:
     """Search ``graph`` from its start to its goal region (loop: search_kernel.astar_run)."""
     eps = check_epsilon(epsilon)
     t0 = now() if now is not None else None
@@ -50,24 +58,54 @@ def astar(graph: LatticeGraph, *, epsilon: float = 1.0, max_expansions: int = 20
     hf, hg = np.zeros(cap), np.zeros(cap)
     ht, hk, hq = (np.zeros(cap, np.int64) for _ in range(3))
     state = np.zeros(4, np.int64)  # heap size, expansions, generated, tie
-    state[0] = SK.heap_push(hf, hg, ht, hk, hq, 0, eps * graph.h(start), -0.0, 0, start,
-                            int(graph.is_goal(start)))
+    state[0] = SK.heap_push(
+        hf, hg, ht, hk, hq, 0, eps * graph.h(start), -0.0, 0, start, int(graph.is_goal(start))
+    )
     out = np.zeros(1, np.int64)
     sp, sv, sa = (np.asarray(x, float) for x in (graph.start_p, graph.start_v, graph.start_a))
     su = np.ascontiguousarray(graph.step.u, float)
 
     def done(status: PlanStatus, cost=math.inf, path=None) -> SearchResult:
         elapsed = now() - t0 if now is not None else None
-        return SearchResult(status=status, cost=cost, path=path or [], expansions=int(state[1]),
-                            generated=int(state[2]), elapsed=elapsed)
+        return SearchResult(
+            status=status,
+            cost=cost,
+            path=path or [],
+            expansions=int(state[1]),
+            generated=int(state[2]),
+            elapsed=elapsed,
+        )
 
     while True:
         n = min(int(chunk), int(max_expansions) - int(state[1]))
-        code = SK.astar_run(g, parent, hf, hg, ht, hk, hq, state, out, n, eps, sp, sv, sa, su,
-                            graph.U, graph.fp, graph.ip, graph.geo, graph.dist, graph.field,
-                            graph.tube)
+        code = SK.astar_run(
+            g,
+            parent,
+            hf,
+            hg,
+            ht,
+            hk,
+            hq,
+            state,
+            out,
+            n,
+            eps,
+            sp,
+            sv,
+            sa,
+            su,
+            graph.U,
+            graph.fp,
+            graph.ip,
+            graph.geo,
+            graph.dist,
+            graph.field,
+            graph.tube,
+        )
         if code == SK.GROW:
-            hf, hg, ht, hk, hq = (np.concatenate([x, np.zeros_like(x)]) for x in (hf, hg, ht, hk, hq))
+            hf, hg, ht, hk, hq = (
+                np.concatenate([x, np.zeros_like(x)]) for x in (hf, hg, ht, hk, hq)
+            )
             continue
         if code == SK.FOUND:
             goal = int(out[0])

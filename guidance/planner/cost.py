@@ -64,16 +64,21 @@ class CoverCost:
             if not isinstance(v, (int, float)) or not np.isfinite(v):
                 raise InvalidInputError(f"{name}: expected a finite number, got {v!r}")
         if self.rho_t < 0 or self.rho_c < 0:
-            raise InvalidInputError(f"rho_t, rho_c: must be >= 0 (6.3), got {self.rho_t}, {self.rho_c}")
+            raise InvalidInputError(
+                f"rho_t, rho_c: must be >= 0 (6.3), got {self.rho_t}, {self.rho_c}"
+            )
         if self.f_max <= 0 or self.d_thr <= 0 or self.k <= 0:
             raise InvalidInputError(
-                f"f_max, d_thr, k: must be > 0 (6.11), got {self.f_max}, {self.d_thr}, {self.k}")
+                f"f_max, d_thr, k: must be > 0 (6.11), got {self.f_max}, {self.d_thr}, {self.k}"
+            )
         if self.rho_time < -1e-12:
             raise InvalidInputError(
-                f"rho_t: must be >= rho_c * f_max = {self.rho_c * self.f_max:g} (got {self.rho_t:g}): "
-                "the cover reward is searched as a non-negative 'far from cover' cost with time weight "
-                "rho_t - rho_c * f_max, and a negative time weight would pay the planner to loiter "
-                "(negative edge costs: A* neither optimal nor sure to stop)")
+                f"rho_t: must be >= rho_c * f_max = {self.rho_c * self.f_max:g} "
+                f"(got {self.rho_t:g}): the cover reward is searched as a non-negative "
+                "'far from cover' cost with time weight rho_t - rho_c * f_max, and a negative "
+                "time weight would pay the planner to loiter "
+                "(negative edge costs: A* neither optimal nor sure to stop)"
+            )
 
     @property
     def rho_time(self) -> float:

@@ -41,8 +41,9 @@ class Reference:
     finished: bool  # every stage is at the plan's end
 
 
-def plan_time_of(traj: Trajectory, pos_ned, s_prev: float, window: float = 1.0,
-                 step: float = 0.02) -> float:
+def plan_time_of(
+    traj: Trajectory, pos_ned, s_prev: float, window: float = 1.0, step: float = 0.02
+) -> float:
     """Plan time in [s_prev, s_prev + window] of the plan point nearest ``pos_ned``."""
     pos = as_array("pos_ned", pos_ned, (3,))
     lo = min(max(float(s_prev), 0.0), traj.duration)
@@ -51,9 +52,18 @@ def plan_time_of(traj: Trajectory, pos_ned, s_prev: float, window: float = 1.0,
     return float(t[np.argmin(np.linalg.norm(p - pos, axis=1))])
 
 
-def reference(traj: Trajectory, t0: float, now: float, horizon: int, dt: float, *,
-              pos_ned=None, track_progress: bool = False, s_prev: float = 0.0,
-              window: float = 1.0) -> Reference:
+def reference(
+    traj: Trajectory,
+    t0: float,
+    now: float,
+    horizon: int,
+    dt: float,
+    *,
+    pos_ned=None,
+    track_progress: bool = False,
+    s_prev: float = 0.0,
+    window: float = 1.0,
+) -> Reference:
     """References for the MPC's T = ``horizon`` stages of ``dt`` s at time ``now`` (s).
 
     t0: the time (same clock as ``now``) the plan starts. With ``track_progress`` the plan time
@@ -70,8 +80,24 @@ def reference(traj: Trajectory, t0: float, now: float, horizon: int, dt: float, 
     s = min(max(s, 0.0), traj.duration)
     t = s + dt * np.arange(1, int(horizon) + 1)
     p, v, _ = traj.sample(t)
-    return Reference(t=np.minimum(t, traj.duration), pos_ned=p, vel_ned=v, plan_time=s,
-                     finished=bool(t[0] >= traj.duration))
+    return Reference(
+        t=np.minimum(t, traj.duration),
+        pos_ned=p,
+        vel_ned=v,
+        plan_time=s,
+        finished=bool(t[0] >= traj.duration),
+    )
+
+
+def voxel_box_ned(omap, box) -> tuple[np.ndarray, np.ndarray] | None:
+    """NED metre corners (lo, hi) of a voxel-index box (``.lo``, ``.hi`` exclusive, as the
+    obstacle map's incremental updates return), or None when it is empty: the form
+    ``ReplanPolicy.decide`` takes for ``changed_boxes``."""
+    lo, hi = np.asarray(box.lo, float), np.asarray(box.hi, float)
+    if np.any(hi <= lo):
+        return None
+    g = omap.grid
+    return g.origin + lo * g.resolution, g.origin + hi * g.resolution
 
 
 class ReplanReason(Enum):
@@ -98,8 +124,16 @@ class ReplanPolicy:
     goal_tolerance: float = 0.5
     min_interval: float = 1.0
 
-    def decide(self, traj: Trajectory, plan_time: float, pos_ned, now: float, last_plan: float,
-               changed_boxes=(), goal_ned=None) -> ReplanDecision:
+    def decide(
+        self,
+        traj: Trajectory,
+        plan_time: float,
+        pos_ned,
+        now: float,
+        last_plan: float,
+        changed_boxes=(),
+        goal_ned=None,
+    ) -> ReplanDecision:
         """Decide at time ``now`` (s); ``last_plan``: when the current plan was made (s).
 
         changed_boxes: [(lo (3,), hi (3,)), ...] NED m regions where the map changed since
@@ -122,11 +156,17 @@ class ReplanPolicy:
         here = traj.sample([s])[0][0]
         stray = float(np.linalg.norm(pos - here))
         if stray > self.stray_threshold:
-            return (ReplanDecision(False, ReplanReason.TOO_SOON, stray) if young
-                    else ReplanDecision(True, ReplanReason.STRAYED, stray))
+            return (
+                ReplanDecision(False, ReplanReason.TOO_SOON, stray)
+                if young
+                else ReplanDecision(True, ReplanReason.STRAYED, stray)
+            )
         if goal_ned is not None and s >= traj.duration:
             miss = float(np.linalg.norm(pos - as_array("goal_ned", goal_ned, (3,))))
             if miss > self.goal_tolerance:
-                return (ReplanDecision(False, ReplanReason.TOO_SOON, miss) if young
-                        else ReplanDecision(True, ReplanReason.PLAN_ENDED_AWAY_FROM_GOAL, miss))
+                return (
+                    ReplanDecision(False, ReplanReason.TOO_SOON, miss)
+                    if young
+                    else ReplanDecision(True, ReplanReason.PLAN_ENDED_AWAY_FROM_GOAL, miss)
+                )
         return ReplanDecision(False, ReplanReason.NONE, stray)

@@ -74,8 +74,11 @@ class GoalRegion:
     tol_a: float = 0.1
 
     def contains(self, p, v, a) -> bool:
-        return bool(np.linalg.norm(p - self.p) <= self.tol_p and np.linalg.norm(v) <= self.tol_v
-                    and np.linalg.norm(a) <= self.tol_a)
+        return bool(
+            np.linalg.norm(p - self.p) <= self.tol_p
+            and np.linalg.norm(v) <= self.tol_v
+            and np.linalg.norm(a) <= self.tol_a
+        )
 
 
 @dataclass(frozen=True)
@@ -96,7 +99,11 @@ class Heuristic:
     def value(self, p) -> np.ndarray:
         """h at points p (K, 3), cost units; inf where the field shows no path."""
         p = np.atleast_2d(np.asarray(p, float))
-        h = self.rate * np.maximum(np.linalg.norm(p - self.goal, axis=1) - self.tol, 0.0) / self.v_max
+        h = (
+            self.rate
+            * np.maximum(np.linalg.norm(p - self.goal, axis=1) - self.tol, 0.0)
+            / self.v_max
+        )
         if self.kind is HeuristicKind.OBSTACLE_AWARE:
             idx = np.floor((p - self.origin) / self.resolution).astype(np.int64)
             idx = np.clip(idx, 0, np.array(self.field.shape) - 1)
@@ -122,8 +129,15 @@ def _coarsen(a: np.ndarray, c: int, fill, reduce) -> np.ndarray:
     return reduce(a.reshape(nx, c, ny, c, nz, c), axis=(1, 3, 5))
 
 
-def build_heuristic(omap: ObstacleMap, goal: GoalRegion, kind: HeuristicKind, cost: CoverCost,
-                    v_max: float, region: np.ndarray | None = None, coarsen: int = 2) -> Heuristic:
+def build_heuristic(
+    omap: ObstacleMap,
+    goal: GoalRegion,
+    kind: HeuristicKind,
+    cost: CoverCost,
+    v_max: float,
+    region: np.ndarray | None = None,
+    coarsen: int = 2,
+) -> Heuristic:
     """The heuristic for one goal: computes the cost-to-goal field when obstacle-aware.
 
     ``region``: optional grid-shaped bool mask the search is confined to (a refinement tube).
@@ -144,7 +158,8 @@ def build_heuristic(omap: ObstacleMap, goal: GoalRegion, kind: HeuristicKind, co
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
         hi = np.minimum(g.index(goal.p + goal.tol_p + res)[0] + 1, np.array(g.shape))
-        ii, jj, kk = np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij")
+        axes = [np.arange(a, b) for a, b in zip(lo, hi, strict=True)]
+        ii, jj, kk = np.meshgrid(*axes, indexing="ij")
         cand = np.stack([ii.ravel(), jj.ravel(), kk.ravel()], axis=1)
         near = np.linalg.norm(g.centres(cand) - goal.p, axis=1) <= goal.tol_p + g.half_diagonal
         sources = cand[near]
@@ -160,11 +175,22 @@ def build_heuristic(omap: ObstacleMap, goal: GoalRegion, kind: HeuristicKind, co
         trav_c = _coarsen(trav, c, False, np.any)
         rate_c = _coarsen(rate, c, np.inf, np.min)
         src_c = np.unique(sources // c, axis=0).astype(np.int64)
-        field = (grid_dijkstra(trav_c, src_c, res_h, rate_c) if len(src_c)
-                 else np.full(trav_c.shape, np.inf))
+        field = (
+            grid_dijkstra(trav_c, src_c, res_h, rate_c)
+            if len(src_c)
+            else np.full(trav_c.shape, np.inf)
+        )
     else:
         field = np.zeros((1, 1, 1))
-    return Heuristic(kind=kind, field=field, goal=np.asarray(goal.p, float), tol=float(goal.tol_p),
-                     rate=float(rate_min), v_max=float(v_max),
-                     slack=np.sqrt(3) * res_h * rate_max / v_max, ratio=CHAMFER_RATIO,
-                     origin=g.origin, resolution=res_h)
+    return Heuristic(
+        kind=kind,
+        field=field,
+        goal=np.asarray(goal.p, float),
+        tol=float(goal.tol_p),
+        rate=float(rate_min),
+        v_max=float(v_max),
+        slack=np.sqrt(3) * res_h * rate_max / v_max,
+        ratio=CHAMFER_RATIO,
+        origin=g.origin,
+        resolution=res_h,
+    )

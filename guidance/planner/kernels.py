@@ -1,8 +1,8 @@
 """Numba kernels of the planner: edge evaluation (collision, cost, keys, heuristic) and Dijkstra.
 
-The search loop stays in Python (heapq, dicts); everything done per primitive sample is here.
-One call evaluates all edges out of a node (``expand``) or into one (``predecessors``).
-Lattice nodes are packed into one int64 (``encode``), so the Python side hashes plain ints.
+Everything done per primitive sample is here; the search loops that call it are compiled too
+(search_kernel.py, lpastar_kernel.py). One call evaluates all edges out of a node (``expand``)
+or into one (``predecessors``). Lattice nodes are packed into one int64 (``encode``).
 
 ``edge`` per primitive (state p0, v0, a0, held input u for tau):
     collision samples uniform in time, spaced below resolution / 2 along the path (thin walls
@@ -17,6 +17,11 @@ Lattice nodes are packed into one int64 (``encode``), so the Python side hashes 
     h          heuristic of the end state: max(rate (|p - goal| - tol) / v_max, (W(p) - slack) /
                ratio), W the cost-to-goal field (heuristic.py), or inf when W says the goal is
                unreachable from there.
+
+Numba's on-disk cache (cache=True) keys each function on its own source file only: after
+editing this module, delete guidance/planner/__pycache__/*.nbi and *.nbc, or the compiled
+callers in search_kernel.py and lpastar_kernel.py keep the old inlined code.
+
 The trilinear interpolation matches ``ObstacleMap.distance_at`` (scipy map_coordinates,
 order 1, mode "nearest", -inf outside the bounds).
 """
@@ -138,7 +143,9 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     if jerk:
         speed = vmax
     else:
-        speed = max(np.sqrt(v0[0] ** 2 + v0[1] ** 2 + v0[2] ** 2), np.sqrt(e0 * e0 + e1 * e1 + e2 * e2))
+        speed = max(
+            np.sqrt(v0[0] ** 2 + v0[1] ** 2 + v0[2] ** 2), np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        )
         if speed > vmax * (1 + 1e-9):
             return False, 0.0, 0.0
     # n = m (I - 1) + 1 collision samples, every m-th one also a cover sample of (6.12)
@@ -149,10 +156,16 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     dt_c = tau / (n_cover - 1)
     step = speed * dt  # path length bound between samples
     # scalars once (the flight box is clipped to the map bounds: outside them d = -inf)
-    bl0, bl1, bl2 = max(geo[G_BOXLO, 0], geo[G_LO, 0]), max(geo[G_BOXLO, 1], geo[G_LO, 1]), \
-        max(geo[G_BOXLO, 2], geo[G_LO, 2])
-    bh0, bh1, bh2 = min(geo[G_BOXHI, 0], geo[G_HI, 0]), min(geo[G_BOXHI, 1], geo[G_HI, 1]), \
-        min(geo[G_BOXHI, 2], geo[G_HI, 2])
+    bl0, bl1, bl2 = (
+        max(geo[G_BOXLO, 0], geo[G_LO, 0]),
+        max(geo[G_BOXLO, 1], geo[G_LO, 1]),
+        max(geo[G_BOXLO, 2], geo[G_LO, 2]),
+    )
+    bh0, bh1, bh2 = (
+        min(geo[G_BOXHI, 0], geo[G_HI, 0]),
+        min(geo[G_BOXHI, 1], geo[G_HI, 1]),
+        min(geo[G_BOXHI, 2], geo[G_HI, 2]),
+    )
     o0, o1, o2 = geo[G_ORIGIN, 0], geo[G_ORIGIN, 1], geo[G_ORIGIN, 2]
     res = fp[F_RES]
     pa0, pa1, pa2 = p0[0], p0[1], p0[2]
@@ -224,7 +237,9 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
 def heuristic_at(p, fp, ip, geo, field):
     """h(p) (heuristic.py): inf when the cost-to-goal field says unreachable."""
     g = geo[G_GOAL]
-    lb = max(np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2) - fp[F_TOLP], 0.0)
+    lb = max(
+        np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2) - fp[F_TOLP], 0.0
+    )
     h = fp[F_HRATE] * lb / fp[F_VMAX]
     if ip[I_FIELD]:
         nx, ny, nz = field.shape

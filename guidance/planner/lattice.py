@@ -34,8 +34,19 @@ class LatticeGraph:
     altitude cap (z >= box_min[2] keeps the vehicle below -box_min[2] m of height).
     """
 
-    def __init__(self, omap: ObstacleMap, prims: PrimitiveSet, cost: CoverCost, goal: GoalRegion,
-                 heuristic: Heuristic, start_p, start_v, start_a=None, box_min=None, box_max=None):
+    def __init__(
+        self,
+        omap: ObstacleMap,
+        prims: PrimitiveSet,
+        cost: CoverCost,
+        goal: GoalRegion,
+        heuristic: Heuristic,
+        start_p,
+        start_v,
+        start_a=None,
+        box_min=None,
+        box_max=None,
+    ):
         self.prims, self.cost, self.goal = prims, cost, goal
         self.step = start_step(prims, start_p, start_v, start_a)
         self.start_p = np.asarray(start_p, float)
@@ -51,7 +62,8 @@ class LatticeGraph:
         if 3 * (bp + bv + ba) > 63:
             raise InvalidInputError(
                 f"tau: the lattice is too fine to key ({bp}+{bv}+{ba} bits per axis > 21); "
-                "use a longer tau or a coarser input set")
+                "use a longer tau or a coarser input set"
+            )
         self.ip = np.zeros(K.N_IP, np.int64)
         self.ip[[K.I_JERK, K.I_BP, K.I_BV, K.I_BA]] = [int(self.jerk), bp, bv, ba]
         self.U = np.ascontiguousarray(prims.u, float)
@@ -62,8 +74,11 @@ class LatticeGraph:
         self.set_map(omap)
         if self.step.on_lattice:
             kv0 = np.round(self.start_v / prims.dv).astype(np.int64)
-            ka0 = (np.round(self.start_a / prims.da).astype(np.int64) if self.jerk
-                   else np.zeros(3, np.int64))
+            ka0 = (
+                np.round(self.start_a / prims.da).astype(np.int64)
+                if self.jerk
+                else np.zeros(3, np.int64)
+            )
             self.start_key = int(K.encode(np.zeros(3, np.int64), kv0, ka0, self.ip))
         else:
             self.start_key = START
@@ -85,21 +100,37 @@ class LatticeGraph:
         self.d_min = omap.vehicle_radius + g.half_diagonal
         c, pr, lim = self.cost, self.prims, self.prims.limits
         fp = np.zeros(K.N_FP)
-        fp[[K.F_TAU, K.F_RES, K.F_DMIN, K.F_VMAX, K.F_AMAX]] = [pr.tau, omap.resolution, self.d_min,
-                                                                 lim.v_max, lim.a_max]
-        fp[[K.F_FMAX, K.F_DTHR, K.F_K, K.F_RHOC, K.F_RHOT]] = [c.f_max, c.d_thr, c.k, c.rho_c,
-                                                                 c.rho_time]
+        fp[[K.F_TAU, K.F_RES, K.F_DMIN, K.F_VMAX, K.F_AMAX]] = [
+            pr.tau,
+            omap.resolution,
+            self.d_min,
+            lim.v_max,
+            lim.a_max,
+        ]
+        fp[[K.F_FMAX, K.F_DTHR, K.F_K, K.F_RHOC, K.F_RHOT]] = [
+            c.f_max,
+            c.d_thr,
+            c.k,
+            c.rho_c,
+            c.rho_time,
+        ]
         fp[[K.F_DP, K.F_DV, K.F_DA]] = [pr.dp, pr.dv, pr.da if self.jerk else 1.0]
         fp[[K.F_TOLP, K.F_TOLV, K.F_TOLA]] = [self.goal.tol_p, self.goal.tol_v, self.goal.tol_a]
         hz = self.heuristic
-        fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE, K.F_HRES]] = [hz.slack, hz.ratio, hz.rate,
-                                                          hz.resolution]
+        fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE, K.F_HRES]] = [
+            hz.slack,
+            hz.ratio,
+            hz.rate,
+            hz.resolution,
+        ]
         self.fp = fp
         self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
 
     def set_tube(self, tube: np.ndarray | None) -> None:
         """Restrict every sample to voxels set in ``tube`` (grid-shaped bool), or lift it (None)."""
-        self.tube = np.ones((1, 1, 1), np.bool_) if tube is None else np.ascontiguousarray(tube, np.bool_)
+        self.tube = (
+            np.ones((1, 1, 1), np.bool_) if tube is None else np.ascontiguousarray(tube, np.bool_)
+        )
         self.ip[K.I_TUBE] = int(tube is not None)
 
     def set_heuristic(self, heuristic: Heuristic) -> None:
@@ -108,7 +139,11 @@ class LatticeGraph:
         self.ip[K.I_FIELD] = int(heuristic.kind is HeuristicKind.OBSTACLE_AWARE)
         if hasattr(self, "fp"):
             self.fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE, K.F_HRES]] = [
-                heuristic.slack, heuristic.ratio, heuristic.rate, heuristic.resolution]
+                heuristic.slack,
+                heuristic.ratio,
+                heuristic.rate,
+                heuristic.resolution,
+            ]
 
     # ------------------------------------------------------------------ nodes
     def state(self, key: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -133,25 +168,43 @@ class LatticeGraph:
     def expand(self, key: int):
         """Kernel output for every input out of ``key``: (valid, keys, cost, j_q, far, h, goal)."""
         if key == START:
-            return K.expand(self.start_p, self.start_v, self.start_a, self.step.u, self.fp,
-                            self.ip, self.geo, self.dist, self.field, self.tube)
-        return K.expand_key(key, self.U, self.fp, self.ip, self.geo, self.dist, self.field,
-                            self.tube)
+            return K.expand(
+                self.start_p,
+                self.start_v,
+                self.start_a,
+                self.step.u,
+                self.fp,
+                self.ip,
+                self.geo,
+                self.dist,
+                self.field,
+                self.tube,
+            )
+        return K.expand_key(
+            key, self.U, self.fp, self.ip, self.geo, self.dist, self.field, self.tube
+        )
 
     def successors(self, key: int):
         """(keys, costs, h, goal flags, input indices) of the valid edges out of ``key``."""
         valid, keys, cost, _, _, h, goal = self.expand(key)
         idx = np.flatnonzero(valid)
-        return keys[idx].tolist(), cost[idx].tolist(), h[idx].tolist(), goal[idx].tolist(), idx.tolist()
+        return (
+            keys[idx].tolist(),
+            cost[idx].tolist(),
+            h[idx].tolist(),
+            goal[idx].tolist(),
+            idx.tolist(),
+        )
 
     def predecessors(self, key: int) -> list[tuple[int, float, int]]:
         """(predecessor, edge cost, input index) of every valid edge into ``key``."""
         if key == START:
             return []  # nothing leads back into an off-lattice start
-        valid, pk, cost = K.predecessors(key, self.KU, self.U, self.fp, self.ip, self.geo,
-                                         self.dist, self.field, self.tube)
+        valid, pk, cost = K.predecessors(
+            key, self.KU, self.U, self.fp, self.ip, self.geo, self.dist, self.field, self.tube
+        )
         idx = np.flatnonzero(valid)
-        out = list(zip(pk[idx].tolist(), cost[idx].tolist(), idx.tolist()))
+        out = list(zip(pk[idx].tolist(), cost[idx].tolist(), idx.tolist(), strict=True))
         if self.start_key == START:
             j = self.start_successors().get(key)
             if j is not None:

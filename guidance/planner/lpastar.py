@@ -16,11 +16,25 @@ far fewer expansions. The changed region is found by diffing distance fields, ca
 neither the collision check nor the potential can see a difference (d >= max(d_thr, d_min)),
 grown by one voxel (the interpolation stencil); edges within v_max tau of it are touched.
 
-Departures. Koenig's LPA* assumes a consistent heuristic; the Euclidean bound is, the
-obstacle-aware field is only admissible (heuristic.py), with which a replan can in rare cases
-come out a rounding above the fresh optimum. With the obstacle-aware field the field is rebuilt
-on each map change and the queue re-keyed; nodes whose field reachability flipped are updated
-too (the kernel prunes edges into nodes the field marks unreachable).
+Lazy repair (a departure from Koenig's update-every-changed-vertex step): a touched node is
+marked dirty and queued under a lower bound of its key, min(g, min_pred g + c_floor) + h with
+c_floor = rate_min tau (no edge costs less); its exact rhs is computed only when it is popped,
+and a dirty node whose bound is not below the goal's key is never recomputed at all. rhs
+recomputation evaluates only edges from predecessors with a finite g that could still win.
+
+Other departures. Koenig's LPA* assumes a consistent heuristic; the Euclidean bound is, the
+obstacle-aware field is only admissible (heuristic.py), with which a replan could in rare cases
+come out a rounding above the fresh optimum (the tests check both against fresh A*). With the
+obstacle-aware field the field is rebuilt on each map change and the queue re-keyed; nodes
+whose field reachability flipped are updated too (the kernel prunes edges into nodes the
+field marks unreachable).
+
+What it buys (benchmarks/bench_planner.py). The cover potential reaches d_thr (2 m) from every
+obstacle, so one new 0.4 m box changes the cost of every edge within about d_thr + v_max tau
+of it, and every node downstream of a changed edge can change g. A change near the goal end of
+the plan is repaired in about half the time of a fresh plan; one near the start (where a
+flying vehicle sees new obstacles) costs more than planning afresh, because LPA* searches from
+the start. A backward search (goal to vehicle, D* Lite) would make those cheap; not done here.
 """
 
 from __future__ import annotations
@@ -31,6 +45,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy import ndimage
 
+from guidance.errors import InvalidInputError, SolverError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import lpastar_kernel as LK
 from guidance.planner.astar import check_epsilon
@@ -49,23 +64,46 @@ class LPAStar:
     the map diff.
     """
 
-    def __init__(self, graph: LatticeGraph, *, epsilon: float = 1.0, max_expansions: int = 200_000,
-                 chunk: int = 256):
+    def __init__(
+        self,
+        graph: LatticeGraph,
+        *,
+        epsilon: float = 1.0,
+        max_expansions: int = 200_000,
+        chunk: int = 1024,
+    ):
         self.graph = graph
         self.eps = check_epsilon(epsilon)
         self.max_expansions = int(max_expansions)
         self.chunk = int(chunk)
         self.g, self.rhs, self.bp, self.queued, self.goal, self.dirty = LK.lpa_init(graph.start_key)
         cap = 4096
-        self.H = (np.zeros(cap), np.zeros(cap), np.zeros(cap, np.int64), np.zeros(cap, np.int64),
-                  np.zeros(cap, np.int64))
+        self.H = (
+            np.zeros(cap),
+            np.zeros(cap),
+            np.zeros(cap, np.int64),
+            np.zeros(cap, np.int64),
+            np.zeros(cap, np.int64),
+        )
         self.state = np.zeros(2, np.int64)  # heap size, expansions (all calls)
         self.total_expansions = 0
         self._start_edges()
         if graph.is_goal(graph.start_key):
             self.goal[graph.start_key] = 1
-        LK._update(graph.start_key, self.g, self.rhs, self.queued, self.H, self.state, self.eps,
-                   self._sp, graph.fp, graph.ip, graph.geo, graph.field)
+        LK._update(
+            graph.start_key,
+            self.g,
+            self.rhs,
+            self.queued,
+            self.H,
+            self.state,
+            self.eps,
+            self._sp,
+            graph.fp,
+            graph.ip,
+            graph.geo,
+            graph.field,
+        )
 
     # ------------------------------------------------------------------ plumbing
     def _start_edges(self) -> None:
@@ -84,8 +122,9 @@ class LPAStar:
         self.H = tuple(np.concatenate([x, np.zeros_like(x)]) for x in self.H)
 
     # ------------------------------------------------------------------ search
-    def compute(self, *, deadline: float | None = None,
-                now: Callable[[], float] | None = None) -> SearchResult:
+    def compute(
+        self, *, deadline: float | None = None, now: Callable[[], float] | None = None
+    ) -> SearchResult:
         """Repair g until the goal is consistent and no queued key is below it."""
         gr = self.graph
         t0 = now() if now is not None else None
@@ -94,16 +133,44 @@ class LPAStar:
         def done(status, cost=INF, path=None):
             n = int(self.state[1]) - first
             self.total_expansions += n
-            return SearchResult(status=status, cost=cost, path=path or [], expansions=n,
-                                elapsed=(now() - t0) if now is not None else None)
+            return SearchResult(
+                status=status,
+                cost=cost,
+                path=path or [],
+                expansions=n,
+                elapsed=(now() - t0) if now is not None else None,
+            )
 
         su = np.ascontiguousarray(gr.step.u, float)
         while True:
             n = min(self.chunk, self.max_expansions - (int(self.state[1]) - first))
-            code = LK.lpa_run(gr.start_key, self.g, self.rhs, self.bp, self.queued, self.goal,
-                              self.dirty, self.H, self.state, n, self.eps, self.start_keys, self.start_cost,
-                              self._sp, np.asarray(gr.start_v, float), np.asarray(gr.start_a, float),
-                              su, gr.KU, gr.U, gr.fp, gr.ip, gr.geo, gr.dist, gr.field, gr.tube)
+            code = LK.lpa_run(
+                gr.start_key,
+                self.g,
+                self.rhs,
+                self.bp,
+                self.queued,
+                self.goal,
+                self.dirty,
+                self.H,
+                self.state,
+                n,
+                self.eps,
+                self.start_keys,
+                self.start_cost,
+                self._sp,
+                np.asarray(gr.start_v, float),
+                np.asarray(gr.start_a, float),
+                su,
+                gr.KU,
+                gr.U,
+                gr.fp,
+                gr.ip,
+                gr.geo,
+                gr.dist,
+                gr.field,
+                gr.tube,
+            )
             if code == LK.GROW:
                 self._grow()
                 continue
@@ -130,7 +197,7 @@ class LPAStar:
                 if v < best:
                     best, arg = v, (pred, i)
             if arg is None or len(out) > 100_000:
-                raise RuntimeError("LPA*: broken back-pointer chain")  # an internal bug
+                raise SolverError("LPA*: no predecessor continues the path (internal error)")
             node = arg[0]
             out.append(arg)
         out.reverse()
@@ -138,11 +205,20 @@ class LPAStar:
 
     # ------------------------------------------------------------------ map changes
     def update_map(self, omap: ObstacleMap) -> int:
-        """Switch to a changed map (same grid) and queue the nodes it affects; returns how many."""
+        """Switch to a changed map (same grid) and queue the nodes it affects; returns how many.
+
+        ``omap`` may be a new map or the same one updated in place (``ObstacleMap.add_points``,
+        ``remove_points_in_box``): the diff is taken against the graph's own copy of the
+        distance field from the last call.
+        """
         graph = self.graph
-        old = graph.omap
         cap = max(graph.cost.d_thr, graph.d_min) + 1e-6
-        diff = np.minimum(old.distance, cap) != np.minimum(omap.distance, cap)
+        new = np.asarray(omap.distance, dtype=np.float64)
+        if new.shape != graph.dist.shape:
+            raise InvalidInputError(
+                f"omap: expected a map on the same grid {graph.dist.shape}, got {new.shape}"
+            )
+        diff = np.minimum(graph.dist, cap) != np.minimum(new, cap)
         graph.set_map(omap)
         self._start_edges()
         res = omap.resolution
@@ -150,27 +226,70 @@ class LPAStar:
         touched = []
         if graph.heuristic.kind is HeuristicKind.OBSTACLE_AWARE:
             old_field = graph.heuristic.field
-            heur = build_heuristic(omap, graph.goal, HeuristicKind.OBSTACLE_AWARE, graph.cost,
-                                   graph.prims.limits.v_max)
+            heur = build_heuristic(
+                omap, graph.goal, HeuristicKind.OBSTACLE_AWARE, graph.cost, graph.prims.limits.v_max
+            )
             graph.set_heuristic(heur)
             flipped = np.isfinite(old_field) != np.isfinite(heur.field)
             if flipped.any():
                 near = ndimage.distance_transform_edt(~flipped, sampling=res)
-                touched.append(LK.lpa_known_near(self.g, self.rhs, near, 2 * hd, self._sp,
-                                                 graph.fp, graph.ip, graph.geo))
+                touched.append(
+                    LK.lpa_known_near(
+                        self.g, self.rhs, near, 2 * hd, self._sp, graph.fp, graph.ip, graph.geo
+                    )
+                )
         if diff.any():
             diff = ndimage.binary_dilation(diff, structure=np.ones((3, 3, 3), bool))
             near = ndimage.distance_transform_edt(~diff, sampling=res)
-            touched.append(LK.lpa_known_near(self.g, self.rhs, near, graph.prims.reach + 2 * hd,
-                                             self._sp, graph.fp, graph.ip, graph.geo))
+            touched.append(
+                LK.lpa_known_near(
+                    self.g,
+                    self.rhs,
+                    near,
+                    graph.prims.reach + 2 * hd,
+                    self._sp,
+                    graph.fp,
+                    graph.ip,
+                    graph.geo,
+                )
+            )
         nodes = np.unique(np.concatenate(touched)) if touched else np.zeros(0, np.int64)
         if len(self.H[0]) < 2 * (len(self.queued) + len(nodes)) + 64:
             while len(self.H[0]) < 2 * (len(self.queued) + len(nodes)) + 64:
                 self._grow()
         # re-key first (the heuristic may have changed), then queue the touched nodes
-        LK.lpa_rekey(self.g, self.rhs, self.queued, self.H, self.state, self.eps, self._sp,
-                     graph.fp, graph.ip, graph.geo, graph.field)
-        LK.lpa_touch(nodes, graph.start_key, self.g, self.rhs, self.bp, self.queued, self.goal,
-                     self.dirty, self.H, self.state, self.eps, self.start_keys, self.start_cost,
-                     self._sp, graph.KU, graph.fp, graph.ip, graph.geo, graph.field)
+        LK.lpa_rekey(
+            self.g,
+            self.rhs,
+            self.queued,
+            self.H,
+            self.state,
+            self.eps,
+            self._sp,
+            graph.fp,
+            graph.ip,
+            graph.geo,
+            graph.field,
+        )
+        LK.lpa_touch(
+            nodes,
+            graph.start_key,
+            self.g,
+            self.rhs,
+            self.bp,
+            self.queued,
+            self.goal,
+            self.dirty,
+            self.H,
+            self.state,
+            self.eps,
+            self.start_keys,
+            self.start_cost,
+            self._sp,
+            graph.KU,
+            graph.fp,
+            graph.ip,
+            graph.geo,
+            graph.field,
+        )
         return int(len(nodes))

@@ -89,8 +89,9 @@ def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
 
 
 @njit(cache=True)
-def _recompute(s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist,
-               field, tube):
+def _recompute(
+    s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist, field, tube
+):
     if s == start_key:
         return
     best = np.inf
@@ -154,8 +155,27 @@ def _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field):
 
 
 @njit(cache=True)
-def lpa_touch(nodes, start_key, g, rhs, bp, queued, goal, dirty, H, state, eps, start_keys,
-              start_cost, start_p, KU, fp, ip, geo, field):
+def lpa_touch(
+    nodes,
+    start_key,
+    g,
+    rhs,
+    bp,
+    queued,
+    goal,
+    dirty,
+    H,
+    state,
+    eps,
+    start_keys,
+    start_cost,
+    start_p,
+    KU,
+    fp,
+    ip,
+    geo,
+    field,
+):
     """After a map change: mark ``nodes`` dirty (their rhs is stale) and queue each under a
     lower bound of its key: min(g, min over predecessors g(p) + c_floor), c_floor = rate_min tau
     (every edge costs at least that). The exact rhs is computed only when a node is popped."""
@@ -222,8 +242,33 @@ def lpa_known_near(g, rhs, near, grow, start_p, fp, ip, geo):
 
 
 @njit(cache=True)
-def lpa_run(start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, start_keys, start_cost,
-            start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, field, tube):
+def lpa_run(
+    start_key,
+    g,
+    rhs,
+    bp,
+    queued,
+    goal,
+    dirty,
+    H,
+    state,
+    n_max,
+    eps,
+    start_keys,
+    start_cost,
+    start_p,
+    start_v,
+    start_a,
+    start_u,
+    KU,
+    U,
+    fp,
+    ip,
+    geo,
+    dist,
+    field,
+    tube,
+):
     """Up to ``n_max`` expansions; state = [heap size, expansions]. DONE when the goal is
     consistent and no live key is below its key (cost g[GOAL], inf when there is no path)."""
     hf, hg, ht, hk, hq = H
@@ -252,8 +297,24 @@ def lpa_run(start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, st
         del queued[u]
         if u in dirty:  # queued under a bound: settle its rhs now, then re-queue or expand
             del dirty[u]
-            _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo,
-                       dist, field, tube)
+            _recompute(
+                u,
+                start_key,
+                g,
+                rhs,
+                bp,
+                goal,
+                start_keys,
+                start_cost,
+                KU,
+                U,
+                fp,
+                ip,
+                geo,
+                dist,
+                field,
+                tube,
+            )
             if g.get(u, np.inf) == rhs.get(u, np.inf):
                 continue
             k = _key(u, g, rhs, eps, start_p, fp, ip, geo, field)
@@ -269,13 +330,30 @@ def lpa_run(start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, st
                 g[GOAL] = ru
             else:
                 g[GOAL] = np.inf
-                _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp,
-                           ip, geo, dist, field, tube)
+                _recompute(
+                    GOAL,
+                    start_key,
+                    g,
+                    rhs,
+                    bp,
+                    goal,
+                    start_keys,
+                    start_cost,
+                    KU,
+                    U,
+                    fp,
+                    ip,
+                    geo,
+                    dist,
+                    field,
+                    tube,
+                )
             _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
             continue
         if u == START:
-            valid, keys, cost, _, _, _, isg = expand(start_p, start_v, start_a, start_u, fp, ip,
-                                                     geo, dist, field, tube)
+            valid, keys, cost, _, _, _, isg = expand(
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, field, tube
+            )
         else:
             valid, keys, cost, _, _, _, isg = expand_key(u, U, fp, ip, geo, dist, field, tube)
         if gu > ru:
@@ -287,8 +365,19 @@ def lpa_run(start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, st
                 if isg[m]:
                     goal[s] = 1
                 if s in dirty:  # its rhs is stale: only lower its bound
-                    _push_bound(s, min(g.get(s, np.inf), ru + cost[m]), queued, H, state, eps,
-                                start_p, fp, ip, geo, field)
+                    _push_bound(
+                        s,
+                        min(g.get(s, np.inf), ru + cost[m]),
+                        queued,
+                        H,
+                        state,
+                        eps,
+                        start_p,
+                        fp,
+                        ip,
+                        geo,
+                        field,
+                    )
                     continue
                 if ru + cost[m] < rhs.get(s, np.inf):
                     rhs[s] = ru + cost[m]
@@ -309,13 +398,61 @@ def lpa_run(start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, st
                 if s in bp and bp[s][0] == u:
                     if s in dirty:
                         del dirty[s]
-                    _recompute(s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp,
-                               ip, geo, dist, field, tube)
+                    _recompute(
+                        s,
+                        start_key,
+                        g,
+                        rhs,
+                        bp,
+                        goal,
+                        start_keys,
+                        start_cost,
+                        KU,
+                        U,
+                        fp,
+                        ip,
+                        geo,
+                        dist,
+                        field,
+                        tube,
+                    )
                     _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
-            _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo,
-                       dist, field, tube)
+            _recompute(
+                u,
+                start_key,
+                g,
+                rhs,
+                bp,
+                goal,
+                start_keys,
+                start_cost,
+                KU,
+                U,
+                fp,
+                ip,
+                geo,
+                dist,
+                field,
+                tube,
+            )
             _update(u, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
             if u in goal and GOAL in bp and bp[GOAL][0] == u:
-                _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp,
-                           ip, geo, dist, field, tube)
+                _recompute(
+                    GOAL,
+                    start_key,
+                    g,
+                    rhs,
+                    bp,
+                    goal,
+                    start_keys,
+                    start_cost,
+                    KU,
+                    U,
+                    fp,
+                    ip,
+                    geo,
+                    dist,
+                    field,
+                    tube,
+                )
                 _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)

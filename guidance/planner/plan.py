@@ -50,16 +50,30 @@ class PlannerConfig:
         return replace(self, cost=self.cost.baseline())
 
 
-def make_graph(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig, start_v=None,
-               start_a=None) -> tuple[LatticeGraph, float | None]:
+def make_graph(
+    omap: ObstacleMap, start_p, goal_p, config: PlannerConfig, start_v=None, start_a=None
+) -> tuple[LatticeGraph, float | None]:
     """The lattice graph of one problem (the heuristic field is built here)."""
     prims = make_primitives(config.control, config.limits, config.tau, config.n_per_axis)
-    goal = GoalRegion(p=np.asarray(goal_p, float), tol_p=config.goal_tol_p,
-                      tol_v=config.goal_tol_v, tol_a=config.goal_tol_v)
+    goal = GoalRegion(
+        p=np.asarray(goal_p, float),
+        tol_p=config.goal_tol_p,
+        tol_v=config.goal_tol_v,
+        tol_a=config.goal_tol_v,
+    )
     heur = build_heuristic(omap, goal, config.heuristic, config.cost, config.limits.v_max)
-    graph = LatticeGraph(omap, prims, config.cost, goal, heur, start_p,
-                         np.zeros(3) if start_v is None else start_v, start_a,
-                         box_min=config.box_min, box_max=config.box_max)
+    graph = LatticeGraph(
+        omap,
+        prims,
+        config.cost,
+        goal,
+        heur,
+        start_p,
+        np.zeros(3) if start_v is None else start_v,
+        start_a,
+        box_min=config.box_min,
+        box_max=config.box_max,
+    )
     return graph, None
 
 
@@ -72,17 +86,31 @@ def check_endpoints(omap: ObstacleMap, start_p, goal_p, box_min=None, box_max=No
         ("goal", goal_p, PlanStatus.GOAL_OUT_OF_BOUNDS, PlanStatus.GOAL_IN_COLLISION),
     ):
         if np.any(p < lo) or np.any(p > hi):
-            return PlanResult(out_status, f"{name} {np.round(p, 3).tolist()} is outside the flight "
-                              f"volume {lo.tolist()} .. {hi.tolist()}")
+            return PlanResult(
+                out_status,
+                f"{name} {np.round(p, 3).tolist()} is outside the flight "
+                f"volume {lo.tolist()} .. {hi.tolist()}",
+            )
         c = float(omap.clearance(p)[0])
         if c <= 0.0:
-            return PlanResult(hit_status, f"{name} {np.round(p, 3).tolist()} is in collision: the "
-                              f"vehicle (radius {omap.vehicle_radius} m) lacks {-c:.3f} m of clearance")
+            return PlanResult(
+                hit_status,
+                f"{name} {np.round(p, 3).tolist()} is in collision: the "
+                f"vehicle (radius {omap.vehicle_radius} m) lacks {-c:.3f} m of clearance",
+            )
     return None
 
 
-def plan(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig | None = None, *,
-         start_v=None, start_a=None, now: Callable[[], float] | None = None) -> PlanResult:
+def plan(
+    omap: ObstacleMap,
+    start_p,
+    goal_p,
+    config: PlannerConfig | None = None,
+    *,
+    start_v=None,
+    start_a=None,
+    now: Callable[[], float] | None = None,
+) -> PlanResult:
     """Plan from (start_p, start_v) to rest at goal_p. ``now``: the caller's clock (s), for the
     time cap and the reported times; without it no time is measured."""
     config = config or PlannerConfig()
@@ -98,20 +126,35 @@ def plan(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig | None = None
     graph, _ = make_graph(omap, start_p, goal_p, config, start_v, start_a)
     t_h = now() - t0 if now is not None else None
     if not graph.heuristic.reachable(start_p):
-        return PlanResult(PlanStatus.NO_PATH, "no path: the goal is walled off from the start "
-                          "(no free voxel path connects them)", heuristic_time=t_h)
+        return PlanResult(
+            PlanStatus.NO_PATH,
+            "no path: the goal is walled off from the start (no free voxel path connects them)",
+            heuristic_time=t_h,
+        )
     deadline = None
     if config.time_budget is not None and now is not None:
         deadline = now() + float(config.time_budget)
-    res = astar(graph, epsilon=config.epsilon, max_expansions=config.max_expansions,
-                deadline=deadline, now=now)
+    res = astar(
+        graph,
+        epsilon=config.epsilon,
+        max_expansions=config.max_expansions,
+        deadline=deadline,
+        now=now,
+    )
     return finish(graph, res, t_h)
 
 
-def finish(graph: LatticeGraph, res: SearchResult, heuristic_time: float | None = None) -> PlanResult:
+def finish(
+    graph: LatticeGraph, res: SearchResult, heuristic_time: float | None = None
+) -> PlanResult:
     """Turn a search result into a ``PlanResult`` (trajectory and cost terms when OK)."""
-    common = dict(expansions=res.expansions, generated=res.generated, plan_time=res.elapsed,
-                  heuristic_time=heuristic_time, search=res)
+    common = dict(
+        expansions=res.expansions,
+        generated=res.generated,
+        plan_time=res.elapsed,
+        heuristic_time=heuristic_time,
+        search=res,
+    )
     if res.status is not PlanStatus.OK:
         why = {
             PlanStatus.NO_PATH: "no path: every reachable state was searched",
@@ -120,8 +163,13 @@ def finish(graph: LatticeGraph, res: SearchResult, heuristic_time: float | None 
         }[res.status]
         return PlanResult(res.status, why, **common)
     traj, terms = build_trajectory(graph, res.path)
-    return PlanResult(PlanStatus.OK, f"plan of {traj.duration:.2f} s, {len(traj.segments)} "
-                      "primitives", trajectory=traj, cost=terms, **common)
+    return PlanResult(
+        PlanStatus.OK,
+        f"plan of {traj.duration:.2f} s, {len(traj.segments)} primitives",
+        trajectory=traj,
+        cost=terms,
+        **common,
+    )
 
 
 def build_trajectory(graph: LatticeGraph, path: list) -> tuple[Trajectory, CostTerms]:
@@ -147,5 +195,6 @@ def build_trajectory(graph: LatticeGraph, path: list) -> tuple[Trajectory, CostT
     j_c = c.f_max * T - j_far
     total = j_q + c.rho_time * T + c.rho_c * j_far
     tactical = j_q + c.rho_t * T - c.rho_c * j_c
-    return Trajectory(tuple(segs)), CostTerms(j_q=j_q, time=T, j_c=j_c, j_far=j_far, total=total,
-                                              tactical=tactical)
+    return Trajectory(tuple(segs)), CostTerms(
+        j_q=j_q, time=T, j_c=j_c, j_far=j_far, total=total, tactical=tactical
+    )

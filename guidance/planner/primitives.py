@@ -120,8 +120,16 @@ def make_primitives(
     else:
         unit = limits.j_max / half
         da, dv, dp = unit * tau, unit * tau**2 / 2.0, unit * tau**3 / 6.0
-    return PrimitiveSet(control=control, limits=limits, tau=tau, k_u=k_u.astype(np.int64),
-                        u=k_u * unit, dp=dp, dv=dv, da=da)
+    return PrimitiveSet(
+        control=control,
+        limits=limits,
+        tau=tau,
+        k_u=k_u.astype(np.int64),
+        u=k_u * unit,
+        dp=dp,
+        dv=dv,
+        da=da,
+    )
 
 
 def lattice_step(prims: PrimitiveSet, k_p, k_v, k_a, k_u):
@@ -181,18 +189,22 @@ def start_step(prims: PrimitiveSet, p0, v0, a0=None) -> StartStep:
         if np.any(np.abs(kv - np.round(kv)) > 1e-9) or np.any(np.abs(ka - np.round(ka)) > 1e-9):
             raise InvalidInputError(
                 "start: the JRK lattice needs a start velocity and acceleration on its lattice "
-                f"(multiples of {prims.dv:.4g} m/s and {prims.da:.4g} m/s^2); use ACC for a moving start")
+                f"(multiples of {prims.dv:.4g} m/s and {prims.da:.4g} m/s^2); "
+                "use ACC for a moving start"
+            )
         k_v0 = np.round(kv).astype(np.int64)
         k_a0 = np.round(ka).astype(np.int64)
         k_p, k_v, k_a = lattice_step(prims, zero, k_v0 + zero, k_a0 + zero, prims.k_u)
-        return StartStep(u=prims.u.copy(), anchor=p0.copy(), k_p=k_p, k_v=k_v, k_a=k_a,
-                         on_lattice=True)
+        return StartStep(
+            u=prims.u.copy(), anchor=p0.copy(), k_p=k_p, k_v=k_v, k_a=k_a, on_lattice=True
+        )
     k_v0 = np.round(v0 / prims.dv)
     r = v0 - prims.dv * k_v0
     if not np.any(np.abs(r) > 1e-12):
         k_p, k_v, k_a = lattice_step(prims, zero, k_v0.astype(np.int64) + zero, zero, prims.k_u)
-        return StartStep(u=prims.u.copy(), anchor=p0.copy(), k_p=k_p, k_v=k_v, k_a=k_a,
-                         on_lattice=True)
+        return StartStep(
+            u=prims.u.copy(), anchor=p0.copy(), k_p=k_p, k_v=k_v, k_a=k_a, on_lattice=True
+        )
     tau = prims.tau
     u = prims.u - r / tau
     keep = np.all(np.abs(u) <= prims.limits.a_max * (1 + 1e-12), axis=1)
@@ -200,5 +212,6 @@ def start_step(prims: PrimitiveSet, p0, v0, a0=None) -> StartStep:
     k_u = prims.k_u[keep]
     # p1 = p0 + v0 tau + u tau^2/2 = anchor + dp k_u (since u_max tau^2/2 = dp per unit k_u).
     k_v = k_v0.astype(np.int64) + k_u
-    return StartStep(u=u[keep], anchor=anchor, k_p=k_u.copy(), k_v=k_v, k_a=np.zeros_like(k_u),
-                     on_lattice=False)
+    return StartStep(
+        u=u[keep], anchor=anchor, k_p=k_u.copy(), k_v=k_v, k_a=np.zeros_like(k_u), on_lattice=False
+    )

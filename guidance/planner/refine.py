@@ -58,10 +58,21 @@ def tube_mask(omap: ObstacleMap, traj: Trajectory, radius: float, dt: float = 0.
     return near <= radius + g.half_diagonal
 
 
-def refine(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig, initial: PlanResult, *,
-           radius: float = 1.0, epsilon: float = 1.0, n_per_axis: int | None = None,
-           max_iters: int = 3, tol: float = 1e-6, start_v=None,
-           now: Callable[[], float] | None = None) -> RefineResult:
+def refine(
+    omap: ObstacleMap,
+    start_p,
+    goal_p,
+    config: PlannerConfig,
+    initial: PlanResult,
+    *,
+    radius: float = 1.0,
+    epsilon: float = 1.0,
+    n_per_axis: int | None = None,
+    max_iters: int = 3,
+    tol: float = 1e-6,
+    start_v=None,
+    now: Callable[[], float] | None = None,
+) -> RefineResult:
     """Iterate tube searches from ``initial`` (an OK plan) until the cost stops improving."""
     if not initial.ok:
         raise InvalidInputError(f"initial: refinement needs an OK plan, got {initial.status.name}")
@@ -74,8 +85,11 @@ def refine(omap: ObstacleMap, start_p, goal_p, config: PlannerConfig, initial: P
         tube = tube_mask(omap, best.trajectory, radius)
         graph, _ = make_graph(omap, start_p, goal_p, cfg, start_v)
         graph.set_tube(tube)
-        graph.set_heuristic(build_heuristic(omap, graph.goal, cfg.heuristic, cfg.cost,
-                                            cfg.limits.v_max, region=tube))
+        graph.set_heuristic(
+            build_heuristic(
+                omap, graph.goal, cfg.heuristic, cfg.cost, cfg.limits.v_max, region=tube
+            )
+        )
         res = astar(graph, epsilon=cfg.epsilon, max_expansions=cfg.max_expansions, now=now)
         expansions += res.expansions
         if not res.status.name == "OK":

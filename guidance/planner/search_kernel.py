@@ -85,8 +85,30 @@ def astar_init(start_key):
 
 
 @njit(cache=True)
-def astar_run(g, parent, hf, hg, ht, hk, hq, state, out, n_max, eps,
-              start_p, start_v, start_a, start_u, U, fp, ip, geo, dist, field, tube):
+def astar_run(
+    g,
+    parent,
+    hf,
+    hg,
+    ht,
+    hk,
+    hq,
+    state,
+    out,
+    n_max,
+    eps,
+    start_p,
+    start_v,
+    start_a,
+    start_u,
+    U,
+    fp,
+    ip,
+    geo,
+    dist,
+    field,
+    tube,
+):
     """Run up to ``n_max`` expansions on the array heap (hf f, hg -g, ht tie, hk node, hq goal
     flag). state = [heap size, expansions, generated, tie]. Returns a status code, or GROW when
     the heap arrays need more room (nothing is lost: call again with larger arrays)."""
@@ -110,8 +132,9 @@ def astar_run(g, parent, hf, hg, ht, hk, hq, state, out, n_max, eps,
         done += 1
         state[1] += 1
         if key == START:
-            valid, keys, cost, _, _, h, goal = expand(start_p, start_v, start_a, start_u, fp, ip,
-                                                      geo, dist, field, tube)
+            valid, keys, cost, _, _, h, goal = expand(
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, field, tube
+            )
         else:
             valid, keys, cost, _, _, h, goal = expand_key(key, U, fp, ip, geo, dist, field, tube)
         for m in range(valid.shape[0]):
@@ -125,6 +148,7 @@ def astar_run(g, parent, hf, hg, ht, hk, hq, state, out, n_max, eps,
             parent[s] = (key, np.int64(m))
             state[2] += 1
             state[3] += 1
-            state[0] = heap_push(hf, hg, ht, hk, hq, state[0], ng + eps * h[m], -ng, state[3], s,
-                                 np.int64(goal[m]))
+            state[0] = heap_push(
+                hf, hg, ht, hk, hq, state[0], ng + eps * h[m], -ng, state[3], s, np.int64(goal[m])
+            )
     return EMPTY

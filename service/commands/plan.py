@@ -24,9 +24,12 @@ COVER_WITHIN = 1.0  # m, "in cover" for the reported figures
 
 
 def register(sub) -> None:
-    p = sub.add_parser("plan", help="plan a cover-seeking path offline and draw it",
-                       description="Plan with the cover-seeking motion-primitive planner (thesis "
-                       "ch. 6) on a world file; NED metres.")
+    p = sub.add_parser(
+        "plan",
+        help="plan a cover-seeking path offline and draw it",
+        description="Plan with the cover-seeking motion-primitive planner (thesis "
+        "ch. 6) on a world file; NED metres.",
+    )
     p.add_argument("--world", required=True, help="world JSON file or shipped world name")
     p.add_argument("--start", help="x,y,z start (default: the world's start)")
     p.add_argument("--goal", help="x,y,z goal")
@@ -85,14 +88,21 @@ def _run(args) -> int:
     main = runs["plan"]
     if not main.ok:
         return fail(f"no plan ({main.status.value}): {main.message}", code=1)
-    report = {"world": world.name, "start": start.tolist(), "goal": goal.tolist(),
-              "epsilon": args.epsilon}
+    report = {
+        "world": world.name,
+        "start": start.tolist(),
+        "goal": goal.tolist(),
+        "epsilon": args.epsilon,
+    }
     for name, res in runs.items():
         report[name] = _summary(res, omap, cover_time)
-        line = (f"{name}: {res.status.value}" if not res.ok else
-                f"{name}: {res.trajectory.duration:.2f} s, cost {res.cost.total:.2f}, "
-                f"{res.expansions} expansions in {res.plan_time * 1e3:.1f} ms, "
-                f"{report[name]['cover']['seconds']:.2f} s in cover")
+        line = (
+            f"{name}: {res.status.value}"
+            if not res.ok
+            else f"{name}: {res.trajectory.duration:.2f} s, cost {res.cost.total:.2f}, "
+            f"{res.expansions} expansions in {res.plan_time * 1e3:.1f} ms, "
+            f"{report[name]['cover']['seconds']:.2f} s in cover"
+        )
         print(line)
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=1))
@@ -102,8 +112,13 @@ def _run(args) -> int:
 
 
 def _summary(res, omap, cover_time) -> dict:
-    out = {"status": res.status.value, "message": res.message, "expansions": res.expansions,
-           "planning_time_s": res.plan_time, "heuristic_time_s": res.heuristic_time}
+    out = {
+        "status": res.status.value,
+        "message": res.message,
+        "expansions": res.expansions,
+        "planning_time_s": res.plan_time,
+        "heuristic_time_s": res.heuristic_time,
+    }
     if not res.ok:
         return out
     tr = res.trajectory
@@ -113,11 +128,19 @@ def _summary(res, omap, cover_time) -> dict:
     c = res.cost
     out.update(
         duration_s=tr.duration,
-        cost={"total": c.total, "j_q": c.j_q, "time": c.time, "j_c": c.j_c, "j_far": c.j_far,
-              "tactical": c.tactical},
+        cost={
+            "total": c.total,
+            "j_q": c.j_q,
+            "time": c.time,
+            "j_c": c.j_c,
+            "j_far": c.j_far,
+            "tactical": c.tactical,
+        },
         cover={"within_m": COVER_WITHIN, "seconds": seconds, "fraction": fraction},
-        samples=[{"t": float(ti), "p": pi.tolist(), "v": vi.tolist()}
-                 for ti, pi, vi in zip(t, np.round(p, 5), np.round(v, 5))],
+        samples=[
+            {"t": float(ti), "p": pi.tolist(), "v": vi.tolist()}
+            for ti, pi, vi in zip(t, np.round(p, 5), np.round(v, 5), strict=True)
+        ],
     )
     return out
 
@@ -132,10 +155,21 @@ def draw(world, runs, goal, start, path) -> None:
 
     fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
     for box in world.obstacles:
-        top.add_patch(Rectangle((box.min[1], box.min[0]), *(box.max - box.min)[[1, 0]], color="0.6"))
-        side.add_patch(Rectangle((box.min[0], -box.max[2]), box.max[0] - box.min[0],
-                                 box.max[2] - box.min[2], color="0.6"))
-    styles = {"plan": ("tab:blue", "cover-seeking plan"), "baseline": ("tab:orange", "baseline rho_c = 0")}
+        top.add_patch(
+            Rectangle((box.min[1], box.min[0]), *(box.max - box.min)[[1, 0]], color="0.6")
+        )
+        side.add_patch(
+            Rectangle(
+                (box.min[0], -box.max[2]),
+                box.max[0] - box.min[0],
+                box.max[2] - box.min[2],
+                color="0.6",
+            )
+        )
+    styles = {
+        "plan": ("tab:blue", "cover-seeking plan"),
+        "baseline": ("tab:orange", "baseline rho_c = 0"),
+    }
     for name, res in runs.items():
         if not res.ok:
             continue
@@ -147,10 +181,20 @@ def draw(world, runs, goal, start, path) -> None:
         ax.set_aspect("equal")
     top.plot(start[1], start[0], "o", color="tab:blue")
     top.plot(goal[1], goal[0], "o", color="tab:red")
-    top.set(xlim=(world.bounds.min[1], world.bounds.max[1]), ylim=(world.bounds.min[0], world.bounds.max[0]),
-            xlabel="east y (m)", ylabel="north x (m)", title=f"{world.name}: top view")
-    side.set(xlim=(world.bounds.min[0], world.bounds.max[0]), ylim=(-world.bounds.max[2], -world.bounds.min[2]),
-             xlabel="north x (m)", ylabel="height -z (m)", title="side view")
+    top.set(
+        xlim=(world.bounds.min[1], world.bounds.max[1]),
+        ylim=(world.bounds.min[0], world.bounds.max[0]),
+        xlabel="east y (m)",
+        ylabel="north x (m)",
+        title=f"{world.name}: top view",
+    )
+    side.set(
+        xlim=(world.bounds.min[0], world.bounds.max[0]),
+        ylim=(-world.bounds.max[2], -world.bounds.min[2]),
+        xlabel="north x (m)",
+        ylabel="height -z (m)",
+        title="side view",
+    )
     top.legend(loc="best", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

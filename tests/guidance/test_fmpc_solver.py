@@ -39,11 +39,11 @@ def stage_cost(problem, x, u):
     return float(dx @ problem.Q @ dx + du @ problem.R @ du)
 
 
-@pytest.mark.parametrize("seed", [0, 4])
-def test_closed_loop_cost_matches_exact_mpc(seed):
+@pytest.mark.parametrize(("seed", "warm_decades"), [(0, 0), (4, 0), (5, 2)])
+def test_closed_loop_cost_matches_exact_mpc(seed, warm_decades):
     """100 steps on the linear model, default kappa, 5 Newton steps a tick after the cold start."""
     problem, x0 = random_quadrotor_problem(seed)
-    solver = FastMPC(problem)
+    solver = FastMPC(problem, warm_decades=warm_decades)
     x_fast, x_exact = x0.copy(), x0.copy()
     J_fast = J_exact = 0.0
     state_rows = ~np.any(problem.Fu != 0.0, axis=1)
@@ -171,9 +171,23 @@ def test_bad_x0_names_the_argument(x0, name):
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [(dict(kappa=0.0), "kappa"), (dict(iterations=-1), "iterations"), (dict(beta=1.5), "beta"),
-     (dict(alpha=0.7), "alpha")],
+     (dict(alpha=0.7), "alpha"), (dict(warm_decades=5), "warm_decades")],
 )
 def test_bad_settings_name_the_argument(kwargs, name):
     problem, _ = random_quadrotor_problem(1, T=5)
     with pytest.raises(InvalidInputError, match=name):
         FastMPC(problem, **kwargs)
+
+
+def test_problem_swap_may_change_the_number_of_rows():
+    problem, x0 = random_quadrotor_problem(6)
+    solver = FastMPC(problem)
+    solver.solve(x0)
+    fewer = problem.replace(Fx=problem.Fx[2:], Fu=problem.Fu[2:], f=problem.f[2:])
+    sol = solver.solve(x0, problem=fewer)
+    assert sol.status.usable and sol.iterations <= 5
+    # Through the swap (new row layout, warm start kept) a long solve reaches a fresh one.
+    fresh = FastMPC(fewer, iterations=200, tol=1e-10).solve(x0)
+    swapped = FastMPC(problem, iterations=200, tol=1e-10)
+    swapped.solve(x0)
+    assert rel_err(swapped.solve(x0, problem=fewer).u[0], fresh.u[0]) < 1e-3

@@ -26,8 +26,14 @@ def test_chamfer_ratio_bounds_every_direction():
 @pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
 def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
     omap = ObstacleMap(sample_box_surface(*WALL, 0.05), LO, HI, resolution=0.1, vehicle_radius=0.2)
-    cfg = PlannerConfig(limits=Limits(v_max=1.0, a_max=1.0), cost=CoverCost(rho_c=9.0, d_thr=1.0),
-                        heuristic=kind, epsilon=1.0, goal_tol_p=0.2, **SLAB)
+    cfg = PlannerConfig(
+        limits=Limits(v_max=1.0, a_max=1.0),
+        cost=CoverCost(rho_c=9.0, d_thr=1.0),
+        heuristic=kind,
+        epsilon=1.0,
+        goal_tol_p=0.2,
+        **SLAB,
+    )
     graph, _ = make_graph(omap, [0.6, 0.8, -0.5], GOAL, cfg)
     # sample lattice nodes the search generates, moving ones included
     rng = np.random.default_rng(3)
@@ -37,8 +43,12 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
         seen.append(key)
         frontier.extend(graph.successors(key)[0])
     ratios, gain = [], []
-    blind, _ = make_graph(omap, [0.6, 0.8, -0.5], GOAL,
-                          PlannerConfig(**{**cfg.__dict__, "heuristic": HeuristicKind.EUCLIDEAN}))
+    blind, _ = make_graph(
+        omap,
+        [0.6, 0.8, -0.5],
+        GOAL,
+        PlannerConfig(**{**cfg.__dict__, "heuristic": HeuristicKind.EUCLIDEAN}),
+    )
     for key in rng.choice(seen, size=12, replace=False):
         p, v, _ = graph.state(int(key))
         sub, _ = make_graph(omap, p, GOAL, cfg, start_v=v)

@@ -56,3 +56,15 @@ def test_goal_behind_goes_over_the_wall_when_that_is_cheaper(cage):
     assert zf.min() < WALL_TOP - omap.vehicle_radius  # over the top
     assert zc.min() >= -1.4 - 1e-9  # the cap holds, so it must go around
     assert free.cost.total < capped.cost.total
+
+
+def test_plan_from_a_moving_start_keeps_its_velocity(cage):
+    world, omap = cage
+    v0 = np.array([0.7, -0.35, 0.1])
+    res = plan(omap, world.start, world.goal("hidden"), PlannerConfig(), start_v=v0)
+    assert res.ok
+    p, v, _ = res.trajectory.sample([0.0])
+    np.testing.assert_allclose(p[0], world.start)
+    np.testing.assert_allclose(v[0], v0)
+    pts = res.trajectory.sample(res.trajectory.times(0.02))[0]
+    assert np.all(omap.is_free(pts))

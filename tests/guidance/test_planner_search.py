@@ -34,8 +34,14 @@ def small_map(extra=()):
 
 
 def config(**kw):
-    base = dict(limits=Limits(v_max=1.0, a_max=1.0), tau=0.5, cost=CoverCost(rho_t=10, rho_c=9,
-                d_thr=1.0), epsilon=1.0, goal_tol_p=0.2, **SLAB)
+    base = dict(
+        limits=Limits(v_max=1.0, a_max=1.0),
+        tau=0.5,
+        cost=CoverCost(rho_t=10, rho_c=9, d_thr=1.0),
+        epsilon=1.0,
+        goal_tol_p=0.2,
+        **SLAB,
+    )
     base.update(kw)
     return PlannerConfig(**base)
 
@@ -52,7 +58,7 @@ def dijkstra(graph):
         done.add(key)
         if graph.is_goal(key):
             return gk, len(done)
-        for s, c, _, _, _ in zip(*graph.successors(key)):
+        for s, c, _, _, _ in zip(*graph.successors(key), strict=True):
             if gk + c < g.get(s, math.inf):
                 g[s] = gk + c
                 heapq.heappush(heap, (gk + c, s))
@@ -102,7 +108,9 @@ def test_goal_in_obstacle_out_of_bounds_and_start_in_collision_are_typed():
 
 def test_goal_in_a_closed_box_fails_quickly():
     shell_lo, shell_hi = np.array([2.8, 0.9, -1.0]), np.array([3.9, 2.1, 0.0])
-    pts = np.concatenate([sample_box_surface(*BOX, 0.05), sample_box_surface(shell_lo, shell_hi, 0.05)])
+    pts = np.concatenate(
+        [sample_box_surface(*BOX, 0.05), sample_box_surface(shell_lo, shell_hi, 0.05)]
+    )
     omap = ObstacleMap(pts, LO, HI, resolution=0.1, vehicle_radius=0.2)
     goal = np.array([3.35, 1.5, -0.5])
     aware = plan(omap, START, goal, config(heuristic=HeuristicKind.OBSTACLE_AWARE))
@@ -115,14 +123,21 @@ def test_goal_in_a_closed_box_fails_quickly():
 def test_time_cap_uses_the_callers_clock():
     omap = small_map()
     ticks = iter(np.arange(0.0, 1e6, 1.0))  # every reading is one second later
-    res = plan(omap, START, GOAL, config(heuristic=HeuristicKind.EUCLIDEAN, time_budget=0.5),
-               now=lambda: float(next(ticks)))
+    res = plan(
+        omap,
+        START,
+        GOAL,
+        config(heuristic=HeuristicKind.EUCLIDEAN, time_budget=0.5),
+        now=lambda: float(next(ticks)),
+    )
     assert res.status is PlanStatus.TIME_CAP
 
 
 def test_collision_check_catches_a_thin_wall_between_knots():
     # a 1 cm wall at x = 2.0: fast primitives cross it with their end points clear of it
-    wall = np.array([[2.0, y, z] for y in np.arange(0, 3.01, 0.05) for z in np.arange(-1, 0.01, 0.05)])
+    wall = np.array(
+        [[2.0, y, z] for y in np.arange(0, 3.01, 0.05) for z in np.arange(-1, 0.01, 0.05)]
+    )
     omap = ObstacleMap(wall, LO, HI, resolution=0.1, vehicle_radius=0.2)
     cfg = config(limits=Limits(v_max=3.0, a_max=2.0), box_min=None, box_max=None)
     graph, _ = make_graph(omap, [1.2, 1.5, -0.5], [3.0, 1.5, -0.5], cfg, start_v=[2.8, 0, 0])

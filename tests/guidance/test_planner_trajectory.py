@@ -28,8 +28,12 @@ START, GOAL = np.array([0.8, 1.0, -0.8]), np.array([5.2, 1.0, -0.8])
 @pytest.fixture(scope="module")
 def planned():
     omap = ObstacleMap(sample_box_surface(*BOX, 0.05), LO, HI, resolution=0.1, vehicle_radius=0.2)
-    cfg = PlannerConfig(limits=Limits(v_max=1.5, a_max=1.5), cost=CoverCost(rho_c=9.0, d_thr=1.0),
-                        epsilon=2.0, goal_tol_p=0.25)
+    cfg = PlannerConfig(
+        limits=Limits(v_max=1.5, a_max=1.5),
+        cost=CoverCost(rho_c=9.0, d_thr=1.0),
+        epsilon=2.0,
+        goal_tol_p=0.25,
+    )
     res = plan(omap, START, GOAL, cfg)
     assert res.ok
     return omap, cfg, res
@@ -51,7 +55,9 @@ def test_samples_are_continuous_in_p_and_v_across_segments(planned):
 
 
 def test_cover_time_counts_seconds_near_obstacles():
-    seg = Segment(0.0, 4.0, np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
+    seg = Segment(
+        0.0, 4.0, np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3)
+    )
     tr = Trajectory((seg,))
     seconds, frac = cover_time(tr, lambda p: np.abs(p[:, 0] - 3.0), within=1.0)
     assert seconds == pytest.approx(2.0, abs=0.02) and frac == pytest.approx(0.5, abs=0.01)
@@ -76,8 +82,9 @@ def test_reference_waits_for_a_lagging_vehicle(planned):
     _, _, res = planned
     tr = res.trajectory
     lagging = tr.sample([0.5])[0][0]  # the vehicle is where the plan was at 0.5 s
-    ref = reference(tr, t0=0.0, now=2.0, horizon=3, dt=0.1, pos_ned=lagging, track_progress=True,
-                    s_prev=0.4)
+    ref = reference(
+        tr, t0=0.0, now=2.0, horizon=3, dt=0.1, pos_ned=lagging, track_progress=True, s_prev=0.4
+    )
     assert ref.plan_time == pytest.approx(0.5, abs=0.03)
     assert plan_time_of(tr, lagging, s_prev=1.0) >= 1.0  # never goes backwards
 
@@ -94,11 +101,19 @@ def test_replanning_policy_decisions(planned):
     d = pol.decide(tr, 1.0, here + [0.0, 0.0, 0.8], now=5.0, last_plan=4.5)
     assert not d.replan and d.reason is ReplanReason.TOO_SOON
     ahead = tr.sample([2.0])[0][0]
-    d = pol.decide(tr, 1.0, here, now=5.0, last_plan=0.0, changed_boxes=[(ahead - 0.1, ahead + 0.1)])
+    d = pol.decide(
+        tr, 1.0, here, now=5.0, last_plan=0.0, changed_boxes=[(ahead - 0.1, ahead + 0.1)]
+    )
     assert d.replan and d.reason is ReplanReason.MAP_CHANGED_NEAR_PLAN
     behind = tr.sample([0.0])[0][0]  # a change the vehicle has already passed does not matter
-    d = pol.decide(tr, tr.duration - 0.1, tr.end, now=5.0, last_plan=0.0,
-                   changed_boxes=[(behind - 0.05, behind + 0.05)])
+    d = pol.decide(
+        tr,
+        tr.duration - 0.1,
+        tr.end,
+        now=5.0,
+        last_plan=0.0,
+        changed_boxes=[(behind - 0.05, behind + 0.05)],
+    )
     assert not d.replan
     d = pol.decide(tr, tr.duration, tr.end, now=5.0, last_plan=0.0, goal_ned=tr.end + [2.0, 0, 0])
     assert d.replan and d.reason is ReplanReason.PLAN_ENDED_AWAY_FROM_GOAL
@@ -110,7 +125,8 @@ def test_tunnel_refinement_improves_a_greedy_plan_inside_the_tube(planned):
     greedy = plan(omap, START, GOAL, greedy_cfg)
     out = refine(omap, START, GOAL, greedy_cfg, greedy, radius=0.6, epsilon=1.0, max_iters=3)
     assert out.best.ok
-    assert all(b < a for a, b in zip(out.costs, out.costs[1:]))  # accepted only if better
+    # an iteration is accepted only if it is better
+    assert all(b < a for a, b in zip(out.costs, out.costs[1:], strict=False))
     assert out.best.cost.total < greedy.cost.total
     optimum = plan(omap, START, GOAL, PlannerConfig(**{**cfg.__dict__, "epsilon": 1.0}))
     assert out.best.cost.total >= optimum.cost.total - 1e-9

@@ -10,8 +10,20 @@ from service.cli import main
 
 def test_plan_writes_samples_cover_figures_and_a_picture(tmp_path):
     out, png = tmp_path / "plan.json", tmp_path / "plan.png"
-    rc = main(["plan", "--world", "lwall_cage", "--goal-name", "open", "--baseline",
-               "--json", str(out), "--png", str(png)])
+    rc = main(
+        [
+            "plan",
+            "--world",
+            "lwall_cage",
+            "--goal-name",
+            "open",
+            "--baseline",
+            "--json",
+            str(out),
+            "--png",
+            str(png),
+        ]
+    )
     assert rc == 0
     data = json.loads(out.read_text())
     plan, base = data["plan"], data["baseline"]
