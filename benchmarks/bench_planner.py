@@ -64,12 +64,14 @@ def _replan(world, omap, start, goal, cfg, res, where: float = 0.6):
     """LPA* on the original map, then a box appears beside the plan at ``where`` of its
     duration: replan vs a fresh plan (field + search) on the changed map."""
     from guidance.obstacle_map import ObstacleMap
-    from guidance.planner import LPAStar, make_graph
+    from guidance.planner import DStarLite, make_graph
     from protocol.world import Box
 
     graph, _ = make_graph(omap, start, goal, cfg)
-    lpa = LPAStar(graph, epsilon=cfg.epsilon)
+    lpa = DStarLite(graph, heuristic=cfg.heuristic)
+    t0 = time.perf_counter()
     first = lpa.compute()
+    first_s = time.perf_counter() - t0
     tr = res.trajectory
     t = where * tr.duration
     p, v, _ = tr.sample([t])
@@ -87,6 +89,7 @@ def _replan(world, omap, start, goal, cfg, res, where: float = 0.6):
     fresh = _plan(m1, start, goal, cfg)
     return {
         "first_expansions": first.expansions,
+        "first_s": first_s,
         "touched_nodes": touched,
         "replan_s": replan_s,
         "replan_expansions": re.expansions,
