@@ -1,9 +1,11 @@
 """FastMPC against general QP solvers, closed loop, side by side: ``python -m benchmarks.run fmpc``.
 
-For each horizon T (10, 20, 30, 50) one random quadrotor problem (``random_quadrotor_problem``,
-n = 12, m = 4, 26 half-spaces a stage) is flown for ``steps`` closed-loop steps by every solver;
-the plant is the prediction model. The reference toggles between the problem's goal and the
-start position every ``toggle`` steps, so the loop keeps meeting transients with active limits.
+For each horizon T (10, 20, 30, 50), ``steps`` = 200 closed-loop steps in all, split over
+``problems`` = 2 random quadrotor problems (``random_quadrotor_problem``, n = 12, m = 4, 26
+half-spaces a stage), each flown by every solver on the same problem; the plant is the
+prediction model. Half-way through each run the reference jumps from the problem's goal back
+to the start position: a waypoint switch, so each run meets two transients with active limits
+(the second one is where a fixed-budget solver lags).
 
 Solvers: FastMPC (default kappa and iterations), OSQP warm-started (eps 1e-3, 1e-4), Clarabel
 (``update`` of the data, no rebuild), DAQP (condensed, ``daqp.Model`` kept warm), PIQP (sparse,
@@ -75,10 +77,11 @@ def closed_loop(make, problem, x0, steps: int, toggle: int) -> dict:
     return {"times": np.array(times), "ticks": np.array(ticks), "cost": cost, "unusable": bad}
 
 
-def stats(times_s: np.ndarray) -> dict:
-    warm = 1e3 * times_s[1:]
+def stats(warm_s: np.ndarray, first_s: np.ndarray) -> dict:
+    """Distribution of the warm solves (s -> ms); ``first_ms`` is the worst cold first solve."""
+    warm = 1e3 * warm_s
     return {"median_ms": float(np.median(warm)), "p90_ms": float(np.percentile(warm, 90)),
-            "max_ms": float(warm.max()), "first_ms": float(1e3 * times_s[0])}
+            "max_ms": float(warm.max()), "first_ms": float(1e3 * first_s.max())}
 
 
 def repeated_loop(make, problem, x0, steps: int, toggle: int, repeats: int) -> dict:
@@ -92,31 +95,44 @@ def repeated_loop(make, problem, x0, steps: int, toggle: int, repeats: int) -> d
             "ticks": np.min([r["ticks"] for r in runs], axis=0), "deterministic": same}
 
 
-def run(horizons, steps: int, toggle: int, seed: int, only=None, repeats: int = 2) -> dict:
+def run(horizons, steps: int, n_problems: int, seed: int, only=None, repeats: int = 2) -> dict:
+    """Each T: ``n_problems`` problems (seeds seed, seed+1, ...) of steps // n_problems steps,
+    the reference toggled half-way through each (out to the goal, back to the start)."""
     from guidance.fmpc.examples import random_quadrotor_problem
 
     factories = solver_factories()
     names = [n for n in factories if only is None or n in only or n == "exact"]
-    out = {"steps": steps, "toggle": toggle, "seed": seed, "repeats": repeats,
+    per = max(steps // n_problems, 2)
+    toggle = per // 2
+    out = {"steps": per * n_problems, "steps_per_problem": per, "toggle": toggle,
+           "seeds": list(range(seed, seed + n_problems)), "repeats": repeats,
            "horizons": list(horizons),
            "solvers": [n for n in names if n != "exact"], "by_T": {}, "targets": TARGETS}
     for T in horizons:
-        problem, x0 = random_quadrotor_problem(seed, T=T)
+        problems = [random_quadrotor_problem(k, T=T) for k in out["seeds"]]
         rows = {}
         for name in ["exact"] + [n for n in names if n != "exact"]:
             t0 = time.perf_counter()
-            res = repeated_loop(factories[name], problem, x0, steps, toggle, repeats)
-            rows[name] = {**stats(res["times"]), "cost": res["cost"], "unusable": res["unusable"],
-                          "tick_median_ms": float(np.median(1e3 * res["ticks"][1:])),
-                          "times_ms": (1e3 * res["times"]).round(5).tolist()}
-            ref = rows["exact"]["cost"]
-            rows[name]["rel_cost"] = (res["cost"] - ref) / abs(ref)
+            make = factories[name]
+            res = [repeated_loop(make, p, x0, per, toggle, repeats) for p, x0 in problems]
+            warm = np.concatenate([r["times"][1:] for r in res])
+            first = np.array([r["times"][0] for r in res])
+            ticks = np.concatenate([r["ticks"][1:] for r in res])
+            costs = [r["cost"] for r in res]
+            rows[name] = {**stats(warm, first), "cost": float(np.sum(costs)), "costs": costs,
+                          "unusable": int(sum(r["unusable"] for r in res)),
+                          "tick_median_ms": float(np.median(1e3 * ticks)),
+                          "times_ms": (1e3 * warm).round(5).tolist()}
+            ref = rows["exact"]
             r = rows[name]
+            r["rel_cost"] = (r["cost"] - ref["cost"]) / abs(ref["cost"])
+            r["rel_costs"] = [(c - e) / abs(e) for c, e in zip(costs, ref["costs"], strict=True)]
+            worst = max(r["rel_costs"], key=abs)
             print(f"  T={T:2d} {name:10s} median {r['median_ms']:8.3f}  p90 {r['p90_ms']:8.3f}  "
                   f"max {r['max_ms']:8.3f} ms  first {r['first_ms']:7.2f} ms  "
                   f"tick {r['tick_median_ms']:7.3f} ms  "
-                  f"cost {r['rel_cost']:+.2e}  unusable {r['unusable']}  "
-                  f"({time.perf_counter() - t0:.1f} s)", flush=True)
+                  f"cost {r['rel_cost']:+.2e} (worst problem {worst:+.2e})  "
+                  f"unusable {r['unusable']}  ({time.perf_counter() - t0:.1f} s)", flush=True)
         out["by_T"][str(T)] = rows
     return out
 
@@ -146,7 +162,7 @@ def plot(out: dict, path: Path) -> None:
     names, horizons = out["solvers"], out["horizons"]
     T_show = "30" if "30" in out["by_T"] else str(horizons[-1])
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
-    data = [np.array(out["by_T"][T_show][n]["times_ms"][1:]) for n in names]
+    data = [np.array(out["by_T"][T_show][n]["times_ms"]) for n in names]
     ax1.boxplot(data, whis=(0, 100))
     ax1.set_xticks(range(1, len(names) + 1), names, rotation=30)
     ax1.set_yscale("log")
@@ -175,7 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="T = 10, 30 and 60 steps (a short run)")
     ap.add_argument("--steps", type=int, default=None,
                     help="closed-loop steps per run (default 200)")
-    ap.add_argument("--seed", type=int, default=0, help="problem seed")
+    ap.add_argument("--seed", type=int, default=0, help="first problem seed")
+    ap.add_argument("--problems", type=int, default=None,
+                    help="problems per horizon (default 2, quick 1)")
     ap.add_argument("--repeats", type=int, default=None,
                     help="identical runs per solver, min time per step (default 2, quick 1)")
     ap.add_argument("--solvers", nargs="*", default=None,
@@ -184,12 +202,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv if argv is not None else sys.argv[1:])
     horizons = QUICK_HORIZONS if args.quick else HORIZONS
     steps = args.steps or (60 if args.quick else 200)
-    toggle = max(steps // 4, 1)
+    n_problems = args.problems or (1 if args.quick else 2)
     repeats = args.repeats or (1 if args.quick else 2)
-    print(f"bench fmpc: T in {list(horizons)}, {steps} closed-loop steps, reference toggled every "
-          f"{toggle} steps, seed {args.seed}, {repeats} repeat(s)", flush=True)
+    print(f"bench fmpc: T in {list(horizons)}, {steps} closed-loop steps over {n_problems} "
+          f"problem(s) (seeds from {args.seed}), reference toggled half-way through each, "
+          f"{repeats} repeat(s)", flush=True)
     t0 = time.perf_counter()
-    out = run(horizons, steps, toggle, args.seed, args.solvers, repeats)
+    out = run(horizons, steps, n_problems, args.seed, args.solvers, repeats)
     out["summary"] = summary(out)
     out["elapsed_s"] = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)

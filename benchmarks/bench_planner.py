@@ -3,9 +3,10 @@
 Side by side, per goal and repeated: the cover-seeking plan at epsilon 2 and 1 with the
 obstacle-aware heuristic, MPL's straight-line heuristic at epsilon 2 (expansion-capped), the
 shortest-time baseline, and an LPA* replan after a local map change (a 0.4 m box appearing
-beside the plan) against a fresh plan on the changed map. Reports medians / p90 / max, ratios,
-expansions per second beside MPL's ~65k/s (about 15 us an expansion in C++); writes
-benchmarks/results/planner.json and planner.png.
+beside the plan at 30 / 60 / 90 % of it) against a fresh plan on the changed map, with the
+number of nodes whose g the change moved (the floor of any exact incremental search).
+Reports medians / p90 / max, ratios, expansions per second beside MPL's ~65k/s (about 15 us
+an expansion in C++); writes benchmarks/results/planner.json and planner.png.
 
     python -m benchmarks.run planner          (or: python -m benchmarks.bench_planner --quick)
 """
@@ -64,11 +65,11 @@ def _replan(world, omap, start, goal, cfg, res, where: float = 0.6):
     """LPA* on the original map, then a box appears beside the plan at ``where`` of its
     duration: replan vs a fresh plan (field + search) on the changed map."""
     from guidance.obstacle_map import ObstacleMap
-    from guidance.planner import DStarLite, make_graph
+    from guidance.planner import LPAStar, make_graph
     from protocol.world import Box
 
     graph, _ = make_graph(omap, start, goal, cfg)
-    lpa = DStarLite(graph, heuristic=cfg.heuristic)
+    lpa = LPAStar(graph, epsilon=cfg.epsilon)
     t0 = time.perf_counter()
     first = lpa.compute()
     first_s = time.perf_counter() - t0
@@ -82,15 +83,23 @@ def _replan(world, omap, start, goal, cfg, res, where: float = 0.6):
     m1 = ObstacleMap.from_world(
         dataclasses.replace(world, obstacles=world.obstacles + (box,)), resolution=omap.resolution
     )
+    g_before = dict(lpa.g)  # (untimed) to count the nodes whose g the change moves
+    settled0 = int(lpa.state[2])
     t0 = time.perf_counter()
     touched = lpa.update_map(m1)
+    t1 = time.perf_counter()
     re = lpa.compute()
     replan_s = time.perf_counter() - t0
     fresh = _plan(m1, start, goal, cfg)
+    changed = _changed_below_goal(lpa, g_before)
     return {
         "first_expansions": first.expansions,
         "first_s": first_s,
         "touched_nodes": touched,
+        "update_map_s": t1 - t0,
+        "dirty_settled": int(lpa.state[2]) - settled0,
+        "changed_g_below_goal_key": changed,
+        "changed_g_per_fresh_expansion": changed / max(fresh["expansions"], 1),
         "replan_s": replan_s,
         "replan_expansions": re.expansions,
         "replan_cost": re.cost,
@@ -104,6 +113,22 @@ def _replan(world, omap, start, goal, cfg, res, where: float = 0.6):
             and abs(re.cost - fresh["cost"]) <= 1e-6 * max(1.0, fresh["cost"])
         ),
     }
+
+
+def _changed_below_goal(lpa, g_before: dict) -> int:
+    """Nodes whose g the change moved and whose key is below the goal's: every exact
+    incremental search must re-expand at least these (a floor on any replan's work)."""
+    from guidance.planner import lpastar_kernel as LK
+
+    gr = lpa.graph
+    args = (lpa._sp, gr.fp, gr.ip, gr.geo, gr.field)
+    k_goal = LK._key(LK.GOAL, lpa.g, lpa.rhs, lpa.eps, *args)[0]
+    n = 0
+    for k, g in lpa.g.items():
+        if k < 0 or not np.isfinite(g) or abs(g_before.get(k, np.inf) - g) <= 1e-9:
+            continue
+        n += g + lpa.eps * LK._h(k, *args) < k_goal
+    return n
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -162,8 +187,11 @@ def main(argv: list[str] | None = None) -> int:
                 print(
                     f"  LPA* {name:8s} box at {where:.0%} of the plan: "
                     f"replan {rp['replan_s'] * 1e3:7.1f} ms"
-                    f" ({rp['replan_expansions']} exp,"
-                    f" {rp['touched_nodes']} nodes touched) vs fresh {rp['fresh_s'] * 1e3:7.1f} ms "
+                    f" (map update {rp['update_map_s'] * 1e3:.1f} ms,"
+                    f" {rp['replan_expansions']} exp,"
+                    f" {rp['touched_nodes']} touched, {rp['dirty_settled']} settled,"
+                    f" g moved for {rp['changed_g_below_goal_key']} below the goal key)"
+                    f" vs fresh {rp['fresh_s'] * 1e3:7.1f} ms "
                     f"({rp['fresh_expansions']} exp): ratio {rp['ratio']:.2f}, "
                     f"same cost {rp['same_cost']}",
                     flush=True,
@@ -184,6 +212,9 @@ def main(argv: list[str] | None = None) -> int:
         summary["lpastar_replan"] = {
             "ratio": _stats(r["ratio"] for r in replans),
             "all_same_cost": all(r["same_cost"] for r in replans),
+            "changed_g_per_fresh_expansion": _stats(
+                r["changed_g_per_fresh_expansion"] for r in replans
+            ),
         }
         for where in (0.3, 0.6, 0.9):
             summary["lpastar_replan"][f"ratio_box_at_{int(where * 100)}pct"] = _stats(
@@ -218,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "planner.json").write_text(json.dumps(out, indent=1))
-    _draw(runs, RESULTS / "planner.png")
+    _draw(runs, replans, RESULTS / "planner.png")
     print("planner summary (medians):")
     for vname, s in summary.items():
         if isinstance(s, dict) and "search_s" in s:
@@ -234,20 +265,22 @@ def main(argv: list[str] | None = None) -> int:
             f"  LPA* replan / fresh: median {lp['ratio']['median']:.2f} (box at 30 / 60 / 90 % "
             f"of the plan: {lp['ratio_box_at_30pct']['median']:.2f} / "
             f"{lp['ratio_box_at_60pct']['median']:.2f} / {lp['ratio_box_at_90pct']['median']:.2f});"
-            f" same cost as fresh: {lp['all_same_cost']}"
+            f" same cost as fresh: {lp['all_same_cost']}; nodes whose g moved / fresh"
+            f" expansions: median {lp['changed_g_per_fresh_expansion']['median']:.2f}"
         )
     print(f"  expansions/s vs MPL (~65k/s): {summary['expansions_per_s_vs_mpl']:.2f}x")
     print("  targets:", targets)
     return 0
 
 
-def _draw(runs, path) -> None:
+def _draw(runs, replans, path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, axes = plt.subplots(1, 2 if replans else 1, figsize=(14 if replans else 9, 4.5))
+    ax = axes[0] if replans else axes
     names = list(runs)
     goals = sorted({r["goal"] for rs in runs.values() for r in rs})
     width = 0.8 / len(names)
@@ -266,6 +299,22 @@ def _draw(runs, path) -> None:
     ax.set_ylabel("search time, median (ms)")
     ax.set_title("cover-seeking planner, L-wall cage 0.1 m, 27 primitives")
     ax.legend(fontsize=8)
+    if replans:  # replan / fresh time, and the floor: nodes whose g moved / fresh expansions
+        ax = axes[1]
+        labels = [f"{r['goal']}\n{r['where']:.0%}" for r in replans]
+        x = np.arange(len(replans))
+        ax.bar(x - 0.2, [r["ratio"] for r in replans], 0.4, label="replan time / fresh time")
+        ax.bar(
+            x + 0.2,
+            [r["changed_g_per_fresh_expansion"] for r in replans],
+            0.4,
+            label="nodes whose g moved / fresh expansions",
+        )
+        ax.axhline(0.30, color="k", ls="--", lw=0.8, label="target 0.30")
+        ax.set_xticks(x, labels, fontsize=8)
+        ax.set_ylabel("ratio to a fresh plan")
+        ax.set_title("LPA* after a 0.4 m box appears beside the plan (at 30/60/90 %)")
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -1,19 +1,18 @@
 """The cover-seeking motion-primitive planner of thesis chapter 6 (MPL with a tactical cost).
 
     plan(omap, start, goal, PlannerConfig())  -> PlanResult (trajectory, cost terms, status)
-    DStarLite(graph)                          incremental replanning (goal-rooted D* Lite)
-                                              when the map changes or the vehicle moves on
+    LPAStar(graph)                            incremental replanning when the map changes
     refine(...)                               tunnel refinement (6.3)-(6.6)
     reference(...), ReplanPolicy              following the plan with the MPC (section 6.4)
 
 Modules: primitives (6.7) -> cost (6.8)-(6.12) -> heuristic -> kernels (numba) -> lattice
-(the graph) -> astar / dstar -> trajectory -> refine, follow; plan ties them together.
+(the graph) -> astar / lpastar -> trajectory -> refine, follow; plan ties them together.
 """
 
 from guidance.planner.cost import CoverCost
-from guidance.planner.dstar import DStarLite
 from guidance.planner.follow import Reference, ReplanDecision, ReplanPolicy, ReplanReason, reference
 from guidance.planner.heuristic import GoalRegion, HeuristicKind
+from guidance.planner.lpastar import LPAStar
 from guidance.planner.plan import PlannerConfig, make_graph, plan
 from guidance.planner.primitives import ControlSpace, Limits, make_primitives
 from guidance.planner.refine import RefineResult, refine
@@ -24,9 +23,9 @@ __all__ = [
     "ControlSpace",
     "CostTerms",
     "CoverCost",
-    "DStarLite",
     "GoalRegion",
     "HeuristicKind",
+    "LPAStar",
     "Limits",
     "PlanResult",
     "PlanStatus",

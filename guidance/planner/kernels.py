@@ -397,3 +397,55 @@ def grid_dijkstra(traversable, sources, res, rate):
                 out[a, b, c] = nd
                 heapq.heappush(heap, (nd, (a * ny + b) * nz + c))
     return out
+
+
+@njit(cache=True)
+def grid_dijkstra_decrease(out, traversable, rate, lo, hi, res):
+    """Repair ``out`` (a ``grid_dijkstra`` result, in place) after the voxels in [lo, hi)
+    became traversable or cheaper (never the reverse): relax every edge touching the box, then
+    propagate the decreases. Equals a fresh ``grid_dijkstra`` on the new (traversable, rate)."""
+    nx, ny, nz = traversable.shape
+    heap = [(0.0, 0)]
+    heap.pop()
+    w = np.empty(27)
+    for n in range(27):
+        di, dj, dk = n // 9 - 1, (n // 3) % 3 - 1, n % 3 - 1
+        w[n] = res * np.sqrt(di * di + dj * dj + dk * dk)
+    for i in range(max(lo[0] - 1, 0), min(hi[0] + 1, nx)):
+        for j in range(max(lo[1] - 1, 0), min(hi[1] + 1, ny)):
+            for k in range(max(lo[2] - 1, 0), min(hi[2] + 1, nz)):
+                if not traversable[i, j, k]:
+                    continue
+                best = out[i, j, k]
+                for n in range(27):
+                    if n == 13:
+                        continue
+                    a, b, c = i + n // 9 - 1, j + (n // 3) % 3 - 1, k + n % 3 - 1
+                    if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
+                        continue
+                    if traversable[a, b, c]:
+                        best = min(best, out[a, b, c] + w[n] * min(rate[i, j, k], rate[a, b, c]))
+                if best < out[i, j, k]:
+                    out[i, j, k] = best
+                    heap.append((best, (i * ny + j) * nz + k))
+    heapq.heapify(heap)
+    while len(heap) > 0:
+        d, flat = heapq.heappop(heap)
+        i = flat // (ny * nz)
+        j = (flat // nz) % ny
+        k = flat % nz
+        if d > out[i, j, k]:
+            continue
+        for n in range(27):
+            if n == 13:
+                continue
+            a, b, c = i + n // 9 - 1, j + (n // 3) % 3 - 1, k + n % 3 - 1
+            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
+                continue
+            if not traversable[a, b, c]:
+                continue
+            nd = d + w[n] * min(rate[i, j, k], rate[a, b, c])
+            if nd < out[a, b, c]:
+                out[a, b, c] = nd
+                heapq.heappush(heap, (nd, (a * ny + b) * nz + c))
+    return out

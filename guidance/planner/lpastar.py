@@ -13,32 +13,53 @@ When the map changes, only edges that pass through the changed region change cos
 those edges enter get their rhs recomputed and, where now inconsistent, queued. The next
 ``compute`` repairs only those, so the replan equals a fresh A* on the new map (same cost) with
 far fewer expansions. The changed region is found by diffing distance fields, capped where
-neither the collision check nor the potential can see a difference (d >= max(d_thr, d_min)),
-grown by one voxel (the interpolation stencil); edges within v_max tau of it are touched.
+neither the collision check nor the potential can see a difference (d >= max(d_thr, d_min)
++ sqrt3 res: a trilinear sample mixes voxels up to sqrt3 res apart; capping at max(d_thr,
+d_min) alone, as first written, missed edges whose stencil straddles the cap), grown by one
+voxel (the interpolation stencil); known nodes within v_max tau of it are touched.
+Every transform runs on the sub-block around the change, not the whole map.
 
 Lazy repair (a departure from Koenig's update-every-changed-vertex step): a touched node is
-marked dirty and queued under a lower bound of its key, min(g, min_pred g + c_floor) + h with
-c_floor = rate_min tau (no edge costs less); its exact rhs is computed only when it is popped,
-and a dirty node whose bound is not below the goal's key is never recomputed at all. rhs
-recomputation evaluates only edges from predecessors with a finite g that could still win.
+marked dirty and queued under a lower bound of its key; its exact rhs is computed only when
+it is popped, and a dirty node whose bound is not below the goal's key is never recomputed.
+The bound: when obstacles were only added, no edge became flyable and an edge's cost fell by
+at most rho_c tau min(F_max, L_F max Delta d) (``_fall_bound``), so rhs >= rhs_old - that,
+and nodes whose edges saw no fall are not touched at all; otherwise (space freed) min over
+predecessors g + c_floor, c_floor = rate_min tau. rhs recomputation evaluates only edges from
+predecessors with a finite g that could still win.
 
-Other departures. Koenig's LPA* assumes a consistent heuristic; the Euclidean bound is, the
+Edge cache. The kernel output of every expanded node (end keys, costs, goal flags) is kept
+(``lpastar_kernel.cache_init``) and reused by re-expansions and rhs recomputations; a map
+change drops the rows of the nodes near it (their edges may sample it), and a change in the
+field's reachability drops them all (the kernel's pruning is in the rows). ~0.5 kB a node.
+
+The heuristic. Koenig's LPA* assumes a consistent heuristic; the Euclidean bound is, the
 obstacle-aware field is only admissible (heuristic.py), with which a replan could in rare cases
-come out a rounding above the fresh optimum (the tests check both against fresh A*). With the
-obstacle-aware field the field is rebuilt on each map change and the queue re-keyed; nodes
-whose field reachability flipped are updated too (the kernel prunes edges into nodes the
-field marks unreachable).
+come out a rounding above the fresh optimum (the tests check both against fresh A*). The field
+is not rebuilt on a map change (27 ms) but repaired: a new obstacle adds cover, which lowers
+nearby rates (an added obstacle can make edges cheaper, so the old field is not admissible
+as it stands), and the blocks it touches are merged as min rate / union of traversable blocks
+and only the decreases propagated (``_repair_field``). The queue is then re-keyed; nodes whose
+field reachability flipped are touched too (the kernel prunes edges into nodes the field marks
+unreachable).
 
-What it buys (benchmarks/bench_planner.py). The cover potential reaches d_thr (2 m) from every
-obstacle, so one new 0.4 m box changes the cost of every edge within about d_thr + v_max tau
-of it, and every node downstream of a changed edge can change g. A change near the goal end of
-the plan is repaired in about half the time of a fresh plan; one near the start (where a
-flying vehicle sees new obstacles) costs more than planning afresh, because LPA* searches from
-the start. A backward search (goal to vehicle, D* Lite) would make those cheap; not done here.
+What it buys, and why it is not 30 % of a fresh plan (benchmarks/bench_planner.py). The cover
+potential reaches d_thr (2 m) from every obstacle, so one new 0.4 m box changes the cost of
+every edge within about d_thr + v_max tau of it, and every node downstream of a changed edge
+changes g. Any exact incremental search has to re-expand at least the nodes whose g changed
+and whose key is below the goal's; the benchmark counts them: with the box at 30 % of the plan
+they are 0.8-1.0 of what a fresh A* expands, at 60 % 0.1-0.55, at 90 % 0.02-0.35 (median over
+the nine cases 0.35, before any per-node or fixed cost). A change near the goal is repaired
+in a fraction of a fresh plan; one near the start (where a flying vehicle sees new
+obstacles) is not. A goal-rooted search (D* Lite) mirrors this, but was measured worse here:
+the goal regions are in cover, where time is cheap, so the backward search front is 5-7x
+larger than A*'s and a box at 30 % changed the g of more nodes than a fresh A* expands (git
+f64fba1, guidance/planner/dstar.py; numbers in the H4b report).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -47,14 +68,32 @@ from scipy import ndimage
 
 from guidance.errors import InvalidInputError, SolverError
 from guidance.obstacle_map import ObstacleMap
+from guidance.planner import kernels as K
 from guidance.planner import lpastar_kernel as LK
 from guidance.planner.astar import check_epsilon
-from guidance.planner.heuristic import HeuristicKind, build_heuristic
+from guidance.planner.heuristic import HeuristicKind, _coarsen
 from guidance.planner.lattice import START, LatticeGraph
 from guidance.planner.result import PlanStatus, SearchResult
 
 GOAL = LK.GOAL
 INF = math.inf
+
+
+def _near_block(mask: np.ndarray, vox: float, grow: float, dilate: bool = False):
+    """Distances (m) to the set voxels of ``mask`` on the sub-block that can lie within
+    ``grow`` of them: (near, block start index, voxel size, grow, grid shape), or None.
+    Local, so a small change costs a small transform whatever the map's size."""
+    idx = np.argwhere(mask)
+    if len(idx) == 0:
+        return None
+    m = int(np.ceil(grow / vox)) + 2 + int(dilate)
+    lo = np.maximum(idx.min(axis=0) - m, 0)
+    hi = np.minimum(idx.max(axis=0) + m + 1, mask.shape)
+    sub = mask[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    if dilate:  # the trilinear stencil: a changed voxel moves the field one voxel around it
+        sub = ndimage.binary_dilation(sub, structure=np.ones((3, 3, 3), bool))
+    near = ndimage.distance_transform_edt(~sub, sampling=vox)
+    return near, lo.astype(np.int64), float(vox), float(grow), np.array(mask.shape, np.int64)
 
 
 class LPAStar:
@@ -71,7 +110,10 @@ class LPAStar:
         epsilon: float = 1.0,
         max_expansions: int = 200_000,
         chunk: int = 1024,
+        cache_rows: int = 4096,
     ):
+        if int(cache_rows) < 16:
+            raise InvalidInputError(f"cache_rows: expected an integer >= 16, got {cache_rows!r}")
         self.graph = graph
         self.eps = check_epsilon(epsilon)
         self.max_expansions = int(max_expansions)
@@ -85,8 +127,15 @@ class LPAStar:
             np.zeros(cap, np.int64),
             np.zeros(cap, np.int64),
         )
-        self.state = np.zeros(2, np.int64)  # heap size, expansions (all calls)
+        self.state = np.zeros(3, np.int64)  # heap size, expansions, dirty settled (all calls)
         self.total_expansions = 0
+        self._rows = int(cache_rows)
+        self.C = LK.cache_init(self._rows, len(graph.U))  # edges of expanded nodes (kernel)
+        self._trav_c = self._rate_c = None  # the goal field's blocks, kept for repairs
+        self._co = max(int(round(graph.heuristic.resolution / graph.omap.resolution)), 1)
+        if graph.heuristic.kind is HeuristicKind.OBSTACLE_AWARE:
+            self._trav_c, self._rate_c = self._coarse_rates(graph.dist)
+            self._trav_c &= np.isfinite(graph.heuristic.field)
         self._start_edges()
         if graph.is_goal(graph.start_key):
             self.goal[graph.start_key] = 1
@@ -119,7 +168,18 @@ class LPAStar:
             self.start_cost = np.zeros(0)
 
     def _grow(self) -> None:
+        """Double the heap arrays, and the edge cache's when it is nearly full."""
         self.H = tuple(np.concatenate([x, np.zeros_like(x)]) for x in self.H)
+        crow, CK, CC, CG, cn = self.C
+        if cn[0] + 2 > len(CK):
+            CK = np.concatenate([CK, np.full_like(CK, -1)])
+            self.C = (
+                crow,
+                CK,
+                np.concatenate([CC, np.zeros_like(CC)]),
+                np.concatenate([CG, np.zeros_like(CG)]),
+                cn,
+            )
 
     # ------------------------------------------------------------------ search
     def compute(
@@ -170,6 +230,7 @@ class LPAStar:
                 gr.dist,
                 gr.field,
                 gr.tube,
+                self.C,
             )
             if code == LK.GROW:
                 self._grow()
@@ -218,61 +279,49 @@ class LPAStar:
             raise InvalidInputError(
                 f"omap: expected a map on the same grid {graph.dist.shape}, got {new.shape}"
             )
-        diff = np.minimum(graph.dist, cap) != np.minimum(new, cap)
+        old = graph.dist
+        # Capped at cap + sqrt3 res: a trilinear sample mixes voxels up to sqrt3 res apart, so
+        # voxels equal once capped there give samples that are equal or all >= cap (F = 0,
+        # clear) on both maps (the field is 1-Lipschitz); the goal field's rates see d up to
+        # d_thr + sqrt3 res too (heuristic.py).
+        cap_h = cap + np.sqrt(3) * omap.resolution
+        wide = np.argwhere(np.minimum(old, cap_h) != np.minimum(new, cap_h))
+        field_changed = len(wide) > 0
+        diff = np.zeros(new.shape, bool)
+        diff[tuple(wide.T)] = True
+        box = (slice(0, 0),) * 3
+        if field_changed:
+            box = tuple(slice(a, b + 1) for a, b in zip(wide.min(0), wide.max(0), strict=True))
         graph.set_map(omap)
         self._start_edges()
         res = omap.resolution
         hd = omap.grid.half_diagonal
-        touched = []
-        if graph.heuristic.kind is HeuristicKind.OBSTACLE_AWARE:
-            old_field = graph.heuristic.field
-            heur = build_heuristic(
-                omap, graph.goal, HeuristicKind.OBSTACLE_AWARE, graph.cost, graph.prims.limits.v_max
-            )
+        off = (np.ones((1, 1, 1)), np.zeros(3, np.int64), 1.0, -1.0, np.ones(3, np.int64))
+        a = _near_block(diff, res, graph.prims.reach + 2 * hd, dilate=True) or off
+        b = off
+        old_field = graph.field
+        if graph.heuristic.kind is HeuristicKind.OBSTACLE_AWARE and field_changed:
+            heur = self._repair_field(old, new, wide, cap_h)
             graph.set_heuristic(heur)
             flipped = np.isfinite(old_field) != np.isfinite(heur.field)
-            if flipped.any():
-                near = ndimage.distance_transform_edt(~flipped, sampling=res)
-                touched.append(
-                    LK.lpa_known_near(
-                        self.g, self.rhs, near, 2 * hd, self._sp, graph.fp, graph.ip, graph.geo
-                    )
-                )
-        if diff.any():
-            diff = ndimage.binary_dilation(diff, structure=np.ones((3, 3, 3), bool))
-            near = ndimage.distance_transform_edt(~diff, sampling=res)
-            touched.append(
-                LK.lpa_known_near(
-                    self.g,
-                    self.rhs,
-                    near,
-                    graph.prims.reach + 2 * hd,
-                    self._sp,
-                    graph.fp,
-                    graph.ip,
-                    graph.geo,
-                )
-            )
-        nodes = np.unique(np.concatenate(touched)) if touched else np.zeros(0, np.int64)
-        if len(self.H[0]) < 2 * (len(self.queued) + len(nodes)) + 64:
-            while len(self.H[0]) < 2 * (len(self.queued) + len(nodes)) + 64:
-                self._grow()
-        # re-key first (the heuristic may have changed), then queue the touched nodes
-        LK.lpa_rekey(
-            self.g,
-            self.rhs,
-            self.queued,
-            self.H,
-            self.state,
-            self.eps,
-            self._sp,
-            graph.fp,
-            graph.ip,
-            graph.geo,
-            graph.field,
+            b = _near_block(flipped, heur.resolution, 2 * hd + heur.resolution) or off
+        nodes, flags = LK.lpa_known_near(
+            self.g, self.rhs, *a, *b, self._sp, graph.fp, graph.ip, graph.geo
         )
+        if b is not off:  # pruning flipped somewhere: cached edge sets may be stale
+            self.C = LK.cache_init(self._rows, len(graph.U))
+        else:  # edges near the change (the nodes flagged 1) are re-evaluated
+            LK.cache_drop(nodes, flags, self.C)
+        while len(self.H[0]) < int(self.state[0]) + 2 * (len(self.queued) + len(nodes)) + 64:
+            self._grow()
+        if graph.field is not old_field:
+            # re-key first (the heuristic changed), then queue the touched nodes
+            LK.lpa_rekey(self.queued, self.H, self.state, self.eps, self._sp, graph.fp,
+                         graph.ip, graph.geo, graph.field)  # fmt: skip
+        dmax, dlo, dscale, dcap = self._fall_bound(old, new, box, a is not off)
         LK.lpa_touch(
             nodes,
+            flags,
             graph.start_key,
             self.g,
             self.rhs,
@@ -291,5 +340,89 @@ class LPAStar:
             graph.ip,
             graph.geo,
             graph.field,
+            dmax,
+            dlo,
+            dscale,
+            dcap,
         )
         return int(len(nodes))
+
+    def _coarse_rates(self, dist: np.ndarray):
+        """(traversable, rate) of the field's blocks over ``dist`` (a block-aligned part of
+        the map), as heuristic.build_heuristic computes them, without its goal-connectivity
+        filter (a superset: the field stays a relaxation)."""
+        gr, c = self.graph, self.graph.cost
+        omap = gr.omap
+        res = omap.resolution
+        trav = dist > omap.vehicle_radius - omap.grid.half_diagonal - 1e-6
+        d_low = np.maximum(dist - np.sqrt(3) * res, gr.d_min)
+        rate = (c.rho_time + c.rho_c * (c.f_max - c.potential(d_low))) / gr.prims.limits.v_max
+        rate = np.where(trav, rate, np.inf)
+        return _coarsen(trav, self._co, False, np.any), _coarsen(rate, self._co, np.inf, np.min)
+
+    def _repair_field(self, old: np.ndarray, new: np.ndarray, idx: np.ndarray, cap_h: float):
+        """The goal field after a map change, repaired in place of a rebuild (27 ms).
+
+        The blocks whose rate or traversability can differ (around the voxels ``idx``) are
+        recomputed and merged with the stored ones as the min of rates and, where space was
+        freed, the union of traversable blocks: a relaxation of both maps, so only decreases
+        have to be propagated (kernels.grid_dijkstra_decrease, cost ~ the blocks whose W
+        falls). The stored blocks start as those the field reached (its goal-connectivity
+        filter keeps enclosed pockets out). The field stays admissible on every map seen; it
+        only weakens as changes pile up (a fresh ``LPAStar`` starts from a rebuilt one)."""
+        gr = self.graph
+        heur = gr.heuristic
+        co = self._co
+        lo_c = np.maximum(idx.min(axis=0) // co, 0)
+        hi_c = np.minimum(idx.max(axis=0) // co + 1, self._trav_c.shape)
+        lo_f, hi_f = lo_c * co, np.minimum(hi_c * co, new.shape)
+        fine = tuple(slice(a, b) for a, b in zip(lo_f, hi_f, strict=True))
+        t, r = self._coarse_rates(new[fine])
+        freed = np.minimum(new[fine], cap_h) > np.minimum(old[fine], cap_h)
+        blk = tuple(slice(a, b) for a, b in zip(lo_c, hi_c, strict=True))
+        self._trav_c[blk] |= t & _coarsen(freed, co, False, np.any)
+        np.minimum(self._rate_c[blk], r, out=self._rate_c[blk])
+        W = np.array(heur.field, dtype=np.float64, copy=True)
+        K.grid_dijkstra_decrease(W, self._trav_c, self._rate_c, lo_c, hi_c, heur.resolution)
+        return dataclasses.replace(heur, field=W)
+
+    def _fall_bound(self, old: np.ndarray, new: np.ndarray, box: tuple, changed: bool):
+        """How much any edge's cost can have fallen, per voxel of the edge's end node, when
+        obstacles were only added: (dmax, block start, scale, cap) for ``lpa_touch``; scale 0
+        (use the predecessor bound) when space was freed or F is not Lipschitz (k < 1).
+
+        An edge's searched cost changes only through its far term rho_c sum_i w_i (F_max -
+        F(d_i)) (cost.py), sum_i w_i = tau, so it falls by at most rho_c tau max_i
+        (F(d_new,i) - F(d_old,i)) <= rho_c tau min(F_max, L_F max_i (d_old,i - d_new,i)) with
+        L_F = k F_max / d_thr. F(d) > 0 only below d_thr, where every trilinear stencil voxel
+        has d_new < d_thr + sqrt3 res (the field is 1-Lipschitz), so Delta d counts only
+        those voxels; its max is taken over a cube covering every stencil of every sample of
+        every edge into the voxel's nodes (reach + half diagonal + sqrt3 res). ``box``: the
+        slices holding every voxel whose distance changed below d_thr + sqrt3 res."""
+        gr = self.graph
+        c = gr.cost
+        none = (np.zeros((1, 1, 1)), np.zeros(3, np.int64), 0.0, 0.0)
+        cap = max(c.d_thr, gr.d_min) + 1e-6
+        if not changed or c.k < 1.0:
+            return none
+        o, n = old[box], new[box]
+        if np.any(np.minimum(n, cap) > np.minimum(o, cap)):
+            return none  # edges may have become flyable
+        res = gr.omap.resolution
+        w = int(np.ceil((gr.prims.reach + gr.omap.grid.half_diagonal) / res + np.sqrt(3))) + 1
+        fall = np.zeros(new.shape)
+        fall[box] = np.where(n <= c.d_thr + np.sqrt(3) * res + 1e-9, np.maximum(o - n, 0.0), 0.0)
+        idx = np.argwhere(fall[box] > 0) + [sl.start for sl in box]
+        if len(idx) == 0:
+            return none
+        lo = np.maximum(idx.min(axis=0) - w, 0)
+        hi = np.minimum(idx.max(axis=0) + w + 1, fall.shape)
+        sub = fall[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+        dmax = ndimage.maximum_filter(sub, size=2 * w + 1, mode="constant", cval=0.0)
+        tau = gr.prims.tau
+        return (
+            np.ascontiguousarray(dmax),
+            lo.astype(np.int64),
+            float(c.rho_c * tau * c.k * c.f_max / c.d_thr),
+            float(c.rho_c * tau * c.f_max),
+        )

@@ -75,6 +75,13 @@ def _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
 
 
 @njit(cache=True)
+def _push_key(s, k, queued, H, state):
+    hf, hg, ht, hk, hq = H
+    queued[s] = k
+    state[0] = heap_push(hf, hg, ht, hk, hq, state[0], k[0], k[1], np.int64(k[2]), s, 0)
+
+
+@njit(cache=True)
 def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
     """Predecessor keys of (kp, kv, ka) under input ku (primitives.lattice_unstep)."""
     for ax in range(3):
@@ -90,7 +97,7 @@ def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
 
 @njit(cache=True)
 def _recompute(
-    s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist, field, tube
+    s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist, field, tube, C
 ):
     if s == start_key:
         return
@@ -123,13 +130,17 @@ def _recompute(
                 gp = g.get(k0, np.inf)
                 if not gp + c_floor < best:
                     continue
-                p, v, a = key_state(k0, fp, ip, geo)
-                ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
-                if ok:
-                    c = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f
-                    if gp + c < best:
-                        best = gp + c
-                        arg = (k0, np.int64(m))
+                crow, CK, CC, _, _ = C
+                if k0 in crow:  # the predecessor's edges are cached (unchanged since)
+                    r = crow[k0]
+                    c = CC[r, m] if CK[r, m] >= 0 else np.inf
+                else:
+                    p, v, a = key_state(k0, fp, ip, geo)
+                    ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
+                    c = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f if ok else np.inf
+                if gp + c < best:
+                    best = gp + c
+                    arg = (k0, np.int64(m))
         for m in range(start_keys.shape[0]):  # the edges out of an off-lattice start
             if start_keys[m] == s and np.isfinite(start_cost[m]):
                 v = g.get(START, np.inf) + start_cost[m]
@@ -156,35 +167,54 @@ def _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field):
 
 @njit(cache=True)
 def lpa_touch(
-    nodes,
-    start_key,
-    g,
-    rhs,
-    bp,
-    queued,
-    goal,
-    dirty,
-    H,
-    state,
-    eps,
-    start_keys,
-    start_cost,
-    start_p,
-    KU,
-    fp,
-    ip,
-    geo,
-    field,
-):
+    nodes, flags, start_key, g, rhs, bp, queued, goal, dirty, H, state, eps, start_keys,
+    start_cost, start_p, KU, fp, ip, geo, field, dmax, dlo, dscale, dcap,
+):  # fmt: skip
     """After a map change: mark ``nodes`` dirty (their rhs is stale) and queue each under a
-    lower bound of its key: min(g, min over predecessors g(p) + c_floor), c_floor = rate_min tau
-    (every edge costs at least that). The exact rhs is computed only when a node is popped."""
+    lower bound of its key; the exact rhs is computed only when a node is popped. The bound:
+
+    * obstacles only added (``dscale`` > 0): no edge became flyable, and an edge's cost fell
+      by at most delta = min(dcap, dscale max Delta d) with Delta d the fall of the distance
+      field around it (``dmax``: its max over the edges into each voxel, block from ``dlo``),
+      so rhs >= rhs_old - delta; a node whose delta is 0 is left alone, one whose rhs was inf
+      keeps it (``flags`` 1: near the map change only);
+    * otherwise: min over predecessors g(p) + c_floor, c_floor = rate_min tau (every edge
+      costs at least that)."""
     c_floor = fp[F_HRATE] * fp[F_TAU]
     kp0 = np.empty(3, np.int64)
     kv0 = np.empty(3, np.int64)
     ka0 = np.empty(3, np.int64)
-    for s in nodes:
+    o, res = geo[0], fp[1]
+    nx, ny, nz = dmax.shape
+    for i in range(nodes.shape[0]):
+        s = nodes[i]
         if s == start_key or s == START:
+            continue
+        if dscale > 0 and s not in dirty and flags[i] == 1:
+            p, _, _ = key_state(s, fp, ip, geo)
+            ix = int(np.floor((p[0] - o[0]) / res)) - dlo[0]
+            iy = int(np.floor((p[1] - o[1]) / res)) - dlo[1]
+            iz = int(np.floor((p[2] - o[2]) / res)) - dlo[2]
+            delta = dcap
+            if 0 <= ix < nx and 0 <= iy < ny and 0 <= iz < nz:
+                delta = min(dcap, dscale * dmax[ix, iy, iz])
+            r = rhs.get(s, np.inf)
+            if delta <= 0.0 or not np.isfinite(r):
+                continue
+            dirty[s] = 1
+            _push_bound(
+                s,
+                min(g.get(s, np.inf), r - delta),
+                queued,
+                H,
+                state,
+                eps,
+                start_p,
+                fp,
+                ip,
+                geo,
+                field,
+            )
             continue
         dirty[s] = 1
         lb = np.inf
@@ -209,73 +239,131 @@ def lpa_touch(
 
 
 @njit(cache=True)
-def lpa_rekey(g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
-    """Rebuild the heap from ``queued`` with fresh keys (after the heuristic changed)."""
-    state[0] = 0
-    hf, hg, ht, hk, hq = H
-    for s in queued:
-        k = _key(s, g, rhs, eps, start_p, fp, ip, geo, field)
-        queued[s] = k
-        state[0] = heap_push(hf, hg, ht, hk, hq, state[0], k[0], k[1], np.int64(k[2]), s, 0)
+def lpa_rekey(queued, H, state, eps, start_p, fp, ip, geo, field):
+    """After the heuristic changed: give every queued node a fresh first key from its second
+    (min(g, rhs), or a dirty node's bound of it) and push the entries that changed (the old
+    ones go stale). The caller makes room for len(queued) more entries."""
+    for s in list(queued.keys()):
+        k0 = queued[s]
+        k = (k0[1] + eps * _h(s, start_p, fp, ip, geo, field), k0[1], k0[2])
+        if k != k0:
+            _push_key(s, k, queued, H, state)
 
 
 @njit(cache=True)
-def lpa_known_near(g, rhs, near, grow, start_p, fp, ip, geo):
-    """Known nodes whose position has ``near`` (m to the changed voxels) <= grow."""
-    out = []
+def _near(p, o, dims, near, lo, vox, grow):
+    """True when p's voxel of ``near`` (a sub-block starting at voxel ``lo`` of a grid of
+    ``dims`` voxels of size ``vox`` from origin ``o``; points on the map's faces clamp to
+    it) is within ``grow`` of the changed voxels; voxels outside the sub-block are farther
+    than ``grow`` by construction."""
+    ix = min(max(int(np.floor((p[0] - o[0]) / vox)), 0), dims[0] - 1) - lo[0]
+    iy = min(max(int(np.floor((p[1] - o[1]) / vox)), 0), dims[1] - 1) - lo[1]
+    iz = min(max(int(np.floor((p[2] - o[2]) / vox)), 0), dims[2] - 1) - lo[2]
     nx, ny, nz = near.shape
-    o, res = geo[0], fp[1]
+    if ix < 0 or iy < 0 or iz < 0 or ix >= nx or iy >= ny or iz >= nz:
+        return False
+    return near[ix, iy, iz] <= grow
+
+
+@njit(cache=True)
+def lpa_known_near(
+    g,
+    rhs,
+    near_a,
+    lo_a,
+    vox_a,
+    grow_a,
+    dims_a,
+    near_b,
+    lo_b,
+    vox_b,
+    grow_b,
+    dims_b,
+    start_p,
+    fp,
+    ip,
+    geo,
+):
+    """Known nodes near either changed set (a: the map, b: the field's reachability), in one
+    pass over the known nodes; ``grow`` < 0 switches a set off. Returns (nodes, flags), flag
+    bit 1 for set a and bit 2 for set b."""
+    out = Dict.empty(key_type=types.int64, value_type=types.int64)
+    o = geo[0]
     for d in (g, rhs):
         for s in d:
-            if s == GOAL:
+            if s == GOAL or s in out:
                 continue
             if s == START:
                 p = start_p
             else:
                 p, _, _ = key_state(s, fp, ip, geo)
-            ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
-            iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
-            iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
-            if near[ix, iy, iz] <= grow:
-                out.append(s)
-    return np.unique(np.array(out, dtype=np.int64)) if len(out) else np.zeros(0, np.int64)
+            f = 0
+            if grow_a >= 0 and _near(p, o, dims_a, near_a, lo_a, vox_a, grow_a):
+                f |= 1
+            if grow_b >= 0 and _near(p, o, dims_b, near_b, lo_b, vox_b, grow_b):
+                f |= 2
+            if f:
+                out[s] = f
+    res = np.empty(len(out), np.int64)
+    flags = np.empty(len(out), np.int64)
+    i = 0
+    for s in out:
+        res[i] = s
+        flags[i] = out[s]
+        i += 1
+    return res, flags
+
+
+@njit(cache=True)
+def cache_init(rows, M):
+    """The edge cache C = (node -> row, keys (-1: no edge), costs, goal flags, [rows used]):
+    the kernel output of every expanded lattice node, reused until the map changes near it."""
+    crow = Dict.empty(key_type=types.int64, value_type=types.int64)
+    CK = np.full((rows, M), -1, np.int64)
+    return crow, CK, np.zeros((rows, M)), np.zeros((rows, M), np.bool_), np.zeros(1, np.int64)
+
+
+@njit(cache=True)
+def cache_drop(nodes, flags, C):
+    """Forget the cached edges of the nodes near the map change (flag bit 1)."""
+    crow = C[0]
+    for i in range(nodes.shape[0]):
+        if flags[i] & 1 and nodes[i] in crow:
+            del crow[nodes[i]]
+
+
+@njit(cache=True)
+def _expand_cached(u, C, U, fp, ip, geo, dist, field, tube):
+    """(valid, keys, cost, goal flags) of the edges out of lattice node u, from the cache."""
+    crow, CK, CC, CG, cn = C
+    if u in crow:
+        r = crow[u]
+        return CK[r] >= 0, CK[r], CC[r], CG[r]
+    valid, keys, cost, _, _, _, isg = expand_key(u, U, fp, ip, geo, dist, field, tube)
+    r = cn[0]
+    if r < CK.shape[0]:
+        cn[0] += 1
+        crow[u] = r
+        for m in range(valid.shape[0]):
+            CK[r, m] = keys[m] if valid[m] else -1
+            CC[r, m] = cost[m]
+            CG[r, m] = isg[m]
+    return valid, keys, cost, isg
 
 
 @njit(cache=True)
 def lpa_run(
-    start_key,
-    g,
-    rhs,
-    bp,
-    queued,
-    goal,
-    dirty,
-    H,
-    state,
-    n_max,
-    eps,
-    start_keys,
-    start_cost,
-    start_p,
-    start_v,
-    start_a,
-    start_u,
-    KU,
-    U,
-    fp,
-    ip,
-    geo,
-    dist,
-    field,
-    tube,
-):
-    """Up to ``n_max`` expansions; state = [heap size, expansions]. DONE when the goal is
-    consistent and no live key is below its key (cost g[GOAL], inf when there is no path)."""
+    start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, start_keys, start_cost,
+    start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, field, tube, C,
+):  # fmt: skip
+    """Up to ``n_max`` expansions; state = [heap size, expansions, dirty nodes settled].
+    DONE when the goal is consistent and no live key is below its key (cost g[GOAL], inf
+    when there is no path)."""
     hf, hg, ht, hk, hq = H
     M = max(start_u.shape[0], U.shape[0])
     done = 0
     while True:
-        if state[0] + M + 2 > hf.shape[0]:
+        if state[0] + M + 2 > hf.shape[0] or C[4][0] + 2 > C[1].shape[0]:
             return GROW
         # live top of the queue
         top = (np.inf, np.inf, 2.0)
@@ -297,24 +385,9 @@ def lpa_run(
         del queued[u]
         if u in dirty:  # queued under a bound: settle its rhs now, then re-queue or expand
             del dirty[u]
-            _recompute(
-                u,
-                start_key,
-                g,
-                rhs,
-                bp,
-                goal,
-                start_keys,
-                start_cost,
-                KU,
-                U,
-                fp,
-                ip,
-                geo,
-                dist,
-                field,
-                tube,
-            )
+            state[2] += 1
+            _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
+                       fp, ip, geo, dist, field, tube, C)  # fmt: skip
             if g.get(u, np.inf) == rhs.get(u, np.inf):
                 continue
             k = _key(u, g, rhs, eps, start_p, fp, ip, geo, field)
@@ -330,24 +403,8 @@ def lpa_run(
                 g[GOAL] = ru
             else:
                 g[GOAL] = np.inf
-                _recompute(
-                    GOAL,
-                    start_key,
-                    g,
-                    rhs,
-                    bp,
-                    goal,
-                    start_keys,
-                    start_cost,
-                    KU,
-                    U,
-                    fp,
-                    ip,
-                    geo,
-                    dist,
-                    field,
-                    tube,
-                )
+                _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
+                           fp, ip, geo, dist, field, tube, C)  # fmt: skip
             _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
             continue
         if u == START:
@@ -355,7 +412,7 @@ def lpa_run(
                 start_p, start_v, start_a, start_u, fp, ip, geo, dist, field, tube
             )
         else:
-            valid, keys, cost, _, _, _, isg = expand_key(u, U, fp, ip, geo, dist, field, tube)
+            valid, keys, cost, isg = _expand_cached(u, C, U, fp, ip, geo, dist, field, tube)
         if gu > ru:
             g[u] = ru
             for m in range(valid.shape[0]):
@@ -398,61 +455,13 @@ def lpa_run(
                 if s in bp and bp[s][0] == u:
                     if s in dirty:
                         del dirty[s]
-                    _recompute(
-                        s,
-                        start_key,
-                        g,
-                        rhs,
-                        bp,
-                        goal,
-                        start_keys,
-                        start_cost,
-                        KU,
-                        U,
-                        fp,
-                        ip,
-                        geo,
-                        dist,
-                        field,
-                        tube,
-                    )
+                    _recompute(s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
+                               fp, ip, geo, dist, field, tube, C)  # fmt: skip
                     _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
-            _recompute(
-                u,
-                start_key,
-                g,
-                rhs,
-                bp,
-                goal,
-                start_keys,
-                start_cost,
-                KU,
-                U,
-                fp,
-                ip,
-                geo,
-                dist,
-                field,
-                tube,
-            )
+            _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
+                       fp, ip, geo, dist, field, tube, C)  # fmt: skip
             _update(u, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
             if u in goal and GOAL in bp and bp[GOAL][0] == u:
-                _recompute(
-                    GOAL,
-                    start_key,
-                    g,
-                    rhs,
-                    bp,
-                    goal,
-                    start_keys,
-                    start_cost,
-                    KU,
-                    U,
-                    fp,
-                    ip,
-                    geo,
-                    dist,
-                    field,
-                    tube,
-                )
+                _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
+                           fp, ip, geo, dist, field, tube, C)  # fmt: skip
                 _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)

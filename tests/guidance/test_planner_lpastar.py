@@ -1,4 +1,5 @@
-"""LPA*: after obstacles are added and removed, the replan equals a fresh A* and costs less."""
+"""LPA*: after obstacles are added and removed, the replan equals a fresh A* and costs less;
+the map-change machinery (repaired field, bound on how much an edge can get cheaper) is sound."""
 
 import numpy as np
 import pytest
@@ -13,7 +14,9 @@ from guidance.planner import (
     PlanStatus,
     make_graph,
 )
+from guidance.planner import kernels as K
 from guidance.planner.astar import astar
+from guidance.planner.heuristic import build_heuristic
 from guidance.planner.plan import finish
 
 LO, HI = np.array([0.0, 0.0, -1.0]), np.array([6.0, 3.0, 0.0])
@@ -27,9 +30,8 @@ def make_map(boxes):
     return ObstacleMap(pts, LO, HI, resolution=0.1, vehicle_radius=0.2)
 
 
-@pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
-def test_lpastar_replans_equal_fresh_astar_with_fewer_expansions(kind):
-    cfg = PlannerConfig(
+def config(kind):
+    return PlannerConfig(
         limits=Limits(v_max=1.0, a_max=1.0),
         cost=CoverCost(rho_c=9.0, d_thr=0.6),
         heuristic=kind,
@@ -37,26 +39,131 @@ def test_lpastar_replans_equal_fresh_astar_with_fewer_expansions(kind):
         goal_tol_p=0.2,
         **SLAB,
     )
+
+
+def box_at(traj, frac, offset=(0.0, 0.0), half=0.15):
+    """A tall box on (offset 0) or beside the plan at ``frac`` of its duration."""
+    c = traj.sample([frac * traj.duration])[0][0] + [offset[0], offset[1], 0.0]
+    return (c - [half, half, 0.5], c + [half, half, 0.5])
+
+
+def assert_replan_matches_fresh(lpa, graph, m, cfg, fewer=True):
+    re = lpa.compute()
+    fresh = astar(make_graph(m, START, GOAL, cfg)[0])
+    assert re.status is PlanStatus.OK
+    assert re.cost == pytest.approx(fresh.cost, rel=1e-9)
+    if fewer:
+        assert re.expansions < fresh.expansions
+    # the path LPA* returns is valid on the new map and costs what it says
+    assert finish(graph, re).cost.total == pytest.approx(re.cost, rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
+@pytest.mark.parametrize("frac", [0.3, 0.8])
+def test_lpastar_replans_equal_fresh_astar_with_fewer_expansions(kind, frac):
+    cfg = config(kind)
+    m0 = make_map([BOX])
+    graph, _ = make_graph(m0, START, GOAL, cfg)
+    lpa = LPAStar(graph, cache_rows=16)  # the edge cache has to grow
+    first = lpa.compute()
+    assert len(lpa.C[0]) > 16
+    fresh0 = astar(make_graph(m0, START, GOAL, cfg)[0])
+    assert first.status is PlanStatus.OK and first.cost == pytest.approx(fresh0.cost, rel=1e-9)
+    blocker = box_at(finish(graph, first).trajectory, frac)
+    for boxes in ([BOX, blocker], [BOX]):  # add (fall bound), then remove (space freed)
+        m = make_map(boxes)
+        lpa.update_map(m)
+        assert_replan_matches_fresh(lpa, graph, m, cfg, fewer=frac > 0.5)
+
+
+def test_lpastar_cover_beside_the_plan_and_two_changes_between_computes():
+    """The benchmark's case: new cover beside the plan (cheaper edges, none blocked); then two
+    changes queued before one compute (dirty nodes of the first meet the second)."""
+    cfg = config(HeuristicKind.OBSTACLE_AWARE)
     m0 = make_map([BOX])
     graph, _ = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph)
-    first = lpa.compute()
-    fresh0 = astar(make_graph(m0, START, GOAL, cfg)[0])
-    assert first.status is PlanStatus.OK and first.cost == pytest.approx(fresh0.cost, rel=1e-9)
-    # a box appears on the plan, near its end
-    traj = finish(graph, first).trajectory
-    mid = traj.sample([0.8 * traj.duration])[0][0]
-    blocker = (mid - [0.15, 0.15, 0.5], mid + [0.15, 0.15, 0.5])
-    for boxes in ([BOX, blocker], [BOX]):  # add, then remove again
-        m = make_map(boxes)
-        lpa.update_map(m)
-        re = lpa.compute()
-        fresh = astar(make_graph(m, START, GOAL, cfg)[0])
-        assert re.status is PlanStatus.OK
-        assert re.cost == pytest.approx(fresh.cost, rel=1e-9)
-        assert re.expansions < fresh.expansions
-        # the path LPA* returns is valid on the new map and costs what it says
-        assert finish(graph, re).cost.total == pytest.approx(re.cost, rel=1e-9)
+    traj = finish(graph, lpa.compute()).trajectory
+    side = box_at(traj, 0.5, offset=(0.0, 0.5), half=0.1)
+    m1 = make_map([BOX, side])
+    assert lpa.update_map(m1) > 0
+    assert_replan_matches_fresh(lpa, graph, m1, cfg, fewer=False)
+    other = box_at(traj, 0.85, offset=(0.0, -0.45), half=0.1)
+    lpa.update_map(make_map([BOX, side, other]))
+    m3 = make_map([BOX, other])
+    lpa.update_map(m3)
+    assert_replan_matches_fresh(lpa, graph, m3, cfg, fewer=False)
+
+
+def test_edge_cost_falls_no_more_than_the_touch_bound():
+    """rhs_new >= rhs_old - delta rests on: every edge into a node gets cheaper by at most
+    min(dcap, dscale dmax) at that node's voxel when obstacles are only added."""
+    cfg = config(HeuristicKind.EUCLIDEAN)
+    m0 = make_map([BOX])
+    graph, _ = make_graph(m0, START, GOAL, cfg)
+    lpa = LPAStar(graph)
+    traj = finish(graph, lpa.compute()).trajectory
+    m1 = make_map([BOX, box_at(traj, 0.5, offset=(0.0, 0.45), half=0.1)])
+    old, new = graph.dist.copy(), np.asarray(m1.distance, float)
+    whole = tuple(slice(0, n) for n in old.shape)
+    dmax, dlo, dscale, dcap = lpa._fall_bound(old, new, whole, True)
+    assert dscale > 0 and dmax.max() > 0
+    nodes = [k for k, g in lpa.g.items() if k >= 0 and np.isfinite(g)]
+    g1, _ = make_graph(m1, START, GOAL, cfg)
+    checked = fell = 0
+    res, o = m1.resolution, m1.grid.origin
+    for s in nodes[:: max(len(nodes) // 400, 1)]:
+        before = {(p, i): c for p, c, i in graph.predecessors(s)}
+        after = {(p, i): c for p, c, i in g1.predecessors(s)}
+        assert set(after) <= set(before)  # adding obstacles never makes an edge flyable
+        ix = np.floor((graph.state(s)[0] - o) / res).astype(int) - dlo
+        inside = np.all(ix >= 0) and np.all(ix < dmax.shape)
+        delta = min(dcap, dscale * dmax[tuple(ix)]) if inside else dcap
+        for e, c in after.items():
+            assert before[e] - c <= delta + 1e-9
+            checked += 1
+            fell += before[e] - c > 1e-9
+    assert checked > 100 and fell > 0
+
+
+def test_grid_dijkstra_decrease_equals_a_fresh_dijkstra():
+    rng = np.random.default_rng(7)
+    shape = (14, 11, 6)
+    trav = rng.random(shape) > 0.25
+    rate = rng.uniform(1.0, 3.0, shape)
+    src = np.array([[1, 1, 1], [12, 9, 4]], np.int64)
+    trav[1, 1, 1] = trav[12, 9, 4] = True
+    out = K.grid_dijkstra(trav, src, 0.2, rate)
+    lo, hi = np.array([5, 3, 1]), np.array([9, 7, 4])
+    blk = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
+    trav2, rate2 = trav.copy(), rate.copy()
+    trav2[blk] = True  # freed space
+    rate2[blk] *= rng.uniform(0.3, 1.0, rate2[blk].shape)  # new cover: cheaper
+    repaired = K.grid_dijkstra_decrease(out.copy(), trav2, rate2, lo, hi, 0.2)
+    fresh = K.grid_dijkstra(trav2, src, 0.2, rate2)
+    assert np.array_equal(np.isfinite(repaired), np.isfinite(fresh))
+    fin = np.isfinite(fresh)
+    np.testing.assert_allclose(repaired[fin], fresh[fin], rtol=1e-12)
+    assert np.any(repaired[fin] < out[fin] - 1e-9)
+
+
+def test_repaired_field_never_exceeds_a_rebuilt_one():
+    """Admissibility of the repaired goal field: below the field rebuilt on the new map."""
+    cfg = config(HeuristicKind.OBSTACLE_AWARE)
+    m0 = make_map([BOX])
+    graph, _ = make_graph(m0, START, GOAL, cfg)
+    lpa = LPAStar(graph)
+    lpa.compute()
+    m1 = make_map([BOX, (np.array([1.6, 1.8, -1.0]), np.array([2.0, 2.2, 0.0]))])
+    lpa.update_map(m1)
+    m2 = make_map([(np.array([1.6, 1.8, -1.0]), np.array([2.0, 2.2, 0.0]))])  # wall removed
+    lpa.update_map(m2)
+    for m in (m1, m2):
+        fresh = build_heuristic(m, graph.goal, HeuristicKind.OBSTACLE_AWARE, cfg.cost, 1.0)
+        fin = np.isfinite(fresh.field)
+        assert np.all(np.isfinite(graph.field[fin]))
+        assert np.all(graph.field[fin] <= fresh.field[fin] + 1e-9)
+    assert_replan_matches_fresh(lpa, graph, m2, cfg, fewer=False)
 
 
 def test_lpastar_follows_in_place_map_updates_and_the_policy_sees_them():
@@ -65,14 +172,7 @@ def test_lpastar_follows_in_place_map_updates_and_the_policy_sees_them():
     from guidance.planner import ReplanPolicy, ReplanReason
     from guidance.planner.follow import voxel_box_ned
 
-    cfg = PlannerConfig(
-        limits=Limits(v_max=1.0, a_max=1.0),
-        cost=CoverCost(rho_c=9.0, d_thr=0.6),
-        heuristic=HeuristicKind.EUCLIDEAN,
-        epsilon=1.0,
-        goal_tol_p=0.2,
-        **SLAB,
-    )
+    cfg = config(HeuristicKind.EUCLIDEAN)
     m = make_map([BOX])
     graph, _ = make_graph(m, START, GOAL, cfg)
     lpa = LPAStar(graph)
@@ -91,3 +191,24 @@ def test_lpastar_follows_in_place_map_updates_and_the_policy_sees_them():
     re = lpa.compute()
     fresh = astar(make_graph(m, START, GOAL, cfg)[0])
     assert re.cost == pytest.approx(fresh.cost, rel=1e-9)
+
+
+def test_cached_edges_match_a_fresh_evaluation_after_changes():
+    """The edge cache keeps only rows the map change cannot have touched: each cached row
+    equals the kernel's evaluation on the new map (after an addition, then a removal)."""
+    cfg = config(HeuristicKind.OBSTACLE_AWARE)
+    m0 = make_map([BOX])
+    graph, _ = make_graph(m0, START, GOAL, cfg)
+    lpa = LPAStar(graph)
+    traj = finish(graph, lpa.compute()).trajectory
+    side = box_at(traj, 0.4, offset=(0.0, 0.5), half=0.1)
+    for boxes in ([BOX, side], [BOX]):
+        lpa.update_map(make_map(boxes))
+        crow, CK, CC, CG, _ = lpa.C
+        assert len(crow) > 0
+        for u, r in crow.items():
+            valid, keys, cost, _, _, _, isg = graph.expand(u)
+            assert np.array_equal(np.where(valid, keys, -1), CK[r])
+            assert np.array_equal(np.where(valid, cost, 0.0), np.where(CK[r] >= 0, CC[r], 0.0))
+            assert np.array_equal(isg[valid], CG[r][valid])
+        lpa.compute()
