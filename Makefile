@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 PY := $(VENV)/bin/python
 
-.PHONY: test demo bench lint clean
+.PHONY: test demo bench lint clean clean-numba sitl
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -26,3 +26,11 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# Numba's disk cache tracks only each function's own file: drop it after editing kernels.
+clean-numba:
+	find guidance sitl protocol -name '*.nbi' -o -name '*.nbc' | xargs -r rm -f
+
+sitl: $(STAMP)
+	$(VENV)/bin/tacguide sitl --world lwall_cage --mavlink udpout:127.0.0.1:14550 \
+	    --mavlink udpin:127.0.0.1:14540 --mocap udpout:127.0.0.1:51001

@@ -40,9 +40,10 @@ from scipy.sparse.linalg import splu
 
 from guidance.errors import GuidanceError, InvalidInputError, SolverError
 from guidance.fmpc import MpcProblem, MpcSolution, SolveStatus
+from guidance.fmpc.reference import clarabel_form
 from guidance.validate import as_array
 
-BIG = 1e20  # finite stand-in for an infinite bound (DAQP, Clarabel row selection)
+BIG = 1e20  # finite stand-in for an infinite bound (DAQP)
 
 
 class QpBackend(Enum):
@@ -156,21 +157,11 @@ class _Clarabel:
     def __init__(self, owner: ExactMPC) -> None:
         self.owner, self.solver, self.key = owner, None, None
 
-    def _data(self, qp):
-        eq = qp.l == qp.u
-        up = ~eq & (qp.u < BIG)
-        lo = ~eq & (qp.l > -BIG)
-        A = sp.csr_matrix(qp.A)
-        Acl = sp.vstack([A[eq], A[up], -A[lo]], format="csc")
-        Acl.sort_indices()
-        b = np.concatenate([qp.u[eq], qp.u[up], -qp.l[lo]])
-        return _triu(qp.P), Acl, b, (int(eq.sum()), int(up.sum() + lo.sum()), eq.tobytes(),
-                                    up.tobytes(), lo.tobytes())
-
     def solve(self, qp):
         import clarabel
 
-        P, A, b, key = self._data(qp)
+        form = clarabel_form(qp)
+        P, A, b, key = form.P, form.A, form.b, form.key
         t0 = time.perf_counter()
         if (self.solver is not None and key == self.key and _same_pattern(P, self.P)
                 and _same_pattern(A, self.A)):
@@ -181,9 +172,8 @@ class _Clarabel:
             s.presolve_enable = False  # keep row structure fixed so update() stays allowed
             s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = self.owner.eps
             s.max_iter = min(self.owner.max_iter, 500)
-            cones = [clarabel.ZeroConeT(key[0]), clarabel.NonnegativeConeT(key[1])]
             t0 = time.perf_counter()
-            self.solver = clarabel.DefaultSolver(P, qp.q, A, b, cones, s)
+            self.solver = clarabel.DefaultSolver(P, qp.q, A, b, form.cones(), s)
         self.P, self.A, self.key = P, A, key
         r = self.solver.solve()
         seconds = time.perf_counter() - t0
