@@ -1,4 +1,6 @@
-"""Run every benchmark module (``benchmarks/bench_*.py``) in turn: ``python -m benchmarks.run [NAME ...]``.
+"""Run every benchmark module (``benchmarks/bench_*.py``) in turn.
+
+Usage: ``python -m benchmarks.run [NAME ...]``.
 
 Each module exposes ``main(argv) -> int``; results go to ``benchmarks/results/`` as JSON and PNG.
 """
@@ -14,8 +16,11 @@ import benchmarks
 
 
 def available() -> list[str]:
-    return sorted(m.name[len("bench_"):] for m in pkgutil.iter_modules(benchmarks.__path__)
-                  if m.name.startswith("bench_"))
+    return sorted(
+        m.name[len("bench_") :]
+        for m in pkgutil.iter_modules(benchmarks.__path__)
+        if m.name.startswith("bench_")
+    )
 
 
 def run(names: list[str]) -> int:

@@ -3,7 +3,8 @@
 Thesis chapter 3, sections 3.3 and 3.4.
 
 Symbols (thesis -> code)
-    x  (3.9)   state [r_A (NED, m), phi, theta, psi (rad, 3-2-1), v_A (FRD, m/s), omega (FRD, rad/s)]
+    x  (3.9)   state [r_A (NED, m), phi, theta, psi (rad, 3-2-1), v_A (FRD, m/s),
+               omega (FRD, rad/s)]
     u  (3.10)  input [u1 (N, body z force; negative is upward thrust), u2, u3, u4 (N m)]
     x_e, u_e (3.21)-(3.22)  hover equilibrium: x_e = [0, 0, -z_e, 0...], u_e = [-m g, 0, 0, 0]
     A, B (3.23)  continuous Jacobians at hover
@@ -56,7 +57,9 @@ class VehicleParams:
         positive("g", self.g)
         inertia = as_array("inertia", self.inertia, (3,))
         if np.any(inertia <= 0):
-            raise InvalidInputError(f"inertia: every principal moment must be > 0, got {tuple(inertia)}")
+            raise InvalidInputError(
+                f"inertia: every principal moment must be > 0, got {tuple(inertia)}"
+            )
         object.__setattr__(self, "inertia", tuple(float(v) for v in inertia))
 
     @property

@@ -15,9 +15,13 @@ def as_array(name: str, value, shape: tuple[int | None, ...] | None = None) -> n
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name}: expected a numeric array, got {type(value).__name__}") from exc
+        raise InvalidInputError(
+            f"{name}: expected a numeric array, got {type(value).__name__}"
+        ) from exc
     if shape is not None:
-        if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        if arr.ndim != len(shape) or any(
+            s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
+        ):
             want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
             raise InvalidInputError(f"{name}: expected shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):

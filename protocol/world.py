@@ -152,14 +152,18 @@ def parse_world(data: dict, source: str = "<world>") -> World:
         raise WorldError(f"{source}: the top level must be a JSON object")
     unknown = set(data) - _TOP_KEYS
     if unknown:
-        raise WorldError(f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}")
+        raise WorldError(
+            f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}"
+        )
     if "bounds" not in data:
         raise WorldError(f"{source}: missing 'bounds' (the flight volume)")
     bounds = _box(f"{source}: bounds", data["bounds"], "bounds")
     obstacles = data.get("obstacles", [])
     if not isinstance(obstacles, list):
         raise WorldError(f"{source}: 'obstacles' must be a list")
-    boxes = tuple(_box(f"{source}: obstacles[{i}]", o, f"obstacle{i}") for i, o in enumerate(obstacles))
+    boxes = tuple(
+        _box(f"{source}: obstacles[{i}]", o, f"obstacle{i}") for i, o in enumerate(obstacles)
+    )
     start = _vec3(f"{source}: start", data["start"]) if "start" in data else None
     goals_raw = data.get("goals", {})
     if not isinstance(goals_raw, dict):
@@ -195,9 +199,14 @@ def load_world(path_or_name: str | Path) -> World:
         shipped = resources.files("protocol") / "worlds" / f"{path.name}.json"
         if shipped.is_file():
             return parse_world(json.loads(shipped.read_text()), f"{path.name}.json")
-        names = sorted(p.name[:-5] for p in (resources.files("protocol") / "worlds").iterdir()
-                       if p.name.endswith(".json"))
-        raise WorldError(f"no world file {str(path)!r} and no shipped world of that name; shipped: {names}")
+        names = sorted(
+            p.name[:-5]
+            for p in (resources.files("protocol") / "worlds").iterdir()
+            if p.name.endswith(".json")
+        )
+        raise WorldError(
+            f"no world file {str(path)!r} and no shipped world of that name; shipped: {names}"
+        )
     try:
         text = path.read_text()
     except OSError as exc:
@@ -205,10 +214,15 @@ def load_world(path_or_name: str | Path) -> World:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise WorldError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+        raise WorldError(
+            f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
+        ) from None
     return parse_world(data, str(path))
 
 
 def shipped_worlds() -> list[str]:
-    return sorted(p.name[:-5] for p in (resources.files("protocol") / "worlds").iterdir()
-                  if p.name.endswith(".json"))
+    return sorted(
+        p.name[:-5]
+        for p in (resources.files("protocol") / "worlds").iterdir()
+        if p.name.endswith(".json")
+    )

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="run benchmarks side by side and write benchmarks/results/",
-                       description="Run benchmarks (fmpc, sitl, corridor, planner); all by default.")
+    p = sub.add_parser(
+        "bench",
+        help="run benchmarks side by side and write benchmarks/results/",
+        description="Run benchmarks (fmpc, sitl, corridor, planner); all by default.",
+    )
     p.add_argument("names", nargs="*", metavar="NAME", help="benchmark names; default: all")
     p.set_defaults(func=_run)
 

@@ -36,7 +36,10 @@ def test_lwall_blocks_the_straight_line_to_the_hidden_goal():
         ({"bounds": {"min": [0, 0, 0], "max": [1, 1]}}, "bounds.max"),
         ({"bounds": {"min": [0, 0, 0], "max": [1, 1, 1]}, "obstacels": []}, "unknown key"),
         ({"bounds": {"min": [2, 0, 0], "max": [1, 1, 1]}}, "exceeds"),
-        ({"bounds": {"min": [0, 0, 0], "max": [1, 1, 1]}, "start": [5, 5, 5]}, "outside the bounds"),
+        (
+            {"bounds": {"min": [0, 0, 0], "max": [1, 1, 1]}, "start": [5, 5, 5]},
+            "outside the bounds",
+        ),
         ({"bounds": {"min": [0, 0, 0], "max": [1, 1, 1]}, "mocap": {"axes": "XYZ"}}, "mocap.axes"),
     ],
 )
