@@ -32,6 +32,7 @@ from numba import njit
 CODE_OK = 0
 CODE_CONVERGED = 1
 CODE_FAILED = 2  # a factorisation failed or a residual went non-finite
+CODE_POOR_START = 3  # the initial residual exceeded the caller's limit: no step was taken
 
 
 @njit(cache=True)

@@ -27,6 +27,7 @@ from guidance.fmpc.kernels import (
     CODE_CONVERGED,
     CODE_FAILED,
     CODE_OK,
+    CODE_POOR_START,
     add_barrier_gradient,
     add_soft_gradient,
     form_phi,
@@ -68,12 +69,14 @@ def max_feasible_step(s, ds, fnnz):
 @njit(cache=True)
 def newton_solve(Y, nu, Hc, Hidx, Hval, Hnnz, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx,
                  sval, snnz, sh, weight, rho, kappas, budgets, tol, feas_tol, alpha, beta, ws,
-                 stats):
-    """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||] at the end.
+                 stats, start_limit):
+    """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||, ||r_start||] at the end.
 
     The first step of a solve whose start misses the dynamics by more than ``feas_tol`` is a
     restoration step (module docstring); it counts as an iteration. A non-finite residual or a
-    failed factorisation ends the solve with CODE_FAILED.
+    failed factorisation ends the solve with CODE_FAILED. ``||r_start||`` is ||r|| at the
+    initial iterate (first kappa); when it exceeds ``start_limit`` the solve stops before any
+    step with CODE_POOR_START (the caller restarts from a cold start; ``solver``).
     """
     (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, a, dY,
      dnu) = ws
@@ -94,6 +97,14 @@ def newton_solve(Y, nu, Hc, Hidx, Hval, Hnnz, gc, G, Gi, Gj, Gv, w, fidx, fval, 
             norm0 = np.sqrt(nd + np_)
             if not np.isfinite(norm0):
                 break  # reported as a failure below
+            if iterations == 0 and level == 0:
+                stats[4] = norm0
+                if norm0 > start_limit:
+                    stats[0] = CODE_POOR_START
+                    stats[1] = 0
+                    stats[2] = np.sqrt(nd)
+                    stats[3] = np.sqrt(np_)
+                    return
             if norm0 <= tol:
                 if last:
                     code = CODE_CONVERGED

@@ -29,6 +29,21 @@ Departures from the thesis
       next Newton steps start (nearly) feasible, where full steps are the rule.
     - Optional ``warm_decades``: a short kappa continuation inside the same budget on warm
       solves (off by default, so kappa stays fixed as in the thesis).
+    - Restart on a poor warm start (not in the thesis): the thesis continues kappa only on the
+      first solve. After a large change (a reference jump, a disturbance, new constraints) the
+      shifted plan lies against the walls of the old optimum; at a fixed small kappa the
+      iterates then crawl (steps of 1-6 % for ten or more ticks, a plan off the dynamics, u_0
+      off the exact MPC's by up to 5 in the benchmark). Continuing kappa from the shifted plan
+      does not help (its slacks are ~kappa / lambda small and a barrier Newton step can only
+      about double a slack). So a warm solve whose initial ||r|| exceeds ``restart_ratio``
+      times the previous warm solve's (and ``restart_floor`` times the last cold solve's)
+      is treated like a reset: cold start, kappa continued in decades from ``cold_kappa`` with
+      ``restart_iterations`` steps a level, then ``restart_iterations`` ... see
+      ``_restart_schedule``: a bounded, larger budget for that solve only (16 steps at the
+      defaults against the cold start's 30). A solve after an unusable one (INFEASIBLE) is
+      restarted the same way, so that a plant state outside the hard rows recovers. Measured
+      on the benchmark (seeds 0-3, T = 10-50): steady tick-to-tick ratios of the initial
+      residual <= 4.7, reference jumps >= 15.
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation returns status FAILED with the
 warm start (the previous plan shifted) as the plan and drops the warm start.
@@ -43,7 +58,7 @@ import numpy as np
 
 from guidance.errors import InvalidInputError
 from guidance.fmpc import layout
-from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED
+from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED, CODE_POOR_START
 from guidance.fmpc.newton import newton_solve
 from guidance.fmpc.problem import MpcProblem
 from guidance.fmpc.solution import MpcSolution, SolveStatus
@@ -70,6 +85,9 @@ class FastMpcSettings:
     warm_decades: int
     interior_margin: float
     sweeps: int
+    restart_ratio: float
+    restart_floor: float
+    restart_iterations: int
 
 
 class FastMPC:
@@ -87,17 +105,24 @@ class FastMPC:
                      which helps after large reference jumps); 0 (default): kappa fixed
     interior_margin  distance inside a violated hard row where the initial iterate is put
     sweeps           cyclic projection sweeps per stage for that
+    restart_ratio    a warm start whose ||r|| exceeds this times the previous warm solve's
+                     (and ``restart_floor`` times the last cold solve's) is poor: the solve
+                     restarts cold with the short continuation (module docstring); inf: never
+    restart_iterations  Newton steps per kappa level above kappa in that restart (1 at kappa)
     """
 
     def __init__(self, problem: MpcProblem, kappa: float = 1e-3, iterations: int = 5, *,
                  tol: float = 1e-9, feas_tol: float = 1e-6, alpha: float = 0.01,
                  beta: float = 0.5, cold_kappa: float = 100.0, cold_iterations: int = 5,
-                 warm_decades: int = 0, interior_margin: float = 1e-3, sweeps: int = 50) -> None:
+                 warm_decades: int = 0, interior_margin: float = 1e-3, sweeps: int = 50,
+                 restart_ratio: float = 8.0, restart_floor: float = 1e-2,
+                 restart_iterations: int = 3) -> None:
         if not isinstance(problem, MpcProblem):
             raise InvalidInputError(
                 f"problem: expected an MpcProblem, got {type(problem).__name__}")
         for name, value in (("iterations", iterations), ("cold_iterations", cold_iterations),
-                            ("sweeps", sweeps), ("warm_decades", warm_decades)):
+                            ("sweeps", sweeps), ("warm_decades", warm_decades),
+                            ("restart_iterations", restart_iterations)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
                 raise InvalidInputError(f"{name}: expected an integer >= 0, got {value!r}")
         if not 0.0 < alpha < 0.5:
@@ -109,7 +134,10 @@ class FastMPC:
             feas_tol=positive("feas_tol", feas_tol), alpha=float(alpha), beta=float(beta),
             cold_kappa=positive("cold_kappa", cold_kappa), cold_iterations=int(cold_iterations),
             warm_decades=int(warm_decades),
-            interior_margin=positive("interior_margin", interior_margin), sweeps=int(sweeps))
+            interior_margin=positive("interior_margin", interior_margin), sweeps=int(sweeps),
+            restart_ratio=positive("restart_ratio", restart_ratio),
+            restart_floor=positive("restart_floor", restart_floor),
+            restart_iterations=int(restart_iterations))
         if warm_decades and warm_decades >= iterations:
             raise InvalidInputError(
                 f"warm_decades: expected < iterations = {iterations}, got {warm_decades}")
@@ -127,9 +155,17 @@ class FastMPC:
         self._cold_schedule = (np.array(levels + [s.kappa]),
                                np.array([s.cold_iterations] * len(levels) + [s.iterations],
                                         dtype=np.int64))
+        # Restart after a poor warm start: restart_iterations steps at each decade from
+        # cold_kappa down to kappa 10, then one at kappa (the next warm solves continue there).
+        self._restart_schedule = (self._cold_schedule[0],
+                                  np.array([s.restart_iterations] * len(levels) + [1],
+                                           dtype=np.int64))
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
+        self._restart = False  # the previous solve was unusable: restart the next one
+        self._norm_warm = np.inf  # ||r|| at the previous warm solve's start
+        self._norm_cold = 0.0  # ||r|| at the last cold solve's start
         # Load the warm-start kernel now (numba's cache loads lazily: a few ms on first call).
         Gi, Gj, Gv = self._G
         shift_plan(self._Y.copy(), self._nu.copy(), Gi, Gj, Gv, self._w, np.zeros(problem.n))
@@ -169,7 +205,7 @@ class FastMPC:
         if old is None:
             self._Y = np.zeros((T + 1, nz))
             self._nu = np.zeros((T, n))
-            self._stats = np.zeros(4)
+            self._stats = np.zeros(5)
         if old is None or getattr(self, "_ws_rows", None) != (L, Ls):
             self._ws_rows = (L, Ls)
             self._ws = (
@@ -191,12 +227,22 @@ class FastMPC:
         """Drop the warm start: the next solve starts cold (with kappa continuation)."""
         self._warm = False
 
+    def _newton(self, Y, nu, h, kappas, budgets, start_limit) -> None:
+        """One run of ``newton_solve`` on the loaded data; the outcome is in ``self._stats``."""
+        s, hard, soft = self.settings, self._hard, self._soft
+        Gi, Gj, Gv = self._G
+        newton_solve(Y, nu, self._Hc, *self._H_rows, self._gc, self._Gd, Gi, Gj, Gv, self._w,
+                     hard.idx, hard.val, hard.nnz, h, soft.idx, soft.val, soft.nnz, soft.h,
+                     self._weight, self._rho, kappas, budgets, s.tol, s.feas_tol, s.alpha, s.beta,
+                     self._ws, self._stats, start_limit)
+
     def warm_start(self, x0) -> tuple[np.ndarray, np.ndarray] | None:
         """The (u, x) the next solve from x0 would start from before the pull inside, or None.
 
-        None after ``reset``, before the first solve and after a FAILED solve (cold start).
+        None after ``reset``, before the first solve and after a FAILED or unusable solve (the
+        next solve starts cold).
         """
-        if not self._warm:
+        if not self._warm or self._restart:
             return None
         x0 = self._check_x0(x0)
         Y, nu = self._Y.copy(), self._nu.copy()
@@ -225,22 +271,38 @@ class FastMPC:
         p, s = self.problem, self.settings
         Y, nu = self._Y, self._nu
         Gi, Gj, Gv = self._G
-        if self._warm:
+        hard, soft = self._hard, self._soft
+        h = self._h_work
+        stats = self._stats
+        start_limit = np.inf
+        if self._warm and not self._restart:
             shift_plan(Y, nu, Gi, Gj, Gv, self._w, x0)
             kappas, budgets = self._warm_schedule
+            start_limit = max(s.restart_ratio * self._norm_warm, s.restart_floor * self._norm_cold)
+        elif self._warm:
+            cold_start(Y, nu, x0, p.u_ref)
+            kappas, budgets = self._restart_schedule
         else:
             cold_start(Y, nu, x0, p.u_ref)
             kappas, budgets = self._cold_schedule
         Y_start = Y.copy()
-        hard, soft = self._hard, self._soft
-        h = self._h_work
         h[:] = hard.h
         relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
-        stats = self._stats
-        newton_solve(Y, nu, self._Hc, *self._H_rows, self._gc, self._Gd, Gi, Gj, Gv, self._w,
-                     hard.idx, hard.val, hard.nnz, h, soft.idx, soft.val, soft.nnz, soft.h,
-                     self._weight, self._rho, kappas, budgets, s.tol, s.feas_tol, s.alpha, s.beta,
-                     self._ws, stats)
+        self._newton(Y, nu, h, kappas, budgets, start_limit)
+        if int(stats[0]) == CODE_POOR_START:
+            # A poor warm start (module docstring): restart cold with the short continuation.
+            cold_start(Y, nu, x0, p.u_ref)
+            Y_start = Y.copy()
+            kappas, budgets = self._restart_schedule
+            h[:] = hard.h
+            relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin,
+                                  s.sweeps)
+            self._newton(Y, nu, h, kappas, budgets, np.inf)
+        if kappas is self._warm_schedule[0]:
+            self._norm_warm = float(stats[4])
+        else:
+            self._norm_cold = float(stats[4])
+            self._norm_warm = np.inf
         code = int(stats[0])
         n, T = p.n, p.T
         if code == CODE_FAILED:
@@ -255,6 +317,7 @@ class FastMPC:
                 status = SolveStatus.SOLVED
             else:
                 status = SolveStatus.ITERATION_LIMIT
+        self._restart = not status.usable
         return MpcSolution(
             u=Y[:T, n:].copy(), x=Y[1:, :n].copy(), status=status, iterations=int(stats[1]),
             residual_primal=float(stats[3]), residual_dual=float(stats[2]),

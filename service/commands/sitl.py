@@ -2,6 +2,8 @@
 
     tacguide sitl --world FILE --mavlink URL [--mavlink URL ...] [--mocap udpout:HOST:PORT]
                   [--speed X] [--vehicle f450] [--signing-key FILE] [--duration S]
+                  [--link-loss P --link-latency S --link-jitter S] [--mocap-loss P ...]
+                  [--wind N,E,D --gust M/S] [--seed N]
 """
 
 from __future__ import annotations
@@ -35,6 +37,26 @@ def register(sub) -> None:
                    "signed and replayed messages are then dropped")
     p.add_argument("--duration", type=float, metavar="S",
                    help="stop after this many simulated seconds (default: run until stopped)")
+    faults = p.add_argument_group("fault injection (seeded, for tests)")
+    faults.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+                        help="probability 0..1 that a MAVLink datagram is dropped, each way")
+    faults.add_argument("--link-latency", type=float, default=0.0, metavar="S",
+                        help="fixed MAVLink delay in seconds, each way")
+    faults.add_argument("--link-jitter", type=float, default=0.0, metavar="S",
+                        help="extra MAVLink delay uniform in [0, S] seconds (may reorder)")
+    faults.add_argument("--mocap-rate", type=float, default=100.0, metavar="HZ",
+                        help="Vicon frame rate (default 100)")
+    faults.add_argument("--mocap-loss", type=float, default=0.0, metavar="P",
+                        help="probability 0..1 that a Vicon frame is dropped")
+    faults.add_argument("--mocap-latency", type=float, default=0.005, metavar="S",
+                        help="Vicon delay in seconds (default 0.005)")
+    faults.add_argument("--mocap-noise", type=float, default=0.0005, metavar="M",
+                        help="Vicon position noise, standard deviation per axis in metres")
+    faults.add_argument("--wind", default="0,0,0", metavar="N,E,D",
+                        help="steady wind in NED m/s (the direction the air moves towards)")
+    faults.add_argument("--gust", type=float, default=0.0, metavar="M/S",
+                        help="gust standard deviation per axis, m/s")
+    faults.add_argument("--seed", type=int, default=0, help="seed of every random fault")
     p.set_defaults(func=_run)
 
 
@@ -59,8 +81,10 @@ def _run(args) -> int:
         signing = None
         if args.signing_key:
             signing = SigningSetup(load_signing_key(args.signing_key), time.time())
-        sim = Simulator(world, vehicle=args.vehicle, signing=signing)
-    except (UrlError, WorldError, MavlinkError, VehicleParamsError) as exc:
+        link_faults, mocap_cfg, wind = _faults(args)
+        sim = Simulator(world, vehicle=args.vehicle, signing=signing, link_faults=link_faults,
+                        mocap=mocap_cfg, wind=wind, seed=args.seed)
+    except (UrlError, WorldError, MavlinkError, VehicleParamsError, ValueError) as exc:
         return fail(str(exc))
     print(f"tacguide sitl: world {world.name}, vehicle {args.vehicle}, MAVLink "
           f"{', '.join(map(str, links))}" + (f", mocap {mocap}" if mocap else "") +
@@ -72,6 +96,39 @@ def _run(args) -> int:
     print(f"tacguide sitl: stopped at t={summary.sim_time:.2f} s (wall {summary.wall_time:.2f} s,"
           f" rx {summary.received}, tx {summary.sent}, mocap {summary.mocap_sent})", flush=True)
     return 0
+
+
+def _faults(args):
+    """The fault options as the simulator's configuration; ValueError names the option."""
+    import numpy as np
+
+    from sitl.environment import Wind
+    from sitl.faults import FaultConfig
+    from sitl.mocap import MocapConfig
+
+    def config(prefix, loss, latency, jitter=0.0):
+        try:
+            return FaultConfig(loss=loss, latency_s=latency, jitter_s=jitter)
+        except ValueError as exc:
+            raise ValueError(f"--{prefix}-loss/--{prefix}-latency: {exc}") from None
+
+    link = config("link", args.link_loss, args.link_latency, args.link_jitter)
+    if not args.mocap_rate > 0 or not args.mocap_noise >= 0:
+        raise ValueError("--mocap-rate must be > 0 and --mocap-noise >= 0")
+    mocap = MocapConfig(rate_hz=args.mocap_rate, pos_noise_m=args.mocap_noise,
+                        faults=config("mocap", args.mocap_loss, args.mocap_latency))
+    try:
+        steady = np.array([float(v) for v in args.wind.split(",")])
+    except ValueError:
+        steady = np.array([])
+    if steady.shape != (3,) or not np.all(np.isfinite(steady)):
+        raise ValueError(f"--wind {args.wind!r}: expected three numbers N,E,D in m/s")
+    if not args.gust >= 0:
+        raise ValueError(f"--gust {args.gust}: expected a standard deviation >= 0 in m/s")
+    wind = None
+    if np.any(steady != 0) or args.gust > 0:
+        wind = Wind(steady_ned=steady, gust_std=np.full(3, args.gust), seed=args.seed)
+    return (None if link.perfect else link), mocap, wind
 
 
 async def _serve(sim, links, mocap, speed, duration):

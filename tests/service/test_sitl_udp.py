@@ -260,6 +260,12 @@ def test_cli_help_lists_the_options(capsys):
      "--speed"),
     (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:14550", "--signing-key",
       "/nonexistent/key"], "signing key file"),
+    (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:14550", "--link-loss", "1.5"],
+     "--link-loss"),
+    (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:14550", "--wind", "1,2"],
+     "--wind"),
+    (["--world", "lwall_cage", "--mavlink", "udpout:127.0.0.1:14550", "--gust", "-1"],
+     "--gust"),
 ])
 def test_cli_bad_input_gives_one_line_errors(argv, words, capsys):
     assert cli_main(["sitl", *argv]) == 2
@@ -353,3 +359,38 @@ def test_cli_port_in_use_gives_a_one_line_error(capsys):
                          "--duration", "1"]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"tacguide: error: {url}: cannot open a UDP socket (Address already in use)"
+
+
+@pytest.mark.network
+def test_cli_link_loss_drops_every_datagram_and_no_loss_delivers_them():
+    """--link-loss 1 on a udpout link: the listening peer hears nothing; with 0 it hears the
+    vehicle's heartbeat (the fault sits on the real socket path, not in a test double)."""
+    import socket
+
+    def heard(extra):
+        rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        rx.bind(("127.0.0.1", 0))
+        rx.settimeout(0.2)
+        port = rx.getsockname()[1]
+        cmd = [sys.executable, "-m", "service.cli", "sitl", "--world", "lwall_cage", "--mavlink",
+               f"udpout:127.0.0.1:{port}", "--speed", "4", "--duration", "2", *extra]
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        count, deadline = 0, time.monotonic() + 45
+        try:
+            while proc.poll() is None and time.monotonic() < deadline:
+                try:
+                    rx.recv(4096)
+                    count += 1
+                except TimeoutError:
+                    pass
+            proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate(timeout=10)
+            rx.close()
+        assert proc.returncode == 0
+        return count
+
+    assert heard(["--link-loss", "1"]) == 0
+    assert heard([]) > 0
