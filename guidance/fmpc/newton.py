@@ -85,6 +85,7 @@ def newton_solve(Y, nu, Hc, Hidx, Hval, Hnnz, gc, G, Gi, Gj, Gv, w, fidx, fval, 
     zero_ss = np.zeros_like(ss)
     iterations = 0
     code = CODE_OK
+    stats[4] = np.nan  # unknown until the first residual is evaluated
     for level in range(kappas.shape[0]):
         kappa = kappas[level]
         last = level == kappas.shape[0] - 1

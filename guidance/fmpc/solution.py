@@ -38,10 +38,14 @@ class MpcSolution:
     """A plan: u (T, m) = u_0..u_{T-1}, x (T, n) = predicted x_1..x_T.
 
     residual_primal, residual_dual  2-norms of r_p (2.27) and r~_d (2.42) at the returned iterate
-    iterations                      Newton steps taken (continuation steps included)
+    iterations                      Newton steps taken (continuation steps and those of a redone
+                                    warm solve included)
     solve_time                      s, wall time of ``FastMPC.solve`` (perf_counter)
     n_relaxed                       hard rows whose right-hand side was moved to start inside them
     kappa                           the barrier weight of the returned iterate
+    restarted                       the warm start was judged poor (a large initial residual, or
+                                    the previous solve unusable) and the solve restarted cold with
+                                    the short kappa continuation (``FastMPC``, module docstring)
     """
 
     u: np.ndarray
@@ -53,3 +57,4 @@ class MpcSolution:
     solve_time: float
     n_relaxed: int = 0
     kappa: float = 0.0
+    restarted: bool = False

@@ -29,21 +29,24 @@ Departures from the thesis
       next Newton steps start (nearly) feasible, where full steps are the rule.
     - Optional ``warm_decades``: a short kappa continuation inside the same budget on warm
       solves (off by default, so kappa stays fixed as in the thesis).
-    - Restart on a poor warm start (not in the thesis): the thesis continues kappa only on the
-      first solve. After a large change (a reference jump, a disturbance, new constraints) the
-      shifted plan lies against the walls of the old optimum; at a fixed small kappa the
-      iterates then crawl (steps of 1-6 % for ten or more ticks, a plan off the dynamics, u_0
-      off the exact MPC's by up to 5 in the benchmark). Continuing kappa from the shifted plan
-      does not help (its slacks are ~kappa / lambda small and a barrier Newton step can only
-      about double a slack). So a warm solve whose initial ||r|| exceeds ``restart_ratio``
-      times the previous warm solve's (and ``restart_floor`` times the last cold solve's)
-      is treated like a reset: cold start, kappa continued in decades from ``cold_kappa`` with
-      ``restart_iterations`` steps a level, then ``restart_iterations`` ... see
-      ``_restart_schedule``: a bounded, larger budget for that solve only (16 steps at the
-      defaults against the cold start's 30). A solve after an unusable one (INFEASIBLE) is
-      restarted the same way, so that a plant state outside the hard rows recovers. Measured
-      on the benchmark (seeds 0-3, T = 10-50): steady tick-to-tick ratios of the initial
-      residual <= 4.7, reference jumps >= 15.
+    - Restart on a poor warm start (not in the thesis, which continues kappa only on the first
+      solve). After a large change (a reference jump, a disturbance, new constraints) the
+      shifted plan lies against the walls of the old optimum, and at a fixed small kappa the
+      iterates crawl: steps of 1-6 % for ten or more ticks, plans off the dynamics (unusable),
+      u_0 off the exact MPC's by up to 5 (benchmark, seed 0). Continuing kappa from the shifted
+      plan does not help (its slacks are ~kappa / lambda small, and a barrier Newton step about
+      doubles a slack at best). So a warm solve whose initial ||r|| exceeds ``restart_ratio``
+      times the previous warm solve's, and ``restart_floor`` times the last cold solve's, is
+      treated like a reset: cold start, then kappa in decades from ``cold_kappa`` with
+      ``restart_iterations`` steps a level and one step at kappa (16 steps at the defaults
+      against 30 for the first solve), a larger budget for that solve only. A warm solve that
+      ends off the dynamics (||r_p|| > feas_tol, no row relaxed: the crawl was not foreseen)
+      is redone the same way at once, so that tick still gets a usable plan (5 + 16 steps);
+      the solve after an unusable one restarts too, so that a plant state outside the hard
+      rows recovers. The first warm solve after a cold one has no previous value and never
+      restarts. Measured on the benchmark's loops (seeds 0-3, T = 10-50, 100 ticks): the
+      initial residual grows at most 3.2x from one tick to the next in steady flight, and 15x
+      or more at a jump (seed 5: 5.5-6.5x at the jump, up to 6x in its approach at T = 10).
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation returns status FAILED with the
 warm start (the previous plan shifted) as the plan and drops the warm start.
@@ -85,9 +88,21 @@ class FastMpcSettings:
     warm_decades: int
     interior_margin: float
     sweeps: int
+    restart: bool
     restart_ratio: float
     restart_floor: float
     restart_iterations: int
+
+
+def _ratio(name: str, value) -> float:
+    """A ratio > 1 (inf allowed)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{name}: expected a number, got {value!r}") from exc
+    if not v > 1.0:
+        raise InvalidInputError(f"{name}: expected a number > 1 (inf: never), got {value!r}")
+    return v
 
 
 class FastMPC:
@@ -105,6 +120,7 @@ class FastMPC:
                      which helps after large reference jumps); 0 (default): kappa fixed
     interior_margin  distance inside a violated hard row where the initial iterate is put
     sweeps           cyclic projection sweeps per stage for that
+    restart          False: warm solves never restart (the thesis's method; for comparison)
     restart_ratio    a warm start whose ||r|| exceeds this times the previous warm solve's
                      (and ``restart_floor`` times the last cold solve's) is poor: the solve
                      restarts cold with the short continuation (module docstring); inf: never
@@ -115,7 +131,7 @@ class FastMPC:
                  tol: float = 1e-9, feas_tol: float = 1e-6, alpha: float = 0.01,
                  beta: float = 0.5, cold_kappa: float = 100.0, cold_iterations: int = 5,
                  warm_decades: int = 0, interior_margin: float = 1e-3, sweeps: int = 50,
-                 restart_ratio: float = 8.0, restart_floor: float = 1e-2,
+                 restart: bool = True, restart_ratio: float = 4.0, restart_floor: float = 1e-2,
                  restart_iterations: int = 3) -> None:
         if not isinstance(problem, MpcProblem):
             raise InvalidInputError(
@@ -135,7 +151,7 @@ class FastMPC:
             cold_kappa=positive("cold_kappa", cold_kappa), cold_iterations=int(cold_iterations),
             warm_decades=int(warm_decades),
             interior_margin=positive("interior_margin", interior_margin), sweeps=int(sweeps),
-            restart_ratio=positive("restart_ratio", restart_ratio),
+            restart=bool(restart), restart_ratio=_ratio("restart_ratio", restart_ratio),
             restart_floor=positive("restart_floor", restart_floor),
             restart_iterations=int(restart_iterations))
         if warm_decades and warm_decades >= iterations:
@@ -157,7 +173,7 @@ class FastMPC:
                                         dtype=np.int64))
         # Restart after a poor warm start: restart_iterations steps at each decade from
         # cold_kappa down to kappa 10, then one at kappa (the next warm solves continue there).
-        self._restart_schedule = (self._cold_schedule[0],
+        self._restart_schedule = (self._cold_schedule[0].copy(),
                                   np.array([s.restart_iterations] * len(levels) + [1],
                                            dtype=np.int64))
         self.problem: MpcProblem | None = None
@@ -226,6 +242,7 @@ class FastMPC:
     def reset(self) -> None:
         """Drop the warm start: the next solve starts cold (with kappa continuation)."""
         self._warm = False
+        self._restart = False
 
     def _newton(self, Y, nu, h, kappas, budgets, start_limit) -> None:
         """One run of ``newton_solve`` on the loaded data; the outcome is in ``self._stats``."""
@@ -271,25 +288,28 @@ class FastMPC:
         p, s = self.problem, self.settings
         Y, nu = self._Y, self._nu
         Gi, Gj, Gv = self._G
-        hard, soft = self._hard, self._soft
-        h = self._h_work
-        stats = self._stats
+        hard, h, stats = self._hard, self._h_work, self._stats
         start_limit = np.inf
-        if self._warm and not self._restart:
+        warm = self._warm and not self._restart
+        restarted = self._warm and self._restart
+        if warm:
             shift_plan(Y, nu, Gi, Gj, Gv, self._w, x0)
             kappas, budgets = self._warm_schedule
-            start_limit = max(s.restart_ratio * self._norm_warm, s.restart_floor * self._norm_cold)
-        elif self._warm:
-            cold_start(Y, nu, x0, p.u_ref)
-            kappas, budgets = self._restart_schedule
+            if s.restart:
+                start_limit = max(s.restart_ratio * self._norm_warm,
+                                  s.restart_floor * self._norm_cold)
         else:
             cold_start(Y, nu, x0, p.u_ref)
-            kappas, budgets = self._cold_schedule
+            kappas, budgets = self._restart_schedule if restarted else self._cold_schedule
         Y_start = Y.copy()
         h[:] = hard.h
         relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
         self._newton(Y, nu, h, kappas, budgets, start_limit)
-        if int(stats[0]) == CODE_POOR_START:
+        crawled = s.restart and warm and relaxed == 0 and int(stats[0]) != CODE_FAILED and \
+            not stats[3] <= s.feas_tol
+        spent = 0  # Newton steps of a warm solve that is redone
+        if int(stats[0]) == CODE_POOR_START or crawled:
+            warm, restarted, spent = False, True, int(stats[1])
             # A poor warm start (module docstring): restart cold with the short continuation.
             cold_start(Y, nu, x0, p.u_ref)
             Y_start = Y.copy()
@@ -298,7 +318,7 @@ class FastMPC:
             relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin,
                                   s.sweeps)
             self._newton(Y, nu, h, kappas, budgets, np.inf)
-        if kappas is self._warm_schedule[0]:
+        if warm:
             self._norm_warm = float(stats[4])
         else:
             self._norm_cold = float(stats[4])
@@ -317,8 +337,9 @@ class FastMPC:
                 status = SolveStatus.SOLVED
             else:
                 status = SolveStatus.ITERATION_LIMIT
-        self._restart = not status.usable
+        self._restart = s.restart and not status.usable
         return MpcSolution(
-            u=Y[:T, n:].copy(), x=Y[1:, :n].copy(), status=status, iterations=int(stats[1]),
+            u=Y[:T, n:].copy(), x=Y[1:, :n].copy(), status=status, iterations=spent + int(stats[1]),
             residual_primal=float(stats[3]), residual_dual=float(stats[2]),
-            solve_time=perf_counter() - t_start, n_relaxed=int(relaxed), kappa=float(kappas[-1]))
+            solve_time=perf_counter() - t_start, n_relaxed=int(relaxed), kappa=float(kappas[-1]),
+            restarted=restarted)

@@ -171,7 +171,10 @@ def test_bad_x0_names_the_argument(x0, name):
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [(dict(kappa=0.0), "kappa"), (dict(iterations=-1), "iterations"), (dict(beta=1.5), "beta"),
-     (dict(alpha=0.7), "alpha"), (dict(warm_decades=5), "warm_decades")],
+     (dict(alpha=0.7), "alpha"), (dict(warm_decades=5), "warm_decades"),
+     (dict(restart_ratio=1.0), "restart_ratio"), (dict(restart_ratio="x"), "restart_ratio"),
+     (dict(restart_floor=0.0), "restart_floor"),
+     (dict(restart_iterations=-1), "restart_iterations")],
 )
 def test_bad_settings_name_the_argument(kwargs, name):
     problem, _ = random_quadrotor_problem(1, T=5)
