@@ -1,6 +1,7 @@
 """Run every benchmark module (``benchmarks/bench_*.py``) in turn.
 
-Usage: ``python -m benchmarks.run [NAME ...]``.
+Usage: ``python -m benchmarks.run [NAME ...] [--OPTION ...]``; options after the names go to
+each named benchmark (e.g. ``python -m benchmarks.run fmpc --quick``).
 
 Each module exposes ``main(argv) -> int``; results go to ``benchmarks/results/`` as JSON and PNG.
 """
@@ -23,7 +24,7 @@ def available() -> list[str]:
     )
 
 
-def run(names: list[str]) -> int:
+def run(names: list[str], options: list[str] | None = None) -> int:
     status = 0
     for name in names:
         if name not in available():
@@ -32,7 +33,7 @@ def run(names: list[str]) -> int:
         print(f"=== bench {name} ===", flush=True)
         t0 = time.perf_counter()
         module = importlib.import_module(f"benchmarks.bench_{name}")
-        rc = int(module.main([]) or 0)
+        rc = int(module.main(list(options or [])) or 0)
         print(f"=== bench {name}: exit {rc}, {time.perf_counter() - t0:.1f} s ===", flush=True)
         status = status or rc
     return status
@@ -40,7 +41,9 @@ def run(names: list[str]) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    return run(argv or available())
+    split = next((i for i, a in enumerate(argv) if a.startswith("-")), len(argv))
+    names, options = argv[:split], argv[split:]
+    return run(names or available(), options)
 
 
 if __name__ == "__main__":
