@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 PY := $(VENV)/bin/python
 
-.PHONY: test demo bench lint clean clean-numba sitl
+.PHONY: test demo bench lint clean clean-numba sitl pictures
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,3 +34,9 @@ clean-numba:
 sitl: $(STAMP)
 	$(VENV)/bin/tacguide sitl --world lwall_cage --mavlink udpout:127.0.0.1:14550 \
 	    --mavlink udpin:127.0.0.1:14540 --mocap udpout:127.0.0.1:51001
+
+# Regenerates the README's pictures in docs/.
+pictures: $(STAMP)
+	$(VENV)/bin/tacguide demo --out docs
+	$(VENV)/bin/tacguide plan --world lwall_cage --goal-name behind --png docs/plan_lwall_behind.png
+	$(VENV)/bin/tacguide corridor --world lwall_cage --position 6.8,3.8,-1 --png docs/corridor_lwall.png
