@@ -1,0 +1,325 @@
+"""GuidanceStack: one tick of the section 6.4 guidance system, sans-I/O (time is a parameter).
+
+Per tick (``tick(x_est, now)``), in this order:
+    plan      on demand (a new goal, ReplanPolicy: map change near the plan, strayed, plan
+              ended away from the goal; a retry after a failure): ``planner.plan`` from the
+              current position and velocity
+    reference the plan's moving reference r_k = Phi(s + k dt), k = 1..T (follow.py) for the
+              FMPC goal term z_goal (4.1)-(4.2); without a plan (or a goal) the hold point
+    region    the corridor around the vehicle (chapter 5), regenerated every
+              ``region_every`` ticks, near the kept region's boundary and after a map change;
+              a failed generation keeps the last good region (5.3, RegionKeeper)
+    cost      TacticalCost: goal tracking of the reference, the cover attraction z_obs
+              (4.3)-(4.4) and the capped pull (4.9) "refine the global trajectory" (6.4)
+    mpc       FastMPC on the region's rows (hard and soft (5.45)-(5.47)) and the limits
+
+Failures are values: a planner failure is status NO_PLAN (the vehicle holds where the plan
+was lost); no region yet, or an unusable solve, is HOLDING with the reason. A tick raises
+InvalidInputError only for malformed input (x_est not (12,) finite, ``now`` not finite).
+
+Departures from the thesis
+    - The thesis's FMPC chases waypoints; here its goal term follows the planner's moving
+      reference (positions only: the goal state has zero velocity, so the q_vel weight damps),
+      with ``track_progress`` so the reference waits for a vehicle the cover pull holds back.
+    - One region for all T stages (the thesis regenerates it periodically too); the MPC's
+      horizon (up to 4 m at 2 m/s) may see past the 2 m local box, which only makes the plan
+      stop at the box face; regenerating every 0.2 s keeps the box ahead of the vehicle.
+    - Arrival: within ``arrive_radius`` of the goal, or once the reference sits at the plan's
+      end, the cover attraction is off; with it the vehicle settled w_obs / (q_pos + w_obs)
+      of the way from the goal to the nearest wall (0.3 m short of "open").
+    - Replanning from a position the planner's conservative voxel clearance calls "in
+      collision" (the corridor lets the centre within the radius + 1 cm of a surface sample,
+      the planner wants half a voxel diagonal more) starts from the current plan point instead.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import replace
+
+import numpy as np
+
+from guidance.corridor import (
+    FailureReason,
+    RegionKeeper,
+    RegionResult,
+    generate_region,
+    stage_constraints,
+)
+from guidance.errors import InvalidInputError
+from guidance.fmpc import FastMPC, MpcProblem, MpcSolution
+from guidance.fmpc.tactical import TacticalCost
+from guidance.model import F450, N_STATE, POS, VEL, VehicleParams, quadrotor_model
+from guidance.obstacle_map import ObstacleMap
+from guidance.planner import PlanResult, PlanStatus, ReplanReason, plan, reference
+from guidance.planner.follow import voxel_box_ned
+from guidance.stack.output import (
+    GuidanceOutput,
+    HoldReason,
+    PlanTrigger,
+    Setpoint,
+    StackStatus,
+    TickTiming,
+)
+from guidance.stack.settings import StackSettings, limit_rows, tracking_weights
+from guidance.validate import as_array
+from protocol.world import World
+
+_TRIGGER = {
+    ReplanReason.MAP_CHANGED_NEAR_PLAN: PlanTrigger.MAP_CHANGED_NEAR_PLAN,
+    ReplanReason.STRAYED: PlanTrigger.STRAYED,
+    ReplanReason.PLAN_ENDED_AWAY_FROM_GOAL: PlanTrigger.PLAN_ENDED_AWAY_FROM_GOAL,
+}
+
+
+class GuidanceStack:
+    """Planner, corridor and fast MPC around one obstacle map.
+
+    obstacles  a World (mapped at 0.1 m, surfaces sampled every 5 cm) or an ObstacleMap
+               (shared: change it through ``update_map`` so the stack hears of it)
+    settings   StackSettings; params: the vehicle (guidance.model.VehicleParams)
+    timer      seconds clock for the per-part timings only (None: no timings); it never
+               changes what the stack does
+    """
+
+    def __init__(self, obstacles: World | ObstacleMap, settings: StackSettings | None = None,
+                 params: VehicleParams = F450, *,
+                 timer: Callable[[], float] | None = time.perf_counter) -> None:
+        s = settings or StackSettings()
+        if not isinstance(s, StackSettings):
+            raise InvalidInputError(f"settings: expected StackSettings, got {type(s).__name__}")
+        if isinstance(obstacles, World):
+            omap = ObstacleMap.from_world(obstacles, resolution=0.1,
+                                          vehicle_radius=s.vehicle_radius, surface_spacing=0.05)
+        elif isinstance(obstacles, ObstacleMap):
+            omap = obstacles
+        else:
+            raise InvalidInputError(
+                f"obstacles: expected a World or an ObstacleMap, got {type(obstacles).__name__}")
+        self.settings, self.omap = s, omap
+        self.model = quadrotor_model(params, s.dt)
+        self._bounds = (np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))
+        self._clock = timer or (lambda: 0.0)
+        Q, Qf, R = tracking_weights(s)
+        self._Q, self._Qf = Q, Qf
+        Fx, Fu, f, state_rows = limit_rows(params, s.max_tilt, s.max_speed, s.max_torque)
+        self._limits = (Fx, Fu, f, Fx[state_rows], f[state_rows])
+        T = s.T
+        self._base = MpcProblem(
+            self.model.Ad, self.model.Bd, Q, R, Qf, T, Fx, Fu, f, Fx[state_rows], f[state_rows],
+            w=self.model.w_bar, x_ref=np.zeros((T, N_STATE)),
+            u_ref=np.tile(self.model.hover_input, (T, 1)),
+            soft_weight=s.soft_weight, soft_rho=s.soft_rho)
+        self._tactical = TacticalCost(Q, Qf, s.tactical_weights(), omap)
+        self._arrival = TacticalCost(Q, Qf, replace(s.tactical_weights(), w_obs=0.0))
+        self._finished = False  # the reference is at the plan's end
+        self._mpc: FastMPC | None = None
+        self._keeper = RegionKeeper()
+        self._rows_problem = self._base  # the base with the kept region's rows
+        self._rows_region: RegionResult | None = None
+        self._ticks = 0
+        self._map_dirty = False
+        self._changes: list[tuple[np.ndarray, np.ndarray]] = []
+        self._previous: MpcSolution | None = None
+        self.goal_ned: np.ndarray | None = None
+        self.hold_ned: np.ndarray | None = None
+        self.plan: PlanResult | None = None
+        self.plan_failure: PlanResult | None = None
+        self._plan_t0 = 0.0
+        self._plan_made = -np.inf
+        self._s_prev = 0.0
+        self._need_plan = False
+
+    @property
+    def region_failure(self) -> RegionResult | None:
+        """The latest failed region generation (for logging; the kept region is in force)."""
+        return self._keeper.last_failure
+
+    # ------------------------------------------------------------------ inputs
+    def set_goal(self, goal_ned, now: float) -> None:
+        """Fly to ``goal_ned`` (3,) NED m; the next tick plans (with the planner on)."""
+        self.goal_ned = as_array("goal_ned", goal_ned, (3,)).copy()
+        _finite_time(now)
+        self.plan, self.plan_failure, self._need_plan = None, None, True
+        self._plan_made = -np.inf
+
+    def update_map(self, points=None, remove_box=None) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Add obstacle points (K, 3) and/or clear a box (lo (3,), hi (3,)) NED m, in the map.
+
+        Returns the changed regions (lo, hi) NED m; the next tick regenerates the region,
+        rebuilds the attraction's tree and lets ReplanPolicy judge the plan against them.
+        """
+        changed = []
+        if points is not None:
+            changed.append(self.omap.add_points(as_array("points", points, (None, 3))))
+        if remove_box is not None:
+            lo = as_array("remove_box[0]", remove_box[0], (3,))
+            hi = as_array("remove_box[1]", remove_box[1], (3,))
+            changed.append(self.omap.remove_points_in_box(lo, hi))
+        boxes = [b for b in (voxel_box_ned(self.omap, c) for c in changed) if b is not None]
+        self._changes += boxes
+        self._map_dirty = self._map_dirty or bool(boxes)
+        return boxes
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, x_est, now: float) -> GuidanceOutput:
+        """One guidance step from the estimated state x_est (12,) at time ``now`` (s)."""
+        x = as_array("x_est", x_est, (N_STATE,))
+        now = _finite_time(now)
+        s, clock = self.settings, self._clock
+        pos = x[POS]
+        if self.hold_ned is None:
+            self.hold_ned = pos.copy()
+        if self._map_dirty:  # the cost holds the map's KD-tree of the time it was made
+            self._tactical = TacticalCost(self._Q, self._Qf, s.tactical_weights(), self.omap)
+        changes, self._changes = self._changes, []
+
+        t0 = clock()
+        trigger = self._maybe_plan(x, now, changes)
+        t1 = clock()
+        ref_ned = self._reference(pos, now)
+        t2 = clock()
+        region, fresh = self._region(pos)
+        t3 = clock()
+        problem = self._problem(region)
+        prev = self._previous.x if self._previous is not None else None
+        cost = self._arrival if self._arriving(pos) else self._tactical
+        problem, _ = cost.apply(problem, x, ref_ned, prev)
+        t4 = clock()
+        if self._mpc is None:
+            self._mpc = FastMPC(problem, iterations=s.mpc_iterations,
+                                restart_iterations=s.mpc_restart_iterations)
+        sol = self._mpc.solve(x, problem)
+        t5 = clock()
+        self._previous = sol if sol.status.usable else None
+        self._map_dirty = False
+        self._ticks += 1
+
+        status, reason = StackStatus.OK, HoldReason.NONE
+        if self.goal_ned is None:
+            status, reason = StackStatus.HOLDING, HoldReason.NO_GOAL
+        elif s.use_planner and self.plan is None:
+            status = StackStatus.NO_PLAN
+        elif region is None:
+            status, reason = StackStatus.HOLDING, HoldReason.NO_REGION
+        elif not sol.status.usable:
+            status, reason = StackStatus.HOLDING, HoldReason.MPC_UNUSABLE
+        x1 = sol.x[0]
+        setpoint = Setpoint(pos_ned=x1[POS].copy(), vel_ned=x1[VEL].copy(),
+                            acc_ned=(x1[VEL] - x[VEL]) / s.dt, yaw=float(x1[5]))
+        arrived = self.goal_ned is not None and \
+            float(np.linalg.norm(pos - self.goal_ned)) <= s.goal_tolerance
+        return GuidanceOutput(
+            now=now, status=status, hold_reason=reason, u=sol.u[0].copy(), x_pred=sol.x,
+            setpoint=setpoint, reference_ned=ref_ned, region=region, region_fresh=fresh,
+            plan=self.plan, plan_failure=self.plan_failure, trigger=trigger, arrived=arrived,
+            solution=sol,
+            timing=TickTiming(plan=t1 - t0, region=t3 - t2, cost=(t2 - t1) + (t4 - t3),
+                              mpc=t5 - t4))
+
+    # ------------------------------------------------------------------ parts
+    def _maybe_plan(self, x: np.ndarray, now: float, changes) -> PlanTrigger:
+        s = self.settings
+        if self.goal_ned is None or not s.use_planner:
+            return PlanTrigger.NONE
+        if self._need_plan:
+            trigger = PlanTrigger.NEW_GOAL
+        elif self.plan is None:  # the last attempt failed
+            if not changes and now - self._plan_made < s.replan.min_interval:
+                return PlanTrigger.NONE
+            trigger = PlanTrigger.RETRY
+        else:
+            d = s.replan.decide(self.plan.trajectory, self._s_prev, x[POS], now, self._plan_made,
+                                changes, self.goal_ned)
+            if not d.replan:
+                return PlanTrigger.NONE
+            trigger = _TRIGGER[d.reason]
+        self._need_plan = False
+        self._plan_from(x, now)
+        return trigger
+
+    def _plan_from(self, x: np.ndarray, now: float) -> None:
+        cfg = self.settings.planner
+        v = x[VEL].copy()
+        speed = float(np.linalg.norm(v))
+        if speed > 0.95 * cfg.limits.v_max:
+            v *= 0.95 * cfg.limits.v_max / speed
+        starts = [x[POS]]
+        if self.plan is not None:  # fallback start: where the current plan has the vehicle
+            p, pv, _ = self.plan.trajectory.sample([self._s_prev])
+            starts.append((p[0], pv[0]))
+        res = None
+        for i, start in enumerate(starts):
+            p0, v0 = (start, v) if i == 0 else start
+            res = plan(self.omap, p0, self.goal_ned, cfg, start_v=v0, now=self._clock)
+            if res.status is not PlanStatus.START_IN_COLLISION:
+                break
+        self._plan_made = now
+        if res.ok:
+            self.plan, self.plan_failure = res, None
+            self._plan_t0, self._s_prev = now, 0.0
+        else:
+            self.plan, self.plan_failure = None, res
+            self.hold_ned = x[POS].copy()
+
+    def _reference(self, pos: np.ndarray, now: float) -> np.ndarray:
+        s = self.settings
+        if self.goal_ned is None or (s.use_planner and self.plan is None):
+            return np.tile(self.hold_ned, (s.T, 1))
+        if not s.use_planner:
+            return np.tile(self.goal_ned, (s.T, 1))
+        ref = reference(self.plan.trajectory, self._plan_t0, now, s.T, s.dt, pos_ned=pos,
+                        track_progress=s.track_progress, s_prev=self._s_prev)
+        self._s_prev, self._finished = ref.plan_time, ref.finished
+        return ref.pos_ned
+
+    def _arriving(self, pos: np.ndarray) -> bool:
+        """Near the goal (or at the plan's end) the cover pull is off, so the vehicle settles
+        on the goal rather than between it and the nearest wall."""
+        if self.goal_ned is None:
+            return False
+        near = float(np.linalg.norm(pos - self.goal_ned)) <= self.settings.arrive_radius
+        return near or (self.settings.use_planner and self.plan is not None and self._finished)
+
+    def _region(self, pos: np.ndarray) -> tuple[RegionResult | None, bool]:
+        s = self.settings
+        kept = self._keeper.region
+        due = (kept is None or self._map_dirty or self._ticks % s.region_every == 0
+               or not kept.contains(pos, margin=s.region_margin)[0])
+        fresh = False
+        if due:
+            res = generate_region(self.omap, pos, method=s.region_method,
+                                  vehicle_radius=s.region_radius, box_half=s.region_box_half,
+                                  bounds=self._bounds, delta=s.soft_delta, timer=None)
+            if not res.ok and res.reason.code is FailureReason.EMPTY_CLOUD:
+                # no obstacle point can reach the local box: the box itself is the region
+                res = replace(res, ok=True)
+            self._keeper.update(res)
+            fresh = res.ok
+        return self._keeper.region, fresh
+
+    def _problem(self, region: RegionResult | None) -> MpcProblem:
+        """The base problem with the region's rows (rebuilt only when the region changes, so
+        the solver reloads only what changed)."""
+        if region is self._rows_region:
+            return self._rows_problem
+        Fx, Fu, f, Ff, ff = self._limits
+        c = stage_constraints(region)
+        self._rows_problem = self._base.replace(
+            Fx=np.vstack([c.Fx, Fx]), Fu=np.vstack([c.Fu, Fu]), f=np.concatenate([c.f, f]),
+            Ff=np.vstack([c.Ff, Ff]), ff=np.concatenate([c.ff, ff]),
+            Fx_soft=c.Fx_soft, Fu_soft=c.Fu_soft, f_soft=c.f_soft,
+            Ff_soft=c.Ff_soft, ff_soft=c.ff_soft)
+        self._rows_region = region
+        return self._rows_problem
+
+
+def _finite_time(now) -> float:
+    try:
+        t = float(now)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"now: expected a time in seconds, got {now!r}") from None
+    if not np.isfinite(t):
+        raise InvalidInputError(f"now: expected a finite time in seconds, got {now!r}")
+    return t

@@ -1,0 +1,132 @@
+"""Knobs of the guidance stack and the MPC rows that do not change from tick to tick.
+
+Every rate, weight and limit in one frozen dataclass (SI units; weights in the thesis's
+convention, no 1/2). ``limit_rows`` are the tilt, speed, thrust and torque rows of every stage
+(the box scenario writes the same rows around its room box; they are factored here so a
+corridor can take the room box's place). Measured choices are explained at their field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from guidance.corridor import Method
+from guidance.errors import InvalidInputError
+from guidance.fmpc.tactical import Attraction, TacticalWeights
+from guidance.model import EULER, N_INPUT, N_STATE, POS, VEL, VehicleParams
+from guidance.planner import Limits, PlannerConfig, ReplanPolicy
+from guidance.validate import positive
+
+
+@dataclass(frozen=True)
+class StackSettings:
+    """Rates, MPC weights and limits, corridor and planner settings of one stack."""
+
+    dt: float = 0.1  # s, one tick = one MPC solve = one stage of the horizon
+    T: int = 20  # horizon, stages (2 s at dt 0.1)
+    mpc_iterations: int = 10  # Newton steps per warm solve (FastMPC budget)
+    mpc_restart_iterations: int = 5  # per kappa decade when a poor warm start restarts
+    # Regions: regenerated every ``region_every`` ticks, and at once when the vehicle comes
+    # within ``region_margin`` of the kept region's boundary or the map changed. Measured on
+    # the L-wall flights (9 runs: 3 goals x planner / plain FMPC; /tmp sweep in the report):
+    # every tick and 5 restart steps a decade give no unusable solve at all; every 2 or 4
+    # ticks, 3-14 unusable solves a run for the plain FMPC (its horizon runs into the box
+    # face of a stale region at 2.5 m/s and the warm start crawls). A region costs ~1 ms.
+    region_every: int = 1
+    region_margin: float = 0.3  # m
+    region_method: Method = Method.GREEDY
+    region_box_half: float = 2.0  # m, the corridor's local box
+    vehicle_radius: float = 0.25  # m, the ball that must stay clear of every obstacle
+    # Regions are made 1 cm larger than the radius: a ball can slip between surface samples
+    # 5 cm apart by s^2 / 4r < 3 mm (tests/guidance/test_corridor_closed_loop.py).
+    region_allowance: float = 0.01  # m
+    soft_delta: float = 0.1  # m, the soft rows' offset (5.47)
+    soft_weight: float = 20.0
+    soft_rho: float = 200.0
+    # Goal tracking weights (the tactical cost's Q); the reference is the plan's position
+    q_pos: float = 10.0
+    q_att: float = 1.0
+    q_vel: float = 1.0
+    q_rate: float = 0.1
+    r_thrust: float = 0.05
+    r_torque: float = 5.0
+    terminal_factor: float = 5.0  # Qf = terminal_factor * Q
+    # Cover attraction (4.3)-(4.4) and capped goal pull (4.9), section 6.4 "FMPC refines"
+    w_obs: float = 3.0
+    gamma: float = 1.0  # m
+    attraction_range: float = 1.0  # m: only cover within this distance attracts
+    attraction: Attraction = Attraction.SURFACE
+    arrive_radius: float = 0.5  # m: closer to the goal than this, no cover attraction
+    max_tilt: float = 0.35  # rad
+    max_speed: float = 2.5  # m/s, each velocity component (above the planner's 2 m/s norm)
+    max_torque: tuple[float, float, float] = (1.0, 1.0, 0.2)  # N m
+    use_planner: bool = True  # False: the plain FMPC pulled straight at the goal
+    planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(limits=Limits()))
+    replan: ReplanPolicy = field(default_factory=ReplanPolicy)
+    track_progress: bool = True  # the reference waits for a lagging vehicle (follow.py)
+    goal_tolerance: float = 0.2  # m: "arrived"
+
+    def __post_init__(self) -> None:
+        for name in ("T", "mpc_iterations", "mpc_restart_iterations", "region_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise InvalidInputError(f"{name}: expected an integer >= 1, got {v!r}")
+        if self.T < 2:
+            raise InvalidInputError(f"T: expected an integer >= 2, got {self.T!r}")
+        for name in ("dt", "region_margin", "region_box_half", "vehicle_radius", "soft_delta",
+                     "soft_weight", "soft_rho", "q_pos", "q_att", "q_vel", "q_rate", "r_thrust",
+                     "r_torque", "terminal_factor", "gamma", "attraction_range", "arrive_radius",
+                     "max_tilt", "max_speed", "goal_tolerance"):
+            positive(name, getattr(self, name))
+        for name in ("region_allowance", "w_obs"):
+            v = float(getattr(self, name))
+            if not np.isfinite(v) or v < 0.0:
+                raise InvalidInputError(f"{name}: must be a finite number >= 0, got {v!r}")
+        for name, kind in (("region_method", Method), ("attraction", Attraction)):
+            try:
+                object.__setattr__(self, name, kind(getattr(self, name)))
+            except ValueError:
+                raise InvalidInputError(f"{name}: expected one of {[k.value for k in kind]}, "
+                                        f"got {getattr(self, name)!r}") from None
+        if not isinstance(self.planner, PlannerConfig):
+            raise InvalidInputError(f"planner: expected PlannerConfig, got {self.planner!r}")
+        if not isinstance(self.replan, ReplanPolicy):
+            raise InvalidInputError(f"replan: expected ReplanPolicy, got {self.replan!r}")
+
+    @property
+    def region_radius(self) -> float:
+        return self.vehicle_radius + self.region_allowance
+
+    def tactical_weights(self) -> TacticalWeights:
+        return TacticalWeights(w_obs=self.w_obs, gamma=self.gamma,
+                               attraction_range=self.attraction_range, attraction=self.attraction)
+
+
+def tracking_weights(s: StackSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Goal-tracking Q, Qf (12 x 12) and input weight R (4 x 4)."""
+    q = np.zeros(N_STATE)
+    q[POS], q[EULER], q[VEL], q[9:12] = s.q_pos, s.q_att, s.q_vel, s.q_rate
+    Q = np.diag(q)
+    R = np.diag([s.r_thrust] + [s.r_torque] * 3)
+    return Q, s.terminal_factor * Q, R
+
+
+def limit_rows(params: VehicleParams, max_tilt: float, max_speed: float,
+               max_torque) -> tuple[np.ndarray, np.ndarray, np.ndarray, slice]:
+    """Stage rows (Fx, Fu, f) for |roll|, |pitch| <= max_tilt (rad), |v_i| <= max_speed (m/s),
+    u1 in [-2 m g, 0] N and |torque_i| <= max_torque (N m); the returned slice picks the
+    state-only rows (tilt and speed), which also bound the terminal state."""
+    tilt = np.zeros((4, N_STATE))
+    tilt[[0, 1], [EULER.start, EULER.start + 1]] = 1.0
+    tilt[[2, 3], [EULER.start, EULER.start + 1]] = -1.0
+    speed = np.zeros((6, N_STATE))
+    speed[0:3, VEL], speed[3:6, VEL] = np.eye(3), -np.eye(3)
+    mg = params.mass * params.g
+    torque = np.asarray(max_torque, float)
+    Fx = np.vstack([tilt, speed, np.zeros((8, N_STATE))])
+    Fu = np.vstack([np.zeros((10, N_INPUT)), np.eye(N_INPUT), -np.eye(N_INPUT)])
+    f = np.concatenate([np.full(4, max_tilt), np.full(6, max_speed), [0.0], torque,
+                        [2.0 * mg], torque])
+    return Fx, Fu, f, slice(0, 10)

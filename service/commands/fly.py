@@ -1,0 +1,126 @@
+"""``tacguide fly``: the section 6.4 / chapter 7 flight with the whole guidance stack, drawn.
+
+    tacguide fly --world lwall_cage --goal-name hidden [--goal x,y,z] [--start x,y,z]
+                 [--baseline] [--max-time S] [--png FILE] [--json FILE]
+
+The plant is the linear model the MPC predicts with (guidance.scenarios.lwall). The flight
+uses planner -> moving reference -> corridor -> fast MPC with cover attraction; --baseline
+also flies the plain FMPC (the same corridor and cost pulled straight at the goal, no
+planner). Prints progress every 2 s of flight and a summary line per run; the PNG has top and
+side views of the world, the plan and the flown paths; the JSON holds the runs' figures and
+paths (NED m, s).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from service.commands.plan import parse_point
+from service.errors import fail
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "fly",
+        help="fly the guidance stack (planner, corridor, fast MPC) on the linear model",
+        description="Fly from the world's start to a goal with the whole guidance stack "
+        "(thesis 6.4, ch. 7) on the linear model; NED metres.",
+    )
+    p.add_argument("--world", default="lwall_cage", help="world JSON file or shipped world name")
+    p.add_argument("--goal-name", help="a named goal of the world (open, hidden, behind)")
+    p.add_argument("--goal", help="x,y,z goal instead of a named one")
+    p.add_argument("--start", help="x,y,z start (default: the world's start)")
+    p.add_argument("--baseline", action="store_true",
+                   help="also fly the plain FMPC without the planner")
+    p.add_argument("--max-time", type=float, default=12.0, help="flight time cap, s")
+    p.add_argument("--json", help="write the runs (figures, paths) here")
+    p.add_argument("--png", help="draw top and side views here")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from guidance.errors import GuidanceError
+    from guidance.scenarios.lwall import LwallConfig, Variant, fly
+    from protocol.world import WorldError, load_world
+
+    try:
+        world = load_world(args.world)
+        if args.goal and args.goal_name:
+            raise ValueError("--goal and --goal-name: give one of them, not both")
+        if args.goal:
+            goal = parse_point("goal", args.goal)
+        elif args.goal_name:
+            goal = args.goal_name
+            world.goal(goal)
+        else:
+            raise ValueError(f"--goal-name: required (or --goal), one of {sorted(world.goals)}")
+        start = parse_point("start", args.start) if args.start else None
+        config = LwallConfig(max_time=args.max_time)
+    except (ValueError, WorldError, GuidanceError) as exc:
+        return fail(str(exc))
+    variants = [Variant.FULL] + ([Variant.GREEDY] if args.baseline else [])
+    runs = {}
+    try:
+        for v in variants:
+            print(f"flying {v.value} to {args.goal_name or args.goal} in {world.name}", flush=True)
+            run = fly(goal, v, config, world=world, start_ned=start,
+                      progress=lambda line: print(line, flush=True))
+            runs[v.value] = run
+            arrival = f"{run.time_to_goal:.1f} s" if run.reached else "not reached"
+            print(f"{v.value}: {arrival}, min clearance {run.min_clearance:.3f} m, "
+                  f"{run.cover_time:.1f} s in cover, {run.n_plans} plan(s), MPC median "
+                  f"{run.solve_stats.median:.2f} ms (p90 {run.solve_stats.p90:.2f}, max "
+                  f"{run.solve_stats.max:.2f}), ticks {run.statuses}", flush=True)
+    except GuidanceError as exc:
+        return fail(str(exc))
+    if args.json:
+        report = {"world": world.name, "max_time_s": args.max_time,
+                  "dt": config.stack.dt, "T": config.stack.T,
+                  "vehicle_radius": config.stack.vehicle_radius,
+                  "runs": {k: r.to_json() for k, r in runs.items()}}
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    if args.png:
+        draw(world, runs, args.png)
+    return 0 if runs[Variant.FULL.value].reached else 1
+
+
+def draw(world, runs, path) -> None:
+    """Top (east right, north up) and side (north, height) views of the plan and the flights."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
+    lo, hi = world.bounds.min, world.bounds.max
+    for box in world.obstacles:
+        top.add_patch(Rectangle((box.min[1], box.min[0]), box.max[1] - box.min[1],
+                                box.max[0] - box.min[0], color="0.6"))
+        side.add_patch(Rectangle((box.min[0], -box.max[2]), box.max[0] - box.min[0],
+                                 box.max[2] - box.min[2], color="0.6"))
+    styles = {"full": ("tab:blue", "flown: planner + corridor + FMPC"),
+              "greedy": ("tab:orange", "flown: FMPC alone")}
+    full = runs["full"]
+    if len(full.plan_ned):
+        p = full.plan_ned
+        top.plot(p[:, 1], p[:, 0], "--", color="tab:green", label="plan (first)")
+        side.plot(p[:, 0], -p[:, 2], "--", color="tab:green")
+    for name, run in runs.items():
+        color, label = styles[name]
+        p = run.pos_ned
+        top.plot(p[:, 1], p[:, 0], color=color, label=label)
+        side.plot(p[:, 0], -p[:, 2], color=color)
+    top.plot(full.pos_ned[0, 1], full.pos_ned[0, 0], "o", color="tab:blue", label="start")
+    top.plot(full.goal_ned[1], full.goal_ned[0], "o", color="tab:red", label="goal")
+    for ax in (top, side):
+        ax.set_aspect("equal")
+    top.set(xlim=(lo[1], hi[1]), ylim=(lo[0], hi[0]), xlabel="east y (m)", ylabel="north x (m)",
+            title=f"{world.name}: top view, goal {full.goal_name}")
+    side.set(xlim=(lo[0], hi[0]), ylim=(-hi[2], -lo[2]), xlabel="north x (m)",
+             ylabel="height -z (m)", title="side view")
+    side.legend(*top.get_legend_handles_labels(), loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
