@@ -36,6 +36,7 @@ import numpy as np
 
 from guidance.errors import InvalidInputError
 from guidance.fmpc import MpcProblem, MpcSolution
+from guidance.fmpc.limits import limit_rows
 from guidance.fmpc.tactical import Attraction, TacticalCost, TacticalWeights
 from guidance.model import EULER, N_INPUT, N_STATE, POS, VEL, DiscreteModel, quadrotor_model
 from guidance.obstacle_map import ObstacleMap, sample_box_surface
@@ -227,19 +228,11 @@ def build_problem(world: World, config: BoxScenarioConfig, model: DiscreteModel,
     hi = world.bounds.max - config.hard_margin
     Fx_pos, f_pos = _box_rows(lo, hi)
     rows_x, rows_u, rhs = [Fx_pos], [np.zeros((6, N_INPUT))], [f_pos]
-    tilt = np.zeros((4, N_STATE))
-    tilt[[0, 1], [EULER.start, EULER.start + 1]] = 1.0
-    tilt[[2, 3], [EULER.start, EULER.start + 1]] = -1.0
-    speed = np.zeros((6, N_STATE))
-    speed[0:3, VEL], speed[3:6, VEL] = np.eye(3), -np.eye(3)
-    rows_x += [tilt, speed]
-    rows_u += [np.zeros((4, N_INPUT)), np.zeros((6, N_INPUT))]
-    rhs += [np.full(4, config.max_tilt), np.full(6, config.max_speed)]
-    mg = model.params.mass * model.params.g
-    Fu = np.vstack([np.eye(N_INPUT), -np.eye(N_INPUT)])
-    rows_x.append(np.zeros((8, N_STATE)))
-    rows_u.append(Fu)
-    rhs.append(np.concatenate([[0.0], config.max_torque, [2.0 * mg], config.max_torque]))
+    Fx_lim, Fu_lim, f_lim, _ = limit_rows(model.params, config.max_tilt, config.max_speed,
+                                          config.max_torque)
+    rows_x.append(Fx_lim)
+    rows_u.append(Fu_lim)
+    rhs.append(f_lim)
     Fx, Fu_all, f = np.vstack(rows_x), np.vstack(rows_u), np.concatenate(rhs)
     state_rows = slice(0, 16)  # position, tilt, speed: also the terminal rows
     Fs, fs = _box_rows(lo + config.soft_margin, hi - config.soft_margin)

@@ -2,8 +2,8 @@
 
 Every rate, weight and limit in one frozen dataclass (SI units; weights in the thesis's
 convention, no 1/2). ``limit_rows`` are the tilt, speed, thrust and torque rows of every stage
-(the box scenario writes the same rows around its room box; they are factored here so a
-corridor can take the room box's place). Measured choices are explained at their field.
+(guidance.fmpc.limits, shared with the box scenario, so a corridor can take the room box's
+place). Measured choices are explained at their field.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ import numpy as np
 
 from guidance.corridor import Method
 from guidance.errors import InvalidInputError
+from guidance.fmpc.limits import limit_rows  # noqa: F401  (re-exported for the stack)
 from guidance.fmpc.tactical import Attraction, TacticalWeights
-from guidance.model import EULER, N_INPUT, N_STATE, POS, VEL, VehicleParams
+from guidance.model import EULER, N_STATE, POS, VEL
 from guidance.planner import Limits, PlannerConfig, ReplanPolicy
 from guidance.validate import positive
 
@@ -111,22 +112,3 @@ def tracking_weights(s: StackSettings) -> tuple[np.ndarray, np.ndarray, np.ndarr
     Q = np.diag(q)
     R = np.diag([s.r_thrust] + [s.r_torque] * 3)
     return Q, s.terminal_factor * Q, R
-
-
-def limit_rows(params: VehicleParams, max_tilt: float, max_speed: float,
-               max_torque) -> tuple[np.ndarray, np.ndarray, np.ndarray, slice]:
-    """Stage rows (Fx, Fu, f) for |roll|, |pitch| <= max_tilt (rad), |v_i| <= max_speed (m/s),
-    u1 in [-2 m g, 0] N and |torque_i| <= max_torque (N m); the returned slice picks the
-    state-only rows (tilt and speed), which also bound the terminal state."""
-    tilt = np.zeros((4, N_STATE))
-    tilt[[0, 1], [EULER.start, EULER.start + 1]] = 1.0
-    tilt[[2, 3], [EULER.start, EULER.start + 1]] = -1.0
-    speed = np.zeros((6, N_STATE))
-    speed[0:3, VEL], speed[3:6, VEL] = np.eye(3), -np.eye(3)
-    mg = params.mass * params.g
-    torque = np.asarray(max_torque, float)
-    Fx = np.vstack([tilt, speed, np.zeros((8, N_STATE))])
-    Fu = np.vstack([np.zeros((10, N_INPUT)), np.eye(N_INPUT), -np.eye(N_INPUT)])
-    f = np.concatenate([np.full(4, max_tilt), np.full(6, max_speed), [0.0], torque,
-                        [2.0 * mg], torque])
-    return Fx, Fu, f, slice(0, 10)

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from guidance.corridor import Method, RegionKeeper, generate_region, stage_constraints
-from guidance.model import EULER, N_INPUT, N_STATE, POS, VEL, quadrotor_model
+from guidance.fmpc.limits import limit_rows
+from guidance.model import N_STATE, POS, VEL, quadrotor_model
 from guidance.obstacle_map import ObstacleMap
 from protocol.world import load_world
 
@@ -21,32 +22,6 @@ STEPS = 80
 REGEN_EVERY = 4
 
 
-def _limit_rows(mass: float, g: float):
-    """Tilt, velocity and thrust/torque limits as (Fx, Fu, f)."""
-    Fx, Fu, f = [], [], []
-    for i, bound in [
-        (EULER.start, 0.35),
-        (EULER.start + 1, 0.35),
-        (VEL.start, 1.5),
-        (VEL.start + 1, 1.5),
-        (VEL.start + 2, 1.0),
-    ]:
-        for sign in (1.0, -1.0):
-            row = np.zeros(N_STATE)
-            row[i] = sign
-            Fx.append(row)
-            Fu.append(np.zeros(N_INPUT))
-            f.append(bound)
-    for j, lo, hi in [(0, -2.0 * mass * g, 0.0), (1, -1.0, 1.0), (2, -1.0, 1.0), (3, -0.2, 0.2)]:
-        for sign, bound in ((1.0, hi), (-1.0, -lo)):
-            row = np.zeros(N_INPUT)
-            row[j] = sign
-            Fx.append(np.zeros(N_STATE))
-            Fu.append(row)
-            f.append(bound)
-    return np.array(Fx), np.array(Fu), np.array(f)
-
-
 @pytest.mark.parametrize("method", [Method.GREEDY, Method.SDP])
 def test_lwall_corner_closed_loop_is_collision_free(method):
     world = load_world("lwall_cage")
@@ -55,7 +30,7 @@ def test_lwall_corner_closed_loop_is_collision_free(method):
     )
     model = quadrotor_model(dt=0.05)
     T = 15
-    Fx_lim, Fu_lim, f_lim = _limit_rows(model.params.mass, model.params.g)
+    Fx_lim, Fu_lim, f_lim, _ = limit_rows(model.params, 0.35, 1.5, [1.0, 1.0, 0.2])
     x = np.zeros(N_STATE)
     x[POS] = [7.3, 3.2, -1.0]  # inside the L, about 1 m from both legs
     x[VEL] = [-0.8, 0.6, 0.0]  # already moving toward the corner
