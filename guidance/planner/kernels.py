@@ -356,27 +356,20 @@ def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
 
 
 @njit(cache=True)
-def grid_dijkstra(traversable, sources, res, rate):
-    """Cheapest 26-connected path from any source voxel over traversable voxels.
-
-    traversable (nx, ny, nz) bool; sources (S, 3) int64; rate (nx, ny, nz) cost per metre of
-    each voxel (ones: path length in m). A step between neighbours a, b costs
-    |b - a| min(rate[a], rate[b]). Unreached voxels stay +inf.
-    """
-    nx, ny, nz = traversable.shape
-    out = np.full((nx, ny, nz), np.inf)
-    heap = [(0.0, 0)]
-    heap.pop()
-    for s in range(sources.shape[0]):
-        i, j, k = sources[s, 0], sources[s, 1], sources[s, 2]
-        if traversable[i, j, k] and out[i, j, k] > 0.0:
-            out[i, j, k] = 0.0
-            heap.append((0.0, (i * ny + j) * nz + k))
-    heapq.heapify(heap)
+def _neighbour_lengths(res):
+    """Length of the step to each of the 27 neighbours (index n = 9 di + 3 dj + dk + 13)."""
     w = np.empty(27)
     for n in range(27):
         di, dj, dk = n // 9 - 1, (n // 3) % 3 - 1, n % 3 - 1
         w[n] = res * np.sqrt(di * di + dj * dj + dk * dk)
+    return w
+
+
+@njit(cache=True)
+def _dijkstra_propagate(out, heap, traversable, rate, w):
+    """Dijkstra's main loop over the 26-connected grid from the heapified ``heap`` of
+    (cost, flat index); lowers ``out`` in place and returns it."""
+    nx, ny, nz = traversable.shape
     while len(heap) > 0:
         d, flat = heapq.heappop(heap)
         i = flat // (ny * nz)
@@ -400,6 +393,28 @@ def grid_dijkstra(traversable, sources, res, rate):
 
 
 @njit(cache=True)
+def grid_dijkstra(traversable, sources, res, rate):
+    """Cheapest 26-connected path from any source voxel over traversable voxels.
+
+    traversable (nx, ny, nz) bool; sources (S, 3) int64; rate (nx, ny, nz) cost per metre of
+    each voxel (ones: path length in m). A step between neighbours a, b costs
+    |b - a| min(rate[a], rate[b]). Unreached voxels stay +inf.
+    """
+    nx, ny, nz = traversable.shape
+    out = np.full((nx, ny, nz), np.inf)
+    heap = [(0.0, 0)]
+    heap.pop()
+    for s in range(sources.shape[0]):
+        i, j, k = sources[s, 0], sources[s, 1], sources[s, 2]
+        if traversable[i, j, k] and out[i, j, k] > 0.0:
+            out[i, j, k] = 0.0
+            heap.append((0.0, (i * ny + j) * nz + k))
+    heapq.heapify(heap)
+    w = _neighbour_lengths(res)
+    return _dijkstra_propagate(out, heap, traversable, rate, w)
+
+
+@njit(cache=True)
 def grid_dijkstra_decrease(out, traversable, rate, lo, hi, res):
     """Repair ``out`` (a ``grid_dijkstra`` result, in place) after the voxels in [lo, hi)
     became traversable or cheaper (never the reverse): relax every edge touching the box, then
@@ -407,10 +422,7 @@ def grid_dijkstra_decrease(out, traversable, rate, lo, hi, res):
     nx, ny, nz = traversable.shape
     heap = [(0.0, 0)]
     heap.pop()
-    w = np.empty(27)
-    for n in range(27):
-        di, dj, dk = n // 9 - 1, (n // 3) % 3 - 1, n % 3 - 1
-        w[n] = res * np.sqrt(di * di + dj * dj + dk * dk)
+    w = _neighbour_lengths(res)
     for i in range(max(lo[0] - 1, 0), min(hi[0] + 1, nx)):
         for j in range(max(lo[1] - 1, 0), min(hi[1] + 1, ny)):
             for k in range(max(lo[2] - 1, 0), min(hi[2] + 1, nz)):
@@ -429,23 +441,4 @@ def grid_dijkstra_decrease(out, traversable, rate, lo, hi, res):
                     out[i, j, k] = best
                     heap.append((best, (i * ny + j) * nz + k))
     heapq.heapify(heap)
-    while len(heap) > 0:
-        d, flat = heapq.heappop(heap)
-        i = flat // (ny * nz)
-        j = (flat // nz) % ny
-        k = flat % nz
-        if d > out[i, j, k]:
-            continue
-        for n in range(27):
-            if n == 13:
-                continue
-            a, b, c = i + n // 9 - 1, j + (n // 3) % 3 - 1, k + n % 3 - 1
-            if a < 0 or b < 0 or c < 0 or a >= nx or b >= ny or c >= nz:
-                continue
-            if not traversable[a, b, c]:
-                continue
-            nd = d + w[n] * min(rate[i, j, k], rate[a, b, c])
-            if nd < out[a, b, c]:
-                out[a, b, c] = nd
-                heapq.heappush(heap, (nd, (a * ny + b) * nz + c))
-    return out
+    return _dijkstra_propagate(out, heap, traversable, rate, w)
