@@ -164,14 +164,15 @@ class Endpoint:
                 if p[0] not in (0.0, 1.0):
                     return self._refuse(MavResult.DENIED,
                                         f"ARM_DISARM: param1 {p[0]} is not 0 or 1")
-                return ap.command_arm(p[0] == 1.0, round(p[1]) == FORCE_MAGIC, now)
+                return ap.command_arm(p[0] == 1.0, round(_optional(p[1])) == FORCE_MAGIC, now)
             if cmd == M.MAV_CMD_DO_SET_MODE:
                 if not int(p[0]) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                     return self._refuse(MavResult.DENIED, "DO_SET_MODE: set base_mode bit 1 (custom"
                                                           " mode) and use PX4 main/sub modes")
-                mode = flight_mode_of(int(p[1]), int(p[2]))
+                sub = int(_optional(p[2]))
+                mode = flight_mode_of(int(p[1]), sub)
                 if mode is None:
-                    return self._refuse(MavResult.DENIED, f"Mode {mode_name(int(p[1]), int(p[2]))}"
+                    return self._refuse(MavResult.DENIED, f"Mode {mode_name(int(p[1]), sub)}"
                                                           " not available in this vehicle")
                 return ap.command_mode(mode, now)
             if cmd == M.MAV_CMD_NAV_TAKEOFF:
@@ -305,3 +306,8 @@ def _param_id(raw) -> str:
     return str(raw).split("\x00", 1)[0]
 
 
+def _optional(value: float) -> float:
+    """An optional command parameter: NaN means "unused / default" (MAVLink's COMMAND_LONG
+    convention; MAVSDK sends NaN for ARM_DISARM's force and DO_SET_MODE's sub mode), read as 0.
+    Required parameters are not passed through this, so a NaN there is still refused."""
+    return 0.0 if math.isnan(value) else value

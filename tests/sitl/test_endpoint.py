@@ -156,6 +156,19 @@ def test_repeated_commands_are_idempotent():
     assert all(a.result == M.MAV_RESULT_ACCEPTED for a in hold) and w.ap.mode == FlightMode.HOLD
 
 
+def test_nan_in_optional_parameters_means_unused_but_not_in_required_ones():
+    """MAVSDK sends NaN for unused COMMAND_LONG parameters (ARM_DISARM's force, DO_SET_MODE's
+    sub mode); PX4 reads them as defaults. A NaN where a value is required is still refused."""
+    nan = float("nan")
+    w = ready_world()
+    (ack,) = w.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, nan, nan, nan, nan, nan, nan)
+    assert ack.result == M.MAV_RESULT_ACCEPTED and w.ap.armed
+    (ack,) = w.command(M.MAV_CMD_DO_SET_MODE, 1, 3, nan)  # POSCTL has no sub mode
+    assert ack.result == M.MAV_RESULT_ACCEPTED and w.ap.mode == FlightMode.POSCTL
+    (ack,) = w.command(M.MAV_CMD_DO_SET_MODE, 1, nan, nan)
+    assert ack.result == M.MAV_RESULT_DENIED and "not a number" in w.texts()
+
+
 def test_addressing_broadcast_and_other_targets():
     w = ready_world()
     assert w.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, target=(2, 1)) == []  # not for us
