@@ -68,11 +68,11 @@ async def _fly(port: int) -> None:
         await off.set_position_ned(PositionNedYaw(*TARGET, 0.0))  # stream before starting
         await off.start()  # MAVSDK now streams the setpoint and asks for OFFBOARD
         await _until(tel.flight_mode, lambda m: m == FlightMode.OFFBOARD, 5, "OFFBOARD")
-        pv = await _until(
-            pos,
-            lambda pv: max(abs(pv.position.north_m - TARGET[0]), abs(pv.position.east_m - TARGET[1]),
-                           abs(pv.position.down_m - TARGET[2])) < 0.1,
-            30, "the offboard target")
+        def at_target(pv) -> bool:
+            p = (pv.position.north_m, pv.position.east_m, pv.position.down_m)
+            return max(abs(a - b) for a, b in zip(p, TARGET, strict=True)) < 0.1
+
+        pv = await _until(pos, at_target, 30, "the offboard target")
         assert abs(pv.velocity.north_m_s) < 0.5 and abs(pv.velocity.east_m_s) < 0.5
         await off.stop()  # MAVSDK switches to Hold
         await _until(tel.flight_mode, lambda m: m == FlightMode.HOLD, 5, "HOLD after offboard")
