@@ -102,6 +102,7 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
     """Run until ``stop`` is set or sim time reaches ``duration`` [s]; closes every socket."""
     if not speed > 0:
         raise ValueError(f"speed: expected > 0, got {speed}")
+    sim.warm_up()  # before any socket opens: the loop must never stall on a first compile
     loop = asyncio.get_running_loop()
     stop = stop or asyncio.Event()
     say = status or (lambda line: print(line, file=sys.stderr, flush=True))

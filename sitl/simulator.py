@@ -97,6 +97,35 @@ class Simulator:
         self.endpoint.add_peer(peer, self.time)
 
     # -- time ------------------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Call every numba kernel of the flight path once, on a throwaway vehicle.
+
+        Numba compiles a kernel (or loads it from its cache) on its first call. In a real-time
+        run that first call would otherwise land mid-flight (the first takeoff, the first
+        attitude setpoint) and stall the loop for seconds, long enough for a ground station to
+        declare the heartbeat lost. Runners call this before their loop; it leaves this
+        simulator's state untouched and costs milliseconds once the kernels are loaded.
+        """
+        from sitl.environment import Wind
+        from sitl.types import AttitudeSetpoint, TrajectorySetpoint
+
+        world = self.world
+        start = np.array([*(0.5 * (world.bounds.min[:2] + world.bounds.max[:2])),
+                          floor_height(world)])
+        physics = QuadrotorPhysics(self.vehicle, world=world, state=VehicleState(pos_ned=start),
+                                   wind=Wind(steady_ned=np.array([0.5, 0.0, 0.0]), gust_std=0.1))
+        controller = CascadedController(self.vehicle)
+        setpoints = [
+            TrajectorySetpoint(pos_ned=start + [0.0, 0.0, -1.0], yaw=0.0),
+            TrajectorySetpoint(vel_ned=np.array([0.5, 0.0, 0.0]), yaw_rate=0.1),
+            TrajectorySetpoint(acc_ned=np.array([0.0, 0.5, 0.0])),
+            AttitudeSetpoint(q_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), thrust=0.5),
+            AttitudeSetpoint(body_rates_frd=np.zeros(3), thrust=0.5),
+        ]
+        for setpoint in setpoints:
+            for _ in range(30):
+                physics.step(controller.update(physics.state, setpoint, self.dt), self.dt)
+
     def advance(self, until: float) -> None:
         """Step the physics at the fixed rate until sim time reaches ``until`` [s]."""
         n = int(math.floor((until - self.time) / self.dt + 1e-9))

@@ -86,6 +86,7 @@ def _run(args) -> int:
                         mocap=mocap_cfg, wind=wind, seed=args.seed)
     except (UrlError, WorldError, MavlinkError, VehicleParamsError, ValueError) as exc:
         return fail(str(exc))
+    sim.warm_up()  # numba kernels compiled before the banner: no stalls once the loop runs
     print(f"tacguide sitl: world {world.name}, vehicle {args.vehicle}, MAVLink "
           f"{', '.join(map(str, links))}" + (f", mocap {mocap}" if mocap else "") +
           f", speed x{args.speed:g}" + (", signed" if signing else ""), flush=True)

@@ -35,6 +35,24 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
+def _wait_for_banner(proc: subprocess.Popen, timeout: float) -> None:
+    """Block until the SITL prints its banner line (bounded by ``timeout`` seconds)."""
+    import selectors
+    import time
+
+    deadline = time.monotonic() + timeout
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while time.monotonic() < deadline:
+            if sel.select(timeout=0.5):
+                line = proc.stdout.readline()
+                if line.startswith("tacguide sitl: world"):
+                    return
+                if not line and proc.poll() is not None:
+                    pytest.fail(f"the SITL exited with {proc.returncode} before starting")
+    pytest.fail("the SITL printed no banner in time")
+
+
 async def _until(read, accept, timeout: float, what: str):
     """Poll ``read()`` until ``accept(value)``; fail naming ``what`` after ``timeout`` s."""
     loop = asyncio.get_running_loop()
@@ -86,6 +104,7 @@ def test_mavsdk_flies_the_sitl_like_a_px4_vehicle():
          f"udpout:127.0.0.1:{port}", "--speed", "2"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
+        _wait_for_banner(sitl, timeout=120)  # kernels compiled, the loop is about to start
         asyncio.run(asyncio.wait_for(_fly(port), 90))
     finally:
         sitl.terminate()
