@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from protocol.world import World
-from sitl.autopilot import Autopilot
+from sitl.autopilot import Autopilot, Severity
 from sitl.controller import CascadedController
 from sitl.endpoint import Endpoint, SigningSetup
 from sitl.environment import floor_height
@@ -69,6 +69,7 @@ class Simulator:
         self._faults_out = LinkFaults(faults, seed + 11) if faults else None
         self._commander_every = max(1, round(physics_rate_hz / COMMANDER_RATE_HZ))
         self._step = 0
+        self._collisions_reported = 0
         self._setpoint = None
         self._zero = np.zeros(4)
 
@@ -153,6 +154,17 @@ class Simulator:
             physics.step(self._zero if sp is None else controller.update(state, sp, dt), dt)
             self._step += 1
             self.time = self._step * dt
+            if physics.collisions.count != self._collisions_reported:
+                self._report_collision()
+
+    def _report_collision(self) -> None:
+        """Every new hit of an obstacle is told to the ground station (never passed silently)."""
+        log = self.physics.collisions
+        self._collisions_reported = log.count
+        p = log.last_pos_ned
+        where = "" if p is None else f" at ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m NED"
+        self.autopilot.say(Severity.CRITICAL,
+                           f"Collision #{log.count} with {log.last_obstacle}{where}")
 
     @property
     def state(self) -> VehicleState:

@@ -225,3 +225,29 @@ def test_preflight_auto_disarm_and_land_mode_on_the_ground():
     never = armed_on_ground(ParamStore({"COM_DISARM_PRFLT": 0.0}))
     never.update(GROUND, True, 500.0)
     assert never.armed
+
+
+def test_a_collision_is_counted_and_told_never_passed_through():
+    """Offboard into the L-wall's long leg: the hit is counted once, a CRITICAL STATUSTEXT names
+    the obstacle, and the vehicle does not pass through it."""
+    from protocol.world import load_world
+    from sitl.simulator import Simulator
+
+    world = load_world("lwall_cage")
+    sim = Simulator(world, mocap=None, start_ned=np.array([5.0, 3.0, 0.0]))
+    sim.advance(1.5)
+    ap = sim.autopilot
+    assert ap.command_arm(True, False, sim.time).result == MavResult.ACCEPTED
+    assert ap.command_takeoff(sim.time).result == MavResult.ACCEPTED
+    sim.advance(8.0)
+    texts(ap)
+    target = TrajectorySetpoint(pos_ned=np.array([7.0, 3.0, -1.0]), yaw=0.0)  # behind the leg
+    ap.offboard_setpoint_received(target, sim.time)
+    assert ap.command_mode(FlightMode.OFFBOARD, sim.time).result == MavResult.ACCEPTED
+    for _ in range(40):  # keep streaming for 4 s
+        ap.offboard_setpoint_received(target, sim.time)
+        sim.advance(sim.time + 0.1)
+    said = texts(ap)
+    assert sim.collisions.count >= 1 and sim.collisions.last_obstacle == "long_leg"
+    assert "Collision #1 with long_leg" in said
+    assert sim.state.pos_ned[0] < 6.0  # stopped at the leg's near face (x = 6.0), not through
