@@ -70,6 +70,7 @@ class Simulator:
         self._commander_every = max(1, round(physics_rate_hz / COMMANDER_RATE_HZ))
         self._step = 0
         self._collisions_reported = 0
+        self._warmed = False
         self._setpoint = None
         self._zero = np.zeros(4)
 
@@ -105,8 +106,11 @@ class Simulator:
         run that first call would otherwise land mid-flight (the first takeoff, the first
         attitude setpoint) and stall the loop for seconds, long enough for a ground station to
         declare the heartbeat lost. Runners call this before their loop; it leaves this
-        simulator's state untouched and costs milliseconds once the kernels are loaded.
+        simulator's state untouched; a second call does nothing.
         """
+        if self._warmed:
+            return
+        self._warmed = True
         from sitl.environment import Wind
         from sitl.types import AttitudeSetpoint, TrajectorySetpoint
 
