@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.world import load_world
 from guidance.corridor import Method, generate_region
 from guidance.corridor.discrimination import solve_cvxpy
 from guidance.corridor.ellipsoid import sample_boundary
@@ -31,7 +32,6 @@ from guidance.corridor.planes import ellipsoid_planes
 from guidance.corridor.polytope import depth_inside, volume
 from guidance.corridor.pruning import box_points, vehicle_points
 from guidance.obstacle_map import ObstacleMap
-from protocol.world import load_world
 
 RESULTS = Path(__file__).resolve().parent / "results"
 RADIUS = 0.25

@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_flights")
     ap.add_argument("--quick", action="store_true", help="the model and the clean SITL only")
     args = ap.parse_args(argv or [])
-    from protocol.world import load_world
+    from common.world import load_world
 
     world = load_world("lwall_cage")
     cases = _cases(args.quick)

@@ -64,7 +64,7 @@ def _plan(omap, start, goal, cfg):
 def _box_beside(res, where: float):
     """A 0.4 m box 0.9 m to the side of the plan at ``where`` of its duration (the worst
     place for a start-rooted search: every node downstream of it may change g)."""
-    from protocol.world import Box
+    from common.world import Box
 
     tr = res.trajectory
     p, v, _ = tr.sample([where * tr.duration])
@@ -78,7 +78,7 @@ def _boxes_random(omap, start, goal, n: int, seed: int):
     """``n`` 0.4 m boxes at random places of the room's free space (seeded): at least 0.6 m
     from every obstacle and 1 m from the start and the goal, the classic LPA* setting of
     changes anywhere in the map."""
-    from protocol.world import Box
+    from common.world import Box
 
     rng = np.random.default_rng(seed)
     lo, hi = omap.bounds_min + 0.3, omap.bounds_max - 0.3
@@ -191,9 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="one repeat, three goals, no LPA*")
     args = ap.parse_args(argv or [])
+    from common.world import load_world
     from guidance.obstacle_map import ObstacleMap
     from guidance.planner import HeuristicKind, PlannerConfig
-    from protocol.world import load_world
 
     world = load_world("lwall_cage")
     omap = ObstacleMap.from_world(world, resolution=0.1)

@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from common.world import load_world
 from protocol.mavlink import SIGNING_EPOCH_UNIX, MavlinkCodec
 from protocol.px4_modes import FlightMode
 from protocol.setpoints import TrajectorySetpoint, encode_position_target
-from protocol.world import load_world
 from sitl.controller import CascadedController
 from sitl.endpoint import SigningSetup
 from sitl.mocap import MocapConfig

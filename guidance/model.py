@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from common.rotations import euler_zyx
 from guidance.errors import InvalidInputError
 from guidance.validate import as_array, positive
-from protocol.rotations import euler_zyx
 
 N_STATE = 12
 N_INPUT = 4

@@ -40,9 +40,9 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from common.world import World
 from guidance.errors import InvalidInputError
 from guidance.validate import as_array, positive
-from protocol.world import World
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from protocol.rotations import quat_to_matrix
+from common.rotations import quat_to_matrix
 
 LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_FRD)
 QUAT_TOLERANCE = 0.01

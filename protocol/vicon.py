@@ -22,13 +22,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from protocol.rotations import (
+from common.rotations import (
     euler_xyz_to_matrix,
     matrix_to_euler_xyz,
     matrix_to_quat,
     quat_to_matrix,
 )
-from protocol.world import MocapFrame
+from common.world import MocapFrame
 
 VICON_DEFAULT_PORT = 51001
 ITEM_OBJECT = 0

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
+from common.rotations import quat_to_matrix
+from common.world import World
 from guidance.estimation import PoseEstimator
 from guidance.model import state_from_pose
 from guidance.scenarios.box import SolveStats
@@ -37,10 +39,8 @@ from guidance.stack import GuidanceStack, StackSettings
 from protocol.mavlink import MavlinkCodec
 from protocol.odometry import decode_odometry
 from protocol.offboard import OffboardPhase, OffboardSession
-from protocol.rotations import quat_to_matrix
 from protocol.setpoints import TrajectorySetpoint
 from protocol.vicon import decode_frame, object_to_pose
-from protocol.world import World
 from sitl.environment import floor_height
 from sitl.mocap import MocapConfig
 from sitl.simulator import Simulator

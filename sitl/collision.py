@@ -1,6 +1,6 @@
 """Collisions between the vehicle (a sphere of collision_radius about A) and a world's boxes.
 
-The test is the one of protocol.world.World.collides (distance from the centre to each
+The test is the one of common.world.World.collides (distance from the centre to each
 box <= radius; outside the bounds shrunk by the radius when the room is walled), compiled
 so it can run inside every 1 ms physics step. The floor is not a wall here: the ground
 contact (sitl/environment.py) owns it, so a vehicle resting on the floor of a walled room

@@ -1,7 +1,7 @@
 """The simulated Vicon Tracker: the vehicle's pose as UDP Object Stream datagrams.
 
 Frames are captured at ``rate_hz`` (frame number = capture index, which keeps counting through
-dropouts, as the Tracker's does), in the world's mocap room frame (protocol.world.MocapFrame),
+dropouts, as the Tracker's does), in the world's mocap room frame (common.world.MocapFrame),
 with seeded Gaussian noise on position [m] and attitude (a small random rotation composed on the
 true one, never Euler-angle noise), then delayed, jittered and dropped by a ``LinkFaults``.
 """
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.world import MocapFrame
 from protocol.vicon import ViconFrame, encode_frame, pose_to_object
-from protocol.world import MocapFrame
 from sitl.faults import FaultConfig, LinkFaults
 from sitl.types import VehicleState
 

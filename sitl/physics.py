@@ -209,7 +209,7 @@ class QuadrotorPhysics:
     """The simulated vehicle: call ``step(motor_cmd, dt)``; read ``state`` when needed.
 
     params   QuadParams (sitl.params.load_vehicle)
-    world    protocol.world.World or None: floor height, obstacles (solid), walls
+    world    common.world.World or None: floor height, obstacles (solid), walls
     state    initial VehicleState (default: at rest on the floor below world.start, or at
              the origin; rotors stopped). Starting on or below the floor puts it on the floor.
     wind     object with velocity_ned(t) -> (3,) m/s (e.g. environment.Wind), or None

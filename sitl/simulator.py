@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from protocol.world import World
+from common.world import World
 from sitl.autopilot import Autopilot, Severity
 from sitl.controller import CascadedController
 from sitl.endpoint import Endpoint, SigningSetup

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
+from common.rotations import euler_zyx, quat_to_matrix
 from protocol.px4_modes import FlightMode, SystemStatus, base_mode
-from protocol.rotations import euler_zyx, quat_to_matrix
 from sitl.types import VehicleState
 
 M = mavlink2

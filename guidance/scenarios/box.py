@@ -1,6 +1,6 @@
 """The box-room scenario of thesis section 4.3 (figures 4.1-4.3), closed loop on the linear model.
 
-In the 8 ft square room (``protocol/worlds/box_room.json``) the vehicle flies corner to corner
+In the 8 ft square room (``common/worlds/box_room.json``) the vehicle flies corner to corner
 three ways (``Behaviour``): (a) plain goal tracking (4.1)-(4.2), (b) obstacle attraction
 (4.3)-(4.4) without the cap, (c) attraction with the capped goal pull (4.9). The plant is the
 same discrete linear model the MPC predicts with (section 3.4), so differences between the runs
@@ -34,6 +34,7 @@ from enum import Enum
 
 import numpy as np
 
+from common.world import World, load_world
 from guidance.errors import InvalidInputError
 from guidance.fmpc import MpcProblem, MpcSolution
 from guidance.fmpc.limits import limit_rows
@@ -41,7 +42,6 @@ from guidance.fmpc.tactical import Attraction, TacticalCost, TacticalWeights
 from guidance.model import EULER, N_INPUT, N_STATE, POS, VEL, DiscreteModel, quadrotor_model
 from guidance.obstacle_map import ObstacleMap, sample_box_surface
 from guidance.validate import positive
-from protocol.world import World, load_world
 
 
 class Behaviour(Enum):

@@ -1,6 +1,6 @@
 """The L-wall flights of thesis section 6.4 and chapter 7 (figures 6.3, 7.1-7.3), linear model.
 
-In the net cage of ``protocol/worlds/lwall_cage.json`` the vehicle starts in the air at the
+In the net cage of ``common/worlds/lwall_cage.json`` the vehicle starts in the air at the
 world's start and flies to the goals "open" (in plain view, fig. 6.3/7.1), "hidden" (behind the
 long leg, 7.2) and "behind" (deeper inside the L, 7.3) with the whole ``GuidanceStack``. The
 plant is the discrete linear model the MPC predicts with (section 3.4), as in the box scenario,
@@ -23,12 +23,12 @@ from enum import Enum
 
 import numpy as np
 
+from common.world import World, load_world
 from guidance.errors import InvalidInputError
 from guidance.model import N_STATE, POS
 from guidance.scenarios.box import SolveStats
 from guidance.stack import GuidanceStack, StackSettings
 from guidance.validate import as_array, positive
-from protocol.world import World, load_world
 
 
 class Variant(Enum):

@@ -40,6 +40,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from common.world import World
 from guidance.corridor import (
     FailureReason,
     RegionKeeper,
@@ -74,7 +75,6 @@ from guidance.stack.output import (
 )
 from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
 from guidance.validate import as_array
-from protocol.world import World
 
 _TRIGGER = {
     ReplanReason.MAP_CHANGED_NEAR_PLAN: PlanTrigger.MAP_CHANGED_NEAR_PLAN,

@@ -58,11 +58,11 @@ def _parse_position(text: str) -> np.ndarray:
 
 
 def run(args) -> int:
+    from common.world import WorldError, load_world
     from guidance.corridor import DEFAULT_METHOD, generate_region
     from guidance.corridor.polytope import volume
     from guidance.errors import GuidanceError
     from guidance.obstacle_map import ObstacleMap
-    from protocol.world import WorldError, load_world
 
     try:
         position = _parse_position(args.position)

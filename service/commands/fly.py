@@ -48,9 +48,9 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
+    from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.scenarios.lwall import LwallConfig, Variant, fly
-    from protocol.world import WorldError, load_world
 
     try:
         world = load_world(args.world)

@@ -54,10 +54,10 @@ def parse_point(name: str, text: str) -> np.ndarray:
 
 
 def _run(args) -> int:
+    from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.obstacle_map import ObstacleMap
     from guidance.planner import PlannerConfig, cover_time, plan
-    from protocol.world import WorldError, load_world
 
     try:
         world = load_world(args.world)

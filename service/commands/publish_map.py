@@ -77,7 +77,7 @@ def encode(points, fmt: str, stamp: float):
 def _run(args) -> int:
     import zenoh
 
-    from protocol.world import WorldError, load_world
+    from common.world import WorldError, load_world
     from service.errors import fail
     from service.zenoh_session import ZenohConfigError, session_config
 

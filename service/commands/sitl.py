@@ -61,8 +61,8 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
+    from common.world import WorldError, load_world
     from protocol.mavlink import MavlinkError, load_signing_key
-    from protocol.world import WorldError, load_world
     from service.sitl_runner import UrlError, parse_udp_url, resolve
     from sitl.endpoint import SigningSetup
     from sitl.params import VehicleParamsError

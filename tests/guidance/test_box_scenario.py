@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.errors import InvalidInputError
 from guidance.fmpc.tactical import Attraction
 from guidance.model import quadrotor_model
@@ -16,7 +17,6 @@ from guidance.scenarios.box import (
     run_box_scenario,
     wall_points,
 )
-from protocol.world import load_world
 
 
 @pytest.fixture(scope="module")

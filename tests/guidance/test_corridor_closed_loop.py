@@ -9,11 +9,11 @@ the allowance for a ball slipping between surface samples 5 cm apart (depth s^2 
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.corridor import Method, RegionKeeper, generate_region, stage_constraints
 from guidance.fmpc.limits import limit_rows
 from guidance.model import N_STATE, POS, VEL, quadrotor_model
 from guidance.obstacle_map import ObstacleMap
-from protocol.world import load_world
 
 fmpc = pytest.importorskip("guidance.fmpc")
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.corridor import (
     FailureReason,
     Method,
@@ -14,7 +15,6 @@ from guidance.corridor.polytope import depth_inside, volume
 from guidance.errors import InvalidInputError
 from guidance.model import N_INPUT, N_STATE
 from guidance.obstacle_map import ObstacleMap
-from protocol.world import load_world
 
 RADIUS = 0.25
 METHODS = (Method.SDP, Method.GREEDY)

@@ -10,8 +10,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.scenarios.lwall import LwallConfig, Variant, box_clearance, fly
-from protocol.world import load_world
 
 
 @pytest.fixture(scope="module")

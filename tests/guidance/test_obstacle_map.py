@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap, sample_box_surface
-from protocol.world import load_world
 
 
 def test_distance_field_matches_exact_box_distance():

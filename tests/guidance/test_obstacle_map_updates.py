@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap, VoxelBox
-from protocol.world import load_world
 
 LO, HI = np.array([0.0, 0.0, -2.0]), np.array([4.0, 3.0, 0.0])
 

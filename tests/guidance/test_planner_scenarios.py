@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import PlannerConfig, cover_time, make_graph, plan
-from protocol.world import load_world
 
 WALL_TOP = -1.5  # NED z of the L's top
 

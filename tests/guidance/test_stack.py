@@ -7,12 +7,12 @@ the MPC's first predicted state is exactly the next state: the checks on x_pred 
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.corridor import FailureReason
 from guidance.errors import InvalidInputError
 from guidance.model import N_STATE, POS, VEL
 from guidance.planner import PlanStatus
 from guidance.stack import GuidanceStack, HoldReason, PlanTrigger, StackSettings, StackStatus
-from protocol.world import load_world
 
 DT = 0.1
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.stack import Feedback, StackSettings
-from protocol.world import load_world
 from service.sitl_flight import fly_sitl
 
 

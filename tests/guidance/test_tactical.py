@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.errors import InvalidInputError
 from guidance.fmpc.tactical import (
     Attraction,
@@ -13,7 +14,6 @@ from guidance.fmpc.tactical import (
 )
 from guidance.model import N_STATE, POS
 from guidance.obstacle_map import ObstacleMap
-from protocol.world import load_world
 
 n = N_STATE
 

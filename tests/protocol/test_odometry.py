@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as M
 
+from common.rotations import matrix_to_quat, quat_to_matrix
 from protocol.mavlink import MavlinkCodec
 from protocol.odometry import OdometryError, decode_odometry
-from protocol.rotations import matrix_to_quat, quat_to_matrix
 
 CODEC = MavlinkCodec(1, 1)
 NAN_COV = [math.nan] + [0.0] * 20

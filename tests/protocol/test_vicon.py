@@ -8,12 +8,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol.rotations import (
+from common.rotations import (
     euler_xyz_to_matrix,
     matrix_to_euler_xyz,
     matrix_to_quat,
     quat_to_matrix,
 )
+from common.world import MocapFrame
 from protocol.vicon import (
     ViconError,
     ViconFrame,
@@ -23,7 +24,6 @@ from protocol.vicon import (
     object_to_pose,
     pose_to_object,
 )
-from protocol.world import MocapFrame
 
 
 def rz(a):

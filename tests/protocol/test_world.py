@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from protocol.world import WorldError, load_world, parse_world, shipped_worlds
+from common.world import WorldError, load_world, parse_world, shipped_worlds
 
 
 def test_shipped_worlds_load_and_their_points_are_clear():

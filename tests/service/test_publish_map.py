@@ -11,8 +11,8 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
+from common.world import load_world  # noqa: E402
 from protocol.pointcloud import decode_pointcloud2, decode_xyz_f32  # noqa: E402
-from protocol.world import load_world  # noqa: E402
 from service.commands import publish_map  # noqa: E402
 
 pytestmark = pytest.mark.network

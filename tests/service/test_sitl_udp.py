@@ -24,9 +24,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
+from common.world import load_world  # noqa: E402
 from protocol.px4_modes import decode_custom_mode  # noqa: E402
 from protocol.vicon import decode_frame, object_to_pose  # noqa: E402
-from protocol.world import load_world  # noqa: E402
 from service.cli import main as cli_main  # noqa: E402
 from service.sitl_runner import UdpUrl, run_sitl  # noqa: E402
 from sitl.simulator import Simulator  # noqa: E402

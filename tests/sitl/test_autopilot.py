@@ -198,7 +198,7 @@ def test_trapezoid_profile_is_consistent(d, v, a):
 
 def test_simulated_takeoff_hold_and_land_with_physics():
     """The commander on the real physics and controller: climb, hold, land, disarm."""
-    from protocol.world import load_world
+    from common.world import load_world
     from sitl.simulator import Simulator
 
     sim = Simulator(load_world("lwall_cage"), mocap=None)
@@ -231,7 +231,7 @@ def test_preflight_auto_disarm_and_land_mode_on_the_ground():
 def test_a_collision_is_counted_and_told_never_passed_through():
     """Offboard into the L-wall's long leg: the hit is counted once, a CRITICAL STATUSTEXT names
     the obstacle, and the vehicle does not pass through it."""
-    from protocol.world import load_world
+    from common.world import load_world
     from sitl.simulator import Simulator
 
     world = load_world("lwall_cage")

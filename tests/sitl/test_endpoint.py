@@ -360,7 +360,7 @@ def test_home_position_is_announced_when_armed():
 
 
 def simulator_gcs():
-    from protocol.world import load_world
+    from common.world import load_world
     from sitl.simulator import Simulator
 
     return load_world("lwall_cage"), Simulator

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from protocol.rotations import quat_to_matrix
+from common.rotations import quat_to_matrix
+from common.world import MocapFrame, load_world
 from protocol.vicon import decode_frame, object_to_pose
-from protocol.world import MocapFrame, load_world
 from sitl.faults import FaultConfig, LinkFaults
 from sitl.mocap import MocapConfig, MocapEmitter
 from sitl.types import VehicleState

@@ -9,8 +9,8 @@ from importlib import resources
 import numpy as np
 import pytest
 
+from common.world import load_world
 from guidance.model import F450 as GUIDANCE_F450
-from protocol.world import load_world
 from sitl.attitude import euler_from_quat, quat_from_euler, quat_to_rot
 from sitl.collision import ObstacleSet, first_hit
 from sitl.environment import Wind, WindError

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from protocol.world import load_world
+from common.world import load_world
 from sitl.simulator import Simulator
 
 

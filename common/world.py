@@ -196,12 +196,12 @@ def load_world(path_or_name: str | Path) -> World:
     """Load a world from a file path, or a shipped world by name ("box_room", "lwall_cage")."""
     path = Path(path_or_name)
     if not path.exists() and path.suffix == "" and path.parent == Path("."):
-        shipped = resources.files("protocol") / "worlds" / f"{path.name}.json"
+        shipped = resources.files("common") / "worlds" / f"{path.name}.json"
         if shipped.is_file():
             return parse_world(json.loads(shipped.read_text()), f"{path.name}.json")
         names = sorted(
             p.name[:-5]
-            for p in (resources.files("protocol") / "worlds").iterdir()
+            for p in (resources.files("common") / "worlds").iterdir()
             if p.name.endswith(".json")
         )
         raise WorldError(
@@ -223,6 +223,6 @@ def load_world(path_or_name: str | Path) -> World:
 def shipped_worlds() -> list[str]:
     return sorted(
         p.name[:-5]
-        for p in (resources.files("protocol") / "worlds").iterdir()
+        for p in (resources.files("common") / "worlds").iterdir()
         if p.name.endswith(".json")
     )
