@@ -3,12 +3,19 @@
 Thesis chapter 3, sections 3.3 and 3.4.
 
 Symbols (thesis -> code)
-    x  (3.9)   state [r_A (NED, m), phi, theta, psi (rad, 3-2-1), v_A (FRD, m/s),
-               omega (FRD, rad/s)]
+    x  (3.9)   state [r_A (NED, m), phi, theta, psi (rad), v_A (NED, m/s), omega (rad/s)]
     u  (3.10)  input [u1 (N, body z force; negative is upward thrust), u2, u3, u4 (N m)]
     x_e, u_e (3.21)-(3.22)  hover equilibrium: x_e = [0, 0, -z_e, 0...], u_e = [-m g, 0, 0, 0]
     A, B (3.23)  continuous Jacobians at hover
     G(T), H(T) (3.24)-(3.27)  zero-order-hold discretization -> ``Ad``, ``Bd`` here
+
+Frames, stated once (a departure from (3.9), which writes v_A in FRD)
+    The linearization (3.23) is taken at hover with the body axes on NED (psi = 0), where FRD
+    and NED velocity coincide, and its translational rows do not depend on psi. We use it as
+    a heading-free model: v is the NED velocity, phi and theta are the tilts about north and
+    east, omega the body rates turned by the heading into those axes, psi the heading. Read
+    as FRD, every velocity would be turned by the heading: NED setpoints made from it agree
+    with the vehicle only near psi = 0. ``state_from_pose`` converts a measured pose once.
 
 Departures from the thesis
     (3.24) as printed maps deviations to absolute states. Written correctly it is
@@ -25,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from common.rotations import euler_zyx
+from common.rotations import euler_zyx, quat_to_matrix
 from guidance.errors import InvalidInputError
 from guidance.validate import as_array, positive
 
@@ -132,21 +139,35 @@ def quadrotor_model(params: VehicleParams = F450, dt: float = 0.05) -> DiscreteM
     return DiscreteModel(Ad=Ad, Bd=Bd, w_bar=w_bar, dt=float(dt), params=params)
 
 
-def state_from_pose(pos_ned, q_wxyz, vel_frd, omega_frd) -> np.ndarray:
-    """The state vector (3.9) from a measured pose: position NED (m), attitude as a body FRD
-    -> NED quaternion [w, x, y, z] (turned into the 3-2-1 Euler angles of (3.9), which is where
-    the Euler singularity lives: pitch must stay off +-90 degrees, as the linearization needs
-    anyway), velocity and body rates in FRD."""
+def state_from_pose(pos_ned, q_wxyz, vel_ned, omega_frd) -> np.ndarray:
+    """The state vector (3.9) in the heading-free frame of the module docstring, from a
+    measured pose: position NED (m), attitude as a body FRD -> NED quaternion [w, x, y, z],
+    velocity NED (m/s), body rates FRD (rad/s).
+
+    psi is the 3-2-1 heading; phi and theta are the tilt of the thrust axis z_b = R e3 about
+    north and east, the angles with Ry(theta) Rx(phi) e3 = z_b: phi = -asin(z_b,E),
+    theta = atan2(z_b,N, z_b,D) (the body's own roll and pitch at psi = 0, and independent of
+    the heading; the tilt must stay under 90 degrees, as the linearization needs anyway); the
+    body rates are turned by Rz(psi) into the same axes."""
     pos = as_array("pos_ned", pos_ned, (3,))
     q = as_array("q_wxyz", q_wxyz, (4,))
     if not 0.5 < float(np.linalg.norm(q)) < 1.5:
         raise InvalidInputError(f"q_wxyz: expected a unit quaternion, got norm {np.linalg.norm(q)}")
+    q = q / np.linalg.norm(q)
+    psi = float(euler_zyx(q)[2])
+    rz = _rz(psi)
+    z_b = quat_to_matrix(q)[:, 2]
     x = np.empty(N_STATE)
     x[POS] = pos
-    x[EULER] = euler_zyx(q)
-    x[VEL] = as_array("vel_frd", vel_frd, (3,))
-    x[OMEGA] = as_array("omega_frd", omega_frd, (3,))
+    x[EULER] = (-np.arcsin(np.clip(z_b[1], -1.0, 1.0)), np.arctan2(z_b[0], z_b[2]), psi)
+    x[VEL] = as_array("vel_ned", vel_ned, (3,))
+    x[OMEGA] = rz @ as_array("omega_frd", omega_frd, (3,))
     return x
+
+
+def _rz(psi: float) -> np.ndarray:
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def predict_state(params: VehicleParams, x, u, tau: float) -> np.ndarray:

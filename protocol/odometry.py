@@ -30,7 +30,8 @@ class OdometryError(ValueError):
 @dataclass(frozen=True)
 class Odometry:
     """time_s: the sender's clock (time_usec); pos_ned m; q_wxyz body FRD -> NED; vel_ned and
-    vel_frd m/s (the same velocity in both frames); omega_frd rad/s; quality 0..100 (-1:
+    vel_frd m/s (the same velocity in both frames); omega_frd rad/s (all NaN: not measured,
+    as an external-vision source sends it); quality 0..100 (-1:
     failed, as MAVLink says)."""
 
     time_s: float
@@ -73,8 +74,10 @@ def decode_odometry(msg) -> Odometry:
     if q[0] < 0:
         q = -q
     vel = _finite("velocity (vx, vy, vz)", [msg.vx, msg.vy, msg.vz])
-    omega = _finite("rates (rollspeed, pitchspeed, yawspeed)",
-                    [msg.rollspeed, msg.pitchspeed, msg.yawspeed])  # fmt: skip
+    omega = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], float)
+    if np.any(np.isinf(omega)) or (np.any(np.isnan(omega)) and not np.all(np.isnan(omega))):
+        raise OdometryError("ODOMETRY: rates (rollspeed, pitchspeed, yawspeed) must be finite, "
+                            f"or all NaN for unknown: {omega.tolist()}")
     r = quat_to_matrix(q)
     if child == M.MAV_FRAME_BODY_FRD:
         vel_frd, vel_ned = vel, r @ vel

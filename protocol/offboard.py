@@ -2,8 +2,9 @@
 
     session = OffboardSession(codec.mav)
     session.receive(msg, now)              every message from the vehicle (pymavlink objects)
-    session.setpoint(setpoint, now) -> msg SET_POSITION_TARGET_LOCAL_NED to send (counts the stream)
+    session.streamed(now)                  after each setpoint sent, of any kind (counts the stream)
     session.poll(now) -> [msg]             HEARTBEAT at 1 Hz, the OFFBOARD request and its resends
+    session.next_timer() -> float          when poll next has something to do
     session.phase, session.events
 
 The rules it keeps: stream setpoints before asking for OFFBOARD (``min_stream`` of them), ask
@@ -12,8 +13,9 @@ with DO_SET_MODE (base_mode 1, main mode 6), resend an unanswered request every 
 custom_mode (an ack alone is not enough). Once active, a heartbeat in another mode means the
 pilot or a failsafe took the vehicle: the session says so (LEFT) and does not ask again by
 itself (``request_again`` re-arms it: taking control back is the operator's decision). A
-vehicle silent for ``heartbeat_timeout`` s is LOST. Every change is an ``OffboardEvent`` with
-a reason; nothing here raises for what the vehicle does.
+vehicle silent for ``heartbeat_timeout`` s is LOST; when it is heard again it is ACTIVE if
+still in OFFBOARD, else LEFT (once active, the session never asks again by itself). Every
+change is an ``OffboardEvent`` with a reason; nothing here raises for what the vehicle does.
 """
 
 from __future__ import annotations
@@ -24,7 +26,6 @@ from enum import Enum
 from pymavlink.dialects.v20 import common as M
 
 from protocol.px4_modes import FlightMode, MainMode, flight_mode_from_custom
-from protocol.setpoints import TrajectorySetpoint, encode_position_target
 
 
 class OffboardPhase(Enum):
@@ -67,8 +68,11 @@ class OffboardSession:
     _request_at: float = float("-inf")
     _requests: int = 0
     _acked_at: float | None = None
+    _was_active: bool = False
 
     def _to(self, phase: OffboardPhase, now: float, reason: str) -> None:
+        if phase is OffboardPhase.ACTIVE:
+            self._was_active = True
         if phase is not self.phase:
             self.phase = phase
             self.events.append(OffboardEvent(now, phase, reason))
@@ -100,6 +104,9 @@ class OffboardSession:
         if self.phase in (OffboardPhase.NO_VEHICLE, OffboardPhase.LOST):
             if offboard:
                 self._to(OffboardPhase.ACTIVE, now, "the vehicle is in OFFBOARD")
+            elif self._was_active:  # back after a lost link, but no longer ours to fly
+                self._to(OffboardPhase.LEFT, now, f"link back with the vehicle in "
+                         f"{self._mode_text()}, not OFFBOARD; not asking again by itself")
             else:
                 self._to(OffboardPhase.STREAMING, now, f"vehicle found, in {self._mode_text()}")
         elif offboard and self.phase in (OffboardPhase.STREAMING, OffboardPhase.REQUESTING):
@@ -112,16 +119,25 @@ class OffboardSession:
         return self.mode.name if self.mode is not None else "an unknown mode"
 
     # ---------------------------------------------------------------- us -> vehicle
-    def setpoint(self, setpoint: TrajectorySetpoint, now: float):
-        """The SET_POSITION_TARGET_LOCAL_NED carrying ``setpoint`` (to send now)."""
+    def streamed(self, now: float) -> None:
+        """A setpoint (SET_POSITION_TARGET_LOCAL_NED or SET_ATTITUDE_TARGET) was sent now."""
         self._streamed += 1
-        return encode_position_target(self.mav, setpoint, int(now * 1000), *self.target)
 
     def request_again(self, now: float) -> None:
         """After LEFT or REFUSED: ask for OFFBOARD again (the operator's decision)."""
         if self.phase in (OffboardPhase.LEFT, OffboardPhase.REFUSED):
-            self._requests, self._acked_at = 0, None
+            self._requests, self._acked_at, self._was_active = 0, None, False
             self._to(OffboardPhase.STREAMING, now, "asked to request OFFBOARD again")
+
+    def next_timer(self) -> float:
+        """When ``poll`` next has something to do (our heartbeat, a resend, a timeout)."""
+        times = [self._sent_heartbeat + 1.0]
+        if self.phase is OffboardPhase.REQUESTING:
+            times.append(self._request_at + self.retry_s if self._acked_at is None
+                         else self._acked_at + self.confirm_s)  # fmt: skip
+        if self.phase not in (OffboardPhase.NO_VEHICLE, OffboardPhase.LOST):
+            times.append(self._last_heartbeat + self.heartbeat_timeout)
+        return min(times)
 
     def poll(self, now: float) -> list:
         """Messages due now: our HEARTBEAT (1 Hz), the OFFBOARD request and its resends."""

@@ -38,10 +38,11 @@ class Simulator:
     def __init__(self, world: World, vehicle: str = "f450", physics_rate_hz: float = 1000.0,
                  params: dict[str, float] | None = None, signing: SigningSetup | None = None,
                  mocap: MocapConfig | None = DEFAULT_MOCAP, link_faults: FaultConfig | None = None,
-                 start_ned: np.ndarray | None = None, wind=None, seed: int = 0):
+                 start_ned: np.ndarray | None = None, wind=None, seed: int = 0,
+                 yaw0: float = 0.0):
         """``start_ned``: initial position (default: the floor below ``world.start``, or the
-        floor at the bounds' centre); ``mocap`` None: no Vicon stream; ``link_faults``
-        impair MAVLink both ways (seeded)."""
+        floor at the bounds' centre); ``yaw0``: initial heading, rad; ``mocap`` None: no Vicon
+        stream; ``link_faults`` impair MAVLink both ways (seeded)."""
         if not physics_rate_hz > 0:
             raise ValueError(f"physics_rate_hz: expected > 0, got {physics_rate_hz}")
         self.world = world
@@ -54,8 +55,10 @@ class Simulator:
                 0.5 * (world.bounds.min[:2] + world.bounds.max[:2])
             start_ned = np.array([xy[0], xy[1], floor])
         start_ned = np.asarray(start_ned, float)
+        q0 = np.array([np.cos(yaw0 / 2), 0.0, 0.0, np.sin(yaw0 / 2)])  # about NED z
         self.physics = QuadrotorPhysics(self.vehicle, world=world,
-                                        state=VehicleState(pos_ned=start_ned.copy()), wind=wind)
+                                        state=VehicleState(pos_ned=start_ned.copy(), q_wxyz=q0),
+                                        wind=wind)
         self.controller = CascadedController(self.vehicle)
         hover = min(0.9, max(0.1, self.vehicle.hover_thrust_fraction))
         self.params = ParamStore({"MPC_THR_HOVER": hover, **(params or {})})

@@ -11,11 +11,12 @@ from guidance.stack.core import GuidanceStack
 from guidance.stack.output import (
     GuidanceOutput,
     HoldReason,
+    PlanSample,
     PlanTrigger,
-    Setpoint,
     StackStatus,
     TickTiming,
 )
+from guidance.stack.planning import PlanJob
 from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
 
 __all__ = [
@@ -23,8 +24,9 @@ __all__ = [
     "GuidanceOutput",
     "GuidanceStack",
     "HoldReason",
+    "PlanJob",
     "PlanTrigger",
-    "Setpoint",
+    "PlanSample",
     "StackSettings",
     "StackStatus",
     "TickTiming",

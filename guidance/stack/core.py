@@ -63,16 +63,17 @@ from guidance.model import (
     quadrotor_model,
 )
 from guidance.obstacle_map import ObstacleMap
-from guidance.planner import PlanResult, PlanStatus, ReplanReason, plan, reference
+from guidance.planner import PlanResult, ReplanReason, reference
 from guidance.planner.follow import voxel_box_ned
 from guidance.stack.output import (
     GuidanceOutput,
     HoldReason,
+    PlanSample,
     PlanTrigger,
-    Setpoint,
     StackStatus,
     TickTiming,
 )
+from guidance.stack.planning import PlanJob
 from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
 from guidance.validate import as_array
 
@@ -91,11 +92,18 @@ class GuidanceStack:
     settings   StackSettings; params: the vehicle (guidance.model.VehicleParams)
     timer      seconds clock for the per-part timings only (None: no timings); it never
                changes what the stack does
+    plan_inline  True: the tick runs the planner itself; False: it hands out PlanJobs
+               (planning.py) for the caller to run off the tick and bring back
+
+    Heading: the MPC's psi is kept relative to ``yaw_ned``, the heading the vehicle holds (its
+    yaw at the first tick, or the one ``set_goal`` names), so the plan's yaw reference of 0 is
+    that heading and the setpoint's yaw is yaw_ned + psi (guidance/model.py: frames).
     """
 
     def __init__(self, obstacles: World | ObstacleMap, settings: StackSettings | None = None,
                  params: VehicleParams = F450, *,
-                 timer: Callable[[], float] | None = time.perf_counter) -> None:
+                 timer: Callable[[], float] | None = time.perf_counter,
+                 plan_inline: bool = True) -> None:
         s = settings or StackSettings()
         if not isinstance(s, StackSettings):
             raise InvalidInputError(f"settings: expected StackSettings, got {type(s).__name__}")
@@ -141,6 +149,11 @@ class GuidanceStack:
         self._plan_made = -np.inf
         self._s_prev = 0.0
         self._need_plan = False
+        self.yaw_ned: float | None = None
+        self._plan_inline = bool(plan_inline)
+        self._job: PlanJob | None = None  # made by a tick, not yet taken
+        self._job_out: PlanJob | None = None  # taken, not yet finished
+        self._goal_serial = 0
 
     @property
     def region_failure(self) -> RegionResult | None:
@@ -148,12 +161,57 @@ class GuidanceStack:
         return self._keeper.last_failure
 
     # ------------------------------------------------------------------ inputs
-    def set_goal(self, goal_ned, now: float) -> None:
-        """Fly to ``goal_ned`` (3,) NED m; the next tick plans (with the planner on)."""
+    def set_goal(self, goal_ned, now: float, yaw_ned: float | None = None) -> None:
+        """Fly to ``goal_ned`` (3,) NED m, holding heading ``yaw_ned`` rad (None: the one held
+        now); the next tick plans (with the planner on)."""
         self.goal_ned = as_array("goal_ned", goal_ned, (3,)).copy()
         _finite_time(now)
+        if yaw_ned is not None:
+            self.yaw_ned = _wrap(float(yaw_ned))
         self.plan, self.plan_failure, self._need_plan = None, None, True
         self._plan_made = -np.inf
+        self._goal_serial += 1
+        self._job = None
+
+    def hold(self, pos_ned, now: float) -> None:
+        """Drop the goal and hold ``pos_ned`` (3,) NED m."""
+        _finite_time(now)
+        self.goal_ned, self.plan, self.plan_failure, self._need_plan = None, None, None, False
+        self.hold_ned = as_array("pos_ned", pos_ned, (3,)).copy()
+        self._goal_serial += 1
+        self._job = None
+
+    def restart_solver(self) -> None:
+        """Forget the MPC's warm start: the next solve starts cold (after a failed solve)."""
+        self._mpc, self._previous = None, None
+
+    def replace_map(self, omap: ObstacleMap, changed=None) -> None:
+        """Swap in a new ObstacleMap (built off the tick). ``changed``: the NED boxes (lo, hi)
+        that differ from the old map, for ReplanPolicy (None: the whole map)."""
+        if not isinstance(omap, ObstacleMap):
+            raise InvalidInputError(f"omap: expected an ObstacleMap, got {type(omap).__name__}")
+        self.omap = omap
+        if changed is None:
+            changed = [(np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))]
+        self._changes += list(changed)
+        self._map_dirty = True
+
+    def take_plan_job(self) -> PlanJob | None:
+        """The plan the last tick asked for (``plan_inline=False``); run it, then
+        ``finish_plan``. None when nothing is wanted or a job is still out."""
+        job, self._job = self._job, None
+        if job is not None:
+            self._job_out = job
+        return job
+
+    def finish_plan(self, job: PlanJob, result: PlanResult) -> bool:
+        """Take a finished job's result; False (dropped) if the goal changed meanwhile."""
+        if self._job_out is job:
+            self._job_out = None
+        if job.serial != self._goal_serial:
+            return False
+        self._apply_plan(result, job.made_at, job.starts[0][0])
+        return True
 
     def update_map(self, points=None, remove_box=None) -> list[tuple[np.ndarray, np.ndarray]]:
         """Add obstacle points (K, 3) and/or clear a box (lo (3,), hi (3,)) NED m, in the map.
@@ -190,8 +248,12 @@ class GuidanceStack:
         self._last_now = now
         s, clock = self.settings, self._clock
         state_age = None
+        if self.yaw_ned is None:
+            self.yaw_ned = _wrap(float(x[5]))
+        x = x.copy()
+        x[5] = _wrap(float(x[5]) - self.yaw_ned)  # the MPC's psi: relative to the held heading
         if s.feedback is Feedback.POSITION_VELOCITY and self._previous is not None:
-            x = x.copy()  # the autopilot owns the attitude: keep the plan's own (Feedback)
+            # the autopilot owns the attitude: keep the plan's own (Feedback)
             x[EULER] = self._previous.x[0][EULER]
             x[OMEGA] = self._previous.x[0][OMEGA]
         if measured_at is not None:
@@ -240,15 +302,16 @@ class GuidanceStack:
         elif not sol.status.usable:
             status, reason = StackStatus.HOLDING, HoldReason.MPC_UNUSABLE
         x1 = sol.x[0]
-        setpoint = Setpoint(pos_ned=x1[POS].copy(), vel_ned=x1[VEL].copy(),
-                            acc_ned=(x1[VEL] - x[VEL]) / s.dt, yaw=float(x1[5]))
+        setpoint = PlanSample(pos_ned=x1[POS].copy(), vel_ned=x1[VEL].copy(),
+                              acc_ned=(x1[VEL] - x[VEL]) / s.dt,
+                              yaw=_wrap(self.yaw_ned + float(x1[5])))
         arrived = self.goal_ned is not None and \
             float(np.linalg.norm(pos - self.goal_ned)) <= s.goal_tolerance
         return GuidanceOutput(
             now=now, status=status, hold_reason=reason, u=sol.u[0].copy(), x_pred=sol.x,
             setpoint=setpoint, reference_ned=ref_ned, region=region, region_fresh=fresh,
             plan=self.plan, plan_failure=self.plan_failure, trigger=trigger, arrived=arrived,
-            solution=sol, state_age=state_age,
+            solution=sol, state_age=state_age, x0=x, yaw_ned=self.yaw_ned, dt=s.dt,
             timing=TickTiming(plan=t1 - t0, region=t3 - t2, cost=(t2 - t1) + (t4 - t3),
                               mpc=t5 - t4))
 
@@ -269,33 +332,39 @@ class GuidanceStack:
             if not d.replan:
                 return PlanTrigger.NONE
             trigger = _TRIGGER[d.reason]
+        if self._job is not None or self._job_out is not None:
+            return PlanTrigger.NONE  # one plan at a time: the running one finishes first
         self._need_plan = False
-        self._plan_from(x, now)
+        self._plan_from(x, now, trigger)
         return trigger
 
-    def _plan_from(self, x: np.ndarray, now: float) -> None:
+    def _plan_from(self, x: np.ndarray, now: float, trigger: PlanTrigger) -> None:
         cfg = self.settings.planner
         v = x[VEL].copy()
         speed = float(np.linalg.norm(v))
         if speed > 0.95 * cfg.limits.v_max:
             v *= 0.95 * cfg.limits.v_max / speed
-        starts = [x[POS]]
+        starts = [(x[POS].copy(), v)]
         if self.plan is not None:  # fallback start: where the current plan has the vehicle
             p, pv, _ = self.plan.trajectory.sample([self._s_prev])
             starts.append((p[0], pv[0]))
-        res = None
-        for i, start in enumerate(starts):
-            p0, v0 = (start, v) if i == 0 else start
-            res = plan(self.omap, p0, self.goal_ned, cfg, start_v=v0, now=self._clock)
-            if res.status is not PlanStatus.START_IN_COLLISION:
-                break
         self._plan_made = now
+        job = PlanJob(self.omap, tuple(starts), self.goal_ned.copy(), cfg, now, trigger,
+                      self._goal_serial, self._clock)
+        if self._plan_inline:
+            self._apply_plan(job.run(), now, x[POS])
+        else:
+            self._job = job
+            if self.plan is None:
+                self.hold_ned = x[POS].copy()  # hold where the vehicle is while it plans
+
+    def _apply_plan(self, res: PlanResult, made_at: float, pos: np.ndarray) -> None:
         if res.ok:
             self.plan, self.plan_failure = res, None
-            self._plan_t0, self._s_prev = now, 0.0
+            self._plan_t0, self._s_prev = made_at, 0.0
         else:
             self.plan, self.plan_failure = None, res
-            self.hold_ned = x[POS].copy()
+            self.hold_ned = np.asarray(pos, float).copy()
 
     def _reference(self, pos: np.ndarray, now: float) -> np.ndarray:
         s = self.settings
@@ -351,6 +420,11 @@ class GuidanceStack:
             Ff_soft=c.Ff_soft, ff_soft=c.ff_soft)
         self._rows_region = region
         return self._rows_problem
+
+
+def _wrap(angle: float) -> float:
+    """An angle in [-pi, pi)."""
+    return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
 
 
 def _finite_time(now) -> float:

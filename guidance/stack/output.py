@@ -37,11 +37,10 @@ class HoldReason(Enum):
 
 
 @dataclass(frozen=True)
-class Setpoint:
-    """The next stage of the MPC's plan: what SET_POSITION_TARGET_LOCAL_NED carries.
-
-    pos_ned m, vel_ned m/s (x_1 of the plan), acc_ned m/s^2 = (v_1 - v_0) / dt, yaw rad.
-    """
+class PlanSample:
+    """The MPC's plan at one instant, in what a position setpoint carries: pos_ned m,
+    vel_ned m/s, acc_ned m/s^2 (the plan's acceleration on that stage), yaw rad (NED heading).
+    ``GuidanceOutput.setpoint`` is the sample at the next stage, x_1."""
 
     pos_ned: np.ndarray
     vel_ned: np.ndarray
@@ -75,7 +74,7 @@ class GuidanceOutput:
     hold_reason: HoldReason
     u: np.ndarray
     x_pred: np.ndarray
-    setpoint: Setpoint
+    setpoint: PlanSample
     reference_ned: np.ndarray
     region: RegionResult | None
     region_fresh: bool  # generated this tick (and good)
@@ -88,3 +87,33 @@ class GuidanceOutput:
     # s: how old the estimate was (``measured_at``; None: not given). It was predicted forward
     # over at most max_state_age; beyond that the caller should stop trusting its source.
     state_age: float | None = None
+    x0: np.ndarray | None = None  # (12,) the state the solve started from (heading-relative psi)
+    yaw_ned: float = 0.0  # rad: the heading psi is relative to
+    dt: float = 0.1  # s between the plan's stages
+
+    def _stage(self, t: float) -> tuple[np.ndarray, int, float]:
+        xs = np.vstack([self.x0, self.x_pred]) if self.x0 is not None else self.x_pred
+        s = min(max((float(t) - self.now) / self.dt, 0.0), float(len(xs) - 1))
+        k = min(int(np.floor(s)), len(xs) - 2)
+        return xs, k, s - k
+
+    def state_at(self, t: float) -> np.ndarray:
+        """(12,) the plan's state at time ``t`` (the stack's clock): linear between the stages
+        x_0 (at ``now``) .. x_T (at now + T dt), held at the ends."""
+        xs, k, a = self._stage(t)
+        return (1.0 - a) * xs[k] + a * xs[k + 1]
+
+    def input_at(self, t: float) -> np.ndarray:
+        """(4,) the input the plan holds at time ``t`` (zero-order hold, u_0 .. u_{T-1})."""
+        u = self.solution.u
+        return u[int(np.clip(np.floor((float(t) - self.now) / self.dt), 0, len(u) - 1))]
+
+    def sample(self, t: float) -> PlanSample:
+        """The plan at time ``t`` as a setpoint carries it; the acceleration is that of the
+        stage t falls in. A 50 Hz setpoint stream samples the latest plan between ticks."""
+        xs, k, _ = self._stage(t)
+        x = self.state_at(t)
+        acc = (xs[k + 1][6:9] - xs[k][6:9]) / self.dt
+        yaw = self.yaw_ned + float(x[5])
+        return PlanSample(pos_ned=x[0:3].copy(), vel_ned=x[6:9].copy(), acc_ned=acc,
+                          yaw=float((yaw + np.pi) % (2.0 * np.pi) - np.pi))

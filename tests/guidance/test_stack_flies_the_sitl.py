@@ -33,12 +33,37 @@ def test_the_stack_flies_the_sitl_to_the_thesis_goals(world, goal_name):
     assert np.median(track) < 0.05
 
 
-def test_measured_attitude_fed_back_fights_the_autopilot(world):
+def test_either_feedback_flies_under_the_daemons_stream(world):
     """Feedback.FULL (the measured attitude into a plan that assumes the MPC's own torques)
-    is what the POSITION_VELOCITY default fixes: the same flight is worse with it."""
-    good = fly_sitl(world, "hidden")
-    bad = fly_sitl(world, "hidden", StackSettings(feedback=Feedback.FULL), max_time=12.0)
-    assert not bad.reached or bad.collisions > 0 or bad.time_to_goal > 1.5 * good.time_to_goal
+    collided 1-3 times under the old 10 Hz x_1 stream; under the daemon's 50 Hz stream
+    sampled from the plan (service/companion/setpoint_kinds.py) both feedbacks reach the goal
+    without contact (docs/decisions.md "Feedback"). POSITION_VELOCITY stays the default: the
+    autopilot owns the attitude."""
+    for feedback in Feedback:
+        run = fly_sitl(world, "hidden", StackSettings(feedback=feedback), max_time=12.0)
+        assert run.reached and run.collisions == 0 and run.min_clearance > 0.0, feedback
+
+
+@pytest.mark.parametrize("yaw0", [np.pi / 2, np.pi])
+def test_any_heading_flies_as_heading_zero(world, yaw0):
+    """The state's velocity is NED and the tilt heading-free (guidance/model.py "Frames"): a
+    vehicle facing east or south on the ground flies the hidden goal as one facing north does
+    (the same planner, the same MPC problem), and keeps its heading."""
+    north = fly_sitl(world, "hidden")
+    turned = fly_sitl(world, "hidden", yaw0=yaw0)
+    assert turned.reached and turned.collisions == 0 and turned.min_clearance > 0.05
+    assert abs(turned.time_to_goal - north.time_to_goal) <= 0.5  # five ticks
+    n = min(len(north.pos_ned), len(turned.pos_ned))
+    gap = np.linalg.norm(north.pos_ned[:n] - turned.pos_ned[:n], axis=1)
+    assert np.max(gap) < 0.3  # less than the vehicle's radius apart all the way
+
+
+def test_attitude_setpoints_fly_the_hidden_goal(world):
+    """SET_ATTITUDE_TARGET from the MPC's own inputs (tilt and thrust) instead of position
+    targets: the SITL's attitude loop alone flies the plan round the wall."""
+    run = fly_sitl(world, "hidden", setpoint_kind="attitude")
+    assert run.offboard_kept and run.reached and run.collisions == 0
+    assert run.min_clearance > 0.0
 
 
 def test_fly_command_flies_the_sitl_and_draws_it(tmp_path, capsys):

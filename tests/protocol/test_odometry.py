@@ -84,14 +84,3 @@ def test_only_odometry_messages():
     hb = CODEC.parse(CODEC.pack(CODEC.mav.heartbeat_encode(2, 12, 0, 0, 3)))[0]
     with pytest.raises(OdometryError, match="expected an ODOMETRY message, got HEARTBEAT"):
         decode_odometry(hb)
-
-
-def test_state_from_pose_follows_the_model_layout():
-    from guidance.model import EULER, OMEGA, POS, VEL, state_from_pose
-
-    q = matrix_to_quat(rotation(0.1, -0.05, 0.4))
-    x = state_from_pose([1, 2, -3], q, [0.5, 0.1, 0.0], [0.01, 0.02, 0.03])
-    np.testing.assert_allclose(x[POS], [1, 2, -3])
-    np.testing.assert_allclose(x[EULER], [0.1, -0.05, 0.4], atol=1e-12)
-    np.testing.assert_allclose(x[VEL], [0.5, 0.1, 0.0])
-    np.testing.assert_allclose(x[OMEGA], [0.01, 0.02, 0.03])

@@ -6,11 +6,9 @@ from pymavlink.dialects.v20 import common as M
 
 from protocol.mavlink import MavlinkCodec
 from protocol.offboard import OffboardPhase, OffboardSession
-from protocol.setpoints import TrajectorySetpoint
 
 VEHICLE, OTHER, US = MavlinkCodec(1, 1), MavlinkCodec(2, 1), MavlinkCodec(1, 191)
 HOLD, OFFBOARD = (4 << 16) | (3 << 24), 6 << 16
-SP = TrajectorySetpoint(pos_ned=np.array([1.0, 2.0, -1.0]), yaw=0.0)
 
 
 def heard(codec, msg):
@@ -40,10 +38,9 @@ def session():
 
 def test_streams_first_then_asks_and_believes_the_heartbeat():
     s = session()
-    s.setpoint(SP, 0.0)
+    s.streamed(0.0)
     assert not requests(s.poll(0.0))  # one setpoint is not a stream yet
-    msg = s.setpoint(SP, 0.1)
-    assert msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and (msg.x, msg.y) == (1.0, 2.0)
+    s.streamed(0.1)
     (req,) = requests(s.poll(0.1))
     assert (req.command, req.param1, req.param2) == (M.MAV_CMD_DO_SET_MODE, 1, 6)
     assert s.phase is OffboardPhase.REQUESTING
@@ -58,7 +55,7 @@ def test_streams_first_then_asks_and_believes_the_heartbeat():
 
 def test_unanswered_requests_are_resent_then_given_up():
     s = session()
-    s.setpoint(SP, 0.0), s.setpoint(SP, 0.1)
+    s.streamed(0.0), s.streamed(0.1)
     sent = []
     for k in range(40):
         if k % 10 == 0:
@@ -70,7 +67,7 @@ def test_unanswered_requests_are_resent_then_given_up():
 
 def test_a_refusal_carries_the_vehicles_reason():
     s = session()
-    s.setpoint(SP, 0.0), s.setpoint(SP, 0.1), s.poll(0.1)
+    s.streamed(0.0), s.streamed(0.1), s.poll(0.1)
     s.receive(heard(VEHICLE, VEHICLE.mav.statustext_encode(
         M.MAV_SEVERITY_WARNING, b"OFFBOARD rejected: no setpoint in 1.0 s")), 0.12)  # fmt: skip
     s.receive(ack(M.MAV_RESULT_TEMPORARILY_REJECTED), 0.13)
@@ -80,7 +77,7 @@ def test_a_refusal_carries_the_vehicles_reason():
 
 def test_an_ack_without_the_mode_times_out():
     s = session()
-    s.setpoint(SP, 0.0), s.setpoint(SP, 0.1), s.poll(0.1)
+    s.streamed(0.0), s.streamed(0.1), s.poll(0.1)
     s.receive(ack(M.MAV_RESULT_ACCEPTED), 0.2)
     for k in range(60):
         s.receive(heartbeat(HOLD), 0.2 + 0.1 * k) if k % 10 == 0 else None
@@ -91,11 +88,11 @@ def test_an_ack_without_the_mode_times_out():
 
 def test_leaving_offboard_is_reported_and_not_undone_by_itself():
     s = session()
-    s.setpoint(SP, 0.0), s.setpoint(SP, 0.1), s.poll(0.1)
+    s.streamed(0.0), s.streamed(0.1), s.poll(0.1)
     s.receive(heartbeat(OFFBOARD), 0.5)
     s.receive(heartbeat(HOLD), 1.5)  # the pilot switched to Hold (or a failsafe did)
     assert s.phase is OffboardPhase.LEFT and "HOLD" in s.events[-1].reason
-    s.setpoint(SP, 1.6)
+    s.streamed(1.6)
     assert not requests(s.poll(1.6))
     s.request_again(2.0)
     assert requests(s.poll(2.0)) and s.phase is OffboardPhase.REQUESTING

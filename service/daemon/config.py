@@ -1,0 +1,273 @@
+"""The daemon's configuration: one TOML schema, validated before any socket opens.
+
+Every key, its unit and its default is a field below; deploy/tacguide.toml is the same schema
+written out with comments (a test checks the two agree). Precedence: defaults < file < flags.
+Every error is a ``ConfigError`` naming the key (``mission.waypoints[1].hold_s``) or the file;
+the command prints it on one line and exits 2.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Any, get_args, get_origin, get_type_hints
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot be flown; the message names the key or the file."""
+
+
+def _key(*, doc: str, lo: float | None = None, hi: float | None = None,
+         choices: tuple | None = None, default=MISSING, default_factory=MISSING):
+    meta = {"doc": doc, "lo": lo, "hi": hi, "choices": choices}
+    if default_factory is not MISSING:
+        return field(default_factory=default_factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class VehicleSection:
+    """The vehicle the guidance models (defaults: the SITL's F450, common/vehicles/f450.json)."""
+
+    mass_kg: float = _key(default=1.2, lo=0.01, hi=100.0, doc="kg")
+    inertia_kg_m2: tuple[float, float, float] = _key(
+        default=(0.0123, 0.0123, 0.0224), lo=1e-6, hi=100.0,
+        doc="principal moments about body x, y, z (FRD), kg m^2")
+    hover_thrust: float = _key(default=0.346, lo=0.05, hi=0.95,
+                               doc="fraction of maximum collective thrust that hovers "
+                                   "(PX4 MPC_THR_HOVER); attitude setpoints are scaled by it")
+    collision_radius_m: float = _key(default=0.35, lo=0.01, hi=5.0,
+                                     doc="the ball that must stay clear of every obstacle, m")
+    max_tilt_rad: float = _key(default=0.35, lo=0.05, hi=1.2, doc="rad")
+    max_speed_m_s: float = _key(default=2.5, lo=0.1, hi=30.0, doc="each velocity component")
+
+
+@dataclass(frozen=True)
+class MavlinkSection:
+    url: str = _key(default="udpout:127.0.0.1:14540",
+                    doc="udpout:HOST:PORT (send to the autopilot listening there: the SITL's "
+                        "--mavlink udpin) or udpin:HOST:PORT (listen; answer the vehicle)")
+    system: int = _key(default=1, lo=1, hi=255, doc="our MAVLink system id (the vehicle's)")
+    component: int = _key(default=191, lo=1, hi=255, doc="our component id (191: onboard "
+                                                         "computer)")
+    target_system: int = _key(default=1, lo=1, hi=255, doc="the autopilot's system id")
+    target_component: int = _key(default=1, lo=1, hi=255, doc="the autopilot's component id")
+    signing_key: str = _key(default="", doc="file of 64 hex characters (MAVLink 2 signing); "
+                                            "empty: unsigned. Under systemd: a credential name")
+
+
+@dataclass(frozen=True)
+class ViconSection:
+    url: str = _key(default="udpin:127.0.0.1:51001", doc="where the Tracker's UDP Object "
+                                                         "Stream arrives")
+    object: str = _key(default="tacguide", doc="the tracked object's name")
+    rate_hz: float = _key(default=100.0, lo=1.0, hi=2000.0, doc="the Tracker's frame rate")
+    latency_s: float = _key(default=0.005, lo=0.0, hi=0.5,
+                            doc="capture to arrival of the least delayed frame, s")
+    room_axes: str = _key(default="NED", choices=("NED", "ENU", "YUP"),
+                          doc="the room frame's axes")
+    room_origin_ned: tuple[float, float, float] = _key(default=(0.0, 0.0, 0.0), lo=-1e4,
+                                                       hi=1e4, doc="the room origin in NED, m")
+    forward_to_autopilot: bool = _key(default=True, doc="send the fused pose to the autopilot "
+                                                        "as external-vision ODOMETRY")
+
+
+@dataclass(frozen=True)
+class PoseSection:
+    source: str = _key(default="odometry", choices=("odometry", "vicon"),
+                       doc="odometry: MAVLink ODOMETRY (LOCAL_POSITION_NED + "
+                           "ATTITUDE_QUATERNION fallback); vicon: the [pose.vicon] stream")
+    stale_s: float = _key(default=0.3, lo=0.02, hi=5.0,
+                          doc="a pose older than this brakes and holds, s")
+    land_after_s: float = _key(default=3.0, lo=0.1, hi=60.0,
+                               doc="a pose stale this long lands the vehicle, s")
+    vicon: ViconSection = _key(default_factory=ViconSection, doc="motion capture")
+
+
+@dataclass(frozen=True)
+class GuidanceSection:
+    world: str = _key(default="lwall_cage", doc="world file, or a shipped world's name")
+    rate_hz: float = _key(default=10.0, lo=2.0, hi=50.0, doc="guidance ticks per second: one "
+                                                             "MPC solve, one horizon stage")
+    horizon: int = _key(default=20, lo=2, hi=100, doc="MPC stages")
+    cover: str = _key(default="wall", choices=("wall", "none"),
+                      doc="wall: the thesis's cover cost (distance field); none: shortest path")
+
+
+@dataclass(frozen=True)
+class SetpointSection:
+    kind: str = _key(default="position", choices=("position", "attitude"),
+                     doc="position: SET_POSITION_TARGET_LOCAL_NED; attitude: SET_ATTITUDE_TARGET")
+    rate_hz: float = _key(default=50.0, lo=10.0, hi=250.0, doc="stream rate, sampled from the "
+                                                               "latest MPC plan")
+    lead_s: float = _key(default=0.1, lo=0.0, hi=1.0,
+                         doc="position setpoints sample the plan this far ahead of now, s")
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    goal: tuple[float, float, float] = _key(default=(0.0, 0.0, -1.0), lo=-1e5, hi=1e5,
+                                            doc="N, E, D in metres")
+    hold_s: float = _key(default=0.0, lo=0.0, hi=3600.0, doc="hold there before the next, s")
+
+
+@dataclass(frozen=True)
+class MissionSection:
+    waypoints: tuple[Waypoint, ...] = _key(default=(), doc="goals in order (--goal replaces "
+                                                           "them with one)")
+    at_end: str = _key(default="hold", choices=("hold", "land", "return"),
+                       doc="after the last waypoint: hold there, land, or fly back to the "
+                           "start and land")
+    takeoff: str = _key(default="command", choices=("command", "offboard"),
+                        doc="command: MAV_CMD_NAV_TAKEOFF to the first goal's height; "
+                            "offboard: enter OFFBOARD on the ground and climb under guidance")
+    takeoff_timeout_s: float = _key(default=30.0, lo=1.0, hi=600.0, doc="s")
+
+
+@dataclass(frozen=True)
+class LogSection:
+    dir: str = _key(default="", doc="where the tlog goes (empty: no tlog)")
+    level: str = _key(default="info", choices=("debug", "info", "warning"),
+                      doc="structured log lines on stderr at this level and above")
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    vehicle: VehicleSection = _key(default_factory=VehicleSection, doc="the modelled vehicle")
+    mavlink: MavlinkSection = _key(default_factory=MavlinkSection, doc="the autopilot link")
+    pose: PoseSection = _key(default_factory=PoseSection, doc="where the pose comes from")
+    guidance: GuidanceSection = _key(default_factory=GuidanceSection, doc="the guidance stack")
+    setpoints: SetpointSection = _key(default_factory=SetpointSection, doc="what is streamed")
+    mission: MissionSection = _key(default_factory=MissionSection, doc="what is flown")
+    log: LogSection = _key(default_factory=LogSection, doc="logs")
+
+
+# ---------------------------------------------------------------------------------- loading
+def _type_name(tp) -> str:
+    origin = get_origin(tp)
+    if origin is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_type_name(args[0])}"
+        return f"a list of {len(args)} numbers"
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(
+        tp, getattr(tp, "__name__", str(tp)))
+
+
+def _value(key: str, tp, raw, meta: dict):
+    origin = get_origin(tp)
+    if is_dataclass(tp):
+        if not isinstance(raw, dict):
+            raise ConfigError(f"{key}: expected a table, got {raw!r}")
+        return _section(key, tp, raw)
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(raw, list):
+            raise ConfigError(f"{key}: expected {_type_name(tp)}, got {raw!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_value(f"{key}[{i}]", args[0], v, meta) for i, v in enumerate(raw))
+        if len(raw) != len(args):
+            raise ConfigError(f"{key}: expected {_type_name(tp)}, got {len(raw)}: {raw!r}")
+        return tuple(_value(f"{key}[{i}]", a, v, meta) for i, (a, v) in
+                     enumerate(zip(args, raw, strict=True)))
+    if tp is bool:
+        if not isinstance(raw, bool):
+            raise ConfigError(f"{key}: expected true or false, got {raw!r}")
+        return raw
+    if tp is str:
+        if not isinstance(raw, str):
+            raise ConfigError(f"{key}: expected a string, got {raw!r}")
+        if meta.get("choices") and raw not in meta["choices"]:
+            raise ConfigError(f"{key}: expected one of {', '.join(meta['choices'])}, got {raw!r}")
+        return raw
+    if tp in (int, float):
+        if isinstance(raw, bool) or not isinstance(raw, int | float) or \
+                (tp is int and not isinstance(raw, int)):  # fmt: skip
+            raise ConfigError(f"{key}: expected {_type_name(tp)}, got {raw!r}")
+        if not math.isfinite(raw):
+            raise ConfigError(f"{key}: expected a finite number, got {raw!r}")
+        lo, hi = meta.get("lo"), meta.get("hi")
+        if (lo is not None and raw < lo) or (hi is not None and raw > hi):
+            raise ConfigError(f"{key}: {raw!r} is outside {lo:g} .. {hi:g}")
+        return tp(raw)
+    raise ConfigError(f"{key}: unsupported type {tp!r}")  # a schema bug, not a user's
+
+
+def _section(prefix: str, cls, table: dict):
+    known = {f.name: f for f in fields(cls)}
+    values = {}
+    for name, raw in table.items():
+        key = f"{prefix}.{name}" if prefix else name
+        if name not in known:
+            raise ConfigError(f"{key}: unknown key (expected one of {', '.join(known)})")
+        f = known[name]
+        values[name] = _value(key, _resolve(cls, f), raw, dict(f.metadata))
+    return cls(**values)
+
+
+def _resolve(cls, f):
+    return get_type_hints(cls)[f.name]
+
+
+def load_config(path: str | Path | None) -> DaemonConfig:
+    """The configuration in ``path`` (None: the defaults)."""
+    if path is None:
+        return DaemonConfig()
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the configuration ({exc.strerror or exc})") from None
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML ({exc})") from None
+    return _section("", DaemonConfig, table)
+
+
+def with_overrides(cfg: DaemonConfig, **dotted: Any) -> DaemonConfig:
+    """``cfg`` with ``section__key=value`` replaced (a flag's value, checked as the file's)."""
+    for name, raw in dotted.items():
+        if raw is None:
+            continue
+        section, key = name.split("__")
+        sec = getattr(cfg, section)
+        f = next(f for f in fields(sec) if f.name == key)
+        value = _value(f"{section}.{key}", _resolve(type(sec), f), raw, dict(f.metadata))
+        cfg = replace(cfg, **{section: replace(sec, **{key: value})})
+    return cfg
+
+
+def to_toml(cfg) -> str:
+    """The effective configuration as TOML (``--check-config`` prints it)."""
+    out: list[str] = []
+
+    def emit(obj, name: str, header: str) -> None:
+        subs = []
+        if header:
+            out.append(f"\n{header}")
+        for f in fields(obj):
+            v = getattr(obj, f.name)
+            if is_dataclass(v):
+                subs.append((f"{name}{f.name}", v, False))
+            elif isinstance(v, tuple) and v and is_dataclass(v[0]):
+                subs += [(f"{name}{f.name}", w, True) for w in v]
+            else:
+                out.append(f"{f.name} = {_toml_value(v)}")
+        for sub, v, array in subs:
+            emit(v, f"{sub}.", f"[[{sub}]]" if array else f"[{sub}]")
+
+    emit(cfg, "", "")
+    return "\n".join(out).strip() + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)

@@ -1,0 +1,372 @@
+"""The guidance daemon's logic, sans-I/O: the companion link, the stack, the mission, the clocks.
+
+    core = DaemonCore(config, obstacle_map)
+    core.receive_mavlink(data, now) -> bool   a datagram from the vehicle (True: it was theirs)
+    core.receive_mocap(data, now)
+    core.on_timer(now)                        run what is due: link upkeep, a tick, a setpoint
+    core.next_timer() -> float                when on_timer next has work
+    core.datagrams_to_send() -> [bytes]       to the vehicle, in order
+    core.take_plan_job() / finish_plan(j, r)  global planning, run by the caller off the tick
+    core.drain_events() -> [dict]             what happened (state changes with reasons, figures)
+    core.stop(now)                            SIGTERM: hold a moment, then ``finished``
+
+``now`` is our monotonic clock in seconds; nothing here reads a clock, opens a socket or starts
+a thread: the asyncio adapter (runner.py) and the in-process SITL flight drive the same object,
+in wall time and in simulated time.
+
+States (each change is an event with its reason):
+    waiting_for_link  no heartbeat from the autopilot yet
+    waiting_for_pose  heartbeat, no fresh pose yet
+    arming            COMPONENT_ARM_DISARM sent (refusals retried every second, the reason logged)
+    taking_off        NAV_TAKEOFF to the first goal's height (MIS_TAKEOFF_ALT set first)
+    streaming         setpoints flow (holding where the vehicle is); OFFBOARD is being asked for
+    offboard          the heartbeat shows OFFBOARD (a vehicle already flying is picked up here)
+    flying            following the mission's goal
+    holding           at the mission's end (``at_end = hold``), or braking: a stale pose, an
+                      unusable MPC solve, a refused goal; the reason says which
+    landing           NAV_LAND sent; ``done`` once the vehicle disarms
+    done              landed and disarmed
+    failsafe          the vehicle left OFFBOARD (pilot or autopilot failsafe), refused it, or a
+                      takeoff failed: we stop commanding and never ask again by ourselves
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from enum import Enum
+
+import numpy as np
+from pymavlink.dialects.v20 import common as M
+
+from guidance.model import VehicleParams, state_from_pose
+from guidance.obstacle_map import ObstacleMap
+from guidance.planner import PlanStatus
+from guidance.stack import GuidanceOutput, GuidanceStack, HoldReason, StackSettings, StackStatus
+from protocol.offboard import OffboardPhase
+from service.companion.link import CommandState, Companion
+from service.daemon.build import companion_for, stack_settings
+from service.daemon.config import DaemonConfig
+from service.daemon.mission import AtEnd, Mission
+from service.daemon.schedule import Figures, Periodic
+
+REFUSED_GOALS = (PlanStatus.GOAL_IN_COLLISION, PlanStatus.GOAL_OUT_OF_BOUNDS, PlanStatus.NO_PATH)
+STOP_HOLD_S = 0.3  # s of hold setpoints after SIGTERM before exiting
+TAKEOFF_TOLERANCE = 0.15  # m, and m/s: the climb is over
+ARRIVE_TOLERANCE_M = 0.25  # m: "reached" (the stack's own arrival is 0.2 m)
+
+
+class State(Enum):
+    WAITING_FOR_LINK = "waiting_for_link"
+    WAITING_FOR_POSE = "waiting_for_pose"
+    ARMING = "arming"
+    TAKING_OFF = "taking_off"
+    STREAMING = "streaming"
+    OFFBOARD = "offboard"
+    FLYING = "flying"
+    HOLDING = "holding"
+    LANDING = "landing"
+    DONE = "done"
+    FAILSAFE = "failsafe"
+
+
+STREAMS = (State.STREAMING, State.OFFBOARD, State.FLYING, State.HOLDING)
+
+
+class DaemonCore:
+    def __init__(self, cfg: DaemonConfig, omap: ObstacleMap, *,
+                 timer: Callable[[], float] = time.perf_counter, plan_inline: bool = False,
+                 start: float = 0.0, settings: StackSettings | None = None,
+                 predict: bool = True) -> None:
+        """``settings``: the stack's, instead of those the configuration gives (experiments);
+        ``predict``: each pose is predicted over its age (False: taken as the state now)."""
+        self.cfg = cfg
+        v = cfg.vehicle
+        self.params = VehicleParams(mass=v.mass_kg, inertia=v.inertia_kg_m2)
+        self.stack = GuidanceStack(omap, settings or stack_settings(cfg), self.params,
+                                   timer=timer, plan_inline=plan_inline)
+        self.predict = predict
+        self.link: Companion = companion_for(cfg)
+        self.kind = self.link.kind
+        self.mission = Mission([(np.asarray(w.goal, float), w.hold_s)
+                                for w in cfg.mission.waypoints], AtEnd(cfg.mission.at_end))
+        self.state = State.WAITING_FOR_LINK
+        self.reason = "starting"
+        self.tick = Periodic(cfg.guidance.rate_hz, start)
+        self.stream = Periodic(cfg.setpoints.rate_hz, start)
+        self.report = Periodic(1.0, start)
+        self._timer = timer
+        self.output: GuidanceOutput | None = None
+        self._brake = None  # a brake setpoint in force (stale pose, unusable solve)
+        self._stale_since: float | None = None
+        self._retry_at = -math.inf
+        self._cmd = None
+        self._takeoff_z: float | None = None
+        self._takeoff_deadline = math.inf
+        self._stop_at: float | None = None
+        self.finished = False
+        self.events: list[dict] = []
+        self.figures = {k: Figures() for k in ("compute", "late", "stream_gap", "pose_age")}
+        self._last_stream: float | None = None
+        self.counts = {"ticks": 0, "setpoints": 0, "brakes": 0, "mpc_restarts": 0}
+        self.last_tick_at = -math.inf
+
+    # ------------------------------------------------------------------ events
+    def _event(self, now: float, event: str, **fields) -> None:
+        self.events.append({"t": round(now, 4), "event": event, **fields})
+
+    def drain_events(self) -> list[dict]:
+        out, self.events = self.events, []
+        return out
+
+    def _to(self, state: State, now: float, reason: str) -> None:
+        if state is not self.state or reason != self.reason:
+            self._event(now, "state", **{"from": self.state.value, "to": state.value,
+                                         "reason": reason})
+            self.state, self.reason = state, reason
+
+    @property
+    def ready(self) -> bool:
+        """The link and the pose are live (systemd's READY)."""
+        return self.state not in (State.WAITING_FOR_LINK, State.WAITING_FOR_POSE)
+
+    # ------------------------------------------------------------------ inputs
+    def receive_mavlink(self, data: bytes, now: float) -> bool:
+        before = self.link.foreign
+        msgs = self.link.receive_mavlink(data, now)
+        return len(msgs) > self.link.foreign - before
+
+    def receive_mocap(self, data: bytes, now: float) -> None:
+        self.link.receive_mocap(data, now)
+
+    def set_goals(self, goals: list[tuple[np.ndarray, float]], now: float) -> None:
+        """Replace the mission's waypoints (a new --goal, a goal command)."""
+        self.mission = Mission(goals, self.mission.at_end, self.mission.start_ned)
+        if self.state in (State.FLYING, State.HOLDING) and self.mission.goal is not None:
+            self.stack.set_goal(self.mission.goal, now)
+            self._to(State.FLYING, now, "new goal")
+
+    def stop(self, now: float) -> None:
+        if self._stop_at is None:
+            self._stop_at = now + STOP_HOLD_S
+            self._event(now, "stopping", reason="signal", hold_s=STOP_HOLD_S)
+
+    # ------------------------------------------------------------------ planning off the tick
+    def take_plan_job(self):
+        return self.stack.take_plan_job()
+
+    def finish_plan(self, job, result) -> None:
+        self.stack.finish_plan(job, result)
+        self._event(job.made_at, "plan", status=result.status.value, trigger=job.trigger.value,
+                    ms=round(result.time * 1e3, 1) if getattr(result, "time", None) else None)
+
+    # ------------------------------------------------------------------ timers
+    def next_timer(self) -> float:
+        times = [self.tick.next_at, self.link.next_timer(), self.report.next_at]
+        if self.state in STREAMS or self._stop_at is not None:
+            times.append(self.stream.next_at)
+        if self._stop_at is not None:
+            times.append(self._stop_at)
+        return min(times)
+
+    def on_timer(self, now: float) -> None:
+        self.link.poll(now)
+        if self._stop_at is not None and now >= self._stop_at:
+            self.finished = True
+            return
+        if self.tick.due(now):
+            late = self.tick.fire(now)
+            self.figures["late"].add(late)
+            t0 = self._timer()
+            self._tick(now)
+            self.figures["compute"].add(self._timer() - t0)
+            self.last_tick_at = now
+        if self.stream.due(now):
+            self.stream.fire(now)
+            if self.state in STREAMS or self._stop_at is not None:
+                self._send_setpoint(now)
+        if self.report.due(now):
+            self.report.fire(now)
+            self._event(now, "figures", state=self.state.value, misses=self.tick.missed,
+                        compute=self.figures["compute"].summary(10),
+                        late=self.figures["late"].summary(10),
+                        pose_age=self.figures["pose_age"].summary(10), **self.counts)
+
+    def datagrams_to_send(self) -> list[bytes]:
+        return self.link.datagrams_to_send()
+
+    # ------------------------------------------------------------------ setpoints
+    def _send_setpoint(self, now: float) -> None:
+        if self._brake is not None:
+            sp = self._brake
+        elif self.output is not None:
+            sp = self.kind.setpoint(self.output, now)
+        else:
+            return
+        self.link.send_setpoint(sp, now)
+        if self._last_stream is not None:
+            self.figures["stream_gap"].add(now - self._last_stream)
+        self._last_stream = now
+        self.counts["setpoints"] += 1
+
+    def _brake_at(self, pos, now: float, why: str) -> None:
+        yaw = self.stack.yaw_ned or 0.0
+        self._brake = self.kind.brake(pos, yaw)
+        self.counts["brakes"] += 1
+        self._send_setpoint(now)  # in the same tick, not at the next stream slot
+        self._event(now, "brake", reason=why)
+
+    # ------------------------------------------------------------------ the tick
+    def _tick(self, now: float) -> None:
+        self.counts["ticks"] += 1
+        link, phase = self.link, self.link.offboard.phase
+        if self.state in (State.DONE, State.FAILSAFE):
+            return
+        if phase is OffboardPhase.NO_VEHICLE:
+            return
+        if self.state is State.WAITING_FOR_LINK:
+            self._to(State.WAITING_FOR_POSE, now, "heartbeat from the autopilot")
+        pose = link.pose(now)
+        fresh = pose is not None and now - pose.time <= self.cfg.pose.stale_s
+        if self.state is State.WAITING_FOR_POSE:
+            if fresh:
+                self._start_from_ground_or_air(pose, now)
+            return
+        if phase is OffboardPhase.LEFT and self.state in STREAMS:
+            self._to(State.FAILSAFE, now, link.offboard.events[-1].reason)
+            return
+        if phase is OffboardPhase.REFUSED and self.state is State.STREAMING:
+            self._to(State.FAILSAFE, now, link.offboard.events[-1].reason)
+            return
+        if self.state is State.ARMING:
+            return self._arming(now)
+        if self.state is State.TAKING_OFF:
+            return self._taking_off(pose, fresh, now)
+        if self.state is State.LANDING:
+            if not link.offboard.armed:
+                self._to(State.DONE, now, "landed and disarmed")
+            return
+        if self.state in STREAMS:
+            self._guide(pose, fresh, now)
+
+    def _start_from_ground_or_air(self, pose, now: float) -> None:
+        off = self.link.offboard
+        self.mission.start_ned = pose.pos_ned.copy()
+        in_air = off.armed and self.link.landed_state in (None, M.MAV_LANDED_STATE_IN_AIR)
+        if off.phase is OffboardPhase.ACTIVE:
+            self._to(State.OFFBOARD, now, "picked up in OFFBOARD")
+        elif in_air:
+            self._to(State.STREAMING, now, "picked up in the air: streaming before OFFBOARD")
+        else:
+            self._to(State.ARMING, now, "pose live, on the ground")
+
+    def _arming(self, now: float) -> None:
+        c = self._cmd
+        if c is None or (c.done and c.state is not CommandState.ACCEPTED and now >= self._retry_at):
+            self._cmd = self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, now=now)
+            return
+        if c.state is CommandState.ACCEPTED or self.link.offboard.armed:
+            self._cmd = None
+            goal = self.mission.goal
+            pose = self.link.pose(now)
+            z = float(goal[2]) if goal is not None else float(pose.pos_ned[2]) - 1.0
+            self._takeoff_z = z
+            if self.cfg.mission.takeoff == "command":
+                alt = max(float(pose.pos_ned[2]) - z, 0.5)
+                self.link.send(self.link.codec.mav.param_set_encode(
+                    *self.link.target, b"MIS_TAKEOFF_ALT", alt, M.MAV_PARAM_TYPE_REAL32))
+                # p7 NaN: PX4 climbs MIS_TAKEOFF_ALT above home (p7 would be AMSL)
+                self._cmd = self.link.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), now=now)
+                self._takeoff_deadline = now + self.cfg.mission.takeoff_timeout_s
+                self._to(State.TAKING_OFF, now, f"armed; NAV_TAKEOFF to {alt:.2f} m")
+            else:
+                self._to(State.STREAMING, now, "armed; climbing under guidance")
+        elif c.done and now >= self._retry_at:
+            why = f"arming {c.state.value} (result {c.result})"
+            if self.link.texts:
+                why += f": {self.link.texts[-1]}"
+            self._event(now, "refused", reason=why)
+            self._retry_at = now + 1.0
+
+    def _taking_off(self, pose, fresh: bool, now: float) -> None:
+        c = self._cmd
+        if c is not None and c.state in (CommandState.REFUSED, CommandState.NO_ANSWER):
+            self._to(State.FAILSAFE, now, f"NAV_TAKEOFF {c.state.value} (result {c.result})")
+            return
+        if fresh and abs(pose.pos_ned[2] - self._takeoff_z) < TAKEOFF_TOLERANCE and \
+                np.linalg.norm(pose.vel_ned) < TAKEOFF_TOLERANCE:  # fmt: skip
+            self._to(State.STREAMING, now, "takeoff height reached")
+        elif now > self._takeoff_deadline:
+            self._to(State.FAILSAFE, now, f"takeoff did not reach {self._takeoff_z:.2f} m NED "
+                     f"within {self.cfg.mission.takeoff_timeout_s:g} s")
+
+    def _guide(self, pose, fresh: bool, now: float) -> None:
+        if not fresh:
+            self._stale(pose, now)
+            return
+        if self._stale_since is not None:
+            self._event(now, "pose_back", after_s=round(now - self._stale_since, 3))
+            self._stale_since, self._brake = None, None
+            if self.state is State.HOLDING and self.reason.startswith("pose stale"):
+                self._resume(now)
+        age = max(now - pose.time, 0.0)
+        self.figures["pose_age"].add(age)
+        x = state_from_pose(pose.pos_ned, pose.q_wxyz, pose.vel_ned, pose.omega_frd)
+        out = self.stack.tick(x, now, measured_at=pose.time if self.predict else None)
+        self.output = out
+        if out.status is StackStatus.HOLDING and out.hold_reason is HoldReason.MPC_UNUSABLE or \
+                not np.all(np.isfinite(out.x_pred)):  # fmt: skip
+            self.stack.restart_solver()
+            self.counts["mpc_restarts"] += 1
+            self.output = None
+            self._brake_at(pose.pos_ned, now, "MPC solution unusable: cold restart")
+            return
+        self._brake = None
+        if self.state is State.STREAMING and self.link.offboard.phase is OffboardPhase.ACTIVE:
+            self._to(State.OFFBOARD, now, "the heartbeat shows OFFBOARD")
+        if self.state is State.OFFBOARD:
+            self._resume(now)
+        elif self.state is State.FLYING:
+            self._follow(pose, out, now)
+
+    def _resume(self, now: float) -> None:
+        goal = self.mission.goal
+        if goal is None:
+            self._to(State.HOLDING, now, "no goal: holding")
+            return
+        self.stack.set_goal(goal, now)
+        self._to(State.FLYING, now, f"to {np.round(goal, 2).tolist()}")
+
+    def _follow(self, pose, out: GuidanceOutput, now: float) -> None:
+        failure = out.plan_failure
+        if failure is not None and failure.status in REFUSED_GOALS:
+            self.stack.hold(pose.pos_ned, now)
+            self._to(State.HOLDING, now, f"goal refused: {failure.status.value}"
+                     + (f" ({failure.reason})" if getattr(failure, "reason", "") else ""))
+            return
+        at_goal = float(np.linalg.norm(pose.pos_ned - self.mission.goal)) <= ARRIVE_TOLERANCE_M
+        if not at_goal:
+            self.mission.left_goal()
+            return
+        if self.mission.arrived(now) and self.mission.goal is not None:
+            self.stack.set_goal(self.mission.goal, now)
+            self._to(State.FLYING, now, f"to {np.round(self.mission.goal, 2).tolist()}")
+        elif self.mission.finished:
+            self._event(now, "arrived", goal=np.round(pose.pos_ned, 3).tolist())
+            if self.mission.at_end is AtEnd.HOLD:
+                self._to(State.HOLDING, now, "mission done: holding at the last goal")
+            else:
+                self.link.command(M.MAV_CMD_NAV_LAND, now=now)
+                self._to(State.LANDING, now, "mission done: NAV_LAND")
+
+    def _stale(self, pose, now: float) -> None:
+        if self._stale_since is None:
+            self._stale_since = now
+            last = pose.pos_ned if pose is not None else np.zeros(3)
+            self._brake_at(last, now, "pose stale")
+            self._to(State.HOLDING, now, f"pose stale (older than {self.cfg.pose.stale_s:g} s)")
+        elif now - self._stale_since > self.cfg.pose.land_after_s:
+            self._brake = None
+            self.link.command(M.MAV_CMD_NAV_LAND, now=now)
+            self._to(State.LANDING, now, f"pose stale for {self.cfg.pose.land_after_s:g} s")
