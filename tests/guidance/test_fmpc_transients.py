@@ -12,13 +12,17 @@ from guidance.fmpc.examples import random_quadrotor_problem
 from guidance.fmpc.reference import solve_clarabel
 
 
-def jump_loop(seed, T, steps, make, exact=True):
+def jump_loop(seed, T, steps, make, exact=True, scale=1.0):
     """Fly ``steps`` ticks, the reference jumping from the goal back to the start half-way.
 
-    Returns (fast cost, exact cost or None, solutions); costs as in the benchmark:
-    sum of (x - x_ref)' Q (x - x_ref) + (u - u_ref)' R (u - u_ref) over the run.
+    ``scale`` multiplies Q, R and Qf before anything is built, so the solver and every problem
+    handed to ``solve`` carry the scaled cost. Returns (fast cost, exact cost or None,
+    solutions); costs as in the benchmark: sum of (x - x_ref)' Q (x - x_ref) +
+    (u - u_ref)' R (u - u_ref) over the run.
     """
     problem, x0 = random_quadrotor_problem(seed, T=T)
+    if scale != 1.0:
+        problem = problem.replace(Q=scale * problem.Q, R=scale * problem.R, Qf=scale * problem.Qf)
     home = np.zeros(problem.n)
     home[:3] = x0[:3]
     refs = [problem.x_ref, np.tile(home, (T, 1))]
@@ -61,7 +65,9 @@ def test_without_the_restart_the_jump_is_the_cold_start_trap():
     J, Je, sols = jump_loop(0, 10, 80, lambda p: FastMPC(p, restart=False))
     assert not any(s.restarted for s in sols)
     assert sum(not s.status.usable for s in sols) > 0
-    assert J > (1 + 1e-2) * Je  # ten times the target or more
+    # Ten times the 1e-3 of the exact MPC's cost that the restarting loop keeps (asserted in
+    # test_reference_jump_stays_within_1e3_of_the_exact_mpc on this same loop).
+    assert J - Je > 10 * 1e-3 * Je
 
 
 def test_a_warm_solve_that_ends_off_the_dynamics_is_redone_at_once():
@@ -95,10 +101,18 @@ def test_a_state_outside_the_hard_rows_recovers():
 
 
 def test_restart_threshold_is_relative_to_the_previous_start():
-    """A steady loop never restarts; a jump restarts once whatever the absolute scale."""
-    problem, x0 = random_quadrotor_problem(1, T=10)
+    """A steady loop never restarts; a jump restarts once whatever the absolute scale.
+
+    Scaling the cost by 1e3 scales the dual residual, so the initial ||r|| of every solve, by
+    about 1e3: a threshold in absolute units would restart on every tick at one scale or never
+    at the other. At the fixed kappa the scaled problem is a different barrier problem (kappa
+    1e3 times smaller relative to the cost), so its plans differ: that shows the scale reached
+    the solver.
+    """
+    u0 = {}
     for scale in (1.0, 1e3):
-        scaled = problem.replace(Q=scale * problem.Q, R=scale * problem.R,
-                                 Qf=scale * problem.Qf)
-        _, _, sols = jump_loop(1, 10, 60, lambda p, s=scaled: FastMPC(s), exact=False)
+        _, _, sols = jump_loop(1, 10, 60, FastMPC, exact=False, scale=scale)
         assert [k for k, s in enumerate(sols) if s.restarted] == [30]
+        u0[scale] = np.array([s.u[0] for s in sols])
+    # Identical problems give identical plans (deterministic code); 1e-6 is far above roundoff.
+    assert np.max(np.abs(u0[1e3] - u0[1.0])) > 1e-6
