@@ -214,8 +214,59 @@ from guidance.fmpc.examples import random_quadrotor_problem  # noqa: E402
 from guidance.fmpc.reference import solve_clarabel  # noqa: E402
 from guidance.fmpc.reference_mpc import ExactMPC, QpBackend  # noqa: E402
 
-BACKEND_TOL = {QpBackend.CLARABEL: 1e-6, QpBackend.PIQP: 1e-5, QpBackend.DAQP: 1e-6,
-               QpBackend.OSQP: 2e-3}
+# Every backend is run at the same tight tolerance here: the test checks each adapter's form of
+# the QP, where a wrong row or sign moves the answer by O(1); OSQP's default 1e-5 is a speed
+# setting for the benchmark and would leave only a loose bound (below).
+EPS = 1e-9
+
+
+def reference(problem, x0, backend):
+    """The optimum from a solver other than ``backend``, through its own conversion of the QP.
+
+    Clarabel (``solve_clarabel`` at 1e-10) for every backend but Clarabel, which is checked
+    against PIQP at 1e-10 (proximal interior point, the rows split its own way).
+    """
+    if backend is QpBackend.CLARABEL:
+        sol = ExactMPC(problem, QpBackend.PIQP, eps=1e-10).solve(x0)
+        return sol.u, problem.cost(x0, sol.u, sol.x), 1e-10
+    ref = solve_clarabel(problem.to_qp(x0))
+    return ref.u, ref.cost, 1e-10
+
+
+def condensed_condition(problem):
+    """cond(H) of the cost's Hessian in the inputs alone (states eliminated by the dynamics).
+
+    x = S u + (terms of x0 and w), so H = S' Q S + R over the stacked u. A solver stopping at a
+    relative KKT residual eps leaves a relative error of at most cond(H) eps in u (perturbation
+    of the linear system of the optimality conditions; with an active set the Hessian
+    restricted to its null space has eigenvalues inside H's, so no larger a condition number).
+    """
+    T, n, m = problem.T, problem.n, problem.m
+    S = np.zeros((T * n, T * m))
+    for t in range(T):
+        for k in range(t + 1):
+            S[t * n:(t + 1) * n, k * m:(k + 1) * m] = (
+                np.linalg.matrix_power(problem.A, t - k) @ problem.B)
+    Qs, Rs = problem.Q_stages()[1:], problem.R_stages()
+    Qbig = np.zeros((T * n, T * n))
+    Rbig = np.zeros((T * m, T * m))
+    for t in range(T):
+        Qbig[t * n:(t + 1) * n, t * n:(t + 1) * n] = Qs[t]
+        Rbig[t * m:(t + 1) * m, t * m:(t + 1) * m] = Rs[t]
+    ev = np.linalg.eigvalsh(S.T @ Qbig @ S + Rbig)
+    return ev[-1] / ev[0]
+
+
+def feasibility_bound(qp, eps):
+    """Largest row violation a solver stopped at tolerance eps may leave.
+
+    Clarabel and PIQP stop at |A z + s - b| <= eps max(1, |b| + |z| + |s|) (inf norms), OSQP at
+    eps_abs + eps_rel max(|A z|, |y|), DAQP at an absolute primal_tol: all within
+    eps (1 + |b| + |A z| + |z|), |b| the finite bounds, z the optimum (Clarabel's, for scale).
+    """
+    z = solve_clarabel(qp).v
+    b = np.concatenate([qp.u[np.isfinite(qp.u)], qp.l[np.isfinite(qp.l)]])
+    return eps * (1 + np.abs(b).max() + np.abs(qp.A @ z).max() + np.abs(z).max())
 
 
 @pytest.mark.parametrize("soft", [None, 0.2], ids=["hard", "soft"])
@@ -224,31 +275,37 @@ def test_every_backend_solves_the_exact_qp(backend, soft):
     for seed in (0, 1):
         problem, x0 = random_quadrotor_problem(seed, T=10, soft_margin=soft)
         qp = problem.to_qp(x0)
-        ref = solve_clarabel(qp)
-        sol = ExactMPC(problem, backend).solve(x0)
-        scale = np.linalg.norm(ref.u[0])
-        assert np.linalg.norm(sol.u[0] - ref.u[0]) <= BACKEND_TOL[backend] * scale
-        assert sol.status.usable and sol.residual_primal < 1e-3
-        # The plan meets the dynamics and its cost is the optimum's.
+        u_ref, J_ref, eps_ref = reference(problem, x0, backend)
+        sol = ExactMPC(problem, backend, eps=EPS).solve(x0)
+        # Both answers are within cond(H) eps of the optimum (relative, over the whole sequence).
+        rel = condensed_condition(problem) * (EPS + eps_ref)
+        assert np.linalg.norm(sol.u - u_ref) <= rel * np.linalg.norm(u_ref)
+        assert sol.status.usable
+        row = feasibility_bound(qp, EPS)
+        assert sol.residual_primal <= np.sqrt(qp.A.shape[0]) * row  # a 2-norm over the rows
+        # The plan meets the dynamics (rebuilt from A, B, w, not from the QP's rows).
         xs = np.vstack([x0, sol.x])
-        np.testing.assert_allclose(xs[1:], xs[:-1] @ problem.A.T + sol.u @ problem.B.T + problem.w,
-                                   atol=1e-3)
+        dyn = xs[1:] - (xs[:-1] @ problem.A.T + sol.u @ problem.B.T + problem.w)
+        assert np.abs(dyn).max() <= row
+        # Its cost is the optimum's: J is quadratic in u, so a relative error e in u moves J by
+        # at most about 2 e relative (first order), and the references' costs differ as little.
         J = problem.cost(x0, sol.u, sol.x)
-        assert J == pytest.approx(ref.cost, rel=10 * BACKEND_TOL[backend])
+        assert J == pytest.approx(J_ref, rel=2 * rel)
 
 
 @pytest.mark.parametrize("backend", list(QpBackend), ids=lambda b: b.value)
 def test_updated_solver_matches_a_fresh_one(backend):
     """New references and a new x0 go through the backend's update path, same answer."""
     problem, x0 = random_quadrotor_problem(3, T=12)
-    ctrl = ExactMPC(problem, backend)
+    ctrl = ExactMPC(problem, backend, eps=EPS)
     ctrl.solve(x0)
     moved = problem.replace(x_ref=problem.x_ref + 0.3, Q=2.0 * problem.Q)
     x1 = x0 + 0.01
     warm = ctrl.solve(x1, moved)
-    fresh = ExactMPC(moved, backend).solve(x1)
-    scale = np.linalg.norm(fresh.u[0])
-    assert np.linalg.norm(warm.u[0] - fresh.u[0]) <= 5 * BACKEND_TOL[backend] * scale
+    fresh = ExactMPC(moved, backend, eps=EPS).solve(x1)
+    # Two solves, each within cond(H) EPS of the optimum (see test_every_backend_solves...).
+    rel = 2 * condensed_condition(moved) * EPS
+    assert np.linalg.norm(warm.u - fresh.u) <= rel * np.linalg.norm(fresh.u)
 
 
 def test_tactical_problem_through_the_exact_controller():
