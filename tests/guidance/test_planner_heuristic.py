@@ -5,8 +5,8 @@ import pytest
 
 from guidance.obstacle_map import ObstacleMap, sample_box_surface
 from guidance.planner import CoverCost, HeuristicKind, Limits, PlannerConfig, make_graph
-from guidance.planner.astar import astar
 from guidance.planner.heuristic import CHAMFER_RATIO
+from tests.guidance.brute_force import dijkstra
 
 LO, HI = np.array([0.0, 0.0, -1.0]), np.array([4.0, 3.0, 0.0])
 WALL = (np.array([1.8, 0.0, -1.0]), np.array([2.2, 2.2, 0.0]))  # open only at the top end
@@ -23,6 +23,7 @@ def test_chamfer_ratio_bounds_every_direction():
     assert cham.max() > CHAMFER_RATIO - 0.01  # and it is tight
 
 
+@pytest.mark.slow  # twelve brute-force searches: 5-8 s each kind
 @pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
 def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
     omap = ObstacleMap(sample_box_surface(*WALL, 0.05), LO, HI, resolution=0.1, vehicle_radius=0.2)
@@ -52,10 +53,10 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
     for key in rng.choice(seen, size=12, replace=False):
         p, v, _ = graph.state(int(key))
         sub, _ = make_graph(omap, p, GOAL, cfg, start_v=v)
-        true = astar(sub, epsilon=1.0)
+        true, _ = dijkstra(sub)  # brute force: no heuristic to loosen its own check
         h = graph.h(int(key))
-        assert h <= true.cost + 1e-9, (p, v, h, true.cost)
-        ratios.append(h / true.cost if true.cost > 0 else 1.0)
+        assert h <= true + 1e-9, (p, v, h, true)
+        ratios.append(h / true if true > 0 else 1.0)
         gain.append(h - blind.h(int(key)))
     assert max(ratios) > 0.1  # not the trivial h = 0
     if kind is HeuristicKind.OBSTACLE_AWARE:

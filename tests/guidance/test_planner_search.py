@@ -1,8 +1,5 @@
 """A* on the lattice: optimal against brute-force Dijkstra; typed failures; thin walls."""
 
-import heapq
-import math
-
 import numpy as np
 import pytest
 
@@ -18,6 +15,9 @@ from guidance.planner import (
     plan,
 )
 from guidance.planner.astar import astar
+from guidance.planner.cost import trapezoid_weights
+from guidance.planner.kernels import COVER_SAMPLES
+from tests.guidance.brute_force import dijkstra
 
 # A 4 x 3 m room, one slab of 1 m wide box in the middle; the search is held in a thin
 # horizontal slab (flight box) so the lattice is effectively 2-D and brute force is cheap.
@@ -46,25 +46,6 @@ def config(**kw):
     return PlannerConfig(**base)
 
 
-def dijkstra(graph):
-    """Brute force over the same lattice: no heuristic, first goal popped."""
-    g = {graph.start_key: 0.0}
-    heap = [(0.0, graph.start_key)]
-    done = set()
-    while heap:
-        gk, key = heapq.heappop(heap)
-        if key in done:
-            continue
-        done.add(key)
-        if graph.is_goal(key):
-            return gk, len(done)
-        for s, c, _, _, _ in zip(*graph.successors(key), strict=True):
-            if gk + c < g.get(s, math.inf):
-                g[s] = gk + c
-                heapq.heappush(heap, (gk + c, s))
-    return math.inf, len(done)
-
-
 @pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
 def test_astar_is_optimal_against_brute_force_dijkstra(kind):
     omap = small_map()
@@ -89,7 +70,26 @@ def test_plan_cost_terms_add_up_to_the_searched_cost():
     assert c.total == pytest.approx(astar(graph).cost, rel=1e-12)
     # (b) = (a) of cost.py: the non-negative form equals the thesis's negated form
     assert c.tactical == pytest.approx(c.total, rel=1e-12)
-    assert c.j_c == pytest.approx(config().cost.f_max * c.time - c.j_far)
+    # J_c = int F(d(p(t))) dt (6.9) recomputed from the trajectory alone: each segment's
+    # polynomial at the (6.12) sample times, the map's interpolated distance (scipy), F of
+    # (6.11) written out, trapezoid weights; the planner sums the same samples in its kernel.
+    w = config().cost
+    j_c = 0.0
+    for seg in res.trajectory.segments:
+        s = np.linspace(0.0, seg.dt, COVER_SAMPLES)[:, None]
+        p = seg.p0 + seg.v0 * s + seg.a0 * s**2 / 2 + seg.j * s**3 / 6
+        F = w.f_max * np.maximum(0.0, 1.0 - omap.distance_at(p) / w.d_thr) ** w.k
+        j_c += float(trapezoid_weights(COVER_SAMPLES, seg.dt) @ F)
+    assert j_c > 0.0  # the plan passes within d_thr of the box: the check is not 0 = 0
+    # distance_at interpolates the float32 field in float32: each d is off by <= eps32 d, so
+    # (k = 1) each F by <= f_max eps32 (d < d_thr where F > 0), and J_c by <= f_max eps32 T.
+    assert w.k == 1.0
+    assert abs(c.j_c - j_c) <= w.f_max * np.finfo(np.float32).eps * c.time
+    # J_q = int |u|^2 dt: the held input of each segment (the jerk, or the acceleration of an
+    # acceleration-input lattice) squared times its duration.
+    held = [seg.j if np.any(seg.j) else seg.a0 for seg in res.trajectory.segments]
+    j_q = sum(float(u @ u) * seg.dt for u, seg in zip(held, res.trajectory.segments, strict=True))
+    assert c.j_q == pytest.approx(j_q, rel=1e-9)
     assert c.time == pytest.approx(res.trajectory.duration)
     end = res.trajectory.end
     assert np.linalg.norm(end - GOAL) <= 0.2 + 1e-9
