@@ -43,11 +43,16 @@ def cmd_for_speeds(params, omega) -> np.ndarray:
 # --- parameters ---
 @pytest.mark.parametrize("name", ["f450", "crazyflie"])
 def test_shipped_vehicles_are_consistent(name):
+    """The derived hover quantities against the physics' own right-hand side (not params.py)."""
     p = load_vehicle(name)
-    assert p.hover_thrust_fraction == pytest.approx(
-        p.mass * p.g / (4 * p.k_thrust * p.omega_max**2)
-    )
-    assert 4 * p.k_thrust * p.hover_rotor_speed**2 == pytest.approx(p.mass * p.g)
+    # At hover rotor speed, level and at rest, the vehicle neither climbs nor sinks.
+    v_dot, w_dot = _accelerations_at_speeds(p, np.full(4, p.hover_rotor_speed))
+    np.testing.assert_allclose(v_dot, 0.0, atol=1e-12 * p.g)
+    np.testing.assert_allclose(w_dot, 0.0, atol=1e-9)
+    # At full speed the climb is (T_max - m g) / m = g (1 / f_hover - 1): f_hover is m g / T_max
+    # with T_max the thrust the physics really makes at omega_max.
+    v_dot, _ = _accelerations_at_speeds(p, np.full(4, p.omega_max))
+    assert -v_dot[2] == pytest.approx(p.g * (1 / p.hover_thrust_fraction - 1), rel=1e-12)
     vp = p.to_vehicle_params()
     assert vp.mass == p.mass and vp.inertia == tuple(np.diag(p.inertia))
     assert 0.2 < p.hover_thrust_fraction < 0.7
@@ -102,7 +107,12 @@ def test_hover_commands_keep_the_vehicle_still(name):
 # --- signs demanded by NED/FRD ---
 def _accelerations(params, thrust_per_rotor):
     """(v_dot_ned, omega_dot) at level attitude with rotor thrusts T held steady."""
-    omega = np.sqrt(np.asarray(thrust_per_rotor) / params.k_thrust)
+    return _accelerations_at_speeds(params, np.sqrt(np.asarray(thrust_per_rotor) / params.k_thrust))
+
+
+def _accelerations_at_speeds(params, omega):
+    """(v_dot_ned, omega_dot) at rest, level, with rotor speeds omega (rad/s) held steady."""
+    omega = np.asarray(omega, float)
     x = np.zeros(17)
     x[6] = 1.0
     x[13:17] = omega
