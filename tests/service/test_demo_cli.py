@@ -8,6 +8,22 @@ import pytest
 from service.cli import main
 
 
+def side_walls(lo, hi):
+    """The room's four side walls in the top view, as segments (corner, next corner)."""
+    c = [(lo[0], lo[1]), (hi[0], lo[1]), (hi[0], hi[1]), (lo[0], hi[1])]
+    return [(np.array(c[i]), np.array(c[(i + 1) % 4])) for i in range(4)]
+
+
+def segment_distance(p, a, b):
+    """Euclidean distance from points p (K, 2) to the segment a-b: the clamped projection.
+
+    The reference for the reported wall distance: it knows nothing of the room being a box.
+    """
+    ab = b - a
+    s = np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0)
+    return np.linalg.norm(p - (a + s[:, None] * ab), axis=1)
+
+
 def test_demo_writes_the_three_flights(tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--out", str(out)]) == 0
@@ -28,8 +44,7 @@ def test_demo_writes_the_three_flights(tmp_path, capsys):
         # The reported mean wall distance is the mean of the path's distances up to arrival.
         k = int(round(run["time_to_goal"] / data["dt"]))
         p = pos[: k + 1]
-        sides = [p[:, 0] - lo[0], hi[0] - p[:, 0], p[:, 1] - lo[1], hi[1] - p[:, 1]]
-        d = np.min(np.stack(sides), axis=0)
+        d = np.min([segment_distance(p[:, :2], a, b) for a, b in side_walls(lo, hi)], axis=0)
         assert run["mean_wall_distance"] == pytest.approx(d.mean(), rel=1e-9)
     assert runs["capped"]["mean_wall_distance"] < 0.7 * runs["goal"]["mean_wall_distance"]
 
