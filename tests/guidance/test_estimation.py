@@ -3,6 +3,7 @@ bad fix a typed outcome."""
 
 import numpy as np
 import pytest
+from scipy.stats import chi2
 
 from guidance.errors import InvalidInputError
 from guidance.estimation import EstimatorSettings, FixOutcome, PoseEstimator
@@ -21,7 +22,7 @@ def trajectory(t):
 def test_velocity_converges_on_a_manoeuvre_with_noise_and_dropouts():
     rng = np.random.default_rng(0)
     est = PoseEstimator(EstimatorSettings(pos_noise_m=0.002))
-    errs = []
+    errs, z2 = [], []
     for k in range(600):  # 6 s at 100 Hz
         t = k / 100
         if rng.random() < 0.1:
@@ -33,9 +34,18 @@ def test_velocity_converges_on_a_manoeuvre_with_noise_and_dropouts():
         if t > 1.0:
             errs.append(np.linalg.norm(e.vel_ned - v))
             assert np.linalg.norm(e.pos_ned - p) < 0.01
+            if k % 10 == 0:
+                z2.extend(((e.vel_ned - v) / e.vel_std) ** 2)
     assert np.median(errs) < 0.08 and max(errs) < 0.25  # m/s, while turning at 1.8 m/s
-    # the stated uncertainty is honest: the errors sit within a few of its sigmas
-    assert np.all(est.estimate(6.0).vel_std < 0.2)
+    # The stated uncertainty is honest: an unbiased filter whose vel_std is its true error's
+    # has E[z^2] = 1 for z = error / vel_std. Samples 0.1 s apart (ten fixes; the filter's
+    # velocity errors decorrelate within a few fixes) are near independent, so their mean z^2
+    # lies below chi2(N) / N's 99.9 % quantile. A filter claiming a third of its true sigma
+    # (told the noise is three times smaller) has mean z^2 near 5 here.
+    N = len(z2)
+    assert np.mean(z2) <= chi2.ppf(0.999, N) / N
+    # and useful: the stated sigma is inside the 0.08 m/s the median error is held to above
+    assert np.all(est.estimate(6.0).vel_std < 0.08)
 
 
 def test_bad_fixes_are_outcomes_not_exceptions():
