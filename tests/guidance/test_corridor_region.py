@@ -56,15 +56,19 @@ def _free_positions(world, m, n, seed, clearance):
 def test_shipped_scenes_at_many_positions(name, method):
     world = load_world(name)
     m = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=RADIUS, surface_spacing=0.05)
-    positions = _free_positions(world, m, 25, seed=7, clearance=RADIUS + 0.01)
+    positions = _free_positions(world, m, 40, seed=7, clearance=RADIUS + 0.01)
     if name == "lwall_cage":  # and the corner where the legs meet, on the open side
         positions = np.vstack(
             [positions, [[5.6, 4.2, -0.8], [6.8, 3.8, -1.0], [6.7, 3.9, -0.6], [5.7, 4.9, -1.2]]]
         )
-    assert len(positions) >= 20
+    checked = 0
     for p in positions:
         region = generate_region(m, p, method=method)
-        if region.reason is not None and region.reason.code is FailureReason.EMPTY_CLOUD:
+        # The local box (default half-width 2 m) grown by the radius holds no map point: the
+        # region is EMPTY_CLOUD, and only then (checked from the points, not the crop kernel).
+        empty = not np.any(np.max(np.abs(m.points - p), axis=1) <= 2.0 + RADIUS)
+        if empty:
+            assert not region.ok and region.reason.code is FailureReason.EMPTY_CLOUD
             continue
         _assert_safe(region, m.points)
         # Every world box point is separated too (not just the samples): the box corners.
@@ -78,6 +82,8 @@ def test_shipped_scenes_at_many_positions(name, method):
                 ]
             )
             assert not np.any(region.contains(corners))
+        checked += 1
+    assert checked >= 20  # regions really checked, the empty ones not counted
 
 
 @pytest.mark.parametrize("method", METHODS)
