@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 
 from common.world import load_world
+from guidance import fmpc
 from guidance.corridor import Method, RegionKeeper, generate_region, stage_constraints
 from guidance.fmpc.limits import limit_rows
 from guidance.model import N_STATE, POS, VEL, quadrotor_model
 from guidance.obstacle_map import ObstacleMap
-
-fmpc = pytest.importorskip("guidance.fmpc")
 
 RADIUS = 0.25
 STEPS = 80

@@ -62,7 +62,8 @@ def assert_replan_matches_fresh(lpa, graph, m, cfg, fewer=True):
 
 
 @pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
-@pytest.mark.parametrize("frac", [0.3, 0.8])
+# A blocker early on the path (frac 0.3) makes both searches long: 4-26 s on two cores.
+@pytest.mark.parametrize("frac", [pytest.param(0.3, marks=pytest.mark.slow), 0.8])
 def test_lpastar_replans_equal_fresh_astar_with_fewer_expansions(kind, frac):
     cfg = config(kind)
     m0 = make_map([BOX])
@@ -170,8 +171,6 @@ def test_repaired_field_never_exceeds_a_rebuilt_one():
 
 
 def test_lpastar_follows_in_place_map_updates_and_the_policy_sees_them():
-    if not hasattr(ObstacleMap, "add_points"):
-        pytest.skip("ObstacleMap has no incremental updates yet")
     from guidance.planner import ReplanPolicy, ReplanReason
     from guidance.planner.follow import voxel_box_ned
 

@@ -1,6 +1,8 @@
 """PointCloud2 CDR and raw xyz_f32 clouds, decoded against rosbags (an independent CDR
 implementation) and refused, with a reason, whenever they are malformed."""
 
+import struct
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -157,13 +159,58 @@ def test_every_truncation_is_refused():
             decode_pointcloud2(raw[:n])
 
 
+def rosbags_points(raw: bytes) -> tuple[np.ndarray, str]:
+    """The x, y, z of every finite point as rosbags parses ``raw``: point by point with struct.
+
+    The reference for accepted payloads; only the rules our decoder states (x, y, z FLOAT32 or
+    FLOAT64 at ``offset + row * row_step + col * point_step``, holes dropped) are applied here.
+    """
+    msg = TS.deserialize_cdr(raw, TYPE)
+    data = bytes(msg.data)
+    order = ">" if msg.is_bigendian else "<"
+    fields = {f.name: f for f in msg.fields}
+    code = {FLOAT32: "f", FLOAT64: "d"}
+    out = []
+    for row in range(msg.height):
+        for col in range(msg.width):
+            base = row * msg.row_step + col * msg.point_step
+            p = [struct.unpack_from(order + code[fields[a].datatype], data,
+                                    base + fields[a].offset)[0] for a in "xyz"]  # fmt: skip
+            if all(np.isfinite(p)):
+                out.append(p)
+    return np.array(out, dtype=np.float64).reshape(-1, 3), msg.header.frame_id
+
+
+def check_against_rosbags(raw: bytes) -> None:
+    """Refused with a PointCloudError, or decoded to what rosbags reads."""
+    try:
+        cloud = decode_pointcloud2(raw)
+    except PointCloudError:
+        return
+    points, frame_id = rosbags_points(raw)
+    np.testing.assert_array_equal(cloud.points, points)
+    assert cloud.frame_id == frame_id
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=400), st.sampled_from([b"\x00\x01\x00\x00", b"\x00\x00\x00\x00"]))
 def test_random_payloads_raise_only_point_cloud_errors(tail, head):
-    try:
-        decode_pointcloud2(head + tail)
-    except PointCloudError:
-        pass
+    check_against_rosbags(head + tail)
+
+
+VALID = ros_cloud(fields_of(xyz_records(6, extra=[("intensity", "<f4")])[0], FLOAT32),
+                  xyz_records(6, extra=[("intensity", "<f4")])[0], height=2, row_pad=3)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.integers(4, len(VALID) - 1), st.integers(0, 255)), max_size=4))
+def test_corrupted_clouds_are_refused_or_read_as_rosbags_reads_them(edits):
+    """A valid cloud with a few bytes overwritten (counts, offsets, datatypes, point data):
+    many still parse, and then every point must be the one rosbags finds."""
+    raw = bytearray(VALID)
+    for i, v in edits:
+        raw[i] = v
+    check_against_rosbags(bytes(raw))
 
 
 def test_encoder_names_bad_input():

@@ -8,12 +8,11 @@ import time
 
 import numpy as np
 import pytest
+import zenoh  # a hard dependency: failing to import it is a failure, not a skip
 
-zenoh = pytest.importorskip("zenoh")
-
-from common.world import load_world  # noqa: E402
-from protocol.pointcloud import decode_pointcloud2, decode_xyz_f32  # noqa: E402
-from service.commands import publish_map  # noqa: E402
+from common.world import load_world
+from protocol.pointcloud import decode_pointcloud2, decode_xyz_f32
+from service.commands import publish_map
 
 pytestmark = pytest.mark.network
 
