@@ -89,8 +89,12 @@ _SVEC_I = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 1.0])
 _TRACE = np.array([1.0, 1.0, 1.0, 0, 0, 0, 0, 0, 0, 0])
 
 
-def solve_clarabel(X: np.ndarray, Y: np.ndarray, eps: float = EPS_P) -> QuadraticSolution:
-    """The SDP above with Clarabel: min c.z s.t. A z + s = b, s in R+^(N+M) x S+^3."""
+def solve_clarabel(
+    X: np.ndarray, Y: np.ndarray, eps: float = EPS_P, max_iter: int | None = None
+) -> QuadraticSolution:
+    """The SDP above with Clarabel: min c.z s.t. A z + s = b, s in R+^(N+M) x S+^3.
+
+    ``max_iter``: Clarabel's iteration cap (None: its default)."""
     import clarabel
 
     Lx, Ly = lift(X), lift(Y)
@@ -98,6 +102,8 @@ def solve_clarabel(X: np.ndarray, Y: np.ndarray, eps: float = EPS_P) -> Quadrati
     b = np.concatenate([-np.ones(len(Lx)), np.zeros(len(Ly)), -eps * _SVEC_I])
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    if max_iter is not None:
+        settings.max_iter = int(max_iter)
     solver = clarabel.DefaultSolver(
         sparse.csc_matrix((N_Z, N_Z)),
         _TRACE,
@@ -138,6 +144,13 @@ def solve_cvxpy(
             solver.lower(),
         )
     ok = prob.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and P.value is not None
+    if ok and prob.status == cp.OPTIMAL_INACCURATE:
+        # SCS says "inaccurate" after its iteration cap whatever the iterate (after one
+        # iteration: P indefinite, obstacle points 2 m inside): keep it only if it separates
+        # to the cut loop's tolerance (``separate_with_cuts``, f(y) >= -1e-6).
+        zv, tol = z.value, 1e-6
+        ok = bool(np.all(lift(X) @ zv <= -1.0 + tol) and np.all(lift(Y) @ zv >= -tol)
+                  and np.linalg.eigvalsh(P.value)[0] >= eps - tol)
     if not ok:
         return QuadraticSolution(
             False,
@@ -152,12 +165,14 @@ def solve_cvxpy(
     )
 
 
-def solve(X: np.ndarray, Y: np.ndarray) -> QuadraticSolution:
-    """Clarabel first; if it fails, SCS through cvxpy."""
-    first = solve_clarabel(X, Y)
+def solve(
+    X: np.ndarray, Y: np.ndarray, clarabel_max_iter: int | None = None, scs_max_iters: int = 20000
+) -> QuadraticSolution:
+    """Clarabel first; if it fails, SCS through cvxpy (the caps: for tests to make them fail)."""
+    first = solve_clarabel(X, Y, max_iter=clarabel_max_iter)
     if first.ok:
         return first
-    second = solve_cvxpy(X, Y, "SCS", eps_abs=1e-7, eps_rel=1e-7, max_iters=20000)
+    second = solve_cvxpy(X, Y, "SCS", eps_abs=1e-7, eps_rel=1e-7, max_iters=scs_max_iters)
     if second.ok:
         return second
     return QuadraticSolution(

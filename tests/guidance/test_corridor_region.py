@@ -137,23 +137,19 @@ def test_failures_are_typed_values():
         generate_region(np.zeros((1, 3)), p, box_half=0.0)
 
 
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate")  # SCS capped
 def test_solver_failure_is_a_typed_value(monkeypatch):
+    """Both solvers really fail (Clarabel and SCS capped at one iteration: the patch only
+    passes the caps); generate_region turns that into SOLVER_FAILED with both reasons."""
+    from functools import partial
+
     from guidance.corridor import discrimination
 
-    def broken(X, Y):
-        return discrimination.QuadraticSolution(
-            False,
-            np.full((3, 3), np.nan),
-            np.full(3, np.nan),
-            float("nan"),
-            "NumericalError",
-            "clarabel+scs",
-        )
-
-    monkeypatch.setattr(discrimination, "solve", broken)
+    capped = partial(discrimination.solve, clarabel_max_iter=1, scs_max_iters=1)
+    monkeypatch.setattr(discrimination, "solve", capped)
     out = generate_region(np.array([[1.0, 0.0, 0.0]]), np.zeros(3), method="sdp")
     assert not out.ok and out.reason.code is FailureReason.SOLVER_FAILED
-    assert "NumericalError" in out.reason.text
+    assert "clarabel: MaxIterations" in out.reason.text and "scs:" in out.reason.text
 
 
 def test_keeper_keeps_the_last_good_region():

@@ -1,10 +1,12 @@
 """The well-posed quadratic discrimination: solvers agree, cuts reproduce the full solve."""
 
 import numpy as np
+import pytest
 
 from guidance.corridor.discrimination import (
     lift,
     separate_with_cuts,
+    solve,
     solve_clarabel,
     solve_cvxpy,
     unpack,
@@ -109,3 +111,39 @@ def test_cuts_reproduce_the_full_solve_and_separate_every_point():
     np.testing.assert_allclose(c, c0, atol=1e-4)
     np.testing.assert_allclose(S, S0, atol=1e-4 * np.abs(S0).max())
     assert rounds >= 1  # 16 points were not enough here: the cuts did the work
+
+
+def _z(sol):
+    """(5.11) z of a solution."""
+    P = sol.P
+    return np.concatenate([[P[0, 0], P[1, 1], P[2, 2], P[0, 1], P[0, 2], P[1, 2]], sol.q, [sol.r]])
+
+
+def test_when_clarabel_fails_scs_solves_the_same_sdp():
+    """Clarabel capped at one iteration really fails (MaxIterations); solve() falls back to SCS,
+    whose answer is the optimum Clarabel finds uncapped."""
+    Y = np.vstack([_cloud(2, 40), box_points(-2.25, 2.25)])
+    X = vehicle_points(0.2)
+    assert solve_clarabel(X, Y, max_iter=1).status == "MaxIterations"
+    fallback = solve(X, Y, clarabel_max_iter=1)
+    assert fallback.ok and fallback.solver == "scs"
+    ref = solve_clarabel(X, Y)
+    # SCS stops at a duality gap of eps_abs + eps_rel (|primal| + |dual|), eps = 1e-7 (solve's
+    # setting); Clarabel's default gap is 1e-8 relative: the optimal values trace P agree so.
+    t = np.trace(ref.P)
+    assert abs(np.trace(fallback.P) - t) <= 1e-7 * (1 + 2 * t) + 1e-8 * t
+    # and SCS's answer separates (the cut loop's tolerance, 1e-6) with P >= eps I
+    z = _z(fallback)
+    assert np.all(lift(X) @ z <= -1 + 1e-6) and np.all(lift(Y) @ z >= -1e-6)
+    assert np.linalg.eigvalsh(fallback.P)[0] >= 0.01 - 1e-6
+
+
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate")  # SCS capped
+def test_when_both_solvers_fail_the_reasons_of_both_are_given():
+    """SCS capped at one iteration reports "optimal_inaccurate" for an iterate that does not
+    separate (P indefinite, points far inside): that is a failure, not an answer."""
+    Y = np.vstack([_cloud(2, 40), box_points(-2.25, 2.25)])
+    X = vehicle_points(0.2)
+    both = solve(X, Y, clarabel_max_iter=1, scs_max_iters=1)
+    assert not both.ok and both.solver == "clarabel+scs"
+    assert both.status == "clarabel: MaxIterations; scs: optimal_inaccurate"
