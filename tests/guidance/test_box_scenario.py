@@ -54,32 +54,45 @@ def test_plain_goal_tracking_flies_the_diagonal(result):
     assert off_line.max() < 0.05
 
 
+def room_lines(result):
+    """(d0, centre): the wall distance of the start and goal corners (the line a wall-following
+    flight keeps, 0.35 m) and of the room's centre lines (half its width), m."""
+    lo, hi = result.world.bounds.min, result.world.bounds.max
+    d0 = float(horizontal_wall_distance(result.world, result.start_ned)[0])
+    return d0, float(min(hi[:2] - lo[:2]) / 2)
+
+
 def test_capped_attraction_hugs_the_walls_from_the_start(result):
     goal_run, capped = result.runs[Behaviour.GOAL], result.runs[Behaviour.CAPPED]
-    assert capped.mean_wall_distance < 0.7 * goal_run.mean_wall_distance
     _, wall_c = flight(capped)
     _, wall_a = flight(goal_run)
-    hug = result.config.hard_margin + 0.15
-    # Over the first third of its flight (c) never leaves the wall, while (a) heads for the
-    # middle of the room; and (c) spends most of the flight along a wall.
-    first = wall_c[: max(len(wall_c) // 3, 1)]
-    assert first.max() < hug
-    assert wall_a[: max(len(wall_a) // 2, 1)].max() > 2 * hug
-    assert np.mean(wall_c < hug) > 0.8
+    d0, centre = room_lines(result)
+    # A sample "hugs" a wall when it is nearer the wall-following line than the centre line.
+    hug = (d0 + centre) / 2
+    # (c) never leaves the walls (figure 4.3), while (a) flies the diagonal through the middle
+    # of the room (within the 5 cm the diagonal test allows).
+    assert wall_c.max() < hug
+    assert wall_a.max() > centre - 0.05
+    # so (c)'s mean wall distance is below the diagonal's (the baseline flown alongside).
+    assert capped.mean_wall_distance < min(hug, goal_run.mean_wall_distance)
 
 
 def test_uncapped_attraction_bends_toward_the_wall_only_near_the_goal(result):
     attract, goal_run = result.runs[Behaviour.ATTRACT], result.runs[Behaviour.GOAL]
+    capped = result.runs[Behaviour.CAPPED]
     pos_b, _ = flight(attract)
-    # Far from the goal the uncapped quadratic pull dominates: (b) starts like (a)...
+    _, centre = room_lines(result)
+    # Far from the goal the uncapped quadratic pull dominates: (b) crosses the middle of the
+    # room like (a) (within the diagonal test's 5 cm)...
     far = np.linalg.norm(pos_b - result.goal_ned, axis=1) > 1.0
     d_b = horizontal_wall_distance(result.world, pos_b[far])
-    assert d_b.max() > 0.8
-    # ...and its mean wall distance is no better than (c)'s.
-    assert attract.mean_wall_distance > result.runs[Behaviour.CAPPED].mean_wall_distance
-    assert attract.mean_wall_distance <= goal_run.mean_wall_distance + 0.02
+    assert d_b.max() > centre - 0.05
+    # ...and its mean wall distance is nearer (a)'s than (c)'s: the attraction barely shows.
+    a, b, c = goal_run.mean_wall_distance, attract.mean_wall_distance, capped.mean_wall_distance
+    assert c < b and abs(b - a) < abs(b - c)
 
 
+@pytest.mark.slow  # two OSQP-closed flights: ~10 s
 def test_exact_controller_gives_the_same_behaviour():
     cfg = BoxScenarioConfig(controller=Controller.OSQP, max_time=10.0, hold_time=0.1)
     run = run_behaviour(Behaviour.CAPPED, cfg)

@@ -5,7 +5,6 @@ never the sampled map the stack plans and makes regions with.
 """
 
 import argparse
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -35,9 +34,11 @@ def test_hidden_goal_is_reached_without_collision(hidden):
     assert hidden.min_clearance > 0.0
     assert hidden.n_plans >= 1 and len(hidden.plan_ned) > 0
     assert hidden.statuses.get("ok", 0) == len(hidden.time_s) - 1  # every tick OK
-    # The flight follows the plan: every flown point is near the planned path.
+    # The flight follows the plan: every flown point is within one vehicle radius of the
+    # planned path (the flown body always overlaps the planned one). The distance to the plan's
+    # samples bounds the distance to the path from above, so this is the stricter check.
     gap = np.linalg.norm(hidden.pos_ned[:, None] - hidden.plan_ned[None], axis=2).min(axis=1)
-    assert gap.max() < 0.5
+    assert gap.max() < LwallConfig().stack.vehicle_radius
     # It went around the wall's south end (the plan's way), not over or through it.
     assert hidden.pos_ned[:, 1].min() < 1.5 - 0.25
 
@@ -58,14 +59,15 @@ def test_open_goal_flies_in_cover_longer_than_straight(world):
     straight = fly("open", Variant.STRAIGHT, world=world)
     assert full.reached and straight.reached
     assert full.min_clearance > 0.0 and straight.min_clearance > 0.0
-    assert full.cover_time > straight.cover_time + 1.0
+    # Longer in cover than the whole straight flight lasts: more than any flight along the
+    # straight line could spend in cover, so not an artefact of flying the same line slower.
+    assert full.cover_time > straight.cover_time + straight.time_to_goal
     # Cover costs time: the straight line is the faster one.
     assert straight.time_to_goal < full.time_to_goal
 
 
 def test_behind_goal_is_reached_without_collision(world):
-    config = LwallConfig(stack=replace(LwallConfig().stack, T=25))
-    run = fly("behind", Variant.FULL, config, world=world)
+    run = fly("behind", Variant.FULL, world=world)  # the stack's own settings (2 s horizon)
     assert run.reached
     assert run.min_clearance > 0.0
 

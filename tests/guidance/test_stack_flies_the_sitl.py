@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from common.world import load_world
+from guidance.scenarios.lwall import LwallConfig, Variant, fly
 from guidance.stack import Feedback, StackSettings
 from service.sitl_flight import fly_sitl
+from sitl.controller import ControllerGains
+
+pytestmark = pytest.mark.slow  # each SITL flight is 5-25 s of simulated physics
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +30,12 @@ def test_the_stack_flies_the_sitl_to_the_thesis_goals(world, goal_name):
     assert run.min_clearance > 0.0, f"came within {run.min_clearance:.2f} m of a box's reach"
     assert run.reached, f"never arrived; ended at {run.pos_ned[-1]}, goal {run.goal_ned}"
     assert np.linalg.norm(run.pos_ned[-1] - run.goal_ned) < 0.3
-    assert run.time_to_goal < 10.0  # ~6 s, as on the linear model (guidance/scenarios/lwall)
+    # As fast as the same stack on the linear model (the baseline, flown here with the same
+    # settings), but for the autopilot's lag: its position loop (MPC_XY_P) follows a moving
+    # setpoint one time constant 1 / P behind, and each run's arrival is seen on a stack tick.
+    linear = fly(goal_name, Variant.FULL, LwallConfig(stack=StackSettings()), world=world)
+    lag = 1.0 / ControllerGains().pos_p[0] + 2 * StackSettings().dt
+    assert linear.reached and run.time_to_goal <= linear.time_to_goal + lag
     # the vehicle flies what was streamed: each setpoint is the plan's x_1, the position one
     # tick on, and the vehicle is recorded one tick on
     track = np.linalg.norm(run.pos_ned - run.setpoint_ned, axis=1)
@@ -37,8 +46,10 @@ def test_measured_attitude_fed_back_fights_the_autopilot(world):
     """Feedback.FULL (the measured attitude into a plan that assumes the MPC's own torques)
     is what the POSITION_VELOCITY default fixes: the same flight is worse with it."""
     good = fly_sitl(world, "hidden")
-    bad = fly_sitl(world, "hidden", StackSettings(feedback=Feedback.FULL), max_time=12.0)
-    assert not bad.reached or bad.collisions > 0 or bad.time_to_goal > 1.5 * good.time_to_goal
+    assert good.reached
+    bad = fly_sitl(world, "hidden", StackSettings(feedback=Feedback.FULL),
+                   max_time=2.0 * good.time_to_goal)
+    assert not bad.reached  # twice the default's time to goal, and still not there
 
 
 def test_fly_command_flies_the_sitl_and_draws_it(tmp_path, capsys):
