@@ -25,12 +25,12 @@ Unknown keys are rejected, with the key named, so a typo cannot silently drop an
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
+from common.resources import load_json, shipped
 
 
 class WorldError(ValueError):
@@ -194,35 +194,9 @@ def parse_world(data: dict, source: str = "<world>") -> World:
 
 def load_world(path_or_name: str | Path) -> World:
     """Load a world from a file path, or a shipped world by name ("box_room", "lwall_cage")."""
-    path = Path(path_or_name)
-    if not path.exists() and path.suffix == "" and path.parent == Path("."):
-        shipped = resources.files("common") / "worlds" / f"{path.name}.json"
-        if shipped.is_file():
-            return parse_world(json.loads(shipped.read_text()), f"{path.name}.json")
-        names = sorted(
-            p.name[:-5]
-            for p in (resources.files("common") / "worlds").iterdir()
-            if p.name.endswith(".json")
-        )
-        raise WorldError(
-            f"no world file {str(path)!r} and no shipped world of that name; shipped: {names}"
-        )
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise WorldError(f"cannot read world file {str(path)!r}: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise WorldError(
-            f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
-        ) from None
-    return parse_world(data, str(path))
+    data, source = load_json(path_or_name, "worlds", "world", WorldError)
+    return parse_world(data, source)
 
 
 def shipped_worlds() -> list[str]:
-    return sorted(
-        p.name[:-5]
-        for p in (resources.files("common") / "worlds").iterdir()
-        if p.name.endswith(".json")
-    )
+    return shipped("worlds")

@@ -26,8 +26,9 @@ import numpy as np
 from scipy.linalg import expm
 
 from common.rotations import euler_zyx
+from common.vehicle import Vehicle, load_vehicle
 from guidance.errors import InvalidInputError
-from guidance.validate import as_array, positive
+from guidance.validate import as_array, check_fields, positive
 
 N_STATE = 12
 N_INPUT = 4
@@ -54,8 +55,7 @@ class VehicleParams:
     g: float = G_STANDARD
 
     def __post_init__(self) -> None:
-        positive("mass", self.mass)
-        positive("g", self.g)
+        check_fields(self, positive=("mass", "g"))
         inertia = as_array("inertia", self.inertia, (3,))
         if np.any(inertia <= 0):
             raise InvalidInputError(
@@ -63,14 +63,21 @@ class VehicleParams:
             )
         object.__setattr__(self, "inertia", tuple(float(v) for v in inertia))
 
+    @classmethod
+    def from_vehicle(cls, vehicle: Vehicle) -> VehicleParams:
+        """The linear model's part of a vehicle description (principal moments only)."""
+        return cls(mass=vehicle.mass, inertia=vehicle.principal_inertia, g=vehicle.g)
+
     @property
     def hover_input(self) -> np.ndarray:
         """u_e of (3.22): body-z force -m g (upward in FRD) and zero torques."""
         return np.array([-self.mass * self.g, 0.0, 0.0, 0.0])
 
 
-# An F450-class vehicle (1.2 kg); the SITL's data files carry the full set with sources.
-F450 = VehicleParams(mass=1.2, inertia=(0.0123, 0.0123, 0.0224))
+# The F450 of common/vehicles/f450.json, the vehicle the SITL flies; its collision radius is
+# the stack's default vehicle radius.
+F450_VEHICLE = load_vehicle("f450")
+F450 = VehicleParams.from_vehicle(F450_VEHICLE)
 
 
 def hover_jacobians(params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:

@@ -1,10 +1,20 @@
-"""Small argument checks shared by the guidance modules (one place, one wording)."""
+"""Small argument checks shared by the guidance modules (one place, one wording).
+
+``check_fields`` is ``common.validate.check_fields`` raising InvalidInputError: declare a
+dataclass's positive, non-negative, integer, enum and typed fields in its ``__post_init__``.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from common import validate
 from guidance.errors import InvalidInputError
+
+
+def check_fields(obj, **rules) -> None:
+    """``common.validate.check_fields(obj, InvalidInputError, **rules)``."""
+    validate.check_fields(obj, InvalidInputError, **rules)
 
 
 def as_array(name: str, value, shape: tuple[int | None, ...] | None = None) -> np.ndarray:
@@ -31,10 +41,4 @@ def as_array(name: str, value, shape: tuple[int | None, ...] | None = None) -> n
 
 def positive(name: str, value: float) -> float:
     """Return ``value`` as a float, checking that it is finite and > 0."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name}: expected a number, got {value!r}") from exc
-    if not np.isfinite(v) or v <= 0.0:
-        raise InvalidInputError(f"{name}: must be a finite number > 0, got {value!r}")
-    return v
+    return validate.number(name, value, InvalidInputError)

@@ -61,11 +61,11 @@ def register(sub) -> None:
 
 
 def _run(args) -> int:
+    from common.vehicle import VehicleError
     from common.world import WorldError, load_world
     from protocol.mavlink import MavlinkError, load_signing_key
     from service.sitl_runner import UrlError, parse_udp_url, resolve
     from sitl.endpoint import SigningSetup
-    from sitl.params import VehicleParamsError
     from sitl.simulator import Simulator
 
     if not args.speed > 0:
@@ -84,7 +84,7 @@ def _run(args) -> int:
         link_faults, mocap_cfg, wind = _faults(args)
         sim = Simulator(world, vehicle=args.vehicle, signing=signing, link_faults=link_faults,
                         mocap=mocap_cfg, wind=wind, seed=args.seed)
-    except (UrlError, WorldError, MavlinkError, VehicleParamsError, ValueError) as exc:
+    except (UrlError, WorldError, MavlinkError, VehicleError, ValueError) as exc:
         return fail(str(exc))
     sim.warm_up()  # numba kernels compiled before the banner: no stalls once the loop runs
     print(f"tacguide sitl: world {world.name}, vehicle {args.vehicle}, MAVLink "

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from guidance.model import hover_jacobians
+from guidance.model import VehicleParams, hover_jacobians
 from sitl.attitude import euler_from_quat, quat_from_euler, quat_to_rot
 from sitl.params import load_vehicle
 from sitl.physics import pack_params, rigid_body_rhs
@@ -68,7 +68,7 @@ def numerical_jacobians(x_e, u_e, p, step=1e-5):
 def test_jacobian_at_hover_matches_thesis_model(vehicle):
     params = load_vehicle(vehicle)
     p = pack_params(params)
-    vp = params.to_vehicle_params()
+    vp = VehicleParams.from_vehicle(params)
     x_e = np.zeros(12)
     x_e[2] = -2.0  # (3.21): any altitude
     u_e = vp.hover_input  # (3.22)
@@ -86,8 +86,8 @@ def test_jacobian_with_a_heading_is_the_rotated_model():
     p = pack_params(params)
     x_e = np.zeros(12)
     psi = x_e[5] = 1.1
-    A, B = numerical_jacobians(x_e, params.to_vehicle_params().hover_input, p)
-    A_ref, B_ref = hover_jacobians(params.to_vehicle_params())
+    A, B = numerical_jacobians(x_e, VehicleParams.from_vehicle(params).hover_input, p)
+    A_ref, B_ref = hover_jacobians(VehicleParams.from_vehicle(params))
     A_ref[0:2, 6:8] = [[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]]
     np.testing.assert_allclose(A, A_ref, atol=1e-6)
     np.testing.assert_allclose(B, B_ref, atol=1e-6 * np.abs(B_ref).max())

@@ -3,18 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
-import json
-from importlib import resources
 
 import numpy as np
 import pytest
 
 from common.world import load_world
-from guidance.model import F450 as GUIDANCE_F450
 from sitl.attitude import euler_from_quat, quat_from_euler, quat_to_rot
 from sitl.collision import ObstacleSet, first_hit
 from sitl.environment import Wind, WindError
-from sitl.params import VehicleParamsError, load_vehicle, parse_vehicle
+from sitl.params import load_vehicle
 from sitl.physics import QuadrotorPhysics, pack_params, rhs, rigid_body_rhs
 from sitl.rotors import allocate, mixer_matrix
 from sitl.types import VehicleState
@@ -38,51 +35,6 @@ def run(sim: QuadrotorPhysics, cmd, seconds: float):
 def cmd_for_speeds(params, omega) -> np.ndarray:
     """Motor commands whose steady rotor speeds are omega (thrust-linear commands)."""
     return (np.asarray(omega, float) / params.omega_max) ** 2
-
-
-# --- parameters ---
-@pytest.mark.parametrize("name", ["f450", "crazyflie"])
-def test_shipped_vehicles_are_consistent(name):
-    p = load_vehicle(name)
-    assert p.hover_thrust_fraction == pytest.approx(
-        p.mass * p.g / (4 * p.k_thrust * p.omega_max**2)
-    )
-    assert 4 * p.k_thrust * p.hover_rotor_speed**2 == pytest.approx(p.mass * p.g)
-    vp = p.to_vehicle_params()
-    assert vp.mass == p.mass and vp.inertia == tuple(np.diag(p.inertia))
-    assert 0.2 < p.hover_thrust_fraction < 0.7
-
-
-def test_f450_matches_the_guidance_model():
-    vp = F450.to_vehicle_params()
-    assert (vp.mass, vp.inertia) == (GUIDANCE_F450.mass, GUIDANCE_F450.inertia)
-
-
-def _f450_data() -> dict:
-    return json.loads((resources.files("sitl") / "params" / "f450.json").read_text())
-
-
-@pytest.mark.parametrize(
-    "edit, message",
-    [
-        (lambda d: d.update(mass_typo={"value": 1}), "mass_typo"),
-        (lambda d: d.pop("k_thrust_N_s2"), "k_thrust_N_s2"),
-        (lambda d: d["mass_kg"].update(value=-1.0), "mass"),
-        (lambda d: d["mass_kg"].update(value=50.0), "cannot lift"),
-        (lambda d: d["rotor_directions"].update(value=[1, 1, 1, -1]), "rotor_directions"),
-        (lambda d: d["inertia_kg_m2"].update(value=[1.0, 2.0]), "inertia_kg_m2"),
-    ],
-)
-def test_bad_vehicle_files_are_refused_by_name(edit, message):
-    data = _f450_data()
-    edit(data)
-    with pytest.raises(VehicleParamsError, match=message):
-        parse_vehicle(data, "test.json")
-
-
-def test_unknown_vehicle_name_lists_the_shipped_ones():
-    with pytest.raises(VehicleParamsError, match="crazyflie"):
-        load_vehicle("no_such_vehicle")
 
 
 # --- equilibrium (3.21)-(3.22) ---
