@@ -22,14 +22,15 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.run
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check guidance protocol sitl service benchmarks tests
+	$(VENV)/bin/ruff check common guidance protocol sitl service benchmarks tests
+	$(PY) -m pytest -q tests/test_layers.py  # the import contract between the layers
 
 clean:
 	rm -rf $(VENV) build *.egg-info
 
 # Numba's disk cache tracks only each function's own file: drop it after editing kernels.
 clean-numba:
-	find guidance sitl protocol -name '*.nbi' -o -name '*.nbc' | xargs -r rm -f
+	find common guidance sitl protocol -name '*.nbi' -o -name '*.nbc' | xargs -r rm -f
 
 sitl: $(STAMP)
 	$(VENV)/bin/tacguide sitl --world lwall_cage --mavlink udpout:127.0.0.1:14550 \

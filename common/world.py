@@ -121,6 +121,16 @@ class World:
             ) from None
 
 
+def box_clearance(world: World, pos_ned: np.ndarray, radius: float) -> np.ndarray:
+    """Distance (K,) m from each centre to the nearest obstacle box, minus the vehicle radius
+    (negative: the ball of ``radius`` overlaps a box)."""
+    p = np.atleast_2d(pos_ned)
+    if not world.obstacles:
+        raise WorldError(f"world {world.name!r} has no obstacles to measure a clearance to")
+    d = np.min(np.stack([b.distance(p) for b in world.obstacles]), axis=0)
+    return d - radius
+
+
 def _vec3(where: str, value) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)

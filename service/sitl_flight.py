@@ -30,11 +30,10 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 
 from common.rotations import quat_to_matrix
-from common.world import World
+from common.world import World, box_clearance
 from guidance.estimation import PoseEstimator
+from guidance.flight_metrics import FlightOutcome, SolveStats
 from guidance.model import state_from_pose
-from guidance.scenarios.box import SolveStats
-from guidance.scenarios.lwall import FlightOutcome, box_clearance
 from guidance.stack import GuidanceStack, StackSettings
 from protocol.mavlink import MavlinkCodec
 from protocol.odometry import decode_odometry

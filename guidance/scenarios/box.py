@@ -36,6 +36,7 @@ import numpy as np
 
 from common.world import World, load_world
 from guidance.errors import InvalidInputError
+from guidance.flight_metrics import SolveStats
 from guidance.fmpc import MpcProblem, MpcSolution
 from guidance.fmpc.limits import limit_rows
 from guidance.fmpc.tactical import Attraction, TacticalCost, TacticalWeights
@@ -115,20 +116,6 @@ class BoxScenarioConfig:
         if behaviour is Behaviour.ATTRACT:
             return TacticalWeights(w_obs=self.w_obs, attraction=self.attraction)
         return TacticalWeights(w_obs=self.w_obs, gamma=self.gamma, attraction=self.attraction)
-
-
-@dataclass(frozen=True)
-class SolveStats:
-    """Per-solve wall times of one run, ms."""
-
-    median: float
-    p90: float
-    max: float
-
-    @staticmethod
-    def of(times_s: np.ndarray) -> SolveStats:
-        ms = 1e3 * np.asarray(times_s)
-        return SolveStats(float(np.median(ms)), float(np.percentile(ms, 90)), float(ms.max()))
 
 
 @dataclass(frozen=True)

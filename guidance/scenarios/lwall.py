@@ -23,10 +23,10 @@ from enum import Enum
 
 import numpy as np
 
-from common.world import World, load_world
+from common.world import World, box_clearance, load_world
 from guidance.errors import InvalidInputError
+from guidance.flight_metrics import FlightOutcome, SolveStats
 from guidance.model import N_STATE, POS
-from guidance.scenarios.box import SolveStats
 from guidance.stack import GuidanceStack, StackSettings
 from guidance.validate import as_array, positive
 
@@ -61,22 +61,6 @@ class LwallConfig:
         return replace(self.stack, use_planner=False, w_obs=0.0)
 
 
-class FlightOutcome:
-    """``reached`` and ``min_clearance`` of a flight record with ``time_to_goal`` (s, None:
-    never arrived) and ``clearance`` (K,) m to the boxes beyond the vehicle radius."""
-
-    time_to_goal: float | None
-    clearance: np.ndarray
-
-    @property
-    def reached(self) -> bool:
-        return self.time_to_goal is not None
-
-    @property
-    def min_clearance(self) -> float:
-        return float(self.clearance.min())
-
-
 @dataclass(frozen=True)
 class LwallRun(FlightOutcome):
     """One flight: time_s (K+1,), pos_ned (K+1, 3) m, plan_ned (P, 3) the first plan sampled
@@ -108,13 +92,6 @@ class LwallRun(FlightOutcome):
             "time_s": self.time_s.tolist(), "pos_ned": np.round(self.pos_ned, 4).tolist(),
             "plan_ned": np.round(self.plan_ned, 4).tolist(),
         }
-
-
-def box_clearance(world: World, pos_ned: np.ndarray, radius: float) -> np.ndarray:
-    """Distance (K,) m from each centre to the nearest box, minus the vehicle radius."""
-    p = np.atleast_2d(pos_ned)
-    d = np.min(np.stack([b.distance(p) for b in world.obstacles]), axis=0)
-    return d - radius
 
 
 def fly(goal, variant: Variant = Variant.FULL, config: LwallConfig | None = None,

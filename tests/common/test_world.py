@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from common.world import WorldError, load_world, parse_world, shipped_worlds
+from common.world import WorldError, box_clearance, load_world, parse_world, shipped_worlds
 
 
 def test_shipped_worlds_load_and_their_points_are_clear():
@@ -66,3 +66,12 @@ def test_mocap_enu_conversion_round_trips():
     p_ned = world.mocap.room_to_ned(p_room)
     np.testing.assert_allclose(p_ned - world.mocap.origin_ned, [2.0, 1.0, -0.5])
     np.testing.assert_allclose(world.mocap.ned_to_room(p_ned), p_room)
+
+
+def test_box_clearance_matches_the_boxes():
+    world = load_world("lwall_cage")
+    long_leg = world.obstacles[0]
+    p = np.array([[long_leg.min[0] - 1.0, 3.0, -1.0], [6.2, 3.0, -1.0]])
+    np.testing.assert_allclose(box_clearance(world, p, 0.25), [0.75, -0.25])
+    with pytest.raises(WorldError, match="no obstacles"):
+        box_clearance(parse_world({"bounds": {"min": [0, 0, -1], "max": [1, 1, 0]}}), p, 0.1)

@@ -10,8 +10,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from common.world import load_world
-from guidance.scenarios.lwall import LwallConfig, Variant, box_clearance, fly
+from common.world import box_clearance, load_world
+from guidance.scenarios.lwall import LwallConfig, Variant, fly
 
 
 @pytest.fixture(scope="module")
@@ -22,12 +22,6 @@ def world():
 @pytest.fixture(scope="module")
 def hidden(world):
     return fly("hidden", Variant.FULL, world=world)
-
-
-def test_box_clearance_matches_the_boxes(world):
-    long_leg = world.obstacles[0]
-    p = np.array([[long_leg.min[0] - 1.0, 3.0, -1.0], [6.2, 3.0, -1.0]])
-    np.testing.assert_allclose(box_clearance(world, p, 0.25), [0.75, -0.25])
 
 
 def test_hidden_goal_is_reached_without_collision(hidden):

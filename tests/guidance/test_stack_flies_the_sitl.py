@@ -45,7 +45,7 @@ def test_fly_command_flies_the_sitl_and_draws_it(tmp_path, capsys):
     import argparse
     import json
 
-    from guidance.scenarios.lwall import box_clearance
+    from common.world import box_clearance
     from service.commands import fly as fly_command
 
     parser = argparse.ArgumentParser()
