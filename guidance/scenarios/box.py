@@ -9,7 +9,7 @@ come from the cost alone.
 Constraints, per stage and at the terminal state:
     hard  position box: the room shrunk by ``hard_margin``; roll/pitch, speed, thrust in
           [-2 m g, 0] and torques bounded
-    soft  the position box shrunk by a further ``soft_margin`` (the safety margin delta of
+    soft  the position box shrunk by a further ``soft_delta`` (the safety margin delta of
           (5.45)-(5.47)), with the problem's exact-penalty weight ``soft_weight``
 
 Departures from the thesis
@@ -20,10 +20,11 @@ Departures from the thesis
     - The attraction is ``Attraction.SURFACE`` (normal-only) by default: with the thesis's
       isotropic (4.3) the vehicle stalls on the sampled wall before the first corner.
 
-Tuning (defaults of ``BoxScenarioConfig``). Along a wall at distance d the attraction pulls
-with 2 w_obs d (= 7 at d = 0.35 m) and the capped goal with at most 2 q_pos gamma (= 6), so the
-vehicle hugs the wall while the goal lies mostly along it, and leaves for the next wall near
-the corner, where the goal's pull turns perpendicular (helped by the soft margin's push).
+Tuning (``BOX_MPC``, the MPC of ``BoxScenarioConfig``). Along a wall at distance d the
+attraction pulls with 2 w_obs d (= 7 at d = 0.35 m) and the capped goal with at most
+2 q_pos gamma (= 6), so the vehicle hugs the wall while the goal lies mostly along it, and
+leaves for the next wall near the corner, where the goal's pull turns perpendicular (helped
+by the soft margin's push).
 Uncapped, the goal pull 2 q_pos ||e|| dominates far from the goal and (b) flies nearly straight.
 """
 
@@ -35,14 +36,14 @@ from enum import Enum
 import numpy as np
 
 from common.world import World, load_world
-from guidance.errors import InvalidInputError
 from guidance.flight_metrics import SolveStats
 from guidance.fmpc import MpcProblem, MpcSolution
 from guidance.fmpc.limits import limit_rows
 from guidance.fmpc.tactical import Attraction, TacticalCost, TacticalWeights
-from guidance.model import EULER, N_INPUT, N_STATE, POS, VEL, DiscreteModel, quadrotor_model
+from guidance.model import N_INPUT, N_STATE, POS, DiscreteModel, quadrotor_model
 from guidance.obstacle_map import ObstacleMap, sample_box_surface
-from guidance.validate import positive
+from guidance.stack.settings import MpcSettings, tracking_weights
+from guidance.validate import check_fields
 
 
 class Behaviour(Enum):
@@ -61,61 +62,43 @@ class Controller(Enum):
     OSQP = "osqp"
 
 
+# The MPC of the figures: the stack's settings (guidance.stack.MpcSettings) where they differ.
+BOX_MPC = MpcSettings(
+    dt=0.05, T=30,  # a 1.5 s horizon at twice the stack's rate: the room is 2.4 m across
+    soft_delta=0.05,  # m: the soft box 5 cm inside the hard one (5.47)
+    q_vel=2.0,  # more damping: the vehicle stops in a corner, not at a moving reference
+    max_speed=1.0,  # m/s, each velocity component, as in the figures' room
+    w_obs=10.0, gamma=0.3,  # attraction of (b), (c) and the cap radius of (c): see "Tuning"
+    attraction=Attraction.SURFACE,  # the isotropic (4.3) stalls on the sampled walls
+)
+
+
 @dataclass(frozen=True)
 class BoxScenarioConfig:
-    """Every knob of the scenario (SI units; weights in the thesis's convention, no 1/2)."""
+    """Every knob of the scenario (SI units): the MPC's in ``mpc``, the room's and run's here."""
 
-    T: int = 30  # horizon, stages
-    dt: float = 0.05  # s
+    mpc: MpcSettings = BOX_MPC
     max_time: float = 15.0  # s, a run stops here if it has not reached the goal
     # The corner goal is 0.35 m from both walls: it lies 2 cm inside the soft box, several
     # 1/soft_rho, so the fast MPC's smoothed penalty (2.39) does not push the vehicle off it.
     hard_margin: float = 0.28  # m, hard position box inside the walls
-    soft_margin: float = 0.05  # m, delta of (5.47): soft box inside the hard one
-    soft_weight: float = 20.0  # exact-penalty weight of the soft rows (per metre)
-    soft_rho: float = 200.0  # 1/m, smoothing of the soft penalty in the fast MPC (2.39)
-    max_tilt: float = 0.35  # rad, roll and pitch
-    max_speed: float = 1.0  # m/s, each velocity component
-    max_torque: tuple[float, float, float] = (1.0, 1.0, 0.2)  # N m
-    q_pos: float = 10.0
-    q_att: float = 1.0
-    q_vel: float = 2.0
-    q_rate: float = 0.1
-    r_thrust: float = 0.05
-    r_torque: float = 5.0
-    terminal_factor: float = 5.0  # Qf = terminal_factor * Q
-    w_obs: float = 10.0  # attraction weight of (b) and (c)
-    gamma: float = 0.3  # m, cap radius of (c)
-    attraction: Attraction = Attraction.SURFACE  # see guidance.fmpc.tactical
     goal_tolerance: float = 0.1  # m: "reached"
     hold_time: float = 1.0  # s flown on after first reaching the goal (shows the arrival)
     wall_spacing: float = 0.05  # m, spacing of the wall sample points
     controller: Controller = Controller.FAST
 
     def __post_init__(self) -> None:
-        if not isinstance(self.T, int) or self.T < 2:
-            raise InvalidInputError(f"T: expected an integer >= 2, got {self.T!r}")
-        for name in ("dt", "max_time", "hard_margin", "soft_margin", "soft_weight", "soft_rho",
-                     "max_tilt", "max_speed", "q_pos", "q_att", "q_vel", "q_rate", "r_thrust",
-                     "r_torque", "terminal_factor", "gamma", "goal_tolerance", "hold_time",
-                     "wall_spacing"):
-            positive(name, getattr(self, name))
-        w = float(self.w_obs)
-        if w < 0 or not np.isfinite(w):
-            raise InvalidInputError(f"w_obs: must be a finite number >= 0, got {self.w_obs!r}")
-        for name, kind in (("controller", Controller), ("attraction", Attraction)):
-            try:
-                object.__setattr__(self, name, kind(getattr(self, name)))
-            except ValueError:
-                raise InvalidInputError(f"{name}: expected one of {[k.value for k in kind]}, "
-                                        f"got {getattr(self, name)!r}") from None
+        check_fields(self, positive=("max_time", "hard_margin", "goal_tolerance", "hold_time",
+                                     "wall_spacing"),
+                     enums={"controller": Controller}, types={"mpc": MpcSettings})
 
     def tactical_weights(self, behaviour: Behaviour) -> TacticalWeights:
+        m = self.mpc
         if behaviour is Behaviour.GOAL:
             return TacticalWeights()
         if behaviour is Behaviour.ATTRACT:
-            return TacticalWeights(w_obs=self.w_obs, attraction=self.attraction)
-        return TacticalWeights(w_obs=self.w_obs, gamma=self.gamma, attraction=self.attraction)
+            return TacticalWeights(w_obs=m.w_obs, attraction=m.attraction)
+        return TacticalWeights(w_obs=m.w_obs, gamma=m.gamma, attraction=m.attraction)
 
 
 @dataclass(frozen=True)
@@ -160,7 +143,7 @@ class BoxScenarioResult:
             "room_min_ned": lo.tolist(), "room_max_ned": hi.tolist(),
             "start_ned": self.start_ned.tolist(), "goal_ned": self.goal_ned.tolist(),
             "controller": self.config.controller.value,
-            "dt": self.config.dt, "hard_margin": self.config.hard_margin,
+            "dt": self.config.mpc.dt, "hard_margin": self.config.hard_margin,
             "runs": {b.value: {
                 "time_s": r.time_s.tolist(), "pos_ned": r.pos_ned.tolist(),
                 "mean_wall_distance": r.mean_wall_distance,
@@ -192,15 +175,6 @@ def horizontal_wall_distance(world: World, pos_ned: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- the MPC problem
-def weights(config: BoxScenarioConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Goal-tracking Q, Qf (12 x 12) and input weight R (4 x 4) of the configuration."""
-    q = np.zeros(N_STATE)
-    q[POS], q[EULER], q[VEL], q[9:12] = config.q_pos, config.q_att, config.q_vel, config.q_rate
-    Q = np.diag(q)
-    R = np.diag([config.r_thrust] + [config.r_torque] * 3)
-    return Q, config.terminal_factor * Q, R
-
-
 def _box_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Position rows (6, 12) and right-hand sides: lo <= p <= hi."""
     Fx = np.zeros((6, N_STATE))
@@ -211,27 +185,27 @@ def _box_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def build_problem(world: World, config: BoxScenarioConfig, model: DiscreteModel,
                   goal_ned: np.ndarray) -> MpcProblem:
     """The base problem: constraints, goal weights, hover input reference (per-tick terms apart)."""
+    m = config.mpc
     lo = world.bounds.min + config.hard_margin
     hi = world.bounds.max - config.hard_margin
     Fx_pos, f_pos = _box_rows(lo, hi)
     rows_x, rows_u, rhs = [Fx_pos], [np.zeros((6, N_INPUT))], [f_pos]
-    Fx_lim, Fu_lim, f_lim, _ = limit_rows(model.params, config.max_tilt, config.max_speed,
-                                          config.max_torque)
+    Fx_lim, Fu_lim, f_lim, _ = limit_rows(model.params, m.max_tilt, m.max_speed, m.max_torque)
     rows_x.append(Fx_lim)
     rows_u.append(Fu_lim)
     rhs.append(f_lim)
     Fx, Fu_all, f = np.vstack(rows_x), np.vstack(rows_u), np.concatenate(rhs)
     state_rows = slice(0, 16)  # position, tilt, speed: also the terminal rows
-    Fs, fs = _box_rows(lo + config.soft_margin, hi - config.soft_margin)
-    Q, Qf, R = weights(config)
-    T = config.T
+    Fs, fs = _box_rows(lo + m.soft_delta, hi - m.soft_delta)
+    Q, Qf, R = tracking_weights(m)
+    T = m.T
     x_goal = np.zeros(N_STATE)
     x_goal[POS] = goal_ned
     return MpcProblem(
         model.Ad, model.Bd, Q, R, Qf, T, Fx, Fu_all, f, Fx[state_rows], f[state_rows],
         w=model.w_bar, x_ref=np.tile(x_goal, (T, 1)), u_ref=np.tile(model.hover_input, (T, 1)),
         Fx_soft=Fs, Fu_soft=np.zeros((6, N_INPUT)), f_soft=fs, Ff_soft=Fs, ff_soft=fs,
-        soft_weight=config.soft_weight, soft_rho=config.soft_rho,
+        soft_weight=m.soft_weight, soft_rho=m.soft_rho,
     )
 
 
@@ -253,9 +227,10 @@ def run_behaviour(behaviour: Behaviour, config: BoxScenarioConfig | None = None,
     config = config or BoxScenarioConfig()
     world = world or load_world("box_room")
     start, goal = world.start, world.goal("corner")
-    model = quadrotor_model(dt=config.dt)
+    dt = config.mpc.dt
+    model = quadrotor_model(dt=dt)
     base = build_problem(world, config, model, goal)
-    Q, Qf, _ = weights(config)
+    Q, Qf, _ = tracking_weights(config.mpc)
     omap = ObstacleMap(wall_points(world, config.wall_spacing), world.bounds.min, world.bounds.max,
                        resolution=config.wall_spacing * 2, vehicle_radius=0.0)
     tactical = TacticalCost(Q, Qf, config.tactical_weights(behaviour), omap)
@@ -263,7 +238,7 @@ def run_behaviour(behaviour: Behaviour, config: BoxScenarioConfig | None = None,
 
     x = np.zeros(N_STATE)
     x[POS] = start
-    steps = int(round(config.max_time / config.dt))
+    steps = int(round(config.max_time / dt))
     pos, inputs, times = [x[POS].copy()], [], []
     previous: MpcSolution | None = None
     reached_at, unusable = None, 0
@@ -281,21 +256,21 @@ def run_behaviour(behaviour: Behaviour, config: BoxScenarioConfig | None = None,
         if reached_at is None and err < config.goal_tolerance:
             reached_at = k + 1
         if progress is not None and (k + 1) % 50 == 0:
-            progress(f"  {behaviour.value}: t = {(k + 1) * config.dt:4.1f} s, {err:.2f} m to goal")
-        if reached_at is not None and (k + 1 - reached_at) * config.dt >= config.hold_time:
+            progress(f"  {behaviour.value}: t = {(k + 1) * dt:4.1f} s, {err:.2f} m to goal")
+        if reached_at is not None and (k + 1 - reached_at) * dt >= config.hold_time:
             break
     pos_ned = np.array(pos)
     wall = horizontal_wall_distance(world, pos_ned)
     upto = len(pos_ned) if reached_at is None else reached_at + 1
     return BoxRun(
         behaviour=behaviour,
-        time_s=config.dt * np.arange(len(pos_ned)),
+        time_s=dt * np.arange(len(pos_ned)),
         pos_ned=pos_ned,
         u=np.array(inputs),
         wall_distance=wall,
         mean_wall_distance=float(np.mean(wall[:upto])),
         min_wall_distance=float(wall.min()),
-        time_to_goal=None if reached_at is None else reached_at * config.dt,
+        time_to_goal=None if reached_at is None else reached_at * dt,
         left_room=bool(np.any(~world.in_bounds(pos_ned))),
         solve_stats=SolveStats.of(np.array(times)),
         n_unusable=unusable,

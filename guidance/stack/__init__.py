@@ -16,13 +16,20 @@ from guidance.stack.output import (
     StackStatus,
     TickTiming,
 )
-from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
+from guidance.stack.settings import (
+    Feedback,
+    MpcSettings,
+    StackSettings,
+    limit_rows,
+    tracking_weights,
+)
 
 __all__ = [
     "Feedback",
     "GuidanceOutput",
     "GuidanceStack",
     "HoldReason",
+    "MpcSettings",
     "PlanTrigger",
     "Setpoint",
     "StackSettings",

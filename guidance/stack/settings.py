@@ -1,9 +1,14 @@
 """Knobs of the guidance stack and the MPC rows that do not change from tick to tick.
 
-Every rate, weight and limit in one frozen dataclass (SI units; weights in the thesis's
-convention, no 1/2). ``limit_rows`` are the tilt, speed, thrust and torque rows of every stage
-(guidance.fmpc.limits, shared with the box scenario, so a corridor can take the room box's
-place). Measured choices are explained at their field.
+MpcSettings    horizon, tracking weights Q, Qf, R (4.1)-(4.2), limits, soft rows (5.45)-(5.47)
+               and cover attraction (4.3)-(4.4), (4.9): what every closed loop flown with the
+               fast MPC sets (the stack; the box scenario holds one with its own values)
+StackSettings  MpcSettings plus the stack's rates, corridor, planner and arrival settings
+tracking_weights(s)  Q, Qf, R of an MpcSettings
+
+SI units; weights in the thesis's convention, no 1/2. ``limit_rows`` are the tilt, speed,
+thrust and torque rows of every stage (guidance.fmpc.limits). Why a default is what it is:
+one line at the field; the measurements behind it are in docs/decisions.md.
 """
 
 from __future__ import annotations
@@ -14,12 +19,11 @@ from enum import Enum
 import numpy as np
 
 from guidance.corridor import Method
-from guidance.errors import InvalidInputError
 from guidance.fmpc.limits import limit_rows  # noqa: F401  (re-exported for the stack)
 from guidance.fmpc.tactical import Attraction, TacticalWeights
-from guidance.model import EULER, N_STATE, POS, VEL
+from guidance.model import EULER, F450_VEHICLE, N_STATE, POS, VEL
 from guidance.planner import Limits, PlannerConfig, ReplanPolicy
-from guidance.validate import positive
+from guidance.validate import check_fields
 
 
 class Feedback(Enum):
@@ -30,10 +34,8 @@ class Feedback(Enum):
                        whose autopilot tracks the position setpoints with its own attitude loop
                        (PX4 OFFBOARD with SET_POSITION_TARGET_LOCAL_NED): that loop owns the
                        attitude, and feeding its attitude back into a plan that assumes the MPC's
-                       own torques sets the two controllers against each other. Measured on the
-                       SITL's L-wall flights (tests/guidance/test_stack_flies_the_sitl.py):
-                       FULL collided 1-3 times and never arrived in 20 s; this arrived in ~6 s
-                       with no collision, as on the linear model.
+                       own torques sets the two controllers against each other (on the SITL,
+                       FULL collides and never arrives: docs/decisions.md).
     FULL               the whole measured state (a plant that takes the MPC's inputs, such as
                        the linear model of the scenarios, where both give the same flight)."""
 
@@ -42,35 +44,18 @@ class Feedback(Enum):
 
 
 @dataclass(frozen=True)
-class StackSettings:
-    """Rates, MPC weights and limits, corridor and planner settings of one stack."""
+class MpcSettings:
+    """The MPC's horizon, goal-tracking weights, limits, soft rows and cover attraction.
+
+    The defaults are the stack's (the section 6.4 flights); a scenario that flies otherwise
+    holds an MpcSettings of its own (guidance.scenarios.box.BOX_MPC)."""
 
     dt: float = 0.1  # s, one tick = one MPC solve = one stage of the horizon
     T: int = 20  # horizon, stages (2 s at dt 0.1)
-    mpc_iterations: int = 10  # Newton steps per warm solve (FastMPC budget)
-    mpc_restart_iterations: int = 5  # per kappa decade when a poor warm start restarts
-    # Regions: regenerated every ``region_every`` ticks, and at once when the vehicle comes
-    # within ``region_margin`` of the kept region's boundary or the map changed. Measured on
-    # the L-wall flights (9 runs: 3 goals x planner / plain FMPC; /tmp sweep in the report):
-    # every tick and 5 restart steps a decade give no unusable solve at all; every 2 or 4
-    # ticks, 3-14 unusable solves a run for the plain FMPC (its horizon runs into the box
-    # face of a stale region at 2.5 m/s and the warm start crawls). A region costs ~1 ms.
-    region_every: int = 1
-    region_margin: float = 0.3  # m
-    region_method: Method = Method.GREEDY
-    region_box_half: float = 2.0  # m, the corridor's local box
-    # m, the ball that must stay clear of every obstacle: the F450's arm plus propeller
-    # (sitl/params/f450.json collision_radius_m); a smaller vehicle sets its own
-    vehicle_radius: float = 0.35
-    feedback: Feedback = Feedback.POSITION_VELOCITY
-    max_state_age: float = 0.3  # s: an older estimate is predicted forward this far at most
-    # Regions are made 1 cm larger than the radius: a ball can slip between surface samples
-    # 5 cm apart by s^2 / 4r < 3 mm (tests/guidance/test_corridor_closed_loop.py).
-    region_allowance: float = 0.01  # m
     soft_delta: float = 0.1  # m, the soft rows' offset (5.47)
-    soft_weight: float = 20.0
-    soft_rho: float = 200.0
-    # Goal tracking weights (the tactical cost's Q); the reference is the plan's position
+    soft_weight: float = 20.0  # exact-penalty weight of the soft rows (per metre)
+    soft_rho: float = 200.0  # 1/m, smoothing of the soft penalty in the fast MPC (2.39)
+    # Goal tracking weights (the tactical cost's Q)
     q_pos: float = 10.0
     q_att: float = 1.0
     q_vel: float = 1.0
@@ -78,15 +63,49 @@ class StackSettings:
     r_thrust: float = 0.05
     r_torque: float = 5.0
     terminal_factor: float = 5.0  # Qf = terminal_factor * Q
-    # Cover attraction (4.3)-(4.4) and capped goal pull (4.9), section 6.4 "FMPC refines"
+    # Cover attraction (4.3)-(4.4) and capped goal pull (4.9)
     w_obs: float = 3.0
     gamma: float = 1.0  # m
-    attraction_range: float = 1.0  # m: only cover within this distance attracts
-    attraction: Attraction = Attraction.SURFACE
-    arrive_radius: float = 0.5  # m: closer to the goal than this, no cover attraction
-    max_tilt: float = 0.35  # rad
+    attraction: Attraction = Attraction.SURFACE  # see guidance.fmpc.tactical
+    max_tilt: float = 0.35  # rad, roll and pitch
     max_speed: float = 2.5  # m/s, each velocity component (above the planner's 2 m/s norm)
     max_torque: tuple[float, float, float] = (1.0, 1.0, 0.2)  # N m
+
+    def __post_init__(self) -> None:
+        check_fields(
+            self,
+            positive=("dt", "soft_delta", "soft_weight", "soft_rho", "q_pos", "q_att", "q_vel",
+                      "q_rate", "r_thrust", "r_torque", "terminal_factor", "gamma", "max_tilt",
+                      "max_speed"),
+            non_negative=("w_obs",),
+            integers={"T": 2},
+            enums={"attraction": Attraction},
+        )
+
+
+@dataclass(frozen=True)
+class StackSettings(MpcSettings):
+    """MpcSettings plus the stack's rates, corridor and planner settings."""
+
+    mpc_iterations: int = 10  # Newton steps per warm solve (FastMPC budget)
+    mpc_restart_iterations: int = 5  # per kappa decade when a poor warm start restarts
+    # Regions: regenerated every ``region_every`` ticks, and at once when the vehicle comes
+    # within ``region_margin`` of the kept region's boundary or the map changed; every tick,
+    # as a stale region leaves the plain FMPC unusable solves (docs/decisions.md).
+    region_every: int = 1
+    region_margin: float = 0.3  # m
+    region_method: Method = Method.GREEDY
+    region_box_half: float = 2.0  # m, the corridor's local box
+    # m, the ball that must stay clear of every obstacle: the vehicle file's collision radius
+    # (common/vehicles/f450.json); a smaller vehicle sets its own
+    vehicle_radius: float = F450_VEHICLE.collision_radius
+    feedback: Feedback = Feedback.POSITION_VELOCITY
+    max_state_age: float = 0.3  # s: an older estimate is predicted forward this far at most
+    # Regions are made 1 cm larger than the radius: a ball can slip between surface samples
+    # 5 cm apart by s^2 / 4r < 3 mm (tests/guidance/test_corridor_closed_loop.py).
+    region_allowance: float = 0.01  # m
+    attraction_range: float = 1.0  # m: only cover within this distance attracts
+    arrive_radius: float = 0.5  # m: closer to the goal than this, no cover attraction
     use_planner: bool = True  # False: the plain FMPC pulled straight at the goal
     planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(limits=Limits()))
     replan: ReplanPolicy = field(default_factory=ReplanPolicy)
@@ -94,32 +113,16 @@ class StackSettings:
     goal_tolerance: float = 0.2  # m: "arrived"
 
     def __post_init__(self) -> None:
-        for name in ("T", "mpc_iterations", "mpc_restart_iterations", "region_every"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise InvalidInputError(f"{name}: expected an integer >= 1, got {v!r}")
-        if self.T < 2:
-            raise InvalidInputError(f"T: expected an integer >= 2, got {self.T!r}")
-        for name in ("dt", "region_margin", "region_box_half", "vehicle_radius", "soft_delta",
-                     "soft_weight", "soft_rho", "q_pos", "q_att", "q_vel", "q_rate", "r_thrust",
-                     "r_torque", "terminal_factor", "gamma", "attraction_range", "arrive_radius",
-                     "max_tilt", "max_speed", "goal_tolerance", "max_state_age"):
-            positive(name, getattr(self, name))
-        for name in ("region_allowance", "w_obs"):
-            v = float(getattr(self, name))
-            if not np.isfinite(v) or v < 0.0:
-                raise InvalidInputError(f"{name}: must be a finite number >= 0, got {v!r}")
-        for name, kind in (("region_method", Method), ("attraction", Attraction),
-                           ("feedback", Feedback)):
-            try:
-                object.__setattr__(self, name, kind(getattr(self, name)))
-            except ValueError:
-                raise InvalidInputError(f"{name}: expected one of {[k.value for k in kind]}, "
-                                        f"got {getattr(self, name)!r}") from None
-        if not isinstance(self.planner, PlannerConfig):
-            raise InvalidInputError(f"planner: expected PlannerConfig, got {self.planner!r}")
-        if not isinstance(self.replan, ReplanPolicy):
-            raise InvalidInputError(f"replan: expected ReplanPolicy, got {self.replan!r}")
+        super().__post_init__()
+        check_fields(
+            self,
+            positive=("region_margin", "region_box_half", "vehicle_radius", "attraction_range",
+                      "arrive_radius", "goal_tolerance", "max_state_age"),
+            non_negative=("region_allowance",),
+            integers={"mpc_iterations": 1, "mpc_restart_iterations": 1, "region_every": 1},
+            enums={"region_method": Method, "feedback": Feedback},
+            types={"planner": PlannerConfig, "replan": ReplanPolicy},
+        )
 
     @property
     def region_radius(self) -> float:
@@ -130,7 +133,7 @@ class StackSettings:
                                attraction_range=self.attraction_range, attraction=self.attraction)
 
 
-def tracking_weights(s: StackSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def tracking_weights(s: MpcSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Goal-tracking Q, Qf (12 x 12) and input weight R (4 x 4)."""
     q = np.zeros(N_STATE)
     q[POS], q[EULER], q[VEL], q[9:12] = s.q_pos, s.q_att, s.q_vel, s.q_rate

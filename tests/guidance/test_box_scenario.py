@@ -1,5 +1,7 @@
 """The box-room scenario (thesis 4.3, figures 4.1-4.3) on the fast MPC, closed loop."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -8,6 +10,7 @@ from guidance.errors import InvalidInputError
 from guidance.fmpc.tactical import Attraction
 from guidance.model import quadrotor_model
 from guidance.scenarios.box import (
+    BOX_MPC,
     Behaviour,
     BoxScenarioConfig,
     Controller,
@@ -92,7 +95,7 @@ def test_point_attraction_stalls_on_sampled_walls_where_surface_attraction_does_
     """Why the scenario uses Attraction.SURFACE (guidance.fmpc.tactical): with the thesis's
     isotropic pull toward the nearest wall sample, the tangential anchor to that sample stops
     the vehicle before the corner; the goal is never reached."""
-    cfg = BoxScenarioConfig(attraction=Attraction.POINT, max_time=8.0)
+    cfg = BoxScenarioConfig(mpc=replace(BOX_MPC, attraction=Attraction.POINT), max_time=8.0)
     stuck = run_behaviour(Behaviour.CAPPED, cfg)
     assert not stuck.reached
     tail = stuck.pos_ned[-40:]
@@ -110,12 +113,14 @@ def test_scenario_geometry_and_problem():
     assert on_side.all() and len(pts) > 100
     assert horizontal_wall_distance(world, [1.0, 0.3, -1.0])[0] == pytest.approx(0.3)
     cfg = BoxScenarioConfig()
-    problem = build_problem(world, cfg, quadrotor_model(dt=cfg.dt), world.goal("corner"))
-    # The soft box sits soft_margin inside the hard one on every side.
-    np.testing.assert_allclose(problem.f[:6] - problem.f_soft, cfg.soft_margin)
+    problem = build_problem(world, cfg, quadrotor_model(dt=cfg.mpc.dt), world.goal("corner"))
+    # The soft box sits soft_delta inside the hard one on every side.
+    np.testing.assert_allclose(problem.f[:6] - problem.f_soft, cfg.mpc.soft_delta)
     with pytest.raises(InvalidInputError, match="hard_margin"):
         BoxScenarioConfig(hard_margin=-0.1)
     with pytest.raises(InvalidInputError, match="w_obs"):
-        BoxScenarioConfig(w_obs=float("nan"))
+        BoxScenarioConfig(mpc=replace(BOX_MPC, w_obs=float("nan")))
     with pytest.raises(InvalidInputError, match="controller"):
         BoxScenarioConfig(controller="gurobi")
+    with pytest.raises(InvalidInputError, match="mpc"):
+        BoxScenarioConfig(mpc={"T": 30})
