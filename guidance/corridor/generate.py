@@ -52,6 +52,7 @@ from guidance.corridor.repair import (
 )
 from guidance.corridor.result import Ellipsoid, Failure, FailureReason, Method, RegionResult
 from guidance.errors import InvalidInputError
+from guidance.model import F450_VEHICLE
 from guidance.validate import as_array
 
 # Chosen from benchmarks/results/corridor.json (see bench_corridor.py and the report).
@@ -80,18 +81,19 @@ def generate_region(
     timer: Callable[[], float] | None = time.perf_counter,
 ) -> RegionResult:
     """Region around ``position`` (3,) NED metres excluding ``obstacles`` (M, 3) inflated by
-    ``vehicle_radius`` metres. ``obstacles`` may be an ``ObstacleMap`` (its points, and its
-    radius as the default). ``delta`` (m) moves the soft rows in (5.47); ``n_theta``/``n_phi`` are
-    Algorithm 2's angle counts; ``bounds`` (lo (3,), hi (3,)), when given, is the flight volume:
-    the local box is cut to it shrunk by the radius (a floor that is not an obstacle point,
-    say). ``timer`` is for profiling only (None: no timings)."""
+    ``vehicle_radius`` metres (default: an ``ObstacleMap``'s own, else the F450 file's collision
+    radius). ``obstacles`` may be an ``ObstacleMap`` (its points and radius). ``delta`` (m)
+    moves the soft rows in (5.47); ``n_theta``/``n_phi`` are Algorithm 2's angle counts;
+    ``bounds`` (lo (3,), hi (3,)), when given, is the flight volume: the local box is cut to it
+    shrunk by the radius (a floor that is not an obstacle point, say). ``timer`` is for
+    profiling only (None: no timings)."""
     method = _method(method)
     checked = hasattr(obstacles, "points")  # an ObstacleMap's points are finite already
     if checked:
         if vehicle_radius is None:
             vehicle_radius = obstacles.vehicle_radius
         obstacles = obstacles.points
-    radius = 0.25 if vehicle_radius is None else float(vehicle_radius)
+    radius = F450_VEHICLE.collision_radius if vehicle_radius is None else float(vehicle_radius)
     _check_options(radius, box_half, delta, n_theta, n_phi, k_nearest, k_cut, margin)
     clock = timer or _null_timer
     t0 = clock()
