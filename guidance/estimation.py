@@ -30,8 +30,7 @@ from enum import Enum
 
 import numpy as np
 
-from guidance.errors import InvalidInputError
-from guidance.validate import positive
+from guidance.validate import check_fields
 
 
 class FixOutcome(Enum):
@@ -58,13 +57,9 @@ class EstimatorSettings:
     initial_acc_std: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("pos_noise_m", "jerk_density", "gate_sigma", "stale_after",
-                     "initial_vel_std", "initial_acc_std"):  # fmt: skip
-            positive(name, getattr(self, name))
-        if isinstance(self.reset_after, bool) or int(self.reset_after) < 1:
-            raise InvalidInputError(
-                f"reset_after: expected an integer >= 1, got {self.reset_after!r}"
-            )
+        check_fields(self, positive=("pos_noise_m", "jerk_density", "gate_sigma", "stale_after",
+                                     "initial_vel_std", "initial_acc_std"),
+                     integers={"reset_after": 1})
 
 
 @dataclass(frozen=True)

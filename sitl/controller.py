@@ -32,6 +32,7 @@ from enum import Enum
 
 import numpy as np
 
+from common.validate import check_fields
 from protocol.setpoints import AttitudeSetpoint, TrajectorySetpoint
 from sitl.attitude import quat_normalize, wrap_pi, yaw_from_quat
 from sitl.controller_attitude import attitude_rates, rates_to_motors
@@ -62,10 +63,8 @@ class ControllerLimits:
     )  # MC_*RATE_MAX
 
     def __post_init__(self) -> None:
-        for name in ("tilt_max", "vel_xy_max", "vel_up_max", "vel_down_max", "thrust_max"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name}: must be a finite number > 0, got {v!r}")
+        check_fields(self, ValueError, positive=("tilt_max", "vel_xy_max", "vel_up_max",
+                                                 "vel_down_max", "thrust_max"))
         if not 0.0 <= self.thrust_min < self.thrust_max <= 1.0:
             raise ValueError(
                 f"thrust_min, thrust_max: expected 0 <= min < max <= 1, got "

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from common.validate import check_fields
+
 
 @dataclass(frozen=True)
 class FaultConfig:
@@ -25,9 +27,7 @@ class FaultConfig:
     def __post_init__(self):
         if not 0.0 <= self.loss <= 1.0:
             raise ValueError(f"loss: expected a probability 0..1, got {self.loss}")
-        if self.latency_s < 0 or self.jitter_s < 0:
-            raise ValueError(f"latency_s and jitter_s must be >= 0, got {self.latency_s}, "
-                             f"{self.jitter_s}")
+        check_fields(self, ValueError, non_negative=("latency_s", "jitter_s"))
 
     @property
     def perfect(self) -> bool:

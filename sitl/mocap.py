@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common.validate import check_fields
 from common.world import MocapFrame
 from protocol.vicon import ViconFrame, encode_frame, pose_to_object
 from sitl.faults import FaultConfig, LinkFaults
@@ -30,8 +31,7 @@ class MocapConfig:
     faults: FaultConfig = FaultConfig(latency_s=0.005)
 
     def __post_init__(self):
-        if not self.rate_hz > 0:
-            raise ValueError(f"rate_hz: expected > 0, got {self.rate_hz}")
+        check_fields(self, ValueError, positive=("rate_hz",))
 
 
 def _perturb(q_wxyz: np.ndarray, rotvec: np.ndarray) -> np.ndarray:

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance.errors import InvalidInputError
+from guidance.validate import check_fields
 
 
 @dataclass(frozen=True)
@@ -59,18 +60,8 @@ class CoverCost:
     k: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("rho_t", "rho_c", "f_max", "d_thr", "k"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not np.isfinite(v):
-                raise InvalidInputError(f"{name}: expected a finite number, got {v!r}")
-        if self.rho_t < 0 or self.rho_c < 0:
-            raise InvalidInputError(
-                f"rho_t, rho_c: must be >= 0 (6.3), got {self.rho_t}, {self.rho_c}"
-            )
-        if self.f_max <= 0 or self.d_thr <= 0 or self.k <= 0:
-            raise InvalidInputError(
-                f"f_max, d_thr, k: must be > 0 (6.11), got {self.f_max}, {self.d_thr}, {self.k}"
-            )
+        # weights of (6.3) >= 0; the potential (6.11) needs F_max, d_thr, k > 0
+        check_fields(self, non_negative=("rho_t", "rho_c"), positive=("f_max", "d_thr", "k"))
         if self.rho_time < -1e-12:
             raise InvalidInputError(
                 f"rho_t: must be >= rho_c * f_max = {self.rho_c * self.f_max:g} "

@@ -36,7 +36,7 @@ from enum import Enum
 import numpy as np
 
 from guidance.errors import InvalidInputError
-from guidance.validate import as_array, positive
+from guidance.validate import as_array, check_fields, positive
 
 
 class ControlSpace(Enum):
@@ -56,8 +56,7 @@ class Limits:
     j_max: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("v_max", "a_max", "j_max"):
-            positive(name, getattr(self, name))
+        check_fields(self, positive=("v_max", "a_max", "j_max"))
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from guidance.errors import InvalidInputError
 from guidance.flight_metrics import FlightOutcome, SolveStats
 from guidance.model import N_STATE, POS
 from guidance.stack import GuidanceStack, StackSettings
-from guidance.validate import as_array, positive
+from guidance.validate import as_array, check_fields
 
 
 class Variant(Enum):
@@ -48,10 +48,8 @@ class LwallConfig:
     cover_within: float = 1.0  # m, "in cover"
 
     def __post_init__(self) -> None:
-        if not isinstance(self.stack, StackSettings):
-            raise InvalidInputError(f"stack: expected StackSettings, got {self.stack!r}")
-        for name in ("max_time", "hold_time", "cover_within"):
-            positive(name, getattr(self, name))
+        check_fields(self, positive=("max_time", "hold_time", "cover_within"),
+                     types={"stack": StackSettings})
 
     def settings(self, variant: Variant) -> StackSettings:
         if variant is Variant.FULL:
