@@ -112,7 +112,7 @@ def _replan(world, omap, start, goal, cfg, box):
         )
 
     def first_plan():
-        graph, _ = make_graph(omap, start, goal, cfg)
+        graph = make_graph(omap, start, goal, cfg)
         lpa = LPAStar(graph, epsilon=1.0)
         t0 = time.perf_counter()
         first = lpa.compute()

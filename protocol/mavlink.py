@@ -9,6 +9,10 @@ Signing (MAVLink 2, shared/reference/px4-mavlink.md "MAVLink 2 signing"): pymavl
 timestamp rule; this module only classifies each rejected frame as unsigned, badly signed or
 replayed (pymavlink counts the last two together) and starts the outgoing timestamp from a
 clock value the caller passes in (sans-I/O: no clock is read here).
+
+Not public pymavlink API, used here: the parser's ``buf``/``buf_index``/``expected_length``
+(reset after a bad frame) and ``signing.stream_timestamps``; pyproject.toml pins pymavlink to
+the minor series this is tested with.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from protocol.errors import ProtocolError
+
 MAVLINK_IFLAG_SIGNED = 0x01
 SIGNATURE_BLOCK_LEN = 13  # link_id (1) + timestamp (6) + signature (6)
 # Signing timestamps count 10 us units since 2015-01-01 00:00:00 UTC.
@@ -28,7 +34,7 @@ SIGNING_EPOCH_UNIX = 1420070400.0
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 
 
-class MavlinkError(ValueError):
+class MavlinkError(ProtocolError):
     """Bad MAVLink configuration (key file, URL) or a message that cannot be packed."""
 
 

@@ -18,12 +18,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 
 from common.rotations import quat_to_matrix
+from protocol.errors import ProtocolError
 
 LOCAL_FRAMES = (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_FRD)
 QUAT_TOLERANCE = 0.01
 
 
-class OdometryError(ValueError):
+class OdometryError(ProtocolError):
     """An ODOMETRY message this codec refuses; the message says which field and why."""
 
 

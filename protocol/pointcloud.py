@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from protocol.errors import ProtocolError
+
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 ENCAPSULATION_BE = b"\x00\x00\x00\x00"
 XYZ_F32_SCHEMA = "xyz_f32"
@@ -37,7 +39,7 @@ _FLOAT = {FLOAT32: "f4", FLOAT64: "f8"}
 MAX_STRING = 4096  # bytes: a frame_id or field name longer than this is not a point cloud
 
 
-class PointCloudError(ValueError):
+class PointCloudError(ProtocolError):
     """A payload that is not a point cloud this codec reads; the message says why and where."""
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from enum import Enum, IntEnum
 
+from protocol.errors import ProtocolError
+
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 
@@ -74,10 +76,14 @@ _PX4_NAMES = {
 }
 
 
+class ModeError(ProtocolError):
+    """A main or sub mode outside 0..255."""
+
+
 def encode_custom_mode(main: int, sub: int = 0) -> int:
     """``main << 16 | sub << 24`` (both 0..255)."""
     if not (0 <= int(main) <= 255 and 0 <= int(sub) <= 255):
-        raise ValueError(f"main and sub mode must be 0..255, got main={main}, sub={sub}")
+        raise ModeError(f"main and sub mode must be 0..255, got main={main}, sub={sub}")
     return (int(main) << 16) | (int(sub) << 24)
 
 

@@ -29,8 +29,8 @@ from common.rotations import (
     quat_to_matrix,
 )
 from common.world import MocapFrame
+from protocol.errors import ProtocolError
 
-VICON_DEFAULT_PORT = 51001
 ITEM_OBJECT = 0
 OBJECT_DATA_SIZE = 72  # 24-byte name + 6 f64
 NAME_LEN = 24
@@ -46,7 +46,7 @@ BODY_AXES: dict[str, np.ndarray] = {
 }
 
 
-class ViconError(ValueError):
+class ViconError(ProtocolError):
     """A datagram that is not a well-formed Vicon UDP Object Stream packet, or a bad object."""
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 
-PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream")
+PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream")  # the locators we accept
 
 
 class ZenohConfigError(ValueError):
@@ -25,13 +25,7 @@ def session_config(connect: list[str] | None = None, listen: list[str] | None = 
     if bool(connect) == bool(listen):
         raise ZenohConfigError("zenoh: give --connect or --listen endpoints (one of them)")
     for e in connect + listen:
-        if "/" not in e or e.split("/", 1)[0] not in (
-            "tcp",
-            "udp",
-            "tls",
-            "quic",
-            "unixsock-stream",
-        ):
+        if "/" not in e or e.split("/", 1)[0] not in PROTOCOLS:
             raise ZenohConfigError(
                 f"zenoh endpoint {e!r}: expected a locator such as tcp/127.0.0.1:7447"
             )

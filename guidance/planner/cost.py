@@ -93,11 +93,3 @@ class CoverCost:
     def baseline(self) -> CoverCost:
         """The same weights without cover (rho_c = 0): the shortest-time baseline."""
         return CoverCost(rho_t=self.rho_t, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr, k=self.k)
-
-
-def trapezoid_weights(n_samples: int, tau: float) -> np.ndarray:
-    """Weights of the sampled integral (6.12) over one primitive: dt with the ends halved."""
-    dt = tau / (n_samples - 1)
-    w = np.full(n_samples, dt)
-    w[0] = w[-1] = dt / 2.0
-    return w

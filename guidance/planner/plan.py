@@ -52,7 +52,7 @@ class PlannerConfig:
 
 def make_graph(
     omap: ObstacleMap, start_p, goal_p, config: PlannerConfig, start_v=None, start_a=None
-) -> tuple[LatticeGraph, float | None]:
+) -> LatticeGraph:
     """The lattice graph of one problem (the heuristic field is built here)."""
     prims = make_primitives(config.control, config.limits, config.tau, config.n_per_axis)
     goal = GoalRegion(
@@ -62,7 +62,7 @@ def make_graph(
         tol_a=config.goal_tol_v,
     )
     heur = build_heuristic(omap, goal, config.heuristic, config.cost, config.limits.v_max)
-    graph = LatticeGraph(
+    return LatticeGraph(
         omap,
         prims,
         config.cost,
@@ -74,7 +74,6 @@ def make_graph(
         box_min=config.box_min,
         box_max=config.box_max,
     )
-    return graph, None
 
 
 def check_endpoints(omap: ObstacleMap, start_p, goal_p, box_min=None, box_max=None):
@@ -123,7 +122,7 @@ def plan(
     if bad is not None:
         return bad
     t0 = now() if now is not None else None
-    graph, _ = make_graph(omap, start_p, goal_p, config, start_v, start_a)
+    graph = make_graph(omap, start_p, goal_p, config, start_v, start_a)
     t_h = now() - t0 if now is not None else None
     if not graph.heuristic.reachable(start_p):
         return PlanResult(

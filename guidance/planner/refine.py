@@ -83,7 +83,7 @@ def refine(
     it = 0
     for it in range(1, int(max_iters) + 1):  # noqa: B007
         tube = tube_mask(omap, best.trajectory, radius)
-        graph, _ = make_graph(omap, start_p, goal_p, cfg, start_v)
+        graph = make_graph(omap, start_p, goal_p, cfg, start_v)
         graph.set_tube(tube)
         graph.set_heuristic(
             build_heuristic(

@@ -34,7 +34,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
         goal_tol_p=0.2,
         **SLAB,
     )
-    graph, _ = make_graph(omap, [0.6, 0.8, -0.5], GOAL, cfg)
+    graph = make_graph(omap, [0.6, 0.8, -0.5], GOAL, cfg)
     # sample lattice nodes the search generates, moving ones included
     rng = np.random.default_rng(3)
     frontier, seen = [graph.start_key], []
@@ -43,7 +43,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
         seen.append(key)
         frontier.extend(graph.successors(key)[0])
     ratios, gain = [], []
-    blind, _ = make_graph(
+    blind = make_graph(
         omap,
         [0.6, 0.8, -0.5],
         GOAL,
@@ -51,7 +51,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
     )
     for key in rng.choice(seen, size=12, replace=False):
         p, v, _ = graph.state(int(key))
-        sub, _ = make_graph(omap, p, GOAL, cfg, start_v=v)
+        sub = make_graph(omap, p, GOAL, cfg, start_v=v)
         true = astar(sub, epsilon=1.0)
         h = graph.h(int(key))
         assert h <= true.cost + 1e-9, (p, v, h, true.cost)

@@ -52,7 +52,7 @@ def box_at(traj, frac, offset=(0.0, 0.0), half=0.15):
 
 def assert_replan_matches_fresh(lpa, graph, m, cfg, fewer=True):
     re = lpa.compute()
-    fresh = astar(make_graph(m, START, GOAL, cfg)[0])
+    fresh = astar(make_graph(m, START, GOAL, cfg))
     assert re.status is PlanStatus.OK
     assert re.cost == pytest.approx(fresh.cost, rel=1e-9)
     if fewer:
@@ -66,11 +66,11 @@ def assert_replan_matches_fresh(lpa, graph, m, cfg, fewer=True):
 def test_lpastar_replans_equal_fresh_astar_with_fewer_expansions(kind, frac):
     cfg = config(kind)
     m0 = make_map([BOX])
-    graph, _ = make_graph(m0, START, GOAL, cfg)
+    graph = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph, cache_rows=16)  # the edge cache has to grow
     first = lpa.compute()
     assert len(lpa.C[0]) > 16
-    fresh0 = astar(make_graph(m0, START, GOAL, cfg)[0])
+    fresh0 = astar(make_graph(m0, START, GOAL, cfg))
     assert first.status is PlanStatus.OK and first.cost == pytest.approx(fresh0.cost, rel=1e-9)
     blocker = box_at(finish(graph, first).trajectory, frac)
     for boxes in ([BOX, blocker], [BOX]):  # add (fall bound), then remove (space freed)
@@ -84,7 +84,7 @@ def test_lpastar_cover_beside_the_plan_and_two_changes_between_computes():
     changes queued before one compute (dirty nodes of the first meet the second)."""
     cfg = config(HeuristicKind.OBSTACLE_AWARE)
     m0 = make_map([BOX])
-    graph, _ = make_graph(m0, START, GOAL, cfg)
+    graph = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph)
     traj = finish(graph, lpa.compute()).trajectory
     side = box_at(traj, 0.5, offset=(0.0, 0.5), half=0.1)
@@ -103,7 +103,7 @@ def test_edge_cost_falls_no_more_than_the_touch_bound():
     min(dcap, dscale dmax) at that node's voxel when obstacles are only added."""
     cfg = config(HeuristicKind.EUCLIDEAN)
     m0 = make_map([BOX])
-    graph, _ = make_graph(m0, START, GOAL, cfg)
+    graph = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph)
     traj = finish(graph, lpa.compute()).trajectory
     m1 = make_map([BOX, box_at(traj, 0.5, offset=(0.0, 0.45), half=0.1)])
@@ -112,7 +112,7 @@ def test_edge_cost_falls_no_more_than_the_touch_bound():
     dmax, dlo, dscale, dcap = fall_bound(lpa, old, new, whole, change_cap(graph))
     assert dscale > 0 and dmax.max() > 0
     nodes = [k for k, g in lpa.g.items() if k >= 0 and np.isfinite(g)]
-    g1, _ = make_graph(m1, START, GOAL, cfg)
+    g1 = make_graph(m1, START, GOAL, cfg)
     checked = fell = 0
     res, o = m1.resolution, m1.grid.origin
     for s in nodes[:: max(len(nodes) // 400, 1)]:
@@ -154,7 +154,7 @@ def test_repaired_field_never_exceeds_a_rebuilt_one():
     """Admissibility of the repaired goal field: below the field rebuilt on the new map."""
     cfg = config(HeuristicKind.OBSTACLE_AWARE)
     m0 = make_map([BOX])
-    graph, _ = make_graph(m0, START, GOAL, cfg)
+    graph = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph)
     lpa.compute()
     m1 = make_map([BOX, (np.array([1.6, 1.8, -1.0]), np.array([2.0, 2.2, 0.0]))])
@@ -177,7 +177,7 @@ def test_lpastar_follows_in_place_map_updates_and_the_policy_sees_them():
 
     cfg = config(HeuristicKind.EUCLIDEAN)
     m = make_map([BOX])
-    graph, _ = make_graph(m, START, GOAL, cfg)
+    graph = make_graph(m, START, GOAL, cfg)
     lpa = LPAStar(graph)
     traj = finish(graph, lpa.compute()).trajectory
     mid = traj.sample([0.7 * traj.duration])[0][0]
@@ -192,7 +192,7 @@ def test_lpastar_follows_in_place_map_updates_and_the_policy_sees_them():
     assert decision.replan and decision.reason is ReplanReason.MAP_CHANGED_NEAR_PLAN
     assert lpa.update_map(m) > 0
     re = lpa.compute()
-    fresh = astar(make_graph(m, START, GOAL, cfg)[0])
+    fresh = astar(make_graph(m, START, GOAL, cfg))
     assert re.cost == pytest.approx(fresh.cost, rel=1e-9)
 
 
@@ -201,7 +201,7 @@ def test_cached_edges_match_a_fresh_evaluation_after_changes():
     equals the kernel's evaluation on the new map (after an addition, then a removal)."""
     cfg = config(HeuristicKind.OBSTACLE_AWARE)
     m0 = make_map([BOX])
-    graph, _ = make_graph(m0, START, GOAL, cfg)
+    graph = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph)
     traj = finish(graph, lpa.compute()).trajectory
     side = box_at(traj, 0.4, offset=(0.0, 0.5), half=0.1)
@@ -225,7 +225,7 @@ def test_bounded_replan_is_proved_within_its_bound_and_can_go_on_to_the_optimum(
     b of a fresh A*'s optimum, never below it; a later compute() reaches the optimum."""
     cfg = config(kind)
     m0 = make_map([BOX])
-    graph, _ = make_graph(m0, START, GOAL, cfg)
+    graph = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph)
     first = lpa.compute()
     traj = finish(graph, first).trajectory
@@ -235,11 +235,11 @@ def test_bounded_replan_is_proved_within_its_bound_and_can_go_on_to_the_optimum(
         [BOX, box_at(traj, 0.5)],  # the plan blocked
     ):
         m = make_map(boxes)
-        lpa = LPAStar(make_graph(m0, START, GOAL, cfg)[0])
+        lpa = LPAStar(make_graph(m0, START, GOAL, cfg))
         lpa.compute()
         lpa.update_map(m)
         rb = lpa.compute(bound=bound)
-        opt = astar(make_graph(m, START, GOAL, cfg)[0])
+        opt = astar(make_graph(m, START, GOAL, cfg))
         assert rb.status is PlanStatus.OK and opt.status is PlanStatus.OK
         assert opt.cost * (1 - 1e-9) <= rb.cost <= bound * opt.cost * (1 + 1e-9)
         assert finish(lpa.graph, rb).cost.total == pytest.approx(rb.cost, rel=1e-9)
@@ -250,7 +250,7 @@ def test_bounded_replan_is_proved_within_its_bound_and_can_go_on_to_the_optimum(
 
 
 def test_bounded_replan_rejects_a_bound_it_cannot_prove():
-    graph, _ = make_graph(make_map([BOX]), START, GOAL, config(HeuristicKind.EUCLIDEAN))
+    graph = make_graph(make_map([BOX]), START, GOAL, config(HeuristicKind.EUCLIDEAN))
     with pytest.raises(InvalidInputError, match="bound: expected a finite number >= 1"):
         LPAStar(graph).compute(bound=0.9)
     with pytest.raises(InvalidInputError, match="epsilon 1"):
@@ -264,7 +264,7 @@ def test_changes_after_a_bounded_compute_still_replan_to_the_optimum(kind):
     A*. Two rounds: cover added beside the plan, then a blocker added and the cover removed."""
     cfg = config(kind)
     m0 = make_map([BOX])
-    graph, _ = make_graph(m0, START, GOAL, cfg)
+    graph = make_graph(m0, START, GOAL, cfg)
     lpa = LPAStar(graph)
     traj = finish(graph, lpa.compute()).trajectory
     side = box_at(traj, 0.4, offset=(0.0, 0.45), half=0.1)
@@ -286,7 +286,7 @@ def test_key_position_equals_key_state_on_every_lattice():
     rng = np.random.default_rng(5)
     for control in ControlSpace:
         cfg = PlannerConfig(**{**config(HeuristicKind.EUCLIDEAN).__dict__, "control": control})
-        graph, _ = make_graph(make_map([BOX]), START, GOAL, cfg)
+        graph = make_graph(make_map([BOX]), START, GOAL, cfg)
         frontier, seen = [graph.start_key], []
         while frontier and len(seen) < 300:
             key = frontier.pop(rng.integers(len(frontier)))

@@ -61,7 +61,7 @@ def test_moving_start_lands_on_one_lattice_within_the_limits():
 def test_every_valid_edge_obeys_the_limits():
     omap = ObstacleMap(np.zeros((0, 3)), [0, 0, -3], [8, 8, 0], resolution=0.1)
     lim = Limits(v_max=2.0, a_max=2.0)
-    graph, _ = make_graph(omap, [4, 4, -1.5], [7, 7, -1.5], PlannerConfig(limits=lim))
+    graph = make_graph(omap, [4, 4, -1.5], [7, 7, -1.5], PlannerConfig(limits=lim))
     rng = np.random.default_rng(2)
     t = np.linspace(0, graph.prims.tau, 50)
     checked = 0

@@ -30,7 +30,7 @@ def test_open_goal_keeps_near_the_wall(cage):
     # the detour takes longer but is cheaper in the tactical cost than the baseline's path
     # priced with the cover cost (both paths live on the same lattice)
     assert cover.cost.time >= base.cost.time
-    graph, _ = make_graph(omap, world.start, goal, PlannerConfig())
+    graph = make_graph(omap, world.start, goal, PlannerConfig())
     base_priced = sum(graph.edge_cost(k, i) for k, i in base.search.path[:-1])
     assert cover.cost.total <= base_priced + 1e-9
 

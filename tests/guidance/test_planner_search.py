@@ -69,7 +69,7 @@ def dijkstra(graph):
 def test_astar_is_optimal_against_brute_force_dijkstra(kind):
     omap = small_map()
     cfg = config(heuristic=kind)
-    graph, _ = make_graph(omap, START, GOAL, cfg)
+    graph = make_graph(omap, START, GOAL, cfg)
     best, settled = dijkstra(graph)
     res = astar(graph, epsilon=1.0)
     assert res.status is PlanStatus.OK
@@ -85,7 +85,7 @@ def test_plan_cost_terms_add_up_to_the_searched_cost():
     res = plan(omap, START, GOAL, config())
     assert res.ok
     c = res.cost
-    graph, _ = make_graph(omap, START, GOAL, config())
+    graph = make_graph(omap, START, GOAL, config())
     assert c.total == pytest.approx(astar(graph).cost, rel=1e-12)
     # (b) = (a) of cost.py: the non-negative form equals the thesis's negated form
     assert c.tactical == pytest.approx(c.total, rel=1e-12)
@@ -140,7 +140,7 @@ def test_collision_check_catches_a_thin_wall_between_knots():
     )
     omap = ObstacleMap(wall, LO, HI, resolution=0.1, vehicle_radius=0.2)
     cfg = config(limits=Limits(v_max=3.0, a_max=2.0), box_min=None, box_max=None)
-    graph, _ = make_graph(omap, [1.2, 1.5, -0.5], [3.0, 1.5, -0.5], cfg, start_v=[2.8, 0, 0])
+    graph = make_graph(omap, [1.2, 1.5, -0.5], [3.0, 1.5, -0.5], cfg, start_v=[2.8, 0, 0])
     valid, keys, *_ = graph.expand(graph.start_key)
     crossing = 0
     for i, u in enumerate(graph.inputs(graph.start_key)):
