@@ -109,14 +109,13 @@ def run(args) -> int:
 
 
 def draw(path: str, points: np.ndarray, region, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from scipy.spatial import ConvexHull
 
     from guidance.corridor.ellipsoid import sample_boundary
     from guidance.corridor.polytope import slice_polygon
+    from service.draw import pyplot
+
+    plt = pyplot()
 
     p, h = region.position, region.box_half + 0.5
     near = points[np.all(np.abs(points - p) <= h, axis=1)]

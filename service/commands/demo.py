@@ -52,11 +52,11 @@ LABELS = {"goal": "(a) goal tracking", "attract": "(b) obstacle attraction",
 
 def plot_box_scenario(result, path: Path) -> None:
     """Top view (north up, east right) of the room, its hard margin and the three paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Rectangle
+
+    from service.draw import pyplot
+
+    plt = pyplot()
 
     lo, hi = result.world.bounds.min, result.world.bounds.max
     margin = result.config.hard_margin

@@ -146,56 +146,17 @@ def _summary(res, omap, cover_time) -> dict:
 
 
 def draw(world, runs, goal, start, path) -> None:
-    """Top (x north up, y east right) and side (x, height) views of the plan and baseline."""
-    import matplotlib
+    """Top and side views of the plan and the baseline (service.draw)."""
+    from service.draw import Marker, Track, top_side
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
-
-    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
-    for box in world.obstacles:
-        top.add_patch(
-            Rectangle((box.min[1], box.min[0]), *(box.max - box.min)[[1, 0]], color="0.6")
-        )
-        side.add_patch(
-            Rectangle(
-                (box.min[0], -box.max[2]),
-                box.max[0] - box.min[0],
-                box.max[2] - box.min[2],
-                color="0.6",
-            )
-        )
     styles = {
         "plan": ("tab:blue", "cover-seeking plan"),
         "baseline": ("tab:orange", "baseline rho_c = 0"),
     }
-    for name, res in runs.items():
-        if not res.ok:
-            continue
-        p, _, _ = res.trajectory.sample(res.trajectory.times(0.02))
-        color, label = styles[name]
-        top.plot(p[:, 1], p[:, 0], color=color, label=label)
-        side.plot(p[:, 0], -p[:, 2], color=color, label=label)
-    for ax in (top, side):
-        ax.set_aspect("equal")
-    top.plot(start[1], start[0], "o", color="tab:blue")
-    top.plot(goal[1], goal[0], "o", color="tab:red")
-    top.set(
-        xlim=(world.bounds.min[1], world.bounds.max[1]),
-        ylim=(world.bounds.min[0], world.bounds.max[0]),
-        xlabel="east y (m)",
-        ylabel="north x (m)",
-        title=f"{world.name}: top view",
-    )
-    side.set(
-        xlim=(world.bounds.min[0], world.bounds.max[0]),
-        ylim=(-world.bounds.max[2], -world.bounds.min[2]),
-        xlabel="north x (m)",
-        ylabel="height -z (m)",
-        title="side view",
-    )
-    top.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    tracks = [
+        Track(res.trajectory.sample(res.trajectory.times(0.02))[0], *styles[name])
+        for name, res in runs.items()
+        if res.ok
+    ]
+    markers = [Marker(start, "tab:blue", "start"), Marker(goal, "tab:red", "goal")]
+    top_side(world, tracks, markers, path, title=f"{world.name}: top view")
