@@ -3,7 +3,8 @@
 ``load_json(name_or_path, folder, kind, error)`` returns the decoded document and the source
 label its parser should name in errors; a bare name ("f450") is looked up in
 ``common/<folder>/<name>.json``; an unreadable file, bad JSON or an unknown name raises
-``error`` naming the file (and, for a name, the shipped ones).
+``error`` naming the file (and, for a name, the shipped ones). ``check_object`` refuses a
+document that is not an object or has a key its format does not know.
 """
 
 from __future__ import annotations
@@ -19,6 +20,15 @@ def shipped(folder: str) -> list[str]:
         p.name[:-5] for p in (resources.files("common") / folder).iterdir()
         if p.name.endswith(".json")
     )
+
+
+def check_object(data, allowed: set[str], source: str, error: type[Exception]) -> None:
+    """A decoded document must be an object whose keys are all ``allowed`` (a typo is named)."""
+    if not isinstance(data, dict):
+        raise error(f"{source}: the top level must be a JSON object")
+    unknown = set(data) - allowed
+    if unknown:
+        raise error(f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(allowed)}")
 
 
 def load_json(name_or_path: str | Path, folder: str, kind: str,

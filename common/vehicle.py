@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.resources import load_json, shipped
+from common.resources import check_object, load_json, shipped
 from common.validate import check_fields
 
 
@@ -225,13 +225,7 @@ def _quantity(source: str, key: str, entry, shape: tuple[int, ...]):
 
 def parse_vehicle(data: dict, source: str = "<vehicle>") -> Vehicle:
     """Build a Vehicle from a decoded vehicle file, checking every key."""
-    if not isinstance(data, dict):
-        raise VehicleError(f"{source}: the top level must be a JSON object")
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise VehicleError(
-            f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}"
-        )
+    check_object(data, _TOP_KEYS, source, VehicleError)
     kwargs: dict = {}
     for key, (name, shape) in _QUANTITIES.items():
         if key in data:

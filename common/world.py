@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.resources import load_json, shipped
+from common.resources import check_object, load_json, shipped
 
 
 class WorldError(ValueError):
@@ -158,13 +158,7 @@ def _box(where: str, obj, default_name: str) -> Box:
 
 def parse_world(data: dict, source: str = "<world>") -> World:
     """Build a ``World`` from decoded JSON, checking every field."""
-    if not isinstance(data, dict):
-        raise WorldError(f"{source}: the top level must be a JSON object")
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise WorldError(
-            f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}"
-        )
+    check_object(data, _TOP_KEYS, source, WorldError)
     if "bounds" not in data:
         raise WorldError(f"{source}: missing 'bounds' (the flight volume)")
     bounds = _box(f"{source}: bounds", data["bounds"], "bounds")
