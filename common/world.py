@@ -25,12 +25,12 @@ Unknown keys are rejected, with the key named, so a typo cannot silently drop an
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
+from common.resources import check_object, load_json, shipped
 
 
 class WorldError(ValueError):
@@ -121,6 +121,16 @@ class World:
             ) from None
 
 
+def box_clearance(world: World, pos_ned: np.ndarray, radius: float) -> np.ndarray:
+    """Distance (K,) m from each centre to the nearest obstacle box, minus the vehicle radius
+    (negative: the ball of ``radius`` overlaps a box)."""
+    p = np.atleast_2d(pos_ned)
+    if not world.obstacles:
+        raise WorldError(f"world {world.name!r} has no obstacles to measure a clearance to")
+    d = np.min(np.stack([b.distance(p) for b in world.obstacles]), axis=0)
+    return d - radius
+
+
 def _vec3(where: str, value) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
@@ -148,13 +158,7 @@ def _box(where: str, obj, default_name: str) -> Box:
 
 def parse_world(data: dict, source: str = "<world>") -> World:
     """Build a ``World`` from decoded JSON, checking every field."""
-    if not isinstance(data, dict):
-        raise WorldError(f"{source}: the top level must be a JSON object")
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        raise WorldError(
-            f"{source}: unknown key(s) {sorted(unknown)}; allowed: {sorted(_TOP_KEYS)}"
-        )
+    check_object(data, _TOP_KEYS, source, WorldError)
     if "bounds" not in data:
         raise WorldError(f"{source}: missing 'bounds' (the flight volume)")
     bounds = _box(f"{source}: bounds", data["bounds"], "bounds")
@@ -194,35 +198,9 @@ def parse_world(data: dict, source: str = "<world>") -> World:
 
 def load_world(path_or_name: str | Path) -> World:
     """Load a world from a file path, or a shipped world by name ("box_room", "lwall_cage")."""
-    path = Path(path_or_name)
-    if not path.exists() and path.suffix == "" and path.parent == Path("."):
-        shipped = resources.files("common") / "worlds" / f"{path.name}.json"
-        if shipped.is_file():
-            return parse_world(json.loads(shipped.read_text()), f"{path.name}.json")
-        names = sorted(
-            p.name[:-5]
-            for p in (resources.files("common") / "worlds").iterdir()
-            if p.name.endswith(".json")
-        )
-        raise WorldError(
-            f"no world file {str(path)!r} and no shipped world of that name; shipped: {names}"
-        )
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise WorldError(f"cannot read world file {str(path)!r}: {exc.strerror}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise WorldError(
-            f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})"
-        ) from None
-    return parse_world(data, str(path))
+    data, source = load_json(path_or_name, "worlds", "world", WorldError)
+    return parse_world(data, source)
 
 
 def shipped_worlds() -> list[str]:
-    return sorted(
-        p.name[:-5]
-        for p in (resources.files("common") / "worlds").iterdir()
-        if p.name.endswith(".json")
-    )
+    return shipped("worlds")

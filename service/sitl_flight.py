@@ -16,10 +16,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from common.world import World
+from common.world import World, box_clearance
+from guidance.flight_metrics import FlightOutcome, SolveStats
 from guidance.obstacle_map import ObstacleMap
-from guidance.scenarios.box import SolveStats
-from guidance.scenarios.lwall import FlightOutcome, box_clearance
 from guidance.stack import StackSettings
 from protocol.offboard import OffboardPhase
 from service.daemon.config import DaemonConfig, Waypoint

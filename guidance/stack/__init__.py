@@ -17,7 +17,13 @@ from guidance.stack.output import (
     TickTiming,
 )
 from guidance.stack.planning import PlanJob
-from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
+from guidance.stack.settings import (
+    Feedback,
+    MpcSettings,
+    StackSettings,
+    limit_rows,
+    tracking_weights,
+)
 
 __all__ = [
     "Feedback",
@@ -25,6 +31,7 @@ __all__ = [
     "GuidanceStack",
     "HoldReason",
     "PlanJob",
+    "MpcSettings",
     "PlanTrigger",
     "PlanSample",
     "StackSettings",

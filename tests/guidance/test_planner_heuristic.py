@@ -35,7 +35,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
         goal_tol_p=0.2,
         **SLAB,
     )
-    graph, _ = make_graph(omap, [0.6, 0.8, -0.5], GOAL, cfg)
+    graph = make_graph(omap, [0.6, 0.8, -0.5], GOAL, cfg)
     # sample lattice nodes the search generates, moving ones included
     rng = np.random.default_rng(3)
     frontier, seen = [graph.start_key], []
@@ -44,7 +44,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
         seen.append(key)
         frontier.extend(graph.successors(key)[0])
     ratios, gain = [], []
-    blind, _ = make_graph(
+    blind = make_graph(
         omap,
         [0.6, 0.8, -0.5],
         GOAL,
@@ -52,7 +52,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
     )
     for key in rng.choice(seen, size=12, replace=False):
         p, v, _ = graph.state(int(key))
-        sub, _ = make_graph(omap, p, GOAL, cfg, start_v=v)
+        sub = make_graph(omap, p, GOAL, cfg, start_v=v)
         true, _ = dijkstra(sub)  # brute force: no heuristic to loosen its own check
         h = graph.h(int(key))
         assert h <= true + 1e-9, (p, v, h, true)
