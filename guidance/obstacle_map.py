@@ -30,6 +30,11 @@ so a replanner (LPA*) can find its affected edges:
 
 The KD-tree is rebuilt after an update, lazily: on the first use of ``tree`` (or
 ``nearest``), so a burst of updates pays for one build (about 50 ms at 100k points).
+
+``version`` counts the changes (every ``add_points`` or ``remove_points_in_box`` that changed
+something): a consumer that keeps something derived from the map (``TacticalCost`` holds the
+KD-tree) compares the version it built from with the map's and rebuilds when it moved, so a
+change made through any path reaches it. ``points`` is read-only for that reason.
 """
 
 from __future__ import annotations
@@ -151,7 +156,8 @@ class ObstacleMap:
         self.vehicle_radius = radius
         self.bounds_min, self.bounds_max = lo, hi
         self.grid = Grid.covering(lo, hi, self.resolution)
-        self.points = pts
+        self._points = pts
+        self.version = 0
         self._tree = cKDTree(pts) if len(pts) else None
         self._tree_stale = False
         self._solid = (
@@ -180,6 +186,17 @@ class ObstacleMap:
                 self._memo.pop(next(iter(self._memo)))
             self._memo[key] = make()
         return self._memo[key]
+
+    @property
+    def points(self) -> np.ndarray:
+        """(M, 3) obstacle points, NED m (change them through ``add_points`` or
+        ``remove_points_in_box``, which count ``version``)."""
+        return self._points
+
+    @property
+    def solid(self) -> np.ndarray:
+        """Voxels occupied whatever the points say (box interiors of a world), a copy."""
+        return self._solid.copy()
 
     @property
     def tree(self) -> cKDTree | None:
@@ -257,8 +274,9 @@ class ObstacleMap:
         pts = as_array("points", pts, (None, 3))
         if len(pts) == 0:
             return VoxelBox.empty()
-        self.points = np.concatenate([self.points, pts])
+        self._points = np.concatenate([self._points, pts])
         self._tree_stale = True
+        self.version += 1  # the points changed even where the voxels did not
         idx = self.grid.index(pts)
         idx = np.unique(idx[self.grid.inside(idx)], axis=0)
         if len(idx):
@@ -280,8 +298,9 @@ class ObstacleMap:
             )
         inside_box = np.all((self.points >= lo) & (self.points <= hi), axis=1)
         if inside_box.any():
-            self.points = self.points[~inside_box]
+            self._points = self._points[~inside_box]
             self._tree_stale = True
+            self.version += 1
         shape = np.array(self.grid.shape)
         ilo = np.clip(self.grid.index(lo)[0], 0, shape)
         ihi = np.clip(self.grid.index(hi)[0] + 1, 0, shape)
@@ -305,6 +324,7 @@ class ObstacleMap:
         if not removed.any():
             return VoxelBox.empty()
         self.occupied[sl] = occ
+        self.version += 1
         self._memo.clear()
         return self._raise_distances(np.argwhere(removed) + ilo)
 

@@ -163,6 +163,9 @@ class TacticalCost:
     weights     TacticalWeights
     obstacles   an ObstacleMap, an (K, 3) array of obstacle points (NED m), or None
     pos         slice of the position in the state (default: guidance.model.POS)
+
+    With an ObstacleMap the cost follows the map: each query compares the map's ``version``
+    with the one its KD-tree came from and takes the map's new tree when it moved.
     """
 
     def __init__(self, Q, Qf, weights: TacticalWeights, obstacles=None, *,
@@ -183,6 +186,8 @@ class TacticalCost:
             raise InvalidInputError(f"pos: expected a slice of 3 state entries, got {pos!r}")
         self.Q, self.Qf, self.weights, self.n = Q, Qf, weights, n
         self._pos = idx
+        self._map = obstacles if isinstance(obstacles, ObstacleMap) else None
+        self._map_version = self._map.version if self._map is not None else None
         self._tree, self._points = _as_tree(obstacles)
         other = np.setdiff1d(np.arange(n), idx)
         self._decoupled = all(np.all(W[np.ix_(idx, other)] == 0.0) for W in (Q, Qf))
@@ -196,6 +201,9 @@ class TacticalCost:
         """Distance (T,) and nearest obstacle point (T, 3); inf / NaN where none attracts."""
         T = len(pos_ned)
         dist, point = np.full(T, np.inf), np.full((T, 3), np.nan)
+        if self._map is not None and self._map.version != self._map_version:
+            self._map_version = self._map.version
+            self._tree, self._points = _as_tree(self._map)
         if self._tree is None or self.weights.w_obs == 0.0:
             return dist, point
         d, i = self._tree.query(pos_ned)

@@ -13,7 +13,7 @@ from guidance.fmpc.tactical import (
     shift_plan,
 )
 from guidance.model import N_STATE, POS
-from guidance.obstacle_map import ObstacleMap
+from guidance.obstacle_map import ObstacleMap, sample_box_surface
 
 n = N_STATE
 
@@ -172,6 +172,33 @@ def test_attraction_follows_the_room_walls_and_respects_the_range():
     assert np.all(np.isinf(terms.obstacle_distance[2:])) and np.isnan(terms.obstacle_ned[2:]).all()
     np.testing.assert_allclose(terms.x_ref[2:, POS], [[1.2, 1.2, -1.2]] * 2)
     assert np.all(terms.x_ref[:2, 0] < 1.2)  # the combined reference moved toward the wall
+
+
+def test_the_cost_follows_a_map_changed_directly():
+    """A box added to (then removed from) the map itself, not through the stack, attracts (then
+    stops attracting): the nearest obstacle is a brute-force minimum over the map's points."""
+    omap = ObstacleMap.from_world(load_world("box_room"), resolution=0.05)
+    Q = diag_Q()
+    cost = TacticalCost(Q, Q, TacticalWeights(w_obs=1.0, attraction_range=0.6), omap)
+    x0 = np.zeros(n)
+    x0[POS] = [1.2, 1.2, -1.2]  # the room centre: every wall 1.2 m away, out of range
+    goal = [1.2, 1.2, -1.2]
+
+    def brute(points):
+        d = np.linalg.norm(points - x0[POS], axis=1)
+        return d.min(), points[d.argmin()]
+
+    assert np.isinf(cost.terms(x0, goal, 3).obstacle_distance).all()
+    version = omap.version
+    box = sample_box_surface([1.5, 1.0, -1.4], [1.7, 1.4, -1.0], 0.05)
+    omap.add_points(box)
+    assert omap.version > version
+    terms = cost.terms(x0, goal, 3)
+    d, p = brute(omap.points)
+    np.testing.assert_allclose(terms.obstacle_distance, d)
+    np.testing.assert_allclose(terms.obstacle_ned, np.broadcast_to(p, (3, 3)))
+    omap.remove_points_in_box([1.45, 0.95, -1.45], [1.75, 1.45, -0.95])
+    assert np.isinf(cost.terms(x0, goal, 3).obstacle_distance).all()
 
 
 def test_moving_reference_and_first_tick():
