@@ -21,20 +21,18 @@ frame into our NED is the caller's, once, at the boundary. Every malformed paylo
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 
 import numpy as np
 
-ENCAPSULATION_LE = b"\x00\x01\x00\x00"
-ENCAPSULATION_BE = b"\x00\x00\x00\x00"
+from protocol.cdr import MAX_STRING, CdrReader, CdrWriter, stamp_parts
+
 XYZ_F32_SCHEMA = "xyz_f32"
 
 # sensor_msgs/msg/PointField datatypes
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
 _SIZE = {INT8: 1, UINT8: 1, INT16: 2, UINT16: 2, INT32: 4, UINT32: 4, FLOAT32: 4, FLOAT64: 8}
 _FLOAT = {FLOAT32: "f4", FLOAT64: "f8"}
-MAX_STRING = 4096  # bytes: a frame_id or field name longer than this is not a point cloud
 
 
 class PointCloudError(ValueError):
@@ -51,72 +49,32 @@ class PointField:
 
 @dataclass(frozen=True)
 class PointCloud:
-    """Points (N, 3) float64 in ``frame_id``; ``stamp`` in seconds (ROS time)."""
+    """Points (N, 3) float64 in ``frame_id``; ``stamp`` in seconds (ROS time).
+
+    ``holes``: points dropped for a NaN or infinite coordinate; ``is_dense``: the sender said
+    there would be none (PointCloud2's flag; a raw xyz_f32 cloud has no holes by definition).
+    """
 
     points: np.ndarray
     frame_id: str = ""
     stamp: float = 0.0
+    holes: int = 0
+    is_dense: bool = True
 
 
-class _Reader:
-    """CDR primitives from ``data`` after the encapsulation header, with alignment."""
+def decode_pointcloud2(payload: bytes, max_points: int | None = None) -> PointCloud:
+    """A PointCloud2 CDR sample (with its encapsulation header) -> PointCloud.
 
-    def __init__(self, data: bytes, big: bool):
-        self.data, self.pos, self.end = data, 4, "<>"[big]
-
-    def _take(self, size: int, what: str) -> bytes:
-        """A primitive of ``size`` bytes, aligned to its size."""
-        self.pos += (-(self.pos - 4)) % size if size > 1 else 0
-        return self._take_bytes(size, what)
-
-    def u32(self, what: str) -> int:
-        return struct.unpack(self.end + "I", self._take(4, what))[0]
-
-    def i32(self, what: str) -> int:
-        return struct.unpack(self.end + "i", self._take(4, what))[0]
-
-    def u8(self, what: str) -> int:
-        return self._take(1, what)[0]
-
-    def string(self, what: str) -> str:
-        n = self.u32(what + " length")
-        if n == 0 or n > MAX_STRING:
-            raise PointCloudError(
-                f"PointCloud2: {what} length {n} (expected 1..{MAX_STRING}, NUL included)"
-            )
-        raw = self._take_bytes(n, what)
-        if raw[-1] != 0:
-            raise PointCloudError(f"PointCloud2: {what} is not NUL-terminated")
-        try:
-            return raw[:-1].decode("utf-8")
-        except UnicodeDecodeError:
-            raise PointCloudError(f"PointCloud2: {what} is not UTF-8") from None
-
-    def _take_bytes(self, n: int, what: str) -> bytes:
-        if self.pos + n > len(self.data):
-            raise PointCloudError(
-                f"PointCloud2: {what} of {n} bytes runs past the payload end "
-                f"({len(self.data)} bytes, at byte {self.pos})"
-            )
-        out = self.data[self.pos : self.pos + n]
-        self.pos += n
-        return out
-
-
-def decode_pointcloud2(payload: bytes) -> PointCloud:
-    """A PointCloud2 CDR sample (with its encapsulation header) -> PointCloud."""
-    data = bytes(payload)
-    if len(data) < 4:
-        raise PointCloudError(f"PointCloud2: payload of {len(data)} bytes has no CDR header")
-    if data[:2] not in (ENCAPSULATION_LE[:2], ENCAPSULATION_BE[:2]):
-        raise PointCloudError(
-            f"PointCloud2: encapsulation {data[:2].hex()} is not plain CDR (0001 little endian, "
-            "0000 big endian)"
-        )
-    r = _Reader(data, big=data[1] == 0)
+    ``max_points``: a cloud of more points (height x width) is refused before its data is read.
+    """
+    r = CdrReader(bytes(payload), PointCloudError, "PointCloud2")
     sec, nsec = r.i32("header.stamp.sec"), r.u32("header.stamp.nanosec")
     frame_id = r.string("header.frame_id")
     height, width = r.u32("height"), r.u32("width")
+    if max_points is not None and height * width > max_points:
+        raise PointCloudError(
+            f"PointCloud2: {height} x {width} points exceed the limit of {max_points}"
+        )
     n_fields = r.u32("fields length")
     if n_fields > 256:
         raise PointCloudError(f"PointCloud2: {n_fields} fields (at most 256)")
@@ -130,10 +88,12 @@ def decode_pointcloud2(payload: bytes) -> PointCloud:
     big_data = r.u8("is_bigendian") != 0
     point_step, row_step = r.u32("point_step"), r.u32("row_step")
     n_data = r.u32("data length")
-    blob = r._take_bytes(n_data, "data")
-    r.u8("is_dense")  # unused (holes are dropped either way), but a sample ends with it
-    points = _points(blob, fields, height, width, point_step, row_step, big_data)
-    return PointCloud(points=points, frame_id=frame_id, stamp=sec + nsec * 1e-9)
+    blob = r.take_bytes(n_data, "data")
+    is_dense = r.u8("is_dense") != 0
+    raw = _points(blob, fields, height, width, point_step, row_step, big_data)
+    points = _finite(raw)
+    return PointCloud(points=points, frame_id=frame_id, stamp=sec + nsec * 1e-9,
+                      holes=len(raw) - len(points), is_dense=is_dense)
 
 
 def _points(blob, fields, height, width, point_step, row_step, big) -> np.ndarray:
@@ -189,8 +149,7 @@ def _points(blob, fields, height, width, point_step, row_step, big) -> np.ndarra
         rec = np.concatenate(
             [np.frombuffer(blob, dtype, count=width, offset=r * row_step) for r in range(height)]
         )
-    out = np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(np.float64)
-    return _finite(out)
+    return np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(np.float64)
 
 
 def _finite(pts: np.ndarray) -> np.ndarray:
@@ -207,11 +166,8 @@ def encode_pointcloud2(points, frame_id: str = "map", stamp: float = 0.0) -> byt
     pts = _as_points(points).astype("<f4")
     if not frame_id or len(frame_id.encode("utf-8")) >= MAX_STRING:
         raise PointCloudError(f"frame_id: expected 1..{MAX_STRING - 1} bytes, got {frame_id!r}")
-    if not np.isfinite(stamp) or stamp < 0:
-        raise PointCloudError(f"stamp: expected a finite time >= 0 s, got {stamp!r}")
-    sec = int(np.floor(stamp))
-    nsec = min(int(round((stamp - sec) * 1e9)), 999_999_999)
-    w = _Writer()
+    sec, nsec = stamp_parts(stamp, PointCloudError)
+    w = CdrWriter()
     w.i32(sec)
     w.u32(nsec)
     w.string(frame_id)
@@ -229,34 +185,7 @@ def encode_pointcloud2(points, frame_id: str = "map", stamp: float = 0.0) -> byt
     w.u32(12 * len(pts))
     w.raw(pts.tobytes())
     w.u8(1 if np.all(np.isfinite(pts)) else 0)
-    return ENCAPSULATION_LE + bytes(w.buf)
-
-
-class _Writer:
-    def __init__(self):
-        self.buf = bytearray()
-
-    def _align(self, size: int) -> None:
-        self.buf += b"\x00" * ((-len(self.buf)) % size)
-
-    def u32(self, v: int) -> None:
-        self._align(4)
-        self.buf += struct.pack("<I", v)
-
-    def i32(self, v: int) -> None:
-        self._align(4)
-        self.buf += struct.pack("<i", v)
-
-    def u8(self, v: int) -> None:
-        self.buf.append(v)
-
-    def string(self, s: str) -> None:
-        raw = s.encode("utf-8") + b"\x00"
-        self.u32(len(raw))
-        self.buf += raw
-
-    def raw(self, b: bytes) -> None:
-        self.buf += b
+    return w.payload()
 
 
 def _as_points(points) -> np.ndarray:
