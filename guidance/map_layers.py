@@ -153,6 +153,9 @@ class MapLayers:
     def names(self) -> list[str]:
         return list(self._layers)
 
+    def mode(self, layer: str) -> LayerMode:
+        return self._layer(layer).config.mode
+
     def stats(self) -> dict[str, LayerStats]:
         return {n: LayerStats(**vars(layer.stats)) for n, layer in self._layers.items()}
 

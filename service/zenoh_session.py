@@ -1,46 +1,114 @@
 """Zenoh sessions as tacguide opens them (shared/reference/zenoh-ros2-systemd.md "Zenoh").
 
 A daemon must not scout by multicast or listen on every interface (zenoh's defaults), so every
-session here is built from explicit endpoints with scouting off: ``connect`` endpoints make a
-client (it fails at once when nothing listens there), ``listen`` endpoints a peer others
-connect to. Endpoints are zenoh locators such as ``tcp/127.0.0.1:7447``.
+session here is built from explicit endpoints with scouting off unless asked for.
+
+    ZenohSettings      the ``[zenoh]`` table: mode (peer | client), connect and listen endpoints
+                       (loopback by default), multicast scouting (off by default), an optional
+                       zenoh JSON5 file for what we do not model (TLS, user/password, shared
+                       memory), passed through: our keys are set on top of it
+    settings_config    ZenohSettings -> zenoh.Config
+    session_config     the one-shot form the commands use: a client of ``connect`` or a peer
+                       listening on ``listen``
+
+Endpoints are zenoh locators such as ``tcp/127.0.0.1:7447``. Behaviour worth knowing (measured
+with eclipse-zenoh 1.x on loopback): a client's ``open`` fails at once when nothing listens, and
+once open it reconnects by itself when its router comes back; a peer's ``open`` returns after
+~0.5 s whatever answers, and keeps retrying its connect endpoints itself.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
+from pathlib import Path
 
 PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream")
+MODES = ("peer", "client")
+DEFAULT_CONNECT = ("tcp/127.0.0.1:7447",)  # a zenoh router on this machine
+DEFAULT_LISTEN = ("tcp/127.0.0.1:0",)  # a peer listens, on loopback only, on any free port
 
 
 class ZenohConfigError(ValueError):
-    """Endpoints that do not make a session; the message says which and why."""
+    """Settings that do not make a session; the message names the key and why."""
+
+
+def check_endpoint(where: str, endpoint: str) -> str:
+    if not isinstance(endpoint, str) or endpoint.split("/", 1)[0] not in PROTOCOLS or (
+        "/" not in endpoint
+    ):
+        raise ZenohConfigError(
+            f"{where} {endpoint!r}: expected a locator such as tcp/127.0.0.1:7447"
+        )
+    return endpoint
+
+
+@dataclass(frozen=True)
+class ZenohSettings:
+    """The ``[zenoh]`` table (see the module docstring); ``client`` needs connect endpoints."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = DEFAULT_CONNECT
+    listen: tuple[str, ...] = DEFAULT_LISTEN
+    multicast_scouting: bool = False
+    config_file: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ZenohConfigError(f"zenoh.mode: {self.mode!r}; expected one of {list(MODES)}")
+        for key in ("connect", "listen"):
+            value = getattr(self, key)
+            if isinstance(value, str) or not isinstance(value, list | tuple):
+                raise ZenohConfigError(f"zenoh.{key}: expected a list of endpoints, got {value!r}")
+            for i, e in enumerate(value):
+                check_endpoint(f"zenoh.{key}[{i}]", e)
+            object.__setattr__(self, key, tuple(value))
+        if self.mode == "client" and not self.connect:
+            raise ZenohConfigError("zenoh.connect: a client needs at least one endpoint")
+        if self.mode == "client" and self.listen not in ((), DEFAULT_LISTEN):
+            raise ZenohConfigError("zenoh.listen: a client does not listen (use mode = \"peer\")")
+        if not isinstance(self.multicast_scouting, bool):
+            raise ZenohConfigError(
+                f"zenoh.multicast_scouting: expected true or false, got {self.multicast_scouting!r}"
+            )
+        if self.config_file is not None and not Path(self.config_file).is_file():
+            raise ZenohConfigError(f"zenoh.config_file: {self.config_file!r} is not a file")
+
+
+def settings_config(settings: ZenohSettings):
+    """The zenoh.Config of ``settings``: the JSON5 file (if any), our keys set on top."""
+    import zenoh
+
+    try:
+        cfg = zenoh.Config.from_file(settings.config_file) if settings.config_file else (
+            zenoh.Config())
+    except Exception as exc:  # zenoh's own error type: a JSON5 it cannot read
+        raise ZenohConfigError(f"zenoh.config_file {settings.config_file!r}: {exc}") from None
+    listen = [] if settings.mode == "client" else list(settings.listen)
+    keys = {
+        "mode": settings.mode,
+        "connect/endpoints": list(settings.connect),
+        "listen/endpoints": listen,
+        "scouting/multicast/enabled": settings.multicast_scouting,
+        "scouting/gossip/enabled": settings.multicast_scouting,
+    }
+    if settings.mode == "client":
+        keys["connect/timeout_ms"] = 0  # fail at once: the caller retries, and can stop
+    for key, value in keys.items():
+        try:
+            cfg.insert_json5(key, json.dumps(value))
+        except Exception as exc:
+            raise ZenohConfigError(f"zenoh config {key}: {exc}") from None
+    return cfg
 
 
 def session_config(connect: list[str] | None = None, listen: list[str] | None = None):
     """A zenoh.Config: a client of ``connect``, or a peer listening on ``listen``."""
-    import zenoh
-
     connect, listen = list(connect or []), list(listen or [])
     if bool(connect) == bool(listen):
         raise ZenohConfigError("zenoh: give --connect or --listen endpoints (one of them)")
     for e in connect + listen:
-        if "/" not in e or e.split("/", 1)[0] not in (
-            "tcp",
-            "udp",
-            "tls",
-            "quic",
-            "unixsock-stream",
-        ):
-            raise ZenohConfigError(
-                f"zenoh endpoint {e!r}: expected a locator such as tcp/127.0.0.1:7447"
-            )
-    off = {"multicast": {"enabled": False}, "gossip": {"enabled": False}}
+        check_endpoint("zenoh endpoint", e)
     if connect:
-        cfg = {"mode": "client", "connect": {"endpoints": connect}, "scouting": off}
-    else:
-        cfg = {"mode": "peer", "listen": {"endpoints": listen}, "scouting": off}
-    try:
-        return zenoh.Config.from_json5(json.dumps(cfg))
-    except Exception as exc:  # zenoh raises its own error types for a bad config
-        raise ZenohConfigError(f"zenoh config: {exc}") from None
+        return settings_config(ZenohSettings(mode="client", connect=connect, listen=()))
+    return settings_config(ZenohSettings(mode="peer", connect=(), listen=listen))
