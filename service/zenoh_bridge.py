@@ -219,11 +219,12 @@ class ZenohBridge:
                 self.stats.peers = len(s.session.info.peers_zid())
                 self.stats.routers = len(s.session.info.routers_zid())
             except Exception:  # closed under us
-                pass
+                self.stats.peers = self.stats.routers = 0
 
     @property
     def connected(self) -> bool:
-        """The session is open and reaches at least one peer or router (as of the last 0.5 s)."""
+        """The session is open and reaches at least one peer or router now."""
+        self._count_links()
         return self._s is not None and (self.stats.peers + self.stats.routers) > 0
 
     def close(self, timeout: float = CLOSE_TIMEOUT_S) -> bool:
