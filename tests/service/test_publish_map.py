@@ -53,11 +53,12 @@ def test_the_published_cloud_is_the_worlds_surfaces(fmt, capsys):
     expected = publish_map.world_points(world, 0.1)
     port = _free_tcp_port()
     with _listener(port) as session:
-        sub = session.declare_subscriber("tacguide/map/**", zenoh.handlers.FifoChannel(8))
+        sub = session.declare_subscriber("tacguide/**", zenoh.handlers.FifoChannel(8))
         rc = _run("--world", "lwall_cage", "--spacing", "0.1", "--format", fmt, "--connect",
                   f"tcp/127.0.0.1:{port}", "--count", "2", "--rate", "20")  # fmt: skip
         assert rc == 0
         sample = _recv(sub)
+        assert str(sample.key_expr) == "tacguide/default/map/replace"
         raw = sample.payload.to_bytes()
         if fmt == "pointcloud2":
             cloud = decode_pointcloud2(raw)
@@ -81,3 +82,44 @@ def test_bad_arguments_are_named(capsys):
     assert "--spacing" in capsys.readouterr().err
     assert _run("--connect", f"tcp/127.0.0.1:{_free_tcp_port()}") == 2  # nobody listens
     assert "cannot open the session" in capsys.readouterr().err
+
+
+def test_a_ply_file_sent_as_a_scan_in_enu(tmp_path, capsys):
+    """A binary PLY (written by plyfile) sent with --add --frame map --transform enu: the
+    subscriber gets the file's points with R applied, on the add key, in frame map."""
+    from plyfile import PlyData, PlyElement
+
+    pts = np.random.default_rng(4).normal(size=(300, 3)).astype(np.float32)
+    v = np.zeros(len(pts), [("x", "f4"), ("y", "f4"), ("z", "f4")])
+    v["x"], v["y"], v["z"] = pts.T
+    path = tmp_path / "scan.ply"
+    PlyData([PlyElement.describe(v, "vertex")]).write(str(path))
+    port = _free_tcp_port()
+    with _listener(port) as session:
+        sub = session.declare_subscriber("tacguide/**", zenoh.handlers.FifoChannel(8))
+        rc = _run("--file", str(path), "--add", "--vehicle", "uav7", "--frame", "map",
+                  "--transform", '{"rotation": "enu", "translation": [1, 2, 3]}',
+                  "--connect", f"tcp/127.0.0.1:{port}", "--count", "2", "--rate", "20")
+        assert rc == 0
+        sample = _recv(sub)
+        assert str(sample.key_expr) == "tacguide/uav7/map/add"
+        cloud = decode_pointcloud2(sample.payload.to_bytes())
+        enu = np.column_stack([pts[:, 1], pts[:, 0], -pts[:, 2]]) + [1, 2, 3]
+        assert cloud.frame_id == "map"
+        np.testing.assert_allclose(cloud.points, enu.astype(np.float32), atol=1e-6)
+        sub.undeclare()
+
+
+@pytest.mark.parametrize("content, name, reason", [
+    (None, "missing.pcd", "cannot read it"),
+    (b"not a ply", "bad.ply", "does not start with 'ply'"),
+    (b"VERSION 0.7\nFIELDS x y z\n", "short.pcd", "no DATA line"),
+    (b"x", "cloud.las", "unknown point-cloud file kind"),
+])  # fmt: skip
+def test_an_unreadable_file_gets_one_line_and_status_2(tmp_path, capsys, content, name, reason):
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content)
+    assert _run("--file", str(path), "--connect", "tcp/127.0.0.1:1") == 2
+    err = capsys.readouterr().err
+    assert reason in err and str(path) in err and err.count("\n") == 1
