@@ -29,6 +29,7 @@ zenoh.
 
 from __future__ import annotations
 
+import atexit
 import json
 import threading
 import time
@@ -151,6 +152,7 @@ class ZenohBridge:
 
     # ---------------------------------------------------------------- life cycle
     def start(self) -> None:
+        atexit.register(self.close)  # an open session with subscribers hangs interpreter exit
         self._thread.start()
 
     def __enter__(self) -> ZenohBridge:
@@ -230,6 +232,7 @@ class ZenohBridge:
     def close(self, timeout: float = CLOSE_TIMEOUT_S) -> bool:
         """Stop retrying, undeclare, close the session; True when it closed within ``timeout``."""
         self._stop.set()
+        atexit.unregister(self.close)
         if self._thread.is_alive():
             self._thread.join(timeout)
         with self._lock:
