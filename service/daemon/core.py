@@ -1,7 +1,8 @@
 """The guidance daemon's logic, sans-I/O: the companion link, the stack, the mission, the clocks.
 
     core = DaemonCore(config, obstacle_map)
-    core.receive_mavlink(data, now) -> bool   a datagram from the vehicle (True: it was theirs)
+    core.receive_mavlink(data, now) -> (msgs, theirs)   a datagram's messages; theirs: any came
+                                              from the configured vehicle
     core.receive_mocap(data, now)
     core.on_timer(now)                        run what is due: link upkeep, a tick, a setpoint
     core.next_timer() -> float                when on_timer next has work
@@ -111,6 +112,7 @@ class DaemonCore:
         self._last_stream: float | None = None
         self.counts = {"ticks": 0, "setpoints": 0, "brakes": 0, "mpc_restarts": 0}
         self.last_tick_at = -math.inf
+        self.warm = None  # an object with is_set() (the runner's warm-up); None: warm already
 
     # ------------------------------------------------------------------ events
     def _event(self, now: float, event: str, **fields) -> None:
@@ -132,10 +134,10 @@ class DaemonCore:
         return self.state not in (State.WAITING_FOR_LINK, State.WAITING_FOR_POSE)
 
     # ------------------------------------------------------------------ inputs
-    def receive_mavlink(self, data: bytes, now: float) -> bool:
+    def receive_mavlink(self, data: bytes, now: float) -> tuple[list, bool]:
         before = self.link.foreign
         msgs = self.link.receive_mavlink(data, now)
-        return len(msgs) > self.link.foreign - before
+        return msgs, len(msgs) > self.link.foreign - before
 
     def receive_mocap(self, data: bytes, now: float) -> None:
         self.link.receive_mocap(data, now)
@@ -230,7 +232,9 @@ class DaemonCore:
         pose = link.pose(now)
         fresh = pose is not None and now - pose.time <= self.cfg.pose.stale_s
         if self.state is State.WAITING_FOR_POSE:
-            if fresh:
+            if self.warm is not None and not self.warm.is_set():
+                self._to(State.WAITING_FOR_POSE, now, "warming up: compiling the guidance")
+            elif fresh:
                 self._start_from_ground_or_air(pose, now)
             return
         if phase is OffboardPhase.LEFT and self.state in STREAMS:

@@ -1,0 +1,171 @@
+"""``tacguide run``: the guidance daemon, flying a PX4-style vehicle over MAVLink in real time.
+
+    tacguide run [--config FILE] [--mavlink URL] [--pose odometry|vicon:udpin:HOST:PORT]
+                 [--world FILE|NAME] [--goal N,E,D] [--signing-key FILE] [--log-dir DIR]
+                 [--setpoint position|attitude] [--cover wall|none] [--check-config]
+
+Everything is validated before any socket opens: a bad key, value, file or flag is one line
+naming it and exit status 2. With no configuration file the defaults fly the built-in SITL on
+loopback (``make sitl`` in another terminal).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from service.errors import fail
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "run", help="the guidance daemon: fly a PX4-style vehicle over MAVLink",
+        description="Read the pose (MAVLink ODOMETRY or a Vicon stream), run the guidance stack "
+        "at a fixed rate and stream setpoints over MAVLink; as a systemd notify service or in a "
+        "terminal. Flags override the configuration file (deploy/tacguide.toml documents it).")
+    p.add_argument("--config", metavar="FILE", help="TOML configuration (default: built-in)")
+    p.add_argument("--mavlink", metavar="URL", help="udpout:HOST:PORT or udpin:HOST:PORT")
+    p.add_argument("--pose", metavar="SOURCE",
+                   help="odometry, or vicon:udpin:HOST:PORT (the Tracker's UDP stream)")
+    p.add_argument("--world", metavar="FILE|NAME", help="world file or shipped world name")
+    p.add_argument("--goal", metavar="N,E,D", help="fly there (replaces the file's waypoints)")
+    p.add_argument("--at-end", choices=("hold", "land", "return"), help="after the last goal")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (64 hex)")
+    p.add_argument("--log-dir", metavar="DIR", help="write the tlog here")
+    p.add_argument("--setpoint", choices=("position", "attitude"), help="what to stream")
+    p.add_argument("--cover", choices=("wall", "none"), help="cover cost (none: shortest path)")
+    p.add_argument("--check-config", action="store_true",
+                   help="validate, print the effective configuration and exit")
+    p.set_defaults(func=_run)
+
+
+def _goal(text: str) -> tuple[float, float, float]:
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3 or not all(map(_finite, v)):
+        raise ValueError(f"--goal {text!r}: expected three numbers N,E,D in metres")
+    return v
+
+
+def _finite(x: float) -> bool:
+    return x == x and abs(x) != float("inf")
+
+
+def effective_config(args):
+    """The configuration file with the flags laid over it (ConfigError / ValueError name it)."""
+    from dataclasses import replace
+
+    from service.daemon.config import Waypoint, load_config, with_overrides
+
+    cfg = load_config(args.config)
+    pose, vicon_url = args.pose, None
+    if pose is not None:
+        if pose.startswith("vicon:"):
+            pose, vicon_url = "vicon", pose[len("vicon:"):]
+        elif pose != "odometry":
+            raise ValueError(f"--pose {args.pose!r}: expected odometry or vicon:udpin:HOST:PORT")
+    cfg = with_overrides(cfg, mavlink__url=args.mavlink, pose__source=pose,
+                         guidance__world=args.world, mavlink__signing_key=args.signing_key,
+                         log__dir=args.log_dir, setpoints__kind=args.setpoint,
+                         guidance__cover=args.cover, mission__at_end=args.at_end)
+    if vicon_url is not None:
+        cfg = replace(cfg, pose=replace(cfg.pose, vicon=replace(cfg.pose.vicon, url=vicon_url)))
+    if args.goal is not None:
+        wp = (Waypoint(goal=_goal(args.goal)),)
+        cfg = replace(cfg, mission=replace(cfg.mission, waypoints=wp))
+    return cfg
+
+
+def signing_key_path(name: str) -> Path:
+    """A key file, or under systemd a credential name (LoadCredential=) when it has no '/'."""
+    creds = os.environ.get("CREDENTIALS_DIRECTORY")
+    if creds and "/" not in name:
+        return Path(creds) / name
+    return Path(name)
+
+
+def _run(args) -> int:
+    import numpy as np
+
+    from common.world import WorldError, load_world
+    from protocol.mavlink import MavlinkError, load_signing_key
+    from service.daemon.config import ConfigError, to_toml
+    from service.sitl_runner import UrlError, parse_udp_url, resolve
+
+    try:
+        cfg = effective_config(args)
+        mavlink = parse_udp_url(cfg.mavlink.url, "mavlink.url")
+        resolve(mavlink)
+        mocap = None
+        if cfg.pose.source == "vicon":
+            mocap = parse_udp_url(cfg.pose.vicon.url, "pose.vicon.url", allow=("udpin",))
+            resolve(mocap)
+        world = load_world(cfg.guidance.world)
+        key = load_signing_key(signing_key_path(cfg.mavlink.signing_key)) \
+            if cfg.mavlink.signing_key else None
+        for w in cfg.mission.waypoints:
+            if not bool(world.in_bounds(np.asarray(w.goal))):
+                raise ValueError(f"goal {list(w.goal)}: outside the world {world.name!r}'s bounds")
+    except (ConfigError, UrlError, WorldError, MavlinkError, ValueError) as exc:
+        return fail(str(exc))
+    if args.check_config:
+        print(to_toml(cfg), end="")
+        return 0
+    if not cfg.mission.waypoints:
+        print("tacguide run: no goal (--goal N,E,D or [[mission.waypoints]]): the vehicle will "
+              "take off and hold", file=sys.stderr, flush=True)
+    from service.daemon.log import EventLog
+
+    log = EventLog(cfg.log.level)
+    try:
+        return asyncio.run(_serve(cfg, world, mavlink, mocap, key, log))
+    except UrlError as exc:
+        return fail(str(exc))
+
+
+def build_core(cfg, world, key, start: float):
+    from guidance.obstacle_map import ObstacleMap
+    from service.daemon.core import DaemonCore
+
+    omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
+                                  collision_radius_m, surface_spacing=0.05)
+    core = DaemonCore(cfg, omap, start=start)
+    if key is not None:
+        core.link.codec.setup_signing(key, time.time())
+    return core
+
+
+async def _serve(cfg, world, mavlink, mocap, key, log) -> int:
+    from service.daemon.runner import run_daemon
+    from service.daemon.tlog import Tlog
+    from service.daemon.warmup import warm_up
+
+    loop = asyncio.get_running_loop()
+    core = build_core(cfg, world, key, loop.time())
+    stop = asyncio.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    warm = threading.Event()
+    core.warm = warm  # the core waits for it before leaving waiting_for_pose
+    threading.Thread(target=warm_up, args=(core, warm, log), name="warm-up", daemon=True).start()
+    tlog = None
+    if cfg.log.dir:
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        tlog = Tlog(Path(cfg.log.dir) / f"tacguide-{stamp}.tlog")
+        log({"t": round(loop.time(), 4), "event": "tlog", "path": str(tlog.path)})
+    try:
+        summary = await run_daemon(core, mavlink, mocap, stop=stop, log=log, tlog=tlog)
+    finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+    log({"t": round(loop.time(), 4), "event": "exit", "state": summary.state,
+         "reason": summary.reason, "rx": summary.received, "tx": summary.sent,
+         "mocap": summary.mocap})
+    return 0
