@@ -40,6 +40,7 @@ class AutoSubMode(IntEnum):
 class SystemStatus(IntEnum):
     """MAV_STATE values the vehicle reports in its heartbeat."""
 
+    BOOT = 1  # started, not ready yet (the SITL while its kernels compile)
     STANDBY = 3
     ACTIVE = 4
     CRITICAL = 5

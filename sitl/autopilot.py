@@ -9,6 +9,9 @@ Spec: shared/reference/px4-mavlink.md ("Commands", "Offboard, as PX4 decides it"
     STATUSTEXT (PX4 #20519: a stream that stopped with no failsafe).
     Every refusal returns TEMPORARILY_REJECTED or DENIED *and* queues a STATUSTEXT naming the
     reason (PX4 #20371, px4_ros_com #197: PX4 gives none).
+Start-up: while ``starting`` holds a reason (the SITL's kernels still compile), the heartbeat
+says MAV_STATE_BOOT and arming and every mode but LAND are refused with TEMPORARILY_REJECTED
+and that reason, as PX4 refuses before its preflight checks have run.
 Modes: POSCTL (no sticks: holds position), AUTO.LOITER "Hold" (holds the position and yaw it
 was entered at), AUTO.TAKEOFF (climbs MIS_TAKEOFF_ALT above home at MPC_TKO_SPEED, then Hold),
 AUTO.LAND (descends at MPC_LAND_SPEED, disarms on touchdown), OFFBOARD. Armed on the ground
@@ -92,6 +95,7 @@ class Autopilot:
         """``pose_fault``: a reason the estimator never becomes valid (e.g. start in collision)."""
         self.params = params
         self.pose_fault = pose_fault
+        self.starting: str | None = None  # why the vehicle is not ready yet (None: ready)
         self.armed = False
         self.mode = FlightMode.HOLD
         self.failsafe = False
@@ -113,6 +117,8 @@ class Autopilot:
     # -- what the endpoint reports ---------------------------------------------------------
     @property
     def system_status(self) -> SystemStatus:
+        if self.starting:
+            return SystemStatus.BOOT
         if self.failsafe:
             return SystemStatus.CRITICAL
         return SystemStatus.ACTIVE if self.armed else SystemStatus.STANDBY
@@ -126,8 +132,12 @@ class Autopilot:
             return f"estimator not ready (warming up, {warmup - now:.1f} s left)"
         return None
 
+    def ready_reason(self, now: float) -> str | None:
+        """None when the vehicle may arm and fly, else why not (starting up, or the pose)."""
+        return self.starting or self.pose_reason(now)
+
     def armable(self, now: float) -> bool:
-        return not self.armed and self.pose_reason(now) is None
+        return not self.armed and self.ready_reason(now) is None
 
     @property
     def has_texts(self) -> bool:
@@ -149,6 +159,9 @@ class Autopilot:
         if arm:
             if self.armed:
                 return Outcome(MavResult.ACCEPTED)
+            if self.starting:  # not even forced: the vehicle cannot fly yet
+                return self._refuse(MavResult.TEMPORARILY_REJECTED,
+                                    f"Arming denied: {self.starting}")
             reason = self.pose_reason(now)
             if reason and not force:
                 return self._refuse(MavResult.TEMPORARILY_REJECTED, f"Arming denied: {reason}")
@@ -183,7 +196,7 @@ class Autopilot:
         if mode == FlightMode.TAKEOFF and not self.armed:
             return self._refuse(MavResult.TEMPORARILY_REJECTED, "Takeoff refused: not armed")
         if mode != FlightMode.LAND:
-            reason = self.pose_reason(now)
+            reason = self.ready_reason(now)
             if reason:
                 return self._refuse(MavResult.TEMPORARILY_REJECTED,
                                     f"{mode.px4_name} refused: {reason}")

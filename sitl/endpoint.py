@@ -1,8 +1,12 @@
 """The vehicle's MAVLink endpoint (sans-I/O, aioquic style).
 
-    receive_datagram(data, peer, now)   parse and act on one UDP datagram from ``peer``
-    datagrams_to_send(now)              -> [(bytes, peer)]: replies, STATUSTEXTs, telemetry
-    next_timer()                        when telemetry is next due [s]
+    receive_datagram(data, peer, now, state)   parse and act on one UDP datagram from ``peer``
+    has_output(now)                            whether datagrams_to_send has anything now
+    datagrams_to_send(now, state)              -> [(bytes, peer)]: replies, texts, telemetry
+    next_timer()                               when telemetry is next due [s]
+
+``state`` is the vehicle's state at ``now`` (BODY_NED setpoints rotate by its yaw; telemetry
+describes it); the endpoint keeps none of its own.
 
 ``peer`` is any hashable the I/O adapter chooses (it gets it back on every datagram to send).
 Fixed peers (``add_peer``: a udpout destination) get telemetry from boot; peers first heard
@@ -10,8 +14,10 @@ on a udpin socket are learned and forgotten after PEER_TIMEOUT_S of silence.
 Spec rules (shared/reference/px4-mavlink.md): system 1 component 1; every COMMAND_LONG /
 COMMAND_INT acked to its sender (UNSUPPORTED for unknown ones; repeats are idempotent because
 every handler is); target 0 = broadcast; params list/read/set; MISSION_REQUEST_LIST -> count 0;
-TIMESYNC; PING; REQUEST_MESSAGE; with signing, unsigned / badly signed / replayed frames are
-dropped before they reach any handler, and counted.
+TIMESYNC (tc1 == 0: reply tc1 = our boot clock [ns], ts1 = theirs; the same clock stamps
+ODOMETRY's time_usec, so a companion can estimate the offset); PING; REQUEST_MESSAGE;
+external-vision ODOMETRY checked and counted (sitl.external_vision); with signing, unsigned /
+badly signed / replayed frames are dropped before they reach any handler, and counted.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from protocol.mavlink import DropReason, MavlinkCodec
 from protocol.px4_modes import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, flight_mode_of, mode_name
 from protocol.setpoints import SetpointRejected, decode_attitude_target, decode_position_target
+from sitl import external_vision
 from sitl.autopilot import FORCE_MAGIC, Autopilot, MavResult, Outcome, Severity, yaw_of
 from sitl.params_store import ParamStore, ParamType
 from sitl.telemetry import STREAMABLE, TelemetrySchedule, VehicleView, build
@@ -65,8 +72,8 @@ class Endpoint:
         self.params = params
         self.signing = signing
         self.links: dict[object, _Link] = {}
-        self.state = VehicleState()  # the simulator keeps this current
         self.armed_time = 0.0
+        self.vision = external_vision.VisionCounts()
         self.dropped: dict[DropReason, int] = {r: 0 for r in DropReason}
         self._broadcast: list = []
         self._text_id = 0
@@ -98,7 +105,7 @@ class Endpoint:
         return link
 
     # -- receive ---------------------------------------------------------------------------
-    def receive_datagram(self, data: bytes, peer, now: float) -> None:
+    def receive_datagram(self, data: bytes, peer, now: float, state: VehicleState) -> None:
         link = self._link(peer, now)
         before = dict(link.codec.stats.dropped)
         messages = link.codec.parse(data)
@@ -108,21 +115,21 @@ class Endpoint:
             link.last_heard = now
             self._pending = True  # replies may be queued: send on the next call
         for msg in messages:
-            self._handle(msg, link, now)
+            self._handle(msg, link, now, state)
 
     def _for_us(self, msg, comp_field: str | None = "target_component") -> bool:
         sys_ok = msg.target_system in (0, SYSTEM_ID)
         comp_ok = comp_field is None or getattr(msg, comp_field) in (0, COMPONENT_ID)
         return sys_ok and comp_ok
 
-    def _handle(self, msg, link: _Link, now: float) -> None:
+    def _handle(self, msg, link: _Link, now: float, state: VehicleState) -> None:
         kind = msg.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):
-                self._command(msg, link, now)
+                self._command(msg, link, now, state)
         elif kind == "SET_POSITION_TARGET_LOCAL_NED":
             if self._for_us(msg):
-                self._setpoint(decode_position_target(msg, yaw_of(self.state.q_wxyz)), now)
+                self._setpoint(decode_position_target(msg, yaw_of(state.q_wxyz)), now)
         elif kind == "SET_ATTITUDE_TARGET":
             if self._for_us(msg):
                 self._setpoint(decode_attitude_target(msg), now)
@@ -142,29 +149,47 @@ class Endpoint:
         elif kind == "TIMESYNC":
             if msg.tc1 == 0:  # a request: answer with our time in tc1 and theirs in ts1
                 link.outbox.append(link.codec.mav.timesync_encode(int(now * 1e9), msg.ts1))
+        elif kind == "ODOMETRY":
+            self._external_vision(msg, now)
         elif kind == "PING":
             if msg.target_system == 0:  # a request (a reply names its target)
                 link.outbox.append(link.codec.mav.ping_encode(
                     msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()))
 
-    # -- setpoints -------------------------------------------------------------------------
+    # -- setpoints and external vision -----------------------------------------------------
     def _setpoint(self, decoded, now: float) -> None:
         if isinstance(decoded, SetpointRejected):
-            last = self._last_reject.get(decoded.reason, -math.inf)
-            if now - last >= REJECT_TEXT_PERIOD_S:
-                self._last_reject[decoded.reason] = now
-                self.say(Severity.WARNING, f"Rejected {decoded.reason}")
+            self._say_rejected(decoded.reason, f"Rejected {decoded.reason}", now)
             return
         self.autopilot.offboard_setpoint_received(decoded, now)
 
+    def _say_rejected(self, key: str, text: str, now: float) -> None:
+        """A rejection is told at most once a second per kind (a stream repeats it at 50 Hz)."""
+        if now - self._last_reject.get(key, -math.inf) >= REJECT_TEXT_PERIOD_S:
+            self._last_reject[key] = now
+            self.say(Severity.WARNING, text)
+
+    def _external_vision(self, msg, now: float) -> None:
+        counts = self.vision
+        refused = external_vision.check(msg)
+        if refused is not None:
+            key, text = refused
+            counts.refused[key] = counts.refused.get(key, 0) + 1
+            self._say_rejected(f"ODOMETRY {key}", f"External vision ODOMETRY refused: {text}", now)
+            return
+        if counts.valid == 0:
+            self.say(Severity.INFO, "External vision: receiving ODOMETRY")
+        counts.valid += 1
+        counts.last_valid = now
+
     # -- commands --------------------------------------------------------------------------
-    def _command(self, msg, link: _Link, now: float) -> None:
+    def _command(self, msg, link: _Link, now: float, state: VehicleState) -> None:
         mark = len(link.outbox)  # the ack goes before what the command queues (ACK, then send)
-        outcome = self._run_command(msg, link, now)
+        outcome = self._run_command(msg, link, now, state)
         link.outbox.insert(mark, link.codec.mav.command_ack_encode(
             msg.command, int(outcome.result), 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
 
-    def _run_command(self, msg, link: _Link, now: float) -> Outcome:
+    def _run_command(self, msg, link: _Link, now: float, state: VehicleState) -> Outcome:
         cmd, ap = msg.command, self.autopilot
         p = [msg.param1, msg.param2, msg.param3, msg.param4]
         try:
@@ -196,20 +221,21 @@ class Endpoint:
                     int(p[0]), link.telemetry.interval_us(int(p[0]))))
                 return Outcome(MavResult.ACCEPTED)
             if cmd == M.MAV_CMD_REQUEST_MESSAGE:
-                return self._request_message(int(p[0]), link, now)
+                return self._request_message(int(p[0]), link, now, state)
             if cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-                return self._request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, link, now)
+                return self._request_message(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, link, now, state)
             if cmd == M.MAV_CMD_GET_HOME_POSITION:
-                return self._request_message(M.MAVLINK_MSG_ID_HOME_POSITION, link, now)
+                return self._request_message(M.MAVLINK_MSG_ID_HOME_POSITION, link, now, state)
             return Outcome(MavResult.UNSUPPORTED)
         except (ValueError, OverflowError):  # NaN parameters: int() or round() fail
             return self._refuse(MavResult.DENIED, f"command {cmd}: a parameter is not a number")
 
-    def _request_message(self, msg_id: int, link: _Link, now: float) -> Outcome:
+    def _request_message(self, msg_id: int, link: _Link, now: float,
+                         state: VehicleState) -> Outcome:
         if msg_id not in STREAMABLE:
             return self._refuse(MavResult.DENIED, f"REQUEST_MESSAGE: message id {msg_id} "
                                                   "not available")
-        link.outbox.append(build(link.codec.mav, msg_id, self.view(now)))
+        link.outbox.append(build(link.codec.mav, msg_id, self.view(now, state)))
         return Outcome(MavResult.ACCEPTED)
 
     def _refuse(self, result: MavResult, text: str) -> Outcome:
@@ -272,13 +298,18 @@ class Endpoint:
         return [mav.statustext_encode(int(severity), c, self._text_id, i)
                 for i, c in enumerate(chunks)]
 
-    def view(self, now: float) -> VehicleView:
+    def view(self, now: float, state: VehicleState) -> VehicleView:
         ap = self.autopilot
-        return VehicleView(now, self.state, ap.armed, ap.mode, ap.system_status, ap.landed,
-                           ap.pose_reason(now) is None, ap.home_ned, self.armed_time)
+        return VehicleView(now, state, ap.armed, ap.mode, ap.system_status, ap.landed,
+                           ap.ready_reason(now) is None, ap.home_ned, self.armed_time)
 
-    def datagrams_to_send(self, now: float) -> list[tuple[bytes, object]]:
-        if now < self.next_timer() and not self.autopilot.has_texts:
+    def has_output(self, now: float) -> bool:
+        """Whether ``datagrams_to_send(now, ...)`` has anything (so a caller can skip
+        building the state when it has not)."""
+        return now >= self.next_timer() or self.autopilot.has_texts
+
+    def datagrams_to_send(self, now: float, state: VehicleState) -> list[tuple[bytes, object]]:
+        if not self.has_output(now):
             return []
         self._pending = False
         for severity, text in self.autopilot.pop_texts():
@@ -297,7 +328,7 @@ class Endpoint:
                 continue
             due = link.telemetry.due(now) + announce
             if due and view is None:
-                view = self.view(now)  # gathered once per send, whichever links are due
+                view = self.view(now, state)  # gathered once per send, whichever links are due
             mav = link.codec.mav
             msgs = link.outbox
             link.outbox = []

@@ -6,6 +6,12 @@
     sim.mavlink_datagrams() -> [(bytes, peer)]
     sim.mocap_datagrams()   -> [bytes]
     sim.next_timer()                         # when something is next due [s]
+    sim.hold_boot(reason) / sim.end_boot()   # MAV_STATE_BOOT while the kernels are not ready
+
+Boot: a runner that compiles the numba kernels (``warm_up``) elsewhere while the vehicle is
+already on the link calls ``hold_boot`` first. Until ``end_boot`` the vehicle rests where it
+is, disarmed (arming is refused with the reason), its physics frozen, so that no kernel runs
+here; time, telemetry, the commander and mocap go on (none of them is compiled).
 
 Rates: physics and controller at ``physics_rate_hz`` (default 1 kHz, fixed step); the
 commander (autopilot mode logic) at COMMANDER_RATE_HZ, as PX4's runs far slower than its rate
@@ -71,6 +77,7 @@ class Simulator:
         self._step = 0
         self._collisions_reported = 0
         self._warmed = False
+        self._booting = False
         self._setpoint = None
         self._zero = np.zeros(4)
 
@@ -90,13 +97,39 @@ class Simulator:
     # -- inputs ----------------------------------------------------------------------------
     def receive_mavlink(self, data: bytes, peer) -> None:
         if self._faults_in is None:
-            self.endpoint.state = self.physics.state  # BODY_NED setpoints rotate by yaw now
-            self.endpoint.receive_datagram(data, peer, self.time)
+            self.endpoint.receive_datagram(data, peer, self.time, self.physics.state)
         else:
             self._faults_in.push((data, peer), self.time)
 
     def add_mavlink_peer(self, peer) -> None:
         self.endpoint.add_peer(peer, self.time)
+
+    # -- boot ------------------------------------------------------------------------------
+    @property
+    def warmed(self) -> bool:
+        """Whether ``warm_up`` has been called (its kernels compiled or loaded)."""
+        return self._warmed
+
+    @property
+    def booting(self) -> bool:
+        return self._booting
+
+    def hold_boot(self, reason: str) -> None:
+        """Hold the vehicle in MAV_STATE_BOOT, refusing to arm with ``reason``, until
+        ``end_boot``. Only before it has ever been armed (it rests on the floor)."""
+        if self.autopilot.armed or self._setpoint is not None:
+            raise ValueError("hold_boot: the vehicle has been armed; boot is only at start")
+        self._booting = True
+        self.autopilot.starting = reason
+
+    def end_boot(self, text: str = "Ready") -> None:
+        """Leave the boot state: STANDBY, armable once the estimator is up; tells ``text``."""
+        if not self._booting:
+            return
+        self._booting = False
+        self.autopilot.starting = None
+        self.physics.time = self.time  # it rested, frozen: its clock (wind gusts) catches up
+        self.autopilot.say(Severity.INFO, text)
 
     # -- time ------------------------------------------------------------------------------
     def warm_up(self) -> None:
@@ -137,13 +170,12 @@ class Simulator:
         physics, controller, autopilot, mocap = self.physics, self.controller, self.autopilot, \
             self.mocap
         dt = self.dt
-        faults_in, every = self._faults_in, self._commander_every
+        faults_in, every, frozen = self._faults_in, self._commander_every, self._booting
         for _ in range(n):
             t = self.time
             if faults_in is not None:
                 for data, peer in faults_in.pop_due(t):
-                    self.endpoint.state = physics.state
-                    self.endpoint.receive_datagram(data, peer, t)
+                    self.endpoint.receive_datagram(data, peer, t, physics.state)
             state = physics.state
             if self._step % every == 0:
                 sp = autopilot.update(state, physics.landed, t)
@@ -155,7 +187,8 @@ class Simulator:
             if mocap is not None and mocap.capture_due(t):
                 mocap.capture(state, t)
             sp = self._setpoint
-            physics.step(self._zero if sp is None else controller.update(state, sp, dt), dt)
+            if not frozen:
+                physics.step(self._zero if sp is None else controller.update(state, sp, dt), dt)
             self._step += 1
             self.time = self._step * dt
             if physics.collisions.count != self._collisions_reported:
@@ -177,9 +210,9 @@ class Simulator:
 
     # -- outputs ---------------------------------------------------------------------------
     def mavlink_datagrams(self) -> list[tuple[bytes, object]]:
-        if self.endpoint.links and self.endpoint.next_timer() <= self.time:
-            self.endpoint.state = self.physics.state  # telemetry describes the state now
-        out = self.endpoint.datagrams_to_send(self.time)
+        ep = self.endpoint
+        out = ep.datagrams_to_send(self.time, self.physics.state) if ep.has_output(self.time) \
+            else []  # the state is built only when something is due
         if self._faults_out is None:
             return out
         for item in out:

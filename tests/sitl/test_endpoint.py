@@ -55,7 +55,7 @@ class World:
         self.inbox: list = []
 
     def send(self, msg) -> None:
-        self.ep.receive_datagram(self.gcs.pack(msg), PEER, self.now)
+        self.ep.receive_datagram(self.gcs.pack(msg), PEER, self.now, self.state)
 
     def run(self, seconds: float, step: float = 0.01, each=None) -> list:
         out = []
@@ -64,14 +64,13 @@ class World:
             self.now = round(self.now + step, 9)
             if each:
                 each(self)
-            self.ep.state = self.state
             self.ap.update(self.state, self.landed, self.now)
             out += self.pump()
         return out
 
     def pump(self) -> list:
         got = []
-        for data, peer in self.ep.datagrams_to_send(self.now):
+        for data, peer in self.ep.datagrams_to_send(self.now, self.state):
             assert peer == PEER
             got += self.gcs.parse(data)
         self.inbox += got
@@ -331,18 +330,18 @@ def test_signing_accepts_signed_and_drops_and_counts_the_rest():
     w = ready_world(signing=signing, gcs_key=KEY)
     assert w.gcs.mav.signing.goodsig_count > 0  # the vehicle's telemetry is signed
     frame = w.gcs.pack(w.gcs.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-    w.ep.receive_datagram(frame, PEER, w.now)
+    w.ep.receive_datagram(frame, PEER, w.now, w.state)
     assert w.ap.armed and w.last("COMMAND_ACK", w.pump()).result == M.MAV_RESULT_ACCEPTED
     w.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
     assert not w.ap.armed
-    w.ep.receive_datagram(frame, PEER, w.now)  # replay of the arm command
+    w.ep.receive_datagram(frame, PEER, w.now, w.state)  # replay of the arm command
     plain = MavlinkCodec(255, 190)
     w.ep.receive_datagram(plain.pack(plain.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0,
-                                                                   0, 0, 0)), PEER, w.now)
+                                                                   0, 0, 0)), PEER, w.now, w.state)
     forger = MavlinkCodec(255, 190)
     forger.setup_signing(bytes(32), UNIX0 + 5)
-    w.ep.receive_datagram(forger.pack(forger.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0,
-                                                                     0, 0, 0)), PEER, w.now)
+    forged = forger.pack(forger.mav.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    w.ep.receive_datagram(forged, PEER, w.now, w.state)
     assert not w.ap.armed and not [m for m in w.pump() if m.get_type() == "COMMAND_ACK"]
     assert w.ep.dropped[DropReason.REPLAYED] == 1
     assert w.ep.dropped[DropReason.UNSIGNED] == 1
@@ -417,13 +416,13 @@ def test_message_intervals_are_kept_per_link():
     got = {PEER: [], companion_peer: []}
 
     def pump():
-        for data, peer in w.ep.datagrams_to_send(w.now):
+        for data, peer in w.ep.datagrams_to_send(w.now, w.state):
             got[peer] += (w.gcs if peer == PEER else companion).parse(data)
 
     w.pump = lambda: pump() or []  # both links' traffic, by peer
     ping = companion.mav.heartbeat_encode(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID,
                                           0, 0, 0)
-    w.ep.receive_datagram(companion.pack(ping), companion_peer, w.now)  # the link is learned
+    w.ep.receive_datagram(companion.pack(ping), companion_peer, w.now, w.state)  # link learned
     w.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ODOMETRY, -1)
     w.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 500_000)
     for k in got:
@@ -431,7 +430,8 @@ def test_message_intervals_are_kept_per_link():
 
     def keep_alive(world):  # the companion speaks once a second, so it is not forgotten
         if abs(world.now - round(world.now)) < 1e-9:
-            world.ep.receive_datagram(companion.pack(ping), companion_peer, world.now)
+            world.ep.receive_datagram(companion.pack(ping), companion_peer, world.now,
+                                      world.state)
 
     w.run(2.0, each=keep_alive)
     count = {k: {t: sum(m.get_type() == t for m in v) for t in ("ODOMETRY", "ATTITUDE")}
@@ -441,7 +441,7 @@ def test_message_intervals_are_kept_per_link():
     assert 55 <= count[companion_peer]["ATTITUDE"] <= 62
     w.ep.receive_datagram(companion.pack(companion.mav.command_long_encode(
         1, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0, M.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)),
-        companion_peer, w.now)
+        companion_peer, w.now, w.state)
     pump()
     (iv,) = [m for m in got[companion_peer] if m.get_type() == "MESSAGE_INTERVAL"]
     assert iv.interval_us == round(1e6 / 30)
