@@ -5,26 +5,35 @@ Links are spelled as pymavlink and MAVSDK spell them:
                        (PX4 SITL's 14550-style link to a ground station listening with udpin)
     udpin:HOST:PORT    we listen on HOST:PORT and answer whoever sends to us
 Several --mavlink links see one vehicle; the Vicon stream goes to one udpout destination.
-Pacing: sim time = speed x wall time since start (real time at speed 1); each loop turn
-delivers what arrived, advances the simulator, and sends what it produced. A one-line status
-is printed every wall second. ``stop`` (set by the command's SIGINT/SIGTERM handlers) ends it.
+Pacing: sim time = speed x wall time since start (real time at speed 1). The loop sleeps until
+the earlier of the simulator's next timer (mapped to wall time by the speed) and the next
+datagram; each turn advances the simulator to now, delivers what arrived, and sends what it
+produced (it advances at most MAX_ADVANCE_S per turn, so I/O stays responsive when behind).
+Start-up: the sockets open and the vehicle heartbeats at once in MAV_STATE_BOOT while a worker
+thread compiles its numba kernels (``Simulator.warm_up``; the loop never calls a kernel until
+then), and a progress line is printed each second; then STANDBY. A one-line status is printed
+every wall second. ``stop`` (set by the command's SIGINT/SIGTERM handlers) ends it.
 """
 
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import functools
 import ipaddress
+import math
 import re
 import socket
 import sys
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from sitl.simulator import Simulator
 
-TICK_S = 0.002  # wall seconds between loop turns when nothing arrives
 MAX_ADVANCE_S = 0.05  # sim seconds advanced per turn at most, so I/O stays responsive
+STATUS_PERIOD_S = 1.0  # wall seconds between status lines
+BOOT_REASON = "still starting (compiling kernels)"  # one STATUSTEXT with "Arming denied: "
 
 
 class UrlError(ValueError):
@@ -93,16 +102,36 @@ class RunSummary:
     received: int
     sent: int
     mocap_sent: int
+    ready_after: float | None = None  # wall s from the loop's start to STANDBY (None: never)
+
+
+def _warm_up_in_thread(sim: Simulator, wake: Callable[[], None]) -> concurrent.futures.Future:
+    """``sim.warm_up()`` in a daemon thread (a SIGTERM mid-compile need not wait for it);
+    ``wake`` is called when it ends. Numba's compiler holds the GIL but Python hands it over
+    every switch interval (5 ms), so the loop thread keeps its 1 Hz heartbeat (measured:
+    benchmarks/bench_sitl_live.py, max heartbeat gap during a cold compile)."""
+    done: concurrent.futures.Future = concurrent.futures.Future()
+
+    def work() -> None:
+        try:
+            sim.warm_up()
+            done.set_result(None)
+        except BaseException as exc:  # re-raised in the loop
+            done.set_exception(exc)
+        wake()
+
+    threading.Thread(target=work, name="sitl-warm-up", daemon=True).start()
+    return done
 
 
 async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None = None,
                    speed: float = 1.0, duration: float | None = None,
                    stop: asyncio.Event | None = None,
                    status: Callable[[str], None] | None = None) -> RunSummary:
-    """Run until ``stop`` is set or sim time reaches ``duration`` [s]; closes every socket."""
+    """Run until ``stop`` is set or sim time reaches ``duration`` [s]; closes every socket.
+    A simulator not yet warmed boots on the link (MAV_STATE_BOOT) while it compiles."""
     if not speed > 0:
         raise ValueError(f"speed: expected > 0, got {speed}")
-    sim.warm_up()  # before any socket opens: the loop must never stall on a first compile
     loop = asyncio.get_running_loop()
     stop = stop or asyncio.Event()
     say = status or (lambda line: print(line, file=sys.stderr, flush=True))
@@ -118,6 +147,12 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
             woke.set()
         return handle
 
+    def wake_threadsafe() -> None:
+        try:
+            loop.call_soon_threadsafe(woke.set)
+        except RuntimeError:  # the loop has already closed (stopped mid-compile)
+            pass
+
     async def open_socket(url: UdpUrl, factory, local_addr):
         try:
             t, _ = await loop.create_datagram_endpoint(factory, local_addr=local_addr,
@@ -126,6 +161,12 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
             raise UrlError(f"{url}: cannot open a UDP socket ({exc.strerror or exc})") from None
         return t
 
+    async def relay_stop() -> None:
+        await stop.wait()
+        woke.set()
+
+    relay = loop.create_task(relay_stop())
+    warming = None
     try:
         for i, url in enumerate(mavlink):
             addr = resolve(url)
@@ -141,16 +182,27 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
             mocap_t = await open_socket(mocap, lambda: _Datagrams(lambda d, a: None),
                                         _local_for(mocap_addr[0]))
         wall0 = loop.time()
+        ready_after = 0.0 if sim.warmed else None
+        if not sim.warmed:
+            sim.hold_boot(BOOT_REASON)
+            warming = _warm_up_in_thread(sim, wake_threadsafe)
+            say("tacguide sitl: starting: on the link (MAV_STATE_BOOT), compiling the flight "
+                "kernels (numba; ~20 s on a cold cache, ~1 s warm); arming refused until ready")
         last_status, last_status_sim = wall0, sim.time
         while not stop.is_set():
             target = (loop.time() - wall0) * speed
             if duration is not None:
                 target = min(target, duration)
+            sim.advance(min(target, sim.time + MAX_ADVANCE_S))
             batch, inbox[:] = list(inbox), []
-            for data, peer in batch:
+            for data, peer in batch:  # stamped now: after the advance, not before it
                 sim.receive_mavlink(data, peer)
             counts["rx"] += len(batch)
-            sim.advance(min(target, sim.time + MAX_ADVANCE_S))
+            if warming is not None and warming.done():
+                warming.result()  # a failed compile ends the run with its error
+                warming, ready_after = None, loop.time() - wall0
+                sim.end_boot(f"Ready: flight kernels compiled in {ready_after:.1f} s")
+                say(f"tacguide sitl: ready after {ready_after:.1f} s (kernels compiled)")
             for data, (index, addr) in sim.mavlink_datagrams():
                 transports[index].sendto(data, addr)
                 counts["tx"] += 1
@@ -159,32 +211,59 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
                     mocap_t.sendto(data, mocap_addr)
                     counts["mocap"] += 1
             now = loop.time()
-            if now - last_status >= 1.0:
-                say(status_line(sim, (sim.time - last_status_sim) / (now - last_status), counts))
+            if now - last_status >= STATUS_PERIOD_S:
+                say(status_line(sim, (sim.time - last_status_sim) / (now - last_status), counts,
+                                booting_for=None if warming is None else now - wall0))
                 last_status, last_status_sim = now, sim.time
             if duration is not None and sim.time >= duration - 0.5 * sim.dt:
                 break
-            if sim.time < target - 1e-9:
-                await asyncio.sleep(0)  # behind: keep stepping, but let I/O in
+            if sim.time < target - sim.dt:  # behind (the advance was capped): let I/O in
+                await asyncio.sleep(0)
                 continue
-            woke.clear()
-            try:
-                await asyncio.wait_for(woke.wait(), TICK_S)
-            except TimeoutError:
-                pass
+            await _sleep_until(loop, woke, min(_wall_of(sim, wall0, speed, duration),
+                                               last_status + STATUS_PERIOD_S))
         return RunSummary(sim.time, loop.time() - wall0, counts["rx"], counts["tx"],
-                          counts["mocap"])
+                          counts["mocap"], ready_after)
     finally:
+        relay.cancel()
         for t in transports:
             t.close()
         if mocap_t is not None:
             mocap_t.close()
 
 
-def status_line(sim: Simulator, rate: float, counts: dict) -> str:
+def _wall_of(sim: Simulator, wall0: float, speed: float, duration: float | None) -> float:
+    """The wall time at which the simulator next has something to do (its next timer, or the
+    end of the run), one physics step later: what is due at t happens in the step from t."""
+    due = sim.next_timer()
+    if duration is not None:
+        due = min(due, duration)
+    return math.inf if math.isinf(due) else wall0 + (max(due, sim.time) + sim.dt) / speed
+
+
+async def _sleep_until(loop, woke: asyncio.Event, when: float) -> None:
+    """Until the loop's clock reaches ``when`` or ``woke`` is set (a datagram, stop, ready)."""
+    if woke.is_set():
+        woke.clear()
+        return
+    handle = loop.call_at(when, woke.set)
+    try:
+        await woke.wait()
+    finally:
+        handle.cancel()
+        woke.clear()
+
+
+def status_line(sim: Simulator, rate: float, counts: dict,
+                booting_for: float | None = None) -> str:
     ap, p = sim.autopilot, sim.state.pos_ned
-    fs = " FAILSAFE" if ap.failsafe else ""
-    return (f"sitl t={sim.time:8.2f}s x{rate:4.1f} {ap.mode.px4_name:<12} "
-            f"{'ARMED' if ap.armed else 'disarmed'}{fs} pos_ned=({p[0]:+6.2f},{p[1]:+6.2f},"
-            f"{p[2]:+6.2f}) links={len(sim.endpoint.links)} rx={counts['rx']} tx={counts['tx']}"
-            f" mocap={counts['mocap']} collisions={sim.collisions.count}")
+    if booting_for is not None:
+        state = f"BOOT compiling kernels ({booting_for:.0f} s)"
+    else:
+        state = ("ARMED" if ap.armed else "disarmed") + (" FAILSAFE" if ap.failsafe else "")
+    ev = sim.endpoint.vision
+    refused = f" ev_refused={ev.refused_total}" if ev.refused else ""
+    return (f"sitl t={sim.time:8.2f}s x{rate:4.1f} {ap.mode.px4_name:<12} {state} "
+            f"pos_ned=({p[0]:+6.2f},{p[1]:+6.2f},{p[2]:+6.2f}) links={len(sim.endpoint.links)}"
+            f" rx={counts['rx']} tx={counts['tx']} mocap={counts['mocap']} ev={ev.valid}{refused}"
+            f" collisions={sim.collisions.count}")

@@ -86,7 +86,7 @@ def _run(args) -> int:
                         mocap=mocap_cfg, wind=wind, seed=args.seed)
     except (UrlError, WorldError, MavlinkError, VehicleParamsError, ValueError) as exc:
         return fail(str(exc))
-    sim.warm_up()  # numba kernels compiled before the banner: no stalls once the loop runs
+    # No warm-up here: run_sitl puts the vehicle on the link first and compiles behind it.
     print(f"tacguide sitl: world {world.name}, vehicle {args.vehicle}, MAVLink "
           f"{', '.join(map(str, links))}" + (f", mocap {mocap}" if mocap else "") +
           f", speed x{args.speed:g}" + (", signed" if signing else ""), flush=True)
@@ -94,8 +94,11 @@ def _run(args) -> int:
         summary = asyncio.run(_serve(sim, links, mocap, args.speed, args.duration))
     except UrlError as exc:
         return fail(str(exc))
+    ev = sim.endpoint.vision
+    refused = ", ".join(f"{k} {n}" for k, n in sorted(ev.refused.items())) or "none"
     print(f"tacguide sitl: stopped at t={summary.sim_time:.2f} s (wall {summary.wall_time:.2f} s,"
-          f" rx {summary.received}, tx {summary.sent}, mocap {summary.mocap_sent})", flush=True)
+          f" rx {summary.received}, tx {summary.sent}, mocap {summary.mocap_sent}, external "
+          f"vision {ev.valid} (refused: {refused}))", flush=True)
     return 0
 
 
