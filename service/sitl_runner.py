@@ -29,11 +29,10 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from sitl.simulator import Simulator
+from sitl.simulator import BOOT_REASON, Simulator, VehicleParts
 
 MAX_ADVANCE_S = 0.05  # sim seconds advanced per turn at most, so I/O stays responsive
 STATUS_PERIOD_S = 1.0  # wall seconds between status lines
-BOOT_REASON = "still starting (compiling kernels)"  # one STATUSTEXT with "Arming denied: "
 
 
 class UrlError(ValueError):
@@ -105,17 +104,17 @@ class RunSummary:
     ready_after: float | None = None  # wall s from the loop's start to STANDBY (None: never)
 
 
-def _warm_up_in_thread(sim: Simulator, wake: Callable[[], None]) -> concurrent.futures.Future:
-    """``sim.warm_up()`` in a daemon thread (a SIGTERM mid-compile need not wait for it);
-    ``wake`` is called when it ends. Numba's compiler holds the GIL but Python hands it over
-    every switch interval (5 ms), so the loop thread keeps its 1 Hz heartbeat (measured:
-    benchmarks/bench_sitl_live.py, max heartbeat gap during a cold compile)."""
+def _prepare_in_thread(sim: Simulator, wake: Callable[[], None]) -> concurrent.futures.Future:
+    """The simulator's slow half (a deferred vehicle: ``prepare_vehicle``, else ``warm_up``)
+    in a daemon thread (a SIGTERM mid-compile need not wait for it); resolves to the parts to
+    attach (or None); ``wake`` is called when it ends. Numba's compiler holds the GIL but
+    Python hands it over every switch interval (5 ms), so the loop thread keeps its 1 Hz
+    heartbeat (measured: benchmarks/bench_sitl_live.py, max heartbeat gap while compiling)."""
     done: concurrent.futures.Future = concurrent.futures.Future()
 
     def work() -> None:
         try:
-            sim.warm_up()
-            done.set_result(None)
+            done.set_result(sim.prepare_vehicle() if sim.physics is None else sim.warm_up())
         except BaseException as exc:  # re-raised in the loop
             done.set_exception(exc)
         wake()
@@ -184,8 +183,9 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
         wall0 = loop.time()
         ready_after = 0.0 if sim.warmed else None
         if not sim.warmed:
-            sim.hold_boot(BOOT_REASON)
-            warming = _warm_up_in_thread(sim, wake_threadsafe)
+            if not sim.booting:
+                sim.hold_boot(BOOT_REASON)
+            warming = _prepare_in_thread(sim, wake_threadsafe)
             say("tacguide sitl: starting: on the link (MAV_STATE_BOOT), compiling the flight "
                 "kernels (numba; ~20 s on a cold cache, ~1 s warm); arming refused until ready")
         last_status, last_status_sim = wall0, sim.time
@@ -199,9 +199,9 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
                 sim.receive_mavlink(data, peer)
             counts["rx"] += len(batch)
             if warming is not None and warming.done():
-                warming.result()  # a failed compile ends the run with its error
+                parts: VehicleParts | None = warming.result()  # a failure ends the run with it
                 warming, ready_after = None, loop.time() - wall0
-                sim.end_boot(f"Ready: flight kernels compiled in {ready_after:.1f} s")
+                sim.end_boot(f"Ready: flight kernels compiled in {ready_after:.1f} s", parts)
                 say(f"tacguide sitl: ready after {ready_after:.1f} s (kernels compiled)")
             for data, (index, addr) in sim.mavlink_datagrams():
                 transports[index].sendto(data, addr)
@@ -266,4 +266,4 @@ def status_line(sim: Simulator, rate: float, counts: dict,
     return (f"sitl t={sim.time:8.2f}s x{rate:4.1f} {ap.mode.px4_name:<12} {state} "
             f"pos_ned=({p[0]:+6.2f},{p[1]:+6.2f},{p[2]:+6.2f}) links={len(sim.endpoint.links)}"
             f" rx={counts['rx']} tx={counts['tx']} mocap={counts['mocap']} ev={ev.valid}{refused}"
-            f" collisions={sim.collisions.count}")
+            f" collisions={sim.collision_count}")

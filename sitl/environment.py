@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from sitl.attitude import euler_from_quat, quat_from_euler, sub, to_frd
+from sitl.floor import floor_height  # noqa: F401  (here with the rest of the surroundings)
 
 
 class WindError(ValueError):
@@ -130,8 +131,3 @@ def ground_contact(
             x[3] *= 1.0 - dv / speed
             x[4] *= 1.0 - dv / speed
     return True
-
-
-def floor_height(world) -> float:
-    """The floor's z (NED, m): the world's bounds' max z, or 0 without a world."""
-    return 0.0 if world is None else float(world.bounds.max[2])

@@ -65,8 +65,7 @@ def _run(args) -> int:
     from protocol.mavlink import MavlinkError, load_signing_key
     from service.sitl_runner import UrlError, parse_udp_url, resolve
     from sitl.endpoint import SigningSetup
-    from sitl.params import VehicleParamsError
-    from sitl.simulator import Simulator
+    from sitl.simulator import Simulator  # its link half: numba loads later, behind the link
 
     if not args.speed > 0:
         return fail(f"--speed {args.speed}: expected a number > 0")
@@ -83,8 +82,8 @@ def _run(args) -> int:
             signing = SigningSetup(load_signing_key(args.signing_key), time.time())
         link_faults, mocap_cfg, wind = _faults(args)
         sim = Simulator(world, vehicle=args.vehicle, signing=signing, link_faults=link_faults,
-                        mocap=mocap_cfg, wind=wind, seed=args.seed)
-    except (UrlError, WorldError, MavlinkError, VehicleParamsError, ValueError) as exc:
+                        mocap=mocap_cfg, wind=wind, seed=args.seed, defer_vehicle=True)
+    except (UrlError, WorldError, MavlinkError, ValueError) as exc:
         return fail(str(exc))
     # No warm-up here: run_sitl puts the vehicle on the link first and compiles behind it.
     print(f"tacguide sitl: world {world.name}, vehicle {args.vehicle}, MAVLink "
@@ -94,6 +93,12 @@ def _run(args) -> int:
         summary = asyncio.run(_serve(sim, links, mocap, args.speed, args.duration))
     except UrlError as exc:
         return fail(str(exc))
+    except ValueError as exc:  # the airframe is loaded behind the link: its errors come here
+        from sitl.params import VehicleParamsError
+
+        if isinstance(exc, VehicleParamsError):
+            return fail(str(exc))
+        raise
     ev = sim.endpoint.vision
     refused = ", ".join(f"{k} {n}" for k, n in sorted(ev.refused.items())) or "none"
     print(f"tacguide sitl: stopped at t={summary.sim_time:.2f} s (wall {summary.wall_time:.2f} s,"
@@ -106,7 +111,6 @@ def _faults(args):
     """The fault options as the simulator's configuration; ValueError names the option."""
     import numpy as np
 
-    from sitl.environment import Wind
     from sitl.faults import FaultConfig
     from sitl.mocap import MocapConfig
 
@@ -131,6 +135,8 @@ def _faults(args):
         raise ValueError(f"--gust {args.gust}: expected a standard deviation >= 0 in m/s")
     wind = None
     if np.any(steady != 0) or args.gust > 0:
+        from sitl.environment import Wind  # numba kernels: imported only when there is wind
+
         wind = Wind(steady_ned=steady, gust_std=np.full(3, args.gust), seed=args.seed)
     return (None if link.perfect else link), mocap, wind
 

@@ -36,7 +36,7 @@ def _free_udp_port() -> int:
 
 
 def _wait_for_banner(proc: subprocess.Popen, timeout: float) -> None:
-    """Block until the SITL prints its banner line (bounded by ``timeout`` seconds)."""
+    """Block until the SITL says it is ready (kernels compiled; bounded by ``timeout`` s)."""
     import selectors
     import time
 
@@ -46,11 +46,11 @@ def _wait_for_banner(proc: subprocess.Popen, timeout: float) -> None:
         while time.monotonic() < deadline:
             if sel.select(timeout=0.5):
                 line = proc.stdout.readline()
-                if line.startswith("tacguide sitl: world"):
+                if line.startswith("tacguide sitl: ready"):
                     return
                 if not line and proc.poll() is not None:
                     pytest.fail(f"the SITL exited with {proc.returncode} before starting")
-    pytest.fail("the SITL printed no banner in time")
+    pytest.fail("the SITL did not say it was ready in time")
 
 
 async def _until(read, accept, timeout: float, what: str):
@@ -104,7 +104,7 @@ def test_mavsdk_flies_the_sitl_like_a_px4_vehicle():
          f"udpout:127.0.0.1:{port}", "--speed", "2"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        _wait_for_banner(sitl, timeout=120)  # kernels compiled, the loop is about to start
+        _wait_for_banner(sitl, timeout=120)  # on the link at once; armable once compiled
         asyncio.run(asyncio.wait_for(_fly(port), 90))
     finally:
         sitl.terminate()

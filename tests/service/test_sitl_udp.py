@@ -1,8 +1,10 @@
 """The SITL over real UDP on 127.0.0.1, with pymavlink's mavutil as the ground station.
 
-The vehicle runs in a background thread under the asyncio runner at --speed; the client is
+The flight runs the vehicle as its own process (``tacguide sitl``) at real time, so that a
+stall of this process (the client) shorter than COM_OF_LOSS_T cannot trip the offboard-loss
+failsafe; the signing test runs the asyncio runner in a background thread. The client is
 blocking pymavlink, connected the way a ground station or SDK connects to PX4 SITL. Every
-wait is bounded; every socket is closed at the end.
+wait is bounded; every socket and process is closed at the end.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import math
 import os
+import selectors
 import signal
 import socket
 import subprocess
@@ -29,6 +32,7 @@ from protocol.px4_modes import decode_custom_mode  # noqa: E402
 from protocol.vicon import decode_frame, object_to_pose  # noqa: E402
 from service.cli import main as cli_main  # noqa: E402
 from service.sitl_runner import UdpUrl, run_sitl  # noqa: E402
+from sitl.params_store import ParamStore  # noqa: E402
 from sitl.simulator import Simulator  # noqa: E402
 
 mavutil.set_dialect("common")
@@ -42,6 +46,34 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def read_line(proc: subprocess.Popen, accept, timeout: float, what: str) -> str:
+    """The first line of ``proc``'s stdout that ``accept``s, within ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    with selectors.DefaultSelector() as sel:
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        while time.monotonic() < deadline:
+            if sel.select(timeout=min(0.5, max(0.0, deadline - time.monotonic()))):
+                line = proc.stdout.readline()
+                if accept(line):
+                    return line
+                if not line and proc.poll() is not None:
+                    raise AssertionError(f"the SITL exited ({proc.returncode}) before {what}")
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def stop_process(proc: subprocess.Popen) -> tuple[str, str]:
+    """SIGTERM, then the rest of its output (bounded); killed if it does not stop."""
+    if proc.stdout.closed:  # stopped and read already
+        return "", ""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate(timeout=10)
 
 
 def drain(sock: socket.socket) -> list[bytes]:
@@ -162,29 +194,35 @@ class Client:
 
 @pytest.fixture
 def rig():
+    """``tacguide sitl`` as a process at speed 1: a udpout link to ``gcs``, a udpin link for
+    ``second``, the Vicon stream to ``mocap_rx``; yields once the vehicle is ready."""
     gcs = Client("udpin:127.0.0.1:0")
     gcs_port = gcs.conn.port.getsockname()[1]
     vehicle_in_port = free_udp_port()
     mocap_rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     mocap_rx.bind(("127.0.0.1", 0))
     mocap_rx.settimeout(2.0)
-    sim = Simulator(load_world("lwall_cage"), seed=3)
-    links = [UdpUrl("udpout", "127.0.0.1", gcs_port), UdpUrl("udpin", "127.0.0.1", vehicle_in_port)]
-    mocap = UdpUrl("udpout", "127.0.0.1", mocap_rx.getsockname()[1])
-    runner = BackgroundSitl(sim, links, mocap)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "sitl", "--world", "lwall_cage", "--seed", "3",
+         "--mavlink", f"udpout:127.0.0.1:{gcs_port}", "--mavlink",
+         f"udpin:127.0.0.1:{vehicle_in_port}", "--mocap",
+         f"udpout:127.0.0.1:{mocap_rx.getsockname()[1]}", "--speed", "1"],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     second = Client(f"udpout:127.0.0.1:{vehicle_in_port}")
     try:
-        yield gcs, second, mocap_rx, sim
+        read_line(proc, lambda line: line.startswith("tacguide sitl: ready"), 120.0,
+                  "the SITL to be ready (kernels compiled)")
+        yield gcs, second, mocap_rx, proc
     finally:
         gcs.close()
         second.close()
         mocap_rx.close()
-        runner.close()
+        stop_process(proc)
 
 
 @pytest.mark.network
 def test_fly_offboard_over_udp_and_see_the_failsafe(rig):
-    gcs, second, mocap_rx, sim = rig
+    gcs, second, mocap_rx, proc = rig
     hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT", 5.0, "a heartbeat")
     assert (hb.get_srcSystem(), hb.get_srcComponent()) == (1, 1)
     assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4)
@@ -199,9 +237,9 @@ def test_fly_offboard_over_udp_and_see_the_failsafe(rig):
              m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK, 5.0, "armable")
     assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
     assert gcs.command(M.MAV_CMD_NAV_TAKEOFF).result == M.MAV_RESULT_ACCEPTED
-    hold_alt = sim.params.get("MIS_TAKEOFF_ALT")
+    hold_alt = ParamStore().get("MIS_TAKEOFF_ALT")  # the default the process runs with
     gcs.wait(lambda m: m.get_type() == "HEARTBEAT" and gcs.mode(m) == HOLD and
-             m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, 10.0, "Hold after takeoff")
+             m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED, 20.0, "Hold after takeoff")
     assert gcs.local_position()[2] == pytest.approx(-hold_alt, abs=0.3)
 
     # Stream first, then ask for OFFBOARD; confirm from the heartbeat, not the ack.
@@ -216,7 +254,7 @@ def test_fly_offboard_over_udp_and_see_the_failsafe(rig):
                 "OFFBOARD on the udpin link", also=[gcs])
     gcs.wait(lambda m: m.get_type() == "LOCAL_POSITION_NED" and
              np.linalg.norm([m.x - target[0], m.y - target[1], m.z - target[2]]) < 0.15,
-             8.0, "the position to converge")
+             20.0, "the position to converge")
 
     # The Vicon stream: decode a datagram and compare with the vehicle's own position.
     stale = [decode_frame(d) for d in drain(mocap_rx)]  # queued since boot (buffer-limited)
@@ -225,7 +263,7 @@ def test_fly_offboard_over_udp_and_see_the_failsafe(rig):
     numbers = [f.frame_number for f in stale + fresh]
     assert numbers == sorted(numbers) and len(set(numbers)) == len(numbers)
     frame = fresh[-1]
-    pos_ned, q = object_to_pose(frame.objects[0], sim.world.mocap)
+    pos_ned, q = object_to_pose(frame.objects[0], load_world("lwall_cage").mocap)
     np.testing.assert_allclose(pos_ned, target, atol=0.3)
     assert abs(np.linalg.norm(q) - 1) < 1e-9
 
@@ -236,7 +274,9 @@ def test_fly_offboard_over_udp_and_see_the_failsafe(rig):
         hb = gcs.wait(lambda m: m.get_type() == "HEARTBEAT", 2.0, "a heartbeat")
     assert hb.system_status == M.MAV_STATE_CRITICAL
     gcs.wait(lambda m: any("Failsafe" in t for t in gcs.texts), 3.0, "the failsafe STATUSTEXT")
-    assert sim.collisions.count == 0
+    assert not any("Collision" in t for t in gcs.texts)  # every hit is told (sitl.simulator)
+    out, _ = stop_process(proc)
+    assert proc.returncode == 0 and "collisions=0" in out.splitlines()[-2]
 
 
 def test_cli_help_lists_the_options(capsys):
@@ -287,7 +327,7 @@ def test_cli_subprocess_runs_for_its_duration_and_stops_on_sigterm(tmp_path):
     proc = subprocess.Popen(base, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
-        first = proc.stdout.readline()  # the banner: the loop is about to start
+        first = read_line(proc, lambda line: True, 60.0, "the banner")
         assert "tacguide sitl: world lwall_cage" in first and "signed" in first
         time.sleep(0.5)
         proc.send_signal(signal.SIGTERM)
