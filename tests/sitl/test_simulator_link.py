@@ -3,6 +3,7 @@ vision counted, the clock a companion can synchronise to, and the offboard-loss 
 on the real physics."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -198,3 +199,37 @@ def test_offboard_loss_lands_below_where_the_stream_stopped_and_disarms():
     assert "Landing complete" in c.texts()
     np.testing.assert_allclose(sim.state.pos_ned[:2], lost_pos[:2], atol=0.1)
     assert sim.collisions.count == 0
+
+
+def test_a_deferred_vehicle_is_on_the_link_without_numba_then_flies_once_attached():
+    """The link half imports no kernel module (a fresh interpreter proves it); in process, the
+    deferred vehicle heartbeats BOOT at its start position, then flies once attached."""
+    import subprocess
+    import sys
+
+    probe = ("import sys; from common.world import load_world; from sitl.simulator import "
+             "Simulator; s = Simulator(load_world('lwall_cage'), defer_vehicle=True); "
+             "s.add_mavlink_peer('p'); s.advance(1.0); assert s.mavlink_datagrams() is not None; "
+             "print(sorted(m for m in ('numba', 'scipy', 'sitl.physics') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=60, cwd=Path(__file__).resolve().parents[2])
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+
+    sim = Simulator(load_world("lwall_cage"), mocap=None, defer_vehicle=True)
+    c = Companion(sim)
+    hb = heartbeats(c.run(1.5))
+    assert hb and all(h.system_status == M.MAV_STATE_BOOT for h in hb)
+    pos = [m for _, m in c.inbox if m.get_type() == "LOCAL_POSITION_NED"][-1]
+    np.testing.assert_allclose([pos.x, pos.y, pos.z], [1.5, 3.0, 0.0])  # the floor below start
+    assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    sim.end_boot("Ready", sim.prepare_vehicle())
+    assert sim.warmed and sim.physics.time == pytest.approx(sim.time)
+    assert sim.params.get("MPC_THR_HOVER") == pytest.approx(
+        min(0.9, max(0.1, sim.vehicle.hover_thrust_fraction)))  # from the airframe, as built
+    assert c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert c.command(M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_ACCEPTED
+    c.run(8.0)
+    alt = sim.params.get("MIS_TAKEOFF_ALT")
+    assert sim.autopilot.mode == FlightMode.HOLD
+    np.testing.assert_allclose(sim.state.pos_ned, [1.5, 3.0, -alt], atol=0.1)
