@@ -188,7 +188,7 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
             warming = _prepare_in_thread(sim, wake_threadsafe)
             say("tacguide sitl: starting: on the link (MAV_STATE_BOOT), compiling the flight "
                 "kernels (numba; ~20 s on a cold cache, ~1 s warm); arming refused until ready")
-        last_status, last_status_sim = wall0, sim.time
+        last_status, last_status_sim, last_ev = wall0, sim.time, 0
         while not stop.is_set():
             target = (loop.time() - wall0) * speed
             if duration is not None:
@@ -212,9 +212,11 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
                     counts["mocap"] += 1
             now = loop.time()
             if now - last_status >= STATUS_PERIOD_S:
+                ev = sim.endpoint.vision.valid
                 say(status_line(sim, (sim.time - last_status_sim) / (now - last_status), counts,
-                                booting_for=None if warming is None else now - wall0))
-                last_status, last_status_sim = now, sim.time
+                                booting_for=None if warming is None else now - wall0,
+                                ev_hz=(ev - last_ev) / max(sim.time - last_status_sim, 1e-9)))
+                last_status, last_status_sim, last_ev = now, sim.time, ev
             if duration is not None and sim.time >= duration - 0.5 * sim.dt:
                 break
             if sim.time < target - sim.dt:  # behind (the advance was capped): let I/O in
@@ -254,16 +256,19 @@ async def _sleep_until(loop, woke: asyncio.Event, when: float) -> None:
         woke.clear()
 
 
-def status_line(sim: Simulator, rate: float, counts: dict,
-                booting_for: float | None = None) -> str:
+def status_line(sim: Simulator, rate: float, counts: dict, booting_for: float | None = None,
+                ev_hz: float = 0.0) -> str:
+    """One line: time, pace, mode, state, position, link counts, external vision (``ev``:
+    valid ODOMETRY so far, ``ev_hz`` per simulated second lately, refusals), collisions."""
     ap, p = sim.autopilot, sim.state.pos_ned
     if booting_for is not None:
         state = f"BOOT compiling kernels ({booting_for:.0f} s)"
     else:
         state = ("ARMED" if ap.armed else "disarmed") + (" FAILSAFE" if ap.failsafe else "")
     ev = sim.endpoint.vision
-    refused = f" ev_refused={ev.refused_total}" if ev.refused else ""
+    vision = f"ev={ev.valid}" + (f" ev_hz={ev_hz:.0f}" if ev.valid else "") + \
+        (f" ev_refused={ev.refused_total}" if ev.refused else "")
     return (f"sitl t={sim.time:8.2f}s x{rate:4.1f} {ap.mode.px4_name:<12} {state} "
             f"pos_ned=({p[0]:+6.2f},{p[1]:+6.2f},{p[2]:+6.2f}) links={len(sim.endpoint.links)}"
-            f" rx={counts['rx']} tx={counts['tx']} mocap={counts['mocap']} ev={ev.valid}{refused}"
+            f" rx={counts['rx']} tx={counts['tx']} mocap={counts['mocap']} {vision}"
             f" collisions={sim.collision_count}")

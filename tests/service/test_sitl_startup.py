@@ -88,6 +88,9 @@ def first_heartbeat(gcs: Gcs, proc: subprocess.Popen, t0: float):
 
 
 def stop(proc: subprocess.Popen) -> str:
+    """SIGTERM (if still running) and its output; a second call returns ""."""
+    if proc.stdout.closed:
+        return ""
     if proc.poll() is None:
         proc.send_signal(signal.SIGTERM)
     try:
@@ -97,36 +100,44 @@ def stop(proc: subprocess.Popen) -> str:
         return proc.communicate(timeout=10)[0]
 
 
-@pytest.mark.network
-@pytest.mark.slow
-def test_cold_start_is_on_the_link_at_once_refuses_arming_then_becomes_ready(tmp_path):
+@pytest.fixture
+def cold_sitl(tmp_path):
+    """``tacguide sitl`` on a new, empty numba cache: (gcs, proc, t0 = just before the spawn);
+    stopped (SIGTERM, bounded) and its output kept in ``proc.output`` at the end."""
     gcs = Gcs()
     proc, t0 = spawn(gcs, tmp_path / "numba")
     try:
-        after, hb = first_heartbeat(gcs, proc, t0)
-        assert after <= FIRST_HEARTBEAT_S, f"first heartbeat {after:.2f} s after the start"
-        assert hb.system_status == M.MAV_STATE_BOOT
-        assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == \
-            M.MAV_RESULT_TEMPORARILY_REJECTED
-        assert any("still starting" in t for t in gcs.texts)
-        beats, ready_at = [t0 + after], None
-        deadline = t0 + READY_TIMEOUT_S
-        while ready_at is None and time.monotonic() < deadline and proc.poll() is None:
-            for at, msg in gcs.receive(0.2):
-                if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
-                    beats.append(at)
-                    if msg.system_status == M.MAV_STATE_STANDBY:
-                        ready_at = at
-                    else:
-                        assert msg.system_status == M.MAV_STATE_BOOT
-        assert ready_at is not None, "never STANDBY"
-        gaps = [b - a for a, b in zip(beats[:-1], beats[1:], strict=True)]
-        assert len(beats) >= 3 and max(gaps) < LINK_LOST_S / 2  # compiling never stalls it
-        assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
-        assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
+        yield gcs, proc, t0
     finally:
-        out = stop(proc)
+        proc.output = stop(proc)
         gcs.close()
+
+
+@pytest.mark.network
+@pytest.mark.slow
+def test_cold_start_is_on_the_link_at_once_refuses_arming_then_becomes_ready(cold_sitl):
+    gcs, proc, t0 = cold_sitl
+    after, hb = first_heartbeat(gcs, proc, t0)
+    assert after <= FIRST_HEARTBEAT_S, f"first heartbeat {after:.2f} s after the start"
+    assert hb.system_status == M.MAV_STATE_BOOT
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert any("still starting" in t for t in gcs.texts)
+    beats, ready_at = [t0 + after], None
+    deadline = t0 + READY_TIMEOUT_S
+    while ready_at is None and time.monotonic() < deadline and proc.poll() is None:
+        for at, msg in gcs.receive(0.2):
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                beats.append(at)
+                if msg.system_status == M.MAV_STATE_STANDBY:
+                    ready_at = at
+                else:
+                    assert msg.system_status == M.MAV_STATE_BOOT
+    assert ready_at is not None, "never STANDBY"
+    gaps = [b - a for a, b in zip(beats[:-1], beats[1:], strict=True)]
+    assert len(beats) >= 3 and max(gaps) < LINK_LOST_S / 2  # compiling never stalls it
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0) == M.MAV_RESULT_ACCEPTED
+    out = stop(proc)
     assert proc.returncode == 0, out
     lines = out.splitlines()
     assert any(line.startswith("tacguide sitl: starting: on the link") for line in lines)
@@ -135,18 +146,14 @@ def test_cold_start_is_on_the_link_at_once_refuses_arming_then_becomes_ready(tmp
 
 
 @pytest.mark.network
-def test_sigterm_while_compiling_exits_at_once(tmp_path):
-    gcs = Gcs()
-    proc, t0 = spawn(gcs, tmp_path / "numba")
-    try:
-        _, hb = first_heartbeat(gcs, proc, t0)
-        assert hb.system_status == M.MAV_STATE_BOOT  # a fresh cache: still compiling
-        proc.send_signal(signal.SIGTERM)
-        stopped = time.monotonic()
-        proc.wait(timeout=10)
-        assert time.monotonic() - stopped < 2.0  # it does not wait for the compile to finish
-    finally:
-        out = stop(proc)
-        gcs.close()
+def test_sigterm_while_compiling_exits_at_once(cold_sitl):
+    gcs, proc, t0 = cold_sitl
+    _, hb = first_heartbeat(gcs, proc, t0)
+    assert hb.system_status == M.MAV_STATE_BOOT  # a fresh cache: still compiling
+    proc.send_signal(signal.SIGTERM)
+    stopped = time.monotonic()
+    proc.wait(timeout=10)
+    assert time.monotonic() - stopped < 2.0  # it does not wait for the compile to finish
+    out = stop(proc)
     assert proc.returncode == 0, out
     assert "stopped at t=" in out

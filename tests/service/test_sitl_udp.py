@@ -434,3 +434,38 @@ def test_cli_link_loss_drops_every_datagram_and_no_loss_delivers_them():
 
     assert heard(["--link-loss", "1"]) == 0
     assert heard([]) > 0
+
+
+@pytest.mark.network
+def test_external_vision_odometry_from_a_companion_is_counted_in_the_status_line():
+    """A companion forwards mocap as ODOMETRY (LOCAL_FRD, BODY_FRD) at 50 Hz over the udpin
+    link: the status line's ev= counts what EKF2 would fuse; MOCAP-typed ones are refused."""
+    from protocol.mavlink import MavlinkCodec
+
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "service.cli", "sitl", "--world", "lwall_cage", "--mavlink",
+         f"udpin:127.0.0.1:{port}"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+    companion = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    codec = MavlinkCodec(1, 197)  # a companion computer on the vehicle's system
+    cov = [math.nan] + [0.0] * 20
+    try:
+        read_line(proc, lambda line: line.startswith("tacguide sitl: ready"), 120.0, "ready")
+        sent = {M.MAV_ESTIMATOR_TYPE_VISION: 100, M.MAV_ESTIMATOR_TYPE_MOCAP: 10}
+        for estimator, n in sent.items():
+            for k in range(n):
+                msg = codec.mav.odometry_encode(k * 20_000, M.MAV_FRAME_LOCAL_FRD,
+                                                M.MAV_FRAME_BODY_FRD, 1.5, 3.0, 0.0,
+                                                [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0, 0.0,
+                                                0.0, cov, cov, 0, estimator, 100)
+                companion.sendto(codec.pack(msg), ("127.0.0.1", port))
+                time.sleep(0.02)
+        line = read_line(proc, lambda line: " ev=100 " in line, 5.0, "ev=100 in the status")
+        assert "ev_refused=10" in line
+        out, _ = stop_process(proc)
+    finally:
+        companion.close()
+        stop_process(proc)
+    assert proc.returncode == 0
+    assert "external vision 100 (refused: estimator_type 10)" in out
