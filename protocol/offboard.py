@@ -147,7 +147,7 @@ class OffboardSession:
             out.append(self.mav.heartbeat_encode(self.heartbeat_type, M.MAV_AUTOPILOT_INVALID,
                                                  0, 0, M.MAV_STATE_ACTIVE))  # fmt: skip
         if self.phase not in (OffboardPhase.NO_VEHICLE, OffboardPhase.LOST) and \
-                now - self._last_heartbeat > self.heartbeat_timeout:  # fmt: skip
+                now - self._last_heartbeat >= self.heartbeat_timeout:  # fmt: skip
             self._to(OffboardPhase.LOST, now,
                      f"no heartbeat for {now - self._last_heartbeat:.1f} s")  # fmt: skip
             return out

@@ -71,6 +71,41 @@ class SitlFlight(FlightOutcome):
         }  # fmt: skip
 
 
+class SimulatedLink:
+    """The daemon's core and the simulator on one simulated clock: datagrams both ways through
+    the real codecs, the core's timers fired when due. ``cut_vehicle`` / ``cut_companion``
+    (set and clear them mid-flight) drop every datagram in that direction; ``cut_mocap`` the
+    Vicon stream: the faults the failsafes are for."""
+
+    PEER = "companion"
+
+    def __init__(self, sim: Simulator, core: DaemonCore):
+        self.sim, self.core = sim, core
+        sim.add_mavlink_peer(self.PEER)
+        self.cut_vehicle = self.cut_companion = self.cut_mocap = False
+        self.sent: list[tuple[float, bytes]] = []  # (time, datagram) the core sent
+
+    def advance(self, until: float) -> None:
+        sim, core = self.sim, self.core
+        while sim.time < until - 1e-9:
+            # the physics advances in whole steps: never ask for less than one
+            sim.advance(min(max(until, sim.time + sim.dt), sim.time + STEP_S,
+                            max(core.next_timer(), sim.time + sim.dt)))
+            for data, _ in sim.mavlink_datagrams():
+                if not self.cut_vehicle:
+                    core.receive_mavlink(data, sim.time)
+            if sim.mocap is not None:
+                for data in sim.mocap_datagrams():
+                    if not self.cut_mocap:
+                        core.receive_mocap(data, sim.time)
+            if core.next_timer() <= sim.time + 1e-9:
+                core.on_timer(sim.time)
+            for data in core.datagrams_to_send():
+                self.sent.append((sim.time, data))
+                if not self.cut_companion:
+                    sim.receive_mavlink(data, self.PEER)
+
+
 def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
              vehicle: str = "f450", max_time: float = 20.0, hold_time: float = 1.0,
              wind=None, link_faults=None, seed: int = 0, predict: bool = True,
@@ -94,8 +129,7 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
     start = world.start
     if start is None:
         raise FlightError(f"world {world.name!r} has no start to take off to")
-    use_mocap = pose_source == "mocap"
-    mocap = (mocap or MocapConfig()) if use_mocap else None
+    mocap = (mocap or MocapConfig()) if pose_source == "mocap" else None
     sim = Simulator(world, vehicle=vehicle, mocap=mocap, wind=wind, link_faults=link_faults,
                     seed=seed, yaw0=yaw0)
     cfg = flight_config(world, [(start, 0.0), (goal_ned, 0.0)], pose_source, mocap,
@@ -103,21 +137,8 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
     omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
                                   collision_radius_m, surface_spacing=0.05)
     core = DaemonCore(cfg, omap, plan_inline=True, settings=settings, predict=predict)
-    peer = "companion"
-    sim.add_mavlink_peer(peer)
-
-    def advance(until: float) -> None:
-        while sim.time < until - 1e-9:
-            sim.advance(min(until, sim.time + STEP_S, max(core.next_timer(), sim.time + 1e-4)))
-            for data, _ in sim.mavlink_datagrams():
-                core.receive_mavlink(data, sim.time)
-            if use_mocap:
-                for data in sim.mocap_datagrams():
-                    core.receive_mocap(data, sim.time)
-            if core.next_timer() <= sim.time + 1e-9:
-                core.on_timer(sim.time)
-            for data in core.datagrams_to_send():
-                sim.receive_mavlink(data, peer)
+    link = SimulatedLink(sim, core)
+    advance = link.advance
 
     deadline = 40.0  # s of simulated time to be flying the goal: link, arming, takeoff
     while not (core.state is State.FLYING and core.mission.index == 1):

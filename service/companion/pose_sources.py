@@ -15,7 +15,8 @@ datagrams (``on_mocap``) with our clock's ``now`` and answers ``latest(now)``: t
                the Tracker's clock, put on ours by the smallest arrival delay seen (the least
                delayed frame sets the offset) plus the configured ``latency``. The fused pose is
                forwarded to the autopilot as external-vision ODOMETRY (frame LOCAL_FRD, child
-               BODY_FRD, estimator MOCAP; shared/reference px4-external-vision.md).
+               BODY_FRD, estimator VISION: PX4 routes MOCAP-typed ODOMETRY to
+               vehicle_mocap_odometry, which EKF2 does not fuse).
 """
 
 from __future__ import annotations
@@ -170,7 +171,7 @@ class ViconPose:
             int(max(fused[-1], 0.0) * 1e6), M.MAV_FRAME_LOCAL_FRD, M.MAV_FRAME_BODY_FRD,
             *(float(v) for v in est.pos_ned), [float(v) for v in est.q_wxyz],
             *(float(v) for v in vel_frd), float("nan"), float("nan"), float("nan"),
-            nan_cov, nan_cov, 0, M.MAV_ESTIMATOR_TYPE_MOCAP, 100)]
+            nan_cov, nan_cov, 0, M.MAV_ESTIMATOR_TYPE_VISION, 100)]
 
 
 POSE_SOURCES = {cls.name: cls for cls in (OdometryPose, ViconPose)}

@@ -14,6 +14,8 @@ from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
 
+from common.vehicle import load_vehicle
+
 
 class ConfigError(ValueError):
     """A configuration that cannot be flown; the message names the key or the file."""
@@ -27,18 +29,21 @@ def _key(*, doc: str, lo: float | None = None, hi: float | None = None,
     return field(default=default, metadata=meta)
 
 
+_F450 = load_vehicle("f450")  # the defaults are the SITL's airframe, from its one file
+
+
 @dataclass(frozen=True)
 class VehicleSection:
     """The vehicle the guidance models (defaults: the SITL's F450, common/vehicles/f450.json)."""
 
-    mass_kg: float = _key(default=1.2, lo=0.01, hi=100.0, doc="kg")
+    mass_kg: float = _key(default=_F450.mass, lo=0.01, hi=100.0, doc="kg")
     inertia_kg_m2: tuple[float, float, float] = _key(
-        default=(0.0123, 0.0123, 0.0224), lo=1e-6, hi=100.0,
+        default=tuple(_F450.principal_inertia), lo=1e-6, hi=100.0,
         doc="principal moments about body x, y, z (FRD), kg m^2")
-    hover_thrust: float = _key(default=0.346, lo=0.05, hi=0.95,
+    hover_thrust: float = _key(default=round(_F450.hover_thrust_fraction, 4), lo=0.05, hi=0.95,
                                doc="fraction of maximum collective thrust that hovers "
                                    "(PX4 MPC_THR_HOVER); attitude setpoints are scaled by it")
-    collision_radius_m: float = _key(default=0.35, lo=0.01, hi=5.0,
+    collision_radius_m: float = _key(default=_F450.collision_radius, lo=0.01, hi=5.0,
                                      doc="the ball that must stay clear of every obstacle, m")
     max_tilt_rad: float = _key(default=0.35, lo=0.05, hi=1.2, doc="rad")
     max_speed_m_s: float = _key(default=2.5, lo=0.1, hi=30.0, doc="each velocity component")
@@ -240,27 +245,47 @@ def with_overrides(cfg: DaemonConfig, **dotted: Any) -> DaemonConfig:
     return cfg
 
 
-def to_toml(cfg) -> str:
-    """The effective configuration as TOML (``--check-config`` prints it)."""
+def to_toml(cfg, comments: bool = False) -> str:
+    """The effective configuration as TOML (``--check-config`` prints it); ``comments``: each
+    table and key preceded by its documentation, range and choices (deploy/tacguide.toml)."""
     out: list[str] = []
 
-    def emit(obj, name: str, header: str) -> None:
+    def doc(f) -> None:
+        m = f.metadata
+        extra = ""
+        if m.get("choices"):
+            extra = f" ({' | '.join(m['choices'])})"
+        elif m.get("lo") is not None:
+            extra = f" ({m['lo']:g} .. {m['hi']:g})"
+        out.append(f"# {m.get('doc', '')}{extra}")
+
+    def emit(obj, name: str, header: str, head_field=None) -> None:
         subs = []
         if header:
-            out.append(f"\n{header}")
+            out.append("")
+            if comments and head_field is not None:
+                doc(head_field)
+            out.append(header)
         for f in fields(obj):
             v = getattr(obj, f.name)
             if is_dataclass(v):
-                subs.append((f"{name}{f.name}", v, False))
-            elif isinstance(v, tuple) and v and is_dataclass(v[0]):
-                subs += [(f"{name}{f.name}", w, True) for w in v]
+                subs.append((f"{name}{f.name}", v, False, f))
+            elif _is_table_array(type(obj), f):
+                subs += [(f"{name}{f.name}", w, True, f) for w in v]  # none: no key at all
             else:
+                if comments:
+                    doc(f)
                 out.append(f"{f.name} = {_toml_value(v)}")
-        for sub, v, array in subs:
-            emit(v, f"{sub}.", f"[[{sub}]]" if array else f"[{sub}]")
+        for sub, v, array, f in subs:
+            emit(v, f"{sub}.", f"[[{sub}]]" if array else f"[{sub}]", f)
 
     emit(cfg, "", "")
     return "\n".join(out).strip() + "\n"
+
+
+def _is_table_array(cls, f) -> bool:
+    args = get_args(_resolve(cls, f))
+    return get_origin(_resolve(cls, f)) is tuple and len(args) == 2 and is_dataclass(args[0])
 
 
 def _toml_value(v) -> str:
@@ -271,3 +296,27 @@ def _toml_value(v) -> str:
     if isinstance(v, tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return repr(v)
+
+
+DEPLOY_HEADER = """\
+# tacguide run: the guidance daemon's configuration (TOML). Every key with its unit, range and
+# default: this file is the built-in defaults written out (a test keeps it so; regenerate with
+# `python -m service.daemon.config > deploy/tacguide.toml`). Flags override the file; unknown
+# keys are refused with the key named. `tacguide run --check-config` prints the effective one.
+"""
+
+DEPLOY_FOOTER = """
+# Waypoints, flown in order (none by default: --goal N,E,D gives one):
+# [[mission.waypoints]]
+# goal = [7.0, 2.0, -1.0]   # N, E, D in metres
+# hold_s = 2.0              # hold there before the next, s
+"""
+
+
+def deploy_toml() -> str:
+    """deploy/tacguide.toml: the defaults, documented."""
+    return DEPLOY_HEADER + "\n" + to_toml(DaemonConfig(), comments=True) + DEPLOY_FOOTER
+
+
+if __name__ == "__main__":
+    print(deploy_toml(), end="")

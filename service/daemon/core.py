@@ -313,7 +313,7 @@ class DaemonCore:
             self._event(now, "pose_back", after_s=round(now - self._stale_since, 3))
             self._stale_since, self._brake = None, None
             if self.state is State.HOLDING and self.reason.startswith("pose stale"):
-                self._resume(now)
+                self._resume(now, keep_plan=True)
         age = max(now - pose.time, 0.0)
         self.figures["pose_age"].add(age)
         x = state_from_pose(pose.pos_ned, pose.q_wxyz, pose.vel_ned, pose.omega_frd)
@@ -334,12 +334,16 @@ class DaemonCore:
         elif self.state is State.FLYING:
             self._follow(pose, out, now)
 
-    def _resume(self, now: float) -> None:
+    def _resume(self, now: float, keep_plan: bool = False) -> None:
+        """Fly the mission's goal; ``keep_plan``: after a brake, the plan in hand (if it is for
+        this goal) goes on (ReplanPolicy replans if the vehicle strayed from it)."""
         goal = self.mission.goal
         if goal is None:
-            self._to(State.HOLDING, now, "no goal: holding")
+            self._to(State.HOLDING, now, "mission done: holding at the last goal")
             return
-        self.stack.set_goal(goal, now)
+        same = self.stack.goal_ned is not None and np.array_equal(self.stack.goal_ned, goal)
+        if not (keep_plan and same):
+            self.stack.set_goal(goal, now)
         self._to(State.FLYING, now, f"to {np.round(goal, 2).tolist()}")
 
     def _follow(self, pose, out: GuidanceOutput, now: float) -> None:
