@@ -95,8 +95,12 @@ def fly(tmp_path: Path, pose: str) -> None:
         sitl.wait_for(lambda s: "ready" in s, 120.0)
         args = ["run", "--world", "lwall_cage", "--goal", ",".join(map(str, HIDDEN)),
                 "--mavlink", f"udpout:127.0.0.1:{port}", "--log-dir", str(tmp_path)]
-        if pose == "vicon":
-            args += ["--pose", f"vicon:udpin:127.0.0.1:{mocap}"]
+        if pose == "vicon":  # the room frame of the cage's Tracker, as a user configures it
+            room = WORLD.mocap
+            cfg = tmp_path / "vicon.toml"
+            cfg.write_text(f'[pose.vicon]\nroom_axes = "{room.axes}"\n'
+                           f"room_origin_ned = {[float(v) for v in room.origin_ned]}\n")
+            args += ["--pose", f"vicon:udpin:127.0.0.1:{mocap}", "--config", str(cfg)]
         daemon = Proc(args, stderr_to_stdout=False)
 
         def done(line: str) -> bool:
