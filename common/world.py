@@ -13,8 +13,14 @@ Format (every length in metres, NED: x north, y east, z down; the floor is z = 0
       "obstacles": [{"name": "...", "min": [x, y, z], "max": [x, y, z]}, ...],
       "start": [x, y, z],        # optional: where the vehicle starts
       "goals": {"open": [x, y, z], ...},   # optional: named goals
-      "mocap": {"axes": "ENU", "origin_ned": [x, y, z]}   # optional: the mocap room frame
+      "mocap": {"axes": "ENU", "origin_ned": [x, y, z]},  # optional: the mocap room frame
+      "observers": [{"position": [x, y, z], "range": r,   # optional: who may see the vehicle
+                     "fov": {"direction": [x, y, z], "half_angle_deg": a}, "weight": w}]
     }
+
+An observer (``Observer``) has a position, an optional detection range (m), an optional field of
+view (a cone: direction, half angle in degrees, 0 < a <= 180) and a weight (> 0: a suspected
+observer's probability, or its importance).
 
 ``mocap.axes`` names the motion-capture room's axes: "NED" (identity), "ENU"
 ((x, y, z)_NED = (y, x, -z)_ENU), or "YUP" (x east... see ``MOCAP_AXES``); ``origin_ned``
@@ -47,6 +53,7 @@ MOCAP_AXES: dict[str, np.ndarray] = {
 }
 
 _TOP_KEYS = {"name", "description", "bounds", "walls", "obstacles", "start", "goals", "mocap"}
+_TOP_KEYS |= {"observers"}
 
 
 @dataclass(frozen=True)
@@ -97,6 +104,7 @@ class World:
     start: np.ndarray | None = None
     goals: dict[str, np.ndarray] = field(default_factory=dict)
     mocap: MocapFrame = field(default_factory=MocapFrame)
+    observers: tuple[Observer, ...] = ()
 
     def in_bounds(self, p: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """Per point: inside the flight volume shrunk by ``margin``."""
@@ -185,6 +193,7 @@ def parse_world(data: dict, source: str = "<world>") -> World:
         start=start,
         goals=goals,
         mocap=MocapFrame(axes=axes, origin_ned=origin),
+        observers=parse_observers(data.get("observers", []), source),
     )
     for label, p in ([("start", start)] if start is not None else []) + list(goals.items()):
         if not world.in_bounds(p)[0]:
@@ -226,3 +235,110 @@ def shipped_worlds() -> list[str]:
         for p in (resources.files("common") / "worlds").iterdir()
         if p.name.endswith(".json")
     )
+
+
+# ---------------------------------------------------------------- observers
+
+
+class ObserverError(WorldError):
+    """An observer is malformed: a bad position, range, field of view or weight."""
+
+
+@dataclass(frozen=True)
+class Observer:
+    """Someone who may see the vehicle, NED metres.
+
+    position        (3,) where the observer's eye is
+    range           m, detection range (None: unlimited)
+    fov_direction   (3,) unit vector the observer looks along (None: sees all round)
+    fov_half_angle  rad, half angle of the view cone, 0 < a <= pi (with fov_direction)
+    weight          > 0, the observer's probability (a suspected one) or importance
+    name            a label for reports
+    """
+
+    position: np.ndarray
+    range: float | None = None
+    fov_direction: np.ndarray | None = None
+    fov_half_angle: float | None = None
+    weight: float = 1.0
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", _observer_vec("position", self.position))
+        if self.range is not None:
+            object.__setattr__(self, "range", _observer_number("range", self.range, 0.0))
+        if (self.fov_direction is None) != (self.fov_half_angle is None):
+            raise ObserverError("fov: give both a direction and a half angle, or neither")
+        if self.fov_direction is not None:
+            d = _observer_vec("fov.direction", self.fov_direction)
+            n = float(np.linalg.norm(d))
+            if n < 1e-9:
+                raise ObserverError(f"fov.direction: must be a non-zero vector, got {d.tolist()}")
+            object.__setattr__(self, "fov_direction", d / n)
+            a = _observer_number("fov half angle", self.fov_half_angle, 0.0)
+            if a > np.pi + 1e-12:
+                raise ObserverError(f"fov half angle: must be <= 180 deg, got {np.degrees(a):g}")
+            object.__setattr__(self, "fov_half_angle", a)
+        object.__setattr__(self, "weight", _observer_number("weight", self.weight, 0.0))
+
+
+def _observer_vec(what: str, value) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ObserverError(f"observer {what}: expected [x, y, z], got {value!r}") from None
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ObserverError(f"observer {what}: expected three finite numbers, got {value!r}")
+    return arr
+
+
+def _observer_number(what: str, value, above: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ObserverError(f"observer {what}: expected a number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v) or v <= above:
+        raise ObserverError(f"observer {what}: must be a finite number > {above:g}, got {value!r}")
+    return v
+
+
+def parse_observers(raw, source: str = "<world>") -> tuple[Observer, ...]:
+    """The ``observers`` list of a world file; every error names the observer and the key."""
+    if not isinstance(raw, list):
+        raise ObserverError(f"{source}: 'observers' must be a list of objects")
+    out = []
+    for i, obj in enumerate(raw):
+        where = f"{source}: observers[{i}]"
+        if not isinstance(obj, dict):
+            raise ObserverError(f"{where}: expected an object with 'position', got {obj!r}")
+        unknown = set(obj) - {"name", "position", "range", "fov", "weight"}
+        if unknown:
+            raise ObserverError(
+                f"{where}: unknown key(s) {sorted(unknown)}; "
+                "allowed: name, position, range, fov, weight"
+            )
+        if "position" not in obj:
+            raise ObserverError(f"{where}: missing 'position'")
+        fov = obj.get("fov")
+        direction = half = None
+        if fov is not None:
+            if not isinstance(fov, dict) or set(fov) != {"direction", "half_angle_deg"}:
+                raise ObserverError(
+                    f"{where}: 'fov' takes exactly 'direction' and 'half_angle_deg'"
+                )
+            direction = fov["direction"]
+            h = fov["half_angle_deg"]
+            half = np.radians(h) if isinstance(h, (int, float)) and not isinstance(h, bool) else h
+        try:
+            out.append(
+                Observer(
+                    obj["position"],
+                    obj.get("range"),
+                    direction,
+                    half,
+                    obj.get("weight", 1.0),
+                    str(obj.get("name", f"observer{i}")),
+                )
+            )
+        except ObserverError as exc:
+            raise ObserverError(f"{where}: {exc}") from None
+    return tuple(out)
