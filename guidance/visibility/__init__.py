@@ -1,0 +1,38 @@
+"""Cover from observers: line of sight on the voxel grid, a detection rate and exposure.
+
+    from guidance.visibility import Visibility, DetectionModel, trajectory_exposure
+    vis = Visibility.of(omap, world.observers)      # one sweep + ball per observer (memoised)
+    report = trajectory_exposure(vis, DetectionModel(), t, p, reference=(t_sp, p_sp))
+
+Modules: detection.py (the rate model), sweep.py (the compiled propagation sweep), exact.py
+(Amanatides-Woo, the oracle), ball.py (the vehicle's whole body), field.py (fields on a map),
+exposure.py (metrics of a trajectory). Observers are ``common.world.Observer`` (world files
+list them; their validation is there).
+"""
+
+from common.world import Observer
+from guidance.visibility.detection import SEEN, DetectionModel, RangeLaw, seen_by
+from guidance.visibility.exposure import Exposure, exposure, trajectory_exposure
+from guidance.visibility.field import (
+    Visibility,
+    disagreement,
+    exact_field,
+    raw_field,
+    visibility_field,
+)
+
+__all__ = [
+    "SEEN",
+    "DetectionModel",
+    "Exposure",
+    "Observer",
+    "RangeLaw",
+    "Visibility",
+    "disagreement",
+    "exact_field",
+    "exposure",
+    "raw_field",
+    "seen_by",
+    "trajectory_exposure",
+    "visibility_field",
+]

@@ -1,0 +1,124 @@
+"""Exposure of a flown or planned trajectory to observers (the issue 14 metrics).
+
+Input: samples t (N,) s strictly increasing, p (N, 3) NED m, and per sample the detection rate
+lambda (1/s) and whether any observer sees it (detection.py). Sample i stands for the time
+w_i = (t_{i+1} - t_{i-1}) / 2 around it (ends halved: the trapezoid weights, summing to the
+duration) and for the path length l_i, half of each adjacent segment. Then
+
+    time_visible        sum_i w_i [seen_i]                  s, seen by at least one observer
+    fraction_time       time_visible / duration
+    fraction_length     sum_i l_i [seen_i] / length
+    integrated_rate     Lambda = sum_i w_i lambda_i          (trapezoid rule of int lambda dt)
+    p_detect            1 - exp(-Lambda)
+    longest_exposure    the largest sum of w_i over a run of consecutive seen samples, s
+    time_overhead       duration / duration_ref - 1         against a reference (shortest) path
+    length_overhead     length / length_ref - 1
+
+A change of "seen" between two samples is put at their midpoint: each count is within half a
+sample interval per change of the continuous one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from common.world import Observer
+from guidance.errors import InvalidInputError
+from guidance.validate import as_array
+from guidance.visibility.detection import DetectionModel, seen_by
+from guidance.visibility.field import Visibility
+
+
+@dataclass(frozen=True)
+class Exposure:
+    duration: float
+    length: float
+    time_visible: float
+    fraction_time: float
+    fraction_length: float
+    integrated_rate: float
+    p_detect: float
+    longest_exposure: float
+    time_overhead: float | None = None
+    length_overhead: float | None = None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def sample_weights(t, p) -> tuple[np.ndarray, np.ndarray]:
+    """Time weights w (N,) and length weights l (N,) of the samples (see the module doc)."""
+    t = as_array("t", t, (None,))
+    p = as_array("p", p, (len(t), 3))
+    if len(t) < 2:
+        raise InvalidInputError(f"t: need at least 2 samples, got {len(t)}")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        raise InvalidInputError("t: sample times must be strictly increasing")
+    ds = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    w = np.zeros(len(t))
+    w[:-1] += dt / 2
+    w[1:] += dt / 2
+    ell = np.zeros(len(t))
+    ell[:-1] += ds / 2
+    ell[1:] += ds / 2
+    return w, ell
+
+
+def exposure(t, p, rate, seen, reference=None) -> Exposure:
+    """The metrics of samples (t, p) with rate (N,) 1/s and seen (N,) bool; ``reference``
+    (t_ref, p_ref) of the shortest path, for the overheads."""
+    w, ell = sample_weights(t, p)
+    rate = as_array("rate", rate, (len(w),))
+    if np.any(rate < 0):
+        raise InvalidInputError("rate: a detection rate cannot be negative")
+    seen = np.asarray(seen, bool)
+    if seen.shape != w.shape:
+        raise InvalidInputError(f"seen: expected shape {w.shape}, got {seen.shape}")
+    duration, length = float(w.sum()), float(ell.sum())
+    lam = float(w @ rate)
+    longest = run = 0.0
+    for wi, si in zip(w, seen, strict=True):
+        run = run + wi if si else 0.0
+        longest = max(longest, run)
+    t_over = l_over = None
+    if reference is not None:
+        w_ref, l_ref = sample_weights(*reference)
+        t_over = duration / float(w_ref.sum()) - 1.0
+        l_over = length / float(l_ref.sum()) - 1.0 if l_ref.sum() > 0 else None
+    return Exposure(
+        duration=duration,
+        length=length,
+        time_visible=float(w @ seen),
+        fraction_time=float(w @ seen) / duration,
+        fraction_length=float(ell @ seen) / length if length > 0 else float(seen.mean()),
+        integrated_rate=lam,
+        p_detect=float(-np.expm1(-lam)),
+        longest_exposure=float(longest),
+        time_overhead=t_over,
+        length_overhead=l_over,
+    )
+
+
+def trajectory_exposure(
+    vis: Visibility,
+    model: DetectionModel,
+    t,
+    p,
+    reference=None,
+    observers: Sequence[Observer] | None = None,
+) -> Exposure:
+    """``exposure`` with line of sight sampled from the fields ``vis`` (all its observers, or
+    the given subset of them)."""
+    p = as_array("p", p, (None, 3))
+    v = vis.at(p)
+    obs = vis.observers
+    if observers is not None:
+        keep = [obs.index(o) for o in observers]
+        obs, v = tuple(obs[i] for i in keep), v[keep]
+    rate = model.rate(obs, p, v)
+    seen = seen_by(obs, p, v).any(0) if obs else np.zeros(len(p), bool)
+    return exposure(t, p, rate, seen, reference)

@@ -1,0 +1,107 @@
+"""Visibility fields of observers on an ``ObstacleMap``'s voxel grid, and sampling them.
+
+Contents:
+    visibility_field(omap, ob)      sweep (sweep.py) then ball (ball.py, the map's vehicle
+                                    radius): float32 (nx, ny, nz) in [0, 1], kept in the map's
+                                    memo until the map changes
+    exact_field(omap, ob)           the oracle: Amanatides-Woo per voxel centre, from the
+                                    observer's true position, no ball (exact.py)
+    Visibility.at(p)                (K, N) trilinear samples of each observer's field at p
+    Visibility.rate_field(model)    lambda at every voxel centre (1/s), the per-voxel cost a
+                                    planner can sample
+    disagreement(a, b, free)        fraction of free voxels where "seen" (>= SEEN) differs
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from common.world import Observer
+from guidance.errors import InvalidInputError
+from guidance.obstacle_map import Grid, ObstacleMap
+from guidance.validate import as_array
+from guidance.visibility.ball import ball_visibility
+from guidance.visibility.detection import SEEN, DetectionModel
+from guidance.visibility.exact import exact_visibility
+from guidance.visibility.sweep import sweep_visibility
+
+
+def observer_voxel(grid: Grid, observer: Observer) -> tuple[int, int, int]:
+    """The voxel holding the observer; an observer outside the grid is refused."""
+    idx = grid.index(observer.position)
+    if not grid.inside(idx)[0]:
+        raise InvalidInputError(
+            f"observer {observer.name or ''} at {observer.position.tolist()} lies outside the "
+            f"map grid (origin {grid.origin.tolist()}, shape {list(grid.shape)}): the sweep "
+            "needs the observer's voxel"
+        )
+    return tuple(int(v) for v in idx[0])
+
+
+def raw_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
+    """The sweep's field for the vehicle's centre (no ball), float32."""
+    oi, oj, ok = observer_voxel(omap.grid, observer)
+    return sweep_visibility(~omap.occupied, oi, oj, ok)
+
+
+def visibility_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
+    """Line of sight to the vehicle's whole ball (radius ``omap.vehicle_radius``), float32."""
+    key = ("visibility", tuple(observer.position.tolist()), omap.vehicle_radius)
+    return omap.memo(
+        key,
+        lambda: ball_visibility(raw_field(omap, observer), omap.vehicle_radius, omap.resolution),
+    )
+
+
+def exact_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
+    """1 where a voxel centre is in exact line of sight of the observer, else 0 (float32)."""
+    u = (observer.position - omap.grid.origin) / omap.resolution
+    return exact_visibility(omap.occupied, u[0], u[1], u[2])
+
+
+def disagreement(a: np.ndarray, b: np.ndarray, free: np.ndarray) -> float:
+    """Fraction of free voxels where a and b disagree on "seen" (value >= SEEN)."""
+    return float((((a >= SEEN) != (b >= SEEN)) & free).sum() / max(int(free.sum()), 1))
+
+
+@dataclass(frozen=True)
+class Visibility:
+    """Each observer's field on one grid: fields (K, nx, ny, nz) float32 in [0, 1]."""
+
+    grid: Grid
+    observers: tuple[Observer, ...]
+    fields: np.ndarray
+
+    @staticmethod
+    def of(omap: ObstacleMap, observers: Sequence[Observer]) -> Visibility:
+        obs = tuple(observers)
+        for ob in obs:
+            if not isinstance(ob, Observer):
+                raise InvalidInputError(f"observers: expected Observer instances, got {ob!r}")
+        fields = (
+            np.stack([visibility_field(omap, ob) for ob in obs])
+            if obs
+            else np.zeros((0, *omap.grid.shape), np.float32)
+        )
+        return Visibility(omap.grid, obs, fields)
+
+    def at(self, p) -> np.ndarray:
+        """(K, N) line of sight at points p (N, 3), NED m: trilinear between voxel centres
+        (as ``ObstacleMap.distance_at``), nearest voxel beyond the grid's outer centres."""
+        p = as_array("p", p, (None, 3))
+        u = ((p - self.grid.origin) / self.grid.resolution - 0.5).T
+        out = np.empty((len(self.observers), len(p)))
+        for k in range(len(self.observers)):
+            out[k] = ndimage.map_coordinates(self.fields[k], u, order=1, mode="nearest")
+        return np.clip(out, 0.0, 1.0)
+
+    def rate_field(self, model: DetectionModel) -> np.ndarray:
+        """lambda (1/s) at every voxel centre, float64 (nx, ny, nz)."""
+        idx = np.indices(self.grid.shape).reshape(3, -1).T
+        centres = self.grid.centres(idx)
+        v = self.fields.reshape(len(self.observers), -1).astype(float)
+        return model.rate(self.observers, centres, v).reshape(self.grid.shape)
