@@ -1,0 +1,163 @@
+"""Visibility fields: the sweep against the exact traversal, the traversal against dense
+sampling of the segment, the vehicle's ball against sampled points of the ball."""
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from common.world import Box, Observer, World, load_world
+from guidance.errors import InvalidInputError
+from guidance.obstacle_map import ObstacleMap
+from guidance.visibility import (
+    SEEN,
+    Visibility,
+    disagreement,
+    exact_field,
+    raw_field,
+    visibility_field,
+)
+from guidance.visibility.ball import ball_columns, ball_visibility
+from guidance.visibility.exact import points_visible, segment_clear
+
+
+@pytest.fixture(scope="module")
+def lwall():
+    return ObstacleMap.from_world(load_world("lwall_cage"), vehicle_radius=0.25)
+
+
+def random_boxes_map(seed: int) -> ObstacleMap:
+    rng = np.random.default_rng(seed)
+    boxes = []
+    for n in range(12):
+        lo = rng.uniform([0, 0, -3], [11, 5, -1])
+        boxes.append(Box(f"b{n}", lo, np.minimum(lo + rng.uniform(0.2, 1.5, 3), [12, 6, 0])))
+    bounds = Box("bounds", np.array([0, 0, -3.0]), np.array([12, 6, 0.0]))
+    world = World("clutter", bounds, tuple(boxes))
+    return ObstacleMap.from_world(world, vehicle_radius=0.2)
+
+
+@pytest.mark.parametrize(
+    "position", [[2.05, 3.05, -1.05], [6.8, 2.0, -1.0], [10.0, 5.5, -2.5], [7.4, 3.3, -0.4]]
+)
+def test_sweep_agrees_with_the_exact_traversal_on_the_lwall(lwall, position):
+    ob = Observer(position)
+    free = ~lwall.occupied
+    sweep, exact = raw_field(lwall, ob), exact_field(lwall, ob)
+    assert disagreement(sweep, exact, free) <= 0.02
+    # the scene has both shadow and sight, so agreement is not trivial
+    assert 0.05 < (exact[free] >= SEEN).mean() < 0.98 or position[2] > -0.5
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_sweep_agrees_with_the_exact_traversal_in_clutter(seed):
+    omap = random_boxes_map(seed)
+    free = ~omap.occupied
+    rng = np.random.default_rng(100 + seed)
+    for _ in range(2):
+        while True:
+            p = rng.uniform([0.5, 0.5, -2.5], [11.5, 5.5, -0.5])
+            if omap.clearance(p)[0] > 0:
+                break
+        ob = Observer(p)
+        exact = exact_field(omap, ob)
+        assert (exact[free] < SEEN).mean() > 0.05  # some shadow to get right
+        # the sweep smears shadows with distance; thin shadows of small boxes far away suffer
+        # most: measured 1.4-3.3 % here (0.6 % on the L-wall), so this scene gets 4 %
+        assert disagreement(raw_field(omap, ob), exact, free) <= 0.04
+
+
+def test_sweep_sees_everything_in_an_empty_room():
+    omap = ObstacleMap(np.zeros((0, 3)), [0, 0, -2], [4, 3, 0])
+    V = raw_field(omap, Observer([1.0, 2.9, -0.3]))
+    np.testing.assert_allclose(V, 1.0, atol=1e-5)
+
+
+def test_observer_outside_the_grid_is_refused(lwall):
+    with pytest.raises(InvalidInputError, match="outside the map grid"):
+        raw_field(lwall, Observer([20.0, 3.0, -1.0]))
+
+
+def test_traversal_matches_dense_sampling_of_the_segment():
+    rng = np.random.default_rng(7)
+    occ = rng.random((20, 16, 12)) < 0.08
+    hi = np.array(occ.shape, float)
+    for _ in range(150):
+        a, b = rng.uniform(0, hi), rng.uniform(0, hi)
+        s = np.linspace(0, 1, int(np.linalg.norm(b - a) / 1e-3) + 2)[:, None]
+        cells = np.floor(a + s * (b - a)).astype(int)
+        cells = np.minimum(cells, np.array(occ.shape) - 1)
+        own, end = np.floor(a).astype(int), np.floor(b).astype(int)
+        between = ~np.all(cells == own, 1) & ~np.all(cells == end, 1)
+        blocked = occ[cells[between, 0], cells[between, 1], cells[between, 2]].any()
+        assert segment_clear(occ, *a, *b) == (not blocked)
+
+
+def test_traversal_treats_voxels_as_closed_cubes():
+    occ = np.zeros((3, 3, 1), bool)
+    through_edge = (0.5, 0.5, 0.5, 1.5, 1.5, 0.5)  # crosses the edge x = y = 1 exactly
+    assert segment_clear(occ, *through_edge)
+    occ[1, 0, 0] = True  # one voxel touching the edge blocks
+    assert not segment_clear(occ, *through_edge)
+    occ[1, 0, 0], occ[0, 1, 0] = False, True
+    assert not segment_clear(occ, *through_edge)
+
+
+def test_ball_dilation_equals_a_grey_dilation_with_the_same_footprint():
+    V = np.random.default_rng(3).random((17, 13, 11)).astype(np.float32)
+    cols = ball_columns(0.25, 0.1)
+    n = int(np.abs(cols[:, :2]).max())
+    h = int(cols[:, 2].max())
+    foot = np.zeros((2 * n + 1, 2 * n + 1, 2 * h + 1), bool)
+    for dx, dy, hh in cols:
+        foot[dx + n, dy + n, h - hh : h + hh + 1] = True
+    # the footprint is the ball of radius r + half a voxel diagonal
+    off = np.argwhere(foot) - [n, n, h]
+    reach = 2.5 + 0.5 * np.sqrt(3)
+    assert np.all(np.linalg.norm(off, axis=1) <= reach + 1e-9)
+    g = np.arange(-4, 5)
+    all_off = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    assert len(off) == int((np.linalg.norm(all_off, axis=1) <= reach).sum())
+    ref = ndimage.grey_dilation(V, footprint=foot, mode="constant", cval=0.0)
+    np.testing.assert_array_equal(ball_visibility(V, 0.25, 0.1), ref)
+
+
+def sphere_points(n: int) -> np.ndarray:
+    """n points spread on the unit sphere (Fibonacci lattice)."""
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = np.pi * (1 + 5**0.5) * i
+    rho = np.sqrt(1 - z * z)
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], 1)
+
+
+def test_a_ball_is_hidden_only_if_all_of_it_is(lwall):
+    ob = Observer([2.05, 1.05, -1.05])
+    ball, centre = visibility_field(lwall, ob), raw_field(lwall, ob)
+    rng = np.random.default_rng(5)
+    idx = np.argwhere(lwall.distance > lwall.vehicle_radius + 0.1)
+    idx = idx[rng.choice(len(idx), 3000, replace=False)]
+    pts = np.concatenate([sphere_points(64), np.zeros((1, 3))]) * lwall.vehicle_radius
+    u_obs = (ob.position - lwall.grid.origin) / lwall.resolution
+    truth = np.empty(len(idx), bool)
+    for n, c in enumerate(idx):
+        u = (c + 0.5) + pts / lwall.resolution
+        truth[n] = points_visible(lwall.occupied, *u_obs, u).any()
+    called_hidden = ball[idx[:, 0], idx[:, 1], idx[:, 2]] < SEEN
+    centre_hidden = centre[idx[:, 0], idx[:, 1], idx[:, 2]] < SEEN
+    # the centre alone calls many partly seen balls hidden: the test has teeth
+    assert (centre_hidden & truth).sum() > 20
+    # the ball field calls (almost) no partly seen ball hidden
+    assert (called_hidden & truth).sum() <= 0.01 * called_hidden.sum()
+    # and stays useful: most truly hidden balls are still called hidden
+    assert (called_hidden & ~truth).sum() >= 0.8 * (~truth).sum()
+
+
+def test_fields_are_memoised_until_the_map_changes():
+    omap = ObstacleMap(np.zeros((0, 3)), [0, 0, -2], [4, 3, 0])
+    ob = Observer([1.0, 1.0, -1.0])
+    a = Visibility.of(omap, [ob]).fields[0]
+    assert visibility_field(omap, ob) is visibility_field(omap, ob)
+    wall = [[2.0, y, z] for y in np.arange(0, 3, 0.05) for z in np.arange(-2, 0, 0.05)]
+    omap.add_points(np.array(wall))
+    b = Visibility.of(omap, [ob]).fields[0]
+    assert a.min() == 1.0 and b[-1].max() < SEEN  # behind the new wall, hidden
