@@ -44,8 +44,9 @@ def observer_voxel(grid: Grid, observer: Observer) -> tuple[int, int, int]:
 
 def raw_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
     """The sweep's field for the vehicle's centre (no ball), float32."""
-    oi, oj, ok = observer_voxel(omap.grid, observer)
-    return sweep_visibility(~omap.occupied, oi, oj, ok)
+    observer_voxel(omap.grid, observer)
+    u = (observer.position - omap.grid.origin) / omap.resolution
+    return sweep_visibility(~omap.occupied, u[0], u[1], u[2])
 
 
 def visibility_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:

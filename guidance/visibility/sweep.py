@@ -1,26 +1,28 @@
 """Visibility from one observer on a voxel grid by a one-pass propagation sweep (compiled).
 
-Symbols
+Symbols (voxel units: u = (p - origin) / resolution; voxel (i, j, k) has its centre at
+(i, j, k) + 0.5)
     free (nx, ny, nz)   bool, the voxel is not occupied
-    o = (oi, oj, ok)    the observer's voxel (its centre stands for the observer)
+    u = (u0, u1, u2)    the observer's eye, anywhere inside its voxel o = floor(u)
+    D = c - u           a voxel centre's offset from the eye
     V (nx, ny, nz)      float32 visibility in [0, 1]: 1 seen, 0 hidden, between near shadow edges
 
 The rule (Tsai, Cheng, Osher, Burchard, Sapiro 2004, "visibility as a hyperbolic PDE"; Ibrahim
-et al., ICRA 2024, in 3D): space splits into six pyramids by the dominant axis of the offset
-d = (i, j, k) - o. In the +x pyramid (d_x = n >= |d_y|, |d_z|) the segment from voxel (i, j, k)
-to the observer crosses the plane i - 1 at (j - d_y / n, k - d_z / n), between the four voxels
-(i-1, j|j-s_y, k|k-s_z); V there is their bilinear interpolation, and
+et al., ICRA 2024, in 3D): along the voxel's dominant axis a (|D_a| largest), the segment from
+its centre to the eye crosses the plane of centres one step nearer at lateral offsets
+t_b = D_b / |D_a| (|t_b| <= 1) toward the eye, between four voxels of that plane; V there is
+their bilinear interpolation, and
 
-    V[i, j, k] = free[i, j, k] * sum of the four weights (1-a|a)(1-b|b) times V in plane i - 1,
-    a = |d_y| / n, b = |d_z| / n, s = sign(d).
+    V[c] = free[c] * sum over the four of (1 - |t_b| | |t_b|) (1 - |t_c| | |t_c|) V[neighbour].
 
-A voxel depends only on the plane one step nearer the observer, so sweeping the planes
-n = 1, 2, ... away from it computes every voxel once: O(voxels). Where the pyramid slice of the
-plane ends (|d_y| = n), the neighbour beyond it carries weight 1 - a = 0, so each closed pyramid
-is self-contained and ties (|d_x| = |d_y|) get the same value from both pyramids.
+Order. Voxels are swept in Chebyshev shells n = max |c - o| around the eye's voxel: a voxel
+with one axis at |c - o|_a = n (a face of the shell) depends only on shell n - 1; one with two
+or three (an edge or a corner, where the dominant axis is chosen by the true offsets) also on
+faces, resp. edges, of shell n. So each shell does faces, then edges, then corners; every
+voxel is computed once, O(voxels). The 27 voxels around the eye are seen when free (their
+crossings would fall on the eye's own plane, which has no values yet).
 
-Departures. The observer is snapped to its voxel centre (up to half a voxel of error in the
-eye's position); an observer outside the grid is refused (the sweep needs its voxel). The
+Departures. An observer outside the grid is refused (the sweep starts from its voxel). The
 interpolation smears shadow edges with distance: the field is soft there, and "seen" is
 V >= 0.5 (the level set Tsai et al. threshold).
 
@@ -33,40 +35,109 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
-def _sweep_pyramid(V, free, oi, oj, ok, s):
-    """Fill the pyramid along axis 0 of the (possibly transposed) views, direction s = +-1."""
-    nx, ny, nz = V.shape
-    last = nx - 1 - oi if s > 0 else oi
-    for n in range(1, last + 1):
-        i = oi + s * n
-        ip = i - s
-        inv = 1.0 / n
-        j0, j1 = max(0, oj - n), min(ny - 1, oj + n)
-        k0, k1 = max(0, ok - n), min(nz - 1, ok + n)
-        for j in range(j0, j1 + 1):
-            dy = j - oj
-            a = abs(dy) * inv
-            jn = j - 1 if dy > 0 else (j + 1 if dy < 0 else j)
-            for k in range(k0, k1 + 1):
-                if not free[i, j, k]:
-                    V[i, j, k] = 0.0
-                    continue
-                dz = k - ok
-                b = abs(dz) * inv
-                kn = k - 1 if dz > 0 else (k + 1 if dz < 0 else k)
-                V[i, j, k] = (1.0 - a) * ((1.0 - b) * V[ip, j, k] + b * V[ip, j, kn]) + a * (
-                    (1.0 - b) * V[ip, jn, k] + b * V[ip, jn, kn]
-                )
+@njit(cache=True, inline="always")
+def _lateral(D, Da):
+    """(weight, step) of a lateral axis: the crossing lies |D / Da| voxels toward the eye."""
+    t = D / Da
+    if t > 0.0:
+        return min(t, 1.0), 1
+    if t < 0.0:
+        return min(-t, 1.0), -1
+    return 0.0, 0
+
+
+@njit(cache=True, inline="always")
+def _cell(V, free, i, j, k, a, u0, u1, u2):
+    """V at voxel (i, j, k) from the plane one step nearer the eye along axis a."""
+    if not free[i, j, k]:
+        V[i, j, k] = 0.0
+        return
+    D0, D1, D2 = i + 0.5 - u0, j + 0.5 - u1, k + 0.5 - u2
+    if a == 0:
+        wb, sb = _lateral(D1, abs(D0))
+        wc, sc = _lateral(D2, abs(D0))
+        p = i - (1 if D0 > 0 else -1)
+        lo = (1 - wc) * V[p, j, k] + wc * V[p, j, k - sc]
+        hi = (1 - wc) * V[p, j - sb, k] + wc * V[p, j - sb, k - sc]
+    elif a == 1:
+        wb, sb = _lateral(D0, abs(D1))
+        wc, sc = _lateral(D2, abs(D1))
+        p = j - (1 if D1 > 0 else -1)
+        lo = (1 - wc) * V[i, p, k] + wc * V[i, p, k - sc]
+        hi = (1 - wc) * V[i - sb, p, k] + wc * V[i - sb, p, k - sc]
+    else:
+        wb, sb = _lateral(D0, abs(D2))
+        wc, sc = _lateral(D1, abs(D2))
+        p = k - (1 if D2 > 0 else -1)
+        lo = (1 - wc) * V[i, j, p] + wc * V[i, j - sc, p]
+        hi = (1 - wc) * V[i - sb, j, p] + wc * V[i - sb, j - sc, p]
+    V[i, j, k] = (1 - wb) * lo + wb * hi
+
+
+@njit(cache=True, inline="always")
+def _dominant(i, j, k, u0, u1, u2, t0, t1, t2):
+    """Among the tied axes (t0, t1, t2), the one with the largest true offset."""
+    best, a = -1.0, 0
+    if t0 and abs(i + 0.5 - u0) > best:
+        best, a = abs(i + 0.5 - u0), 0
+    if t1 and abs(j + 0.5 - u1) > best:
+        best, a = abs(j + 0.5 - u1), 1
+    if t2 and abs(k + 0.5 - u2) > best:
+        a = 2
+    return a
 
 
 @njit(cache=True)
-def sweep_visibility(free, oi, oj, ok):
-    """V (float32, shape of ``free``) seen from voxel (oi, oj, ok), which must be in the grid."""
+def sweep_visibility(free, u0, u1, u2):
+    """V (float32, shape of ``free``) seen from the eye u (voxel units), inside the grid."""
+    nx, ny, nz = free.shape
+    oi, oj, ok = int(np.floor(u0)), int(np.floor(u1)), int(np.floor(u2))
     V = np.zeros(free.shape, dtype=np.float32)
+    for i in range(max(oi - 1, 0), min(oi + 2, nx)):
+        for j in range(max(oj - 1, 0), min(oj + 2, ny)):
+            for k in range(max(ok - 1, 0), min(ok + 2, nz)):
+                V[i, j, k] = 1.0 if free[i, j, k] else 0.0
     V[oi, oj, ok] = 1.0
-    for s in (1, -1):
-        _sweep_pyramid(V, free, oi, oj, ok, s)
-        _sweep_pyramid(V.transpose(1, 0, 2), free.transpose(1, 0, 2), oj, oi, ok, s)
-        _sweep_pyramid(V.transpose(2, 0, 1), free.transpose(2, 0, 1), ok, oi, oj, s)
+    last = max(oi, nx - 1 - oi, oj, ny - 1 - oj, ok, nz - 1 - ok)
+    for n in range(2, last + 1):
+        i0, i1 = max(oi - n + 1, 0), min(oi + n - 1, nx - 1)
+        j0, j1 = max(oj - n + 1, 0), min(oj + n - 1, ny - 1)
+        k0, k1 = max(ok - n + 1, 0), min(ok + n - 1, nz - 1)
+        for s in (-1, 1):  # faces: one axis at distance n
+            i, j, k = oi + s * n, oj + s * n, ok + s * n
+            if 0 <= i < nx:
+                for jj in range(j0, j1 + 1):
+                    for kk in range(k0, k1 + 1):
+                        _cell(V, free, i, jj, kk, 0, u0, u1, u2)
+            if 0 <= j < ny:
+                for ii in range(i0, i1 + 1):
+                    for kk in range(k0, k1 + 1):
+                        _cell(V, free, ii, j, kk, 1, u0, u1, u2)
+            if 0 <= k < nz:
+                for ii in range(i0, i1 + 1):
+                    for jj in range(j0, j1 + 1):
+                        _cell(V, free, ii, jj, k, 2, u0, u1, u2)
+        for s in (-1, 1):  # edges: two axes at distance n
+            for r in (-1, 1):
+                i, j, k = oi + s * n, oj + r * n, ok + r * n
+                if 0 <= i < nx and 0 <= j < ny:
+                    for kk in range(k0, k1 + 1):
+                        a = _dominant(i, j, kk, u0, u1, u2, True, True, False)
+                        _cell(V, free, i, j, kk, a, u0, u1, u2)
+                if 0 <= i < nx and 0 <= k < nz:
+                    for jj in range(j0, j1 + 1):
+                        a = _dominant(i, jj, k, u0, u1, u2, True, False, True)
+                        _cell(V, free, i, jj, k, a, u0, u1, u2)
+                j, k = oj + s * n, ok + r * n
+                if 0 <= j < ny and 0 <= k < nz:
+                    for ii in range(i0, i1 + 1):
+                        a = _dominant(ii, j, k, u0, u1, u2, False, True, True)
+                        _cell(V, free, ii, j, k, a, u0, u1, u2)
+        for s in (-1, 1):  # corners: three axes at distance n
+            for r in (-1, 1):
+                for q in (-1, 1):
+                    i, j, k = oi + s * n, oj + r * n, ok + q * n
+                    if 0 <= i < nx and 0 <= j < ny and 0 <= k < nz:
+                        a = _dominant(i, j, k, u0, u1, u2, True, True, True)
+                        _cell(V, free, i, j, k, a, u0, u1, u2)
     return V
