@@ -8,7 +8,7 @@ eroded by the ball, on the soft field a grey dilation). Computed for occupied vo
 that interpolating V_ball next to a wall does not fall toward the wall's zeros.
 
 Cost: the ball as z-columns (dx, dy, half height h): running maxima along z for each h, then
-one max over the (dx, dy) shifts (about 3.5 ms on the L-wall cage grid at r = 0.25 m).
+one max over the (dx, dy) shifts, skipping the columns whose whole footprint is seen (1).
 """
 
 from __future__ import annotations
@@ -52,11 +52,33 @@ def _dilate(V, cols):
                     if k + h < nz:
                         m = max(m, V[i, j, k + h])
                     M[h, i, j, k] = m
+    # columns (i, j) whose whole footprint is seen everywhere stay 1: skip them
+    ones = np.ones((nx, ny), dtype=np.bool_)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if V[i, j, k] < 1.0:
+                    ones[i, j] = False
+                    break
+    settled = ones.copy()
+    for n in range(cols.shape[0]):
+        dx, dy = cols[n, 0], cols[n, 1]
+        for i in range(nx):
+            for j in range(ny):
+                a, b = i + dx, j + dy
+                if 0 <= a < nx and 0 <= b < ny and not ones[a, b]:
+                    settled[i, j] = False
     out = np.zeros_like(V)
+    for i in range(nx):
+        for j in range(ny):
+            if settled[i, j]:
+                out[i, j] = 1.0
     for n in range(cols.shape[0]):
         dx, dy, h = cols[n, 0], cols[n, 1], cols[n, 2]
         for i in range(max(0, -dx), min(nx, nx - dx)):
             for j in range(max(0, -dy), min(ny, ny - dy)):
+                if settled[i, j]:
+                    continue
                 for k in range(nz):
                     a = M[h, i + dx, j + dy, k]
                     if a > out[i, j, k]:

@@ -62,7 +62,7 @@ def test_sweep_agrees_with_the_exact_traversal_in_clutter(seed):
         exact = exact_field(omap, ob)
         assert (exact[free] < SEEN).mean() > 0.05  # some shadow to get right
         # the sweep smears shadows with distance; thin shadows of small boxes far away suffer
-        # most: measured 1.4-3.3 % here (0.6 % on the L-wall), so this scene gets 4 %
+        # most: measured 1.6-3.0 % here (0.2-1.3 % on the L-wall), so this scene gets 4 %
         assert disagreement(raw_field(omap, ob), exact, free) <= 0.04
 
 
@@ -119,6 +119,14 @@ def test_ball_dilation_equals_a_grey_dilation_with_the_same_footprint():
     assert len(off) == int((np.linalg.norm(all_off, axis=1) <= reach).sum())
     ref = ndimage.grey_dilation(V, footprint=foot, mode="constant", cval=0.0)
     np.testing.assert_array_equal(ball_visibility(V, 0.25, 0.1), ref)
+    # mostly seen, with a few soft hidden blobs: the columns seen all through are skipped
+    W = np.ones((30, 25, 11), np.float32)
+    W[5:15, 4:14, 1:10] = 0.0
+    W[20:22, 15:22, :] = 0.3
+    W[12, 12, 10] = 0.6
+    ref = ndimage.grey_dilation(W, footprint=foot, mode="constant", cval=0.0)
+    np.testing.assert_array_equal(ball_visibility(W, 0.25, 0.1), ref)
+    assert ref.min() == 0.0
 
 
 def sphere_points(n: int) -> np.ndarray:
