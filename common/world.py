@@ -284,12 +284,9 @@ class Observer:
 
 def _observer_vec(what: str, value) -> np.ndarray:
     try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ObserverError(f"observer {what}: expected [x, y, z], got {value!r}") from None
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ObserverError(f"observer {what}: expected three finite numbers, got {value!r}")
-    return arr
+        return np.array(_vec3(f"observer {what}", value))  # a copy: observers are frozen
+    except WorldError as exc:
+        raise ObserverError(str(exc)) from None
 
 
 def _observer_number(what: str, value, above: float) -> float:
