@@ -117,7 +117,9 @@ def trajectory_exposure(
     v = vis.at(p)
     obs = vis.observers
     if observers is not None:
-        keep = [obs.index(o) for o in observers]
+        keep = [next((i for i, x in enumerate(obs) if x is o), -1) for o in observers]
+        if -1 in keep:
+            raise InvalidInputError("observers: each must be one of the fields' observers")
         obs, v = tuple(obs[i] for i in keep), v[keep]
     rate = model.rate(obs, p, v)
     seen = seen_by(obs, p, v).any(0) if obs else np.zeros(len(p), bool)

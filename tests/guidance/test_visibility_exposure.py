@@ -131,3 +131,28 @@ def test_two_observers_add_their_rates_and_either_sees():
 def test_bad_inputs_raise_named_errors(call, match):
     with pytest.raises(InvalidInputError, match=match):
         call()
+
+
+def test_rate_field_in_the_open_is_the_range_law_at_voxel_centres():
+    omap = ObstacleMap(np.zeros((0, 3)), [0, 0, -1], [3, 2, 0], vehicle_radius=0.2)
+    ob = Observer([1.0, 1.0, -0.5], weight=2.0, range=1.2)
+    model = DetectionModel(lambda_0=0.5, c=0.1)
+    field = Visibility.of(omap, [ob]).rate_field(model)
+    idx = np.indices(omap.grid.shape).reshape(3, -1).T
+    r = np.linalg.norm(omap.grid.centres(idx) - ob.position, axis=1)
+    want = np.where(r <= 1.2, 0.5 * 2.0 / (r**2 + 0.1), 0.0).reshape(omap.grid.shape)
+    np.testing.assert_allclose(field, want, rtol=1e-6)
+
+
+def test_exposure_to_a_subset_of_the_observers():
+    omap = open_room()
+    a, b = Observer([6.0, 3.0, -1.05]), Observer([2.0, 3.0, -1.05], range=1.0)
+    vis = Visibility.of(omap, [a, b])
+    t, p = straight_route()
+    model = DetectionModel(law=RangeLaw.COOKIE_CUTTER)
+    both = trajectory_exposure(vis, model, t, p)
+    only_b = trajectory_exposure(vis, model, t, p, observers=[b])
+    assert both.integrated_rate == pytest.approx(10.0 + only_b.integrated_rate, abs=0.011)
+    assert only_b.time_visible == 0.0  # b's range (1 m) never reaches the route (1.5 m away)
+    with pytest.raises(InvalidInputError, match="fields' observers"):
+        trajectory_exposure(vis, model, t, p, observers=[Observer([6.0, 3.0, -1.05])])
