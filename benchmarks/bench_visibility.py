@@ -65,6 +65,7 @@ def measure(omap: ObstacleMap, ob: Observer, repeats: int) -> dict:
         "position": np.round(ob.position, 3).tolist(),
         "sweep_ms_best": 1e3 * best,
         "sweep_ms_median": 1e3 * med,
+        "ball_ms_best": 1e3 * b_best,
         "ball_ms_median": 1e3 * b_med,
         "exact_ms": 1e3 * t_exact,
         "voxels_per_ns": n / (best * 1e9),
@@ -138,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{r['scene']:13s} {r['observer']:10s} sweep {r['sweep_ms_best']:5.2f} ms best / "
             f"{r['sweep_ms_median']:5.2f} median ({r['voxels_per_ns']:.3f} voxels/ns), ball "
-            f"{r['ball_ms_median']:5.2f} ms, exact {r['exact_ms']:6.0f} ms, disagree "
+            f"{r['ball_ms_best']:5.2f} / {r['ball_ms_median']:5.2f} ms, "
+            f"exact {r['exact_ms']:6.0f} ms, disagree "
             f"{100 * r['disagreement']:.2f} % (seen {100 * r['seen_share_exact']:.0f} %)"
         )
     lw = [r for r in rows if r["scene"] == "lwall_cage"]
@@ -147,6 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         "voxels": int(np.prod(omap.grid.shape)),
         "lwall_sweep_ms_median_of_medians": float(np.median([r["sweep_ms_median"] for r in lw])),
         "lwall_ball_ms_median": float(np.median([r["ball_ms_median"] for r in lw])),
+        "lwall_ball_ms_best": float(min(r["ball_ms_best"] for r in lw)),
         "lwall_disagreement_max": float(max(r["disagreement"] for r in lw)),
         "all_disagreement_max": float(max(r["disagreement"] for r in rows)),
         "all_disagreement_median": float(np.median([r["disagreement"] for r in rows])),

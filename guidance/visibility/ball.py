@@ -8,7 +8,7 @@ eroded by the ball, on the soft field a grey dilation). Computed for occupied vo
 that interpolating V_ball next to a wall does not fall toward the wall's zeros.
 
 Cost: the ball as z-columns (dx, dy, half height h): running maxima along z for each h, then
-one max over the (dx, dy) shifts, skipping the columns whose whole footprint is seen (1).
+one max over the (dx, dy) shifts, skipping the columns seen all through (out >= V).
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def _dilate(V, cols):
                     if k + h < nz:
                         m = max(m, V[i, j, k + h])
                     M[h, i, j, k] = m
-    # columns (i, j) whose whole footprint is seen everywhere stay 1: skip them
+    # out >= V, so a column (i, j) seen all through (V = 1) stays 1: skip it
     ones = np.ones((nx, ny), dtype=np.bool_)
     for i in range(nx):
         for j in range(ny):
@@ -60,14 +60,7 @@ def _dilate(V, cols):
                 if V[i, j, k] < 1.0:
                     ones[i, j] = False
                     break
-    settled = ones.copy()
-    for n in range(cols.shape[0]):
-        dx, dy = cols[n, 0], cols[n, 1]
-        for i in range(nx):
-            for j in range(ny):
-                a, b = i + dx, j + dy
-                if 0 <= a < nx and 0 <= b < ny and not ones[a, b]:
-                    settled[i, j] = False
+    settled = ones
     out = np.zeros_like(V)
     for i in range(nx):
         for j in range(ny):
