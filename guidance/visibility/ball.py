@@ -60,17 +60,16 @@ def _dilate(V, cols):
                 if V[i, j, k] < 1.0:
                     ones[i, j] = False
                     break
-    settled = ones
     out = np.zeros_like(V)
     for i in range(nx):
         for j in range(ny):
-            if settled[i, j]:
+            if ones[i, j]:
                 out[i, j] = 1.0
     for n in range(cols.shape[0]):
         dx, dy, h = cols[n, 0], cols[n, 1], cols[n, 2]
         for i in range(max(0, -dx), min(nx, nx - dx)):
             for j in range(max(0, -dy), min(ny, ny - dy)):
-                if settled[i, j]:
+                if ones[i, j]:
                     continue
                 for k in range(nz):
                     a = M[h, i + dx, j + dy, k]
