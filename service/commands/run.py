@@ -39,6 +39,15 @@ def register(sub) -> None:
     p.add_argument("--log-dir", metavar="DIR", help="write the tlog here")
     p.add_argument("--setpoint", choices=("position", "attitude"), help="what to stream")
     p.add_argument("--cover", choices=("wall", "none"), help="cover cost (none: shortest path)")
+    z = p.add_argument_group("zenoh (maps and goals in, state out)")
+    z.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
+                   help="connect to this zenoh endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    z.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
+                   help="listen on this zenoh endpoint, e.g. tcp/127.0.0.1:7448 (repeatable)")
+    z.add_argument("--map-key", action="append", metavar="KEY",
+                   help="take whole maps from this zenoh key (repeatable; default "
+                   "tacguide/<vehicle>/map/replace and .../map/add)")
+    z.add_argument("--vehicle", metavar="NAME", help="the zenoh namespace tacguide/NAME/...")
     p.add_argument("--check-config", action="store_true",
                    help="validate, print the effective configuration and exit")
     p.set_defaults(func=_run)
@@ -80,7 +89,28 @@ def effective_config(args):
     if args.goal is not None:
         wp = (Waypoint(goal=_goal(args.goal)),)
         cfg = replace(cfg, mission=replace(cfg.mission, waypoints=wp))
-    return cfg
+    return _zenoh_flags(cfg, args)
+
+
+def _zenoh_flags(cfg, args):
+    from dataclasses import replace
+
+    from service.daemon.config import MapSource, with_overrides
+
+    flags = (args.zenoh_connect, args.zenoh_listen, args.map_key, args.vehicle)
+    if not any(f is not None for f in flags):
+        return cfg
+    z = replace(cfg.zenoh, enabled=True)
+    if args.zenoh_connect:
+        z = replace(z, connect=tuple(args.zenoh_connect))
+    if args.zenoh_listen:
+        z = replace(z, listen=tuple(args.zenoh_listen))
+    if args.zenoh_connect and not args.zenoh_listen and z.mode == "peer":
+        z = replace(z, listen=())
+    if args.map_key:
+        z = replace(z, maps=tuple(MapSource(key=k, mode="replace") for k in args.map_key))
+    cfg = replace(cfg, zenoh=z)
+    return with_overrides(cfg, zenoh__vehicle=args.vehicle)
 
 
 def signing_key_path(name: str) -> Path:
@@ -160,11 +190,25 @@ async def _serve(cfg, world, mavlink, mocap, key, log) -> int:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         tlog = Tlog(Path(cfg.log.dir) / f"tacguide-{stamp}.tlog")
         log({"t": round(loop.time(), 4), "event": "tlog", "path": str(tlog.path)})
+    plugins = []
+    if cfg.zenoh.enabled:
+        from service.daemon.zenoh_link import DaemonZenoh, subscriptions
+
+        bus = DaemonZenoh(cfg, core.stack.omap, (world.bounds.min, world.bounds.max))
+        bus.start()
+        plugins.append(bus)
+        log({"t": round(loop.time(), 4), "event": "zenoh", "vehicle": cfg.zenoh.vehicle,
+             "mode": cfg.zenoh.mode, "connect": list(cfg.zenoh.connect),
+             "listen": list(cfg.zenoh.listen),
+             "maps": [s.key for s in subscriptions(cfg)]})
     try:
-        summary = await run_daemon(core, mavlink, mocap, stop=stop, log=log, tlog=tlog)
+        summary = await run_daemon(core, mavlink, mocap, stop=stop, log=log, tlog=tlog,
+                                   plugins=tuple(plugins))
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
+        for plugin in plugins:
+            await asyncio.to_thread(plugin.close)
     log({"t": round(loop.time(), 4), "event": "exit", "state": summary.state,
          "reason": summary.reason, "rx": summary.received, "tx": summary.sent,
          "mocap": summary.mocap})

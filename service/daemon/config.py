@@ -132,6 +132,53 @@ class MissionSection:
 
 
 @dataclass(frozen=True)
+class MapSource:
+    key: str = _key(default="", doc="zenoh key expression (empty: tacguide/<vehicle>/map/"
+                                    "<mode>); a ROS topic through zenoh-bridge-ros2dds is its "
+                                    "name without the leading /, rmw_zenoh's keys take a * for "
+                                    "the hash")
+    mode: str = _key(default="replace", choices=("replace", "add"),
+                     doc="replace: each message is the whole map of this source; add: scans "
+                         "accumulated, deduplicated per voxel, oldest dropped past the budget")
+    format: str = _key(default="pointcloud2", choices=("pointcloud2", "xyz_f32"),
+                       doc="the payload when the sample's zenoh encoding does not say")
+    frame: str = _key(default="tacguide_ned", doc="frame of xyz_f32 payloads (PointCloud2 "
+                                                  "carries its frame_id)")
+    budget_points: int = _key(default=500_000, lo=1, hi=50_000_000, doc="points kept at most")
+    max_points: int = _key(default=2_000_000, lo=1, hi=100_000_000,
+                           doc="a larger message is refused")
+
+
+@dataclass(frozen=True)
+class FrameTransformSection:
+    id: str = _key(default="map_enu", doc="a cloud's frame_id")
+    rotation: str = _key(default="enu", choices=("ned", "enu", "flu"),
+                         doc="the frame's axes, turned into NED once at the boundary")
+    translation_m: tuple[float, float, float] = _key(default=(0.0, 0.0, 0.0), lo=-1e6, hi=1e6,
+                                                     doc="the frame's origin in NED, m")
+
+
+@dataclass(frozen=True)
+class ZenohSection:
+    enabled: bool = _key(default=False, doc="maps and goals in, state out over Eclipse Zenoh "
+                                            "(on with any --zenoh-* or --map-key flag)")
+    vehicle: str = _key(default="default", doc="the key namespace: tacguide/<vehicle>/...")
+    mode: str = _key(default="peer", choices=("peer", "client"), doc="zenoh session mode")
+    connect: tuple[str, ...] = _key(default=("tcp/127.0.0.1:7447",),
+                                    doc="endpoints to connect to (a router on this machine)")
+    listen: tuple[str, ...] = _key(default=("tcp/127.0.0.1:0",), doc="endpoints a peer "
+                                                                    "listens on (loopback)")
+    multicast_scouting: bool = _key(default=False, doc="zenoh's multicast discovery")
+    config_file: str = _key(default="", doc="a zenoh JSON5 file passed through (TLS, "
+                                            "user/password, shared memory); our keys go over it")
+    publish_hz: float = _key(default=10.0, lo=0.5, hi=50.0, doc="state and pose publishing rate")
+    maps: tuple[MapSource, ...] = _key(default=(MapSource(mode="replace"), MapSource(mode="add")),
+                                       doc="map subscriptions")
+    frames: tuple[FrameTransformSection, ...] = _key(default=(), doc="transforms of cloud "
+                                                                     "frames into NED")
+
+
+@dataclass(frozen=True)
 class LogSection:
     dir: str = _key(default="", doc="where the tlog goes (empty: no tlog)")
     level: str = _key(default="info", choices=("debug", "info", "warning"),
@@ -146,6 +193,7 @@ class DaemonConfig:
     guidance: GuidanceSection = _key(default_factory=GuidanceSection, doc="the guidance stack")
     setpoints: SetpointSection = _key(default_factory=SetpointSection, doc="what is streamed")
     mission: MissionSection = _key(default_factory=MissionSection, doc="what is flown")
+    zenoh: ZenohSection = _key(default_factory=ZenohSection, doc="the robot's data bus")
     log: LogSection = _key(default_factory=LogSection, doc="logs")
 
 

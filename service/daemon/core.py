@@ -110,13 +110,18 @@ class DaemonCore:
         self.events: list[dict] = []
         self.figures = {k: Figures() for k in ("compute", "late", "stream_gap", "pose_age")}
         self._last_stream: float | None = None
-        self.counts = {"ticks": 0, "setpoints": 0, "brakes": 0, "mpc_restarts": 0}
+        self.counts = {"ticks": 0, "setpoints": 0, "brakes": 0, "mpc_restarts": 0, "plans": 0,
+                       "maps": 0}
         self.last_tick_at = -math.inf
         self.warm = None  # an object with is_set() (the runner's warm-up); None: warm already
 
     # ------------------------------------------------------------------ events
     def _event(self, now: float, event: str, **fields) -> None:
         self.events.append({"t": round(now, 4), "event": event, **fields})
+
+    def note(self, now: float, event: str, **fields) -> None:
+        """An event from a part beside the core (the zenoh link), logged with the core's."""
+        self._event(now, event, **fields)
 
     def drain_events(self) -> list[dict]:
         out, self.events = self.events, []
@@ -149,6 +154,40 @@ class DaemonCore:
             self.stack.set_goal(self.mission.goal, now)
             self._to(State.FLYING, now, "new goal")
 
+    def replace_map(self, omap: ObstacleMap, changed: list, now: float, **figures) -> None:
+        """A new obstacle map (composed off the tick); ``changed``: NED boxes (lo, hi) that
+        differ, for ReplanPolicy. The corridor and the cover cost follow on the next tick."""
+        self.stack.replace_map(omap, changed)
+        self.counts["maps"] += 1
+        self._event(now, "map", changed=len(changed), **figures)
+
+    def command(self, cmd, now: float) -> tuple[bool, str]:
+        """A goal command (protocol/goal_command.py): (accepted, why not / what now)."""
+        kind = cmd.kind
+        if self.state in (State.DONE, State.FAILSAFE, State.LANDING):
+            return False, f"not flying: {self.state.value} ({self.reason})"
+        if kind == "hold":
+            pose = self.link.pose(now)
+            if pose is None or self.state not in STREAMS:
+                return False, f"no position to hold in {self.state.value}"
+            self.mission = Mission([], AtEnd.HOLD, self.mission.start_ned)
+            self.stack.hold(pose.pos_ned, now)
+            self._to(State.HOLDING, now, "hold commanded")
+            return True, "holding where it is"
+        if kind == "land":
+            self.link.command(M.MAV_CMD_NAV_LAND, now=now)
+            self._brake = None
+            self._to(State.LANDING, now, "land commanded")
+            return True, "NAV_LAND sent"
+        goals = [(cmd.goal_ned, 0.0)] if kind == "goal" else \
+            [(w.ned, w.hold_s) for w in cmd.waypoints]
+        for i, (g, _) in enumerate(goals):
+            if not bool(self.stack.omap.is_free(np.asarray(g, float)[None])[0]):
+                return False, f"goal {i} {np.round(g, 2).tolist()}: inside an obstacle (with " \
+                    f"the vehicle's {self.stack.settings.vehicle_radius:g} m radius)"
+        self.set_goals([(np.asarray(g, float), h) for g, h in goals], now)
+        return True, f"{len(goals)} goal(s); {self.state.value}"
+
     def stop(self, now: float) -> None:
         if self._stop_at is None:
             self._stop_at = now + STOP_HOLD_S
@@ -160,6 +199,7 @@ class DaemonCore:
 
     def finish_plan(self, job, result) -> None:
         self.stack.finish_plan(job, result)
+        self.counts["plans"] += 1
         self._event(job.made_at, "plan", status=result.status.value, trigger=job.trigger.value,
                     ms=round(result.time * 1e3, 1) if getattr(result, "time", None) else None)
 
@@ -193,7 +233,8 @@ class DaemonCore:
             self._event(now, "figures", state=self.state.value, misses=self.tick.missed,
                         compute=self.figures["compute"].summary(10),
                         late=self.figures["late"].summary(10),
-                        pose_age=self.figures["pose_age"].summary(10), **self.counts)
+                        pose_age=self.figures["pose_age"].summary(10),
+                        stream_gap=self.figures["stream_gap"].summary(50), **self.counts)
 
     def datagrams_to_send(self) -> list[bytes]:
         return self.link.datagrams_to_send()
@@ -208,7 +249,11 @@ class DaemonCore:
             return
         self.link.send_setpoint(sp, now)
         if self._last_stream is not None:
-            self.figures["stream_gap"].add(now - self._last_stream)
+            gap = now - self._last_stream
+            self.figures["stream_gap"].add(gap)
+            if gap > 3.0 * self.stream.period:
+                self._event(now, "stall", what="setpoint stream", gap_ms=round(gap * 1e3, 1),
+                            state=self.state.value)
         self._last_stream = now
         self.counts["setpoints"] += 1
 

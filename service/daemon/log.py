@@ -15,6 +15,7 @@ import time
 PRIORITY = {"debug": 7, "info": 6, "warning": 4, "error": 3}
 LEVELS = ("debug", "info", "warning", "error")
 EVENT_LEVEL = {"figures": "debug", "brake": "warning", "refused": "warning", "stopping": "info",
+               "stall": "warning",
                "error": "error"}
 
 

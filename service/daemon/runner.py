@@ -47,9 +47,10 @@ class RunSummary:
 async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = None, *,
                      stop: asyncio.Event | None = None, log: Callable[[dict], None] = print,
                      tlog: Tlog | None = None, notifier: Notifier | None = None,
-                     on_tick: Callable[[DaemonCore, float], None] | None = None) -> RunSummary:
+                     plugins: tuple = ()) -> RunSummary:
     """Fly until ``stop`` is set (then hold briefly) or the core finishes; closes every socket.
-    ``on_tick(core, now)`` runs on the loop after each pass that ticked (zenoh publishing)."""
+    ``plugins``: objects with ``poll(core, now, ticked)``, called on the loop every pass (the
+    zenoh link, the live view); they must only hand work over, never wait."""
     loop = asyncio.get_running_loop()
     stop = stop or asyncio.Event()
     notifier = notifier or Notifier()
@@ -136,11 +137,11 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
                         tlog.write(data, time.time())
             for event in core.drain_events():
                 log(event)
-            if core.counts["ticks"] != ticked:
-                if dog is not None:
-                    dog.ticked(now)
-                if on_tick is not None:
-                    on_tick(core, now)
+            did_tick = core.counts["ticks"] != ticked
+            if did_tick and dog is not None:
+                dog.ticked(now)
+            for plugin in plugins:
+                plugin.poll(core, now, did_tick)
             if not ready_said and core.ready:
                 notifier.ready(status_text(core))
                 log({"t": round(now, 4), "event": "ready", "state": core.state.value})
