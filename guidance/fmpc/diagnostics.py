@@ -19,6 +19,7 @@ from guidance.fmpc.kernels import (
     riccati_direction,
     stage_slacks,
 )
+from guidance.fmpc.layout import workspace
 from guidance.validate import as_array
 
 
@@ -53,34 +54,28 @@ def newton_system(solver, x0, u, x, nu, kappa: float) -> NewtonSystem:
     n, m, T = p.n, p.m, p.T
     Y = stage_array(p, x0, u, x)
     nu = as_array("nu", nu, (T, n)).copy()
-    hard, soft = solver._hard, solver._soft
+    data = solver._data
+    hard, soft = data.hard, data.soft
     s = np.zeros_like(hard.h)
     ss = np.zeros_like(soft.h)
-    stage_slacks(Y, hard.idx, hard.val, hard.nnz, hard.h, s)
-    stage_slacks(Y, soft.idx, soft.val, soft.nnz, soft.h, ss)
+    stage_slacks(Y, hard, s)
+    stage_slacks(Y, soft, ss)
     active = hard.nnz > 0
     if np.any(s[active] <= 0.0):
         raise InvalidInputError("u, x: the iterate must satisfy the hard rows strictly")
     rd = np.zeros_like(Y)
     rp = np.zeros((T, n))
-    Gi, Gj, Gv = solver._G
-    linear_residual(Y, nu, *solver._H_rows, solver._gc, Gi, Gj, Gv, solver._w, rd, rp, False)
-    add_barrier_gradient(s, np.zeros_like(s), 0.0, hard.idx, hard.val, hard.nnz, kappa, rd)
-    add_soft_gradient(ss, np.zeros_like(ss), 0.0, soft.idx, soft.val, soft.nnz, p.soft_weight,
-                      p.soft_rho, rd)
+    linear_residual(Y, nu, data.cost, data.dyn, rd, rp, False)
+    add_barrier_gradient(s, np.zeros_like(s), 0.0, hard, kappa, rd)
+    add_soft_gradient(ss, np.zeros_like(ss), 0.0, soft, data.weight, data.rho, rd)
     mask_residual(rd, n)
     Phi = np.zeros((T + 1, n + m, n + m))
-    form_phi(solver._Hc, s, hard.idx, hard.val, hard.nnz, kappa, ss, soft.idx, soft.val,
-             soft.nnz, p.soft_weight, p.soft_rho, Phi)
+    form_phi(data.cost.Hc, s, hard, kappa, ss, soft, data.weight, data.rho, Phi)
     nz = n + m
-    dY = np.zeros_like(Y)
-    dnu = np.zeros((T, n))
-    ok = riccati_direction(Phi, rd, rp, solver._Gd, Gi, Gj, Gv, np.zeros((T + 1, n, n)),
-                           np.zeros((T + 1, n)), np.zeros((T, m, n)), np.zeros((T, m)),
-                           np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros((m, m)),
-                           np.zeros(nz), np.zeros(n), dY, dnu)
-    if not ok:
+    ws = workspace(n, m, T, hard.h.shape[1], soft.h.shape[1])
+    if not riccati_direction(Phi, rd, rp, data.dyn, ws):
         raise SolverError("newton_system: the Riccati factorisation failed")
+    dY, dnu = ws.dY, ws.dnu
     N = T * nz
     # Dense Phi in z order: stage block t covers Y.ravel()[t nz : (t+1) nz], shifted by n.
     full = np.zeros(((T + 1) * nz, (T + 1) * nz))

@@ -1,5 +1,7 @@
 """Numba kernels of the infeasible-start primal barrier Newton method (thesis 2.23-2.33, 2.39-2.54).
 
+Arguments are the named structures of ``layout`` (StageRows, CostRows, Dynamics, Workspace).
+
 Layout. Every horizon quantity lives in one (T+1, n+m) stage array ``Y``: ``Y[t] = [x_t, u_t]``,
 with ``Y[0, :n] = x_0`` (data, never moved) and ``Y[T, n:]`` unused (zero). Flattened,
 ``Y.ravel()[n : n + T (n+m)]`` is z of (2.13). Phi of (2.33)/(2.53) is block diagonal over the
@@ -36,8 +38,9 @@ CODE_POOR_START = 3  # the initial residual exceeded the caller's limit: no step
 
 
 @njit(cache=True)
-def stage_slacks(Y, idx, val, nnz, h, s):
+def stage_slacks(Y, rows, s):
     """s = h - P z row by row (2.21); inactive rows get s = 1 (never read)."""
+    idx, val, nnz, h = rows.idx, rows.val, rows.nnz, rows.h
     for t in range(idx.shape[0]):
         for i in range(idx.shape[1]):
             k = nnz[t, i]
@@ -51,8 +54,9 @@ def stage_slacks(Y, idx, val, nnz, h, s):
 
 
 @njit(cache=True)
-def stage_products(dY, idx, val, nnz, out):
+def stage_products(dY, rows, out):
     """out = P dz row by row (zero on inactive rows)."""
+    idx, val, nnz = rows.idx, rows.val, rows.nnz
     for t in range(idx.shape[0]):
         for i in range(idx.shape[1]):
             acc = 0.0
@@ -62,12 +66,14 @@ def stage_products(dY, idx, val, nnz, out):
 
 
 @njit(cache=True)
-def linear_residual(Y, nu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, rd, rp, homogeneous):
+def linear_residual(Y, nu, cost, dyn, rd, rp, homogeneous):
     """rd = 2H z + g + C' nu and rp = C z - b (2.30)-(2.31), per stage.
 
-    2H is given by the nonzeros of its rows (Hidx, Hval, Hnnz), as the constraint rows are.
+    2H is read through the nonzeros of its rows (``cost``), as the constraint rows are.
     With ``homogeneous`` the constants g and w are left out (the change along a direction).
     """
+    Hidx, Hval, Hnnz, gc = cost.idx, cost.val, cost.nnz, cost.gc
+    Gi, Gj, Gv, w = dyn.Gi, dyn.Gj, dyn.Gv, dyn.w
     T = nu.shape[0]
     n = nu.shape[1]
     nz = Y.shape[1]
@@ -87,8 +93,9 @@ def linear_residual(Y, nu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, rd, rp, homogene
 
 
 @njit(cache=True)
-def add_barrier_gradient(s, ds, step, idx, val, nnz, kappa, rd):
+def add_barrier_gradient(s, ds, step, rows, kappa, rd):
     """rd += kappa P' d (2.29) at the slacks s - step * ds."""
+    idx, val, nnz = rows.idx, rows.val, rows.nnz
     for t in range(idx.shape[0]):
         for i in range(idx.shape[1]):
             k = nnz[t, i]
@@ -109,8 +116,9 @@ def sigmoid(v):
 
 
 @njit(cache=True)
-def add_soft_gradient(s, ds, step, idx, val, nnz, weight, rho, rd):
+def add_soft_gradient(s, ds, step, rows, weight, rho, rd):
     """rd += weight P~' d~ (2.47)-(2.49), at the soft slacks s - step * ds."""
+    idx, val, nnz = rows.idx, rows.val, rows.nnz
     for t in range(idx.shape[0]):
         for i in range(idx.shape[1]):
             k = nnz[t, i]
@@ -140,8 +148,10 @@ def sum_squares(a):
 
 
 @njit(cache=True)
-def form_phi(Hc, s, idx, val, nnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi):
+def form_phi(Hc, s, hard, kappa, ss, soft, weight, rho, Phi):
     """Phi~ = 2H + kappa P' diag(d)^2 P + weight rho P~' diag(d^) P~ (2.33), (2.50)-(2.53)."""
+    idx, val, nnz = hard.idx, hard.val, hard.nnz
+    sidx, sval, snnz = soft.idx, soft.val, soft.nnz
     Phi[:] = Hc
     for t in range(idx.shape[0]):
         for i in range(idx.shape[1]):
@@ -186,13 +196,17 @@ def cholesky_uu(Qw, n, L):
 
 
 @njit(cache=True)
-def riccati_direction(Phi, rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, a, dY, dnu):
-    """The Newton step (dz, dnu) of (2.32)/(2.52) by the Riccati recursion (module docstring).
+def riccati_direction(Phi, rd, rp, dyn, ws):
+    """The Newton step (dz, dnu) of (2.32)/(2.52) into ws.dY, ws.dnu by the Riccati recursion
+    (module docstring); the other arrays of ``ws`` it uses are Ps, ps, Ks, ks, Qw, Mw, Lw, qv, a.
 
     G = [A B] dense (n, n+m) and as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over
     contiguous rows where they can, so that they vectorise.
     Returns False when a Quu factorisation fails (the direction is then undefined).
     """
+    G, Gi, Gj, Gv = dyn.G, dyn.Gi, dyn.Gj, dyn.Gv
+    Ps, ps, Ks, ks, Qw, Mw, Lw = ws.Ps, ws.ps, ws.Ks, ws.ks, ws.Qw, ws.Mw, ws.Lw
+    qv, a, dY, dnu = ws.qv, ws.a, ws.dY, ws.dnu
     T = rp.shape[0]
     n = rp.shape[1]
     nz = Phi.shape[1]

@@ -1,25 +1,208 @@
-"""MpcProblem -> the stage arrays of ``kernels`` (one (T+1, n+m) layout, module docstring there).
+"""MpcProblem -> the named structures the kernels take (one (T+1, n+m) layout, see ``kernels``).
 
-Built once per problem; ``FastMPC`` rebuilds only the groups whose arrays changed.
+    StageRows       idx, val, nnz, h          hard or soft rows, padded sparse, per stage
+    CostRows        Hc, idx, val, nnz, gc, u_ref     2H per stage, its nonzero rows, g (2.20)
+    Dynamics        G, Gi, Gj, Gv, w          x_{t+1} = G [x_t; u_t] + w, G also as triplets
+    NewtonData      cost, dyn, hard, soft, weight, rho     everything of one problem
+    Schedule        kappas, budgets           (kappa, Newton steps) per continuation level
+    NewtonSettings  tol, feas_tol, alpha, beta
+    Workspace       the work arrays of a solve (``workspace`` sizes them)
+    Statics         settings, margin, sweeps, ws      what stays from solve to solve
+    NewtonOutcome   code, iterations, residual_dual, residual_primal, residual_start
+
+Each is built by name through ``common.structs.build`` (a missing, unknown or mistyped field is
+a StructFieldError). ``FastMPC`` rebuilds only the groups whose arrays changed.
+
+Carriers: a kernel called from Python takes NewtonData and Statics in one-element numba typed
+lists (``carry_data``, ``carry_statics``). Why: numba types a NamedTuple argument in Python on
+every call (about 10 us for these two), a typed list in C (docs/decisions.md).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
+from numba import njit
+from numba.typed import List
 
+from common.structs import build
 from guidance.fmpc.problem import MpcProblem
 
+_F1, _F2, _F3 = (np.float64, 1), (np.float64, 2), (np.float64, 3)
+_I1, _I2, _I3 = (np.int64, 1), (np.int64, 2), (np.int64, 3)
 
-@dataclass
-class StageRows:
+
+class StageRows(NamedTuple):
     """Padded sparse rows per stage t = 0..T (index T: terminal rows)."""
 
     idx: np.ndarray  # (T+1, L, K) int64, columns of Y[t]
     val: np.ndarray  # (T+1, L, K)
     nnz: np.ndarray  # (T+1, L) int64, 0 = inactive row
     h: np.ndarray  # (T+1, L) right-hand sides f_t (x_0 enters through Y[0, :n])
+    LAYOUT = {"idx": _I3, "val": _F3, "nnz": _I2, "h": _F2}
+
+
+class CostRows(NamedTuple):
+    """2H per stage (dense blocks and their nonzero rows) and g with the references folded in."""
+
+    Hc: np.ndarray  # (T+1, n+m, n+m)
+    idx: np.ndarray  # (T+1, n+m, K) int64: nonzero columns of each row of Hc[t]
+    val: np.ndarray  # (T+1, n+m, K)
+    nnz: np.ndarray  # (T+1, n+m) int64
+    gc: np.ndarray  # (T+1, n+m)
+    u_ref: np.ndarray  # (T, m) input reference (a cold start holds it)
+    LAYOUT = {"Hc": _F3, "idx": _I3, "val": _F3, "nnz": _I2, "gc": _F2, "u_ref": _F2}
+
+
+class Dynamics(NamedTuple):
+    """x_{t+1} = G [x_t; u_t] + w; G dense and as (row, col, value) triplets of its nonzeros."""
+
+    G: np.ndarray  # (n, n+m)
+    Gi: np.ndarray  # (nnz,) int64
+    Gj: np.ndarray  # (nnz,) int64
+    Gv: np.ndarray  # (nnz,)
+    w: np.ndarray  # (n,)
+    LAYOUT = {"G": _F2, "Gi": _I1, "Gj": _I1, "Gv": _F1, "w": _F1}
+
+
+class NewtonData(NamedTuple):
+    """One problem as the Newton loop reads it."""
+
+    cost: CostRows
+    dyn: Dynamics
+    hard: StageRows
+    soft: StageRows
+    weight: float  # soft_weight of (2.39)
+    rho: float  # soft_rho of (2.45)
+    LAYOUT = {"weight": float, "rho": float}
+
+
+class Schedule(NamedTuple):
+    """Barrier weights, one per continuation level, and the Newton steps at each."""
+
+    kappas: np.ndarray  # (levels,)
+    budgets: np.ndarray  # (levels,) int64
+    LAYOUT = {"kappas": _F1, "budgets": _I1}
+
+
+class NewtonSettings(NamedTuple):
+    tol: float  # stop when ||[r~_d, r_p]|| <= tol
+    feas_tol: float  # ||r_p|| above this: the first step restores the dynamics
+    alpha: float  # line search: sufficient decrease
+    beta: float  # line search: shrink factor
+    LAYOUT = {"tol": float, "feas_tol": float, "alpha": float, "beta": float}
+
+
+class NewtonOutcome(NamedTuple):
+    """What ``newton_solve`` returns: a status code (``kernels``), steps taken, final residual
+    norms, and ||r|| at the initial iterate (NaN when it was never evaluated)."""
+
+    code: int
+    iterations: int
+    residual_dual: float
+    residual_primal: float
+    residual_start: float
+
+
+class Workspace(NamedTuple):
+    """Work arrays of one Newton loop (sizes from ``workspace``)."""
+
+    rd: np.ndarray  # (T+1, nz) r~_d at the trial point
+    rp: np.ndarray  # (T, n) r_p at the trial point
+    rd_lin: np.ndarray  # (T+1, nz) the linear part of r_d at the iterate
+    rp_lin: np.ndarray  # (T, n)
+    drd: np.ndarray  # (T+1, nz) its change along the direction
+    drp: np.ndarray  # (T, n)
+    s: np.ndarray  # (T+1, L) hard slacks
+    ds: np.ndarray  # (T+1, L) P dz
+    ss: np.ndarray  # (T+1, Ls) soft slacks
+    dss: np.ndarray  # (T+1, Ls) P~ dz
+    Phi: np.ndarray  # (T+1, nz, nz)
+    Ps: np.ndarray  # (T+1, n, n) Riccati: cost-to-go Hessians
+    ps: np.ndarray  # (T+1, n) and gradients
+    Ks: np.ndarray  # (T, m, n) feedback gains
+    ks: np.ndarray  # (T, m) and offsets
+    Qw: np.ndarray  # (nz, nz) Q_t
+    Mw: np.ndarray  # (n, nz) P_{t+1} G
+    Lw: np.ndarray  # (m, m) Cholesky factor of Quu
+    qv: np.ndarray  # (nz,) q_t
+    a: np.ndarray  # (n,) P_{t+1} c_t + p_{t+1}
+    dY: np.ndarray  # (T+1, nz) the direction dz
+    dnu: np.ndarray  # (T, n) and dnu
+    h: np.ndarray  # (T+1, L) the solve's copy of the hard right-hand sides (pull_inside relaxes)
+    Y0: np.ndarray  # (T+1, nz) the initial iterate before the pull inside
+    LAYOUT = {"rd": _F2, "rp": _F2, "rd_lin": _F2, "rp_lin": _F2, "drd": _F2, "drp": _F2,
+              "s": _F2, "ds": _F2, "ss": _F2, "dss": _F2, "Phi": _F3, "Ps": _F3, "ps": _F2,
+              "Ks": _F3, "ks": _F2, "Qw": _F2, "Mw": _F2, "Lw": _F2, "qv": _F1, "a": _F1,
+              "dY": _F2, "dnu": _F2, "h": _F2, "Y0": _F2}
+
+
+class Statics(NamedTuple):
+    """What a solver keeps from solve to solve."""
+
+    settings: NewtonSettings
+    margin: float  # interior_margin of the pull inside (``start``)
+    sweeps: int  # its projection sweeps per stage
+    ws: Workspace
+    LAYOUT = {"margin": float, "sweeps": int}
+
+
+def workspace(n: int, m: int, T: int, L: int, Ls: int) -> Workspace:
+    """Zeroed work arrays for horizon T, n states, m inputs, L hard and Ls soft rows a stage."""
+    nz = n + m
+    shapes = {"rd": (T + 1, nz), "rp": (T, n), "rd_lin": (T + 1, nz), "rp_lin": (T, n),
+              "drd": (T + 1, nz), "drp": (T, n), "s": (T + 1, L), "ds": (T + 1, L),
+              "ss": (T + 1, Ls), "dss": (T + 1, Ls), "Phi": (T + 1, nz, nz),
+              "Ps": (T + 1, n, n), "ps": (T + 1, n), "Ks": (T, m, n), "ks": (T, m),
+              "Qw": (nz, nz), "Mw": (n, nz), "Lw": (m, m), "qv": (nz,), "a": (n,),
+              "dY": (T + 1, nz), "dnu": (T, n), "h": (T + 1, L), "Y0": (T + 1, nz)}
+    return build(Workspace, {k: np.zeros(v) for k, v in shapes.items()})
+
+
+def dynamics(problem: MpcProblem) -> Dynamics:
+    """G = [A B] dense and as triplets, and w."""
+    Gi, Gj, Gv = dynamics_triplets(problem)
+    return build(Dynamics, {"G": np.hstack([problem.A, problem.B]), "Gi": Gi, "Gj": Gj, "Gv": Gv,
+                            "w": np.ascontiguousarray(problem.w, dtype=np.float64)})
+
+
+def cost_rows(problem: MpcProblem, Hc: np.ndarray, rows: tuple | None = None) -> CostRows:
+    """2H (``Hc``, from ``cost_hessian``) with its nonzero rows, and g of ``problem``; ``rows``
+    reuses the (idx, val, nnz) of an unchanged Hc (only the references moved)."""
+    idx, val, nnz = sparse_rows(Hc) if rows is None else rows
+    return build(CostRows, {"Hc": Hc, "idx": idx, "val": val, "nnz": nnz,
+                            "gc": cost_gradient(problem, Hc),
+                            "u_ref": np.ascontiguousarray(problem.u_ref, dtype=np.float64)})
+
+
+def carry_data(data: NewtonData) -> List:
+    """NewtonData in a carrier (module docstring); its arrays are shared, not copied."""
+    return _carry_data(tuple(data.cost), tuple(data.dyn), tuple(data.hard), tuple(data.soft),
+                       data.weight, data.rho)
+
+
+def carry_statics(statics: Statics) -> List:
+    """Statics in a carrier (module docstring); its arrays are shared, not copied."""
+    return _carry_statics(tuple(statics.settings), statics.margin, statics.sweeps,
+                          tuple(statics.ws))
+
+
+@njit(cache=True)
+def _carry_data(cost, dyn, hard, soft, weight, rho):
+    """The groups come as plain tuples in field order (``tuple(group)``): numba types those in C."""
+    box = List()
+    box.append(NewtonData(cost=CostRows(*cost), dyn=Dynamics(*dyn), hard=StageRows(*hard),
+                          soft=StageRows(*soft), weight=weight, rho=rho))
+    return box
+
+
+@njit(cache=True)
+def _carry_statics(settings, margin, sweeps, ws):
+    box = List()
+    box.append(Statics(settings=NewtonSettings(*settings), margin=margin, sweeps=sweeps,
+                       ws=Workspace(*ws)))
+    return box
 
 
 def dynamics_triplets(problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -63,7 +246,7 @@ def stage_rows(problem: MpcProblem, soft: bool) -> StageRows:
     h[:T, :l] = f
     h[T, :k] = ff
     idx, val, nnz = sparse_rows(F)
-    return StageRows(idx=idx, val=val, nnz=nnz, h=h)
+    return build(StageRows, {"idx": idx, "val": val, "nnz": nnz, "h": h})
 
 
 def sparse_rows(F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

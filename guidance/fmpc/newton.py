@@ -38,19 +38,23 @@ from guidance.fmpc.kernels import (
     stage_slacks,
     sum_squares,
 )
+from guidance.fmpc.layout import NewtonData, NewtonOutcome, Schedule, StageRows
+from guidance.fmpc.start import cold_start, pull_inside, shift_plan
 
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
 FRACTION_TO_BOUNDARY = 0.99  # restoration steps stop at 99 % of the way to the nearest wall
 
 
 @njit(cache=True)
-def residual_at(step, rd_lin, drd, rp_lin, drp, s, ds, ss, dss, fidx, fval, fnnz, sidx, sval,
-                snnz, kappa, weight, rho, n, rd, rp):
-    """r at (z + step dz, nu + step dnu) into rd, rp; returns (||r_d||^2, ||r_p||^2)."""
-    rd[:] = rd_lin + step * drd
-    rp[:] = rp_lin + step * drp
-    add_barrier_gradient(s, ds, step, fidx, fval, fnnz, kappa, rd)
-    add_soft_gradient(ss, dss, step, sidx, sval, snnz, weight, rho, rd)
+def residual_at(step, ws, ds, dss, data, kappa, n):
+    """r at (z + step dz, nu + step dnu) into ws.rd, ws.rp, from the linear part (ws.rd_lin,
+    ws.rp_lin), its change (ws.drd, ws.drp) and the slacks ws.s - step ds, ws.ss - step dss;
+    returns (||r_d||^2, ||r_p||^2)."""
+    rd, rp = ws.rd, ws.rp
+    rd[:] = ws.rd_lin + step * ws.drd
+    rp[:] = ws.rp_lin + step * ws.drp
+    add_barrier_gradient(ws.s, ds, step, data.hard, kappa, rd)
+    add_soft_gradient(ws.ss, dss, step, data.soft, data.weight, data.rho, rd)
     mask_residual(rd, n)
     return sum_squares(rd), sum_squares(rp)
 
@@ -67,70 +71,61 @@ def max_feasible_step(s, ds, fnnz):
 
 
 @njit(cache=True)
-def newton_solve(Y, nu, Hc, Hidx, Hval, Hnnz, gc, G, Gi, Gj, Gv, w, fidx, fval, fnnz, fh, sidx,
-                 sval, snnz, sh, weight, rho, kappas, budgets, tol, feas_tol, alpha, beta, ws,
-                 stats, start_limit):
-    """Run the schedule; stats <- [code, iterations, ||r_d||, ||r_p||, ||r_start||] at the end.
+def newton_solve(Y, nu, data, schedule, settings, start_limit, ws):
+    """Run the schedule from (Y, nu) (updated in place) on ``data`` (layout.NewtonData) with the
+    work arrays ``ws`` (layout.Workspace); returns a layout.NewtonOutcome.
 
     The first step of a solve whose start misses the dynamics by more than ``feas_tol`` is a
     restoration step (module docstring); it counts as an iteration. A non-finite residual or a
-    failed factorisation ends the solve with CODE_FAILED. ``||r_start||`` is ||r|| at the
+    failed factorisation ends the solve with CODE_FAILED. ``residual_start`` is ||r|| at the
     initial iterate (first kappa); when it exceeds ``start_limit`` the solve stops before any
     step with CODE_POOR_START (the caller restarts from a cold start; ``solver``).
     """
-    (rd, rp, rd_lin, rp_lin, drd, drp, s, ds, ss, dss, Phi, Ps, ps, Ks, ks, Qw, Mw, Lw, qv, a, dY,
-     dnu) = ws
+    hard, soft, cost, dyn = data.hard, data.soft, data.cost, data.dyn
+    kappas, budgets = schedule.kappas, schedule.budgets
+    tol, feas_tol, alpha, beta = settings.tol, settings.feas_tol, settings.alpha, settings.beta
+    s, ds, ss, dss, drd, dY, dnu = ws.s, ws.ds, ws.ss, ws.dss, ws.drd, ws.dY, ws.dnu
     n = nu.shape[1]
     zero_s = np.zeros_like(s)
     zero_ss = np.zeros_like(ss)
     iterations = 0
     code = CODE_OK
-    stats[4] = np.nan  # unknown until the first residual is evaluated
+    r_start = np.nan  # unknown until the first residual is evaluated
     for level in range(kappas.shape[0]):
         kappa = kappas[level]
         last = level == kappas.shape[0] - 1
         for _ in range(budgets[level]):
-            stage_slacks(Y, fidx, fval, fnnz, fh, s)
-            stage_slacks(Y, sidx, sval, snnz, sh, ss)
-            linear_residual(Y, nu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
-            nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx,
-                                  fval, fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
+            stage_slacks(Y, hard, s)
+            stage_slacks(Y, soft, ss)
+            linear_residual(Y, nu, cost, dyn, ws.rd_lin, ws.rp_lin, False)
+            nd, np_ = residual_at(0.0, ws, zero_s, zero_ss, data, kappa, n)
             norm0 = np.sqrt(nd + np_)
             if not np.isfinite(norm0):
                 break  # reported as a failure below
             if iterations == 0 and level == 0:
-                stats[4] = norm0
+                r_start = norm0
                 if norm0 > start_limit:
-                    stats[0] = CODE_POOR_START
-                    stats[1] = 0
-                    stats[2] = np.sqrt(nd)
-                    stats[3] = np.sqrt(np_)
-                    return
+                    return NewtonOutcome(CODE_POOR_START, 0, np.sqrt(nd), np.sqrt(np_), r_start)
             if norm0 <= tol:
                 if last:
                     code = CODE_CONVERGED
                 break
-            form_phi(Hc, s, fidx, fval, fnnz, kappa, ss, sidx, sval, snnz, weight, rho, Phi)
+            form_phi(cost.Hc, s, hard, kappa, ss, soft, data.weight, data.rho, ws.Phi)
             restore = iterations == 0 and np.sqrt(np_) > feas_tol
             if restore:
                 drd[:] = 0.0  # r_d left out: the direction only restores C z = b
-            if not riccati_direction(Phi, drd if restore else rd, rp, G, Gi, Gj, Gv, Ps, ps, Ks,
-                                     ks, Qw, Mw, Lw, qv, a, dY, dnu):
-                stats[0] = CODE_FAILED
-                stats[1] = iterations
-                stats[2] = np.nan
-                stats[3] = np.nan
-                return
-            stage_products(dY, fidx, fval, fnnz, ds)
+            if not riccati_direction(ws.Phi, drd if restore else ws.rd, ws.rp, dyn, ws):
+                return NewtonOutcome(CODE_FAILED, iterations, np.nan, np.nan, r_start)
+            stage_products(dY, hard, ds)
             if restore:
-                Y += min(1.0, FRACTION_TO_BOUNDARY * max_feasible_step(s, ds, fnnz)) * dY
+                Y += min(1.0, FRACTION_TO_BOUNDARY * max_feasible_step(s, ds, hard.nnz)) * dY
                 iterations += 1
                 continue
-            stage_products(dY, sidx, sval, snnz, dss)
-            linear_residual(dY, dnu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, drd, drp, True)
+            stage_products(dY, soft, dss)
+            linear_residual(dY, dnu, cost, dyn, drd, ws.drp, True)
             # Phase 1: shrink until strictly feasible.
             step = 1.0
-            step_max = max_feasible_step(s, ds, fnnz)
+            step_max = max_feasible_step(s, ds, hard.nnz)
             halvings = 0
             while step >= step_max and halvings < MAX_HALVINGS:
                 step *= beta
@@ -138,8 +133,7 @@ def newton_solve(Y, nu, Hc, Hidx, Hval, Hnnz, gc, G, Gi, Gj, Gv, w, fidx, fval, 
             # Phase 2: backtrack on the residual norm (rd, rp are free: the step is computed).
             accepted = False
             while halvings < MAX_HALVINGS:
-                nd, np_ = residual_at(step, rd_lin, drd, rp_lin, drp, s, ds, ss, dss, fidx, fval,
-                                      fnnz, sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
+                nd, np_ = residual_at(step, ws, ds, dss, data, kappa, n)
                 if np.sqrt(nd + np_) <= (1.0 - alpha * step) * norm0:
                     accepted = True
                     break
@@ -151,14 +145,37 @@ def newton_solve(Y, nu, Hc, Hidx, Hval, Hnnz, gc, G, Gi, Gj, Gv, w, fidx, fval, 
             nu += step * dnu
             iterations += 1
     kappa = kappas[kappas.shape[0] - 1]
-    stage_slacks(Y, fidx, fval, fnnz, fh, s)
-    stage_slacks(Y, sidx, sval, snnz, sh, ss)
-    linear_residual(Y, nu, Hidx, Hval, Hnnz, gc, Gi, Gj, Gv, w, rd_lin, rp_lin, False)
-    nd, np_ = residual_at(0.0, rd_lin, drd, rp_lin, drp, s, zero_s, ss, zero_ss, fidx, fval, fnnz,
-                          sidx, sval, snnz, kappa, weight, rho, n, rd, rp)
+    stage_slacks(Y, hard, s)
+    stage_slacks(Y, soft, ss)
+    linear_residual(Y, nu, cost, dyn, ws.rd_lin, ws.rp_lin, False)
+    nd, np_ = residual_at(0.0, ws, zero_s, zero_ss, data, kappa, n)
     if not np.isfinite(nd + np_):
         code = CODE_FAILED
-    stats[0] = code
-    stats[1] = iterations
-    stats[2] = np.sqrt(nd)
-    stats[3] = np.sqrt(np_)
+    return NewtonOutcome(code, iterations, np.sqrt(nd), np.sqrt(np_), r_start)
+
+
+@njit(cache=True)
+def solve_from(Y, nu, x0, warm, data_box, statics_box, kappas, budgets, start_limit):
+    """One solve as ``FastMPC`` runs it, from Python in one call: the start (the previous plan
+    shifted when ``warm``, else cold; kept in ws.Y0), the pull inside on the solve's copy
+    ws.h of the hard right-hand sides, and ``newton_solve`` on the schedule (kappas, budgets).
+
+    ``data_box``, ``statics_box``: carriers of NewtonData and Statics (``layout``). Returns
+    (rows relaxed, NewtonOutcome).
+    """
+    data, st = data_box[0], statics_box[0]
+    ws = st.ws
+    if warm:
+        shift_plan(Y, nu, data.dyn, x0)
+    else:
+        cold_start(Y, nu, x0, data.cost.u_ref)
+    ws.Y0[:] = Y
+    ws.h[:] = data.hard.h
+    hard = data.hard
+    work = StageRows(idx=hard.idx, val=hard.val, nnz=hard.nnz, h=ws.h)
+    relaxed = pull_inside(Y, work, x0.shape[0], st.margin, st.sweeps)
+    solve_data = NewtonData(cost=data.cost, dyn=data.dyn, hard=work, soft=data.soft,
+                            weight=data.weight, rho=data.rho)
+    out = newton_solve(Y, nu, solve_data, Schedule(kappas=kappas, budgets=budgets), st.settings,
+                       start_limit, ws)
+    return relaxed, out

@@ -7,46 +7,25 @@ Symbols (thesis -> code)
     d, d~, d^ (2.29, 2.48, 2.51)  barrier and soft-penalty weights
     alpha, beta           line search constants (Boyd & Vandenberghe 9.2 / Wang & Boyd 2010)
 
-Departures from the thesis
-    - The Newton step uses a Riccati recursion over the stage blocks instead of the block
-      Cholesky of Y = C Phi^-1 C' (same KKT solution, fewer flops; see ``kernels``).
-    - The soft penalty is soft_weight * theta (2.39); its Hessian is soft_weight * rho *
-      P~' diag(d^) P~ of (2.50)-(2.51), the true Hessian, not (4.8)'s rho P~' diag(d~)^2 P~.
-    - The line search of (2.33) is written out: shrink by beta until strictly feasible, then by
-      beta until ||r(z + s dz, nu + s dnu)|| <= (1 - alpha s) ||r||.
-    - On a cold start (first solve, after ``reset`` or after a failure) kappa is continued down
-      in decades from ``cold_kappa`` to ``kappa`` with ``cold_iterations`` Newton steps each,
-      then ``iterations`` steps at ``kappa``: from a poor point a small kappa crawls.
-    - An initial iterate outside P z < h is pulled inside (``start``); stage-0 rows without a
-      u part are constants and dropped (``problem``).
-    - Restoration step (not in the thesis or in Wang & Boyd): when the start misses the
-      dynamics (||r_p|| > feas_tol: a pulled-in padded stage, a new x_0 off the plan), the first
-      step solves (2.52) with r~_d left out, i.e. the Phi~-weighted least change that restores
-      C z = b, and goes 99 % of the way to the nearest wall (fraction to the boundary) instead of
-      the beta line search. The plain infeasible-start step is pulled back by the dynamics
-      correction straight into the walls near which a small-kappa plan lives and crawls (steps
-      of 1-5 %, r_p stuck for tens of iterations on the example problems); this step lets the
-      next Newton steps start (nearly) feasible, where full steps are the rule.
-    - Optional ``warm_decades``: a short kappa continuation inside the same budget on warm
-      solves (off by default, so kappa stays fixed as in the thesis).
-    - Restart on a poor warm start (not in the thesis, which continues kappa only on the first
-      solve). After a large change (a reference jump, a disturbance, new constraints) the
-      shifted plan lies against the walls of the old optimum, and at a fixed small kappa the
-      iterates crawl: steps of 1-6 % for ten or more ticks, plans off the dynamics (unusable),
-      u_0 off the exact MPC's by up to 5 (benchmark, seed 0). Continuing kappa from the shifted
-      plan does not help (its slacks are ~kappa / lambda small, and a barrier Newton step about
-      doubles a slack at best). So a warm solve whose initial ||r|| exceeds ``restart_ratio``
-      times the previous warm solve's, and ``restart_floor`` times the last cold solve's, is
-      treated like a reset: cold start, then kappa in decades from ``cold_kappa`` with
-      ``restart_iterations`` steps a level and one step at kappa (16 steps at the defaults
-      against 30 for the first solve), a larger budget for that solve only. A warm solve that
-      ends off the dynamics (||r_p|| > feas_tol, no row relaxed: the crawl was not foreseen)
-      is redone the same way at once, so that tick still gets a usable plan (5 + 16 steps);
-      the solve after an unusable one restarts too, so that a plant state outside the hard
-      rows recovers. The first warm solve after a cold one has no previous value and never
-      restarts. Measured on the benchmark's loops (seeds 0-3, T = 10-50, 100 ticks): the
-      initial residual grows at most 3.2x from one tick to the next in steady flight, and 15x
-      or more at a jump (seed 5: 5.5-6.5x at the jump, up to 6x in its approach at T = 10).
+Departures from the thesis (one line of why each; measurements in docs/decisions.md)
+    - Riccati recursion instead of the block Cholesky of Y = C Phi^-1 C': the same KKT
+      solution with fewer flops (``kernels``).
+    - The soft term's Hessian is the true one, soft_weight rho P~' diag(d^) P~ of
+      (2.50)-(2.51), not (4.8)'s rho P~' diag(d~)^2 P~.
+    - The line search of (2.33) is written out: shrink by beta until strictly feasible, then
+      until ||r(z + s dz, nu + s dnu)|| <= (1 - alpha s) ||r||.
+    - Cold starts continue kappa down in decades from ``cold_kappa``: from a poor point a
+      small kappa crawls.
+    - A start outside P z < h is pulled inside (``start``); stage-0 rows without a u part are
+      constants and dropped (``problem``).
+    - Restoration step when the start misses the dynamics (||r_p|| > feas_tol): the plain
+      infeasible-start step is pulled into the walls and crawls (``newton``).
+    - Optional ``warm_decades``: a short kappa continuation inside a warm budget (off).
+    - Restart on a poor warm start: a warm solve whose initial ||r|| exceeds ``restart_ratio``
+      times the previous warm solve's (and ``restart_floor`` times the last cold solve's) is
+      redone cold with ``restart_iterations`` steps a decade, as is a warm solve that ends off
+      the dynamics, and the solve after an unusable one: the shifted plan of a big change lies
+      against the old walls, where a fixed small kappa crawls for ten ticks or more.
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation returns status FAILED with the
 warm start (the previous plan shifted) as the plan and drops the warm start.
@@ -54,18 +33,21 @@ warm start (the previous plan shifted) as the plan and drops the warm start.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from time import perf_counter
 
 import numpy as np
 
+from common.structs import build
 from guidance.errors import InvalidInputError
 from guidance.fmpc import layout
 from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED, CODE_POOR_START
-from guidance.fmpc.newton import newton_solve
+from guidance.fmpc.layout import NewtonData, NewtonOutcome, NewtonSettings, Schedule, Statics
+from guidance.fmpc.newton import solve_from
 from guidance.fmpc.problem import MpcProblem
 from guidance.fmpc.solution import MpcSolution, SolveStatus
-from guidance.fmpc.start import cold_start, pull_inside, shift_plan
+from guidance.fmpc.start import shift_plan
 from guidance.validate import as_array, positive
 
 _DYNAMICS = ("A", "B", "w")
@@ -73,25 +55,6 @@ _COST = ("Q", "R", "Qf")
 _REFS = ("x_ref", "u_ref", "q", "r")
 _HARD = ("Fx", "Fu", "f", "Ff", "ff")
 _SOFT = ("Fx_soft", "Fu_soft", "f_soft", "Ff_soft", "ff_soft")
-
-
-@dataclass(frozen=True)
-class FastMpcSettings:
-    kappa: float
-    iterations: int
-    tol: float
-    feas_tol: float
-    alpha: float
-    beta: float
-    cold_kappa: float
-    cold_iterations: int
-    warm_decades: int
-    interior_margin: float
-    sweeps: int
-    restart: bool
-    restart_ratio: float
-    restart_floor: float
-    restart_iterations: int
 
 
 def _ratio(name: str, value) -> float:
@@ -105,8 +68,15 @@ def _ratio(name: str, value) -> float:
     return v
 
 
-class FastMPC:
-    """The fast MPC solver of one problem shape (n, m, T); data may change every ``solve``.
+def _count(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise InvalidInputError(f"{name}: expected an integer >= 0, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class FastMpcSettings:
+    """The real-time settings of ``FastMPC`` (the one source of their defaults).
 
     kappa            barrier weight (2.23), in cost units
     iterations       Newton steps per warm-started solve
@@ -127,64 +97,92 @@ class FastMPC:
     restart_iterations  Newton steps per kappa level above kappa in that restart (1 at kappa)
     """
 
-    def __init__(self, problem: MpcProblem, kappa: float = 1e-3, iterations: int = 5, *,
-                 tol: float = 1e-9, feas_tol: float = 1e-6, alpha: float = 0.01,
-                 beta: float = 0.5, cold_kappa: float = 100.0, cold_iterations: int = 5,
-                 warm_decades: int = 0, interior_margin: float = 1e-3, sweeps: int = 50,
-                 restart: bool = True, restart_ratio: float = 4.0, restart_floor: float = 1e-2,
-                 restart_iterations: int = 3) -> None:
+    kappa: float = 1e-3
+    iterations: int = 5
+    tol: float = 1e-9
+    feas_tol: float = 1e-6
+    alpha: float = 0.01
+    beta: float = 0.5
+    cold_kappa: float = 100.0
+    cold_iterations: int = 5
+    warm_decades: int = 0
+    interior_margin: float = 1e-3
+    sweeps: int = 50
+    restart: bool = True
+    restart_ratio: float = 4.0
+    restart_floor: float = 1e-2
+    restart_iterations: int = 3
+
+    def __post_init__(self) -> None:
+        checked = {name: _count(name, getattr(self, name)) for name in
+                   ("iterations", "cold_iterations", "sweeps", "warm_decades",
+                    "restart_iterations")}
+        checked.update({name: positive(name, getattr(self, name)) for name in
+                        ("kappa", "tol", "feas_tol", "cold_kappa", "interior_margin",
+                         "restart_floor")})
+        if not 0.0 < self.alpha < 0.5:
+            raise InvalidInputError(f"alpha: expected 0 < alpha < 0.5, got {self.alpha!r}")
+        if not 0.0 < self.beta < 1.0:
+            raise InvalidInputError(f"beta: expected 0 < beta < 1, got {self.beta!r}")
+        checked.update(alpha=float(self.alpha), beta=float(self.beta), restart=bool(self.restart),
+                       restart_ratio=_ratio("restart_ratio", self.restart_ratio))
+        if checked["warm_decades"] and checked["warm_decades"] >= checked["iterations"]:
+            raise InvalidInputError(
+                f"warm_decades: expected < iterations = {self.iterations}, "
+                f"got {self.warm_decades}")
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+    def replace(self, **changes) -> FastMpcSettings:
+        """A copy with ``changes``; an unknown name is an InvalidInputError."""
+        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
+        if unknown:
+            raise InvalidInputError(f"FastMpcSettings: unknown settings {unknown}")
+        return dataclasses.replace(self, **changes)
+
+
+class FastMPC:
+    """The fast MPC solver of one problem shape (n, m, T); data may change every ``solve``.
+
+    ``FastMPC(problem, settings)`` with a ``FastMpcSettings``; keywords (``FastMPC(problem,
+    kappa=1e-4)``) are a shorthand for ``settings.replace(...)`` (the defaults when no settings
+    are given).
+    """
+
+    def __init__(self, problem: MpcProblem, settings: FastMpcSettings | None = None,
+                 **changes) -> None:
         if not isinstance(problem, MpcProblem):
             raise InvalidInputError(
                 f"problem: expected an MpcProblem, got {type(problem).__name__}")
-        for name, value in (("iterations", iterations), ("cold_iterations", cold_iterations),
-                            ("sweeps", sweeps), ("warm_decades", warm_decades),
-                            ("restart_iterations", restart_iterations)):
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-                raise InvalidInputError(f"{name}: expected an integer >= 0, got {value!r}")
-        if not 0.0 < alpha < 0.5:
-            raise InvalidInputError(f"alpha: expected 0 < alpha < 0.5, got {alpha!r}")
-        if not 0.0 < beta < 1.0:
-            raise InvalidInputError(f"beta: expected 0 < beta < 1, got {beta!r}")
-        self.settings = FastMpcSettings(
-            kappa=positive("kappa", kappa), iterations=int(iterations), tol=positive("tol", tol),
-            feas_tol=positive("feas_tol", feas_tol), alpha=float(alpha), beta=float(beta),
-            cold_kappa=positive("cold_kappa", cold_kappa), cold_iterations=int(cold_iterations),
-            warm_decades=int(warm_decades),
-            interior_margin=positive("interior_margin", interior_margin), sweeps=int(sweeps),
-            restart=bool(restart), restart_ratio=_ratio("restart_ratio", restart_ratio),
-            restart_floor=positive("restart_floor", restart_floor),
-            restart_iterations=int(restart_iterations))
-        if warm_decades and warm_decades >= iterations:
+        if settings is None:
+            settings = FastMpcSettings()
+        elif not isinstance(settings, FastMpcSettings):
             raise InvalidInputError(
-                f"warm_decades: expected < iterations = {iterations}, got {warm_decades}")
-        s = self.settings
+                f"settings: expected a FastMpcSettings, got {type(settings).__name__}")
+        self.settings = s = settings.replace(**changes) if changes else settings
+        self._newton_settings = build(NewtonSettings, {"tol": s.tol, "feas_tol": s.feas_tol,
+                                                       "alpha": s.alpha, "beta": s.beta})
+        d = s.warm_decades
         # Warm solves: one step at each of kappa 10^d, ..., kappa 10, the rest at kappa.
-        warm = [s.kappa * 10.0**d for d in range(warm_decades, 0, -1)] + [s.kappa]
-        self._warm_schedule = (np.array(warm),
-                               np.array([1] * warm_decades + [s.iterations - warm_decades],
-                                        dtype=np.int64))
+        self._warm_schedule = _schedule([s.kappa * 10.0**k for k in range(d, 0, -1)] + [s.kappa],
+                                        [1] * d + [s.iterations - d])
         levels = []
         k = s.cold_kappa
         while k > s.kappa * (1.0 + 1e-9):
             levels.append(k)
             k /= 10.0
-        self._cold_schedule = (np.array(levels + [s.kappa]),
-                               np.array([s.cold_iterations] * len(levels) + [s.iterations],
-                                        dtype=np.int64))
+        self._cold_schedule = _schedule(levels + [s.kappa],
+                                        [s.cold_iterations] * len(levels) + [s.iterations])
         # Restart after a poor warm start: restart_iterations steps at each decade from
         # cold_kappa down to kappa 10, then one at kappa (the next warm solves continue there).
-        self._restart_schedule = (self._cold_schedule[0].copy(),
-                                  np.array([s.restart_iterations] * len(levels) + [1],
-                                           dtype=np.int64))
+        self._restart_schedule = _schedule(levels + [s.kappa],
+                                           [s.restart_iterations] * len(levels) + [1])
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
         self._restart = False  # the previous solve was unusable: restart the next one
         self._norm_warm = np.inf  # ||r|| at the previous warm solve's start
         self._norm_cold = 0.0  # ||r|| at the last cold solve's start
-        # Load the warm-start kernel now (numba's cache loads lazily: a few ms on first call).
-        Gi, Gj, Gv = self._G
-        shift_plan(self._Y.copy(), self._nu.copy(), Gi, Gj, Gv, self._w, np.zeros(problem.n))
 
     # ------------------------------------------------------------------ data
     def _changed(self, problem: MpcProblem, names: tuple[str, ...]) -> bool:
@@ -192,7 +190,7 @@ class FastMPC:
         return old is None or any(getattr(problem, k) is not getattr(old, k) for k in names)
 
     def _load(self, problem: MpcProblem) -> None:
-        """Rebuild the kernel arrays whose source fields changed (identity of the arrays)."""
+        """Rebuild the kernel structures whose source fields changed (identity of the arrays)."""
         old = self.problem
         if old is not None and (problem.n, problem.m, problem.T) != (old.n, old.m, old.T):
             raise InvalidInputError(
@@ -200,43 +198,32 @@ class FastMPC:
                 f"solver, got {(problem.n, problem.m, problem.T)}")
         n, m, T = problem.n, problem.m, problem.T
         if self._changed(problem, _DYNAMICS):
-            self._G = layout.dynamics_triplets(problem)
-            self._Gd = np.hstack([problem.A, problem.B])
-            self._w = np.ascontiguousarray(problem.w)
+            self._dyn = layout.dynamics(problem)
         if self._changed(problem, _COST):
-            self._Hc = layout.cost_hessian(problem)
-            self._H_rows = layout.sparse_rows(self._Hc)
-        if self._changed(problem, _COST + _REFS):
-            self._gc = layout.cost_gradient(problem, self._Hc)
+            self._cost = layout.cost_rows(problem, layout.cost_hessian(problem))
+        elif self._changed(problem, _REFS):
+            c = self._cost
+            self._cost = layout.cost_rows(problem, c.Hc, (c.idx, c.val, c.nnz))
         if self._changed(problem, _HARD):
             self._hard = layout.stage_rows(problem, soft=False)
-            self._h_work = self._hard.h.copy()
         if self._changed(problem, _SOFT):
             self._soft = layout.stage_rows(problem, soft=True)
-        self._weight = problem.soft_weight
-        self._rho = problem.soft_rho
+        self._data = build(NewtonData, {"cost": self._cost, "dyn": self._dyn,
+                                        "hard": self._hard, "soft": self._soft,
+                                        "weight": problem.soft_weight, "rho": problem.soft_rho})
+        self._data_box = layout.carry_data(self._data)
         self.problem = problem
-        nz = n + m
         L, Ls = self._hard.h.shape[1], self._soft.h.shape[1]
         if old is None:
-            self._Y = np.zeros((T + 1, nz))
+            self._Y = np.zeros((T + 1, n + m))
             self._nu = np.zeros((T, n))
-            self._stats = np.zeros(5)
-        if old is None or getattr(self, "_ws_rows", None) != (L, Ls):
-            self._ws_rows = (L, Ls)
-            self._ws = (
-                np.zeros((T + 1, nz)), np.zeros((T, n)),  # rd, rp
-                np.zeros((T + 1, nz)), np.zeros((T, n)),  # rd_lin, rp_lin
-                np.zeros((T + 1, nz)), np.zeros((T, n)),  # drd, drp
-                np.zeros((T + 1, L)), np.zeros((T + 1, L)),  # s, ds
-                np.zeros((T + 1, Ls)), np.zeros((T + 1, Ls)),  # ss, dss
-                np.zeros((T + 1, nz, nz)),  # Phi
-                np.zeros((T + 1, n, n)), np.zeros((T + 1, n)),  # Ps, ps
-                np.zeros((T, m, n)), np.zeros((T, m)),  # Ks, ks
-                np.zeros((nz, nz)), np.zeros((n, nz)), np.zeros((m, m)),  # Qw, Mw, Lw
-                np.zeros(nz), np.zeros(n),  # qv, a
-                np.zeros((T + 1, nz)), np.zeros((T, n)),  # dY, dnu
-            )
+        if old is None or (self._ws.s.shape[1], self._ws.ss.shape[1]) != (L, Ls):
+            s = self.settings
+            self._ws = layout.workspace(n, m, T, L, Ls)
+            statics = build(Statics, {"settings": self._newton_settings,
+                                      "margin": s.interior_margin, "sweeps": s.sweeps,
+                                      "ws": self._ws})
+            self._statics_box = layout.carry_statics(statics)
 
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:
@@ -244,14 +231,11 @@ class FastMPC:
         self._warm = False
         self._restart = False
 
-    def _newton(self, Y, nu, h, kappas, budgets, start_limit) -> None:
-        """One run of ``newton_solve`` on the loaded data; the outcome is in ``self._stats``."""
-        s, hard, soft = self.settings, self._hard, self._soft
-        Gi, Gj, Gv = self._G
-        newton_solve(Y, nu, self._Hc, *self._H_rows, self._gc, self._Gd, Gi, Gj, Gv, self._w,
-                     hard.idx, hard.val, hard.nnz, h, soft.idx, soft.val, soft.nnz, soft.h,
-                     self._weight, self._rho, kappas, budgets, s.tol, s.feas_tol, s.alpha, s.beta,
-                     self._ws, self._stats, start_limit)
+    def _newton(self, x0, warm: bool, schedule: Schedule,
+                start_limit: float) -> tuple[int, NewtonOutcome]:
+        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome)."""
+        return solve_from(self._Y, self._nu, x0, warm, self._data_box, self._statics_box,
+                          schedule.kappas, schedule.budgets, start_limit)
 
     def warm_start(self, x0) -> tuple[np.ndarray, np.ndarray] | None:
         """The (u, x) the next solve from x0 would start from before the pull inside, or None.
@@ -263,8 +247,7 @@ class FastMPC:
             return None
         x0 = self._check_x0(x0)
         Y, nu = self._Y.copy(), self._nu.copy()
-        Gi, Gj, Gv = self._G
-        shift_plan(Y, nu, Gi, Gj, Gv, self._w, x0)
+        shift_plan(Y, nu, self._dyn, x0)
         n, T = self.problem.n, self.problem.T
         return Y[:T, n:].copy(), Y[1:, :n].copy()
 
@@ -286,60 +269,51 @@ class FastMPC:
                 f"problem: expected an MpcProblem, got {type(problem).__name__}")
             self._load(problem)
         p, s = self.problem, self.settings
-        Y, nu = self._Y, self._nu
-        Gi, Gj, Gv = self._G
-        hard, h, stats = self._hard, self._h_work, self._stats
         start_limit = np.inf
         warm = self._warm and not self._restart
         restarted = self._warm and self._restart
         if warm:
-            shift_plan(Y, nu, Gi, Gj, Gv, self._w, x0)
-            kappas, budgets = self._warm_schedule
+            schedule = self._warm_schedule
             if s.restart:
                 start_limit = max(s.restart_ratio * self._norm_warm,
                                   s.restart_floor * self._norm_cold)
         else:
-            cold_start(Y, nu, x0, p.u_ref)
-            kappas, budgets = self._restart_schedule if restarted else self._cold_schedule
-        Y_start = Y.copy()
-        h[:] = hard.h
-        relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin, s.sweeps)
-        self._newton(Y, nu, h, kappas, budgets, start_limit)
-        crawled = s.restart and warm and relaxed == 0 and int(stats[0]) != CODE_FAILED and \
-            not stats[3] <= s.feas_tol
+            schedule = self._restart_schedule if restarted else self._cold_schedule
+        relaxed, out = self._newton(x0, warm, schedule, start_limit)
+        crawled = s.restart and warm and relaxed == 0 and out.code != CODE_FAILED and \
+            not out.residual_primal <= s.feas_tol
         spent = 0  # Newton steps of a warm solve that is redone
-        if int(stats[0]) == CODE_POOR_START or crawled:
-            warm, restarted, spent = False, True, int(stats[1])
+        if out.code == CODE_POOR_START or crawled:
+            warm, restarted, spent = False, True, out.iterations
             # A poor warm start (module docstring): restart cold with the short continuation.
-            cold_start(Y, nu, x0, p.u_ref)
-            Y_start = Y.copy()
-            kappas, budgets = self._restart_schedule
-            h[:] = hard.h
-            relaxed = pull_inside(Y, hard.idx, hard.val, hard.nnz, h, p.n, s.interior_margin,
-                                  s.sweeps)
-            self._newton(Y, nu, h, kappas, budgets, np.inf)
+            schedule = self._restart_schedule
+            relaxed, out = self._newton(x0, False, schedule, np.inf)
         if warm:
-            self._norm_warm = float(stats[4])
+            self._norm_warm = out.residual_start
         else:
-            self._norm_cold = float(stats[4])
+            self._norm_cold = out.residual_start
             self._norm_warm = np.inf
-        code = int(stats[0])
-        n, T = p.n, p.T
-        if code == CODE_FAILED:
-            Y[:] = Y_start
+        n, T, Y = p.n, p.T, self._Y
+        if out.code == CODE_FAILED:
+            Y[:] = self._ws.Y0
             self._warm = False
             status = SolveStatus.FAILED
         else:
             self._warm = True
-            if relaxed > 0 or not stats[3] <= s.feas_tol:
+            if relaxed > 0 or not out.residual_primal <= s.feas_tol:
                 status = SolveStatus.INFEASIBLE
-            elif code == CODE_CONVERGED:
+            elif out.code == CODE_CONVERGED:
                 status = SolveStatus.SOLVED
             else:
                 status = SolveStatus.ITERATION_LIMIT
         self._restart = s.restart and not status.usable
         return MpcSolution(
-            u=Y[:T, n:].copy(), x=Y[1:, :n].copy(), status=status, iterations=spent + int(stats[1]),
-            residual_primal=float(stats[3]), residual_dual=float(stats[2]),
-            solve_time=perf_counter() - t_start, n_relaxed=int(relaxed), kappa=float(kappas[-1]),
-            restarted=restarted)
+            u=Y[:T, n:].copy(), x=Y[1:, :n].copy(), status=status,
+            iterations=spent + out.iterations, residual_primal=out.residual_primal,
+            residual_dual=out.residual_dual, solve_time=perf_counter() - t_start,
+            n_relaxed=int(relaxed), kappa=float(schedule.kappas[-1]), restarted=restarted)
+
+
+def _schedule(kappas: list[float], budgets: list[int]) -> Schedule:
+    return build(Schedule, {"kappas": np.array(kappas, dtype=np.float64),
+                            "budgets": np.array(budgets, dtype=np.int64)})

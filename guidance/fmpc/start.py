@@ -21,8 +21,10 @@ from numba import njit
 
 
 @njit(cache=True)
-def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
-    """Warm start in place: stage t <- stage t+1, last stage padded with the dynamics."""
+def shift_plan(Y, nu, dyn, x0):
+    """Warm start in place: stage t <- stage t+1, last stage padded with the dynamics
+    (``dyn``: layout.Dynamics)."""
+    Gi, Gj, Gv, w = dyn.Gi, dyn.Gj, dyn.Gv, dyn.w
     T = nu.shape[0]
     n = nu.shape[1]
     nz = Y.shape[1]
@@ -45,11 +47,13 @@ def shift_plan(Y, nu, Gi, Gj, Gv, w, x0):
 
 
 @njit(cache=True)
-def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
+def pull_inside(Y, rows, n, margin, sweeps):
     """Make every active hard row strictly satisfied (module docstring); returns rows relaxed.
 
-    ``h`` is the solve's working copy of the right-hand sides: relaxed rows are changed in it.
+    ``rows`` (layout.StageRows) holds the solve's working copy of the right-hand sides in
+    ``rows.h``: relaxed rows are changed in it.
     """
+    idx, val, nnz, h = rows.idx, rows.val, rows.nnz, rows.h
     T = Y.shape[0] - 1
     nz = Y.shape[1]
     relaxed = 0
@@ -94,8 +98,9 @@ def pull_inside(Y, idx, val, nnz, h, n, margin, sweeps):
     return relaxed
 
 
-def cold_start(Y: np.ndarray, nu: np.ndarray, x0: np.ndarray, u_ref: np.ndarray) -> None:
-    """Y <- [x_0, u_ref_t] at every stage (the state held at x_0); nu <- 0 (numpy, in place).
+@njit(cache=True)
+def cold_start(Y, nu, x0, u_ref):
+    """Y <- [x_0, u_ref_t] at every stage (the state held at x_0); nu <- 0 (in place).
 
     Not a rollout: the open-loop hover model drifts (x_0's rates integrate into tilt, tilt into
     velocity), and over a long horizon a rollout leaves every limit by metres, which the pull
@@ -103,7 +108,12 @@ def cold_start(Y: np.ndarray, nu: np.ndarray, x0: np.ndarray, u_ref: np.ndarray)
     """
     n = x0.shape[0]
     T = nu.shape[0]
-    Y[:] = 0.0
-    Y[:, :n] = x0
-    Y[:T, n:] = u_ref
+    for t in range(T + 1):
+        for i in range(Y.shape[1]):
+            if i < n:
+                Y[t, i] = x0[i]
+            elif t < T:
+                Y[t, i] = u_ref[t, i - n]
+            else:
+                Y[t, i] = 0.0
     nu[:] = 0.0

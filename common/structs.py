@@ -1,0 +1,55 @@
+"""Named structures for numba kernels: typing.NamedTuple classes built by name, checked per field.
+
+A kernel that takes a NamedTuple reads ``data.field`` instead of ``arg[OFFSET]``, so a field
+added, dropped or moved in the class cannot shift the others silently. ``build`` is the one way
+in: it takes every field by name (a missing or unknown name is a ``StructFieldError``), and it
+checks each field against the class's ``LAYOUT`` (name -> dtype and number of dimensions of a
+C-contiguous array, or ``float`` / ``int`` / ``bool`` for a scalar): a wrong array would
+otherwise compile a second specialisation of every kernel, or fail deep inside one.
+
+Why NamedTuples (docs/decisions.md, "Kernel interfaces"): numba compiles them as plain structs
+(no per-field cost inside a kernel), and cache=True keeps working; a structref proxy compiles
+its constructor and boxing anew in every process (0.3-0.8 s), a jitclass cannot be cached.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+
+class StructFieldError(ValueError):
+    """A kernel structure was built with a field missing, unknown, or of the wrong kind."""
+
+
+def build(cls, fields: Mapping):
+    """``cls(**fields)`` once names and kinds match ``cls._fields`` and ``cls.LAYOUT``."""
+    names = cls._fields
+    missing = [n for n in names if n not in fields]
+    unknown = [n for n in fields if n not in names]
+    if missing or unknown:
+        raise StructFieldError(
+            f"{cls.__name__}: missing fields {missing}, unknown fields {unknown}")
+    layout = getattr(cls, "LAYOUT", {})
+    values = {}
+    for name in names:
+        value = fields[name]
+        want = layout.get(name)
+        if want is float or want is int or want is bool:
+            try:
+                value = want(value)
+            except (TypeError, ValueError):
+                raise StructFieldError(
+                    f"{cls.__name__}.{name}: expected a {want.__name__}, got {value!r}") from None
+        elif want is not None:
+            dtype, ndim = want
+            if not (isinstance(value, np.ndarray) and value.dtype == dtype and value.ndim == ndim
+                    and value.flags.c_contiguous):
+                got = (f"a {value.ndim}-d {value.dtype} array" if isinstance(value, np.ndarray)
+                       else type(value).__name__)
+                raise StructFieldError(
+                    f"{cls.__name__}.{name}: expected a C-contiguous {ndim}-d "
+                    f"{np.dtype(dtype).name} array, got {got}")
+        values[name] = value
+    return cls(**values)
