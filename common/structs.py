@@ -7,9 +7,18 @@ checks each field against the class's ``LAYOUT`` (name -> dtype and number of di
 C-contiguous array, or ``float`` / ``int`` / ``bool`` for a scalar): a wrong array would
 otherwise compile a second specialisation of every kernel, or fail deep inside one.
 
+``record`` is the same for a fixed-size block of numbers (scalars and small fixed-shape
+arrays): a one-element NumPy structured array, read in a kernel as ``p[0].name``. Numba types
+it in C like any array (0.1 us a call, against about 1 us for a NamedTuple of tuples and 1.4 us
+for a carrier), so it suits a kernel Python calls at a high rate (the SITL's physics step).
+
 Why NamedTuples (docs/decisions.md, "Kernel interfaces"): numba compiles them as plain structs
 (no per-field cost inside a kernel), and cache=True keeps working; a structref proxy compiles
 its constructor and boxing anew in every process (0.3-0.8 s), a jitclass cannot be cached.
+
+``carry`` puts a structure in a one-element numba typed list, for a kernel that Python calls
+often with the same structure: numba types a NamedTuple argument in Python on every call
+(about 0.3 us a field), a typed list in C, once (the kernel reads ``box[0]``).
 """
 
 from __future__ import annotations
@@ -17,6 +26,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
+from numba import njit
+from numba.typed import List
 
 
 class StructFieldError(ValueError):
@@ -53,3 +64,34 @@ def build(cls, fields: Mapping):
                     f"{np.dtype(dtype).name} array, got {got}")
         values[name] = value
     return cls(**values)
+
+
+@njit(cache=True)
+def carry(value):
+    """A one-element typed list holding ``value`` (its arrays shared, not copied)."""
+    box = List()
+    box.append(value)
+    return box
+
+
+def record(dtype: np.dtype, fields: Mapping) -> np.ndarray:
+    """A read-only (1,) structured array of ``dtype`` filled by name from ``fields`` (every
+    field of the dtype, no other; each value of the field's shape)."""
+    names = dtype.names
+    missing = [n for n in names if n not in fields]
+    unknown = [n for n in fields if n not in names]
+    if missing or unknown:
+        raise StructFieldError(f"record: missing fields {missing}, unknown fields {unknown}")
+    out = np.zeros(1, dtype)
+    for name in names:
+        kind = dtype.fields[name][0]
+        shape = kind.shape
+        try:
+            value = np.asarray(fields[name], dtype=kind.base)
+        except (TypeError, ValueError):
+            raise StructFieldError(f"{name}: expected numbers, got {fields[name]!r}") from None
+        if value.shape != shape:
+            raise StructFieldError(f"{name}: expected the shape {shape}, got {value.shape}")
+        out[0][name] = value
+    out.flags.writeable = False
+    return out

@@ -40,7 +40,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sitl.attitude import add, cross, quat_normalize, scale, sub, to_frd, to_ned, vec
+from common.structs import record
+from sitl.attitude import add, cross, matvec, quat_normalize, scale, sub, to_frd, to_ned, vec
 from sitl.collision import NO_HIT, CollisionLog, ObstacleSet, resolve
 from sitl.environment import drag_force_frd, floor_height, ground_contact
 from sitl.params import QuadParams
@@ -50,43 +51,40 @@ from sitl.types import VehicleState
 N_X = 17
 POS, VEL, QUAT, OMEGA, ROTOR = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
 
-# The parameters the kernels read, packed once per vehicle into one flat array p
-# (one cheap argument per call); offsets of the scalars and of the 3-vectors / 3x3 matrices.
-MASS, G, K_THRUST, C_TORQUE, ROTOR_INERTIA, MOTOR_TAU, OMEGA_MAX, RADIUS, FRICTION = range(9)
-R_C, DRAG, INERTIA, INERTIA_C_INV, ROTOR_X, ROTOR_Y, ROTOR_DIR = 9, 12, 15, 24, 33, 37, 41
-N_P = 45
+# The vehicle as the kernels read it: one (1,) structured array (common.structs.record), its
+# fields read by name (p[0].mass). Why a record and not a NamedTuple: the physics step is
+# called from Python at 1 kHz and more, and numba types a record array in C (docs/decisions.md).
+PHYSICS_PARAMS = np.dtype([
+    ("mass", "f8"),  # kg
+    ("g", "f8"),  # m/s^2
+    ("k_thrust", "f8"),  # T_i = k_thrust Omega_i^2 (3.11)
+    ("c_torque", "f8"),  # rotor drag torque per thrust, m
+    ("rotor_inertia", "f8"),  # I_P, kg m^2
+    ("motor_tau", "f8"),  # first-order motor lag, s
+    ("omega_max", "f8"),  # rad/s
+    ("radius", "f8"),  # collision radius, m
+    ("friction", "f8"),  # ground friction coefficient
+    ("r_C", "f8", (3,)),  # centre of mass from A, FRD m
+    ("drag", "f8", (3,)),  # linear drag per body axis, N s/m
+    ("inertia", "f8", (3, 3)),  # I, kg m^2
+    ("inertia_C_inv", "f8", (3, 3)),  # the inverse of the inertia about C (QuadParams)
+    ("rotor_x", "f8", (4,)),  # rotor positions, FRD m
+    ("rotor_y", "f8", (4,)),
+    ("rotor_dir", "f8", (4,)),  # spin directions d_i = +-1
+])
 
 
 def pack_params(params: QuadParams) -> np.ndarray:
-    """QuadParams -> the flat parameter array p of the kernels."""
-    p = np.zeros(N_P)
-    scalars = {
-        MASS: params.mass, G: params.g, K_THRUST: params.k_thrust, C_TORQUE: params.c_torque,
-        ROTOR_INERTIA: params.rotor_inertia, MOTOR_TAU: params.motor_time_constant,
-        OMEGA_MAX: params.omega_max, RADIUS: params.collision_radius,
-        FRICTION: params.ground_friction,
-    }  # fmt: skip
-    for index, value in scalars.items():
-        p[index] = value
-    rotors = params.rotor_positions
-    blocks = {
-        R_C: params.r_C, DRAG: params.drag_linear, INERTIA: params.inertia.ravel(),
-        INERTIA_C_INV: np.linalg.inv(params.inertia_about_C).ravel(),
-        ROTOR_X: rotors[:, 0], ROTOR_Y: rotors[:, 1], ROTOR_DIR: params.rotor_directions,
-    }  # fmt: skip
-    for offset, values in blocks.items():
-        p[offset : offset + len(values)] = values
-    return p
-
-
-@njit(cache=True)
-def _matvec(p: np.ndarray, off: int, a):
-    """The row-major 3x3 matrix stored at p[off:off+9] times a."""
-    return (
-        p[off] * a[0] + p[off + 1] * a[1] + p[off + 2] * a[2],
-        p[off + 3] * a[0] + p[off + 4] * a[1] + p[off + 5] * a[2],
-        p[off + 6] * a[0] + p[off + 7] * a[1] + p[off + 8] * a[2],
-    )
+    """QuadParams -> the kernels' PHYSICS_PARAMS record (the one place it is built)."""
+    rotors = np.asarray(params.rotor_positions, dtype=np.float64)
+    return record(PHYSICS_PARAMS, {
+        "mass": params.mass, "g": params.g, "k_thrust": params.k_thrust,
+        "c_torque": params.c_torque, "rotor_inertia": params.rotor_inertia,
+        "motor_tau": params.motor_time_constant, "omega_max": params.omega_max,
+        "radius": params.collision_radius, "friction": params.ground_friction,
+        "r_C": params.r_C, "drag": params.drag_linear, "inertia": params.inertia,
+        "inertia_C_inv": np.linalg.inv(params.inertia_about_C), "rotor_x": rotors[:, 0],
+        "rotor_y": rotors[:, 1], "rotor_dir": params.rotor_directions})
 
 
 @njit(cache=True)
@@ -96,23 +94,25 @@ def rigid_body_rhs(
     moment_frd,
     h_rotor_frd,
     h_rotor_dot_frd,
-    p: np.ndarray,
+    params: np.ndarray,
     out: np.ndarray,
 ) -> None:
     """out[0:13] = d/dt x[0:13] under a non-gravity force and moment about A, (3.1), (3.5)-(3.8).
 
     force_frd   -F_T + F, N;  moment_frd  M_T + M, N m (3-tuples, FRD, about A)
     h_rotor_frd  I_P sum d_i Omega_i e3 (rotor angular momentum), h_rotor_dot_frd its rate.
+    params       the PHYSICS_PARAMS record (``pack_params``)
     """
+    p = params[0]
     q = (x[6], x[7], x[8], x[9])
     w = vec(x, 10)
-    m, r_C = p[MASS], vec(p, R_C)
-    F_g = to_frd(q, (0.0, 0.0, m * p[G]))  # (3.6)
+    m, r_C = p.mass, vec(p.r_C)
+    F_g = to_frd(q, (0.0, 0.0, m * p.g))  # (3.6)
     F = add(F_g, force_frd)  # F_g - F_T + F of (3.5)
     M_g = cross(r_C, F_g)  # (3.8)
     gyroscopic = cross(w, h_rotor_frd)
     counter_torque = h_rotor_dot_frd
-    w_x_Iw = cross(w, _matvec(p, INERTIA, w))
+    w_x_Iw = cross(w, matvec(p.inertia, w))
     w_x_rC = cross(w, r_C)
     # (3.7) solved for w_dot, a_A eliminated with (3.5):
     # I_C w_dot = M_T + M + M_g - w x I w - gyroscopic - counter_torque - r_C x F
@@ -123,7 +123,7 @@ def rigid_body_rhs(
     rhs_w = sub(rhs_w, counter_torque)
     rhs_w = sub(rhs_w, cross(r_C, F))
     rhs_w = add(rhs_w, scale(m, cross(r_C, cross(w, w_x_rC))))
-    w_dot = _matvec(p, INERTIA_C_INV, rhs_w)
+    w_dot = matvec(p.inertia_C_inv, rhs_w)
     a_A = sub(sub(scale(1.0 / m, F), cross(w_dot, r_C)), cross(w, w_x_rC))
     v_dot_ned = to_ned(q, a_A)
     # q_dot = 1/2 q (x) [0, w]
@@ -137,58 +137,62 @@ def rigid_body_rhs(
 
 
 @njit(cache=True)
-def rhs(x: np.ndarray, omega_cmd: np.ndarray, wind_ned, p: np.ndarray, out: np.ndarray) -> None:
+def rhs(
+    x: np.ndarray, omega_cmd: np.ndarray, wind_ned, params: np.ndarray, out: np.ndarray
+) -> None:
     """out = d/dt x (17,): motor lag, thrust (3.11), mixer moments (3.10), drag, rigid body."""
+    p = params[0]
     q = (x[6], x[7], x[8], x[9])
     rotor_thrust_sum = 0.0
     M_T = (0.0, 0.0, 0.0)
     h, h_dot = 0.0, 0.0
     for i in range(4):
-        omega_i, d_i = x[13 + i], p[ROTOR_DIR + i]
-        omega_dot_i = motor_lag(omega_cmd[i], omega_i, p[MOTOR_TAU])
-        T_i = rotor_thrust(p[K_THRUST], omega_i)  # (3.11); its moment is a column of (3.10)
-        moment_i = rotor_moment(p[ROTOR_X + i], p[ROTOR_Y + i], d_i, p[C_TORQUE], T_i)
+        omega_i, d_i = x[13 + i], p.rotor_dir[i]
+        omega_dot_i = motor_lag(omega_cmd[i], omega_i, p.motor_tau)
+        T_i = rotor_thrust(p.k_thrust, omega_i)  # (3.11); its moment is a column of (3.10)
+        moment_i = rotor_moment(p.rotor_x[i], p.rotor_y[i], d_i, p.c_torque, T_i)
         M_T = add(M_T, moment_i)
         rotor_thrust_sum += T_i
-        h += p[ROTOR_INERTIA] * d_i * omega_i
-        h_dot += p[ROTOR_INERTIA] * d_i * omega_dot_i
+        h += p.rotor_inertia * d_i * omega_i
+        h_dot += p.rotor_inertia * d_i * omega_dot_i
         out[13 + i] = omega_dot_i
     thrust_force = (0.0, 0.0, -rotor_thrust_sum)  # -F_T = [0, 0, u1], u1 = -sum T_i
-    drag = drag_force_frd(q, vec(x, 3), wind_ned, p[DRAG : DRAG + 3])
-    rigid_body_rhs(x, add(thrust_force, drag), M_T, (0.0, 0.0, h), (0.0, 0.0, h_dot), p, out)
+    drag = drag_force_frd(q, vec(x, 3), wind_ned, p.drag)
+    rigid_body_rhs(x, add(thrust_force, drag), M_T, (0.0, 0.0, h), (0.0, 0.0, h_dot), params, out)
 
 
 @njit(cache=True)
 def rk4_step(
-    x: np.ndarray, omega_cmd: np.ndarray, wind_ned, dt: float, p: np.ndarray
+    x: np.ndarray, omega_cmd: np.ndarray, wind_ned, dt: float, params: np.ndarray
 ) -> np.ndarray:
     """One classical Runge-Kutta step; the wind and commands are held over the step."""
     k1, k2, k3, k4 = np.empty(N_X), np.empty(N_X), np.empty(N_X), np.empty(N_X)
-    rhs(x, omega_cmd, wind_ned, p, k1)
-    rhs(x + 0.5 * dt * k1, omega_cmd, wind_ned, p, k2)
-    rhs(x + 0.5 * dt * k2, omega_cmd, wind_ned, p, k3)
-    rhs(x + dt * k3, omega_cmd, wind_ned, p, k4)
+    rhs(x, omega_cmd, wind_ned, params, k1)
+    rhs(x + 0.5 * dt * k1, omega_cmd, wind_ned, params, k2)
+    rhs(x + 0.5 * dt * k2, omega_cmd, wind_ned, params, k3)
+    rhs(x + dt * k3, omega_cmd, wind_ned, params, k4)
     x_next = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     x_next[6:10] = quat_normalize(x_next[6:10])
     for i in range(13, 17):  # rotors cannot exceed their limit or reverse
-        x_next[i] = min(p[OMEGA_MAX], max(0.0, x_next[i]))
+        x_next[i] = min(params[0].omega_max, max(0.0, x_next[i]))
     return x_next
 
 
 @njit(cache=True)
-def physics_step(x, motor_cmd, wind_ned, dt, p, floor_z, boxes, bounds, walls):
+def physics_step(x, motor_cmd, wind_ned, dt, params, floor_z, boxes, bounds, walls):
     """RK4, then the floor and the obstacles. Returns (x, on_floor, normal_load N, hit)."""
+    p = params[0]
     omega_cmd = np.empty(4)
     for i in range(4):
-        omega_cmd[i] = commanded_speed(motor_cmd[i], p[OMEGA_MAX])
-    x = rk4_step(x, omega_cmd, (wind_ned[0], wind_ned[1], wind_ned[2]), dt, p)
+        omega_cmd[i] = commanded_speed(motor_cmd[i], p.omega_max)
+    x = rk4_step(x, omega_cmd, (wind_ned[0], wind_ned[1], wind_ned[2]), dt, params)
     thrust = 0.0
     for i in range(4):
-        thrust += rotor_thrust(p[K_THRUST], x[13 + i])
+        thrust += rotor_thrust(p.k_thrust, x[13 + i])
     thrust_up = thrust * to_ned((x[6], x[7], x[8], x[9]), (0.0, 0.0, 1.0))[2]
-    normal_load = p[MASS] * p[G] - thrust_up
-    on_floor = ground_contact(x, floor_z, normal_load, p[FRICTION], p[MASS], dt)
-    hit = resolve(x, p[RADIUS], boxes, bounds, walls)
+    normal_load = p.mass * p.g - thrust_up
+    on_floor = ground_contact(x, floor_z, normal_load, p.friction, p.mass, dt)
+    hit = resolve(x, p.radius, boxes, bounds, walls)
     return x, on_floor, (normal_load if on_floor else 0.0), hit
 
 

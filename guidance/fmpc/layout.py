@@ -13,9 +13,11 @@
 Each is built by name through ``common.structs.build`` (a missing, unknown or mistyped field is
 a StructFieldError). ``FastMPC`` rebuilds only the groups whose arrays changed.
 
-Carriers: a kernel called from Python takes NewtonData and Statics in one-element numba typed
-lists (``carry_data``, ``carry_statics``). Why: numba types a NamedTuple argument in Python on
-every call (about 10 us for these two), a typed list in C (docs/decisions.md).
+Carriers: the kernel Python calls per solve takes NewtonData and Statics in one-element numba
+typed lists (``carry_data``; common.structs.carry). Why: numba types a NamedTuple argument in
+Python on every call (about 10 us for these two), a typed list in C (docs/decisions.md).
+``carry_data`` builds the structure inside numba from the groups' plain tuples, because the
+data changes with every problem (a NamedTuple argument to ``carry`` would cost the same again).
 """
 
 from __future__ import annotations
@@ -182,26 +184,12 @@ def carry_data(data: NewtonData) -> List:
                        data.weight, data.rho)
 
 
-def carry_statics(statics: Statics) -> List:
-    """Statics in a carrier (module docstring); its arrays are shared, not copied."""
-    return _carry_statics(tuple(statics.settings), statics.margin, statics.sweeps,
-                          tuple(statics.ws))
-
-
 @njit(cache=True)
 def _carry_data(cost, dyn, hard, soft, weight, rho):
     """The groups come as plain tuples in field order (``tuple(group)``): numba types those in C."""
     box = List()
     box.append(NewtonData(cost=CostRows(*cost), dyn=Dynamics(*dyn), hard=StageRows(*hard),
                           soft=StageRows(*soft), weight=weight, rho=rho))
-    return box
-
-
-@njit(cache=True)
-def _carry_statics(settings, margin, sweeps, ws):
-    box = List()
-    box.append(Statics(settings=NewtonSettings(*settings), margin=margin, sweeps=sweeps,
-                       ws=Workspace(*ws)))
     return box
 
 

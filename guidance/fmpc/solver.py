@@ -39,7 +39,7 @@ from time import perf_counter
 
 import numpy as np
 
-from common.structs import build
+from common.structs import build, carry
 from guidance.errors import InvalidInputError
 from guidance.fmpc import layout
 from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED, CODE_POOR_START
@@ -223,7 +223,7 @@ class FastMPC:
             statics = build(Statics, {"settings": self._newton_settings,
                                       "margin": s.interior_margin, "sweeps": s.sweeps,
                                       "ws": self._ws})
-            self._statics_box = layout.carry_statics(statics)
+            self._statics_box = carry(statics)
 
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:

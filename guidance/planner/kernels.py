@@ -22,6 +22,9 @@ Numba's on-disk cache (cache=True) keys each function on its own source file onl
 editing this module, delete guidance/planner/__pycache__/*.nbi and *.nbc, or the compiled
 callers in search_kernel.py and lpastar_kernel.py keep the old inlined code.
 
+Parameters come in three records (EDGE_PARAMS ``fp``, LATTICE_BITS ``ip``, GEOMETRY ``geo``),
+built by LatticeGraph through common.structs.record and read by field name.
+
 The trilinear interpolation matches ``ObstacleMap.distance_at`` (scipy map_coordinates,
 order 1, mode "nearest", -inf outside the bounds).
 """
@@ -65,14 +68,49 @@ def trilinear_in(dist, o0, o1, o2, res, p0, p1, p2):
     return c0 * (1 - f2) + c1 * f2
 
 
-# Indices into the float parameter vector ``fp`` and the integer one ``ip`` (lattice.py fills
-# them); the geometry ``geo`` rows are origin, map lo, map hi, box lo, box hi, anchor, goal.
-F_TAU, F_RES, F_DMIN, F_VMAX, F_AMAX, F_FMAX, F_DTHR, F_K, F_RHOC, F_RHOT = range(10)
-F_DP, F_DV, F_DA, F_TOLP, F_TOLV, F_TOLA, F_SLACK, F_RATIO, F_HRATE, F_HRES = range(10, 20)
-N_FP = 20
-I_JERK, I_BP, I_BV, I_BA, I_FIELD, I_TUBE = range(6)
-N_IP = 6
-G_ORIGIN, G_LO, G_HI, G_BOXLO, G_BOXHI, G_ANCHOR, G_GOAL = range(7)
+# The kernels' parameters: three one-element structured arrays (common.structs.record), read
+# by name (fp[0].tau); LatticeGraph builds them. Records, not NamedTuples: the same memory
+# loads as the packed arrays they replace (NamedTuples made a search 13 % slower, passed into
+# every edge call; docs/decisions.md).
+EDGE_PARAMS = np.dtype([  # ``fp``
+    ("tau", "f8"),  # primitive duration, s
+    ("res", "f8"),  # map resolution, m
+    ("d_min", "f8"),  # clearance limit: vehicle radius + voxel half diagonal, m
+    ("v_max", "f8"),  # m/s
+    ("a_max", "f8"),  # m/s^2
+    ("f_max", "f8"),  # cover potential F_max (cost.py)
+    ("d_thr", "f8"),  # its distance threshold, m
+    ("k", "f8"),  # its exponent
+    ("rho_c", "f8"),  # cover weight of the edge cost
+    ("rho_time", "f8"),  # time weight
+    ("dp", "f8"),  # lattice steps of position, velocity and acceleration
+    ("dv", "f8"),
+    ("da", "f8"),
+    ("tol_p", "f8"),  # goal region tolerances
+    ("tol_v", "f8"),
+    ("tol_a", "f8"),
+    ("slack", "f8"),  # heuristic (heuristic.py): slack and ratio of the field term,
+    ("ratio", "f8"),
+    ("h_rate", "f8"),  # the rate of the distance term,
+    ("h_res", "f8"),  # and the field's voxel size
+])
+LATTICE_BITS = np.dtype([  # ``ip``
+    ("jerk", "i8"),  # 1: JRK control space (state p, v, a); 0: ACC (p, v)
+    ("bp", "i8"),  # bits of each offset-binary key field: position, velocity, acceleration
+    ("bv", "i8"),
+    ("ba", "i8"),
+    ("field", "i8"),  # 1: the heuristic reads the cost-to-goal field
+    ("tube", "i8"),  # 1: every sample must lie in the tube (refine.py)
+])
+GEOMETRY = np.dtype([  # ``geo``, each (3,) NED m
+    ("origin", "f8", (3,)),  # the map grid's origin
+    ("lo", "f8", (3,)),  # map bounds
+    ("hi", "f8", (3,)),
+    ("box_lo", "f8", (3,)),  # flight box
+    ("box_hi", "f8", (3,)),
+    ("anchor", "f8", (3,)),  # position of lattice key 0
+    ("goal", "f8", (3,)),  # goal region centre
+])
 SQRT3 = np.sqrt(3.0)
 COVER_SAMPLES = 5  # I of (6.12): samples of the cover integral per primitive
 
@@ -82,7 +120,7 @@ def encode(kp, kv, ka, ip):
     """Pack integer keys into one int64 (offset binary fields); -1 when a field overflows."""
     key = 0
     for ax in range(3):
-        for val, bits in ((kp[ax], ip[I_BP]), (kv[ax], ip[I_BV]), (ka[ax], ip[I_BA])):
+        for val, bits in ((kp[ax], ip[0].bp), (kv[ax], ip[0].bv), (ka[ax], ip[0].ba)):
             half = 1 << (bits - 1)
             if val < -half or val >= half:
                 return -1
@@ -97,7 +135,7 @@ def decode(key, ip):
     ka = np.empty(3, np.int64)
     for ax in range(2, -1, -1):
         for which in range(2, -1, -1):
-            bits = ip[I_BP] if which == 0 else (ip[I_BV] if which == 1 else ip[I_BA])
+            bits = ip[0].bp if which == 0 else (ip[0].bv if which == 1 else ip[0].ba)
             half = 1 << (bits - 1)
             val = (key & ((1 << bits) - 1)) - half
             key >>= bits
@@ -115,14 +153,14 @@ def key_position(key, fp, ip, geo):
     """Position of a packed lattice key as a tuple (x, y, z): ``key_state``'s first output
     without its arrays, for loops that only need where a node is (an allocation there cost
     more than the rest of the loop body)."""
-    bp, bv, ba = ip[I_BP], ip[I_BV], ip[I_BA]
+    bp, bv, ba = ip[0].bp, ip[0].bv, ip[0].ba
     k = key >> (ba + bv)
     z = (k & ((1 << bp) - 1)) - (1 << (bp - 1))
     k >>= bp + ba + bv
     y = (k & ((1 << bp) - 1)) - (1 << (bp - 1))
     k >>= bp + ba + bv
     x = (k & ((1 << bp) - 1)) - (1 << (bp - 1))
-    o, dp = geo[G_ANCHOR], fp[F_DP]
+    o, dp = geo[0].anchor, fp[0].dp
     return (o[0] + dp * x, o[1] + dp * y, o[2] + dp * z)
 
 
@@ -130,9 +168,9 @@ def key_position(key, fp, ip, geo):
 def key_state(key, fp, ip, geo):
     """Continuous (p, v, a) of a packed lattice key."""
     kp, kv, ka = decode(key, ip)
-    p = geo[G_ANCHOR] + fp[F_DP] * kp
-    v = fp[F_DV] * kv
-    a = fp[F_DA] * ka if ip[I_JERK] else np.zeros(3)
+    p = geo[0].anchor + fp[0].dp * kp
+    v = fp[0].dv * kv
+    a = fp[0].da * ka if ip[0].jerk else np.zeros(3)
     return p, v, a
 
 
@@ -143,10 +181,10 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     the path; a sample within (d - d_min) / sqrt(3) of path length of the last interpolated one
     (the interpolant's Lipschitz bound) is known free and not interpolated. Every m-th sample
     is one of the COVER_SAMPLES samples of the cover integral (6.12).
-    With ip[I_TUBE] set, every sample's voxel must also be set in ``tube`` (refine.py)."""
-    jerk = ip[I_JERK] == 1
-    tau = fp[F_TAU]
-    vmax = fp[F_VMAX]
+    With ip[0].tube set, every sample's voxel must also be set in ``tube`` (refine.py)."""
+    jerk = ip[0].jerk == 1
+    tau = fp[0].tau
+    vmax = fp[0].v_max
     if jerk:
         j0, j1, j2 = u[0], u[1], u[2]
         b0, b1, b2 = a0[0], a0[1], a0[2]
@@ -166,32 +204,32 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
             return False, 0.0, 0.0
     # n = m (I - 1) + 1 collision samples, every m-th one also a cover sample of (6.12)
     n_cover = COVER_SAMPLES
-    m = max(int(np.ceil(speed * tau / (0.5 * fp[F_RES]) / (n_cover - 1) - 1e-9)), 1)
+    m = max(int(np.ceil(speed * tau / (0.5 * fp[0].res) / (n_cover - 1) - 1e-9)), 1)
     n = m * (n_cover - 1) + 1
     dt = tau / (n - 1)
     dt_c = tau / (n_cover - 1)
     step = speed * dt  # path length bound between samples
     # scalars once (the flight box is clipped to the map bounds: outside them d = -inf)
     bl0, bl1, bl2 = (
-        max(geo[G_BOXLO, 0], geo[G_LO, 0]),
-        max(geo[G_BOXLO, 1], geo[G_LO, 1]),
-        max(geo[G_BOXLO, 2], geo[G_LO, 2]),
+        max(geo[0].box_lo[0], geo[0].lo[0]),
+        max(geo[0].box_lo[1], geo[0].lo[1]),
+        max(geo[0].box_lo[2], geo[0].lo[2]),
     )
     bh0, bh1, bh2 = (
-        min(geo[G_BOXHI, 0], geo[G_HI, 0]),
-        min(geo[G_BOXHI, 1], geo[G_HI, 1]),
-        min(geo[G_BOXHI, 2], geo[G_HI, 2]),
+        min(geo[0].box_hi[0], geo[0].hi[0]),
+        min(geo[0].box_hi[1], geo[0].hi[1]),
+        min(geo[0].box_hi[2], geo[0].hi[2]),
     )
-    o0, o1, o2 = geo[G_ORIGIN, 0], geo[G_ORIGIN, 1], geo[G_ORIGIN, 2]
-    res = fp[F_RES]
+    o0, o1, o2 = geo[0].origin[0], geo[0].origin[1], geo[0].origin[2]
+    res = fp[0].res
     pa0, pa1, pa2 = p0[0], p0[1], p0[2]
     va0, va1, va2 = v0[0], v0[1], v0[2]
-    fmax, dthr, kpow, dmin = fp[F_FMAX], fp[F_DTHR], fp[F_K], fp[F_DMIN]
+    fmax, dthr, kpow, dmin = fp[0].f_max, fp[0].d_thr, fp[0].k, fp[0].d_min
     vmax2 = vmax * vmax * (1 + 1e-9)
     far = 0.0
     safe = -1.0  # path length from the last interpolated sample known collision-free
     since = 0.0
-    simple = not jerk and not ip[I_TUBE]  # only the clearance and the box to check
+    simple = not jerk and not ip[0].tube  # only the clearance and the box to check
     for i in range(n):
         cover = i % m == 0
         since += step
@@ -211,7 +249,7 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
             w2 = va2 + b2 * t + j2 * t * t / 2
             if w0 * w0 + w1 * w1 + w2 * w2 > vmax2:
                 return False, 0.0, 0.0
-        if ip[I_TUBE]:
+        if ip[0].tube:
             ix = min(max(int(np.floor((x0 - o0) / res)), 0), tube.shape[0] - 1)
             iy = min(max(int(np.floor((x1 - o1) / res)), 0), tube.shape[1] - 1)
             iz = min(max(int(np.floor((x2 - o2) / res)), 0), tube.shape[2] - 1)
@@ -238,7 +276,7 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     out_p[1] = p0[1] + v0[1] * tau + b1 * tau * tau / 2 + j1 * tau**3 / 6
     out_p[2] = p0[2] + v0[2] * tau + b2 * tau * tau / 2 + j2 * tau**3 / 6
     out_v[0], out_v[1], out_v[2] = e0, e1, e2
-    amax = fp[F_AMAX] * (1 + 1e-9)
+    amax = fp[0].a_max * (1 + 1e-9)
     if jerk:
         out_a[0], out_a[1], out_a[2] = b0 + j0 * tau, b1 + j1 * tau, b2 + j2 * tau
         if abs(out_a[0]) > amax or abs(out_a[1]) > amax or abs(out_a[2]) > amax:
@@ -252,32 +290,32 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
 @njit(cache=True)
 def heuristic_at(p, fp, ip, geo, field):
     """h(p) (heuristic.py): inf when the cost-to-goal field says unreachable."""
-    g = geo[G_GOAL]
+    g = geo[0].goal
     lb = max(
-        np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2) - fp[F_TOLP], 0.0
+        np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2) - fp[0].tol_p, 0.0
     )
-    h = fp[F_HRATE] * lb / fp[F_VMAX]
-    if ip[I_FIELD]:
+    h = fp[0].h_rate * lb / fp[0].v_max
+    if ip[0].field:
         nx, ny, nz = field.shape
-        o = geo[G_ORIGIN]
-        res = fp[F_HRES]  # the field's own voxel size (it may be coarser than the map's)
+        o = geo[0].origin
+        res = fp[0].h_res  # the field's own voxel size (it may be coarser than the map's)
         ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
         iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
         iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
         D = field[ix, iy, iz]
         if not np.isfinite(D):
             return np.inf
-        h = max(h, (D - fp[F_SLACK]) / fp[F_RATIO])
+        h = max(h, (D - fp[0].slack) / fp[0].ratio)
     return h
 
 
 @njit(cache=True)
 def in_goal(p, v, a, fp, geo):
-    g = geo[G_GOAL]
+    g = geo[0].goal
     dp2 = (p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2
     v2 = v[0] ** 2 + v[1] ** 2 + v[2] ** 2
     a2 = a[0] ** 2 + a[1] ** 2 + a[2] ** 2
-    return dp2 <= fp[F_TOLP] ** 2 and v2 <= fp[F_TOLV] ** 2 and a2 <= fp[F_TOLA] ** 2
+    return dp2 <= fp[0].tol_p ** 2 and v2 <= fp[0].tol_v ** 2 and a2 <= fp[0].tol_a ** 2
 
 
 @njit(cache=True)
@@ -300,7 +338,7 @@ def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
     kp = np.empty(3, np.int64)
     kv = np.empty(3, np.int64)
     ka = np.empty(3, np.int64)
-    anchor = geo[G_ANCHOR]
+    anchor = geo[0].anchor
     for m in range(M):
         ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
         if not ok:
@@ -309,16 +347,16 @@ def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
         if not np.isfinite(hm):
             continue  # the relaxed voxel graph cannot reach the goal from there: prune
         for ax in range(3):
-            kp[ax] = int(np.round((p1[ax] - anchor[ax]) / fp[F_DP]))
-            kv[ax] = int(np.round(v1[ax] / fp[F_DV]))
-            ka[ax] = int(np.round(a1[ax] / fp[F_DA])) if ip[I_JERK] else 0
+            kp[ax] = int(np.round((p1[ax] - anchor[ax]) / fp[0].dp))
+            kv[ax] = int(np.round(v1[ax] / fp[0].dv))
+            ka[ax] = int(np.round(a1[ax] / fp[0].da)) if ip[0].jerk else 0
         k = encode(kp, kv, ka, ip)
         if k < 0:
             continue
         valid[m] = True
         keys[m] = k
         jq[m], far[m], h[m] = q, f, hm
-        cost[m] = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f
+        cost[m] = q + fp[0].rho_time * fp[0].tau + fp[0].rho_c * f
         goal[m] = in_goal(p1, v1, a1, fp, geo)
     return valid, keys, cost, jq, far, h, goal
 
@@ -350,7 +388,7 @@ def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
         return valid, pk, cost  # pruned node: no edges into it (as in ``expand``)
     for m in range(M):
         for ax in range(3):
-            if ip[I_JERK]:
+            if ip[0].jerk:
                 ka0[ax] = ka[ax] - KU[m, ax]
                 kv0[ax] = kv[ax] - 2 * ka0[ax] - KU[m, ax]
                 kp0[ax] = kp[ax] - 3 * kv0[ax] - 3 * ka0[ax] - KU[m, ax]
@@ -367,7 +405,7 @@ def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
             continue
         valid[m] = True
         pk[m] = k0
-        cost[m] = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f
+        cost[m] = q + fp[0].rho_time * fp[0].tau + fp[0].rho_c * f
     return valid, pk, cost
 
 

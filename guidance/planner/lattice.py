@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from common.structs import record
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import kernels as K
@@ -64,8 +65,7 @@ class LatticeGraph:
                 f"tau: the lattice is too fine to key ({bp}+{bv}+{ba} bits per axis > 21); "
                 "use a longer tau or a coarser input set"
             )
-        self.ip = np.zeros(K.N_IP, np.int64)
-        self.ip[[K.I_JERK, K.I_BP, K.I_BV, K.I_BA]] = [int(self.jerk), bp, bv, ba]
+        self._bits = (bp, bv, ba)
         self.U = np.ascontiguousarray(prims.u, float)
         self.KU = np.ascontiguousarray(prims.k_u, np.int64)
         self._box = (box_min, box_max)
@@ -88,62 +88,46 @@ class LatticeGraph:
     def set_map(self, omap: ObstacleMap) -> None:
         """Use a new map (same grid); edge costs are re-evaluated on demand from now on."""
         self.omap = omap
-        box_min, box_max = self._box
-        g = omap.grid
-        self.geo = np.zeros((7, 3))
-        self.geo[K.G_ORIGIN] = g.origin
-        self.geo[K.G_LO], self.geo[K.G_HI] = omap.bounds_min, omap.bounds_max
-        self.geo[K.G_BOXLO] = omap.bounds_min if box_min is None else box_min
-        self.geo[K.G_BOXHI] = omap.bounds_max if box_max is None else box_max
-        self.geo[K.G_ANCHOR] = self.anchor
-        self.geo[K.G_GOAL] = self.goal.p
-        self.d_min = omap.vehicle_radius + g.half_diagonal
-        c, pr, lim = self.cost, self.prims, self.prims.limits
-        fp = np.zeros(K.N_FP)
-        fp[[K.F_TAU, K.F_RES, K.F_DMIN, K.F_VMAX, K.F_AMAX]] = [
-            pr.tau,
-            omap.resolution,
-            self.d_min,
-            lim.v_max,
-            lim.a_max,
-        ]
-        fp[[K.F_FMAX, K.F_DTHR, K.F_K, K.F_RHOC, K.F_RHOT]] = [
-            c.f_max,
-            c.d_thr,
-            c.k,
-            c.rho_c,
-            c.rho_time,
-        ]
-        fp[[K.F_DP, K.F_DV, K.F_DA]] = [pr.dp, pr.dv, pr.da if self.jerk else 1.0]
-        fp[[K.F_TOLP, K.F_TOLV, K.F_TOLA]] = [self.goal.tol_p, self.goal.tol_v, self.goal.tol_a]
-        hz = self.heuristic
-        fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE, K.F_HRES]] = [
-            hz.slack,
-            hz.ratio,
-            hz.rate,
-            hz.resolution,
-        ]
-        self.fp = fp
+        self.d_min = omap.vehicle_radius + omap.grid.half_diagonal
         self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
+        self._pack()
+
+    def _pack(self) -> None:
+        """The kernels' parameters ``fp``, ``ip``, ``geo`` (kernels.EDGE_PARAMS, LATTICE_BITS,
+        GEOMETRY) from the map, primitives, cost, goal, heuristic and tube: the one place they
+        are built."""
+        omap, hz, (bp, bv, ba) = self.omap, self.heuristic, self._bits
+        box_min, box_max = self._box
+        c, pr, lim, goal = self.cost, self.prims, self.prims.limits, self.goal
+        self.geo = record(K.GEOMETRY, {
+            "origin": omap.grid.origin, "lo": omap.bounds_min, "hi": omap.bounds_max,
+            "box_lo": omap.bounds_min if box_min is None else box_min,
+            "box_hi": omap.bounds_max if box_max is None else box_max,
+            "anchor": self.anchor, "goal": goal.p})
+        self.fp = record(K.EDGE_PARAMS, {
+            "tau": pr.tau, "res": omap.resolution, "d_min": self.d_min, "v_max": lim.v_max,
+            "a_max": lim.a_max, "f_max": c.f_max, "d_thr": c.d_thr, "k": c.k, "rho_c": c.rho_c,
+            "rho_time": c.rho_time, "dp": pr.dp, "dv": pr.dv, "da": pr.da if self.jerk else 1.0,
+            "tol_p": goal.tol_p, "tol_v": goal.tol_v, "tol_a": goal.tol_a, "slack": hz.slack,
+            "ratio": hz.ratio, "h_rate": hz.rate, "h_res": hz.resolution})
+        self.ip = record(K.LATTICE_BITS, {
+            "jerk": int(self.jerk), "bp": bp, "bv": bv, "ba": ba,
+            "field": int(hz.kind is HeuristicKind.OBSTACLE_AWARE), "tube": int(self._tubed)})
 
     def set_tube(self, tube: np.ndarray | None) -> None:
         """Restrict every sample to voxels set in ``tube`` (grid-shaped bool), or lift it (None)."""
         self.tube = (
             np.ones((1, 1, 1), np.bool_) if tube is None else np.ascontiguousarray(tube, np.bool_)
         )
-        self.ip[K.I_TUBE] = int(tube is not None)
+        self._tubed = tube is not None
+        if hasattr(self, "omap"):
+            self._pack()
 
     def set_heuristic(self, heuristic: Heuristic) -> None:
         self.heuristic = heuristic
         self.field = np.ascontiguousarray(heuristic.field, dtype=np.float64)
-        self.ip[K.I_FIELD] = int(heuristic.kind is HeuristicKind.OBSTACLE_AWARE)
-        if hasattr(self, "fp"):
-            self.fp[[K.F_SLACK, K.F_RATIO, K.F_HRATE, K.F_HRES]] = [
-                heuristic.slack,
-                heuristic.ratio,
-                heuristic.rate,
-                heuristic.resolution,
-            ]
+        if hasattr(self, "omap"):
+            self._pack()
 
     # ------------------------------------------------------------------ nodes
     def state(self, key: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -14,11 +14,6 @@ from numba import njit, types
 from numba.typed import Dict
 
 from guidance.planner.kernels import (
-    F_HRATE,
-    F_RHOC,
-    F_RHOT,
-    F_TAU,
-    I_JERK,
     decode,
     edge,
     encode,
@@ -93,7 +88,7 @@ def _push_key(s, k, queued, H, state, sift=True):
 def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
     """Predecessor keys of (kp, kv, ka) under input ku (primitives.lattice_unstep)."""
     for ax in range(3):
-        if ip[I_JERK]:
+        if ip[0].jerk:
             ka0[ax] = ka[ax] - ku[ax]
             kv0[ax] = kv[ax] - 2 * ka0[ax] - ku[ax]
             kp0[ax] = kp[ax] - 3 * kv0[ax] - 3 * ka0[ax] - ku[ax]
@@ -123,7 +118,7 @@ def _recompute(
         p_s = key_position(s, fp, ip, geo)
         if np.isfinite(heuristic_at(p_s, fp, ip, geo, field)):  # else pruned: no edges in
             kp, kv, ka = decode(s, ip)
-            c_floor = fp[F_HRATE] * fp[F_TAU]
+            c_floor = fp[0].h_rate * fp[0].tau
             kp0 = np.empty(3, np.int64)
             kv0 = np.empty(3, np.int64)
             ka0 = np.empty(3, np.int64)
@@ -145,7 +140,7 @@ def _recompute(
                 else:
                     p, v, a = key_state(k0, fp, ip, geo)
                     ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
-                    c = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f if ok else np.inf
+                    c = q + fp[0].rho_time * fp[0].tau + fp[0].rho_c * f if ok else np.inf
                 if gp + c < best:
                     best = gp + c
                     arg = (k0, np.int64(m))
@@ -270,7 +265,7 @@ def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, tube, C, max
         else:
             p, v, a = key_state(pred, fp, ip, geo)
             ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
-            c = q + fp[F_RHOT] * fp[F_TAU] + fp[F_RHOC] * f if ok else np.inf
+            c = q + fp[0].rho_time * fp[0].tau + fp[0].rho_c * f if ok else np.inf
         if not np.isfinite(c):
             return np.inf, steps
         total += c

@@ -47,9 +47,6 @@ from guidance.planner import kernels as K
 from guidance.planner import lpastar_kernel as LK
 from guidance.planner.heuristic import HeuristicKind, _coarsen
 from guidance.planner.kernels import (
-    F_HRATE,
-    F_HRES,
-    F_TAU,
     decode,
     encode,
     heuristic_at,
@@ -283,7 +280,7 @@ def lpa_touch(
     each under a lower bound of its key, min over predecessors g(p) + c_floor, c_floor =
     rate_min tau (every edge costs at least that); the exact rhs is computed only when a
     node is popped."""
-    c_floor = fp[F_HRATE] * fp[F_TAU]
+    c_floor = fp[0].h_rate * fp[0].tau
     kp0 = np.empty(3, np.int64)
     kv0 = np.empty(3, np.int64)
     ka0 = np.empty(3, np.int64)
@@ -394,7 +391,7 @@ def lpa_scan(
     ne = 0
     touched = 0
     crow = C[0]
-    o, res, hres = geo[0], fp[1], fp[F_HRES]
+    o, res, hres = geo[0].origin, fp[0].res, fp[0].h_res
     fx, fy, fz = fchanged.shape
     rekey = fx * fy * fz > 1
     pushed = False
