@@ -55,6 +55,7 @@ _COST = ("Q", "R", "Qf")
 _REFS = ("x_ref", "u_ref", "q", "r")
 _HARD = ("Fx", "Fu", "f", "Ff", "ff")
 _SOFT = ("Fx_soft", "Fu_soft", "f_soft", "Ff_soft", "ff_soft")
+_GROUPS = ("cost", "dyn", "hard", "soft")
 
 
 def _ratio(name: str, value) -> float:
@@ -208,10 +209,13 @@ class FastMPC:
             self._hard = layout.stage_rows(problem, soft=False)
         if self._changed(problem, _SOFT):
             self._soft = layout.stage_rows(problem, soft=True)
-        self._data = build(NewtonData, {"cost": self._cost, "dyn": self._dyn,
-                                        "hard": self._hard, "soft": self._soft,
-                                        "weight": problem.soft_weight, "rho": problem.soft_rho})
-        self._data_box = layout.carry_data(self._data)
+        fields = {"cost": self._cost, "dyn": self._dyn, "hard": self._hard, "soft": self._soft,
+                  "weight": problem.soft_weight, "rho": problem.soft_rho}
+        d = getattr(self, "_data", None)
+        if d is None or any(getattr(d, k) is not v for k, v in fields.items() if k in _GROUPS) \
+                or (d.weight, d.rho) != (fields["weight"], fields["rho"]):
+            self._data = build(NewtonData, fields)
+            self._data_box = layout.carry_data(self._data)
         self.problem = problem
         L, Ls = self._hard.h.shape[1], self._soft.h.shape[1]
         if old is None:
