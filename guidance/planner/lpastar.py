@@ -55,6 +55,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from common.structs import build
 from guidance.errors import InvalidInputError, SolverError
 from guidance.planner import lpastar_kernel as LK
 from guidance.planner.astar import check_epsilon
@@ -92,13 +93,9 @@ class LPAStar:
         self.chunk = int(chunk)
         self.g, self.rhs, self.bp, self.queued, self.goal, self.dirty = LK.lpa_init(graph.start_key)
         cap = 4096
-        self.H = (
-            np.zeros(cap),
-            np.zeros(cap),
-            np.zeros(cap, np.int64),
-            np.zeros(cap, np.int64),
-            np.zeros(cap, np.int64),
-        )
+        self.H = build(LK.Heap, {"f": np.zeros(cap), "g": np.zeros(cap),
+                                 "tie": np.zeros(cap, np.int64), "node": np.zeros(cap, np.int64),
+                                 "goal": np.zeros(cap, np.int64)})
         self.state = np.zeros(3, np.int64)  # heap size, expansions, dirty settled (all calls)
         self.D = deferred_empty()  # bounds of the last map change not yet pushed
         self.total_expansions = 0
@@ -143,22 +140,19 @@ class LPAStar:
     def _grow(self, need: int = 0) -> None:
         """Grow the heap arrays (doubling, or to hold ``need`` entries), and the edge cache's
         when it is nearly full."""
-        cap = len(self.H[0])
+        cap = len(self.H.f)
         new_cap = cap if need > 0 else 2 * cap
         while new_cap < need:
             new_cap *= 2
         if new_cap > cap:
-            self.H = tuple(np.concatenate([x, np.zeros(new_cap - cap, x.dtype)]) for x in self.H)
-        crow, CK, CC, CG, cn = self.C
-        if cn[0] + 2 > len(CK):
-            CK = np.concatenate([CK, np.full_like(CK, -1)])
-            self.C = (
-                crow,
-                CK,
-                np.concatenate([CC, np.zeros_like(CC)]),
-                np.concatenate([CG, np.zeros_like(CG)]),
-                cn,
-            )
+            self.H = build(LK.Heap, {k: np.concatenate([x, np.zeros(new_cap - cap, x.dtype)])
+                                     for k, x in self.H._asdict().items()})
+        C = self.C
+        if C.used[0] + 2 > len(C.keys):
+            self.C = build(LK.EdgeCache, {
+                "rows": C.rows, "keys": np.concatenate([C.keys, np.full_like(C.keys, -1)]),
+                "cost": np.concatenate([C.cost, np.zeros_like(C.cost)]),
+                "goal": np.concatenate([C.goal, np.zeros_like(C.goal)]), "used": C.used})
 
     # ------------------------------------------------------------------ search
     def compute(

@@ -2,12 +2,15 @@
 
 Search state lives in typed dicts created here and handed back to Python untouched between
 calls: g, rhs, bp (node -> (predecessor, input index)), queued (node -> its current key),
-goal (the goal-region nodes seen). The queue is search_kernel's array heap holding
-(k1, k2, GOAL flag, node); an entry is live only while it equals ``queued[node]`` (lazy
-deletion). ``ctx`` bundles the graph arrays so the signatures stay short.
+goal (the goal-region nodes seen). The queue ``H`` (a ``Heap``) is search_kernel's array heap
+holding (k1, k2, GOAL flag, node); an entry is live only while it equals ``queued[node]``
+(lazy deletion). ``C`` is the edge cache (an ``EdgeCache``), ``D`` the deferred bounds
+(lpastar_deferred.Deferred).
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
@@ -25,6 +28,31 @@ from guidance.planner.kernels import (
 )
 from guidance.planner.lpastar_deferred import clean, deferred_next, is_dirty
 from guidance.planner.search_kernel import heap_pop, heap_push, heap_sift_down
+
+
+class Heap(NamedTuple):
+    """search_kernel's array heap: entry i is (f[i], g[i], tie[i], node[i], goal[i])."""
+
+    f: np.ndarray  # (cap,) first key
+    g: np.ndarray  # (cap,) second key
+    tie: np.ndarray  # (cap,) int64 third key (LPA*: the GOAL flag)
+    node: np.ndarray  # (cap,) int64
+    goal: np.ndarray  # (cap,) int64 (unused by LPA*)
+    LAYOUT = {"f": (np.float64, 1), "g": (np.float64, 1), "tie": (np.int64, 1),
+              "node": (np.int64, 1), "goal": (np.int64, 1)}
+
+
+class EdgeCache(NamedTuple):
+    """The kernel output of every expanded lattice node, reused until the map changes near it."""
+
+    rows: Dict  # node -> its row
+    keys: np.ndarray  # (rows, M) int64 end nodes, -1: no edge
+    cost: np.ndarray  # (rows, M)
+    goal: np.ndarray  # (rows, M) bool goal flags
+    used: np.ndarray  # (1,) int64 rows in use
+    LAYOUT = {"keys": (np.int64, 2), "cost": (np.float64, 2), "goal": (np.bool_, 2),
+              "used": (np.int64, 1)}
+
 
 START, GOAL = -2, -3
 RUNNING, DONE, GROW = 0, 1, 3
@@ -61,7 +89,7 @@ def _key(s, g, rhs, eps, start_p, fp, ip, geo, field):
 
 @njit(cache=True)
 def _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
-    hf, hg, ht, hk, hq = H
+    hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     if g.get(s, np.inf) != rhs.get(s, np.inf):
         k = _key(s, g, rhs, eps, start_p, fp, ip, geo, field)
         queued[s] = k
@@ -74,7 +102,7 @@ def _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
 def _push_key(s, k, queued, H, state, sift=True):
     """Queue ``s`` under key ``k``; ``sift`` False appends without restoring the heap order
     (the caller heapifies once after a batch)."""
-    hf, hg, ht, hk, hq = H
+    hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     queued[s] = k
     if sift:
         state[0] = heap_push(hf, hg, ht, hk, hq, state[0], k[0], k[1], np.int64(k[2]), s, 0)
@@ -133,7 +161,7 @@ def _recompute(
                 gp = g.get(k0, np.inf)
                 if not gp + c_floor < best:
                     continue
-                crow, CK, CC, _, _ = C
+                crow, CK, CC = C.rows, C.keys, C.cost
                 if k0 in crow:  # the predecessor's edges are cached (unchanged since)
                     r = crow[k0]
                     c = CC[r, m] if CK[r, m] >= 0 else np.inf
@@ -162,7 +190,7 @@ def _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field, sift=
     """Queue ``s`` under a lower bound ``lb`` of min(g, rhs) unless it is queued lower.
     ``sift`` False appends the entry without restoring the heap order: the caller heapifies
     once after a batch (``heapify``)."""
-    hf, hg, ht, hk, hq = H
+    hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     k = (lb + eps * _h(s, start_p, fp, ip, geo, field), lb, 0.0)
     if s in queued and not (k < queued[s]):
         return
@@ -178,7 +206,7 @@ def _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field, sift=
 @njit(cache=True)
 def heapify(H, state):
     """Restore the heap order over all ``state[0]`` entries (O(n))."""
-    hf, hg, ht, hk, hq = H
+    hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     for i in range(state[0] // 2 - 1, -1, -1):
         heap_sift_down(hf, hg, ht, hk, hq, i, state[0])
 
@@ -187,7 +215,7 @@ def heapify(H, state):
 def lpa_compact(queued, H, state):
     """Rebuild the heap from the live entries (``queued``) alone, dropping the stale ones lazy
     deletion left behind (O(n) heapify, keys unchanged)."""
-    hf, hg, ht, hk, hq = H
+    hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     n = 0
     for s in queued:
         k = queued[s]
@@ -199,17 +227,16 @@ def lpa_compact(queued, H, state):
 
 @njit(cache=True)
 def cache_init(rows, M):
-    """The edge cache C = (node -> row, keys (-1: no edge), costs, goal flags, [rows used]):
-    the kernel output of every expanded lattice node, reused until the map changes near it."""
-    crow = Dict.empty(key_type=types.int64, value_type=types.int64)
-    CK = np.full((rows, M), -1, np.int64)
-    return crow, CK, np.zeros((rows, M)), np.zeros((rows, M), np.bool_), np.zeros(1, np.int64)
+    """An empty edge cache of ``rows`` rows for M inputs."""
+    return EdgeCache(rows=Dict.empty(key_type=types.int64, value_type=types.int64),
+                     keys=np.full((rows, M), -1, np.int64), cost=np.zeros((rows, M)),
+                     goal=np.zeros((rows, M), np.bool_), used=np.zeros(1, np.int64))
 
 
 @njit(cache=True)
 def _expand_cached(u, C, U, fp, ip, geo, dist, field, tube):
     """(valid, keys, cost, goal flags) of the edges out of lattice node u, from the cache."""
-    crow, CK, CC, CG, cn = C
+    crow, CK, CC, CG, cn = C.rows, C.keys, C.cost, C.goal, C.used
     if u in crow:
         r = crow[u]
         return CK[r] >= 0, CK[r], CC[r], CG[r]
@@ -229,7 +256,7 @@ def _expand_cached(u, C, U, fp, ip, geo, dist, field, tube):
 def lpa_live_top(queued, H, state):
     """The first key of the live top of the queue (inf when empty); stale entries on top are
     dropped on the way (lazy deletion)."""
-    hf, hg, ht, hk, hq = H
+    hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     while state[0] > 0:
         if hk[0] in queued:
             k = queued[hk[0]]
@@ -252,7 +279,7 @@ def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, tube, C, max
     p1 = np.empty(3)
     v1 = np.empty(3)
     a1 = np.empty(3)
-    crow, CK, CC, _, _ = C
+    crow, CK, CC = C.rows, C.keys, C.cost
     while node != start_key:
         if node not in bp or steps >= max_steps:
             return np.inf, steps
@@ -283,11 +310,11 @@ def lpa_run(
     DONE when the goal is consistent and no live key is below its key (cost g[GOAL], inf
     when there is no path). Deferred bounds (D) are pushed as the queue reaches them, so the
     heap's top is never above one."""
-    hf, hg, ht, hk, hq = H
+    hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     M = max(start_u.shape[0], U.shape[0])
     done = 0
     while True:
-        if state[0] + M + 2 > hf.shape[0] or C[4][0] + 2 > C[1].shape[0]:
+        if state[0] + M + 2 > hf.shape[0] or C.used[0] + 2 > C.keys.shape[0]:
             return GROW
         # live top of the queue
         top = (np.inf, np.inf, 2.0)
@@ -301,10 +328,10 @@ def lpa_run(
                     break
             state[0] = heap_pop(hf, hg, ht, hk, hq, state[0])
         dnext = deferred_next(D)
-        j = D[6][0]
-        if j < D[0].shape[0] and dnext <= top[0]:  # a deferred bound is due: push it, look again
-            _push_bound(D[2][j], D[1][j], queued, H, state, eps, start_p, fp, ip, geo, field)
-            D[6][0] = j + 1
+        j = D.cursor[0]
+        if j < D.k1.shape[0] and dnext <= top[0]:  # a deferred bound is due: push it, look again
+            _push_bound(D.node[j], D.bound[j], queued, H, state, eps, start_p, fp, ip, geo, field)
+            D.cursor[0] = j + 1
             continue
         kg = _key(GOAL, g, rhs, eps, start_p, fp, ip, geo, field)
         if not (top < kg or rhs.get(GOAL, np.inf) != g.get(GOAL, np.inf)) or u == -1:

@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
+from common.structs import build
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import kernels as K
@@ -52,7 +53,7 @@ from guidance.planner.kernels import (
     heuristic_at,
     key_position,
 )
-from guidance.planner.lpastar_deferred import deferred_empty
+from guidance.planner.lpastar_deferred import Deferred, deferred_empty
 from guidance.planner.lpastar_kernel import (
     GOAL,
     START,
@@ -141,7 +142,7 @@ def update_map(lpa, omap: ObstacleMap) -> int:
         b = _near_block(flipped, heur.resolution, 2 * hd + heur.resolution) or off
     gr = graph
     # leftovers of a bounded compute: plainly dirty before D is replaced
-    lpa._grow(int(lpa.state[0]) + len(lpa.D[0]) + 64)
+    lpa._grow(int(lpa.state[0]) + len(lpa.D.k1) + 64)
     lpa_flush_deferred(lpa.D, lpa.dirty, lpa.queued, lpa.H, lpa.state, lpa.eps,
                           lpa._sp, gr.fp, gr.ip, gr.geo, gr.field)  # fmt: skip
     lpa.D = deferred_empty()
@@ -161,8 +162,9 @@ def update_map(lpa, omap: ObstacleMap) -> int:
         order = np.lexsort((dlb, dk1))
         dk1, dlb, dn = dk1[order], dlb[order], dn[order]
         by_node = np.argsort(dn, kind="stable")
-        lpa.D = (dk1, dlb, dn, dn[by_node], by_node, np.zeros(len(dn), bool),
-                  np.zeros(1, np.int64))  # fmt: skip
+        lpa.D = build(Deferred, {
+            "k1": dk1, "bound": dlb, "node": dn, "by_node": dn[by_node], "position": by_node,
+            "settled": np.zeros(len(dn), bool), "cursor": np.zeros(1, np.int64)})
     lpa._grow(int(lpa.state[0]) + 2 * len(nodes) + 2 * len(graph.U) + 64)
     lpa_touch(nodes, gr.start_key, lpa.g, lpa.rhs, lpa.bp, lpa.queued, lpa.dirty,
                  lpa.H, lpa.state, lpa.eps, lpa.start_keys, lpa.start_cost, lpa._sp,
@@ -350,7 +352,7 @@ def capped_change_box(old, new, cap):
 def lpa_flush_deferred(D, dirty, queued, H, state, eps, start_p, fp, ip, geo, field):
     """Make every unsettled deferred node plainly dirty, pushing the bounds not yet pushed
     (before D is replaced). The caller makes room for len(D) entries."""
-    k1, lb, nodes, done, cur = D[0], D[1], D[2], D[5], D[6]
+    k1, lb, nodes, done, cur = D.k1, D.bound, D.node, D.settled, D.cursor
     for j in range(k1.shape[0]):
         if done[j]:
             continue
@@ -390,7 +392,7 @@ def lpa_scan(
     nd = 0
     ne = 0
     touched = 0
-    crow = C[0]
+    crow = C.rows
     o, res, hres = geo[0].origin, fp[0].res, fp[0].h_res
     fx, fy, fz = fchanged.shape
     rekey = fx * fy * fz > 1
