@@ -36,34 +36,50 @@ class StructFieldError(ValueError):
 
 def build(cls, fields: Mapping):
     """``cls(**fields)`` once names and kinds match ``cls._fields`` and ``cls.LAYOUT``."""
-    names = cls._fields
-    missing = [n for n in names if n not in fields]
-    unknown = [n for n in fields if n not in names]
-    if missing or unknown:
+    spec = _SPECS.get(cls) or _spec(cls)
+    if len(fields) != len(spec) or any(name not in fields for name, _, _ in spec):
+        names = cls._fields
+        missing = [n for n in names if n not in fields]
+        unknown = [n for n in fields if n not in names]
         raise StructFieldError(
             f"{cls.__name__}: missing fields {missing}, unknown fields {unknown}")
-    layout = getattr(cls, "LAYOUT", {})
-    values = {}
-    for name in names:
+    values = []
+    for name, scalar, want in spec:
         value = fields[name]
+        if scalar is not None:
+            try:
+                value = scalar(value)
+            except (TypeError, ValueError):
+                raise StructFieldError(f"{cls.__name__}.{name}: expected a {scalar.__name__}, "
+                                       f"got {value!r}") from None
+        elif want is not None and not (type(value) is np.ndarray and value.dtype == want[0]
+                                       and value.ndim == want[1] and value.flags.c_contiguous):
+            got = (f"a {value.ndim}-d {value.dtype} array" if isinstance(value, np.ndarray)
+                   else type(value).__name__)
+            raise StructFieldError(
+                f"{cls.__name__}.{name}: expected a C-contiguous {want[1]}-d "
+                f"{want[0].name} array, got {got}")
+        values.append(value)
+    return cls._make(values)
+
+
+_SPECS: dict = {}
+
+
+def _spec(cls) -> list:
+    """(name, scalar type or None, (dtype, ndim) or None) per field of ``cls``, once."""
+    layout = getattr(cls, "LAYOUT", {})
+    spec = []
+    for name in cls._fields:
         want = layout.get(name)
         if want is float or want is int or want is bool:
-            try:
-                value = want(value)
-            except (TypeError, ValueError):
-                raise StructFieldError(
-                    f"{cls.__name__}.{name}: expected a {want.__name__}, got {value!r}") from None
+            spec.append((name, want, None))
         elif want is not None:
-            dtype, ndim = want
-            if not (isinstance(value, np.ndarray) and value.dtype == dtype and value.ndim == ndim
-                    and value.flags.c_contiguous):
-                got = (f"a {value.ndim}-d {value.dtype} array" if isinstance(value, np.ndarray)
-                       else type(value).__name__)
-                raise StructFieldError(
-                    f"{cls.__name__}.{name}: expected a C-contiguous {ndim}-d "
-                    f"{np.dtype(dtype).name} array, got {got}")
-        values[name] = value
-    return cls(**values)
+            spec.append((name, None, (np.dtype(want[0]), want[1])))
+        else:
+            spec.append((name, None, None))
+    _SPECS[cls] = spec
+    return spec
 
 
 @njit(cache=True)

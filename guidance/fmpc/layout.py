@@ -13,11 +13,11 @@
 Each is built by name through ``common.structs.build`` (a missing, unknown or mistyped field is
 a StructFieldError). ``FastMPC`` rebuilds only the groups whose arrays changed.
 
-Carriers: the kernel Python calls per solve takes NewtonData and Statics in one-element numba
-typed lists (``carry_data``; common.structs.carry). Why: numba types a NamedTuple argument in
-Python on every call (about 10 us for these two), a typed list in C (docs/decisions.md).
-``carry_data`` builds the structure inside numba from the groups' plain tuples, because the
-data changes with every problem (a NamedTuple argument to ``carry`` would cost the same again).
+Transport: the kernel Python calls per solve takes Statics in a carrier (common.structs.carry)
+and NewtonData as nested plain tuples (``plain_data``), rebuilt inside numba (``newton_data``).
+Why: numba types a NamedTuple argument in Python on every call (about 10 us for these two),
+carriers and plain tuples in C; the data changes with the problem, and a fresh carrier costs
+about 10 us to make, a plain tuple nothing (docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
-from numba.typed import List
 
 from common.structs import build
 from guidance.fmpc.problem import MpcProblem
@@ -173,24 +172,23 @@ def cost_rows(problem: MpcProblem, Hc: np.ndarray, rows: tuple | None = None) ->
     """2H (``Hc``, from ``cost_hessian``) with its nonzero rows, and g of ``problem``; ``rows``
     reuses the (idx, val, nnz) of an unchanged Hc (only the references moved)."""
     idx, val, nnz = sparse_rows(Hc) if rows is None else rows
-    return build(CostRows, {"Hc": Hc, "idx": idx, "val": val, "nnz": nnz,
-                            "gc": cost_gradient(problem, Hc),
-                            "u_ref": np.ascontiguousarray(problem.u_ref, dtype=np.float64)})
+    # by keyword, unchecked: every array is made here (per tick: build's checks cost 3 us)
+    return CostRows(Hc=Hc, idx=idx, val=val, nnz=nnz, gc=cost_gradient(problem, Hc),
+                    u_ref=np.ascontiguousarray(problem.u_ref, dtype=np.float64))
 
 
-def carry_data(data: NewtonData) -> List:
-    """NewtonData in a carrier (module docstring); its arrays are shared, not copied."""
-    return _carry_data(tuple(data.cost), tuple(data.dyn), tuple(data.hard), tuple(data.soft),
-                       data.weight, data.rho)
+def plain_data(data: NewtonData) -> tuple:
+    """NewtonData as nested plain tuples (module docstring); ``newton_data`` reverses it."""
+    return (tuple(data.cost), tuple(data.dyn), tuple(data.hard), tuple(data.soft), data.weight,
+            data.rho)
 
 
 @njit(cache=True)
-def _carry_data(cost, dyn, hard, soft, weight, rho):
-    """The groups come as plain tuples in field order (``tuple(group)``): numba types those in C."""
-    box = List()
-    box.append(NewtonData(cost=CostRows(*cost), dyn=Dynamics(*dyn), hard=StageRows(*hard),
-                          soft=StageRows(*soft), weight=weight, rho=rho))
-    return box
+def newton_data(cost, dyn, hard, soft, weight, rho):
+    """NewtonData from ``plain_data(...)`` unpacked (``newton_data(*plain)``); each group's
+    plain tuple is in its field order, as ``tuple(group)`` gives it."""
+    return NewtonData(cost=CostRows(*cost), dyn=Dynamics(*dyn), hard=StageRows(*hard),
+                      soft=StageRows(*soft), weight=weight, rho=rho)
 
 
 def dynamics_triplets(problem: MpcProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

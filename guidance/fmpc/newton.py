@@ -38,7 +38,7 @@ from guidance.fmpc.kernels import (
     stage_slacks,
     sum_squares,
 )
-from guidance.fmpc.layout import NewtonData, NewtonOutcome, Schedule, StageRows
+from guidance.fmpc.layout import NewtonData, NewtonOutcome, Schedule, StageRows, newton_data
 from guidance.fmpc.start import cold_start, pull_inside, shift_plan
 
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
@@ -155,15 +155,15 @@ def newton_solve(Y, nu, data, schedule, settings, start_limit, ws):
 
 
 @njit(cache=True)
-def solve_from(Y, nu, x0, warm, data_box, statics_box, kappas, budgets, start_limit):
+def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_limit):
     """One solve as ``FastMPC`` runs it, from Python in one call: the start (the previous plan
     shifted when ``warm``, else cold; kept in ws.Y0), the pull inside on the solve's copy
     ws.h of the hard right-hand sides, and ``newton_solve`` on the schedule (kappas, budgets).
 
-    ``data_box``, ``statics_box``: carriers of NewtonData and Statics (``layout``). Returns
-    (rows relaxed, NewtonOutcome).
+    ``data_plain``: layout.plain_data(NewtonData); ``statics_box``: Statics in a carrier
+    (``layout``, module docstring). Returns (rows relaxed, NewtonOutcome).
     """
-    data, st = data_box[0], statics_box[0]
+    data, st = newton_data(*data_plain), statics_box[0]
     ws = st.ws
     if warm:
         shift_plan(Y, nu, data.dyn, x0)

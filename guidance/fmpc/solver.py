@@ -214,8 +214,8 @@ class FastMPC:
         d = getattr(self, "_data", None)
         if d is None or any(getattr(d, k) is not v for k, v in fields.items() if k in _GROUPS) \
                 or (d.weight, d.rho) != (fields["weight"], fields["rho"]):
-            self._data = build(NewtonData, fields)
-            self._data_box = layout.carry_data(self._data)
+            self._data = NewtonData(**fields)  # its groups are built and checked already
+            self._data_plain = layout.plain_data(self._data)
         self.problem = problem
         L, Ls = self._hard.h.shape[1], self._soft.h.shape[1]
         if old is None:
@@ -238,7 +238,7 @@ class FastMPC:
     def _newton(self, x0, warm: bool, schedule: Schedule,
                 start_limit: float) -> tuple[int, NewtonOutcome]:
         """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome)."""
-        return solve_from(self._Y, self._nu, x0, warm, self._data_box, self._statics_box,
+        return solve_from(self._Y, self._nu, x0, warm, self._data_plain, self._statics_box,
                           schedule.kappas, schedule.budgets, start_limit)
 
     def warm_start(self, x0) -> tuple[np.ndarray, np.ndarray] | None:

@@ -16,7 +16,6 @@ import numpy as np
 from common.structs import carry
 from guidance.fmpc import FastMPC
 from guidance.fmpc.examples import random_quadrotor_problem
-from guidance.fmpc.layout import _carry_data
 from guidance.fmpc.newton import solve_from
 from guidance.planner import make_graph
 from guidance.planner.search_kernel import astar_run
@@ -33,7 +32,7 @@ sim = QuadrotorPhysics(load_vehicle("f450"))
 sim.step(np.full(4, 0.5), 0.002)
 graph, _ = make_graph(small_map(), START, GOAL, config())
 astar(graph)
-kernels = {"solve_from": solve_from, "carry": carry, "_carry_data": _carry_data,
+kernels = {"solve_from": solve_from, "carry": carry,
            "physics_step": physics_step, "astar_run": astar_run}
 print(json.dumps({k: [sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values())]
                   for k, f in kernels.items()}))

@@ -27,12 +27,12 @@ def flown():
     return problem, solver, x
 
 
-def test_the_carrier_holds_every_field_of_the_data(flown):
-    """carry_data rebuilds NewtonData inside numba from the groups in field order: each field
-    of the carried copy is the very array of the Python one (a swap would show here)."""
+def test_the_plain_transport_keeps_every_field_of_the_data(flown):
+    """newton_data rebuilds NewtonData inside numba from plain_data's tuples: each field of the
+    rebuilt copy is the very array of the Python one (a swap would show here)."""
     _, solver, _ = flown
-    carried = solver._data_box[0]
     data = solver._data
+    carried = layout.newton_data(*layout.plain_data(data))
     for group in ("cost", "dyn", "hard", "soft"):
         ours, theirs = getattr(data, group), getattr(carried, group)
         assert type(theirs) is type(ours)
@@ -40,6 +40,17 @@ def test_the_carrier_holds_every_field_of_the_data(flown):
             a, b = getattr(ours, name), getattr(theirs, name)
             assert np.shares_memory(a, b) and a.shape == b.shape, f"{group}.{name}"
     assert (carried.weight, carried.rho) == (data.weight, data.rho)
+
+
+def test_the_structures_of_a_problem_meet_their_layouts(flown):
+    """cost_rows and the solver build their structures unchecked (per tick): they must pass
+    build's checks all the same."""
+    _, solver, _ = flown
+    data = solver._data
+    for group in (data.cost, data.dyn, data.hard, data.soft):
+        checked = build(type(group), group._asdict())
+        assert all(a is b for a, b in zip(checked, group, strict=True))
+    assert build(layout.NewtonData, data._asdict()) is not None
 
 
 def test_the_workspace_has_the_documented_shapes():
@@ -63,7 +74,7 @@ def test_one_entry_call_equals_the_steps_called_by_name(flown):
     Y0, nu0 = solver._Y.copy(), solver._nu.copy()
     kappas, budgets = solver._warm_schedule
     Y, nu = Y0.copy(), nu0.copy()
-    relaxed, out = solve_from(Y, nu, x, True, solver._data_box, solver._statics_box, kappas,
+    relaxed, out = solve_from(Y, nu, x, True, solver._data_plain, solver._statics_box, kappas,
                               budgets, np.inf)
     Yb, nub = Y0.copy(), nu0.copy()
     data = solver._data
