@@ -15,7 +15,10 @@
 
 The line search evaluates r at trial points cheaply: the linear part of r and its change along
 the direction are computed once, and the slacks along the direction are s - step P dz.
-Why the restoration step exists is said in ``solver`` (departures).
+Why the restoration step exists: docs/decisions.md ("FastMPC: the restoration step").
+
+Arguments are the named structures of ``layout``; ``solve_from`` is the one call Python makes
+per solve (start, pull inside, ``newton_solve``).
 """
 
 from __future__ import annotations
