@@ -29,7 +29,7 @@ clean:
 
 # Numba's disk cache tracks only each function's own file: drop it after editing kernels.
 clean-numba:
-	find guidance sitl protocol -name '*.nbi' -o -name '*.nbc' | xargs -r rm -f
+	find common guidance sitl protocol -name '*.nbi' -o -name '*.nbc' | xargs -r rm -f
 
 sitl: $(STAMP)
 	$(VENV)/bin/tacguide sitl --world lwall_cage --mavlink udpout:127.0.0.1:14550 \
