@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def trilinear(dist, origin, res, lo, hi, p0, p1, p2):
     """Distance field at (p0, p1, p2) (m); -inf outside [lo, hi]."""
     if p0 < lo[0] or p0 > hi[0] or p1 < lo[1] or p1 > hi[1] or p2 < lo[2] or p2 > hi[2]:
@@ -115,7 +115,7 @@ SQRT3 = np.sqrt(3.0)
 COVER_SAMPLES = 5  # I of (6.12): samples of the cover integral per primitive
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def encode(kp, kv, ka, ip):
     """Pack integer keys into one int64 (offset binary fields); -1 when a field overflows."""
     key = 0
@@ -128,7 +128,7 @@ def encode(kp, kv, ka, ip):
     return key
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def decode(key, ip):
     kp = np.empty(3, np.int64)
     kv = np.empty(3, np.int64)
@@ -148,7 +148,7 @@ def decode(key, ip):
     return kp, kv, ka
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def key_position(key, fp, ip, geo):
     """Position of a packed lattice key as a tuple (x, y, z): ``key_state``'s first output
     without its arrays, for loops that only need where a node is (an allocation there cost
@@ -164,7 +164,7 @@ def key_position(key, fp, ip, geo):
     return (o[0] + dp * x, o[1] + dp * y, o[2] + dp * z)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def key_state(key, fp, ip, geo):
     """Continuous (p, v, a) of a packed lattice key."""
     kp, kv, ka = decode(key, ip)
@@ -174,7 +174,7 @@ def key_state(key, fp, ip, geo):
     return p, v, a
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     """One primitive from (p0, v0, a0) holding u for tau. Returns (valid, j_q, far) and writes
     the end state. Collision samples are uniform in time, at most resolution / 2 apart along
@@ -287,7 +287,7 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     return True, jq, far
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def heuristic_at(p, fp, ip, geo, field):
     """h(p) (heuristic.py): inf when the cost-to-goal field says unreachable."""
     g = geo[0].goal
@@ -309,7 +309,7 @@ def heuristic_at(p, fp, ip, geo, field):
     return h
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def in_goal(p, v, a, fp, geo):
     g = geo[0].goal
     dp2 = (p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2
@@ -318,7 +318,7 @@ def in_goal(p, v, a, fp, geo):
     return dp2 <= fp[0].tol_p ** 2 and v2 <= fp[0].tol_v ** 2 and a2 <= fp[0].tol_a ** 2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
     """All edges out of state (p, v, a) under inputs U (M, 3).
 
@@ -361,14 +361,14 @@ def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
     return valid, keys, cost, jq, far, h, goal
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def expand_key(key, U, fp, ip, geo, dist, field, tube):
     """``expand`` from a packed lattice key."""
     p, v, a = key_state(key, fp, ip, geo)
     return expand(p, v, a, U, fp, ip, geo, dist, field, tube)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
     """Lattice predecessors of ``key``: under input m, pred m reaches key (inverse step).
 
@@ -409,7 +409,7 @@ def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
     return valid, pk, cost
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _neighbour_lengths(res):
     """Length of the step to each of the 27 neighbours (index n = 9 di + 3 dj + dk + 13)."""
     w = np.empty(27)
@@ -419,7 +419,7 @@ def _neighbour_lengths(res):
     return w
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _dijkstra_propagate(out, heap, traversable, rate, w):
     """Dijkstra's main loop over the 26-connected grid from the heapified ``heap`` of
     (cost, flat index); lowers ``out`` in place and returns it. Runs on copies padded by one
@@ -464,7 +464,7 @@ def _dijkstra_propagate(out, heap, traversable, rate, w):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def grid_dijkstra(traversable, sources, res, rate):
     """Cheapest 26-connected path from any source voxel over traversable voxels.
 
@@ -486,7 +486,7 @@ def grid_dijkstra(traversable, sources, res, rate):
     return _dijkstra_propagate(out, heap, traversable, rate, w)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def grid_dijkstra_decrease(out, traversable, rate, lo, hi, res):
     """Repair ``out`` (a ``grid_dijkstra`` result, in place) after the voxels in [lo, hi)
     became traversable or cheaper (never the reverse): relax every edge touching the box, then

@@ -26,7 +26,7 @@ class Deferred(NamedTuple):
               "cursor": (np.int64, 1)}
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def deferred_empty():
     """No deferred bounds."""
     zi = np.zeros(0, np.int64)
@@ -35,7 +35,7 @@ def deferred_empty():
                     cursor=np.zeros(1, np.int64))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def pending(s, D):
     """Index (key order) of ``s`` among the deferred bounds D while it is not settled, else -1:
     a pending node is dirty (its rhs is stale) though it is not in ``dirty``."""
@@ -49,12 +49,12 @@ def pending(s, D):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def is_dirty(s, dirty, D):
     return s in dirty or pending(s, D) >= 0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def clean(s, dirty, D):
     """``s``'s rhs is being recomputed exactly: it is no longer dirty."""
     if s in dirty:
@@ -64,7 +64,7 @@ def clean(s, dirty, D):
         D.settled[j] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def deferred_next(D):
     """First key of the next deferred bound not yet pushed or settled (inf when none); moves
     the cursor past settled ones."""

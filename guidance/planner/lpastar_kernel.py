@@ -60,7 +60,7 @@ _BP = types.UniTuple(types.int64, 2)
 _KEY = types.UniTuple(types.float64, 3)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_init(start_key):
     g = Dict.empty(key_type=types.int64, value_type=types.float64)
     rhs = Dict.empty(key_type=types.int64, value_type=types.float64)
@@ -72,7 +72,7 @@ def lpa_init(start_key):
     return g, rhs, bp, queued, goal, dirty
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _h(s, start_p, fp, ip, geo, field):
     if s == GOAL:
         return 0.0
@@ -81,13 +81,13 @@ def _h(s, start_p, fp, ip, geo, field):
     return heuristic_at(key_position(s, fp, ip, geo), fp, ip, geo, field)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _key(s, g, rhs, eps, start_p, fp, ip, geo, field):
     m = min(g.get(s, np.inf), rhs.get(s, np.inf))
     return (m + eps * _h(s, start_p, fp, ip, geo, field), m, 1.0 if s == GOAL else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
     hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
     if g.get(s, np.inf) != rhs.get(s, np.inf):
@@ -98,7 +98,7 @@ def _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field):
         del queued[s]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _push_key(s, k, queued, H, state, sift=True):
     """Queue ``s`` under key ``k``; ``sift`` False appends without restoring the heap order
     (the caller heapifies once after a batch)."""
@@ -112,7 +112,7 @@ def _push_key(s, k, queued, H, state, sift=True):
         state[0] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
     """Predecessor keys of (kp, kv, ka) under input ku (primitives.lattice_unstep)."""
     for ax in range(3):
@@ -126,7 +126,7 @@ def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
             kp0[ax] = kp[ax] - 2 * kv0[ax] - ku[ax]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _recompute(
     s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist, field, tube, C
 ):
@@ -185,7 +185,7 @@ def _recompute(
         bp[s] = arg
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field, sift=True):
     """Queue ``s`` under a lower bound ``lb`` of min(g, rhs) unless it is queued lower.
     ``sift`` False appends the entry without restoring the heap order: the caller heapifies
@@ -203,7 +203,7 @@ def _push_bound(s, lb, queued, H, state, eps, start_p, fp, ip, geo, field, sift=
         state[0] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def heapify(H, state):
     """Restore the heap order over all ``state[0]`` entries (O(n))."""
     hf, hg, ht, hk, hq = H.f, H.g, H.tie, H.node, H.goal
@@ -211,7 +211,7 @@ def heapify(H, state):
         heap_sift_down(hf, hg, ht, hk, hq, i, state[0])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_compact(queued, H, state):
     """Rebuild the heap from the live entries (``queued``) alone, dropping the stale ones lazy
     deletion left behind (O(n) heapify, keys unchanged)."""
@@ -225,7 +225,7 @@ def lpa_compact(queued, H, state):
     heapify(H, state)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cache_init(rows, M):
     """An empty edge cache of ``rows`` rows for M inputs."""
     return EdgeCache(rows=Dict.empty(key_type=types.int64, value_type=types.int64),
@@ -233,7 +233,7 @@ def cache_init(rows, M):
                      goal=np.zeros((rows, M), np.bool_), used=np.zeros(1, np.int64))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _expand_cached(u, C, U, fp, ip, geo, dist, field, tube):
     """(valid, keys, cost, goal flags) of the edges out of lattice node u, from the cache."""
     crow, CK, CC, CG, cn = C.rows, C.keys, C.cost, C.goal, C.used
@@ -252,7 +252,7 @@ def _expand_cached(u, C, U, fp, ip, geo, dist, field, tube):
     return valid, keys, cost, isg
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_live_top(queued, H, state):
     """The first key of the live top of the queue (inf when empty); stale entries on top are
     dropped on the way (lazy deletion)."""
@@ -266,7 +266,7 @@ def lpa_live_top(queued, H, state):
     return np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, tube, C, max_steps):
     """Cost, on the current map, of the path the back pointers give from GOAL to the start
     (inf when the chain is broken, loops, or an edge on it is no longer flyable), and its
@@ -301,7 +301,7 @@ def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, tube, C, max
     return total, steps
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_run(
     start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, start_keys, start_cost,
     start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, field, tube, C, D,

@@ -257,7 +257,7 @@ def fall_bound(lpa, old: np.ndarray, new: np.ndarray, box: tuple | None, cap_h: 
     )
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fall_delta(p, o, res, dmax, dlo, dscale, dcap):
     """How much the rhs of a node at p can have fallen when obstacles were only added: an
     edge's cost fell by at most min(dcap, dscale max Delta d), Delta d the fall of the
@@ -272,7 +272,7 @@ def _fall_delta(p, o, res, dmax, dlo, dscale, dcap):
     return dcap
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_touch(
     nodes, start_key, g, rhs, bp, queued, dirty, H, state, eps, start_keys,
     start_cost, start_p, KU, fp, ip, geo, field,
@@ -313,7 +313,7 @@ def lpa_touch(
     heapify(H, state)  # the bounds above were appended unsorted
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _near(p, o, dims, near, lo, vox, grow):
     """True when p's voxel of ``near`` (a sub-block starting at voxel ``lo`` of a grid of
     ``dims`` voxels of size ``vox`` from origin ``o``; points on the map's faces clamp to
@@ -328,7 +328,7 @@ def _near(p, o, dims, near, lo, vox, grow):
     return near[ix, iy, iz] <= grow
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def capped_change_box(old, new, cap):
     """[lo, hi) voxel bounds of every voxel where min(old, cap) != min(new, cap), in one pass
     without temporaries (hi <= lo on some axis when none changed)."""
@@ -348,7 +348,7 @@ def capped_change_box(old, new, cap):
     return lo, hi
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_flush_deferred(D, dirty, queued, H, state, eps, start_p, fp, ip, geo, field):
     """Make every unsettled deferred node plainly dirty, pushing the bounds not yet pushed
     (before D is replaced). The caller makes room for len(D) entries."""
@@ -364,7 +364,7 @@ def lpa_flush_deferred(D, dirty, queued, H, state, eps, start_p, fp, ip, geo, fi
     cur[0] = k1.shape[0]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lpa_scan(
     g, rhs, queued, dirty, H, state, eps, start_key, start_p, fp, ip, geo, field,
     near_a, lo_a, vox_a, grow_a, dims_a, near_b, lo_b, vox_b, grow_b, dims_b,

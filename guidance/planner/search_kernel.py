@@ -24,7 +24,7 @@ START = -2
 _PARENT = types.UniTuple(types.int64, 2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _less(hf, hg, ht, a, b):
     if hf[a] != hf[b]:
         return hf[a] < hf[b]
@@ -33,7 +33,7 @@ def _less(hf, hg, ht, a, b):
     return ht[a] < ht[b]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _swap(arrs_f, arrs_i, a, b):
     for x in arrs_f:
         x[a], x[b] = x[b], x[a]
@@ -41,7 +41,7 @@ def _swap(arrs_f, arrs_i, a, b):
         y[a], y[b] = y[b], y[a]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def heap_push(hf, hg, ht, hk, hq, size, f, negg, tie, key, goal):
     """Push onto the array heap of ``size`` entries (capacity checked by the caller)."""
     i = size
@@ -56,7 +56,7 @@ def heap_push(hf, hg, ht, hk, hq, size, f, negg, tie, key, goal):
     return size + 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def heap_sift_down(hf, hg, ht, hk, hq, i, size):
     """Move entry i down the array heap of ``size`` entries until both children are larger."""
     while True:
@@ -72,7 +72,7 @@ def heap_sift_down(hf, hg, ht, hk, hq, i, size):
         i = m
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def heap_pop(hf, hg, ht, hk, hq, size):
     """Move the smallest entry to index size - 1 and restore the heap on the rest."""
     last = size - 1
@@ -81,7 +81,7 @@ def heap_pop(hf, hg, ht, hk, hq, size):
     return last
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def astar_init(start_key):
     g = Dict.empty(key_type=types.int64, value_type=types.float64)
     parent = Dict.empty(key_type=types.int64, value_type=_PARENT)
@@ -89,7 +89,7 @@ def astar_init(start_key):
     return g, parent
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def astar_run(
     g,
     parent,
