@@ -113,6 +113,7 @@ class DaemonCore:
         self.counts = {"ticks": 0, "setpoints": 0, "brakes": 0, "mpc_restarts": 0, "plans": 0,
                        "maps": 0}
         self.last_tick_at = -math.inf
+        self._planned_goal = False  # the mission's current goal has had a plan
         self.warm = None  # an object with is_set() (the runner's warm-up); None: warm already
 
     # ------------------------------------------------------------------ events
@@ -152,6 +153,7 @@ class DaemonCore:
         self.mission = Mission(goals, self.mission.at_end, self.mission.start_ned)
         if self.state in (State.FLYING, State.HOLDING) and self.mission.goal is not None:
             self.stack.set_goal(self.mission.goal, now)
+            self._planned_goal = False
             self._to(State.FLYING, now, "new goal")
 
     def replace_map(self, omap: ObstacleMap, changed: list, now: float, **figures) -> None:
@@ -376,6 +378,9 @@ class DaemonCore:
             self._to(State.OFFBOARD, now, "the heartbeat shows OFFBOARD")
         if self.state is State.OFFBOARD:
             self._resume(now)
+        elif self.state is State.HOLDING and self.reason.startswith("no path") and \
+                out.plan is not None:  # fmt: skip
+            self._to(State.FLYING, now, "a path again: flying on")
         elif self.state is State.FLYING:
             self._follow(pose, out, now)
 
@@ -389,14 +394,22 @@ class DaemonCore:
         same = self.stack.goal_ned is not None and np.array_equal(self.stack.goal_ned, goal)
         if not (keep_plan and same):
             self.stack.set_goal(goal, now)
+            self._planned_goal = False
         self._to(State.FLYING, now, f"to {np.round(goal, 2).tolist()}")
 
     def _follow(self, pose, out: GuidanceOutput, now: float) -> None:
         failure = out.plan_failure
+        if out.plan is not None:
+            self._planned_goal = True
         if failure is not None and failure.status in REFUSED_GOALS:
-            self.stack.hold(pose.pos_ned, now)
-            self._to(State.HOLDING, now, f"goal refused: {failure.status.value}"
-                     + (f" ({failure.reason})" if getattr(failure, "reason", "") else ""))
+            why = failure.status.value + (f" ({failure.reason})" if getattr(failure, "reason", "")
+                                          else "")
+            if not self._planned_goal:  # the goal's first plan: the goal itself is the problem
+                self.stack.hold(pose.pos_ned, now)
+                self._to(State.HOLDING, now, f"goal refused: {why}")
+            else:  # a replan failed (the map changed): hold; the stack retries as it changes
+                self._to(State.HOLDING, now, f"no path since the map changed: {why}; holding, "
+                         "replanning")
             return
         at_goal = float(np.linalg.norm(pose.pos_ned - self.mission.goal)) <= ARRIVE_TOLERANCE_M
         if not at_goal:
@@ -404,6 +417,7 @@ class DaemonCore:
             return
         if self.mission.arrived(now) and self.mission.goal is not None:
             self.stack.set_goal(self.mission.goal, now)
+            self._planned_goal = False
             self._to(State.FLYING, now, f"to {np.round(self.mission.goal, 2).tolist()}")
         elif self.mission.finished:
             self._event(now, "arrived", goal=np.round(pose.pos_ned, 3).tolist())

@@ -30,6 +30,8 @@ from service.map_updater import MapUpdater
 from service.zenoh_bridge import MapSubscription, ZenohBridge
 from service.zenoh_session import ZenohSettings
 
+PLAN_REPEAT_S = 2.0  # the plan goes out when it changes, and again this often for late joiners
+
 
 def subscriptions(cfg: DaemonConfig) -> list[MapSubscription]:
     z = cfg.zenoh
@@ -71,6 +73,7 @@ class DaemonZenoh:
         self.map_applied_at: float | None = None  # time.monotonic() of the newest map in force
         self.maps_applied = 0
         self._said_ready = False
+        self._plan_again = -np.inf
 
     def start(self) -> None:
         self.updater.start()
@@ -107,7 +110,7 @@ class DaemonZenoh:
     def _snapshot(self, core, now: float) -> dict:
         pose = core.link.pose(now)
         out = core.output
-        goal = core.mission.goal
+        goal = core.mission.goal if core.mission.goal is not None else core.stack.goal_ned
         c = core.figures["compute"].summary(10)
         snap = {"state": {
             "state": core.state.value, "reason": core.reason, "t": round(now, 3),
@@ -121,8 +124,8 @@ class DaemonZenoh:
         if pose is not None:
             snap["pose"] = (pose.time, pose.pos_ned, pose.vel_ned, pose.q_wxyz)
         plan = out.plan if out is not None else None
-        if plan is not None and plan is not self._last_plan:
-            self._last_plan = plan
+        if plan is not None and (plan is not self._last_plan or now >= self._plan_again):
+            self._last_plan, self._plan_again = plan, now + PLAN_REPEAT_S
             tr = plan.trajectory
             ts = tr.times(0.1)
             snap["plan"] = (now, ts, tr.sample(ts)[0])

@@ -55,7 +55,10 @@ class Bus:
         self.v = vehicle
         self.state: list[dict] = []
         self.acks: list[dict] = []
+        self.plans: list[dict] = []
         self._subs = [
+            self.s.declare_subscriber(f"tacguide/{vehicle}/plan", lambda smp: self.plans.append(
+                json.loads(smp.payload.to_bytes()))),
             self.s.declare_subscriber(f"tacguide/{vehicle}/state", lambda smp: self.state.append(
                 json.loads(smp.payload.to_bytes()))),
             self.s.declare_subscriber(f"tacguide/{vehicle}/goal/ack", lambda smp: self.acks.append(
@@ -83,50 +86,61 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
     port, zport = free_port(), free_port()
     sitl = Proc(["sitl", "--world", "lwall_cage", "--mavlink", f"udpin:127.0.0.1:{port}"])
     daemon = bus = None
-    open_goal, hidden = WORLD.goal("open"), WORLD.goal("hidden")
+    first, second = WORLD.goal("hidden"), WORLD.goal("open")  # round the wall, then back out
     try:
         sitl.wait_for(lambda s: "ready" in s, 120.0)
-        daemon = Proc(["run", "--world", "lwall_cage", "--goal", ",".join(map(str, open_goal)),
+        daemon = Proc(["run", "--world", "lwall_cage", "--goal", ",".join(map(str, first)),
                        "--mavlink", f"udpout:127.0.0.1:{port}", "--log-dir", str(tmp_path),
                        "--zenoh-listen", f"tcp/127.0.0.1:{zport}", "--vehicle", "t"],
                       stderr_to_stdout=False)
         daemon.wait_for(lambda s: (e := events(s)) is not None and
                         e.get("event") == "zenoh_session" and e["open"], 30.0)
         bus = Bus(zport, "t")
-        # flying, and going somewhere: the box goes 1.2 m ahead of the vehicle, across its way
+        # flying: the box goes on the global plan, 1.5 m of path ahead of the vehicle
         st = bus.wait(lambda: next((s for s in reversed(bus.state) if s["state"] == "flying"
                                     and s["pose_ned"] is not None), None), 90.0, "flying")
-        p0 = np.array(st["pose_ned"])
-        time.sleep(0.5)
-        p1 = np.array(bus.state[-1]["pose_ned"])
-        heading = (p1 - p0) / max(np.linalg.norm(p1 - p0), 1e-6)
-        centre = p1 + 1.2 * heading
-        lo, hi = centre - [0.25, 0.25, 0.6], centre + [0.25, 0.25, 0.6]
+        plan = np.array(bus.wait(lambda: bus.plans[-1] if bus.plans else None, 5.0,
+                                 "the plan")["p_ned"])
+        here = int(np.argmin(np.linalg.norm(plan - np.array(st["pose_ned"]), axis=1)))
+        along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(plan, axis=0), axis=1))])
+        ahead = int(np.searchsorted(along, along[here] + 1.5))
+        assert ahead < len(plan) - 5, "the plan ends too soon for a box ahead"
+        centre = plan[ahead]
+        lo, hi = centre - [0.15, 0.15, 0.6], centre + [0.15, 0.15, 0.6]  # a post
         new_box = Box(name="dropped", min=lo, max=hi)
+        world_points = bus.state[-1]["map_points"]
         bus.put("map/replace", ros_cloud(box_surface(lo, hi)))
         t_put = time.monotonic()
         after = bus.wait(lambda: next((s for s in reversed(bus.state)
                                        if s["maps_applied"] >= 1), None), 10.0, "the new map")
         assert after["map_age_s"] < time.monotonic() - t_put + 0.5  # the age dropped to now
         daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "plan"
-                        and e.get("trigger") != "new_goal", 10.0)
+                        and e.get("trigger") == "map_changed_near_plan", 10.0)
         daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state" and
                         "mission done" in e.get("reason", ""), 40.0)
+        # an empty cloud replaces the box (replace semantics: the world's walls stay)
+        bus.put("map/replace", ros_cloud(np.zeros((0, 3))))
+        cleared = bus.wait(lambda: next((s for s in reversed(bus.state)
+                                         if s["maps_applied"] >= 2), None), 10.0, "cleared map")
+        assert after["map_points"] > world_points == cleared["map_points"]
         # a malformed goal is refused with the reason; a good one redirects
         bus.put("goal", b'{"goal": [1, 2]}')
         bad = bus.wait(lambda: next((a for a in bus.acks if not a["accepted"]), None), 5.0,
                        "a refusal")
         assert "3" in bad["reason"] or "three" in bad["reason"]
-        bus.put("goal", json.dumps({"goal": list(map(float, hidden)), "id": 7}).encode())
+        bus.put("goal", json.dumps({"goal": list(map(float, second)), "id": 7}).encode())
         ok = bus.wait(lambda: next((a for a in bus.acks if a.get("id") == 7), None), 5.0, "ack")
         assert ok["accepted"], ok
         bus.wait(lambda: next((s for s in reversed(bus.state[-3:]) if s["state"] == "holding"
-                               and s["goal_ned"] == list(map(float, hidden))
-                               and np.linalg.norm(np.array(s["pose_ned"]) - hidden) < 0.25),
+                               and s["goal_ned"] == list(map(float, second))
+                               and np.linalg.norm(np.array(s["pose_ned"]) - second) < 0.25),
                               None), 40.0, "arrival at the published goal")
         line = sitl.wait_for(lambda s: "collisions=" in s, 5.0)
         assert "collisions=0" in line
     finally:
+        if daemon is not None:  # shown by pytest when the test fails
+            daemon.drain()
+            print("\n".join(x for x in daemon.all if "figures" not in x and "stall" not in x))
         if bus is not None:
             bus.close()
         for p in (daemon, sitl):
