@@ -128,6 +128,7 @@ def _run(args) -> int:
     from protocol.mavlink import MavlinkError, load_signing_key
     from service.daemon.config import ConfigError, to_toml
     from service.sitl_runner import UrlError, parse_udp_url, resolve
+    from service.zenoh_session import ZenohConfigError
 
     try:
         cfg = effective_config(args)
@@ -140,10 +141,14 @@ def _run(args) -> int:
         world = load_world(cfg.guidance.world)
         key = load_signing_key(signing_key_path(cfg.mavlink.signing_key)) \
             if cfg.mavlink.signing_key else None
+        if cfg.zenoh.enabled:
+            from service.daemon.zenoh_link import check_zenoh
+
+            check_zenoh(cfg)
         for w in cfg.mission.waypoints:
             if not bool(world.in_bounds(np.asarray(w.goal))):
                 raise ValueError(f"goal {list(w.goal)}: outside the world {world.name!r}'s bounds")
-    except (ConfigError, UrlError, WorldError, MavlinkError, ValueError) as exc:
+    except (ConfigError, UrlError, WorldError, MavlinkError, ZenohConfigError, ValueError) as exc:
         return fail(str(exc))
     if args.check_config:
         print(to_toml(cfg), end="")

@@ -163,6 +163,9 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
             else:
                 await asyncio.sleep(0)
         notifier.stopping()
+        log({"t": round(loop.time(), 4), "event": "summary", "state": core.state.value,
+             "misses": core.tick.missed, "ticks": core.tick.fired,
+             **{k: f.summary() for k, f in core.figures.items()}, **core.counts})
         return RunSummary(core.state.value, core.reason, loop.time() - t0, counts["rx"],
                           counts["tx"], counts["mocap"])
     finally:

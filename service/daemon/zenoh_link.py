@@ -28,7 +28,7 @@ from protocol.map_payload import PayloadKind
 from service.daemon.config import DaemonConfig
 from service.map_updater import MapUpdater
 from service.zenoh_bridge import MapSubscription, ZenohBridge
-from service.zenoh_session import ZenohSettings
+from service.zenoh_session import ZenohSettings, settings_config
 
 PLAN_REPEAT_S = 2.0  # the plan goes out when it changes, and again this often for late joiners
 
@@ -49,14 +49,27 @@ def frames(cfg: DaemonConfig) -> Frames:
                          for f in cfg.zenoh.frames})
 
 
+def zenoh_settings(cfg: DaemonConfig) -> ZenohSettings:
+    z = cfg.zenoh
+    return ZenohSettings(mode=z.mode, connect=z.connect,
+                         listen=z.listen if z.mode == "peer" else (),
+                         multicast_scouting=z.multicast_scouting,
+                         config_file=z.config_file or None)
+
+
+def check_zenoh(cfg: DaemonConfig) -> None:
+    """Everything of the [zenoh] table checked (ZenohConfigError, InvalidInputError named as
+    ValueError) without opening a session: the endpoints, the keys, the frames, the JSON5 file."""
+    settings_config(zenoh_settings(cfg))
+    subscriptions(cfg)
+    frames(cfg)
+
+
 class DaemonZenoh:
     def __init__(self, cfg: DaemonConfig, base_map, bounds: tuple[np.ndarray, np.ndarray]):
         z = cfg.zenoh
         self.cfg = cfg
-        settings = ZenohSettings(mode=z.mode, connect=z.connect,
-                                 listen=z.listen if z.mode == "peer" else (),
-                                 multicast_scouting=z.multicast_scouting,
-                                 config_file=z.config_file or None)
+        settings = zenoh_settings(cfg)
         subs = subscriptions(cfg)
         self.layers = MapLayers(base_map, [s.layer for s in subs], frames(cfg))
         self.updater = MapUpdater(self.layers)
