@@ -1,82 +1,58 @@
-"""``tacguide demo``: the box-room scenario of thesis section 4.3, three ways, with a picture.
+"""``tacguide demo``: the thesis scenes flown by the deployed system, judged from its recordings.
 
-Writes ``DIR/box_scenario.json`` (paths, mean wall distances, times to the goal, solve times) and
-``DIR/box_scenario.png`` (top view of the three paths in the room) and prints the mean distances.
+    tacguide demo [--scene NAME|all] [--out DIR] [--no-baseline] [--jobs N]
+
+For each scene (service/demo/scenes.py) the SITL and the daemon fly as separate processes over
+loopback UDP, tactical and baseline (``--cover none``); each flight's figures are recomputed from
+its tlog and logs into DIR/<scene>/metrics.json with a picture; a summary table at the end.
+Exit status 1 when a flight did not reach its goal or collided. (The former one-process box
+room on the linear model is ``guidance.scenarios.box``; ``make pictures`` no longer draws it.)
 """
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "demo", help="fly the thesis box-room scenario three ways and plot it",
-        description="Fly corner to corner in the 8 ft box room (thesis 4.3) with (a) plain goal "
-        "tracking, (b) obstacle attraction and (c) attraction with the capped goal pull, on the "
-        "linear model; write box_scenario.json and box_scenario.png.")
+        "demo", help="fly the thesis scenes: SITL + daemon processes, judged from the tlogs",
+        description="Fly the box room and the three L-wall scenes with `tacguide sitl` and "
+        "`tacguide run` as separate processes over loopback UDP, tactical and baseline; write "
+        "DIR/<scene>/metrics.json, the tlogs, the logs and a picture per scene.")
+    p.add_argument("--scene", default="all", metavar="NAME|all",
+                   help="box_room, lwall_open, lwall_hidden, lwall_behind or all (default)")
     p.add_argument("--out", default="out", metavar="DIR", help="output directory (default: out)")
-    p.add_argument("--controller", default="fast", choices=["fast", "clarabel", "osqp"],
-                   help="MPC solver closing the loop (default: fast, the FMPC)")
+    p.add_argument("--no-baseline", action="store_true", help="fly the tactical flights only")
+    p.add_argument("--jobs", type=int, default=2, metavar="N",
+                   help="flights side by side (default 2: one per core on a 2-core machine)")
     p.set_defaults(func=_run)
 
 
 def _run(args) -> int:
-    from guidance.scenarios.box import BoxScenarioConfig, Controller, run_box_scenario
+    from service.demo.runner import run_demo, summary_table
+    from service.demo.scenes import SCENES, SceneError, scene_named
+    from service.errors import fail
 
+    try:
+        scenes = list(SCENES) if args.scene == "all" else [scene_named(args.scene)]
+    except SceneError as exc:
+        return fail(str(exc))
+    if args.jobs < 1:
+        return fail(f"--jobs {args.jobs}: expected at least 1")
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         print(f"tacguide demo: cannot create --out {str(out)!r}: {exc.strerror}", file=sys.stderr)
         return 2
-    config = BoxScenarioConfig(controller=Controller(args.controller))
-    result = run_box_scenario(config, progress=lambda line: print(line, flush=True))
-    json_path, png_path = out / "box_scenario.json", out / "box_scenario.png"
-    json_path.write_text(json.dumps(result.to_json(), indent=1))
-    plot_box_scenario(result, png_path)
-    print(f"wrote {json_path} and {png_path}")
-    print("mean distance to the nearest wall (m):")
-    for behaviour, run in result.runs.items():
-        reached = "reached" if run.reached else "NOT reached"
-        print(f"  {behaviour.value:8s} {run.mean_wall_distance:.3f}   (goal {reached}"
-              + (f" at {run.time_to_goal:.2f} s)" if run.reached else ")"))
-    return 0 if all(r.reached and not r.left_room for r in result.runs.values()) else 1
-
-
-LABELS = {"goal": "(a) goal tracking", "attract": "(b) obstacle attraction",
-          "capped": "(c) attraction + capped goal"}
-
-
-def plot_box_scenario(result, path: Path) -> None:
-    """Top view (north up, east right) of the room, its hard margin and the three paths."""
-    from matplotlib.patches import Rectangle
-
-    from service.draw import pyplot
-
-    plt = pyplot()
-
-    lo, hi = result.world.bounds.min, result.world.bounds.max
-    margin = result.config.hard_margin
-    fig, ax = plt.subplots(figsize=(6, 6))
-    ax.add_patch(Rectangle((lo[1], lo[0]), hi[1] - lo[1], hi[0] - lo[0], fill=False, lw=3,
-                           color="0.2", label="walls"))
-    ax.add_patch(Rectangle((lo[1] + margin, lo[0] + margin), hi[1] - lo[1] - 2 * margin,
-                           hi[0] - lo[0] - 2 * margin, fill=False, ls="--", color="0.6",
-                           label=f"hard limit ({margin:.2f} m)"))
-    for behaviour, run in result.runs.items():
-        name = LABELS.get(behaviour.value, behaviour.value)
-        label = f"{name}: mean {run.mean_wall_distance:.2f} m"
-        ax.plot(run.pos_ned[:, 1], run.pos_ned[:, 0], lw=2, label=label)
-    ax.plot(result.start_ned[1], result.start_ned[0], "ko", label="start")
-    ax.plot(result.goal_ned[1], result.goal_ned[0], "k*", ms=14, label="goal")
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
-    ax.set_aspect("equal")
-    ax.set_title(f"Box room (thesis 4.3), {result.config.controller.value} MPC")
-    ax.legend(loc="center", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    results = run_demo(scenes, out, baseline=not args.no_baseline, jobs=args.jobs)
+    print(summary_table(results))
+    for meta, d in results:
+        print(f"{d / 'metrics.json'}" + ("" if "error" in meta else f"  {d / meta['picture']}"))
+    if (out / "demo_overview.png").exists():
+        print(f"overview: {out / 'demo_overview.png'}")
+    ok = all("error" not in m and all(f["metrics"]["reached"] and not f["metrics"]["collisions"]
+                                      for f in m["flights"].values()) for m, _ in results)
+    return 0 if ok else 1
