@@ -37,7 +37,7 @@ class Flown:
     tlog: Path
     sitl_log: Path
     daemon_log: Path
-    outcome: str  # "done", "failsafe", "timeout", "exited"
+    outcome: str  # "done", "failsafe", "landing", "timeout", "exited"
     wall_s: float
 
 
@@ -69,8 +69,8 @@ def _outcome(text: str) -> str | None:
             continue
         if "mission done" in e.get("reason", ""):
             return "done"
-        if e.get("to") == "failsafe":
-            return "failsafe"
+        if e.get("to") in ("failsafe", "landing", "done"):
+            return e["to"]  # given up: the vehicle left OFFBOARD, or a stale pose landed it
     return None
 
 
