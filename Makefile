@@ -38,7 +38,7 @@ sitl: $(STAMP)
 
 # Regenerates the README's pictures in docs/.
 pictures: $(STAMP)
-	$(VENV)/bin/tacguide demo --out docs
+	$(VENV)/bin/tacguide demo --plant model --out docs
 	$(VENV)/bin/tacguide fly --world lwall_cage --goal-name hidden --baseline --png docs/fly_lwall_hidden.png
 	$(VENV)/bin/tacguide fly --world lwall_cage --goal-name hidden --plant sitl --png docs/fly_sitl_hidden.png
 	$(VENV)/bin/tacguide plan --world lwall_cage --goal-name behind --png docs/plan_lwall_behind.png

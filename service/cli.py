@@ -11,7 +11,8 @@ import importlib
 import sys
 
 # Module names under service.commands, in the order --help lists them.
-COMMANDS = ("demo", "report", "run", "fly", "sitl", "plan", "corridor", "publish_map", "status", "bench")
+COMMANDS = ("demo", "report", "run", "fly", "sitl", "plan", "corridor", "publish_map", "status",
+            "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,12 +1,13 @@
 """``tacguide demo``: the thesis scenes flown by the deployed system, judged from its recordings.
 
     tacguide demo [--scene NAME|all] [--out DIR] [--no-baseline] [--jobs N]
+    tacguide demo --plant model [--out DIR] [--controller fast|clarabel|osqp]
 
 For each scene (service/demo/scenes.py) the SITL and the daemon fly as separate processes over
 loopback UDP, tactical and baseline (``--cover none``); each flight's figures are recomputed from
 its tlog and logs into DIR/<scene>/metrics.json with a picture; a summary table at the end.
-Exit status 1 when a flight did not reach its goal or collided. (The former one-process box
-room on the linear model is ``guidance.scenarios.box``; ``make pictures`` no longer draws it.)
+Exit status 1 when a flight did not reach its goal or collided. ``--plant model`` is the former
+demo: the box room on the linear model in one process, three ways (service/demo/model_box.py).
 """
 
 from __future__ import annotations
@@ -27,6 +28,10 @@ def register(sub) -> None:
     p.add_argument("--no-baseline", action="store_true", help="fly the tactical flights only")
     p.add_argument("--jobs", type=int, default=2, metavar="N",
                    help="flights side by side (default 2: one per core on a 2-core machine)")
+    p.add_argument("--plant", default="sitl", choices=["sitl", "model"],
+                   help="sitl (default): the processes; model: the box room on the linear model")
+    p.add_argument("--controller", default="fast", choices=["fast", "clarabel", "osqp"],
+                   help="with --plant model: the MPC solver closing the loop (default: fast)")
     p.set_defaults(func=_run)
 
 
@@ -47,6 +52,10 @@ def _run(args) -> int:
     except OSError as exc:
         print(f"tacguide demo: cannot create --out {str(out)!r}: {exc.strerror}", file=sys.stderr)
         return 2
+    if args.plant == "model":
+        from service.demo.model_box import run_model
+
+        return run_model(args)
     results = run_demo(scenes, out, baseline=not args.no_baseline, jobs=args.jobs)
     print(summary_table(results))
     for meta, d in results:

@@ -39,10 +39,11 @@ def _run(args) -> int:
         try:
             stored = json.loads(path.read_text())
             fresh = recompute(stored, path.parent)
+        except MetricsError as exc:  # a recording it names is missing or unreadable
+            return fail(str(exc))
         except (OSError, ValueError, KeyError, TypeError) as exc:
-            kind = "missing key" if isinstance(exc, KeyError) else type(exc).__name__
-            return fail(f"{path}: cannot recompute ({kind}: {exc})" if not isinstance(
-                exc, MetricsError) else f"{path}: {exc}")
+            what = f"no key {exc}" if isinstance(exc, KeyError) else str(exc)
+            return fail(f"{path}: not a demo metrics file ({what})")
         diffs = differences(stored, fresh)
         for d in diffs:
             print(f"{path}: {d}")

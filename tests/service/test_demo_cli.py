@@ -1,4 +1,5 @@
-"""``tacguide demo`` through service.cli.main: the files it writes describe the right flights."""
+"""``tacguide demo`` and ``tacguide report`` through service.cli.main, without flying: the
+former box-room demo on the linear model (``--plant model``), and every bad input's one line."""
 
 import json
 
@@ -24,9 +25,9 @@ def segment_distance(p, a, b):
     return np.linalg.norm(p - (a + s[:, None] * ab), axis=1)
 
 
-def test_demo_writes_the_three_flights(tmp_path, capsys):
+def test_demo_on_the_model_writes_the_three_flights(tmp_path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out)]) == 0
+    assert main(["demo", "--plant", "model", "--out", str(out)]) == 0
     data = json.loads((out / "box_scenario.json").read_text())
     png = (out / "box_scenario.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
@@ -53,12 +54,26 @@ def test_demo_writes_the_three_flights(tmp_path, capsys):
         assert f"{runs[name]['mean_wall_distance']:.3f}" in printed
 
 
-def test_demo_help_and_bad_out(tmp_path, capsys):
+def test_demo_help_and_bad_inputs(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["demo", "--help"])
     assert exc.value.code == 0
-    assert "--out" in capsys.readouterr().out
+    assert "--scene" in capsys.readouterr().out
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     assert main(["demo", "--out", str(blocker / "sub")]) == 2
     assert "--out" in capsys.readouterr().err
+    assert main(["demo", "--scene", "moon", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "moon" in err and "lwall_hidden" in err
+    assert main(["demo", "--jobs", "0", "--out", str(tmp_path)]) == 2
+    assert "--jobs" in capsys.readouterr().err
+
+
+def test_report_on_nothing_and_on_a_broken_file(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no */metrics.json" in capsys.readouterr().err
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "metrics.json").write_text('{"world": "world.json"}')
+    assert main(["report", str(tmp_path)]) == 2
+    assert "metrics.json" in capsys.readouterr().err
