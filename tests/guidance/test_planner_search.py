@@ -15,9 +15,17 @@ from guidance.planner import (
     plan,
 )
 from guidance.planner.astar import astar
-from guidance.planner.cost import trapezoid_weights
 from guidance.planner.kernels import COVER_SAMPLES
 from tests.guidance.brute_force import dijkstra
+
+
+def trapezoid_weights(n_samples: int, tau: float) -> np.ndarray:
+    """The trapezoid rule over one primitive's samples (6.12), written out here: dt, ends halved."""
+    dt = tau / (n_samples - 1)
+    w = np.full(n_samples, dt)
+    w[0] = w[-1] = dt / 2.0
+    return w
+
 
 # A 4 x 3 m room, one slab of 1 m wide box in the middle; the search is held in a thin
 # horizontal slab (flight box) so the lattice is effectively 2-D and brute force is cheap.
