@@ -14,7 +14,9 @@ import time
 
 import numpy as np
 
+from common.world import load_world
 from guidance.model import N_STATE, POS
+from guidance.obstacle_map import ObstacleMap
 from guidance.stack import GuidanceStack
 
 
@@ -42,14 +44,21 @@ def warm_up(core, done: threading.Event, log, progress_every: float = 1.0) -> No
     ticker = threading.Thread(target=progress, name="warm-up-progress", daemon=True)
     ticker.start()
     try:
-        stack = GuidanceStack(core.stack.omap, core.stack.settings, core.params, timer=None)
-        a, b = _free_points(core.stack.omap)
-        x = np.zeros(N_STATE)
-        x[POS] = a
-        stack.tick(x, 0.0)
-        stack.set_goal(b, 0.0)
-        stack.tick(x, 0.1)
-        stack.tick(x, 0.2)
+        # a scene with walls first (the daemon's own map may have none yet, with zenoh maps:
+        # an empty map leaves the corridor's and the cover cost's kernels uncompiled), then its own
+        walls = load_world("lwall_cage")
+        s = core.stack.settings
+        scene = ObstacleMap.from_world(walls, resolution=core.stack.omap.resolution,
+                                       vehicle_radius=s.vehicle_radius, surface_spacing=0.05)
+        for omap, a, b in ((scene, walls.start, walls.goal("hidden")),
+                           (core.stack.omap, *_free_points(core.stack.omap))):
+            stack = GuidanceStack(omap, s, core.params, timer=None)
+            x = np.zeros(N_STATE)
+            x[POS] = a
+            stack.tick(x, 0.0)
+            stack.set_goal(b, 0.0)
+            for k in range(1, 4):
+                stack.tick(x, 0.1 * k)
         log({"t": None, "event": "warm", "seconds": round(time.perf_counter() - t0, 2)})
     except Exception as exc:  # never fatal: the kernels then compile at first use
         log({"t": None, "event": "error", "where": "warm-up", "error": f"{type(exc).__name__}: "

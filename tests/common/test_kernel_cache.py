@@ -30,7 +30,7 @@ solver.solve(x0)
 solver.solve(x0)
 sim = QuadrotorPhysics(load_vehicle("f450"))
 sim.step(np.full(4, 0.5), 0.002)
-graph, _ = make_graph(small_map(), START, GOAL, config())
+graph = make_graph(small_map(), START, GOAL, config())
 astar(graph)
 kernels = {"solve_from": solve_from, "carry": carry,
            "physics_step": physics_step, "astar_run": astar_run}

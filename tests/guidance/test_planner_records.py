@@ -12,7 +12,7 @@ from tests.guidance.test_planner_search import GOAL, SLAB, START, config, small_
 
 @pytest.fixture(scope="module")
 def graph():
-    g, _ = make_graph(small_map(), START, GOAL, config(heuristic=HeuristicKind.OBSTACLE_AWARE,
+    g = make_graph(small_map(), START, GOAL, config(heuristic=HeuristicKind.OBSTACLE_AWARE,
                                                        goal_tol_v=0.15))
     return g
 
