@@ -1,8 +1,8 @@
 """The live view: the daemon's flight on the Foxglove WebSocket protocol and in an MCAP file.
 
     view = LiveView(world, host="127.0.0.1", port=8765, mcap_path=None | PATH, scene="...")
-    view(core, now)          the runner's ``on_tick``: a snapshot into a one-slot box (newest
-                             wins), nothing else on the loop
+    view(core, now)          the runner's ``on_tick``: a snapshot into a bounded queue (full:
+                             the oldest is dropped, newest wins), nothing else on the loop
     view.close()             stop the worker, finish the MCAP file, stop the server
     view.port, view.counts   the bound port; offered / published / dropped / errors
     view.busy                the worker's time per snapshot (Figures, s)
@@ -32,13 +32,16 @@ taken at the first snapshot (``clock_offset_s``, written to the MCAP metadata ``
 from __future__ import annotations
 
 import json
+import queue
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import foxglove
 import numpy as np
 from foxglove.messages import FrameTransforms, PointCloud, PoseInFrame, SceneUpdate
+from foxglove.websocket import ServerListener
 
 from service.daemon.core import State
 from service.daemon.schedule import Figures
@@ -46,6 +49,7 @@ from service.live import scene
 from service.live.snapshot import Snapshot, take_snapshot
 
 WAIT_S = 0.25  # s the worker sleeps without news: pending re-sends go out at least this often
+QUEUE = 16  # snapshots: 1.6 s of ticks the worker may fall behind by before any is dropped
 STATES = [s.value for s in State]
 FIGURES_SCHEMA = {
     "type": "object", "title": "tacguide.Figures",
@@ -83,7 +87,7 @@ def _channels(ctx: foxglove.Context) -> dict[str, foxglove.Channel]:
     return out
 
 
-class _Subscriptions:
+class _Subscriptions(ServerListener):
     """foxglove's ServerListener: a subscription to a latched topic asks for a re-send."""
 
     def __init__(self, view: LiveView):
@@ -104,8 +108,10 @@ class LiveView:
         self.last_error: str | None = None
         self.busy = Figures()  # s the worker spent per snapshot
         self.mcap_path = None if mcap_path is None else Path(mcap_path)
-        self._cond = threading.Condition()
-        self._slot: Snapshot | None = None
+        # the loop only appends to a bounded deque (atomic, drops the oldest) and drops a token
+        # in a SimpleQueue (C, never blocks): no lock the worker could be holding
+        self._queue: deque[Snapshot] = deque(maxlen=QUEUE)
+        self._wake: queue.SimpleQueue = queue.SimpleQueue()
         self._resend: set[str] = set()
         self._stopping = False
         self._latched: dict[str, bytes] = {}
@@ -147,31 +153,34 @@ class LiveView:
         self.offer(take_snapshot(core, now))
 
     def offer(self, snap: Snapshot) -> None:
-        with self._cond:
-            if self._slot is not None:
-                self.counts["dropped"] += 1
-            self._slot = snap
-            self.counts["offered"] += 1
-            self._cond.notify()
+        if len(self._queue) == QUEUE:
+            self.counts["dropped"] += 1
+        self._queue.append(snap)
+        self.counts["offered"] += 1
+        self._wake.put(None)
 
     def _ask_resend(self, topic: str) -> None:
-        with self._cond:
-            self._resend.add(topic)
-            self._cond.notify()
+        self._resend.add(topic)
+        self._wake.put(None)
 
     # ------------------------------------------------------------------ the worker
     def _work(self) -> None:
         while True:
-            with self._cond:
-                self._cond.wait_for(lambda: self._slot is not None or self._resend
-                                    or self._stopping, timeout=WAIT_S)
-                snap, self._slot = self._slot, None
-                resend, self._resend = self._resend, set()
-                stopping = self._stopping
             try:
-                if snap is not None:
+                self._wake.get(timeout=WAIT_S)
+            except queue.Empty:
+                pass
+            stopping = self._stopping
+            snaps = []
+            while self._queue:
+                snaps.append(self._queue.popleft())
+            resend = set()
+            while self._resend:
+                resend.add(self._resend.pop())
+            try:
+                for i, snap in enumerate(snaps):  # behind: the pose of each, the rest of the last
                     t0 = time.perf_counter()
-                    self._publish(snap)
+                    self._publish(snap, full=i == len(snaps) - 1)
                     self.busy.add(time.perf_counter() - t0)
                     self.counts["published"] += 1
                 for topic in resend:
@@ -180,7 +189,7 @@ class LiveView:
             except Exception as exc:  # a drawing bug must never reach the flight: count it
                 self.counts["errors"] += 1
                 self.last_error = f"{type(exc).__name__}: {exc}"
-            if stopping and snap is None:
+            if stopping and not snaps:
                 return
 
     def _emit(self, topic: str, msg, t_ns: int, latched: bool = False) -> None:
@@ -192,7 +201,7 @@ class LiveView:
                 chans[topic].log(data, log_time=t_ns)
         time.sleep(0)  # hand the GIL to the loop now if it waits, not after the 5 ms interval
 
-    def _publish(self, s: Snapshot) -> None:
+    def _publish(self, s: Snapshot, full: bool = True) -> None:
         if self.clock_offset_s is None:
             self.clock_offset_s = time.time() - s.now
             if self.recorder is not None:
@@ -200,17 +209,25 @@ class LiveView:
                     "scene": self.scene_name, "clock_offset_s": repr(self.clock_offset_s)})
         t_ns = self._ns(s.now)
         self._last_t_ns = t_ns
-        seen = self._seen
-        if not seen["world"]:
-            self._emit("/world/obstacles", scene.obstacles(self.world, t_ns), t_ns, latched=True)
-            seen["world"] = True
-        if seen["map"] is not s.map_version:
-            seen["map"] = s.map_version
-            self._emit("/map/points", scene.point_cloud(s.omap.points, t_ns), t_ns, latched=True)
         if s.pos_ned is not None:
             pose_ns = self._ns(s.pose_t)
             self._emit("/tf", scene.transforms(s.pos_ned, s.q_wxyz, t_ns), t_ns)
             self._emit("/vehicle/pose", scene.pose_in_frame(s.pos_ned, s.q_wxyz, pose_ns), t_ns)
+        if s.setpoint_ned is not None:
+            q = scene.yaw_quaternion(s.setpoint_yaw)
+            self._emit("/guidance/setpoint", scene.pose_in_frame(s.setpoint_ned, q, t_ns), t_ns)
+        self._emit("/guidance/figures", self._figures(s), t_ns)
+        if full:
+            self._publish_scene(s, t_ns)
+
+    def _publish_scene(self, s: Snapshot, t_ns: int) -> None:
+        seen = self._seen
+        if not seen["world"]:
+            self._emit("/world/obstacles", scene.obstacles(self.world, t_ns), t_ns, latched=True)
+            seen["world"] = True
+        if seen["map"] != s.map_version:
+            seen["map"] = s.map_version
+            self._emit("/map/points", scene.point_cloud(s.omap.points, t_ns), t_ns, latched=True)
         if s.plan is not None and s.plan is not seen["plan"] and s.plan.trajectory is not None:
             seen["plan"] = s.plan
             tr = s.plan.trajectory
@@ -225,10 +242,6 @@ class LiveView:
             seen["region"] = r
             self._emit("/guidance/corridor", scene.corridor(r.A, r.b, r.position, t_ns), t_ns,
                        latched=True)
-        if s.setpoint_ned is not None:
-            q = scene.yaw_quaternion(s.setpoint_yaw)
-            self._emit("/guidance/setpoint", scene.pose_in_frame(s.setpoint_ned, q, t_ns), t_ns)
-        self._emit("/guidance/figures", self._figures(s), t_ns)
 
     def _figures(self, s: Snapshot) -> dict:
         fig = {"t": s.now, "state": s.state, "state_index": STATES.index(s.state),
@@ -249,9 +262,8 @@ class LiveView:
     # ------------------------------------------------------------------ the end
     def close(self, timeout: float = 2.0) -> None:
         """Publish what is in the box, then stop; idempotent."""
-        with self._cond:
-            self._stopping = True
-            self._cond.notify()
+        self._stopping = True
+        self._wake.put(None)
         thread = getattr(self, "_thread", None)
         if thread is not None and thread.is_alive():
             thread.join(timeout)
