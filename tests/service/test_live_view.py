@@ -207,15 +207,17 @@ def test_the_recording_reads_back_every_channel_with_its_schema_in_time_order(fl
 # ---------------------------------------------------------------------------- no sockets
 
 
-def _hull_edges(v: np.ndarray) -> set[tuple[int, int]]:
-    """Reference: hull triangle edges whose two triangles lie in different planes."""
+def _hull_edges(v: np.ndarray, A: np.ndarray, b: np.ndarray) -> tuple[set, int]:
+    """Reference: the convex hull's triangles, each put on the plane of {A x <= b} its three
+    corners are nearest to; an edge is a triangle side between two planes. Also the number
+    of faces (planes that carry a triangle)."""
     hull = ConvexHull(v)
+    plane = [int(np.argmin(np.abs(v[tri] @ A.T - b).sum(axis=0))) for tri in hull.simplices]
     owner: dict[tuple[int, int], list[int]] = {}
     for f, tri in enumerate(hull.simplices):
-        for a, b in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
-            owner.setdefault((min(a, b), max(a, b)), []).append(f)
-    eq = hull.equations
-    return {e for e, (f, g) in owner.items() if not np.allclose(eq[f], eq[g], atol=1e-7)}
+        for i, j in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])):
+            owner.setdefault((int(min(i, j)), int(max(i, j))), []).append(plane[f])
+    return {e for e, (p, q) in owner.items() if p != q}, len(set(plane))
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -226,11 +228,11 @@ def test_polytope_edges_are_the_hulls_edges(seed):
     b = np.concatenate([np.full(6, 1.0), rng.uniform(0.5, 1.2, 12)])
     A, b = np.vstack([A, A[:2]]), np.concatenate([b, b[:2]])  # repeated planes are harmless
     v, edges, tris = polytope_edges(A, b, np.zeros(3))
-    assert np.all(v @ A.T <= b + 1e-9)
-    assert {tuple(e) for e in edges} == _hull_edges(v)
-    # Euler's formula for a convex polyhedron: V - E + F = 2 (F: the distinct facets)
-    faces = len(np.unique(np.round(ConvexHull(v).equations, 7), axis=0))
-    assert len(v) - len(edges) + faces == 2 and len(tris) >= faces
+    assert np.all(v @ A.T <= b + 1e-5)  # vertices are rounded to 1e-6 m
+    ref, faces = _hull_edges(v, A, b)
+    assert {(int(i), int(j)) for i, j in edges} == ref
+    assert len(v) - len(edges) + faces == 2  # Euler's formula for a convex polyhedron
+    assert len(tris) >= faces
 
 
 def test_a_box_has_twelve_edges_of_its_sides():
