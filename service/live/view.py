@@ -32,7 +32,6 @@ taken at the first snapshot (``clock_offset_s``, written to the MCAP metadata ``
 from __future__ import annotations
 
 import json
-import queue
 import threading
 import time
 from collections import deque
@@ -48,7 +47,7 @@ from service.daemon.schedule import Figures
 from service.live import scene
 from service.live.snapshot import Snapshot, take_snapshot
 
-WAIT_S = 0.25  # s the worker sleeps without news: pending re-sends go out at least this often
+POLL_S = 0.02  # s between the worker's looks at the queue (a viewer sees a tick this late)
 QUEUE = 16  # snapshots: 1.6 s of ticks the worker may fall behind by before any is dropped
 STATES = [s.value for s in State]
 FIGURES_SCHEMA = {
@@ -108,10 +107,10 @@ class LiveView:
         self.last_error: str | None = None
         self.busy = Figures()  # s the worker spent per snapshot
         self.mcap_path = None if mcap_path is None else Path(mcap_path)
-        # the loop only appends to a bounded deque (atomic, drops the oldest) and drops a token
-        # in a SimpleQueue (C, never blocks): no lock the worker could be holding
+        # the loop only appends to a bounded deque (atomic, drops the oldest); the worker polls
+        # it. Measured: a lock shared with the worker, or waking it (a Condition, a queue), put
+        # 2-10 ms tails on on_tick (docs/live_view.md, "The hand-over, measured")
         self._queue: deque[Snapshot] = deque(maxlen=QUEUE)
-        self._wake: queue.SimpleQueue = queue.SimpleQueue()
         self._resend: set[str] = set()
         self._stopping = False
         self._latched: dict[str, bytes] = {}
@@ -157,19 +156,14 @@ class LiveView:
             self.counts["dropped"] += 1
         self._queue.append(snap)
         self.counts["offered"] += 1
-        self._wake.put(None)
 
     def _ask_resend(self, topic: str) -> None:
         self._resend.add(topic)
-        self._wake.put(None)
 
     # ------------------------------------------------------------------ the worker
     def _work(self) -> None:
         while True:
-            try:
-                self._wake.get(timeout=WAIT_S)
-            except queue.Empty:
-                pass
+            time.sleep(POLL_S)
             stopping = self._stopping
             snaps = []
             while self._queue:
@@ -263,7 +257,6 @@ class LiveView:
     def close(self, timeout: float = 2.0) -> None:
         """Publish what is in the box, then stop; idempotent."""
         self._stopping = True
-        self._wake.put(None)
         thread = getattr(self, "_thread", None)
         if thread is not None and thread.is_alive():
             thread.join(timeout)
