@@ -259,3 +259,38 @@ def test_live_flag_and_hook_and_names(tmp_path):
         read_track(tmp_path / "junk.mcap")
     with pytest.raises(TrackError, match="cannot read"):
         read_track(tmp_path / "missing.mcap")
+
+
+def test_the_live_section_goes_through_the_daemons_validator():
+    from service.daemon.config import _section
+
+    s = _section("live", LiveSection, {"enabled": True, "port": 0, "mcap_dir": "/tmp/x"})
+    assert s.enabled and s.port == 0 and s.host == "127.0.0.1" and s.mcap_dir == "/tmp/x"
+    for table, key in (({"colour": 1}, "live.colour"), ({"port": 70000}, "live.port"),
+                       ({"enabled": "yes"}, "live.enabled")):
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            _section("live", LiveSection, table)
+
+
+def test_the_hook_records_beside_the_tlog_when_the_view_is_off(tmp_path):
+    view = attach_live_view(None, LiveSection(), WORLD, log_dir=str(tmp_path))
+    try:
+        assert view is not None and view.server is None and view.port is None
+        assert view.mcap_path.parent == tmp_path and view.mcap_path.name.startswith("lwall_cage_")
+    finally:
+        view.close()
+    assert view.mcap_path.exists()
+
+
+def test_a_port_in_use_or_an_existing_recording_is_a_named_error(tmp_path):
+    from service.live.view import LiveError
+
+    first = LiveView(WORLD, port=0)
+    try:
+        with pytest.raises(LiveError, match=f"cannot serve on 127.0.0.1:{first.port}"):
+            LiveView(WORLD, port=first.port)
+    finally:
+        first.close()
+    (tmp_path / "taken.mcap").write_bytes(b"")
+    with pytest.raises(LiveError, match="cannot record to .*taken.mcap"):
+        LiveView(WORLD, serve=False, mcap_path=tmp_path / "taken.mcap")
