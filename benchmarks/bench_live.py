@@ -8,6 +8,8 @@ a loopback port to one viewer process subscribed to every topic, recording an MC
 Per mode, over every tick:
   on_tick     the hook's wall time and its thread's CPU time, ms (off: the runner calls
               nothing; shown as the cost of a bare snapshot, ``take_snapshot``, any hook's floor)
+  control     a bare snapshot timed just before the hook in the same tick: the scheduler's
+              share of the tails (">2 ms ctl/hook": the fraction of calls over 2 ms of each)
   compute     the guidance tick's compute time (DaemonCore.figures["compute"]), ms
   worker      the view's worker per snapshot, ms; snapshots dropped (newest wins)
 Target: on_tick's CPU time p99 under ON_TICK_P99_MS with the view on (exit 1 otherwise). The
@@ -45,6 +47,7 @@ def _summary(values_s) -> dict:
 def fly(world, live: bool, directory: str) -> dict:
     hook_s: list[float] = []
     hook_cpu: list[float] = []
+    control_s: list[float] = []  # a bare snapshot just before the hook, same tick
     view = viewer = None
     if live:
         view = LiveView(world, port=0, mcap_path=Path(directory) / f"bench_{time.time_ns()}.mcap",
@@ -53,6 +56,9 @@ def fly(world, live: bool, directory: str) -> dict:
         viewer.wait_ready()
 
     def on_tick(core, now):
+        t0 = time.perf_counter()
+        take_snapshot(core, now)
+        control_s.append(time.perf_counter() - t0)
         t0, c0 = time.perf_counter(), time.thread_time()
         if view is not None:
             view(core, now)
@@ -67,6 +73,8 @@ def fly(world, live: bool, directory: str) -> dict:
         if view is not None:
             view.close()
     row = {"live": live, "on_tick": _summary(hook_s), "on_tick_cpu": _summary(hook_cpu),
+           "control": _summary(control_s),
+           "over_2ms": [float(np.mean(np.asarray(v) > 2e-3)) for v in (control_s, hook_s)],
            "compute": core.figures["compute"].summary(), "ticks": core.counts["ticks"]}
     if view is not None:
         row.update(worker=view.busy.summary(), dropped=view.counts["dropped"],
@@ -88,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     out = {"load_average": os.getloadavg(), "cpus": os.cpu_count(), "flights": rows}
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs")
     print(f"{'view':5} {'on_tick med/p99/max ms':>24} {'cpu p99':>8} {'compute med/p99/max ms':>24}"
-          f" {'worker med/p99 ms':>18} {'dropped':>7}")
+          f" {'worker med/p99 ms':>18} {'dropped':>7} {'>2 ms ctl/hook':>15}")
     for r in rows:
         o, c = r["on_tick"], r["compute"]
         w = r.get("worker", {})
@@ -96,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{o['max_ms']:8.3f} {r['on_tick_cpu']['p99_ms']:8.3f} "
               f"{c['median_ms']:7.3f} {c['p99_ms']:7.3f} {c['max_ms']:8.3f} "
               f"{w.get('median_ms', float('nan')):8.3f} {w.get('p99_ms', float('nan')):8.3f} "
-              f"{r.get('dropped', 0):7d}")
+              f"{r.get('dropped', 0):7d} {r['over_2ms'][0]:7.1%} {r['over_2ms'][1]:7.1%}")
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "live.json").write_text(json.dumps(out, indent=1))
     worst = max(r["on_tick_cpu"]["p99_ms"] for r in rows if r["live"])
