@@ -5,6 +5,9 @@
 
 The server runs when ``enabled``; the recording when ``record`` and a directory is known
 (``mcap_dir``, else ``log_dir``: beside the tlog). Neither: None (no thread, no socket).
+``core`` is not read yet (the view reads it at every tick); it is taken so that the call site
+does not change when the view needs something from it at start. Raises ``LiveError`` (a port
+in use, a recording that exists): one line for the command to print before exiting 2.
 """
 
 from __future__ import annotations
