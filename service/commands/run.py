@@ -48,6 +48,9 @@ def register(sub) -> None:
                    help="take whole maps from this zenoh key (repeatable; default "
                    "tacguide/<vehicle>/map/replace and .../map/add)")
     z.add_argument("--vehicle", metavar="NAME", help="the zenoh namespace tacguide/NAME/...")
+    p.add_argument("--live", metavar="HOST:PORT",
+                   help="serve a live 3D view (Foxglove WebSocket protocol) there, e.g. "
+                   "127.0.0.1:8765 (keep loopback; tunnel with ssh -L)")
     p.add_argument("--check-config", action="store_true",
                    help="validate, print the effective configuration and exit")
     p.set_defaults(func=_run)
@@ -89,6 +92,10 @@ def effective_config(args):
     if args.goal is not None:
         wp = (Waypoint(goal=_goal(args.goal)),)
         cfg = replace(cfg, mission=replace(cfg.mission, waypoints=wp))
+    if args.live is not None:
+        from service.live.config import parse_live_flag
+
+        cfg = replace(cfg, live=parse_live_flag(args.live, cfg.live))
     return _zenoh_flags(cfg, args)
 
 
@@ -196,6 +203,9 @@ async def _serve(cfg, world, mavlink, mocap, key, log) -> int:
         tlog = Tlog(Path(cfg.log.dir) / f"tacguide-{stamp}.tlog")
         log({"t": round(loop.time(), 4), "event": "tlog", "path": str(tlog.path)})
     plugins = []
+    view = _live_view(core, cfg, world, log, loop.time())
+    if view is not None:
+        plugins.append(view)
     if cfg.zenoh.enabled:
         from service.daemon.zenoh_link import DaemonZenoh, subscriptions
 
@@ -218,3 +228,38 @@ async def _serve(cfg, world, mavlink, mocap, key, log) -> int:
          "reason": summary.reason, "rx": summary.received, "tx": summary.sent,
          "mocap": summary.mocap})
     return 0
+
+
+class _LiveTick:
+    """The live view as a runner plugin: a snapshot handed over after each tick."""
+
+    def __init__(self, view):
+        self.view = view
+
+    def poll(self, core, now: float, ticked: bool) -> None:
+        if ticked:
+            self.view(core, now)
+
+    def close(self) -> None:
+        self.view.close()
+
+
+def _live_view(core, cfg, world, log, now: float):
+    """The Foxglove live view and the MCAP recording beside the tlog, if either is on."""
+    if not (cfg.live.enabled or (cfg.live.record and (cfg.live.mcap_dir or cfg.log.dir))):
+        return None  # nothing to serve or record: foxglove is not even imported
+    from service.live.hook import attach_live_view
+    from service.live.view import LiveError
+
+    try:
+        view = attach_live_view(core, cfg.live, world, log_dir=cfg.log.dir, scene=world.name)
+    except LiveError as exc:  # a port in use: fly on without the view, and say so
+        log({"t": round(now, 4), "event": "error", "where": "live view", "error": str(exc)})
+        return None
+    if view is None:
+        return None
+    if view.port:
+        log({"t": round(now, 4), "event": "live", "url": f"ws://{cfg.live.host}:{view.port}"})
+    if getattr(view, "mcap_path", None):
+        log({"t": round(now, 4), "event": "mcap", "path": str(view.mcap_path)})
+    return _LiveTick(view)

@@ -179,6 +179,17 @@ class ZenohSection:
 
 
 @dataclass(frozen=True)
+class LiveSection:
+    enabled: bool = _key(default=False, doc="serve the live view (Foxglove WebSocket protocol)")
+    host: str = _key(default="127.0.0.1", doc="address the live view binds to (keep loopback; "
+                                              "tunnel with ssh -L)")
+    port: int = _key(default=8765, lo=0, hi=65535, doc="TCP port of the live view (0: any free)")
+    record: bool = _key(default=True, doc="write every flight's channels to an MCAP file")
+    mcap_dir: str = _key(default="", doc="directory of the MCAP recordings (empty: the log "
+                                         "directory, beside the tlog)")
+
+
+@dataclass(frozen=True)
 class LogSection:
     dir: str = _key(default="", doc="where the tlog goes (empty: no tlog)")
     level: str = _key(default="info", choices=("debug", "info", "warning"),
@@ -194,6 +205,7 @@ class DaemonConfig:
     setpoints: SetpointSection = _key(default_factory=SetpointSection, doc="what is streamed")
     mission: MissionSection = _key(default_factory=MissionSection, doc="what is flown")
     zenoh: ZenohSection = _key(default_factory=ZenohSection, doc="the robot's data bus")
+    live: LiveSection = _key(default_factory=LiveSection, doc="the live view and recordings")
     log: LogSection = _key(default_factory=LogSection, doc="logs")
 
 

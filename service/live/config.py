@@ -8,24 +8,18 @@ otherwise (watch a companion computer through an SSH tunnel, docs/live_view.md).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
-from service.daemon.config import ConfigError, _key
+from service.daemon.config import ConfigError, LiveSection
 
 LIVE_FLAG_HELP = ("serve a live 3D view (Foxglove WebSocket protocol) on HOST:PORT, e.g. "
                   "127.0.0.1:8765; loopback only unless you mean it (watch from a laptop "
                   "through an SSH tunnel)")
 
 
-@dataclass(frozen=True)
-class LiveSection:
-    enabled: bool = _key(default=False, doc="serve the live view (Foxglove WebSocket protocol)")
-    host: str = _key(default="127.0.0.1", doc="address the live view binds to (keep loopback; "
-                                              "tunnel with ssh -L)")
-    port: int = _key(default=8765, lo=0, hi=65535, doc="TCP port of the live view (0: any free)")
-    record: bool = _key(default=True, doc="write every flight's channels to an MCAP file")
-    mcap_dir: str = _key(default="", doc="directory of the MCAP recordings (empty: the log "
-                                         "directory, beside the tlog)")
+LIVE_FLAG_HELP = ("serve a live 3D view (Foxglove WebSocket protocol) on HOST:PORT, e.g. "
+                  "127.0.0.1:8765; loopback only unless you mean it (watch from a laptop "
+                  "through an SSH tunnel)")
 
 
 def parse_live_flag(text: str, section: LiveSection | None = None) -> LiveSection:
