@@ -84,7 +84,9 @@ def _spec(cls) -> list:
 
 @njit(cache=True)
 def carry(value):
-    """A one-element typed list holding ``value`` (its arrays shared, not copied)."""
+    """A one-element typed list holding ``value`` (its arrays shared, not copied). Cached: call
+    it only with types of the package, never one defined in a test or a script (the cache index
+    names each type's module; a process that cannot import it fails to load the cache)."""
     box = List()
     box.append(value)
     return box

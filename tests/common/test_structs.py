@@ -5,8 +5,9 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 from numba import njit
+from numba.typed import List
 
-from common.structs import StructFieldError, build, carry, record
+from common.structs import StructFieldError, build, record
 
 
 class Pair(NamedTuple):
@@ -94,6 +95,16 @@ def test_a_record_mismatch_is_named(change, match):
 
 
 @njit(cache=False)
+def _carry_here(value):
+    """``carry``'s body, uncached: the cached one must never see a type defined in a test
+    (numba's cache index would then name this module, and every process that cannot import
+    ``tests`` would fail to load the cache: the daemon did, common/structs.py says so)."""
+    box = List()
+    box.append(value)
+    return box
+
+
+@njit(cache=False)
 def _read_carried(box):
     p = box[0]
     return p.val[1, 2] + p.scale * p.idx[2]
@@ -101,7 +112,7 @@ def _read_carried(box):
 
 def test_a_carrier_shares_the_arrays():
     s = build(Pair, fields())
-    box = carry(s)
+    box = _carry_here(s)
     assert _read_carried(box) == 1.0 + 2.0 * 2
     s.val[1, 2] = 5.0  # the carrier holds the same buffers, not copies
     assert _read_carried(box) == 5.0 + 2.0 * 2
