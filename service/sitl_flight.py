@@ -160,7 +160,7 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
             times.append(sim.time - t0)
             truth.append(sim.state.pos_ned.copy())
         sent.append(out.setpoint.pos_ned.copy())
-        ticks.append(core.figures["compute"].values[-1] * 1e3)
+        ticks.append(core.figures["compute"].values[-1])  # s: SolveStats reports ms
         statuses[out.status.value] = statuses.get(out.status.value, 0) + 1
         if not len(plan_ned) and out.plan is not None:
             tr = out.plan.trajectory
