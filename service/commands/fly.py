@@ -124,41 +124,15 @@ def _run_sitl(args, world, goal) -> int:
 
 def draw(world, runs, path) -> None:
     """Top (east right, north up) and side (north, height) views of the plan and the flights."""
-    import matplotlib
+    from service.draw import Marker, Track, top_side
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
-
-    fig, (top, side) = plt.subplots(1, 2, figsize=(12, 5))
-    lo, hi = world.bounds.min, world.bounds.max
-    for box in world.obstacles:
-        top.add_patch(Rectangle((box.min[1], box.min[0]), box.max[1] - box.min[1],
-                                box.max[0] - box.min[0], color="0.6"))
-        side.add_patch(Rectangle((box.min[0], -box.max[2]), box.max[0] - box.min[0],
-                                 box.max[2] - box.min[2], color="0.6"))
     styles = {"full": ("tab:blue", "flown: planner + corridor + FMPC"),
               "greedy": ("tab:orange", "flown: FMPC alone"),
               "sitl": ("tab:purple", "flown on the SITL: planner + corridor + FMPC")}
     full = runs["full"] if "full" in runs else runs["sitl"]
-    if len(full.plan_ned):
-        p = full.plan_ned
-        top.plot(p[:, 1], p[:, 0], "--", color="tab:green", label="plan (first)")
-        side.plot(p[:, 0], -p[:, 2], "--", color="tab:green")
-    for name, run in runs.items():
-        color, label = styles[name]
-        p = run.pos_ned
-        top.plot(p[:, 1], p[:, 0], color=color, label=label)
-        side.plot(p[:, 0], -p[:, 2], color=color)
-    top.plot(full.pos_ned[0, 1], full.pos_ned[0, 0], "o", color="tab:blue", label="start")
-    top.plot(full.goal_ned[1], full.goal_ned[0], "o", color="tab:red", label="goal")
-    for ax in (top, side):
-        ax.set_aspect("equal")
-    top.set(xlim=(lo[1], hi[1]), ylim=(lo[0], hi[0]), xlabel="east y (m)", ylabel="north x (m)",
-            title=f"{world.name}: top view, goal {full.goal_name}")
-    side.set(xlim=(lo[0], hi[0]), ylim=(-hi[2], -lo[2]), xlabel="north x (m)",
-             ylabel="height -z (m)", title="side view")
-    side.legend(*top.get_legend_handles_labels(), loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    tracks = [Track(full.plan_ned, "tab:green", "plan (first)", dashed=True)] \
+        if len(full.plan_ned) else []
+    tracks += [Track(run.pos_ned, *styles[name]) for name, run in runs.items()]
+    markers = [Marker(full.pos_ned[0], "tab:blue", "start"),
+               Marker(full.goal_ned, "tab:red", "goal")]
+    top_side(world, tracks, markers, path, title=f"{world.name}: top view, goal {full.goal_name}")
