@@ -167,9 +167,15 @@ def _run(args) -> int:
 
     log = EventLog(cfg.log.level)
     try:
-        return asyncio.run(_serve(cfg, world, mavlink, mocap, key, log))
+        code = asyncio.run(_serve(cfg, world, mavlink, mocap, key, log))
     except UrlError as exc:
         return fail(str(exc))
+    # Every socket, session, thread and file was closed above; skip the interpreter's teardown
+    # (numba, zenoh, matplotlib finalisers: up to a second on a loaded machine), so that a
+    # SIGTERM ends the process within a second of the signal.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def build_core(cfg, world, key, start: float):

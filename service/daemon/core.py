@@ -53,7 +53,8 @@ from service.daemon.mission import AtEnd, Mission
 from service.daemon.schedule import Figures, Periodic
 
 REFUSED_GOALS = (PlanStatus.GOAL_IN_COLLISION, PlanStatus.GOAL_OUT_OF_BOUNDS, PlanStatus.NO_PATH)
-STOP_HOLD_S = 0.3  # s of hold setpoints after SIGTERM before exiting
+STOP_HOLD_S = 0.2  # s of hold setpoints after SIGTERM before exiting
+OFFBOARD_ROUNDS = 3  # rounds of OFFBOARD requests (4 tries each) that may go unanswered
 TAKEOFF_TOLERANCE = 0.15  # m, and m/s: the climb is over
 ARRIVE_TOLERANCE_M = 0.25  # m: "reached" (the stack's own arrival is 0.2 m)
 
@@ -114,6 +115,7 @@ class DaemonCore:
                        "maps": 0}
         self.last_tick_at = -math.inf
         self._planned_goal = False  # the mission's current goal has had a plan
+        self._offboard_rounds = 0
         self.warm = None  # an object with is_set() (the runner's warm-up); None: warm already
 
     # ------------------------------------------------------------------ events
@@ -288,7 +290,14 @@ class DaemonCore:
             self._to(State.FAILSAFE, now, link.offboard.events[-1].reason)
             return
         if phase is OffboardPhase.REFUSED and self.state is State.STREAMING:
-            self._to(State.FAILSAFE, now, link.offboard.events[-1].reason)
+            why = link.offboard.events[-1].reason
+            if "no COMMAND_ACK" in why and self._offboard_rounds < OFFBOARD_ROUNDS:
+                self._offboard_rounds += 1  # a lossy link, not a refusal: ask again
+                self._event(now, "refused", reason=f"{why}; asking again "
+                            f"({self._offboard_rounds}/{OFFBOARD_ROUNDS})")
+                link.offboard.request_again(now)
+            else:
+                self._to(State.FAILSAFE, now, why)
             return
         if self.state is State.ARMING:
             return self._arming(now)

@@ -13,7 +13,7 @@ from common.world import box_clearance, load_world
 from guidance.obstacle_map import ObstacleMap
 from protocol.mavlink import MavlinkCodec
 from protocol.px4_modes import FlightMode
-from service.daemon.core import DaemonCore, State
+from service.daemon.core import STOP_HOLD_S, DaemonCore, State
 from service.sitl_flight import SimulatedLink, flight_config
 from sitl.simulator import Simulator
 
@@ -160,7 +160,7 @@ def test_stop_holds_a_moment_then_finishes():
     core.stop(sim.time)
     t = sim.time
     run_until(link, lambda: core.finished, 1.0)
-    assert 0.25 <= sim.time - t <= 0.35  # STOP_HOLD_S of setpoints, then done
+    assert STOP_HOLD_S - 0.05 <= sim.time - t <= STOP_HOLD_S + 0.05  # hold, then done
 
 
 def test_the_vicon_pose_flies_and_is_forwarded_to_the_autopilot():

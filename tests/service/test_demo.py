@@ -31,7 +31,9 @@ DEMO_TIMEOUT_S = 600  # the demo's own bound is under 3 min warm; a cold numba c
 @pytest.fixture(scope="module")
 def out(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("demo")
-    run = subprocess.run([sys.executable, "-m", "service.cli", "demo", "--out", str(d)],
+    # one flight at a time: CI's two cores then hold a SITL, a daemon and a publisher each
+    run = subprocess.run([sys.executable, "-m", "service.cli", "demo", "--out", str(d),
+                          "--jobs", "1"],
                          cwd=REPO, capture_output=True, text=True, timeout=DEMO_TIMEOUT_S)
     (d / "demo.stdout").write_text(run.stdout + run.stderr)
     return d
@@ -129,7 +131,13 @@ def test_the_figures_agree_with_independent_references(out):
             # the SITL's own last printed position: the tlog ends where the vehicle was
             last = re.findall(r"pos_ned=\(\s*([-+\d.]+),\s*([-+\d.]+),\s*([-+\d.]+)\)",
                               (out / s / f["sitl_log"]).read_text())[-1]
-            assert np.linalg.norm(tr.pos_ned[-1] - np.array(last, float)) < 0.2
+            # the SITL prints once a wall second, the tlog ends when the daemon stops: the two
+            # are apart by at most the last second's path (speed from the tlog itself, 1.5 s
+            # to allow a late status line on a loaded machine) and the 0.01 m print rounding
+            tail = tr.t >= tr.t[-1] - 2.0
+            v = np.linalg.norm(np.diff(tr.pos_ned[tail], axis=0), axis=1).sum() / 2.0
+            gap = np.linalg.norm(tr.pos_ned[-1] - np.array(last, float))
+            assert gap < 1.5 * v + 0.02, (s, gap, v)
         # distance to the nearest of densely sampled obstacle surfaces (side walls only)
         from guidance.obstacle_map import sample_box_surface
 

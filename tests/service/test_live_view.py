@@ -161,12 +161,14 @@ def test_the_obstacles_received_are_the_worlds_boxes(flown, who):
 @pytest.mark.network
 @pytest.mark.slow
 def test_a_client_that_never_reads_or_dies_mid_message_does_not_stall_on_tick(flown):
-    """on_tick (wall time, and its thread's CPU time) stays under 2 ms at p99 with a client
-    that never reads and one reset mid-message, in a flight paced as the daemon's."""
+    """on_tick's own work (its thread's CPU time) stays under 2 ms at p99 with a client that
+    never reads and one reset mid-message, in a flight paced as the daemon's; its wall time,
+    which on a shared machine also counts the scheduler's preemptions, stays under one setpoint
+    stream period (20 ms): it never holds a setpoint back."""
     cpu, wall = flown["on_tick_cpu"] * 1e3, flown["on_tick_s"] * 1e3
     assert len(wall) > 80
     assert np.percentile(cpu, 99) < 2.0, f"CPU p99 {np.percentile(cpu, 99):.3f} ms"
-    assert np.percentile(wall, 99) < 2.0, f"wall p99 {np.percentile(wall, 99):.3f} ms"
+    assert np.percentile(wall, 99) < 20.0, f"wall p99 {np.percentile(wall, 99):.3f} ms"
     assert np.median(wall) < 0.5, f"wall median {np.median(wall):.3f} ms"
     assert not flown["stalled"].messages  # it really never read a message
     assert flown["view"].counts["errors"] == 0, flown["view"].last_error

@@ -63,7 +63,8 @@ def test_status_shows_a_running_bridges_state(capsys):
 def test_no_daemon_is_said_in_one_line(capsys):
     port = _port()
     settings = ZenohSettings(mode="peer", connect=(), listen=(f"tcp/127.0.0.1:{port}",))
-    with ZenohBridge(settings, "other"):  # a session to connect to, but not that vehicle
+    with ZenohBridge(settings, "other") as bridge:  # a session to connect to, not that vehicle
+        assert bridge.ready.wait(10.0), "the bridge's session did not open"
         rc = _run("--vehicle", "uav9", "--connect", f"tcp/127.0.0.1:{port}", "--once",
                   "--timeout", "0.5")
     err = capsys.readouterr().err
