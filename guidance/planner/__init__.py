@@ -9,7 +9,7 @@ Modules: primitives (6.7) -> cost (6.8)-(6.12) -> heuristic -> kernels (numba) -
 (the graph) -> astar / lpastar -> trajectory -> refine, follow; plan ties them together.
 """
 
-from guidance.planner.cost import CoverCost
+from guidance.planner.cost import CoverCost, CoverMode, cover_cost
 from guidance.planner.follow import Reference, ReplanDecision, ReplanPolicy, ReplanReason, reference
 from guidance.planner.heuristic import GoalRegion, HeuristicKind
 from guidance.planner.lpastar import LPAStar
@@ -23,6 +23,7 @@ __all__ = [
     "ControlSpace",
     "CostTerms",
     "CoverCost",
+    "CoverMode",
     "GoalRegion",
     "HeuristicKind",
     "LPAStar",
@@ -37,6 +38,7 @@ __all__ = [
     "ReplanReason",
     "Segment",
     "Trajectory",
+    "cover_cost",
     "cover_time",
     "make_graph",
     "make_primitives",

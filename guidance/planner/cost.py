@@ -7,6 +7,8 @@ Symbols (thesis -> code)
     U(s), F(d)          potential (6.10)-(6.11): F = F_max (1 - d/d_thr)^k   ``potential``
     d_thr, k, F_max     range, exponent, peak of F                          ``d_thr, k, f_max``
     I, dt               samples per primitive and their spacing (6.12)
+    w_seen, lambda      exposure weight and the observers' detection rate (1/s,
+                        guidance.visibility; issue 14, not in the thesis)   ``w_seen``
 
 Derivation of the searched cost. MPL (and (6.3) as printed) adds rho_c J_c, which *penalises*
 nearness. Section 6.3 negates it to reward cover, giving the tactical objective
@@ -30,11 +32,22 @@ cover" means; the arc-length form would reward crawling fast past a wall as much
 hovering at it). The integral is sampled as (6.12) with I points at dt = tau / (I - 1), with
 trapezoid weights (ends halved) so the weights sum to tau exactly and (b) = (a) holds sample
 for sample. F is applied to the distance field value d (metres to the nearest occupied voxel).
+
+Exposure (issue 14). Hiding from observers adds w_seen int_0^T lambda(p(t)) dt, the expected
+number of detections (P(detect) = 1 - exp(-that integral)), sampled at the same I points with
+the same weights and clipped at 0:
+
+    J = J_q + rho_T' T + rho_c int (F_max - F(d)) dt + w_seen int max(lambda, 0) dt .    (c)
+
+The term is >= 0, so every lower bound of (b) (the heuristic) still bounds (c): A* stays
+optimal. w_seen = 0 (the default) is (b) exactly, bit for bit. rho_c = 0 with w_seen > 0 is
+"sight" cover alone; both > 0 keeps the wall-proximity reward too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from enum import Enum
 
 import numpy as np
 
@@ -51,6 +64,7 @@ class CoverCost:
     f_max   F_max, peak of the potential (dimensionless)
     d_thr   m, distance beyond which F = 0
     k       exponent of (6.11), > 0
+    w_seen  weight on exposure, per expected detection (int lambda dt), >= 0
     """
 
     rho_t: float = 10.0
@@ -58,10 +72,13 @@ class CoverCost:
     f_max: float = 1.0
     d_thr: float = 2.0
     k: float = 1.0
+    w_seen: float = 0.0
 
     def __post_init__(self) -> None:
         # weights of (6.3) >= 0; the potential (6.11) needs F_max, d_thr, k > 0
-        check_fields(self, non_negative=("rho_t", "rho_c"), positive=("f_max", "d_thr", "k"))
+        check_fields(
+            self, non_negative=("rho_t", "rho_c", "w_seen"), positive=("f_max", "d_thr", "k")
+        )
         if self.rho_time < -1e-12:
             raise InvalidInputError(
                 f"rho_t: must be >= rho_c * f_max = {self.rho_c * self.f_max:g} "
@@ -91,5 +108,29 @@ class CoverCost:
         return self.rho_time + self.rho_c * (self.f_max - float(self.potential(d_min)))
 
     def baseline(self) -> CoverCost:
-        """The same weights without cover (rho_c = 0): the shortest-time baseline."""
+        """The same weights without cover (rho_c = 0, w_seen = 0): the shortest-time
+        baseline."""
         return CoverCost(rho_t=self.rho_t, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr, k=self.k)
+
+
+class CoverMode(Enum):
+    """What "cover" means to a plan (``tacguide plan --cover``)."""
+
+    WALL = "wall"  # near walls: the thesis's distance-field reward (rho_c)
+    SIGHT = "sight"  # out of the observers' sight: the exposure term (w_seen) alone
+    BOTH = "both"
+    NONE = "none"  # the shortest-time baseline
+
+
+W_SEEN = 10.0  # per expected detection: lwall_watched, docs/decisions.md "Exposure in the planner"
+
+
+def cover_cost(mode: CoverMode, w_seen: float = W_SEEN, base: CoverCost | None = None) -> CoverCost:
+    """The ``CoverCost`` of a cover mode: ``base`` (default weights) with rho_c and w_seen kept
+    or zeroed as the mode says."""
+    if not isinstance(mode, CoverMode):
+        raise InvalidInputError(f"mode: expected a CoverMode, got {mode!r}")
+    base = base or CoverCost()
+    wall = mode in (CoverMode.WALL, CoverMode.BOTH)
+    sight = mode in (CoverMode.SIGHT, CoverMode.BOTH)
+    return replace(base, rho_c=base.rho_c if wall else 0.0, w_seen=w_seen if sight else 0.0)

@@ -12,7 +12,9 @@ or into one (``predecessors``). Lattice nodes are packed into one int64 (``encod
                and (JRK) |a| <= a_max per axis at the end (a is linear in t);
     j_q        |u|^2 tau                                              (6.8)
     far        sum_i w_i (F_max - F(d(p_i))), trapezoid weights      (6.12), cost.py (b)
-    cost       j_q + rho_time tau + rho_c far
+    seen       sum_i w_i max(lambda(p_i), 0), lambda the detection-rate field (``rate``,
+               guidance.visibility; same grid and interpolation as d), only when w_seen > 0
+    cost       j_q + rho_time tau + rho_c far + w_seen seen           cost.py (c)
     keys       integer lattice keys of the end state (rounded; exact on the lattice)
     h          heuristic of the end state: max(rate (|p - goal| - tol) / v_max, (W(p) - slack) /
                ratio), W the cost-to-goal field (heuristic.py), or inf when W says the goal is
@@ -83,6 +85,7 @@ EDGE_PARAMS = np.dtype([  # ``fp``
     ("k", "f8"),  # its exponent
     ("rho_c", "f8"),  # cover weight of the edge cost
     ("rho_time", "f8"),  # time weight
+    ("w_seen", "f8"),  # exposure weight: per unit of integrated detection rate (cost.py)
     ("dp", "f8"),  # lattice steps of position, velocity and acceleration
     ("dv", "f8"),
     ("da", "f8"),
@@ -175,12 +178,14 @@ def key_state(key, fp, ip, geo):
 
 
 @njit(cache=True, nogil=True)
-def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
-    """One primitive from (p0, v0, a0) holding u for tau. Returns (valid, j_q, far) and writes
+def edge(p0, v0, a0, u, fp, ip, geo, dist, rate, tube, out_p, out_v, out_a):
+    """One primitive from (p0, v0, a0) holding u for tau. Returns (valid, j_q, far, seen) and
+    writes
     the end state. Collision samples are uniform in time, at most resolution / 2 apart along
     the path; a sample within (d - d_min) / sqrt(3) of path length of the last interpolated one
     (the interpolant's Lipschitz bound) is known free and not interpolated. Every m-th sample
-    is one of the COVER_SAMPLES samples of the cover integral (6.12).
+    is one of the COVER_SAMPLES samples of the cover integral (6.12) and, when
+    fp[0].w_seen > 0, of the exposure integral over ``rate`` (map-shaped; else (1, 1, 1)).
     With ip[0].tube set, every sample's voxel must also be set in ``tube`` (refine.py)."""
     jerk = ip[0].jerk == 1
     tau = fp[0].tau
@@ -201,7 +206,7 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
             np.sqrt(v0[0] ** 2 + v0[1] ** 2 + v0[2] ** 2), np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         )
         if speed > vmax * (1 + 1e-9):
-            return False, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
     # n = m (I - 1) + 1 collision samples, every m-th one also a cover sample of (6.12)
     n_cover = COVER_SAMPLES
     m = max(int(np.ceil(speed * tau / (0.5 * fp[0].res) / (n_cover - 1) - 1e-9)), 1)
@@ -227,6 +232,8 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     fmax, dthr, kpow, dmin = fp[0].f_max, fp[0].d_thr, fp[0].k, fp[0].d_min
     vmax2 = vmax * vmax * (1 + 1e-9)
     far = 0.0
+    seen = 0.0
+    sight = fp[0].w_seen > 0.0
     safe = -1.0  # path length from the last interpolated sample known collision-free
     since = 0.0
     simple = not jerk and not ip[0].tube  # only the clearance and the box to check
@@ -242,24 +249,24 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
         x1 = pa1 + va1 * t + b1 * t2 + j1 * t3
         x2 = pa2 + va2 * t + b2 * t2 + j2 * t3
         if x0 < bl0 or x0 > bh0 or x1 < bl1 or x1 > bh1 or x2 < bl2 or x2 > bh2:
-            return False, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
         if jerk:
             w0 = va0 + b0 * t + j0 * t * t / 2
             w1 = va1 + b1 * t + j1 * t * t / 2
             w2 = va2 + b2 * t + j2 * t * t / 2
             if w0 * w0 + w1 * w1 + w2 * w2 > vmax2:
-                return False, 0.0, 0.0
+                return False, 0.0, 0.0, 0.0
         if ip[0].tube:
             ix = min(max(int(np.floor((x0 - o0) / res)), 0), tube.shape[0] - 1)
             iy = min(max(int(np.floor((x1 - o1) / res)), 0), tube.shape[1] - 1)
             iz = min(max(int(np.floor((x2 - o2) / res)), 0), tube.shape[2] - 1)
             if not tube[ix, iy, iz]:
-                return False, 0.0, 0.0
+                return False, 0.0, 0.0, 0.0
         if not cover and since < safe:
             continue
         d = trilinear_in(dist, o0, o1, o2, res, x0, x1, x2)
         if d - dmin <= 0.0:
-            return False, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
         safe = (d - dmin) / SQRT3
         if simple:
             safe = min(safe, x0 - bl0, bh0 - x0, x1 - bl1, bh1 - x1, x2 - bl2, bh2 - x2)
@@ -272,6 +279,8 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
                 far += w * fmax * d / dthr
             else:
                 far += w * (fmax - fmax * (1.0 - d / dthr) ** kpow)
+            if sight:
+                seen += w * max(trilinear_in(rate, o0, o1, o2, res, x0, x1, x2), 0.0)
     out_p[0] = p0[0] + v0[0] * tau + b0 * tau * tau / 2 + j0 * tau**3 / 6
     out_p[1] = p0[1] + v0[1] * tau + b1 * tau * tau / 2 + j1 * tau**3 / 6
     out_p[2] = p0[2] + v0[2] * tau + b2 * tau * tau / 2 + j2 * tau**3 / 6
@@ -280,11 +289,21 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, tube, out_p, out_v, out_a):
     if jerk:
         out_a[0], out_a[1], out_a[2] = b0 + j0 * tau, b1 + j1 * tau, b2 + j2 * tau
         if abs(out_a[0]) > amax or abs(out_a[1]) > amax or abs(out_a[2]) > amax:
-            return False, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0
     else:
         out_a[0] = out_a[1] = out_a[2] = 0.0
     jq = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) * tau
-    return True, jq, far
+    return True, jq, far, seen
+
+
+@njit(cache=True, nogil=True)
+def edge_cost(jq, far, seen, fp):
+    """The searched cost of one edge from ``edge``'s terms (cost.py (c)); the exposure term
+    is added only when weighted, so w_seen = 0 gives today's sums bit for bit."""
+    c = jq + fp[0].rho_time * fp[0].tau + fp[0].rho_c * far
+    if fp[0].w_seen > 0.0:
+        c += fp[0].w_seen * seen
+    return c
 
 
 @njit(cache=True, nogil=True)
@@ -319,10 +338,11 @@ def in_goal(p, v, a, fp, geo):
 
 
 @njit(cache=True, nogil=True)
-def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
+def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
     """All edges out of state (p, v, a) under inputs U (M, 3).
 
-    Returns (valid, keys, cost, j_q, far, h, goal) per input; ``keys`` are the packed end keys.
+    Returns (valid, keys, cost, j_q, far, h, goal, seen) per input; ``keys`` are the packed end
+    keys.
     """
     M = U.shape[0]
     valid = np.zeros(M, np.bool_)
@@ -330,6 +350,7 @@ def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
     cost = np.full(M, np.inf)
     jq = np.zeros(M)
     far = np.zeros(M)
+    seen = np.zeros(M)
     h = np.full(M, np.inf)
     goal = np.zeros(M, np.bool_)
     p1 = np.empty(3)
@@ -340,7 +361,7 @@ def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
     ka = np.empty(3, np.int64)
     anchor = geo[0].anchor
     for m in range(M):
-        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
+        ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, rate, tube, p1, v1, a1)
         if not ok:
             continue
         hm = heuristic_at(p1, fp, ip, geo, field)
@@ -355,21 +376,21 @@ def expand(p, v, a, U, fp, ip, geo, dist, field, tube):
             continue
         valid[m] = True
         keys[m] = k
-        jq[m], far[m], h[m] = q, f, hm
-        cost[m] = q + fp[0].rho_time * fp[0].tau + fp[0].rho_c * f
+        jq[m], far[m], seen[m], h[m] = q, f, e, hm
+        cost[m] = edge_cost(q, f, e, fp)
         goal[m] = in_goal(p1, v1, a1, fp, geo)
-    return valid, keys, cost, jq, far, h, goal
+    return valid, keys, cost, jq, far, h, goal, seen
 
 
 @njit(cache=True, nogil=True)
-def expand_key(key, U, fp, ip, geo, dist, field, tube):
+def expand_key(key, U, fp, ip, geo, dist, rate, field, tube):
     """``expand`` from a packed lattice key."""
     p, v, a = key_state(key, fp, ip, geo)
-    return expand(p, v, a, U, fp, ip, geo, dist, field, tube)
+    return expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube)
 
 
 @njit(cache=True, nogil=True)
-def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
+def predecessors(key, KU, U, fp, ip, geo, dist, rate, field, tube):
     """Lattice predecessors of ``key``: under input m, pred m reaches key (inverse step).
 
     Returns (valid (M,), pred keys (M,), cost (M,)) of the edges pred -> key."""
@@ -400,12 +421,12 @@ def predecessors(key, KU, U, fp, ip, geo, dist, field, tube):
         if k0 < 0:
             continue
         p, v, a = key_state(k0, fp, ip, geo)
-        ok, q, f = edge(p, v, a, U[m], fp, ip, geo, dist, tube, p1, v1, a1)
+        ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, rate, tube, p1, v1, a1)
         if not ok:
             continue
         valid[m] = True
         pk[m] = k0
-        cost[m] = q + fp[0].rho_time * fp[0].tau + fp[0].rho_c * f
+        cost[m] = edge_cost(q, f, e, fp)
     return valid, pk, cost
 
 

@@ -4,6 +4,8 @@ A node is a packed int64 of integer lattice keys (k_p, k_v, k_a) (primitives.py,
 or ``START`` (-2) for a start off the lattice. Edges are the primitives; their cost, validity,
 goal flag and the end node's heuristic come from the kernels. The graph is implicit: nothing is
 stored but the map arrays, so A*, LPA* and brute-force Dijkstra all search the very same graph.
+With an exposure cost (cost.w_seen > 0) the map arrays include the observers' detection-rate
+field (guidance.visibility.rate_field), rebuilt with every new map.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from guidance.planner import kernels as K
 from guidance.planner.cost import CoverCost
 from guidance.planner.heuristic import GoalRegion, Heuristic, HeuristicKind
 from guidance.planner.primitives import ControlSpace, PrimitiveSet, start_step
+from guidance.visibility import DetectionModel, Observer, rate_field
 
 START = -2
 
@@ -33,6 +36,7 @@ class LatticeGraph:
 
     box_min, box_max: optional flight box (NED m) tighter than the map bounds, e.g. an
     altitude cap (z >= box_min[2] keeps the vehicle below -box_min[2] m of height).
+    observers, detection: who the exposure term (cost.w_seen) hides from, and the rate model.
     """
 
     def __init__(
@@ -47,8 +51,12 @@ class LatticeGraph:
         start_a=None,
         box_min=None,
         box_max=None,
+        observers: tuple[Observer, ...] = (),
+        detection: DetectionModel | None = None,
     ):
         self.prims, self.cost, self.goal = prims, cost, goal
+        self.observers = tuple(observers)
+        self.detection = DetectionModel() if detection is None else detection
         self.step = start_step(prims, start_p, start_v, start_a)
         self.start_p = np.asarray(start_p, float)
         self.start_v = np.asarray(start_v, float)
@@ -90,6 +98,10 @@ class LatticeGraph:
         self.omap = omap
         self.d_min = omap.vehicle_radius + omap.grid.half_diagonal
         self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
+        self._sight = self.cost.w_seen > 0.0 and len(self.observers) > 0
+        self.rate = (
+            rate_field(omap, self.observers, self.detection) if self._sight else np.zeros((1, 1, 1))
+        )
         self._pack()
 
     def _pack(self) -> None:
@@ -107,7 +119,8 @@ class LatticeGraph:
         self.fp = record(K.EDGE_PARAMS, {
             "tau": pr.tau, "res": omap.resolution, "d_min": self.d_min, "v_max": lim.v_max,
             "a_max": lim.a_max, "f_max": c.f_max, "d_thr": c.d_thr, "k": c.k, "rho_c": c.rho_c,
-            "rho_time": c.rho_time, "dp": pr.dp, "dv": pr.dv, "da": pr.da if self.jerk else 1.0,
+            "rho_time": c.rho_time, "w_seen": c.w_seen if self._sight else 0.0, "dp": pr.dp,
+            "dv": pr.dv, "da": pr.da if self.jerk else 1.0,
             "tol_p": goal.tol_p, "tol_v": goal.tol_v, "tol_a": goal.tol_a, "slack": hz.slack,
             "ratio": hz.ratio, "h_rate": hz.rate, "h_res": hz.resolution})
         self.ip = record(K.LATTICE_BITS, {
@@ -150,7 +163,8 @@ class LatticeGraph:
 
     # ------------------------------------------------------------------ edges
     def expand(self, key: int):
-        """Kernel output for every input out of ``key``: (valid, keys, cost, j_q, far, h, goal)."""
+        """Kernel output for every input out of ``key``:
+        (valid, keys, cost, j_q, far, h, goal, seen)."""
         if key == START:
             return K.expand(
                 self.start_p,
@@ -161,16 +175,17 @@ class LatticeGraph:
                 self.ip,
                 self.geo,
                 self.dist,
+                self.rate,
                 self.field,
                 self.tube,
             )
         return K.expand_key(
-            key, self.U, self.fp, self.ip, self.geo, self.dist, self.field, self.tube
+            key, self.U, self.fp, self.ip, self.geo, self.dist, self.rate, self.field, self.tube
         )
 
     def successors(self, key: int):
         """(keys, costs, h, goal flags, input indices) of the valid edges out of ``key``."""
-        valid, keys, cost, _, _, h, goal = self.expand(key)
+        valid, keys, cost, _, _, h, goal, _ = self.expand(key)
         idx = np.flatnonzero(valid)
         return (
             keys[idx].tolist(),
@@ -185,8 +200,9 @@ class LatticeGraph:
         if key == START:
             return []  # nothing leads back into an off-lattice start
         valid, pk, cost = K.predecessors(
-            key, self.KU, self.U, self.fp, self.ip, self.geo, self.dist, self.field, self.tube
-        )
+            key, self.KU, self.U, self.fp, self.ip, self.geo, self.dist, self.rate, self.field,
+            self.tube,
+        )  # fmt: skip
         idx = np.flatnonzero(valid)
         out = list(zip(pk[idx].tolist(), cost[idx].tolist(), idx.tolist(), strict=True))
         if self.start_key == START:

@@ -69,6 +69,10 @@ GOAL = LK.GOAL
 INF = math.inf
 
 
+class ExposureReplanError(InvalidInputError):
+    """``update_map`` was asked to repair a search whose cost has an exposure term."""
+
+
 class LPAStar:
     """Incremental planner on one start and goal; ``update_map`` then ``compute`` again.
 
@@ -229,6 +233,7 @@ class LPAStar:
                 gr.ip,
                 gr.geo,
                 gr.dist,
+                gr.rate,
                 gr.field,
                 gr.tube,
                 self.C,
@@ -261,7 +266,7 @@ class LPAStar:
             return None
         ub, steps = LK.lpa_chain_cost(
             gr.start_key, self.bp, self.start_cost, gr.U, gr.fp, gr.ip, gr.geo, gr.dist,
-            gr.tube, self.C, 100_000,
+            gr.rate, gr.tube, self.C, 100_000,
         )  # fmt: skip
         if not ub <= bound * lb:
             return None
@@ -296,5 +301,15 @@ class LPAStar:
     def update_map(self, omap) -> int:
         """Switch to a changed map (same grid) and queue the nodes it affects; returns how many
         known nodes it touched (lpastar_update.update_map). ``omap`` may be a new map or the
-        same one updated in place (``ObstacleMap.add_points``, ``remove_points_in_box``)."""
+        same one updated in place (``ObstacleMap.add_points``, ``remove_points_in_box``).
+
+        With an exposure cost (w_seen > 0) it refuses (``ExposureReplanError``): a map change
+        moves shadows anywhere in the observers' view, so no local change box bounds the edges
+        it reprices; a fresh plan is the simple correct answer."""
+        if self.graph.fp[0]["w_seen"] > 0.0:  # weighted and someone to hide from
+            raise ExposureReplanError(
+                "update_map: LPA* cannot repair a plan with an exposure cost (w_seen > 0): a map "
+                "change moves the observers' shadows anywhere; plan fresh (plan() or a new "
+                "LPAStar on a graph of the new map)"
+            )
         return update_map(self, omap)

@@ -21,6 +21,7 @@ from guidance.planner.primitives import ControlSpace, Limits, make_primitives
 from guidance.planner.result import PlanResult, PlanStatus, SearchResult
 from guidance.planner.trajectory import CostTerms, Segment, Trajectory
 from guidance.validate import as_array
+from guidance.visibility import DetectionModel, Observer
 
 
 @dataclass(frozen=True)
@@ -28,7 +29,8 @@ class PlannerConfig:
     """Everything that shapes the search. Defaults: 27 ACC primitives of 0.5 s, cover cost on.
 
     goal_tol_p m, goal_tol_v m/s: the goal region. box_min / box_max: optional flight box
-    (NED m) inside the map bounds, e.g. an altitude cap.
+    (NED m) inside the map bounds, e.g. an altitude cap. observers, detection: whom the
+    exposure term (cost.w_seen > 0) hides from, and the rate model (guidance.visibility).
     """
 
     control: ControlSpace = ControlSpace.ACC
@@ -44,9 +46,11 @@ class PlannerConfig:
     goal_tol_v: float = 0.1
     box_min: tuple | None = None
     box_max: tuple | None = None
+    observers: tuple[Observer, ...] = ()
+    detection: DetectionModel = field(default_factory=DetectionModel)
 
     def baseline(self) -> PlannerConfig:
-        """The shortest-time baseline: the same search with rho_c = 0."""
+        """The shortest-time baseline: the same search with rho_c = 0 and w_seen = 0."""
         return replace(self, cost=self.cost.baseline())
 
 
@@ -73,6 +77,8 @@ def make_graph(
         start_a,
         box_min=config.box_min,
         box_max=config.box_max,
+        observers=config.observers,
+        detection=config.detection,
     )
 
 
@@ -175,13 +181,14 @@ def build_trajectory(graph: LatticeGraph, path: list) -> tuple[Trajectory, CostT
     """Segments and cost terms of a searched path [(node, input index), ..., (goal, -1)]."""
     tau = graph.prims.tau
     segs: list[Segment] = []
-    j_q = j_far = 0.0
+    j_q = j_far = j_seen = 0.0
     for n, (key, i) in enumerate(path[:-1]):
         p, v, a = graph.state(key)
         u = graph.inputs(key)[i]
-        _, _, _, jq, far, _, _ = graph.expand(key)
+        _, _, _, jq, far, _, _, seen = graph.expand(key)
         j_q += float(jq[i])
         j_far += float(far[i])
+        j_seen += float(seen[i])
         if graph.jerk:
             segs.append(Segment(n * tau, tau, p, v, a, np.array(u, float)))
         else:
@@ -192,8 +199,12 @@ def build_trajectory(graph: LatticeGraph, path: list) -> tuple[Trajectory, CostT
     c = graph.cost
     T = len(path[:-1]) * tau
     j_c = c.f_max * T - j_far
+    w_seen = float(graph.fp[0]["w_seen"])  # 0 when there is no one to hide from
     total = j_q + c.rho_time * T + c.rho_c * j_far
     tactical = j_q + c.rho_t * T - c.rho_c * j_c
+    if w_seen > 0.0:
+        total += w_seen * j_seen
+        tactical += w_seen * j_seen
     return Trajectory(tuple(segs)), CostTerms(
-        j_q=j_q, time=T, j_c=j_c, j_far=j_far, total=total, tactical=tactical
+        j_q=j_q, time=T, j_c=j_c, j_far=j_far, total=total, tactical=tactical, j_seen=j_seen
     )

@@ -111,6 +111,7 @@ def astar_run(
     ip,
     geo,
     dist,
+    rate,
     field,
     tube,
 ):
@@ -137,11 +138,13 @@ def astar_run(
         done += 1
         state[1] += 1
         if key == START:
-            valid, keys, cost, _, _, h, goal = expand(
-                start_p, start_v, start_a, start_u, fp, ip, geo, dist, field, tube
+            valid, keys, cost, _, _, h, goal, _ = expand(
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube
             )
         else:
-            valid, keys, cost, _, _, h, goal = expand_key(key, U, fp, ip, geo, dist, field, tube)
+            valid, keys, cost, _, _, h, goal, _ = expand_key(
+                key, U, fp, ip, geo, dist, rate, field, tube
+            )
         for m in range(valid.shape[0]):
             if not valid[m]:
                 continue

@@ -6,6 +6,8 @@ Sampling is exact (no integration). Cost terms (6.3) are carried beside it:
     j_q   int |u|^2 dt (6.8)          time  T (s)
     j_c   int F(d) dt (6.9)-(6.12), time form (cost.py), the cover the plan earns
     j_far int (F_max - F(d)) dt = F_max T - j_c, the searched non-negative form
+    j_seen int lambda dt, the expected detections the exposure cost (cost.py (c)) sampled
+           (0 when the cost has no exposure term)
 """
 
 from __future__ import annotations
@@ -38,7 +40,8 @@ class CostTerms:
     j_c: float
     j_far: float
     total: float
-    tactical: float  # J_q + rho_T T - rho_c J_c, the thesis's negated form; equals ``total``
+    tactical: float  # J_q + rho_T T - rho_c J_c (+ w_seen j_seen), the negated form; = ``total``
+    j_seen: float = 0.0
 
 
 @dataclass(frozen=True)

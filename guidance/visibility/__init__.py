@@ -17,6 +17,7 @@ from guidance.visibility.field import (
     Visibility,
     disagreement,
     exact_field,
+    rate_field,
     raw_field,
     visibility_field,
 )
@@ -31,6 +32,7 @@ __all__ = [
     "disagreement",
     "exact_field",
     "exposure",
+    "rate_field",
     "raw_field",
     "seen_by",
     "trajectory_exposure",

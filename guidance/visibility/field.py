@@ -9,6 +9,8 @@ Contents:
     Visibility.at(p)                (K, N) trilinear samples of each observer's field at p
     Visibility.rate_field(model)    lambda at every voxel centre (1/s), the per-voxel cost a
                                     planner can sample
+    rate_field(omap, obs, model)    the same, float64 and kept in the map's memo (the planner's
+                                    exposure cost samples it)
     disagreement(a, b, free)        fraction of free voxels where "seen" (>= SEEN) differs
 """
 
@@ -106,3 +108,24 @@ class Visibility:
         centres = self.grid.centres(idx)
         v = self.fields.reshape(len(self.observers), -1).astype(float)
         return model.rate(self.observers, centres, v).reshape(self.grid.shape)
+
+
+def observer_key(ob: Observer) -> tuple:
+    """Everything that shapes an observer's rate, hashable (a memo key)."""
+    if not isinstance(ob, Observer):
+        raise InvalidInputError(f"observers: expected Observer instances, got {ob!r}")
+    fov = None if ob.fov_direction is None else (*ob.fov_direction.tolist(), ob.fov_half_angle)
+    return (tuple(ob.position.tolist()), ob.range, fov, ob.weight)
+
+
+def rate_field(
+    omap: ObstacleMap, observers: Sequence[Observer], model: DetectionModel
+) -> np.ndarray:
+    """``Visibility.of(omap, observers).rate_field(model)``, float64 C-contiguous, kept in the
+    map's memo until the map changes (the planner asks for it on every new graph)."""
+    obs = tuple(observers)
+    key = ("rate", tuple(observer_key(ob) for ob in obs), model, omap.vehicle_radius)
+    return omap.memo(
+        key,
+        lambda: np.ascontiguousarray(Visibility.of(omap, obs).rate_field(model), np.float64),
+    )

@@ -2,11 +2,18 @@
 
     tacguide plan --world FILE --start x,y,z --goal x,y,z [--goal-name NAME] [--baseline]
                   [--json FILE] [--png FILE] [--epsilon E]
+                  [--observer N,E,D[,RANGE] ...] [--cover wall|sight|both|none] [--w-seen W]
 
 NED metres. --start defaults to the world's start; --goal-name takes a named goal of the world.
 The JSON holds the plan sampled every 0.05 s ({"samples": [{"t", "p", "v"}, ...]}) with its
 cost terms, expansions, planning time and cover figures (time within 1 m of an obstacle);
 with --baseline (and always with --png) the shortest-time baseline (rho_c = 0) too.
+
+Observers (issue 14): --observer (repeatable) replaces the world's own list; with observers the
+default cover is ``sight`` (the exposure cost, guidance.planner.cost (c)), else ``wall``; the
+JSON then adds per plan the exposure metrics (guidance.visibility.exposure: seconds visible,
+fractions of time and length visible, integrated rate, probability of detection, longest
+exposure, time and length overhead against the shortest path, which is always planned).
 """
 
 from __future__ import annotations
@@ -39,6 +46,23 @@ def register(sub) -> None:
     p.add_argument("--png", help="draw top and side views with the baseline here")
     p.add_argument("--epsilon", type=float, default=2.0, help="heuristic inflation (>= 1)")
     p.add_argument("--resolution", type=float, default=0.1, help="map voxel size, m")
+    p.add_argument(
+        "--observer",
+        action="append",
+        default=[],
+        metavar="N,E,D[,RANGE]",
+        help="an observer at N,E,D (NED m) with an optional detection range (m); repeatable; "
+        "replaces the world's observers",
+    )
+    p.add_argument(
+        "--cover",
+        choices=("wall", "sight", "both", "none"),
+        help="cover from walls, from the observers' sight, both or none "
+        "(default: sight with observers, else wall)",
+    )
+    p.add_argument(
+        "--w-seen", type=float, default=None, help="exposure weight per expected detection"
+    )
     p.set_defaults(func=_run)
 
 
@@ -53,11 +77,28 @@ def parse_point(name: str, text: str) -> np.ndarray:
     return np.array(vals)
 
 
+def parse_observer(text: str):
+    """``N,E,D[,RANGE]`` -> an Observer (NED m, range m)."""
+    from common.world import Observer
+
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) not in (3, 4) or not np.all(np.isfinite(vals)):
+        raise ValueError(
+            f"--observer: expected N,E,D or N,E,D,RANGE (NED metres), got {text!r}"
+        )
+    rng = vals[3] if len(vals) == 4 else None
+    return Observer(np.array(vals[:3]), range=rng, name=f"observer{text}")
+
+
 def _run(args) -> int:
     from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.obstacle_map import ObstacleMap
-    from guidance.planner import PlannerConfig, cover_time, plan
+    from guidance.planner import CoverMode, PlannerConfig, cover_cost, cover_time, plan
+    from guidance.planner.cost import W_SEEN
 
     try:
         world = load_world(args.world)
@@ -75,15 +116,26 @@ def _run(args) -> int:
             goal = world.goal(args.goal_name)
         else:
             raise ValueError(f"--goal: required (or --goal-name, one of {sorted(world.goals)})")
+        observers = tuple(parse_observer(x) for x in args.observer) or tuple(world.observers)
+        mode = CoverMode(args.cover or ("sight" if observers else "wall"))
+        if mode in (CoverMode.SIGHT, CoverMode.BOTH) and not observers:
+            raise ValueError(
+                f"--cover {mode.value}: no observers to hide from; give --observer N,E,D or a "
+                "world that lists observers"
+            )
+        w_seen = W_SEEN if args.w_seen is None else args.w_seen
     except (ValueError, WorldError) as exc:
         return fail(str(exc))
     try:
         omap = ObstacleMap.from_world(world, resolution=args.resolution)
-        config = PlannerConfig(epsilon=args.epsilon)
+        config = PlannerConfig(
+            epsilon=args.epsilon, cost=cover_cost(mode, w_seen), observers=observers
+        )
         runs = {"plan": plan(omap, start, goal, config, now=time.perf_counter)}
-        if args.baseline or args.png:
+        if args.baseline or args.png or observers:
             runs["baseline"] = plan(omap, start, goal, config.baseline(), now=time.perf_counter)
-    except GuidanceError as exc:
+        sight = _exposures(omap, observers, runs) if observers else {}
+    except (GuidanceError, WorldError) as exc:
         return fail(str(exc))
     main = runs["plan"]
     if not main.ok:
@@ -93,15 +145,21 @@ def _run(args) -> int:
         "start": start.tolist(),
         "goal": goal.tolist(),
         "epsilon": args.epsilon,
+        "cover": mode.value,
+        "w_seen": config.cost.w_seen,
+        "observers": [_observer_json(ob) for ob in observers],
     }
     for name, res in runs.items():
         report[name] = _summary(res, omap, cover_time)
+        if name in sight:
+            report[name]["exposure"] = sight[name].to_dict()
         line = (
             f"{name}: {res.status.value}"
             if not res.ok
             else f"{name}: {res.trajectory.duration:.2f} s, cost {res.cost.total:.2f}, "
             f"{res.expansions} expansions in {res.plan_time * 1e3:.1f} ms, "
             f"{report[name]['cover']['seconds']:.2f} s in cover"
+            + (f", {sight[name].time_visible:.2f} s seen" if name in sight else "")
         )
         print(line)
     if args.json:
@@ -109,6 +167,26 @@ def _run(args) -> int:
     if args.png:
         draw(world, runs, goal, start, args.png)
     return 0
+
+
+def _exposures(omap, observers, runs) -> dict:
+    """Exposure (guidance.visibility.exposure) of every OK run, against the baseline."""
+    from guidance.visibility import DetectionModel, Visibility, trajectory_exposure
+
+    vis, model = Visibility.of(omap, observers), DetectionModel()
+    samples = {
+        name: (t, res.trajectory.sample(t)[0])
+        for name, res in runs.items()
+        if res.ok
+        for t in [res.trajectory.times(SAMPLE_DT)]
+    }
+    ref = samples.get("baseline")
+    return {name: trajectory_exposure(vis, model, t, p, ref) for name, (t, p) in samples.items()}
+
+
+def _observer_json(ob) -> dict:
+    return {"name": ob.name, "position": ob.position.tolist(), "range": ob.range,
+            "weight": ob.weight}
 
 
 def _summary(res, omap, cover_time) -> dict:
@@ -135,6 +213,7 @@ def _summary(res, omap, cover_time) -> dict:
             "j_c": c.j_c,
             "j_far": c.j_far,
             "tactical": c.tactical,
+            "j_seen": c.j_seen,
         },
         cover={"within_m": COVER_WITHIN, "seconds": seconds, "fraction": fraction},
         samples=[

@@ -209,7 +209,7 @@ def test_cached_edges_match_a_fresh_evaluation_after_changes():
         crow, CK, CC, CG, _ = lpa.C
         assert len(crow) > 0
         for u, r in crow.items():
-            valid, keys, cost, _, _, _, isg = graph.expand(u)
+            valid, keys, cost, _, _, _, isg, _ = graph.expand(u)
             assert np.array_equal(np.where(valid, keys, -1), CK[r])
             assert np.array_equal(np.where(valid, cost, 0.0), np.where(CK[r] >= 0, CC[r], 0.0))
             assert np.array_equal(isg[valid], CG[r][valid])

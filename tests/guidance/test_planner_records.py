@@ -22,7 +22,8 @@ def test_edge_params_are_their_sources(graph):
     pr, c, goal, hz = graph.prims, graph.cost, graph.goal, graph.heuristic
     want = {"tau": pr.tau, "res": graph.omap.resolution, "d_min": graph.d_min,
             "v_max": pr.limits.v_max, "a_max": pr.limits.a_max, "f_max": c.f_max,
-            "d_thr": c.d_thr, "k": c.k, "rho_c": c.rho_c, "rho_time": c.rho_time, "dp": pr.dp,
+            "d_thr": c.d_thr, "k": c.k, "rho_c": c.rho_c, "rho_time": c.rho_time,
+            "w_seen": c.w_seen, "dp": pr.dp,
             "dv": pr.dv, "da": 1.0, "tol_p": goal.tol_p, "tol_v": goal.tol_v,
             "tol_a": goal.tol_a, "slack": hz.slack, "ratio": hz.ratio, "h_rate": hz.rate,
             "h_res": hz.resolution}
