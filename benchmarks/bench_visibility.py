@@ -9,6 +9,15 @@ map's vehicle radius), the exact traversal's time (one run), and the share of fr
 the sweep and the exact field disagree on "seen" (V >= 0.5). Throughput is voxels per ns of the
 sweep over the whole grid. Writes benchmarks/results/visibility.json and visibility.png (one
 horizontal slice of the sentry's field, with the exact shadow edge and the disagreeing voxels).
+
+The planner with and without the exposure cost (``--plan``, or ``--plan-only``), side by side
+in one run on ``lwall_watched`` (start to ``north_east``, epsilon 2, 27 ACC primitives): cover
+none / wall / sight / both at the default w_seen, and "priced" (both at w_seen = 1e-9: the
+wall search paying for the exposure samples, the term's cost per edge alone). Repeats are
+interleaved so that the machine's load falls on all alike. Per mode: the search time (median,
+best), expansions, time per expansion, and the plan's exposure (trajectory_exposure at
+0.02 s, against the shortest path); and the rate field's build time on a fresh map (once per
+map and observer set, outside the search). Written under "planner" in visibility.json.
 """
 
 from __future__ import annotations
@@ -23,7 +32,17 @@ import numpy as np
 
 from common.world import Observer, load_world, shipped_worlds
 from guidance.obstacle_map import ObstacleMap
-from guidance.visibility import SEEN, disagreement, exact_field, raw_field
+from guidance.planner import CoverMode, PlannerConfig, cover_cost, plan
+from guidance.visibility import (
+    SEEN,
+    DetectionModel,
+    Visibility,
+    disagreement,
+    exact_field,
+    rate_field,
+    raw_field,
+    trajectory_exposure,
+)
 from guidance.visibility.ball import ball_visibility
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -114,14 +133,95 @@ def plot(omap: ObstacleMap, ob: Observer, path: Path, z: float = -1.0) -> None:
     plt.close(fig)
 
 
+def plan_exposure(repeats: int) -> dict:
+    """Plan time and exposure per cover mode on lwall_watched (see the module docstring)."""
+    world = load_world("lwall_watched")
+    omap = ObstacleMap.from_world(world)
+    obs, goal = tuple(world.observers), world.goal("north_east")
+    rate_field(ObstacleMap.from_world(world), obs, DetectionModel())  # warm-up (numba load)
+    fresh = ObstacleMap.from_world(world)
+    fresh.distance  # noqa: B018 (built before the clock starts)
+    t0 = time.perf_counter()
+    rate_field(fresh, obs, DetectionModel())
+    t_rate = time.perf_counter() - t0
+    modes = [CoverMode.NONE, CoverMode.WALL, CoverMode.SIGHT, CoverMode.BOTH, "priced"]
+    cfgs = {m: PlannerConfig(cost=cover_cost(m), observers=obs) for m in modes[:4]}
+    # the wall search, paying for the exposure samples at a weight too small to steer it:
+    # the per-edge price of the term alone
+    cfgs["priced"] = PlannerConfig(cost=cover_cost(CoverMode.BOTH, 1e-9), observers=obs)
+    times: dict = {m: [] for m in modes}
+    res = {m: plan(omap, world.start, goal, cfgs[m]) for m in modes}  # warm-up (and compile)
+    for r in range(repeats):
+        for m in modes[r % len(modes) :] + modes[: r % len(modes)]:
+            out = plan(omap, world.start, goal, cfgs[m], now=time.perf_counter)
+            times[m].append(out.plan_time)
+    vis = Visibility.of(omap, obs)
+    samples = {}
+    for m in modes:
+        t = res[m].trajectory.times(0.02)
+        samples[m] = (t, res[m].trajectory.sample(t)[0])
+    rows = []
+    for m in modes:
+        e = trajectory_exposure(vis, DetectionModel(), *samples[m], samples[CoverMode.NONE])
+        med = float(np.median(times[m]))
+        rows.append({
+            "cover": getattr(m, "value", m), "w_seen": cfgs[m].cost.w_seen,
+            "rho_c": cfgs[m].cost.rho_c,
+            "plan_ms_median": 1e3 * med, "plan_ms_best": 1e3 * float(min(times[m])),
+            "expansions": res[m].expansions, "us_per_expansion": 1e6 * med / res[m].expansions,
+            "exposure": e.to_dict(),
+        })  # fmt: skip
+    by = {r["cover"]: r for r in rows}
+    return {
+        "scene": "lwall_watched", "goal": "north_east", "repeats": repeats,
+        "rate_field_ms": 1e3 * t_rate, "rows": rows,
+        "sight_over_wall_plan_time": by["sight"]["plan_ms_median"] / by["wall"]["plan_ms_median"],
+        "both_over_wall_plan_time": by["both"]["plan_ms_median"] / by["wall"]["plan_ms_median"],
+        "sight_over_wall_us_per_expansion": by["sight"]["us_per_expansion"]
+        / by["wall"]["us_per_expansion"],
+        "priced_over_wall_plan_time": by["priced"]["plan_ms_median"]
+        / by["wall"]["plan_ms_median"],
+    }  # fmt: skip
+
+
+def print_planner(p: dict) -> None:
+    print(f"rate field (sweep + ball + rate, fresh map): {p['rate_field_ms']:.1f} ms")
+    for r in p["rows"]:
+        e = r["exposure"]
+        print(
+            f"cover {r['cover']:6s} w_seen {r['w_seen']:5.1g} plan {r['plan_ms_median']:6.1f} ms "
+            f"median / {r['plan_ms_best']:6.1f} best, {r['expansions']:5d} expansions "
+            f"({r['us_per_expansion']:5.1f} us each); T {e['duration']:.2f} s, seen "
+            f"{e['time_visible']:.2f} s, Lambda {e['integrated_rate']:.3f}, "
+            f"P {e['p_detect']:.2f}"
+        )
+    print(
+        f"plan time sight / wall {p['sight_over_wall_plan_time']:.2f}, both / wall "
+        f"{p['both_over_wall_plan_time']:.2f}, per expansion sight / wall "
+        f"{p['sight_over_wall_us_per_expansion']:.2f}; the wall search priced with the "
+        f"exposure samples / without {p['priced_over_wall_plan_time']:.2f}"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_visibility", description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--random", type=int, default=8, help="random observers in the L-wall cage")
     ap.add_argument("--quick", action="store_true", help="5 repeats, 2 random observers")
+    ap.add_argument("--plan", action="store_true", help="also the planner with exposure")
+    ap.add_argument("--plan-only", action="store_true", help="only the planner with exposure")
     args = ap.parse_args(argv)
     if args.quick:
         args.repeats, args.random = 5, 2
+    planner = plan_exposure(args.repeats) if args.plan or args.plan_only else None
+    if planner is not None:
+        print_planner(planner)
+    if args.plan_only:
+        RESULTS.mkdir(exist_ok=True)
+        out = RESULTS / "visibility.json"
+        old = json.loads(out.read_text()) if out.exists() else {}
+        out.write_text(json.dumps({**old, "planner": planner}, indent=1))
+        return 0
     rows = []
     lwall = load_world("lwall_cage")
     omap = ObstacleMap.from_world(lwall, vehicle_radius=RADIUS)
@@ -157,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(summary, indent=1))
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "visibility.json").write_text(
-        json.dumps({"summary": summary, "rows": rows}, indent=1)
+        json.dumps({"summary": summary, "rows": rows, "planner": planner}, indent=1)
     )
     plot(omap, sentry, RESULTS / "visibility.png")
     return 0
