@@ -27,6 +27,7 @@ from guidance.planner.kernels import COVER_SAMPLES
 from guidance.planner.lpastar import ExposureReplanError
 from guidance.visibility import DetectionModel, Visibility
 from tests.guidance.brute_force import dijkstra
+from tests.guidance.test_planner_heuristic import generated_nodes
 from tests.guidance.test_planner_search import GOAL, START, config, small_map, trapezoid_weights
 
 # in the south gap beside the box: the south route is in plain view, the north one behind it
@@ -123,11 +124,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_with_exposure():
     cfg = config(cost=sight(w_seen=60.0, rho_c=9.0), observers=(SOUTH,))
     graph = make_graph(omap, START, GOAL, cfg)
     rng = np.random.default_rng(5)
-    frontier, nodes = [graph.start_key], []
-    while frontier and len(nodes) < 300:
-        key = frontier.pop(rng.integers(len(frontier)))
-        nodes.append(key)
-        frontier.extend(graph.successors(key)[0])
+    nodes = generated_nodes(graph, 300, rng)
     ratios = []
     for key in rng.choice(nodes, size=6, replace=False):
         p, v, _ = graph.state(int(key))

@@ -23,6 +23,17 @@ def test_chamfer_ratio_bounds_every_direction():
     assert cham.max() > CHAMFER_RATIO - 0.01  # and it is tight
 
 
+def generated_nodes(graph, n: int, rng) -> list:
+    """Up to n lattice nodes the search generates (moving ones included), drawn at random from
+    the frontier as it grows from the start."""
+    frontier, out = [graph.start_key], []
+    while frontier and len(out) < n:
+        key = frontier.pop(rng.integers(len(frontier)))
+        out.append(key)
+        frontier.extend(graph.successors(key)[0])
+    return out
+
+
 @pytest.mark.slow  # twelve brute-force searches: 5-8 s each kind
 @pytest.mark.parametrize("kind", [HeuristicKind.EUCLIDEAN, HeuristicKind.OBSTACLE_AWARE])
 def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
@@ -36,13 +47,8 @@ def test_heuristic_never_exceeds_the_cost_to_go_on_sampled_nodes(kind):
         **SLAB,
     )
     graph = make_graph(omap, [0.6, 0.8, -0.5], GOAL, cfg)
-    # sample lattice nodes the search generates, moving ones included
     rng = np.random.default_rng(3)
-    frontier, seen = [graph.start_key], []
-    while frontier and len(seen) < 400:
-        key = frontier.pop(rng.integers(len(frontier)))
-        seen.append(key)
-        frontier.extend(graph.successors(key)[0])
+    seen = generated_nodes(graph, 400, rng)
     ratios, gain = [], []
     blind = make_graph(
         omap,
