@@ -44,6 +44,8 @@ def test_status_shows_a_running_bridges_state(capsys):
     settings = ZenohSettings(mode="peer", connect=(), listen=(f"tcp/127.0.0.1:{port}",))
     stop = threading.Event()
     with ZenohBridge(settings, "uav1") as bridge:
+        assert bridge.ready.wait(10.0), "the bridge's session did not open"
+
         def publish():
             while not stop.wait(0.05):
                 bridge.publish_state({"mission": "HOLD", "map_age_s": 1.5})
