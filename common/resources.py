@@ -46,6 +46,8 @@ def load_json(name_or_path: str | Path, folder: str, kind: str,
             text, source = path.read_text(), str(path)
         except OSError as exc:
             raise error(f"cannot read {kind} file {str(path)!r}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:  # JSON is UTF-8: anything else is not a {kind} file
+            raise error(f"{path}: not UTF-8 text (byte {exc.start})") from None
     try:
         return json.loads(text), source
     except json.JSONDecodeError as exc:

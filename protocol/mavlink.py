@@ -43,6 +43,9 @@ class DropReason(Enum):
     BAD_SIGNATURE = "bad_signature"
     REPLAYED = "replayed"
     CORRUPT = "corrupt"  # bad CRC, bad length, bad prefix
+    # An id our dialect does not know: pymavlink hands it over before checking the CRC (it has
+    # no crc_extra) or the signature, so nothing in it can be believed (not even its sender).
+    UNKNOWN_ID = "unknown_id"
 
 
 @dataclass
@@ -158,6 +161,9 @@ class MavlinkCodec:
                 continue
             if msg.get_type() == "BAD_DATA":
                 self.stats.drop(self._classify(msg, before))
+                continue
+            if isinstance(msg, mavlink2.MAVLink_unknown):
+                self.stats.drop(DropReason.UNKNOWN_ID)
                 continue
             self.stats.received += 1
             out.append(msg)

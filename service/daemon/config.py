@@ -225,6 +225,8 @@ def load_config(path: str | Path | None) -> DaemonConfig:
         text = p.read_text()
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read the configuration ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:  # TOML is UTF-8
+        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start})") from None
     try:
         table = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
