@@ -268,7 +268,8 @@ def status_line(sim: Simulator, rate: float, counts: dict, booting_for: float | 
     ev = sim.endpoint.vision
     vision = f"ev={ev.valid}" + (f" ev_hz={ev_hz:.0f}" if ev.valid else "") + \
         (f" ev_refused={ev.refused_total}" if ev.refused else "")
+    drops = ",".join(f"{r.value}:{n}" for r, n in sim.endpoint.dropped.items() if n)
     return (f"sitl t={sim.time:8.2f}s x{rate:4.1f} {ap.mode.px4_name:<12} {state} "
             f"pos_ned=({p[0]:+6.2f},{p[1]:+6.2f},{p[2]:+6.2f}) links={len(sim.endpoint.links)}"
             f" rx={counts['rx']} tx={counts['tx']} mocap={counts['mocap']} {vision}"
-            f" collisions={sim.collision_count}")
+            f" collisions={sim.collision_count}" + (f" dropped={drops}" if drops else ""))

@@ -1,6 +1,6 @@
 """Seeded junk MAVLink datagrams by kind, for the SITL's port and the daemon's.
 
-    gen = Junk(seed, to="vehicle" | "companion")
+    gen = Junk(seed, to="vehicle" | "companion", kinds=KINDS)
     kind, data = gen.next()          one datagram and the kind it was made as
 
 Kinds (each a receiver must survive and count; none is a well-formed order it should obey):
@@ -14,7 +14,9 @@ Kinds (each a receiver must survive and count; none is a well-formed order it sh
     absurd_mask   a setpoint with a type_mask / frame no autopilot takes (to the vehicle), an
                   ODOMETRY with an unsupported frame_id (to the companion)
     foreign       another system's (42) heartbeats, setpoints, ODOMETRY, COMMAND_ACKs
-Valid frames of the receiver's own peer with believable values are spoofing, which only signing
+SPOOFS are the kinds that are well-formed frames carrying the receiver's peer's identity (refused
+by their handlers, but from the right system and component). Valid frames of the receiver's own
+peer with believable values are spoofing, which only signing
 stops (tests/reliability/test_signing.py), so they are not here.
 """
 
@@ -29,13 +31,15 @@ from protocol.mavlink import MavlinkCodec
 
 KINDS = ("random", "truncated", "bad_crc", "bad_length", "unknown_id", "nan_fields",
          "absurd_mask", "foreign")
+SPOOFS = ("nan_fields", "absurd_mask")
 BAD = (math.nan, math.inf, -math.inf, 1e38, -1e38)
 
 
 class Junk:
-    def __init__(self, seed: int, to: str = "vehicle"):
+    def __init__(self, seed: int, to: str = "vehicle", kinds: tuple[str, ...] = KINDS):
         if to not in ("vehicle", "companion"):
             raise ValueError(f"to: expected 'vehicle' or 'companion', got {to!r}")
+        self.kinds = kinds
         self.rng = random.Random(seed)
         self.to = to
         # the identity the receiver believes: the companion (1, 191) or the vehicle (1, 1)
@@ -110,7 +114,7 @@ class Junk:
 
     def next(self) -> tuple[str, bytes]:
         r = self.rng
-        kind = r.choice(KINDS)
+        kind = r.choice(self.kinds)
         if kind == "random":
             data = r.randbytes(r.randrange(1, 300))
         elif kind == "truncated":
