@@ -128,3 +128,20 @@ def test_the_key_is_in_no_logged_event(flights):
     _, (_, core, _, _) = flights
     text = json.dumps(core.drain_events()) + json.dumps(core.events)
     assert KEY.hex() not in text.lower() and KEY.hex().upper() not in text
+
+
+@pytest.mark.xfail(strict=True, reason="sitl/endpoint.py gives each peer address its own codec "
+                   "and so its own signing-stream table: a frame replayed from another address "
+                   "is a new stream there and is accepted (the MAVLink C library shares one "
+                   "mavlink_signing_streams_t across channels)")
+def test_a_frame_replayed_from_another_address_is_rejected_by_the_sitl():
+    sim = Simulator(WORLD, mocap=None, signing=SigningSetup(KEY, UNIX0))
+    companion = MavlinkCodec(1, 191)
+    companion.setup_signing(KEY, UNIX0)
+    frame = companion.pack(companion.mav.command_long_encode(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+    sim.receive_mavlink(frame, "companion")
+    sim.receive_mavlink(frame, "companion")  # the same address: replayed, dropped
+    assert sim.endpoint.dropped[DropReason.REPLAYED] == 1
+    sim.receive_mavlink(frame, "attacker")  # captured and sent again from elsewhere
+    assert sim.endpoint.dropped[DropReason.REPLAYED] == 2
