@@ -115,3 +115,51 @@ def wait_until(pred, timeout: float, every: float = 0.05) -> bool:
             return True
         time.sleep(every)
     return pred()
+
+
+class Listener:
+    """A ground station on the SITL's udpin port (a thread): heartbeats it once a second so the
+    SITL streams to it, and records (monotonic time, message) of what the vehicle sends.
+    Unsigned links only (it has no key)."""
+
+    def __init__(self, port: int):
+        import socket
+        import threading
+
+        from protocol.mavlink import MavlinkCodec
+
+        self.codec = MavlinkCodec(255, 190)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.1)
+        self.port = port
+        self.msgs: list[tuple[float, object]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        from pymavlink.dialects.v20 import common as M
+
+        next_hb = 0.0
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_hb:
+                hb = self.codec.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID,
+                                                     0, 0, 0)
+                self.sock.sendto(self.codec.pack(hb), ("127.0.0.1", self.port))
+                next_hb = now + 1.0
+            try:
+                data, _ = self.sock.recvfrom(65536)
+            except OSError:
+                continue
+            t = time.monotonic()
+            self.msgs.extend((t, m) for m in self.codec.parse(data))
+
+    def of(self, kind: str, since: float = 0.0) -> list[tuple[float, object]]:
+        return [(t, m) for t, m in list(self.msgs) if t >= since and m.get_type() == kind]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.sock.close()
