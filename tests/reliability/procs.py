@@ -52,6 +52,7 @@ class Flight:
     def __init__(self, tmp: Path, *, goal=HIDDEN, config: str = "", sitl_args=(),
                  run_args=()):
         self.tmp = Path(tmp)
+        self.tmp.mkdir(parents=True, exist_ok=True)
         self.daemon_port, self.sitl_port = free_port(), free_port()
         self.goal, self.config = goal, config
         self.sitl_args, self.run_args = list(sitl_args), list(run_args)
