@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 PY := $(VENV)/bin/python
 
-.PHONY: test demo bench lint clean clean-numba sitl pictures
+.PHONY: test demo bench soak lint clean clean-numba sitl pictures
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -20,6 +20,10 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run
+
+# Ten minutes of real-process flight back and forth (benchmarks/bench_soak.py; also in bench).
+soak: $(STAMP)
+	$(PY) -m benchmarks.run soak
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check common guidance protocol sitl service benchmarks tests
