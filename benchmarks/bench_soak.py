@@ -11,7 +11,7 @@ The mission: the start (1.5, 3.0, -1.0) and the hidden goal (7, 2, -1) round the
              10 Hz deadlines missed, the worst lateness and tick compute time
   memory     resident set (VmRSS) of the daemon and the SITL every 2 s; growth from the end of
              the warm-up (the first WARMUP_FRACTION of the time) to the end, in %
-  handles    open file descriptors and threads of each process: first and last sample
+  handles    open file descriptors and threads of each process: after the warm-up and at the end
   flight     legs flown (waypoints reached), the SITL's collision count and its mode at the end
 Targets (exit 1 otherwise): misses <= ticks / 50, memory growth < 5 %, no growth in file
 descriptors or threads, no collision, still in OFFBOARD. Writes benchmarks/results/soak.json.
@@ -146,6 +146,8 @@ def soak(minutes: float = 10.0, progress=print) -> dict:
 
 
 def _growth(samples: list[dict], who: str, key: str) -> tuple[int, int]:
+    """(after the warm-up, at the end): the plan worker thread and the allocator's first
+    arenas appear during the warm-up; growth after it is what a long flight would accumulate."""
     warm = [s for s in samples if s["t"] >= samples[-1]["t"] * WARMUP_FRACTION]
     return warm[0][who][key], samples[-1][who][key]
 
@@ -170,9 +172,14 @@ def _figures(minutes, samples, events, sitl_status, exit_code) -> dict:
         rss0, rss1 = _growth(samples, who, "rss_kb")
         out[who] = {"rss_after_warmup_kb": rss0, "rss_end_kb": rss1,
                     "rss_growth_pct": round(100.0 * (rss1 - rss0) / rss0, 2),
-                    "fds": [samples[0][who]["fds"], samples[-1][who]["fds"]],
-                    "threads": [samples[0][who]["threads"], samples[-1][who]["threads"]]}
+                    "fds": list(_growth(samples, who, "fds")),
+                    "threads": list(_growth(samples, who, "threads"))}
     out["samples"] = samples
+    # where a miss or a failsafe happened: the figures once a second, every state change
+    out["timeline"] = [[e["t"], e["state"], e["misses"], e["compute"].get("max_ms"),
+                        e["late"].get("max_ms")] for e in events if e.get("event") == "figures"]
+    out["states"] = [[e["t"], e["to"], e.get("reason")] for e in events
+                     if e.get("event") == "state" and e.get("to") != "flying"]
     return out
 
 

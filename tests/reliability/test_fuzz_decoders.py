@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from common.vehicle import VehicleError, parse_vehicle
+from common.vehicle import VehicleError, load_vehicle, parse_vehicle
 from common.world import WorldError, load_world, parse_world
 from protocol.errors import ProtocolError
 from protocol.goal_command import GoalCommandError, parse_goal_command
@@ -201,15 +201,6 @@ def test_vicon_decodes_or_raises_vicon_error(data, ops):
         assert encode_frame(frame) == raw
 
 
-@FUZZ
-@given(st.binary(max_size=400))
-def test_vicon_random_bytes(blob):
-    try:
-        decode_frame(blob)
-    except ViconError:
-        pass
-
-
 # ------------------------------------------------------------------ PointCloud2, xyz_f32, maps
 def _cloud_points(draw) -> np.ndarray:
     n = draw(st.integers(0, 20))
@@ -281,12 +272,14 @@ def test_goal_command_parses_or_raises_goal_command_error(value, bounded):
         pass
 
 
+@pytest.mark.parametrize("decode, error", [(decode_frame, ViconError),
+                                           (parse_goal_command, GoalCommandError)])
 @FUZZ
-@given(st.binary(max_size=300))
-def test_goal_command_random_bytes(blob):
+@given(blob=st.binary(max_size=400))
+def test_random_bytes_decode_or_raise_the_named_error(decode, error, blob):
     try:
-        parse_goal_command(blob)
-    except GoalCommandError:
+        decode(blob)
+    except error:
         pass
 
 
@@ -319,51 +312,34 @@ def _json_mutants(doc) -> st.SearchStrategy:
     return st.builds(put, st.sampled_from(paths), json_values | st.floats())
 
 
-def _world_doc() -> dict:
+def _shipped(folder: str, name: str) -> dict:
     from importlib import resources
-    return json.loads((resources.files("common") / "worlds" / "lwall_cage.json").read_text())
+    return json.loads((resources.files("common") / folder / f"{name}.json").read_text())
 
 
-def _vehicle_doc() -> dict:
-    from importlib import resources
-    return json.loads((resources.files("common") / "vehicles" / "f450.json").read_text())
-
-
+@pytest.mark.parametrize("parse, error, doc", [
+    (parse_world, WorldError, _shipped("worlds", "lwall_cage")),
+    (parse_vehicle, VehicleError, _shipped("vehicles", "f450"))], ids=["world", "vehicle"])
 @FUZZ
-@given(_json_mutants(_world_doc()))
-def test_world_parses_or_raises_world_error(doc):
+@given(data=st.data())
+def test_world_and_vehicle_documents_parse_or_raise_the_named_error(parse, error, doc, data):
+    mutant = data.draw(_json_mutants(doc))
     try:
-        parse_world(doc, "fuzz.json")
-    except WorldError:
+        parse(mutant, "fuzz.json")
+    except error:
         pass
 
 
+@pytest.mark.parametrize("load, error", [(load_world, WorldError), (load_vehicle, VehicleError)],
+                         ids=["world", "vehicle"])
 @FUZZ
-@given(_json_mutants(_vehicle_doc()))
-def test_vehicle_parses_or_raises_vehicle_error(doc):
-    try:
-        parse_vehicle(doc, "fuzz.json")
-    except VehicleError:
-        pass
-
-
-@FUZZ
-@given(st.binary(max_size=300))
-def test_world_file_of_random_bytes_raises_world_error(tmp_path_factory, blob):
-    p = tmp_path_factory.mktemp("w") / "w.json"
+@given(blob=st.binary(max_size=300))
+def test_world_and_vehicle_files_of_random_bytes_raise_the_named_error(tmp_path_factory, load,
+                                                                        error, blob):
+    p = tmp_path_factory.mktemp("f") / "f.json"
     p.write_bytes(blob)
-    with pytest.raises(WorldError):
-        load_world(p)
-
-
-@FUZZ
-@given(st.binary(max_size=300))
-def test_vehicle_file_of_random_bytes_raises_vehicle_error(tmp_path_factory, blob):
-    p = tmp_path_factory.mktemp("v") / "v.json"
-    p.write_bytes(blob)
-    with pytest.raises(VehicleError):
-        from common.vehicle import load_vehicle
-        load_vehicle(p)
+    with pytest.raises(error):
+        load(p)
 
 
 # ------------------------------------------------------------------ the daemon's TOML config

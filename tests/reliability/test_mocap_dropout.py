@@ -33,10 +33,11 @@ def vicon_flight(**pose):
     return sim, core, SimulatedLink(sim, core)
 
 
-def run_until(link, done, limit: float) -> None:
+def run_until(link, done, limit: float, step: float = 0.01) -> None:
+    """test_daemon_core's, at a finer step: the braking is judged within a tenth of a second."""
     end = link.sim.time + limit
     while not done() and link.sim.time < end:
-        link.advance(link.sim.time + 0.01)
+        link.advance(link.sim.time + step)
     assert done(), f"not done in {limit} s: {link.core.state.value} ({link.core.reason})"
 
 
