@@ -238,7 +238,10 @@ class DaemonCore:
                         compute=self.figures["compute"].summary(10),
                         late=self.figures["late"].summary(10),
                         pose_age=self.figures["pose_age"].summary(10),
-                        stream_gap=self.figures["stream_gap"].summary(50), **self.counts)
+                        stream_gap=self.figures["stream_gap"].summary(50),
+                        dropped={r.value: n for r, n in self.link.codec.stats.dropped.items()
+                                 if n}, foreign=self.link.foreign,
+                        pose_refused=sum(self.link.pose_source.refused.values()), **self.counts)
 
     def datagrams_to_send(self) -> list[bytes]:
         return self.link.datagrams_to_send()

@@ -100,6 +100,7 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
         else:
             link = await open_socket(mavlink, "mavlink", addr)
             remote = None  # until the vehicle speaks
+        remote_heard = -float("inf")
         if mocap is not None:
             await open_socket(mocap, "mocap", resolve(mocap))
         log({"t": round(t0, 4), "event": "listening", "mavlink": str(mavlink),
@@ -117,7 +118,8 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
                 msgs, theirs = core.receive_mavlink(data, now)
                 counts["rx"] += 1
                 if theirs and mavlink.mode == "udpin":
-                    remote = src
+                    remote, remote_heard = _reply_address(remote, remote_heard, src, msgs,
+                                                          core.link.target, now)
                 if tlog is not None:
                     tlog.write_messages(msgs, time.time())
             ticked = core.counts["ticks"]
@@ -174,6 +176,23 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
         executor.shutdown(wait=False, cancel_futures=True)
         if tlog is not None:
             tlog.close()
+
+
+LINK_SILENT_S = 3.0  # a vehicle silent this long may be heard again from another address
+
+
+def _reply_address(remote, heard: float, src, msgs, target, now: float):
+    """Where a udpin link answers: the address the vehicle first spoke from. Another address
+    takes over only with a HEARTBEAT from the vehicle's (system, component) after the current
+    one has been silent for LINK_SILENT_S (a restarted autopilot or router on a new port); a
+    spoofed frame from elsewhere, while the vehicle speaks, never moves the link."""
+    if remote is None or src == remote:
+        return src, now
+    beat = any(m.get_type() == "HEARTBEAT" and
+               (m.get_srcSystem(), m.get_srcComponent()) == target for m in msgs)
+    if beat and now - heard >= LINK_SILENT_S:
+        return src, now
+    return remote, heard
 
 
 def status_text(core: DaemonCore) -> str:

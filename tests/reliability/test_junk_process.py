@@ -80,8 +80,5 @@ def test_junk_on_both_ports_neither_stops_nor_redirects_the_flight(tmp_path):
     assert fly_with_junk(tmp_path, kinds) == 0  # never redirected: not one datagram
 
 
-@pytest.mark.xfail(strict=True, reason="runner.py moves its udpin reply address to any source "
-                   "of a well-formed frame with the vehicle's (system, component), even one its "
-                   "handlers refuse; unsigned, only such a spoof can do it (signing stops it)")
 def test_spoofed_vehicle_frames_do_not_redirect_an_unsigned_udpin_link(tmp_path):
     assert fly_with_junk(tmp_path, SPOOFS) == 0
