@@ -108,8 +108,9 @@ def astar(
             )
             continue
         if code == SK.FOUND:
-            goal = int(out[0])
-            return done(PlanStatus.OK, float(g[goal]), _path(parent, goal, start))
+            cost, nodes, idx = SK.astar_path(g, parent, out[0], start)
+            path = [(int(k), int(i)) for k, i in zip(nodes, idx, strict=True)]
+            return done(PlanStatus.OK, float(cost), path)
         if code == SK.EMPTY:
             return done(PlanStatus.NO_PATH)
         if state[1] >= max_expansions:
@@ -117,12 +118,3 @@ def astar(
         if now is not None and deadline is not None and now() > deadline:
             return done(PlanStatus.TIME_CAP)
 
-
-def _path(parent, goal: int, start: int) -> list:
-    out = [(goal, -1)]
-    key = goal
-    while key != start:
-        key, i = parent[key]
-        out.append((int(key), int(i)))
-    out.reverse()
-    return out

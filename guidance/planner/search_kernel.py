@@ -157,3 +157,23 @@ def astar_run(
                 hf, hg, ht, hk, hq, state[0], ng + eps * h[m], -ng, state[3], s, np.int64(goal[m])
             )
     return EMPTY
+
+
+@njit(cache=True, nogil=True)
+def astar_path(g, parent, goal, start):
+    """(g[goal], nodes, primitive indices) from ``start`` to ``goal`` along ``parent``; the last
+    index is -1. Compiled because reading a typed dict from Python compiles (uncached) a getter
+    per value type on first use: ~0.9 s each in a fresh process."""
+    n = 1
+    key = goal
+    while key != start:
+        key = parent[key][0]
+        n += 1
+    nodes = np.empty(n, np.int64)
+    idx = np.empty(n, np.int64)
+    key, i = goal, np.int64(-1)
+    for j in range(n - 1, -1, -1):
+        nodes[j], idx[j] = key, i
+        if j > 0:
+            key, i = parent[key]
+    return g[goal], nodes, idx
