@@ -40,10 +40,13 @@ change made through any path reaches it. ``points`` is read-only for that reason
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 from common.world import World
 from guidance.errors import InvalidInputError
@@ -158,8 +161,8 @@ class ObstacleMap:
         self.grid = Grid.covering(lo, hi, self.resolution)
         self._points = pts
         self.version = 0
-        self._tree = cKDTree(pts) if len(pts) else None
-        self._tree_stale = False
+        self._tree = None
+        self._tree_stale = True  # built on first use: scipy.spatial costs ~0.2 s to import
         self._solid = (
             np.zeros(self.grid.shape, dtype=bool) if solid is None else np.array(solid, bool)
         )
@@ -202,6 +205,8 @@ class ObstacleMap:
     def tree(self) -> cKDTree | None:
         """The KD-tree over ``points`` (None when there are none), rebuilt after updates."""
         if self._tree_stale:
+            from scipy.spatial import cKDTree
+
             self._tree = cKDTree(self.points) if len(self.points) else None
             self._tree_stale = False
         return self._tree

@@ -2,6 +2,9 @@
 
 Each subcommand lives in its own module under ``service.commands`` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func(args) -> int``.
+``tacguide NAME ...`` imports only NAME's module (why: some modules import heavy stacks at
+the top, and a one-shot command should not pay for its neighbours); ``--help`` and anything
+unrecognised build the full parser.
 """
 
 from __future__ import annotations
@@ -15,7 +18,14 @@ COMMANDS = ("demo", "report", "run", "fly", "sitl", "plan", "corridor", "publish
             "bench")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _module(command: str) -> str | None:
+    """The module under service.commands that registers ``command`` (None: not a command)."""
+    name = command.replace("-", "_")  # publish-map lives in publish_map.py
+    return name if name in COMMANDS and "_" not in command else None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every command, or with only the module ``only`` registered."""
     parser = argparse.ArgumentParser(
         prog="tacguide",
         description="Tactical guidance for quadrotors: fast MPC, convex corridors, a cover-seeking "
@@ -23,13 +33,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         importlib.import_module(f"service.commands.{name}").register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_module(argv[0]) if argv else None)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

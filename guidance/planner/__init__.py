@@ -9,15 +9,64 @@ Modules: primitives (6.7) -> cost (6.8)-(6.12) -> heuristic -> kernels (numba) -
 (the graph) -> astar / lpastar -> trajectory -> refine, follow; plan ties them together.
 """
 
-from guidance.planner.cost import CoverCost
-from guidance.planner.follow import Reference, ReplanDecision, ReplanPolicy, ReplanReason, reference
-from guidance.planner.heuristic import GoalRegion, HeuristicKind
-from guidance.planner.lpastar import LPAStar
-from guidance.planner.plan import PlannerConfig, make_graph, plan
-from guidance.planner.primitives import ControlSpace, Limits, make_primitives
-from guidance.planner.refine import RefineResult, refine
-from guidance.planner.result import PlanResult, PlanStatus
-from guidance.planner.trajectory import CostTerms, Segment, Trajectory, cover_time
+import importlib
+import sys
+import types
+
+# name -> defining module, imported on first use (PEP 562), so that importing one name loads
+# only what it needs (why: a one-shot command should not pay for kernels and scipy modules it
+# never calls; measured in benchmarks/bench_startup.py).
+_LAZY = {
+    "CoverCost": "guidance.planner.cost",
+    "Reference": "guidance.planner.follow",
+    "ReplanDecision": "guidance.planner.follow",
+    "ReplanPolicy": "guidance.planner.follow",
+    "ReplanReason": "guidance.planner.follow",
+    "reference": "guidance.planner.follow",
+    "GoalRegion": "guidance.planner.heuristic",
+    "HeuristicKind": "guidance.planner.heuristic",
+    "LPAStar": "guidance.planner.lpastar",
+    "PlannerConfig": "guidance.planner.plan",
+    "make_graph": "guidance.planner.plan",
+    "plan": "guidance.planner.plan",
+    "ControlSpace": "guidance.planner.primitives",
+    "Limits": "guidance.planner.primitives",
+    "make_primitives": "guidance.planner.primitives",
+    "RefineResult": "guidance.planner.refine",
+    "refine": "guidance.planner.refine",
+    "PlanResult": "guidance.planner.result",
+    "PlanStatus": "guidance.planner.result",
+    "CostTerms": "guidance.planner.trajectory",
+    "Segment": "guidance.planner.trajectory",
+    "Trajectory": "guidance.planner.trajectory",
+    "cover_time": "guidance.planner.trajectory",
+}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_LAZY[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+class _Package(types.ModuleType):
+    """Keeps ``plan`` and ``refine`` the functions: importing the submodules of the same names
+    would otherwise bind the modules over them (they stay reachable through sys.modules)."""
+
+    def __setattr__(self, name: str, value) -> None:
+        if name in ("plan", "refine") and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
+
 
 __all__ = [
     "ControlSpace",

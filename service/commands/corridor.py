@@ -58,6 +58,13 @@ def _parse_position(text: str) -> np.ndarray:
 
 
 def run(args) -> int:
+    from service.compile_notice import compile_notice
+
+    with compile_notice("corridor"):
+        return _corridor(args)
+
+
+def _corridor(args) -> int:
     from common.world import WorldError, load_world
     from guidance.corridor import DEFAULT_METHOD, generate_region
     from guidance.corridor.polytope import volume

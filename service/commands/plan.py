@@ -54,6 +54,13 @@ def parse_point(name: str, text: str) -> np.ndarray:
 
 
 def _run(args) -> int:
+    from service.compile_notice import compile_notice
+
+    with compile_notice("plan"):
+        return _plan(args)
+
+
+def _plan(args) -> int:
     from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.obstacle_map import ObstacleMap
