@@ -11,11 +11,16 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # Module names under service.commands, in the order --help lists them.
 COMMANDS = ("demo", "report", "run", "fly", "sitl", "plan", "corridor", "publish_map", "status",
             "bench")
+# One-shot commands that leave through os._exit when run as the console script (argv None):
+# tearing down numba's and scipy's modules at interpreter exit costs 0.25-0.5 s, and these
+# commands hold nothing that needs it (their files are closed before they return).
+FAST_EXIT = ("plan", "corridor")
 
 
 def _module(command: str) -> str | None:
@@ -39,13 +44,19 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from_console = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(_module(argv[0]) if argv else None)
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
+    if from_console and args.command in FAST_EXIT:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    return rc
 
 
 if __name__ == "__main__":

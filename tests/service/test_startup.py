@@ -6,6 +6,7 @@ plan`` (fresh NUMBA_CACHE_DIR, ~10 s of compilation) must say so while a warm on
 """
 
 import io
+import json
 import os
 import re
 import subprocess
@@ -118,3 +119,21 @@ def test_cold_plan_says_it_compiles_and_a_warm_one_does_not(tmp_path):
     assert MESSAGE not in warm.stderr
     timing = re.compile(r"in [0-9.]+ ms")  # the same plan, but not in the same time
     assert timing.sub("", warm.stdout) == timing.sub("", cold.stdout)
+
+
+def test_console_plan_flushes_its_output_and_files_before_the_fast_exit(tmp_path):
+    out = tmp_path / "plan.json"
+    res = subprocess.run(
+        [sys.executable, "-m", "service.cli", *PLAN, "--json", str(out)], cwd=REPO,
+        env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("plan: ")
+    data = json.loads(out.read_text())  # complete: the file was closed before os._exit
+    assert data["plan"]["status"] == "ok" and len(data["plan"]["samples"]) > 10
+    bad = subprocess.run(
+        [sys.executable, "-m", "service.cli", "plan", "--world", "lwall_cage", "--goal", "1,2"],
+        cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)), capture_output=True, text=True,
+        timeout=300,
+    )  # fmt: skip
+    assert bad.returncode == 2 and "--goal" in bad.stderr
