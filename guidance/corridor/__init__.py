@@ -1,10 +1,8 @@
 """Convex regions around the vehicle (thesis chapter 5): ``generate_region`` and its results."""
 
-import importlib
+from guidance import lazy_attributes
 
-# name -> defining module, imported on first use (PEP 562), so that importing one name loads
-# only what it needs (why: a one-shot command should not pay for kernels and scipy modules it
-# never calls; measured in benchmarks/bench_startup.py).
+# name -> defining module, imported on first use (guidance.lazy_attributes)
 _LAZY = {
     "DEFAULT_METHOD": "guidance.corridor.generate",
     "generate_region": "guidance.corridor.generate",
@@ -19,16 +17,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_LAZY[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY)
 
 
 __all__ = [

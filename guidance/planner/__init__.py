@@ -9,13 +9,12 @@ Modules: primitives (6.7) -> cost (6.8)-(6.12) -> heuristic -> kernels (numba) -
 (the graph) -> astar / lpastar -> trajectory -> refine, follow; plan ties them together.
 """
 
-import importlib
 import sys
 import types
 
-# name -> defining module, imported on first use (PEP 562), so that importing one name loads
-# only what it needs (why: a one-shot command should not pay for kernels and scipy modules it
-# never calls; measured in benchmarks/bench_startup.py).
+from guidance import lazy_attributes
+
+# name -> defining module, imported on first use (guidance.lazy_attributes)
 _LAZY = {
     "CoverCost": "guidance.planner.cost",
     "Reference": "guidance.planner.follow",
@@ -43,16 +42,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    if name not in _LAZY:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_LAZY[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY)
 
 
 class _Package(types.ModuleType):

@@ -69,25 +69,19 @@ def test_no_notice_without_compilation_or_before_the_delay():
     assert out.getvalue() == ""
 
 
-def test_plan_command_imports_neither_solvers_nor_plotting_nor_lpastar():
+@pytest.mark.parametrize(
+    ("argv", "never"),
+    [
+        (PLAN, ("cvxpy", "clarabel", "osqp", "matplotlib", "scipy.spatial",
+                "guidance.planner.lpastar", "service.commands.fly")),
+        (CORRIDOR, ("cvxpy", "clarabel", "matplotlib", "guidance.planner.plan")),
+    ],
+    ids=["plan", "corridor"],
+)  # fmt: skip
+def test_one_shot_commands_import_only_what_they_use(argv, never):
     code = (
-        "import sys; from service.cli import main; "
-        f"rc = main({PLAN!r}); "
-        "print(rc, sorted(m for m in ('cvxpy', 'clarabel', 'osqp', 'matplotlib', "
-        "'scipy.spatial', 'guidance.planner.lpastar', 'service.commands.fly') "
-        "if m in sys.modules))"
-    )
-    res = _python(code)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.splitlines()[-1] == "0 []"
-
-
-def test_corridor_command_does_not_import_the_sdp_stack():
-    code = (
-        "import sys; from service.cli import main; "
-        f"rc = main({CORRIDOR!r}); "
-        "print(rc, sorted(m for m in ('cvxpy', 'clarabel', 'matplotlib', "
-        "'guidance.planner.plan') if m in sys.modules))"
+        f"import sys; from service.cli import main; rc = main({argv!r}); "
+        f"print(rc, sorted(m for m in {never!r} if m in sys.modules))"
     )
     res = _python(code)
     assert res.returncode == 0, res.stderr
