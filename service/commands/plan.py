@@ -94,6 +94,13 @@ def parse_observer(text: str):
 
 
 def _run(args) -> int:
+    from service.compile_notice import compile_notice
+
+    with compile_notice("plan"):
+        return _plan(args)
+
+
+def _plan(args) -> int:
     from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.obstacle_map import ObstacleMap
