@@ -151,7 +151,8 @@ class Vehicle:
                 f"got {self.rotor_directions.tolist()}"
             )
         rotor_positions(self.layout, self.arm_length)  # checks the layout name
-        if np.any(np.linalg.eigvalsh(self.inertia_about_C) <= 0):
+        about_c = self.inertia_about_C  # m |r_C|^2 overflows for an absurd r_C: not finite
+        if not np.all(np.isfinite(about_c)) or np.any(np.linalg.eigvalsh(about_c) <= 0):
             raise VehicleError(
                 f"r_C: {self.r_C.tolist()} m is too far from A for this inertia "
                 "(the inertia about the centre of mass would not be positive)"
