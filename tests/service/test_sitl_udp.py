@@ -461,8 +461,11 @@ def test_external_vision_odometry_from_a_companion_is_counted_in_the_status_line
                                                 0.0, cov, cov, 0, estimator, 100)
                 companion.sendto(codec.pack(msg), ("127.0.0.1", port))
                 time.sleep(0.02)
-        line = read_line(proc, lambda line: " ev=100 " in line, 5.0, "ev=100 in the status")
-        assert "ev_refused=10" in line
+        # the status line is printed once a second, so it may show the stream half counted:
+        # wait for the line that has counted everything sent
+        line = read_line(proc, lambda line: " ev=100 " in line and "ev_refused=10" in line, 5.0,
+                         "ev=100 and ev_refused=10 in the status")
+        assert " ev=100 " in line and "ev_refused=10 " in line
         out, _ = stop_process(proc)
     finally:
         companion.close()
