@@ -102,8 +102,6 @@ def flight(goals: list[str], seconds: float | None, env=None, progress=print) ->
                  f"{t_ready - t0:.2f} s")
         _wait(dlines, _is("state", to="flying"), 60)
         _wait(dlines, _is("state", reason="mission done"), 60 + 2 * (seconds or 0))
-        if seconds:
-            time.sleep(0)  # the mission itself lasts the soak; nothing more to wait for
         daemon.send_signal(signal.SIGTERM)
         daemon.wait(timeout=10)
         _, line = _wait(dlines, _is("summary"), 10)

@@ -44,7 +44,7 @@ from scipy import ndimage
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
-from guidance.planner.kernels import grid_dijkstra
+from guidance.planner.grid_dijkstra import grid_dijkstra
 
 
 class HeuristicKind(Enum):

@@ -44,8 +44,8 @@ from scipy import ndimage
 from common.structs import build
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
-from guidance.planner import kernels as K
 from guidance.planner import lpastar_kernel as LK
+from guidance.planner.grid_dijkstra import grid_dijkstra_decrease
 from guidance.planner.heuristic import HeuristicKind, _coarsen
 from guidance.planner.kernels import (
     decode,
@@ -193,7 +193,7 @@ def repair_field(lpa, old: np.ndarray, new: np.ndarray, box: tuple, cap_h: float
     ``box``) are
     recomputed and merged with the stored ones as the min of rates and, where space was
     freed, the union of traversable blocks: a relaxation of both maps, so only decreases
-    have to be propagated (kernels.grid_dijkstra_decrease, cost ~ the blocks whose W
+    have to be propagated (grid_dijkstra.grid_dijkstra_decrease, cost ~ the blocks whose W
     falls). The stored blocks start as those the field reached (its goal-connectivity
     filter keeps enclosed pockets out). The field stays admissible on every map seen; it
     only weakens as changes pile up (a fresh ``LPAStar`` starts from a rebuilt one)."""
@@ -210,7 +210,7 @@ def repair_field(lpa, old: np.ndarray, new: np.ndarray, box: tuple, cap_h: float
     lpa._trav_c[blk] |= t & _coarsen(freed, co, False, np.any)
     np.minimum(lpa._rate_c[blk], r, out=lpa._rate_c[blk])
     W = np.array(heur.field, dtype=np.float64, copy=True)
-    K.grid_dijkstra_decrease(W, lpa._trav_c, lpa._rate_c, lo_c, hi_c, heur.resolution)
+    grid_dijkstra_decrease(W, lpa._trav_c, lpa._rate_c, lo_c, hi_c, heur.resolution)
     return dataclasses.replace(heur, field=W)
 
 

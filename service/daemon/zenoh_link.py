@@ -143,9 +143,7 @@ class DaemonZenoh:
             ts = tr.times(0.1)
             snap["plan"] = (now, ts, tr.sample(ts)[0])
         if out is not None and out.region is not None and out.region_fresh:
-            r = out.region
-            snap["corridor"] = (now, getattr(r, "A", None), getattr(r, "b", None),
-                                getattr(r, "vertices", None))
+            snap["corridor"] = (now, out.region.A, out.region.b, None)
         return snap
 
     def _hand_over(self, snap: dict) -> None:
@@ -168,7 +166,7 @@ class DaemonZenoh:
                 b.publish_pose(*snap["pose"])
             if "plan" in snap:
                 b.publish_plan(*snap["plan"])
-            if "corridor" in snap and snap["corridor"][1] is not None:
+            if "corridor" in snap:
                 b.publish_corridor(*snap["corridor"])
 
     def close(self) -> None:

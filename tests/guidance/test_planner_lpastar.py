@@ -16,6 +16,7 @@ from guidance.planner import (
     PlanStatus,
     make_graph,
 )
+from guidance.planner import grid_dijkstra as G
 from guidance.planner import kernels as K
 from guidance.planner.astar import astar
 from guidance.planner.heuristic import build_heuristic
@@ -137,14 +138,14 @@ def test_grid_dijkstra_decrease_equals_a_fresh_dijkstra():
     rate = rng.uniform(1.0, 3.0, shape)
     src = np.array([[1, 1, 1], [12, 9, 4]], np.int64)
     trav[1, 1, 1] = trav[12, 9, 4] = True
-    out = K.grid_dijkstra(trav, src, 0.2, rate)
+    out = G.grid_dijkstra(trav, src, 0.2, rate)
     lo, hi = np.array([5, 3, 1]), np.array([9, 7, 4])
     blk = tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
     trav2, rate2 = trav.copy(), rate.copy()
     trav2[blk] = True  # freed space
     rate2[blk] *= rng.uniform(0.3, 1.0, rate2[blk].shape)  # new cover: cheaper
-    repaired = K.grid_dijkstra_decrease(out.copy(), trav2, rate2, lo, hi, 0.2)
-    fresh = K.grid_dijkstra(trav2, src, 0.2, rate2)
+    repaired = G.grid_dijkstra_decrease(out.copy(), trav2, rate2, lo, hi, 0.2)
+    fresh = G.grid_dijkstra(trav2, src, 0.2, rate2)
     assert np.array_equal(np.isfinite(repaired), np.isfinite(fresh))
     fin = np.isfinite(fresh)
     np.testing.assert_allclose(repaired[fin], fresh[fin], rtol=1e-12)
@@ -280,7 +281,6 @@ def test_changes_after_a_bounded_compute_still_replan_to_the_optimum(kind):
 def test_key_position_equals_key_state_on_every_lattice():
     """The allocation-free position decoder agrees with key_state bit for bit, acceleration
     and jerk lattices, moving states included."""
-    from guidance.planner import kernels as K
 
     rng = np.random.default_rng(5)
     for control in ControlSpace:
