@@ -71,14 +71,16 @@ Command = GoalCommand | WaypointsCommand | HoldCommand | LandCommand
 _KINDS = ("goal", "waypoints", "hold", "land")
 
 
-def _load(payload: bytes | str):
+def load_json(payload: bytes | str, error: type[ProtocolError] = GoalCommandError):
+    """One JSON value of at most MAX_BYTES (NaN and inf stay strings, so they are refused as
+    not numbers); ``error`` is the codec's own class, raised with the reason."""
     if len(payload) > MAX_BYTES:
-        raise GoalCommandError(f"command of {len(payload)} bytes (at most {MAX_BYTES})")
+        raise error(f"command of {len(payload)} bytes (at most {MAX_BYTES})")
     try:
         text = payload.decode("utf-8") if isinstance(payload, bytes | bytearray) else payload
         return json.loads(text, parse_constant=lambda c: c)  # NaN stays a string: refused
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise GoalCommandError(f"command is not JSON ({exc})") from None
+        raise error(f"command is not JSON ({exc})") from None
 
 
 def _point(where: str, value, bounds) -> np.ndarray:
@@ -123,7 +125,7 @@ def command_id(obj) -> str | int | None:
 
 def parse_goal_command(payload: bytes | str, bounds=None) -> Command:
     """The typed command of one payload; ``bounds`` (lo (3,), hi (3,)) NED m, or None."""
-    obj = _load(payload)
+    obj = load_json(payload)
     if obj in ("hold", "land"):
         return HoldCommand() if obj == "hold" else LandCommand()
     if not isinstance(obj, dict):
@@ -164,6 +166,6 @@ def encode_ack(accepted: bool, reason: str = "", command: Command | None = None,
 def refused_id(payload: bytes | str) -> str | int | None:
     """The id of a refused payload, if it is a JSON object that has one."""
     try:
-        return command_id(_load(payload))
+        return command_id(load_json(payload))
     except GoalCommandError:
         return None

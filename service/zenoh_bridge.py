@@ -13,7 +13,9 @@
                             and gives up after ``timeout`` s (never hangs the caller)
 
 Keys (``<v>`` the vehicle name): ``goal`` (JSON commands in, protocol/goal_command.py),
-``goal/ack`` (JSON acks out), ``state`` (JSON), ``plan`` and ``corridor`` (JSON, when they change),
+``goal/ack`` (JSON acks out), ``observers`` (who to hide from, replaced as a whole:
+protocol/observers_message.py; handed to ``on_goal`` as a command of kind ``observers``) and
+``observers/ack``, ``state`` (JSON), ``plan`` and ``corridor`` (JSON, when they change),
 ``pose`` (JSON), ``ros/plan`` (nav_msgs/msg/Path CDR) and ``ros/pose``
 (geometry_msgs/msg/PoseStamped CDR): zenoh-bridge-ros2dds maps them to the ROS topics
 ``/tacguide/<v>/ros/plan`` and ``/tacguide/<v>/ros/pose``; ``alive`` (a liveliness token).
@@ -23,8 +25,8 @@ rmw_zenoh's key form, or ``tacguide/<v>/map/replace`` and ``map/add`` by default
 Threads: ``on_map(MapMessage)`` and ``on_goal(command)`` run on zenoh's threads and must only
 hand over (a queue, ``loop.call_soon_threadsafe``). Each map sample is decoded there (about 1 ms
 per 100k points) so a refused payload is counted with its reason at once; a malformed goal is
-answered on ``goal/ack`` there too. An exception in a callback is counted, never raised into
-zenoh.
+answered on ``goal/ack`` there too (a malformed observers message on ``observers/ack``). An
+exception in a callback is counted, never raised into zenoh.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ from protocol.goal_command import (
     refused_id,
 )
 from protocol.map_payload import MapPayloadError, PayloadKind, decode_map_payload, payload_kind
+from protocol.observers_message import ObserversMessageError, parse_observers_message
 from protocol.pointcloud import PointCloud
 from protocol.ros2_nav import Pose, encode_path, encode_pose_stamped, path_from_positions
 from service.zenoh_session import ZenohConfigError, ZenohSettings, settings_config
@@ -104,6 +107,8 @@ class BridgeStats:
     maps_refused: int = 0
     goals_received: int = 0
     goals_refused: int = 0
+    observers_received: int = 0
+    observers_refused: int = 0
     published: int = 0
     dropped: int = 0  # publications with no session yet
     callback_errors: int = 0
@@ -128,7 +133,8 @@ class _Session:
 class ZenohBridge:
     """See the module docstring. Not restartable: one ``start``, one ``close``."""
 
-    OUT_KEYS = ("goal/ack", "state", "plan", "corridor", "pose", "ros/plan", "ros/pose")
+    OUT_KEYS = ("goal/ack", "observers/ack", "state", "plan", "corridor", "pose", "ros/plan",
+                "ros/pose")
 
     def __init__(self, settings: ZenohSettings, vehicle: str,
                  subscriptions: list[MapSubscription] | None = None, *,
@@ -202,6 +208,8 @@ class ZenohBridge:
         for sub in self.subscriptions:
             s.declared.append(session.declare_subscriber(sub.key, self._map_callback(sub)))
         s.declared.append(session.declare_subscriber(f"{self.prefix}/goal", self._goal_sample))
+        s.declared.append(session.declare_subscriber(f"{self.prefix}/observers",
+                                                     self._observers_sample))
         for key in self.OUT_KEYS:
             s.publishers[key] = session.declare_publisher(
                 f"{self.prefix}/{key}", congestion_control=zenoh.CongestionControl.DROP)
@@ -278,25 +286,35 @@ class ZenohBridge:
             self._on_map(msg)
 
     def _goal_sample(self, sample) -> None:
+        self._command_sample(sample, "goal", "goals",
+                             lambda raw: parse_goal_command(raw, self._bounds), GoalCommandError)
+
+    def _observers_sample(self, sample) -> None:
+        self._command_sample(sample, "observers", "observers", parse_observers_message,
+                             ObserversMessageError)
+
+    def _command_sample(self, sample, key: str, counter: str, parse, error) -> None:
         try:
             raw = sample.payload.to_bytes()
-            self._count("goals_received")
+            self._count(f"{counter}_received")
             try:
-                command = parse_goal_command(raw, self._bounds)
-            except GoalCommandError as exc:
-                self._count("goals_refused", f"goal: {exc}")
-                self._put("goal/ack", encode_ack(False, str(exc), cid=refused_id(raw)))
+                command = parse(raw)
+            except error as exc:
+                self._count(f"{counter}_refused", f"{key}: {exc}")
+                self._put(f"{key}/ack", encode_ack(False, str(exc), cid=refused_id(raw)))
                 return
             if self._on_goal is None:
-                self.ack(command, False, "this daemon takes no goals")
+                self.ack(command, False, "this daemon takes no commands")
             else:
                 self._on_goal(command)
         except Exception as exc:
-            self._count("callback_errors", f"goal: {exc}")
+            self._count("callback_errors", f"{key}: {exc}")
 
-    def ack(self, command: Command, accepted: bool, reason: str = "") -> bool:
-        """The daemon's answer to a goal command, on ``goal/ack``."""
-        return self._put("goal/ack", encode_ack(accepted, reason, command))
+    def ack(self, command, accepted: bool, reason: str = "") -> bool:
+        """The daemon's answer to a command: on ``observers/ack`` for observers, else on
+        ``goal/ack``."""
+        key = "observers/ack" if command.kind == "observers" else "goal/ack"
+        return self._put(key, encode_ack(accepted, reason, command))
 
     # ---------------------------------------------------------------- out
     def _put(self, key: str, payload: bytes, encoding=None) -> bool:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from service.commands.observer_flags import add_observer_flags, observers_and_cover
 from service.errors import fail
 
 SAMPLE_DT = 0.05  # s, JSON sample spacing
@@ -46,20 +47,7 @@ def register(sub) -> None:
     p.add_argument("--png", help="draw top and side views with the baseline here")
     p.add_argument("--epsilon", type=float, default=2.0, help="heuristic inflation (>= 1)")
     p.add_argument("--resolution", type=float, default=0.1, help="map voxel size, m")
-    p.add_argument(
-        "--observer",
-        action="append",
-        default=[],
-        metavar="N,E,D[,RANGE]",
-        help="an observer at N,E,D (NED m) with an optional detection range (m); repeatable; "
-        "replaces the world's observers",
-    )
-    p.add_argument(
-        "--cover",
-        choices=("wall", "sight", "both", "none"),
-        help="cover from walls, from the observers' sight, both or none "
-        "(default: sight with observers, else wall)",
-    )
+    add_observer_flags(p)
     p.add_argument(
         "--w-seen", type=float, default=None, help="exposure weight per expected detection"
     )
@@ -77,22 +65,6 @@ def parse_point(name: str, text: str) -> np.ndarray:
     return np.array(vals)
 
 
-def parse_observer(text: str):
-    """``N,E,D[,RANGE]`` -> an Observer (NED m, range m)."""
-    from common.world import Observer
-
-    try:
-        vals = [float(x) for x in text.split(",")]
-    except ValueError:
-        vals = []
-    if len(vals) not in (3, 4) or not np.all(np.isfinite(vals)):
-        raise ValueError(
-            f"--observer: expected N,E,D or N,E,D,RANGE (NED metres), got {text!r}"
-        )
-    rng = vals[3] if len(vals) == 4 else None
-    return Observer(np.array(vals[:3]), range=rng, name=f"observer{text}")
-
-
 def _run(args) -> int:
     from service.compile_notice import compile_notice
 
@@ -104,7 +76,7 @@ def _plan(args) -> int:
     from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.obstacle_map import ObstacleMap
-    from guidance.planner import CoverMode, PlannerConfig, cover_cost, cover_time, plan
+    from guidance.planner import PlannerConfig, cover_cost, cover_time, plan
     from guidance.planner.cost import W_SEEN
 
     try:
@@ -123,13 +95,7 @@ def _plan(args) -> int:
             goal = world.goal(args.goal_name)
         else:
             raise ValueError(f"--goal: required (or --goal-name, one of {sorted(world.goals)})")
-        observers = tuple(parse_observer(x) for x in args.observer) or tuple(world.observers)
-        mode = CoverMode(args.cover or ("sight" if observers else "wall"))
-        if mode in (CoverMode.SIGHT, CoverMode.BOTH) and not observers:
-            raise ValueError(
-                f"--cover {mode.value}: no observers to hide from; give --observer N,E,D or a "
-                "world that lists observers"
-            )
+        observers, mode = observers_and_cover(args, world.observers)
         w_seen = W_SEEN if args.w_seen is None else args.w_seen
     except (ValueError, WorldError) as exc:
         return fail(str(exc))

@@ -2,7 +2,8 @@
 
     tacguide run [--config FILE] [--mavlink URL] [--pose odometry|vicon:udpin:HOST:PORT]
                  [--world FILE|NAME] [--goal N,E,D] [--signing-key FILE] [--log-dir DIR]
-                 [--setpoint position|attitude] [--cover wall|none] [--check-config]
+                 [--setpoint position|attitude] [--observer N,E,D[,RANGE] ...]
+                 [--cover wall|sight|both|none] [--check-config]
 
 Everything is validated before any socket opens: a bad key, value, file or flag is one line
 naming it and exit status 2. With no configuration file the defaults fly the built-in SITL on
@@ -19,6 +20,7 @@ import threading
 import time
 from pathlib import Path
 
+from service.commands.observer_flags import add_observer_flags, parse_observer
 from service.errors import fail
 
 
@@ -38,7 +40,7 @@ def register(sub) -> None:
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key (64 hex)")
     p.add_argument("--log-dir", metavar="DIR", help="write the tlog here")
     p.add_argument("--setpoint", choices=("position", "attitude"), help="what to stream")
-    p.add_argument("--cover", choices=("wall", "none"), help="cover cost (none: shortest path)")
+    add_observer_flags(p)
     z = p.add_argument_group("zenoh (maps and goals in, state out)")
     z.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
                    help="connect to this zenoh endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
@@ -92,11 +94,36 @@ def effective_config(args):
     if args.goal is not None:
         wp = (Waypoint(goal=_goal(args.goal)),)
         cfg = replace(cfg, mission=replace(cfg.mission, waypoints=wp))
+    if args.observer:
+        cfg = replace(cfg, guidance=replace(cfg.guidance, observers=tuple(
+            _observer_section(parse_observer(x)) for x in args.observer)))
     if args.live is not None:
         from service.live.config import parse_live_flag
 
         cfg = replace(cfg, live=parse_live_flag(args.live, cfg.live))
     return _zenoh_flags(cfg, args)
+
+
+def _observer_section(o):
+    from service.daemon.config import ObserverSection
+
+    return ObserverSection(position_ned=tuple(float(v) for v in o.position),
+                           range_m=o.range or 0.0, name=o.name)
+
+
+def check_cover(cfg, world) -> tuple:
+    """The observers the daemon starts with; a sight cover with nobody to hide from and no
+    zenoh to hear of them is refused (ValueError naming guidance.cover)."""
+    from guidance.planner import CoverMode
+    from service.daemon.build import configured_observers, cover_mode
+
+    observers = configured_observers(cfg, world.observers)
+    mode = cover_mode(cfg, observers)
+    if mode in (CoverMode.SIGHT, CoverMode.BOTH) and not observers and not cfg.zenoh.enabled:
+        raise ValueError(f"guidance.cover = {mode.value}: no observers to hide from; give "
+                         "--observer N,E,D, [[guidance.observers]], a world that lists them, or "
+                         "zenoh (tacguide/<vehicle>/observers)")
+    return observers
 
 
 def _zenoh_flags(cfg, args):
@@ -155,6 +182,7 @@ def _run(args) -> int:
         for w in cfg.mission.waypoints:
             if not bool(world.in_bounds(np.asarray(w.goal))):
                 raise ValueError(f"goal {list(w.goal)}: outside the world {world.name!r}'s bounds")
+        check_cover(cfg, world)
     except (ConfigError, UrlError, WorldError, MavlinkError, ZenohConfigError, ValueError) as exc:
         return fail(str(exc))
     if args.check_config:
@@ -184,7 +212,7 @@ def build_core(cfg, world, key, start: float):
 
     omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
                                   collision_radius_m, surface_spacing=0.05)
-    core = DaemonCore(cfg, omap, start=start)
+    core = DaemonCore(cfg, omap, start=start, observers=check_cover(cfg, world))
     if key is not None:
         core.link.codec.setup_signing(key, time.time())
     return core

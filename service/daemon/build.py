@@ -1,6 +1,7 @@
-"""The daemon's parts made from its configuration, in one place: the stack's settings, the pose
-source, the setpoint kind and the companion link. Adding a pose source or a setpoint kind means
-one class in service/companion/ and one branch here."""
+"""The daemon's parts made from its configuration, in one place: the stack's settings, the
+observers and the cover mode, the pose source, the setpoint kind and the companion link.
+Adding a pose source or a setpoint kind means one class in service/companion/ and one branch
+here."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from common.world import MocapFrame
+from common.world import MocapFrame, Observer
+from guidance.planner import CoverMode
 from guidance.stack import StackSettings
 from service.companion.link import Companion
 from service.companion.pose_sources import OdometryPose, ViconPose
@@ -16,13 +18,38 @@ from service.companion.setpoint_kinds import AttitudeTarget, PositionTarget
 from service.daemon.config import DaemonConfig
 
 
-def stack_settings(cfg: DaemonConfig) -> StackSettings:
-    """The guidance stack for this vehicle and rate; ``cover = none`` turns both cover terms off
-    (the planner's rho_c and the MPC's w_obs): the baseline of the thesis flights."""
+def configured_observers(cfg: DaemonConfig, world_observers=()) -> tuple[Observer, ...]:
+    """The [[guidance.observers]] of the configuration, else the world file's."""
+    if not cfg.guidance.observers:
+        return tuple(world_observers)
+    out = []
+    for i, o in enumerate(cfg.guidance.observers):
+        look = o.fov_direction_ned if any(o.fov_direction_ned) else None
+        out.append(Observer(np.array(o.position_ned), range=o.range_m or None,
+                            fov_direction=None if look is None else np.array(look),
+                            fov_half_angle=None if look is None else
+                            float(np.radians(o.fov_half_angle_deg)),
+                            weight=o.weight, name=o.name or f"observer{i}"))
+    return tuple(out)
+
+
+def cover_mode(cfg: DaemonConfig, observers=()) -> CoverMode:
+    """``guidance.cover``; ``auto`` is sight with observers, else wall (issue 14)."""
+    c = cfg.guidance.cover
+    if c == "auto":
+        return CoverMode.SIGHT if observers else CoverMode.WALL
+    return CoverMode(c)
+
+
+def stack_settings(cfg: DaemonConfig, observers=()) -> StackSettings:
+    """The guidance stack for this vehicle and rate and the cover mode (``cover_mode``);
+    ``none`` turns both cover terms off (the planner's rho_c and the MPC's w_obs): the
+    baseline of the thesis flights."""
     v, g = cfg.vehicle, cfg.guidance
+    mode = cover_mode(cfg, observers)
     s = StackSettings(dt=1.0 / g.rate_hz, T=g.horizon, vehicle_radius=v.collision_radius_m,
-                      max_tilt=v.max_tilt_rad, max_speed=v.max_speed_m_s)
-    if g.cover == "none":
+                      max_tilt=v.max_tilt_rad, max_speed=v.max_speed_m_s, cover=mode)
+    if mode is CoverMode.NONE:
         s = replace(s, w_obs=0.0, planner=s.planner.baseline())
     return s
 

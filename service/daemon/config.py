@@ -92,13 +92,35 @@ class PoseSection:
 
 
 @dataclass(frozen=True)
+class ObserverSection:
+    """Someone the vehicle hides from (the world file's observer, common/world.py)."""
+
+    position_ned: tuple[float, float, float] = _key(default=(0.0, 0.0, -1.0), lo=-1e5, hi=1e5,
+                                                    doc="where the observer's eye is, N, E, D m")
+    range_m: float = _key(default=0.0, lo=0.0, hi=1e5, doc="detection range, m (0: unlimited)")
+    fov_direction_ned: tuple[float, float, float] = _key(
+        default=(0.0, 0.0, 0.0), lo=-1e3, hi=1e3,
+        doc="the direction it looks along, NED, any length ((0, 0, 0): it sees all round)")
+    fov_half_angle_deg: float = _key(default=180.0, lo=0.1, hi=180.0,
+                                     doc="half angle of its view cone, deg (with a direction)")
+    weight: float = _key(default=1.0, lo=1e-6, hi=1e6,
+                         doc="its probability (a suspected observer) or importance")
+    name: str = _key(default="", doc="a label for logs and reports")
+
+
+@dataclass(frozen=True)
 class GuidanceSection:
     world: str = _key(default="lwall_cage", doc="world file, or a shipped world's name")
     rate_hz: float = _key(default=10.0, lo=2.0, hi=50.0, doc="guidance ticks per second: one "
                                                              "MPC solve, one horizon stage")
     horizon: int = _key(default=20, lo=2, hi=100, doc="MPC stages")
-    cover: str = _key(default="wall", choices=("wall", "none"),
-                      doc="wall: the thesis's cover cost (distance field); none: shortest path")
+    cover: str = _key(default="auto", choices=("auto", "wall", "sight", "both", "none"),
+                      doc="wall: near obstacles (the thesis); sight: out of the observers' "
+                          "sight; both; none: shortest path; auto: sight with observers, else "
+                          "wall")
+    observers: tuple[ObserverSection, ...] = _key(
+        default=(), doc="who the vehicle hides from (none here: the world file's; "
+                        "tacguide/<vehicle>/observers over zenoh replaces them in flight)")
 
 
 @dataclass(frozen=True)
@@ -372,6 +394,14 @@ DEPLOY_FOOTER = """
 # [[mission.waypoints]]
 # goal = [7.0, 2.0, -1.0]   # N, E, D in metres
 # hold_s = 2.0              # hold there before the next, s
+#
+# Observers to hide from (none by default: the world file's; --observer N,E,D[,RANGE] gives
+# them on the command line; tacguide/<vehicle>/observers over zenoh replaces them in flight):
+# [[guidance.observers]]
+# position_ned = [11.0, 1.0, -1.5]
+# range_m = 8.0                        # 0: unlimited
+# fov_direction_ned = [-1.0, 0.0, 0.0]  # (0, 0, 0): sees all round
+# fov_half_angle_deg = 30.0
 """
 
 

@@ -43,7 +43,7 @@ from pymavlink.dialects.v20 import common as M
 
 from guidance.model import VehicleParams, state_from_pose
 from guidance.obstacle_map import ObstacleMap
-from guidance.planner import PlanStatus
+from guidance.planner import CoverMode, PlanStatus
 from guidance.stack import GuidanceOutput, GuidanceStack, HoldReason, StackSettings, StackStatus
 from protocol.offboard import OffboardPhase
 from service.companion.link import CommandState, Companion
@@ -80,14 +80,17 @@ class DaemonCore:
     def __init__(self, cfg: DaemonConfig, omap: ObstacleMap, *,
                  timer: Callable[[], float] = time.perf_counter, plan_inline: bool = False,
                  start: float = 0.0, settings: StackSettings | None = None,
-                 predict: bool = True) -> None:
+                 predict: bool = True, observers: tuple = ()) -> None:
         """``settings``: the stack's, instead of those the configuration gives (experiments);
-        ``predict``: each pose is predicted over its age (False: taken as the state now)."""
+        ``predict``: each pose is predicted over its age (False: taken as the state now);
+        ``observers``: who to hide from at the start (build.configured_observers)."""
         self.cfg = cfg
         v = cfg.vehicle
         self.params = VehicleParams(mass=v.mass_kg, inertia=v.inertia_kg_m2)
-        self.stack = GuidanceStack(omap, settings or stack_settings(cfg), self.params,
+        self.stack = GuidanceStack(omap, settings or stack_settings(cfg, observers), self.params,
                                    timer=timer, plan_inline=plan_inline)
+        if observers:
+            self.stack.set_observers(tuple(observers), start)
         self.predict = predict
         self.link: Companion = companion_for(cfg)
         self.kind = self.link.kind
@@ -165,9 +168,26 @@ class DaemonCore:
         self.counts["maps"] += 1
         self._event(now, "map", changed=len(changed), **figures)
 
+    def set_observers(self, observers, now: float, source: str) -> tuple[bool, str]:
+        """Who to hide from, replacing the last set (a zenoh message, issue 14): (accepted,
+        what now). Taken in any state; they matter when the cover is sight or both."""
+        observers = tuple(observers)
+        self.stack.set_observers(observers, now)
+        self.counts["observer_sets"] = self.counts.get("observer_sets", 0) + 1
+        mode = self.stack.settings.cover
+        self._event(now, "observers", source=source, count=len(observers), cover=mode.value,
+                    names=[o.name for o in observers[:8]])
+        if mode not in (CoverMode.SIGHT, CoverMode.BOTH):
+            return True, f"{len(observers)} observer(s) kept; cover is {mode.value}, so they " \
+                "do not change the flight"
+        return True, f"{len(observers)} observer(s); replanning"
+
     def command(self, cmd, now: float) -> tuple[bool, str]:
-        """A goal command (protocol/goal_command.py): (accepted, why not / what now)."""
+        """A goal command (protocol/goal_command.py) or an observers message
+        (protocol/observers_message.py): (accepted, why not / what now)."""
         kind = cmd.kind
+        if kind == "observers":
+            return self.set_observers(cmd.observers, now, "zenoh")
         if self.state in (State.DONE, State.FAILSAFE, State.LANDING):
             return False, f"not flying: {self.state.value} ({self.reason})"
         if kind == "hold":

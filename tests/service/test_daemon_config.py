@@ -41,6 +41,15 @@ def run(capsys, *argv) -> tuple[int, str, str]:
     ("[guidance]\nworld = 'no_such_world'\n", "no_such_world"),
     ("mission = 3\n", "mission: expected a table"),
     ("[log\n", "not valid TOML"),
+    ("[guidance]\ncover = 'hidden'\n", "guidance.cover: expected one of auto, wall, sight"),
+    ("[[guidance.observers]]\nposition_ned = [1, 2]\n",
+     "guidance.observers[0].position_ned: expected a list of 3"),
+    ("[[guidance.observers]]\nposition_ned = [1, 2, -1]\nrange_m = -3\n",
+     "guidance.observers[0].range_m: -3 is outside 0 .. 100000"),
+    ("[[guidance.observers]]\nposition_ned = [1, 2, -1]\nfov_half_angle_deg = 270\n",
+     "guidance.observers[0].fov_half_angle_deg: 270 is outside"),
+    ("[guidance]\nworld = 'lwall_cage'\ncover = 'sight'\n", "guidance.cover = sight: no "
+     "observers to hide from"),
 ])
 def test_each_kind_of_bad_configuration_is_one_line_naming_the_key(tmp_path, capsys, text,
                                                                    named):
@@ -67,6 +76,9 @@ def test_a_missing_or_unreadable_file_is_named(tmp_path, capsys):
     (["--pose", "vicon:udpout:127.0.0.1:5"], "pose.vicon.url"),
     (["--signing-key", "/nonexistent/key"], "signing key file"),
     (["--zenoh-connect", "carrier-pigeon"], "zenoh"),
+    (["--observer", "1,2"], "--observer: expected N,E,D or N,E,D,RANGE"),
+    (["--observer", "1,2,-1,-5"], "--observer '1,2,-1,-5': observer range"),
+    (["--cover", "both"], "guidance.cover = both: no observers to hide from"),
 ])
 def test_bad_flags_are_named_too(capsys, argv, named):
     code, _, err = run(capsys, *argv, "--check-config")
@@ -107,3 +119,49 @@ def load_config_text(text: str):
     from service.daemon.config import _section
 
     return _section("", C, tomllib.loads(text))
+
+
+def test_observers_from_flags_file_or_world_and_the_cover_they_imply(tmp_path, capsys):
+    """--observer replaces the file's, the file's replace the world's, and ``auto`` cover is
+    sight with observers, else wall (issue 14)."""
+    import numpy as np
+
+    from common.world import load_world
+    from guidance.planner import CoverMode
+    from service.commands.run import check_cover, effective_config
+    from service.daemon.build import cover_mode, stack_settings
+
+    code, out, _ = run(capsys, "--observer", "11,1,-1.5,8", "--observer", "3,5,-1",
+                       "--check-config")
+    assert code == 0
+    obs = tomllib.loads(out)["guidance"]["observers"]
+    assert [o["position_ned"] for o in obs] == [[11.0, 1.0, -1.5], [3.0, 5.0, -1.0]]
+    assert [o["range_m"] for o in obs] == [8.0, 0.0]  # 0: unlimited
+
+    f = tmp_path / "o.toml"
+    f.write_text("[guidance]\nworld = 'lwall_watched'\n[[guidance.observers]]\n"
+                 "position_ned = [2.0, 1.0, -1.0]\nfov_direction_ned = [0.0, 3.0, 0.0]\n"
+                 "fov_half_angle_deg = 30.0\nname = 'door'\n")
+
+    class Args:  # what argparse gives with no flags but --config
+        config, mavlink, pose, world, signing_key, log_dir, setpoint, cover = (str(f),) + \
+            (None,) * 7
+        at_end = goal = live = zenoh_connect = zenoh_listen = map_key = vehicle = None
+        observer: list = []
+
+    cfg = effective_config(Args)
+    world = load_world("lwall_watched")
+    (o,) = check_cover(cfg, world)  # the file's observer, not the world's
+    np.testing.assert_allclose(o.fov_direction, [0, 1, 0])
+    assert o.fov_half_angle == np.radians(30.0) and o.range is None and o.name == "door"
+    assert cover_mode(cfg, (o,)) is CoverMode.SIGHT
+    assert stack_settings(cfg, (o,)).cover is CoverMode.SIGHT
+    Args.config = None
+    cfg = effective_config(Args)
+    assert check_cover(cfg, load_world("lwall_cage")) == ()
+    assert cover_mode(cfg, ()) is CoverMode.WALL
+    from dataclasses import replace
+
+    world_obs = check_cover(replace(cfg, guidance=replace(cfg.guidance, world="lwall_watched")),
+                            world)
+    assert world_obs == world.observers  # none configured: the world's

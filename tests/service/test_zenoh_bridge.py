@@ -200,6 +200,48 @@ def test_goals_are_delivered_and_a_malformed_one_is_answered():
         rig.close()
 
 
+def test_observers_are_delivered_whole_and_a_malformed_message_is_answered():
+    from protocol.observers_message import encode_observers
+
+    received = []
+    empty = ObstacleMap(np.zeros((0, 3)), WORLD.bounds.min, WORLD.bounds.max, resolution=0.2)
+    holder = {}
+
+    def on_goal(cmd):
+        received.append(cmd)
+        holder["rig"].bridge.ack(cmd, True, "kept")
+
+    rig = Rig(empty, [], vehicle="v2", on_goal=on_goal)
+    holder["rig"] = rig
+    acks, goal_acks = [], []
+    try:
+        rig.client.declare_subscriber("tacguide/v2/observers/ack",
+                                      lambda s: acks.append(json.loads(s.payload.to_bytes())))
+        rig.client.declare_subscriber("tacguide/v2/goal/ack",
+                                      lambda s: goal_acks.append(s.payload.to_bytes()))
+        pub = rig.publisher("tacguide/v2/observers")
+        sent = load_world("lwall_watched").observers
+        pub.put(encode_observers(sent, cid="o1"))
+        pub.put(b'{"observers": [{"position": [1, 2]}], "id": "o2"}')
+        pub.put(b'{"observers": []}')
+        wait_for(lambda: len(acks) == 3, 10, "three acks")
+        assert [c.kind for c in received] == ["observers", "observers"]
+        assert received[0].id == "o1" and len(received[0].observers) == len(sent)
+        for a, b in zip(received[0].observers, sent, strict=True):
+            np.testing.assert_allclose(a.position, b.position)
+            assert a.range == b.range and a.name == b.name
+        assert received[1].observers == ()  # nobody watching any more: replace semantics
+        by_id = {a["id"]: a for a in acks}
+        assert by_id["o1"] == {"id": "o1", "accepted": True, "command": "observers",
+                               "reason": "kept"}
+        assert not by_id["o2"]["accepted"] and "observers[0]" in by_id["o2"]["reason"]
+        assert rig.bridge.stats.observers_received == 3
+        assert rig.bridge.stats.observers_refused == 1
+        assert goal_acks == []  # answered on its own key only
+    finally:
+        rig.close()
+
+
 def test_state_pose_and_plan_are_published_in_json_and_ros_cdr():
     from rosbags.typesys import Stores, get_typestore
 
