@@ -2,8 +2,8 @@
 SITL and ``tacguide run`` on the watched L-wall (the world's sentry: sight cover), zenoh between
 the daemon and the command. Mid-flight a second observer is sent: the command prints the
 daemon's acceptance and exits 0, the daemon logs the new set and replans, and the flight still
-reaches the goal with no collision (the SITL's count). A message it cannot use exits 1 with
-the reason; no daemon listening exits 2. Every wait is bounded; only 127.0.0.1."""
+reaches the goal with no collision (the SITL's count). A world with no observers is a bad
+flag, and no daemon listening is exit 2 with the reason. Every wait is bounded; only 127.0.0.1."""
 
 from __future__ import annotations
 
