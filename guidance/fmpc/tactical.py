@@ -53,6 +53,23 @@ Departures from the thesis
 
     The thesis's (4.8) uses diag(d~)^2 for the soft term; that belongs to the solver
     (guidance.fmpc.solver), not to this cost.
+
+Exposure (issue 14, not in the thesis). Keeping out of the observers' sight adds, per stage,
+w_e lambda_b(p_t): lambda_b the blurred detection rate (guidance.visibility.smooth, 1/s) and
+w_e = w_exposure (per stage; the stack passes its per-detection weight times dt, so the sum
+over the horizon approximates w int lambda dt, the planner's term). lambda_b is not convex;
+its quadratic model at the plan's position pb_t is Gauss-Newton on lambda = r^2, r = sqrt(lambda):
+r(p) ~ r(pb) + J'(p - pb), J = grad / (2 sqrt(lambda)), so
+
+    w_e lambda(p) ~ w_e lambda + w_e grad'(p - pb) + (p - pb)' M (p - pb),
+    M = w_e grad grad' / (4 lambda)                                                     (e)
+
+(value and gradient exact at pb; the Hessian 2M is the Gauss-Newton one, PSD and of rank
+one, along the gradient only: a pull down the slope, never along the shadow's edge). Its
+unconstrained minimiser along the gradient is the Newton step of r to zero, 2 lambda / |grad|
+down the slope. Folded like the attraction: W_t += S'MS and W delta = r with
+r = S'(M (pb - g) - w_e grad / 2). Stages where lambda_b < ``EXPOSURE_FLOOR`` (deep shadow:
+nothing to gain) or the gradient vanishes (in full view on a plateau) get no term.
 """
 
 from __future__ import annotations
@@ -67,6 +84,9 @@ from guidance.errors import InvalidInputError
 from guidance.model import POS
 from guidance.obstacle_map import ObstacleMap
 from guidance.validate import as_array
+from guidance.visibility.smooth import SmoothRate
+
+EXPOSURE_FLOOR = 1e-9  # 1/s: below this blurred rate a stage has no exposure term
 
 
 class Attraction(Enum):
@@ -85,24 +105,29 @@ class TacticalWeights:
     gamma             m, radius of the capped goal pull (4.9); inf disables the cap
     attraction_range  m, obstacle points farther than this from a stage position do not attract
     attraction        Attraction.POINT (thesis (4.3)) or Attraction.SURFACE
+    w_exposure        weight of the exposure term w_e lambda_b(p_t) per stage (cost per unit
+                      of rate, 1/s); 0 or no exposure field disables it (module docstring (e))
     """
 
     w_obs: float = 0.0
     gamma: float = float("inf")
     attraction_range: float = float("inf")
     attraction: Attraction = Attraction.POINT
+    w_exposure: float = 0.0
 
     def __post_init__(self) -> None:
-        w = float(self.w_obs)
-        if not np.isfinite(w) or w < 0.0:
-            raise InvalidInputError(f"w_obs: must be a finite number >= 0, got {self.w_obs!r}")
+        for name in ("w_obs", "w_exposure"):
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0.0
+            if not ok:
+                raise InvalidInputError(f"{name}: must be a finite number >= 0, got {v!r}")
+            object.__setattr__(self, name, float(v))
         for name in ("gamma", "attraction_range"):
             v = float(getattr(self, name))
             if np.isnan(v) or v <= 0.0:
                 raise InvalidInputError(
                     f"{name}: must be > 0 (inf allowed), got {getattr(self, name)!r}")
             object.__setattr__(self, name, v)
-        object.__setattr__(self, "w_obs", w)
         try:
             object.__setattr__(self, "attraction", Attraction(self.attraction))
         except ValueError:
@@ -122,6 +147,8 @@ class TacticalTerms:
     obstacle_ned  (T, 3) m, attracting obstacle point per stage (NaN: none)
     obstacle_distance (T,) m, distance from plan_pos_ned to it (inf: none)
     goal_scale    (T,) IRLS factor s_t in (0, 1] on the goal position weight
+    exposure_rate (T,) 1/s, blurred rate lambda_b at plan_pos_ned (zeros: no exposure term)
+    exposure_grad (T, 3) its gradient there, 1/(s m)
     """
 
     Q: np.ndarray
@@ -132,6 +159,8 @@ class TacticalTerms:
     obstacle_ned: np.ndarray
     obstacle_distance: np.ndarray
     goal_scale: np.ndarray
+    exposure_rate: np.ndarray | None = None
+    exposure_grad: np.ndarray | None = None
 
     def stage_weight(self, t: int) -> np.ndarray:
         """Weight matrix of x_{t+1} (t = 0..T-1): Q[t] for t < T-1, Qf for the last."""
@@ -163,13 +192,15 @@ class TacticalCost:
     weights     TacticalWeights
     obstacles   an ObstacleMap, an (K, 3) array of obstacle points (NED m), or None
     pos         slice of the position in the state (default: guidance.model.POS)
+    exposure    the blurred detection rate (guidance.visibility.SmoothRate) the exposure term
+                follows, or None (no term whatever ``weights.w_exposure``)
 
     With an ObstacleMap the cost follows the map: each query compares the map's ``version``
     with the one its KD-tree came from and takes the map's new tree when it moved.
     """
 
     def __init__(self, Q, Qf, weights: TacticalWeights, obstacles=None, *,
-                 pos: slice = POS) -> None:
+                 pos: slice = POS, exposure: SmoothRate | None = None) -> None:
         Q = as_array("Q", Q, (None, None))
         n = Q.shape[0]
         Qf = as_array("Qf", Qf, (n, n))
@@ -184,7 +215,11 @@ class TacticalCost:
         idx = np.arange(n)[pos]
         if len(idx) != 3:
             raise InvalidInputError(f"pos: expected a slice of 3 state entries, got {pos!r}")
+        if exposure is not None and not isinstance(exposure, SmoothRate):
+            raise InvalidInputError(
+                f"exposure: expected a SmoothRate or None, got {type(exposure).__name__}")
         self.Q, self.Qf, self.weights, self.n = Q, Qf, weights, n
+        self.exposure = exposure
         self._pos = idx
         self._map = obstacles if isinstance(obstacles, ObstacleMap) else None
         self._map_version = self._map.version if self._map is not None else None
@@ -262,17 +297,39 @@ class TacticalCost:
             length = np.linalg.norm(normal, axis=1, keepdims=True)
             normal /= np.maximum(length, np.finfo(float).tiny)
             N[attracted] = normal[:, :, None] * normal[:, None, :]
-        W[np.ix_(np.arange(T), p, p)] += w[:, None, None] * N  # attraction w S'NS
+        extra = w[:, None, None] * N  # attraction w S'NS
+        gap = np.where(attracted[:, None], obs - goal, 0.0)
+        rhs_p = w[:, None] * np.einsum("tij,tj->ti", N, gap)
+        lam, grad, M, r_exp = self.exposure_model(plan, goal)
+        extra += M
+        rhs_p += r_exp
+        W[np.ix_(np.arange(T), p, p)] += extra
         x_ref = np.zeros((T, n))
         x_ref[:, p] = goal
-        if attracted.any():
+        if np.any(rhs_p != 0.0):
             rhs = np.zeros((T, n))
-            gap = np.where(attracted[:, None], obs - goal, 0.0)
-            rhs[:, p] = w[:, None] * np.einsum("tij,tj->ti", N, gap)
+            rhs[:, p] = rhs_p
             x_ref += self._solve_delta(W, rhs)
         return TacticalTerms(Q=W[:-1].copy(), Qf=W[-1].copy(), x_ref=x_ref, goal_ned=goal,
                              plan_pos_ned=plan, obstacle_ned=obs, obstacle_distance=dist,
-                             goal_scale=s)
+                             goal_scale=s, exposure_rate=lam, exposure_grad=grad)
+
+    def exposure_model(self, plan: np.ndarray, goal: np.ndarray):
+        """The exposure term's quadratic model (e) at the plan's positions (T, 3):
+        (lambda_b (T,), grad (T, 3), M (T, 3, 3), r (T, 3)), the stage adding
+        (p - g)'M(p - g) - 2 (p - g)'r to the cost (up to a constant); zeros where off."""
+        T = len(plan)
+        lam, grad = np.zeros(T), np.zeros((T, 3))
+        M, r = np.zeros((T, 3, 3)), np.zeros((T, 3))
+        w_e = self.weights.w_exposure
+        if self.exposure is None or w_e == 0.0:
+            return lam, grad, M, r
+        lam, grad = self.exposure.at(plan)
+        on = (lam >= EXPOSURE_FLOOR) & np.any(grad != 0.0, axis=1)
+        g = grad[on]
+        M[on] = w_e * g[:, :, None] * g[:, None, :] / (4.0 * lam[on, None, None])
+        r[on] = np.einsum("tij,tj->ti", M[on], plan[on] - goal[on]) - 0.5 * w_e * g
+        return lam, grad, M, r
 
     def _solve_delta(self, W: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         """delta_t with W_t delta_t = rhs_t (combined reference shift, see module docstring)."""

@@ -27,6 +27,7 @@ class PlanTrigger(Enum):
     STRAYED = "strayed"
     PLAN_ENDED_AWAY_FROM_GOAL = "plan_ended_away_from_goal"
     RETRY = "retry"  # the last attempt failed and min_interval has passed (or the map changed)
+    OBSERVERS_CHANGED = "observers_changed"  # set_observers: the exposure cost moved
 
 
 class HoldReason(Enum):

@@ -9,18 +9,24 @@ inside the tick that made it, as before. A daemon sets it False: a plan must nev
 setpoint. A job holds its own references (the map it was made on, the goal, the starts), so the
 map may be replaced while it runs; the result is taken only if the goal is still the one the job
 was made for.
+
+With observers and sight cover (``exposure_blur`` set) the job also makes the MPC's blurred
+rate field (guidance.visibility.smooth_rate: a sweep + ball per observer, tens of ms) on the
+job's map, before the plan (which then finds the raw rate field in the map's memo): the
+observers' map work stays off the tick. ``job.exposure`` holds it once run.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import PlannerConfig, PlanResult, PlanStatus, plan
 from guidance.stack.output import PlanTrigger
+from guidance.visibility import SmoothRate, smooth_rate
 
 
 @dataclass(frozen=True)
@@ -36,8 +42,14 @@ class PlanJob:
     trigger: PlanTrigger
     serial: int  # the stack's goal serial the job belongs to
     timer: Callable[[], float] | None = None
+    exposure_blur: float | None = None  # m; None: no MPC exposure field wanted
+    exposure: SmoothRate | None = field(default=None, init=False, compare=False)
 
     def run(self) -> PlanResult:
+        if self.exposure_blur is not None and self.config.observers:
+            smooth = smooth_rate(self.omap, self.config.observers, self.config.detection,
+                                 self.exposure_blur)
+            object.__setattr__(self, "exposure", smooth)  # the job's one product besides res
         res = None
         for p0, v0 in self.starts:
             res = plan(self.omap, p0, self.goal_ned, self.config, start_v=v0, now=self.timer)

@@ -3,7 +3,8 @@
 MpcSettings    horizon, tracking weights Q, Qf, R (4.1)-(4.2), limits, soft rows (5.45)-(5.47)
                and cover attraction (4.3)-(4.4), (4.9): what every closed loop flown with the
                fast MPC sets (the stack; the box scenario holds one with its own values)
-StackSettings  MpcSettings plus the stack's rates, corridor, planner and arrival settings
+StackSettings  MpcSettings plus the stack's rates, corridor, planner and arrival settings, and
+               what cover means (``cover``: wall proximity, the observers' sight, both, none)
 tracking_weights(s)  Q, Qf, R of an MpcSettings
 
 SI units; weights in the thesis's convention, no 1/2. ``limit_rows`` are the tilt, speed,
@@ -13,7 +14,7 @@ one line at the field; the measurements behind it are in docs/decisions.md.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -23,7 +24,9 @@ from guidance.fmpc.limits import limit_rows  # noqa: F401  (re-exported for the 
 from guidance.fmpc.tactical import Attraction, TacticalWeights
 from guidance.model import EULER, F450_VEHICLE, N_STATE, POS, VEL
 from guidance.planner import Limits, PlannerConfig, ReplanPolicy
+from guidance.planner.cost import CoverMode, cover_cost
 from guidance.validate import check_fields
+from guidance.visibility import Observer
 
 
 class Feedback(Enum):
@@ -111,6 +114,15 @@ class StackSettings(MpcSettings):
     replan: ReplanPolicy = field(default_factory=ReplanPolicy)
     track_progress: bool = True  # the reference waits for a lagging vehicle (follow.py)
     goal_tolerance: float = 0.2  # m: "arrived"
+    # What cover means (issue 14): WALL the thesis's wall proximity (planner rho_c, MPC w_obs);
+    # SIGHT out of the observers' sight (planner w_seen = cost.W_SEEN, MPC w_exposure); BOTH;
+    # NONE the shortest path. The observers are the stack's (GuidanceStack(observers=...),
+    # set_observers), not ``planner.observers``.
+    cover: CoverMode = CoverMode.WALL
+    # MPC exposure term: weight per expected detection over the horizon (tactical.py), and the
+    # blur (m) of the rate field it follows (guidance.visibility.smooth)
+    w_exposure: float = 30.0
+    exposure_blur: float = 0.3
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -118,9 +130,9 @@ class StackSettings(MpcSettings):
             self,
             positive=("region_margin", "region_box_half", "vehicle_radius", "attraction_range",
                       "arrive_radius", "goal_tolerance", "max_state_age"),
-            non_negative=("region_allowance",),
+            non_negative=("region_allowance", "w_exposure", "exposure_blur"),
             integers={"mpc_iterations": 1, "mpc_restart_iterations": 1, "region_every": 1},
-            enums={"region_method": Method, "feedback": Feedback},
+            enums={"region_method": Method, "feedback": Feedback, "cover": CoverMode},
             types={"planner": PlannerConfig, "replan": ReplanPolicy},
         )
 
@@ -128,9 +140,27 @@ class StackSettings(MpcSettings):
     def region_radius(self) -> float:
         return self.vehicle_radius + self.region_allowance
 
+    @property
+    def wall_cover(self) -> bool:
+        return self.cover in (CoverMode.WALL, CoverMode.BOTH)
+
+    @property
+    def sight_cover(self) -> bool:
+        return self.cover in (CoverMode.SIGHT, CoverMode.BOTH)
+
     def tactical_weights(self) -> TacticalWeights:
-        return TacticalWeights(w_obs=self.w_obs, gamma=self.gamma,
-                               attraction_range=self.attraction_range, attraction=self.attraction)
+        """The MPC's cover terms as ``cover`` says: wall attraction w_obs, exposure w_exposure
+        (per stage: times dt, so the horizon's sum approximates the integral over time)."""
+        return TacticalWeights(w_obs=self.w_obs if self.wall_cover else 0.0, gamma=self.gamma,
+                               attraction_range=self.attraction_range, attraction=self.attraction,
+                               w_exposure=self.w_exposure * self.dt if self.sight_cover else 0.0)
+
+    def planner_config(self, observers: tuple[Observer, ...] = ()) -> PlannerConfig:
+        """``planner`` with the cost of ``cover`` (cost.cover_cost: rho_c kept for WALL/BOTH,
+        w_seen = W_SEEN for SIGHT/BOTH) and the stack's observers. WALL leaves ``planner`` as
+        it is when its cost has w_seen = 0 (the default)."""
+        return replace(self.planner, cost=cover_cost(self.cover, base=self.planner.cost),
+                       observers=tuple(observers))
 
 
 def tracking_weights(s: MpcSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

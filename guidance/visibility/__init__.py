@@ -6,8 +6,8 @@
 
 Modules: detection.py (the rate model), sweep.py (the compiled propagation sweep), exact.py
 (Amanatides-Woo, the oracle), ball.py (the vehicle's whole body), field.py (fields on a map),
-exposure.py (metrics of a trajectory). Observers are ``common.world.Observer`` (world files
-list them; their validation is there).
+exposure.py (metrics of a trajectory), smooth.py (the blurred rate an optimiser follows).
+Observers are ``common.world.Observer`` (world files list them; their validation is there).
 """
 
 from common.world import Observer
@@ -21,6 +21,7 @@ from guidance.visibility.field import (
     raw_field,
     visibility_field,
 )
+from guidance.visibility.smooth import SmoothRate, smooth_rate
 
 __all__ = [
     "SEEN",
@@ -34,7 +35,9 @@ __all__ = [
     "exposure",
     "rate_field",
     "raw_field",
+    "SmoothRate",
     "seen_by",
+    "smooth_rate",
     "trajectory_exposure",
     "visibility_field",
 ]
