@@ -109,7 +109,7 @@ def fly(goal, variant: Variant = Variant.FULL, config: LwallConfig | None = None
     else:
         goal_name, goal = "custom", as_array("goal", goal, (3,))
     s = config.settings(variant)
-    stack = GuidanceStack(world, s)
+    stack = GuidanceStack(world, s, observers=world.observers)  # used as s.cover says
     model = stack.model
     x = np.zeros(N_STATE)
     x[POS] = start

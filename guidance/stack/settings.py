@@ -121,7 +121,7 @@ class StackSettings(MpcSettings):
     cover: CoverMode = CoverMode.WALL
     # MPC exposure term: weight per expected detection over the horizon (tactical.py), and the
     # blur (m) of the rate field it follows (guidance.visibility.smooth)
-    w_exposure: float = 30.0
+    w_exposure: float = 200.0  # lwall_watched closed loop: docs/decisions.md "Exposure in the MPC"
     exposure_blur: float = 0.3
 
     def __post_init__(self) -> None:
