@@ -88,9 +88,8 @@ class DaemonCore:
         v = cfg.vehicle
         self.params = VehicleParams(mass=v.mass_kg, inertia=v.inertia_kg_m2)
         self.stack = GuidanceStack(omap, settings or stack_settings(cfg, observers), self.params,
-                                   timer=timer, plan_inline=plan_inline)
-        if observers:
-            self.stack.set_observers(tuple(observers), start)
+                                   timer=timer, plan_inline=plan_inline,
+                                   observers=tuple(observers))
         self.predict = predict
         self.link: Companion = companion_for(cfg)
         self.kind = self.link.kind
