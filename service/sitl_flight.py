@@ -110,7 +110,7 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
              vehicle: str = "f450", max_time: float = 20.0, hold_time: float = 1.0,
              wind=None, link_faults=None, seed: int = 0, predict: bool = True,
              pose_source: str = "odometry", mocap: MocapConfig | None = None,
-             yaw0: float = 0.0, setpoint_kind: str = "position",
+             yaw0: float = 0.0, setpoint_kind: str = "position", observers=(),
              progress: Callable[[str], None] | None = None) -> SitlFlight:  # fmt: skip
     """Take off to the world's start, then fly to ``goal`` (a goal name of the world or a
     (3,) NED point) as the daemon does; stops ``hold_time`` after arriving or at ``max_time``
@@ -119,7 +119,8 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
     disturb the flight, seeded by ``seed``. ``predict``: each pose is predicted over its age
     (``GuidanceStack.tick``'s ``measured_at``). ``pose_source`` "mocap": the daemon flies on the
     Vicon stream (``mocap``: its rate, noise, latency, dropouts) instead of ODOMETRY. ``yaw0``:
-    the vehicle's heading on the ground, rad. ``setpoint_kind``: position or attitude."""
+    the vehicle's heading on the ground, rad. ``setpoint_kind``: position or attitude.
+    ``observers``: who the daemon hides from (with a sight or both cover in ``settings``)."""
     if pose_source not in ("odometry", "mocap"):
         raise FlightError(f"pose_source: expected 'odometry' or 'mocap', got {pose_source!r}")
     if isinstance(goal, str):
@@ -136,7 +137,8 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
                         setpoint_kind)
     omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
                                   collision_radius_m, surface_spacing=0.05)
-    core = DaemonCore(cfg, omap, plan_inline=True, settings=settings, predict=predict)
+    core = DaemonCore(cfg, omap, plan_inline=True, settings=settings, predict=predict,
+                      observers=tuple(observers))
     link = SimulatedLink(sim, core)
     advance = link.advance
 
