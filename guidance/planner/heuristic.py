@@ -14,6 +14,12 @@ Symbols
               to half a voxel diagonal each from the true points
     h(p)      EUCLIDEAN: rate_min (|p - goal| - tol) / v_max  (MPL's straight-line time bound)
               OBSTACLE_AWARE: max(that, (W(p) - slack) / ratio)
+    lam_low   with the exposure cost (w_seen > 0 and observers): r(c) also holds
+              w_seen min(lam_low(c), lam_cap), lam_low(c) the least of the rate field over the
+              cube of voxels within reach + 1 of c (reach = ceil(v_max tau / (2 (I - 1)) / res):
+              every flown point lies within half a sample spacing of a cover sample, whose
+              trilinear stencil lies within one voxel of it), lam_cap = (rho_T' + rho_c
+              F_max) / w_seen so that rate_max (the slack) at most doubles
 
 Why it is a lower bound. |v| <= v_max, so a path of length L takes at least L / v_max seconds;
 a second spent at distance d costs at least rate(d). A point q the vehicle may occupy has
@@ -27,6 +33,13 @@ approximation here. tests/guidance/test_planner_heuristic.py checks h against th
 cost-to-go on sampled lattice nodes.) Departure from MPL: its heuristics ignore obstacles and
 the potential; with the cover cost the plain bound (rate_min, ~1/5 of the rate in the open)
 leaves A* exploring most of the room, which this field avoids.
+
+Exposure. The searched exposure sum_i w_i lambda(p_i) weighs each cover sample by the time of
+the stretch of path nearest to it (trapezoid weights), every point of which lies within half
+a sample spacing of the sample; the sample's interpolated rate is a convex combination of its
+stencil's voxels, so lam_low at the voxel of any point of the stretch bounds it from below:
+the exposure a flight pays is at least int w_seen lam_low(c(t)) dt, and the Dijkstra over
+r(c) relaxes that as it does the time and cover terms.
 
 The obstacle-aware h is admissible but not exactly consistent (voxel quantisation lets it
 drop by a little more than an edge costs); the A* here re-opens nodes, so it stays optimal.
@@ -45,6 +58,8 @@ from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
 from guidance.planner.grid_dijkstra import grid_dijkstra
+from guidance.visibility import DetectionModel, Observer, rate_field
+from guidance.visibility.field import observer_key
 
 
 class HeuristicKind(Enum):
@@ -129,6 +144,13 @@ def _coarsen(a: np.ndarray, c: int, fill, reduce) -> np.ndarray:
     return reduce(a.reshape(nx, c, ny, c, nz, c), axis=(1, 3, 5))
 
 
+def exposure_floor(rate: np.ndarray, gap: float, cap: float) -> np.ndarray:
+    """lam_low: per voxel, min(cap, the least rate within ceil(gap) + 1 voxels in every
+    axis) (module docstring); ``gap`` in voxels."""
+    size = 2 * (int(np.ceil(gap - 1e-9)) + 1) + 1
+    return np.minimum(ndimage.minimum_filter(rate, size=size, mode="nearest"), cap)
+
+
 def _labels(trav: np.ndarray) -> np.ndarray:
     """26-connected components of the traversable voxels (0 outside them)."""
     return ndimage.label(trav, structure=np.ones((3, 3, 3), bool))[0]
@@ -142,6 +164,9 @@ def build_heuristic(
     v_max: float,
     region: np.ndarray | None = None,
     coarsen: int = 2,
+    observers: tuple[Observer, ...] = (),
+    detection: DetectionModel | None = None,
+    sample_gap: float = 0.0,
 ) -> Heuristic:
     """The heuristic for one goal: computes the cost-to-goal field when obstacle-aware.
 
@@ -149,6 +174,9 @@ def build_heuristic(
     ``coarsen``: the field is solved on blocks of coarsen^3 map voxels (8x fewer voxels at 2):
     a block is traversable when any of its voxels is and costs the least of their rates, so
     it stays a relaxation; the slack grows with the block size.
+    ``observers``, ``detection``: with cost.w_seen > 0, the exposure's lower bound joins the
+    field (lam_low, module docstring); ``sample_gap`` (m): the most a flown point lies from
+    the nearest cover sample (plan.make_graph: v_max tau / (2 (I - 1))).
     """
     res = omap.resolution
     g = omap.grid
@@ -158,6 +186,10 @@ def build_heuristic(
     d_min = omap.vehicle_radius + g.half_diagonal
     rate_min = cost.far_rate_floor(d_min)
     rate_max = cost.rho_time + cost.rho_c * cost.f_max
+    sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
+    if sight:
+        lam_cap = rate_max / cost.w_seen
+        rate_max = 2.0 * rate_max
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
@@ -179,15 +211,23 @@ def build_heuristic(
         keep = np.unique(labels[sources[:, 0], sources[:, 1], sources[:, 2]])
         keep = tuple(int(k) for k in keep[keep > 0])
 
+        det = DetectionModel() if detection is None else detection
+
         def coarse():
             t = trav & np.isin(labels, keep)
             d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
-            rate = (cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))) / v_max
-            rate = np.where(t, rate, np.inf)
+            rate = cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))
+            if sight:
+                rate = rate + cost.w_seen * exposure_floor(
+                    rate_field(omap, observers, det), sample_gap / res, lam_cap
+                )
+            rate = np.where(t, rate / v_max, np.inf)
             return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
 
+        sight_key = (tuple(observer_key(o) for o in observers), det, float(sample_gap)) \
+            if sight else None  # fmt: skip
         trav_c, rate_c = (
-            omap.memo(("heuristic.coarse", cost, float(v_max), c, keep), coarse)
+            omap.memo(("heuristic.coarse", cost, float(v_max), c, keep, sight_key), coarse)
             if cacheable
             else coarse()
         )

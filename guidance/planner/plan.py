@@ -16,6 +16,7 @@ from guidance.obstacle_map import ObstacleMap
 from guidance.planner.astar import astar, check_epsilon
 from guidance.planner.cost import CoverCost
 from guidance.planner.heuristic import GoalRegion, HeuristicKind, build_heuristic
+from guidance.planner.kernels import COVER_SAMPLES
 from guidance.planner.lattice import LatticeGraph
 from guidance.planner.primitives import ControlSpace, Limits, make_primitives
 from guidance.planner.result import PlanResult, PlanStatus, SearchResult
@@ -65,7 +66,11 @@ def make_graph(
         tol_v=config.goal_tol_v,
         tol_a=config.goal_tol_v,
     )
-    heur = build_heuristic(omap, goal, config.heuristic, config.cost, config.limits.v_max)
+    heur = build_heuristic(
+        omap, goal, config.heuristic, config.cost, config.limits.v_max,
+        observers=config.observers, detection=config.detection,
+        sample_gap=sample_gap(config),
+    )  # fmt: skip
     return LatticeGraph(
         omap,
         prims,
@@ -80,6 +85,12 @@ def make_graph(
         observers=config.observers,
         detection=config.detection,
     )
+
+
+def sample_gap(config: PlannerConfig) -> float:
+    """m: the most a flown point lies from the nearest cover sample of its edge (half the
+    samples' spacing at v_max), for the heuristic's exposure bound."""
+    return config.limits.v_max * config.tau / (2 * (COVER_SAMPLES - 1))
 
 
 def check_endpoints(omap: ObstacleMap, start_p, goal_p, box_min=None, box_max=None):

@@ -30,7 +30,7 @@ from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner.astar import astar
 from guidance.planner.heuristic import build_heuristic
-from guidance.planner.plan import PlannerConfig, finish, make_graph
+from guidance.planner.plan import PlannerConfig, finish, make_graph, sample_gap
 from guidance.planner.result import PlanResult
 from guidance.planner.trajectory import Trajectory
 from guidance.validate import positive
@@ -87,7 +87,8 @@ def refine(
         graph.set_tube(tube)
         graph.set_heuristic(
             build_heuristic(
-                omap, graph.goal, cfg.heuristic, cfg.cost, cfg.limits.v_max, region=tube
+                omap, graph.goal, cfg.heuristic, cfg.cost, cfg.limits.v_max, region=tube,
+                observers=cfg.observers, detection=cfg.detection, sample_gap=sample_gap(cfg),
             )
         )
         res = astar(graph, epsilon=cfg.epsilon, max_expansions=cfg.max_expansions, now=now)

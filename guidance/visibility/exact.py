@@ -104,3 +104,21 @@ def points_visible(occ, o0, o1, o2, pts):
     for n in range(pts.shape[0]):
         out[n] = segment_clear(occ, o0, o1, o2, pts[n, 0], pts[n, 1], pts[n, 2])
     return out
+
+
+@njit(cache=True)
+def refine_band(V, occ, o0, o1, o2, lo, hi):
+    """V (float32, the sweep's field) with every free voxel whose value lies strictly between
+    lo and hi replaced by the exact answer for its centre (1 seen, 0 hidden), in place; the
+    number of voxels cast."""
+    nx, ny, nz = V.shape
+    cast = 0
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                v = V[i, j, k]
+                if lo < v < hi and not occ[i, j, k]:
+                    seen = segment_clear(occ, o0, o1, o2, i + 0.5, j + 0.5, k + 0.5)
+                    V[i, j, k] = 1.0 if seen else 0.0
+                    cast += 1
+    return cast

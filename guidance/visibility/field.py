@@ -1,7 +1,10 @@
 """Visibility fields of observers on an ``ObstacleMap``'s voxel grid, and sampling them.
 
 Contents:
-    visibility_field(omap, ob)      sweep (sweep.py) then ball (ball.py, the map's vehicle
+    raw_field(omap, ob)             sweep (sweep.py), its shadow edges re-cast exactly: every
+                                    free voxel the sweep leaves in EDGE_BAND gets the exact
+                                    traversal's answer (exact.refine_band)
+    visibility_field(omap, ob)      raw_field then ball (ball.py, the map's vehicle
                                     radius): float32 (nx, ny, nz) in [0, 1], kept in the map's
                                     memo until the map changes
     exact_field(omap, ob)           the oracle: Amanatides-Woo per voxel centre, from the
@@ -28,7 +31,7 @@ from guidance.obstacle_map import Grid, ObstacleMap
 from guidance.validate import as_array
 from guidance.visibility.ball import ball_visibility
 from guidance.visibility.detection import SEEN, DetectionModel
-from guidance.visibility.exact import exact_visibility
+from guidance.visibility.exact import exact_visibility, refine_band
 from guidance.visibility.sweep import sweep_visibility
 
 
@@ -44,11 +47,20 @@ def observer_voxel(grid: Grid, observer: Observer) -> tuple[int, int, int]:
     return tuple(int(v) for v in idx[0])
 
 
-def raw_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
-    """The sweep's field for the vehicle's centre (no ball), float32."""
+# The sweep's values strictly inside this band are re-cast exactly: the first-order scheme
+# smears shadow edges with distance (docs/decisions.md "Exact shadow edges").
+EDGE_BAND = (0.3, 0.7)
+
+
+def raw_field(omap: ObstacleMap, observer: Observer, band=EDGE_BAND) -> np.ndarray:
+    """Line of sight of the vehicle's centre (no ball), float32: the sweep, with the voxels it
+    leaves in ``band`` (lo, hi) re-cast exactly; ``band=None``: the sweep alone."""
     observer_voxel(omap.grid, observer)
     u = (observer.position - omap.grid.origin) / omap.resolution
-    return sweep_visibility(~omap.occupied, u[0], u[1], u[2])
+    V = sweep_visibility(~omap.occupied, u[0], u[1], u[2])
+    if band is not None:
+        refine_band(V, omap.occupied, u[0], u[1], u[2], float(band[0]), float(band[1]))
+    return V
 
 
 def visibility_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:

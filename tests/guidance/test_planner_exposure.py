@@ -3,7 +3,7 @@
 References: today's planner (w_seen = 0 must not change a bit), brute-force Dijkstra over the
 same lattice (optimality with the new cost), the trapezoid rule written out over scipy's
 interpolation of the rate field (the edge's integral), and brute-force cost-to-go (the
-heuristic stays a lower bound).
+heuristic, which now holds a lower bound of the exposure too, stays a lower bound).
 """
 
 import numpy as np
@@ -23,9 +23,10 @@ from guidance.planner import (
     plan,
 )
 from guidance.planner.astar import astar
+from guidance.planner.heuristic import exposure_floor
 from guidance.planner.kernels import COVER_SAMPLES
 from guidance.planner.lpastar import ExposureReplanError
-from guidance.visibility import DetectionModel, Visibility
+from guidance.visibility import DetectionModel, Visibility, rate_field
 from tests.guidance.brute_force import dijkstra
 from tests.guidance.test_planner_heuristic import generated_nodes
 from tests.guidance.test_planner_search import GOAL, START, config, small_map, trapezoid_weights
@@ -133,6 +134,25 @@ def test_heuristic_never_exceeds_the_cost_to_go_with_exposure():
         assert h <= true + 1e-9, (p, v, h, true)
         ratios.append(h / true if true > 0 else 1.0)
     assert max(ratios) > 0.05  # not the trivial h = 0
+
+
+def test_the_heuristic_field_holds_a_lower_bound_of_the_exposure():
+    omap = small_map()
+    cost = sight(w_seen=60.0, rho_c=9.0)
+    seen = make_graph(omap, START, GOAL, config(cost=cost, observers=(SOUTH,))).heuristic
+    blind = make_graph(omap, START, GOAL, config(cost=cost)).heuristic
+    # the exposure bound only adds to every cell's rate: W never falls, and it rises where
+    # the cheapest relaxed way to the goal crosses the observer's view
+    ok = np.isfinite(blind.field)
+    assert np.array_equal(np.isfinite(seen.field), ok)
+    assert np.all(seen.field[ok] >= blind.field[ok] - 1e-9)
+    assert np.mean(seen.field[ok] > blind.field[ok] + 1e-6) > 0.2
+    # the rate floor it adds is below the rate wherever a sample near a voxel could fall
+    lam = rate_field(omap, (SOUTH,), DetectionModel())
+    low = exposure_floor(lam, 1.25, np.inf)
+    assert np.all(low <= lam)
+    i, j, k = 5, 5, 3
+    assert low[i, j, k] == lam[i - 3:i + 4, j - 3:j + 4, k - 3:k + 4].min()
 
 
 def test_w_seen_is_validated_and_modes_set_the_weights():

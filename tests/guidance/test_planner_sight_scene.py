@@ -34,11 +34,12 @@ def flights():
 
 def test_the_sight_plan_is_detected_far_less_at_little_extra_time(flights):
     short, wall, sight = (flights[m] for m in (CoverMode.NONE, CoverMode.WALL, CoverMode.SIGHT))
-    # expected detections (int lambda dt): measured 2.55 / 4.40 / 0.42
+    # expected detections (int lambda dt): measured 2.56 / 4.40 / 0.42
     assert short.integrated_rate >= 5 * sight.integrated_rate
     assert wall.integrated_rate >= 2 * sight.integrated_rate
     assert sight.p_detect < 0.5 * short.p_detect
-    # seconds in line of sight: measured 3.72 / 5.50 / 1.92
+    # seconds in line of sight: measured 3.27 / 5.21 / 1.43 (exact shadow edges; the sweep's
+    # smear had the start "seen", 3.72 / 5.50 / 1.92)
     assert wall.time_visible >= 2 * sight.time_visible
     assert short.time_visible >= 1.5 * sight.time_visible
     assert sight.longest_exposure < short.longest_exposure
@@ -47,9 +48,11 @@ def test_the_sight_plan_is_detected_far_less_at_little_extra_time(flights):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="gap: both ends of the route are in the sentry's view (the start grazes the long "
-    "leg's end, V = 0.53; the goal is 2 m from the sentry in the open), so even w_seen = 1000 "
-    "is seen 1.2 s of 7.0 s against the shortest path's 3.7 s: 3.1 x, not 5 x, in seconds",
+    reason="gap at the physical floor: the goal is 1.9 m from the sentry in plain view and the "
+    "nearest centre whose 0.25 m ball is hidden (exact box geometry) is 0.77 m from the goal "
+    "region, so any flight ending at rest there (|v| <= 2 m/s, |a_i| <= 2 m/s^2) is seen at "
+    "least 0.65 s, the 5 x bound (3.27 s / 5 = 0.654 s); the lattice's best (w_seen 100-1000) "
+    "is 0.91 s: 3.6 x (docs/decisions.md 'Exact shadow edges and the lwall_watched floor')",
 )
 def test_the_sight_plan_is_seen_five_times_fewer_seconds_than_the_shortest_path(flights):
     assert flights[CoverMode.NONE].time_visible >= 5 * flights[CoverMode.SIGHT].time_visible

@@ -120,7 +120,7 @@ def test_the_closed_loop_with_the_term_is_seen_less():
     off = fly_watched(CoverMode.SIGHT, w_exposure=0.0)
     on = fly_watched(CoverMode.SIGHT)  # the default weight
     assert on.run.reached and off.run.reached
-    # measured (linear model, 0.1 s ticks): Lambda 0.78 -> 0.61, seen 3.4 s -> 2.7 s
+    # measured (linear model, 0.1 s ticks): Lambda 0.78 -> 0.60, seen 2.85 s -> 2.15 s
     assert on.exposure.integrated_rate < 0.9 * off.exposure.integrated_rate
     assert on.exposure.time_visible < off.exposure.time_visible
     assert on.run.time_to_goal <= 1.1 * off.run.time_to_goal
