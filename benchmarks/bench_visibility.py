@@ -4,11 +4,14 @@
 
 Scenes: the L-wall cage (122 x 61 x 30 voxels at 0.1 m) with the ``lwall_watched`` sentry and
 seeded random free observers, and every shipped scene that lists observers. Per observer:
-the sweep's time (best and median of ``--repeats`` runs after a warm-up), the ball's time (the
-map's vehicle radius), the exact traversal's time (one run), and the share of free voxels where
-the sweep and the exact field disagree on "seen" (V >= 0.5). Throughput is voxels per ns of the
-sweep over the whole grid. Writes benchmarks/results/visibility.json and visibility.png (one
-horizontal slice of the sentry's field, with the exact shadow edge and the disagreeing voxels).
+the sweep's time (best and median of ``--repeats`` runs after a warm-up), the exact re-cast of
+its shadow edges (field.EDGE_BAND; ``edges_ms``: raw_field minus the sweep alone), the ball's
+time (the map's vehicle radius), the exact traversal's time (one run), and the share of free
+voxels where the field (``disagreement``: with its exact edges; ``sweep_disagreement``: the
+sweep alone) and the exact traversal disagree on "seen" (V >= 0.5). Throughput is voxels per
+ns of the sweep over the whole grid. Writes benchmarks/results/visibility.json and
+visibility.png (one horizontal slice of the sentry's field, the sweep alone, with the exact
+shadow edge and the disagreeing voxels).
 
 The planner with and without the exposure cost (``--plan``, or ``--plan-only``), side by side
 in one run on ``lwall_watched`` (start to ``north_east``, epsilon 2, 27 ACC primitives): cover
@@ -18,6 +21,9 @@ interleaved so that the machine's load falls on all alike. Per mode: the search 
 best), expansions, time per expansion, and the plan's exposure (trajectory_exposure at
 0.02 s, against the shortest path); and the rate field's build time on a fresh map (once per
 map and observer set, outside the search). Written under "planner" in visibility.json.
+The MPC with the exposure term (``--plan``): the stack's tick on the lwall_watched closed loop
+(guidance.scenarios.watched, sight cover) with w_exposure 0 and the default, and the tactical
+cost's build alone (T = 20, with and without the exposure field); under "mpc".
 """
 
 from __future__ import annotations
@@ -31,8 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from common.world import Observer, load_world, shipped_worlds
+from guidance.fmpc.tactical import TacticalCost
+from guidance.model import N_STATE, POS
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import CoverMode, PlannerConfig, cover_cost, plan
+from guidance.scenarios.watched import fly_watched
+from guidance.stack.settings import StackSettings, tracking_weights
 from guidance.visibility import (
     SEEN,
     DetectionModel,
@@ -41,6 +51,7 @@ from guidance.visibility import (
     exact_field,
     rate_field,
     raw_field,
+    smooth_rate,
     trajectory_exposure,
 )
 from guidance.visibility.ball import ball_visibility
@@ -71,7 +82,8 @@ def random_observers(world, omap, n: int, seed: int) -> list[Observer]:
 
 def measure(omap: ObstacleMap, ob: Observer, repeats: int) -> dict:
     free = ~omap.occupied
-    best, med, V = timed(lambda: raw_field(omap, ob), repeats)
+    best, med, S = timed(lambda: raw_field(omap, ob, band=None), repeats)
+    r_best, r_med, V = timed(lambda: raw_field(omap, ob), repeats)
     b_best, b_med, _ = timed(
         lambda: ball_visibility(V, omap.vehicle_radius, omap.resolution), repeats
     )
@@ -84,12 +96,15 @@ def measure(omap: ObstacleMap, ob: Observer, repeats: int) -> dict:
         "position": np.round(ob.position, 3).tolist(),
         "sweep_ms_best": 1e3 * best,
         "sweep_ms_median": 1e3 * med,
+        "edges_ms_best": 1e3 * max(r_best - best, 0.0),
+        "edges_ms_median": 1e3 * max(r_med - med, 0.0),
         "ball_ms_best": 1e3 * b_best,
         "ball_ms_median": 1e3 * b_med,
         "exact_ms": 1e3 * t_exact,
         "voxels_per_ns": n / (best * 1e9),
         "ns_per_voxel": best * 1e9 / n,
         "disagreement": disagreement(V, E, free),
+        "sweep_disagreement": disagreement(S, E, free),
         "seen_share_exact": float((E[free] >= SEEN).mean()),
     }
 
@@ -101,7 +116,7 @@ def plot(omap: ObstacleMap, ob: Observer, path: Path, z: float = -1.0) -> None:
     import matplotlib.pyplot as plt
 
     k = int(np.floor((z - omap.grid.origin[2]) / omap.resolution))
-    V, E = raw_field(omap, ob), exact_field(omap, ob)
+    V, E = raw_field(omap, ob, band=None), exact_field(omap, ob)
     free = ~omap.occupied
     bad = ((V >= SEEN) != (E >= SEEN)) & free
     ext = [omap.bounds_min[1], omap.bounds_max[1], omap.bounds_min[0], omap.bounds_max[0]]
@@ -184,6 +199,47 @@ def plan_exposure(repeats: int) -> dict:
     }  # fmt: skip
 
 
+def mpc_exposure(repeats: int) -> dict:
+    """The MPC's tick with and without the exposure term (see the module docstring)."""
+    flights = {}
+    for name, w in (("no_term", 0.0), ("term", None)):
+        fly_watched(CoverMode.SIGHT, w)  # warm-up
+        r = fly_watched(CoverMode.SIGHT, w)
+        flights[name] = {
+            "w_exposure": r.w_exposure, "tick_ms": vars(r.run.tick_stats),
+            "solve_ms": vars(r.run.solve_stats), "time_to_goal_s": r.run.time_to_goal,
+            "time_visible_s": r.exposure.time_visible,
+            "integrated_rate": r.exposure.integrated_rate,
+        }  # fmt: skip
+    world = load_world("lwall_watched")
+    s = StackSettings(vehicle_radius=0.25, cover=CoverMode.SIGHT)
+    omap = ObstacleMap.from_world(world, vehicle_radius=0.25, surface_spacing=0.05)
+    Q, Qf, _ = tracking_weights(s)
+    smooth = smooth_rate(omap, world.observers, DetectionModel(), s.exposure_blur)
+    costs = {"no_term": TacticalCost(Q, Qf, s.tactical_weights(), omap),
+             "term": TacticalCost(Q, Qf, s.tactical_weights(), omap, exposure=smooth)}
+    rng = np.random.default_rng(0)
+    prev = np.zeros((s.T, N_STATE))
+    prev[:, POS] = world.observers[0].position + rng.uniform(-1.0, 1.0, (s.T, 3))
+    x0, goal = prev[0].copy(), world.goal("north_east")
+    build = {}
+    for name, c in costs.items():
+        best, med, _ = timed(lambda c=c: c.terms(x0, goal, s.T, prev), max(repeats, 50))
+        build[name] = {"ms_best": 1e3 * best, "ms_median": 1e3 * med}
+    return {"flights": flights, "cost_build": build}
+
+
+def print_mpc(m: dict) -> None:
+    for name, f in m["flights"].items():
+        print(f"MPC {name:7s} w_exposure {f['w_exposure']:5.0f}: tick {f['tick_ms']['median']:.2f}"
+              f" ms median / {f['tick_ms']['p90']:.2f} p90, solve {f['solve_ms']['median']:.2f}"
+              f" ms median; seen {f['time_visible_s']:.2f} s, Lambda "
+              f"{f['integrated_rate']:.3f}, time to goal {f['time_to_goal_s']}")
+    for name, b in m["cost_build"].items():
+        print(f"tactical cost build (T = 20) {name:7s}: {b['ms_median']:.3f} ms median, "
+              f"{b['ms_best']:.3f} best")
+
+
 def print_planner(p: dict) -> None:
     print(f"rate field (sweep + ball + rate, fresh map): {p['rate_field_ms']:.1f} ms")
     for r in p["rows"]:
@@ -214,13 +270,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.quick:
         args.repeats, args.random = 5, 2
     planner = plan_exposure(args.repeats) if args.plan or args.plan_only else None
+    mpc = mpc_exposure(args.repeats) if args.plan or args.plan_only else None
     if planner is not None:
         print_planner(planner)
+        print_mpc(mpc)
     if args.plan_only:
         RESULTS.mkdir(exist_ok=True)
         out = RESULTS / "visibility.json"
         old = json.loads(out.read_text()) if out.exists() else {}
-        out.write_text(json.dumps({**old, "planner": planner}, indent=1))
+        out.write_text(json.dumps({**old, "planner": planner, "mpc": mpc}, indent=1))
         return 0
     rows = []
     lwall = load_world("lwall_cage")
@@ -238,10 +296,12 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         print(
             f"{r['scene']:13s} {r['observer']:10s} sweep {r['sweep_ms_best']:5.2f} ms best / "
-            f"{r['sweep_ms_median']:5.2f} median ({r['voxels_per_ns']:.3f} voxels/ns), ball "
+            f"{r['sweep_ms_median']:5.2f} median ({r['voxels_per_ns']:.3f} voxels/ns), edges "
+            f"{r['edges_ms_best']:5.2f} / {r['edges_ms_median']:5.2f} ms, ball "
             f"{r['ball_ms_best']:5.2f} / {r['ball_ms_median']:5.2f} ms, "
-            f"exact {r['exact_ms']:6.0f} ms, disagree "
-            f"{100 * r['disagreement']:.2f} % (seen {100 * r['seen_share_exact']:.0f} %)"
+            f"exact {r['exact_ms']:6.0f} ms, disagree {100 * r['disagreement']:.3f} % "
+            f"(sweep alone {100 * r['sweep_disagreement']:.2f} %; seen "
+            f"{100 * r['seen_share_exact']:.0f} %)"
         )
     lw = [r for r in rows if r["scene"] == "lwall_cage"]
     summary = {
@@ -250,14 +310,16 @@ def main(argv: list[str] | None = None) -> int:
         "lwall_sweep_ms_median_of_medians": float(np.median([r["sweep_ms_median"] for r in lw])),
         "lwall_ball_ms_median": float(np.median([r["ball_ms_median"] for r in lw])),
         "lwall_ball_ms_best": float(min(r["ball_ms_best"] for r in lw)),
+        "lwall_edges_ms_median": float(np.median([r["edges_ms_median"] for r in lw])),
         "lwall_disagreement_max": float(max(r["disagreement"] for r in lw)),
+        "lwall_sweep_disagreement_max": float(max(r["sweep_disagreement"] for r in lw)),
         "all_disagreement_max": float(max(r["disagreement"] for r in rows)),
         "all_disagreement_median": float(np.median([r["disagreement"] for r in rows])),
     }
     print(json.dumps(summary, indent=1))
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "visibility.json").write_text(
-        json.dumps({"summary": summary, "rows": rows, "planner": planner}, indent=1)
+        json.dumps({"summary": summary, "rows": rows, "planner": planner, "mpc": mpc}, indent=1)
     )
     plot(omap, sentry, RESULTS / "visibility.png")
     return 0

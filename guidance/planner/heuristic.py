@@ -15,11 +15,13 @@ Symbols
     h(p)      EUCLIDEAN: rate_min (|p - goal| - tol) / v_max  (MPL's straight-line time bound)
               OBSTACLE_AWARE: max(that, (W(p) - slack) / ratio)
     lam_low   with the exposure cost (w_seen > 0 and observers): r(c) also holds
-              w_seen min(lam_low(c), lam_cap), lam_low(c) the least of the rate field over the
-              cube of voxels within reach + 1 of c (reach = ceil(v_max tau / (2 (I - 1)) / res):
-              every flown point lies within half a sample spacing of a cover sample, whose
-              trilinear stencil lies within one voxel of it), lam_cap = (rho_T' + rho_c
-              F_max) / w_seen so that rate_max (the slack) at most doubles
+              w_seen lam_low(c), lam_low(c) the least of the rate field over the cube of
+              voxels within reach + 1 of c (reach = ceil(v_max tau / (2 (I - 1)) / res): every
+              flown point lies within half a sample spacing of a cover sample, whose trilinear
+              stencil lies within one voxel of it). The exposure makes rate_max large near an
+              observer, so the slack is then split by its ends: the start's half diagonal at
+              its own cell's rate, folded into the field (W(c) - hd r(c), hd = sqrt(3) res / 2),
+              the goal's at the most any seed cell costs (``slack`` = hd max over seeds of r)
 
 Why it is a lower bound. |v| <= v_max, so a path of length L takes at least L / v_max seconds;
 a second spent at distance d costs at least rate(d). A point q the vehicle may occupy has
@@ -144,11 +146,11 @@ def _coarsen(a: np.ndarray, c: int, fill, reduce) -> np.ndarray:
     return reduce(a.reshape(nx, c, ny, c, nz, c), axis=(1, 3, 5))
 
 
-def exposure_floor(rate: np.ndarray, gap: float, cap: float) -> np.ndarray:
-    """lam_low: per voxel, min(cap, the least rate within ceil(gap) + 1 voxels in every
-    axis) (module docstring); ``gap`` in voxels."""
+def exposure_floor(rate: np.ndarray, gap: float) -> np.ndarray:
+    """lam_low: per voxel, the least rate within ceil(gap) + 1 voxels in every axis (module
+    docstring); ``gap`` in voxels."""
     size = 2 * (int(np.ceil(gap - 1e-9)) + 1) + 1
-    return np.minimum(ndimage.minimum_filter(rate, size=size, mode="nearest"), cap)
+    return ndimage.minimum_filter(rate, size=size, mode="nearest")
 
 
 def _labels(trav: np.ndarray) -> np.ndarray:
@@ -187,10 +189,8 @@ def build_heuristic(
     rate_min = cost.far_rate_floor(d_min)
     rate_max = cost.rho_time + cost.rho_c * cost.f_max
     sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
-    if sight:
-        lam_cap = rate_max / cost.w_seen
-        rate_max = 2.0 * rate_max
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
+    slack = np.sqrt(3) * res_h * rate_max / v_max
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -219,7 +219,7 @@ def build_heuristic(
             rate = cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))
             if sight:
                 rate = rate + cost.w_seen * exposure_floor(
-                    rate_field(omap, observers, det), sample_gap / res, lam_cap
+                    rate_field(omap, observers, det), sample_gap / res
                 )
             rate = np.where(t, rate / v_max, np.inf)
             return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
@@ -237,6 +237,11 @@ def build_heuristic(
             if len(src_c)
             else np.full(trav_c.shape, np.inf)
         )
+        if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
+            hd = 0.5 * np.sqrt(3) * res_h
+            ok = np.isfinite(rate_c) & np.isfinite(field)
+            field[ok] -= hd * rate_c[ok]
+            slack = hd * float(rate_c[src_c[:, 0], src_c[:, 1], src_c[:, 2]].max())
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(
@@ -246,7 +251,7 @@ def build_heuristic(
         tol=float(goal.tol_p),
         rate=float(rate_min),
         v_max=float(v_max),
-        slack=np.sqrt(3) * res_h * rate_max / v_max,
+        slack=slack,
         ratio=CHAMFER_RATIO,
         origin=g.origin,
         resolution=res_h,

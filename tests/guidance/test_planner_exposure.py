@@ -141,15 +141,18 @@ def test_the_heuristic_field_holds_a_lower_bound_of_the_exposure():
     cost = sight(w_seen=60.0, rho_c=9.0)
     seen = make_graph(omap, START, GOAL, config(cost=cost, observers=(SOUTH,))).heuristic
     blind = make_graph(omap, START, GOAL, config(cost=cost)).heuristic
-    # the exposure bound only adds to every cell's rate: W never falls, and it rises where
-    # the cheapest relaxed way to the goal crosses the observer's view
-    ok = np.isfinite(blind.field)
-    assert np.array_equal(np.isfinite(seen.field), ok)
-    assert np.all(seen.field[ok] >= blind.field[ok] - 1e-9)
-    assert np.mean(seen.field[ok] > blind.field[ok] + 1e-6) > 0.2
+    # the exposure bound raises h where the cheapest relaxed way to the goal crosses the
+    # observer's view (that it stays below the cost-to-go: the brute-force test above)
+    assert np.array_equal(np.isfinite(seen.field), np.isfinite(blind.field))
+    rng = np.random.default_rng(2)
+    p = rng.uniform(omap.bounds_min, omap.bounds_max, (2000, 3))
+    p = p[omap.clearance(p) > 0.0]
+    hs, hb = seen.value(p), blind.value(p)
+    ok = np.isfinite(hb)
+    assert np.mean(hs[ok] > hb[ok] + 1e-6) > 0.2
     # the rate floor it adds is below the rate wherever a sample near a voxel could fall
     lam = rate_field(omap, (SOUTH,), DetectionModel())
-    low = exposure_floor(lam, 1.25, np.inf)
+    low = exposure_floor(lam, 1.25)
     assert np.all(low <= lam)
     i, j, k = 5, 5, 3
     assert low[i, j, k] == lam[i - 3:i + 4, j - 3:j + 4, k - 3:k + 4].min()
