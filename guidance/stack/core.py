@@ -31,14 +31,8 @@ Departures from the thesis
       collision" (the corridor lets the centre within the radius + 1 cm of a surface sample,
       the planner wants half a voxel diagonal more) starts from the current plan point instead.
 
-Observers (issue 14). ``settings.cover`` says what cover is (StackSettings); the observers are
-the stack's own: ``GuidanceStack(..., observers=...)`` and ``set_observers(obs, now)`` (replace
-semantics, a replan follows: PlanTrigger.OBSERVERS_CHANGED). Their fields are made by the plan
-job (planning.py), so off the tick with ``plan_inline=False``: the planner's rate field and the
-MPC's blurred one, which the tick takes with the job's result (a job made for other observers
-brings no field). Until the first such job the MPC has no exposure term; after a map change it
-keeps the field of the last job until ReplanPolicy plans again. Without the planner
-(``use_planner=False``) the field is made at once, inside the constructor or set_observers.
+Observers (issue 14): ``settings.cover``, ``observers=`` and ``set_observers``; their fields
+are made by the plan job (sight.py).
 """
 
 from __future__ import annotations
@@ -84,9 +78,9 @@ from guidance.stack.output import (
 )
 from guidance.stack.planning import PlanJob
 from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
+from guidance.stack.sight import Sight
 from guidance.validate import as_array
-from guidance.visibility import SmoothRate, smooth_rate
-from guidance.visibility.field import observer_voxel
+from guidance.visibility import SmoothRate
 
 _TRIGGER = {
     ReplanReason.MAP_CHANGED_NEAR_PLAN: PlanTrigger.MAP_CHANGED_NEAR_PLAN,
@@ -128,14 +122,8 @@ class GuidanceStack:
         else:
             raise InvalidInputError(
                 f"obstacles: expected a World or an ObstacleMap, got {type(obstacles).__name__}")
-        if s.planner.observers:
-            raise InvalidInputError(
-                "settings.planner.observers: the stack's observers are its own; pass them as "
-                "GuidanceStack(..., observers=...) or set_observers, not in the PlannerConfig")
+        self._sight = Sight(omap, s, observers)
         self.settings, self.omap = s, omap
-        self._observers = _check_observers(omap, observers)
-        self._exposure: SmoothRate | None = None  # the MPC's blurred rate field
-        self._observers_changed = False
         self.model = quadrotor_model(params, s.dt)
         self._bounds = (np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))
         self._clock = timer or (lambda: 0.0)
@@ -174,17 +162,18 @@ class GuidanceStack:
         self._job: PlanJob | None = None  # made by a tick, not yet taken
         self._job_out: PlanJob | None = None  # taken, not yet finished
         self._goal_serial = 0
-        self._exposure_now()
+        if self._sight.make_inline(omap):
+            self._tactical = self._tactical_cost()
 
     @property
     def observers(self) -> tuple[Observer, ...]:
         """Whom the stack hides from (with ``settings.cover`` SIGHT or BOTH)."""
-        return self._observers
+        return self._sight.observers
 
     @property
     def exposure(self) -> SmoothRate | None:
         """The blurred rate field the MPC's exposure term follows (None: no term yet)."""
-        return self._exposure
+        return self._sight.exposure
 
     @property
     def region_failure(self) -> RegionResult | None:
@@ -217,11 +206,8 @@ class GuidanceStack:
         the next tick replans (PlanTrigger.OBSERVERS_CHANGED) with a goal and the planner on;
         the plan job makes the new fields. Each must be an Observer inside the map's grid."""
         _finite_time(now)
-        self._observers = _check_observers(self.omap, observers)
-        self._observers_changed = self.goal_ned is not None
-        if not self._observers:
-            self._set_exposure(None)
-        self._exposure_now()
+        if self._sight.replace(self.omap, observers, self.goal_ned is not None):
+            self._tactical = self._tactical_cost()
 
     def restart_solver(self) -> None:
         """Forget the MPC's warm start: the next solve starts cold (after a failed solve)."""
@@ -250,7 +236,8 @@ class GuidanceStack:
         """Take a finished job's result; False (dropped) if the goal changed meanwhile."""
         if self._job_out is job:
             self._job_out = None
-        self._take_exposure(job)
+        if self._sight.take(job):
+            self._tactical = self._tactical_cost()
         if job.serial != self._goal_serial:
             return False
         self._apply_plan(result, job.made_at, job.starts[0][0])
@@ -358,37 +345,18 @@ class GuidanceStack:
             timing=TickTiming(plan=t1 - t0, region=t3 - t2, cost=(t2 - t1) + (t4 - t3),
                               mpc=t5 - t4))
 
-    # ------------------------------------------------------------------ observers
-    def _tactical_cost(self) -> TacticalCost:
-        s = self.settings
-        return TacticalCost(self._Q, self._Qf, s.tactical_weights(), self.omap,
-                            exposure=self._exposure)
-
-    def _set_exposure(self, field: SmoothRate | None) -> None:
-        if field is not self._exposure:
-            self._exposure = field
-            self._tactical = self._tactical_cost()
-
-    def _take_exposure(self, job: PlanJob) -> None:
-        """The job's blurred field, if it was made for the observers the stack has now."""
-        if job.exposure is not None and job.config.observers == self._observers:
-            self._set_exposure(job.exposure)
-
-    def _exposure_now(self) -> None:
-        """Without the planner no job runs: make the MPC's field here (inline)."""
-        s = self.settings
-        if not s.use_planner and s.sight_cover and self._observers:
-            self._set_exposure(smooth_rate(self.omap, self._observers, s.planner.detection,
-                                           s.exposure_blur))
-
     # ------------------------------------------------------------------ parts
+    def _tactical_cost(self) -> TacticalCost:
+        return TacticalCost(self._Q, self._Qf, self.settings.tactical_weights(), self.omap,
+                            exposure=self._sight.exposure)
+
     def _maybe_plan(self, x: np.ndarray, now: float, changes) -> PlanTrigger:
         s = self.settings
         if self.goal_ned is None or not s.use_planner:
             return PlanTrigger.NONE
         if self._need_plan:
             trigger = PlanTrigger.NEW_GOAL
-        elif self._observers_changed:
+        elif self._sight.changed:
             trigger = PlanTrigger.OBSERVERS_CHANGED
         elif self.plan is None:  # the last attempt failed
             if not changes and now - self._plan_made < s.replan.min_interval:
@@ -402,13 +370,13 @@ class GuidanceStack:
             trigger = _TRIGGER[d.reason]
         if self._job is not None or self._job_out is not None:
             return PlanTrigger.NONE  # one plan at a time: the running one finishes first
-        self._need_plan = self._observers_changed = False
+        self._need_plan = self._sight.changed = False
         self._plan_from(x, now, trigger)
         return trigger
 
     def _plan_from(self, x: np.ndarray, now: float, trigger: PlanTrigger) -> None:
         s = self.settings
-        cfg = s.planner_config(self._observers)
+        cfg = s.planner_config(self._sight.observers)
         v = x[VEL].copy()
         speed = float(np.linalg.norm(v))
         if speed > 0.95 * cfg.limits.v_max:
@@ -418,12 +386,12 @@ class GuidanceStack:
             p, pv, _ = self.plan.trajectory.sample([self._s_prev])
             starts.append((p[0], pv[0]))
         self._plan_made = now
-        blur = s.exposure_blur if s.sight_cover and self._observers else None
         job = PlanJob(self.omap, tuple(starts), self.goal_ned.copy(), cfg, now, trigger,
-                      self._goal_serial, self._clock, exposure_blur=blur)
+                      self._goal_serial, self._clock, exposure_blur=self._sight.job_blur())
         if self._plan_inline:
             self._apply_plan(job.run(), now, x[POS])
-            self._take_exposure(job)
+            if self._sight.take(job):
+                self._tactical = self._tactical_cost()
         else:
             self._job = job
             if self.plan is None:
@@ -491,19 +459,6 @@ class GuidanceStack:
             Ff_soft=c.Ff_soft, ff_soft=c.ff_soft)
         self._rows_region = region
         return self._rows_problem
-
-
-def _check_observers(omap: ObstacleMap, observers) -> tuple[Observer, ...]:
-    """A tuple of Observers, each inside the map's grid (the sweep starts from its voxel)."""
-    if isinstance(observers, Observer) or not isinstance(observers, Sequence):
-        raise InvalidInputError(
-            f"observers: expected a sequence of Observer, got {type(observers).__name__}")
-    obs = tuple(observers)
-    for ob in obs:
-        if not isinstance(ob, Observer):
-            raise InvalidInputError(f"observers: expected Observer instances, got {ob!r}")
-        observer_voxel(omap.grid, ob)
-    return obs
 
 
 def _wrap(angle: float) -> float:
