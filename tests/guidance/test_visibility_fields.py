@@ -1,5 +1,6 @@
-"""Visibility fields: the sweep against the exact traversal, the traversal against dense
-sampling of the segment, the vehicle's ball against sampled points of the ball."""
+"""Visibility fields: the sweep against the exact traversal, its shadow edges re-cast by the
+traversal, the traversal against dense sampling of the segment, the vehicle's ball against
+sampled points of the ball."""
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from guidance.visibility import (
 )
 from guidance.visibility.ball import ball_columns, ball_visibility
 from guidance.visibility.exact import points_visible, segment_clear
+from guidance.visibility.field import EDGE_BAND
 
 
 @pytest.fixture(scope="module")
@@ -42,10 +44,27 @@ def random_boxes_map(seed: int) -> ObstacleMap:
 def test_sweep_agrees_with_the_exact_traversal_on_the_lwall(lwall, position):
     ob = Observer(position)
     free = ~lwall.occupied
-    sweep, exact = raw_field(lwall, ob), exact_field(lwall, ob)
+    sweep, exact = raw_field(lwall, ob, band=None), exact_field(lwall, ob)
     assert disagreement(sweep, exact, free) <= 0.02
     # the scene has both shadow and sight, so agreement is not trivial
     assert 0.05 < (exact[free] >= SEEN).mean() < 0.98 or position[2] > -0.5
+
+
+@pytest.mark.parametrize(
+    "position", [[7.1, 4.9, -1.1], [2.05, 3.05, -1.05], [10.0, 5.5, -2.5]]
+)
+def test_exact_edges_take_the_traversal_where_the_sweep_is_unsure(lwall, position):
+    ob = Observer(position)
+    free = ~lwall.occupied
+    sweep, field = raw_field(lwall, ob, band=None), raw_field(lwall, ob)
+    exact = exact_field(lwall, ob)
+    lo, hi = EDGE_BAND
+    band = free & (sweep > lo) & (sweep < hi)
+    assert band.sum() > 100
+    np.testing.assert_array_equal(field[band], exact[band])
+    np.testing.assert_array_equal(field[~band], sweep[~band])
+    # measured 0.005 % for the sentry (first position) against 1.27 % for the sweep alone
+    assert disagreement(field, exact, free) <= min(0.002, 0.3 * disagreement(sweep, exact, free))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -63,7 +82,7 @@ def test_sweep_agrees_with_the_exact_traversal_in_clutter(seed):
         assert (exact[free] < SEEN).mean() > 0.05  # some shadow to get right
         # the sweep smears shadows with distance; thin shadows of small boxes far away suffer
         # most: measured 1.6-3.0 % here (0.2-1.3 % on the L-wall), so this scene gets 4 %
-        assert disagreement(raw_field(omap, ob), exact, free) <= 0.04
+        assert disagreement(raw_field(omap, ob, band=None), exact, free) <= 0.04
 
 
 def test_sweep_sees_everything_in_an_empty_room():
