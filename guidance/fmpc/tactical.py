@@ -70,6 +70,12 @@ unconstrained minimiser along the gradient is the Newton step of r to zero, 2 la
 down the slope. Folded like the attraction: W_t += S'MS and W delta = r with
 r = S'(M (pb - g) - w_e grad / 2). Stages where lambda_b < ``EXPOSURE_FLOOR`` (deep shadow:
 nothing to gain) or the gradient vanishes (in full view on a plateau) get no term.
+
+The pull is capped, as the goal's is in (4.9): near an observer the rate's slope grows as
+1/r^3 and an uncapped w_e |grad| drove the SITL into the cage's edge and floor, past its hard
+rows, where no solve was usable again (the daemon braked 200 ticks in a row, lwall_watched,
+w_exposure 200). A stage whose w_e |grad| exceeds ``exposure_pull_max`` has its whole term
+scaled down to that pull (M and the gradient alike: the model stays the scaled rate's).
 """
 
 from __future__ import annotations
@@ -107,6 +113,8 @@ class TacticalWeights:
     attraction        Attraction.POINT (thesis (4.3)) or Attraction.SURFACE
     w_exposure        weight of the exposure term w_e lambda_b(p_t) per stage (cost per unit
                       of rate, 1/s); 0 or no exposure field disables it (module docstring (e))
+    exposure_pull_max the largest pull w_e |grad lambda_b| a stage may feel (cost per m; inf:
+                      uncapped)
     """
 
     w_obs: float = 0.0
@@ -114,6 +122,7 @@ class TacticalWeights:
     attraction_range: float = float("inf")
     attraction: Attraction = Attraction.POINT
     w_exposure: float = 0.0
+    exposure_pull_max: float = float("inf")
 
     def __post_init__(self) -> None:
         for name in ("w_obs", "w_exposure"):
@@ -122,7 +131,7 @@ class TacticalWeights:
             if not ok:
                 raise InvalidInputError(f"{name}: must be a finite number >= 0, got {v!r}")
             object.__setattr__(self, name, float(v))
-        for name in ("gamma", "attraction_range"):
+        for name in ("gamma", "attraction_range", "exposure_pull_max"):
             v = float(getattr(self, name))
             if np.isnan(v) or v <= 0.0:
                 raise InvalidInputError(
@@ -327,8 +336,10 @@ class TacticalCost:
         lam, grad = self.exposure.at(plan)
         on = (lam >= EXPOSURE_FLOOR) & np.any(grad != 0.0, axis=1)
         g = grad[on]
-        M[on] = w_e * g[:, :, None] * g[:, None, :] / (4.0 * lam[on, None, None])
-        r[on] = np.einsum("tij,tj->ti", M[on], plan[on] - goal[on]) - 0.5 * w_e * g
+        pull = w_e * np.linalg.norm(g, axis=1)
+        w = w_e * np.minimum(1.0, self.weights.exposure_pull_max / pull)  # the cap, per stage
+        M[on] = w[:, None, None] * g[:, :, None] * g[:, None, :] / (4.0 * lam[on, None, None])
+        r[on] = np.einsum("tij,tj->ti", M[on], plan[on] - goal[on]) - 0.5 * w[:, None] * g
         return lam, grad, M, r
 
     def _solve_delta(self, W: np.ndarray, rhs: np.ndarray) -> np.ndarray:

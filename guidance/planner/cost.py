@@ -122,15 +122,18 @@ class CoverMode(Enum):
     NONE = "none"  # the shortest-time baseline
 
 
-W_SEEN = 10.0  # per expected detection: lwall_watched, docs/decisions.md "Exposure in the planner"
+W_SEEN = 30.0  # per expected detection: docs/decisions.md "Exposure in the planner", "W_SEEN 30"
 
 
-def cover_cost(mode: CoverMode, w_seen: float = W_SEEN, base: CoverCost | None = None) -> CoverCost:
+def cover_cost(mode: CoverMode, w_seen: float | None = None,
+               base: CoverCost | None = None) -> CoverCost:
     """The ``CoverCost`` of a cover mode: ``base`` (default weights) with rho_c and w_seen kept
-    or zeroed as the mode says."""
+    or zeroed as the mode says; ``w_seen`` None: the base's own when it has one, else W_SEEN."""
     if not isinstance(mode, CoverMode):
         raise InvalidInputError(f"mode: expected a CoverMode, got {mode!r}")
     base = base or CoverCost()
+    if w_seen is None:
+        w_seen = base.w_seen if base.w_seen > 0 else W_SEEN
     wall = mode in (CoverMode.WALL, CoverMode.BOTH)
     sight = mode in (CoverMode.SIGHT, CoverMode.BOTH)
     return replace(base, rho_c=base.rho_c if wall else 0.0, w_seen=w_seen if sight else 0.0)

@@ -123,13 +123,16 @@ class StackSettings(MpcSettings):
     # blur (m) of the rate field it follows (guidance.visibility.smooth)
     w_exposure: float = 200.0  # lwall_watched closed loop: docs/decisions.md "Exposure in the MPC"
     exposure_blur: float = 0.3
+    # m: the exposure pull is capped to shift a stage's reference at most this far against the
+    # position weight (pull <= 2 q_pos shift); uncapped, the SITL was driven past its hard rows
+    exposure_shift_max: float = 0.3
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_fields(
             self,
             positive=("region_margin", "region_box_half", "vehicle_radius", "attraction_range",
-                      "arrive_radius", "goal_tolerance", "max_state_age"),
+                      "arrive_radius", "goal_tolerance", "max_state_age", "exposure_shift_max"),
             non_negative=("region_allowance", "w_exposure", "exposure_blur"),
             integers={"mpc_iterations": 1, "mpc_restart_iterations": 1, "region_every": 1},
             enums={"region_method": Method, "feedback": Feedback, "cover": CoverMode},
@@ -153,7 +156,8 @@ class StackSettings(MpcSettings):
         (per stage: times dt, so the horizon's sum approximates the integral over time)."""
         return TacticalWeights(w_obs=self.w_obs if self.wall_cover else 0.0, gamma=self.gamma,
                                attraction_range=self.attraction_range, attraction=self.attraction,
-                               w_exposure=self.w_exposure * self.dt if self.sight_cover else 0.0)
+                               w_exposure=self.w_exposure * self.dt if self.sight_cover else 0.0,
+                               exposure_pull_max=2.0 * self.q_pos * self.exposure_shift_max)
 
     def planner_config(self, observers: tuple[Observer, ...] = ()) -> PlannerConfig:
         """``planner`` with the cost of ``cover`` (cost.cover_cost: rho_c kept for WALL/BOTH,

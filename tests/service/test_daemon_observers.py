@@ -76,3 +76,34 @@ def test_observers_under_wall_cover_are_kept_and_said_to_change_nothing(omap):
     assert ok and "cover is wall" in why
     assert isinstance(core.stack.observers[0], Observer)
     np.testing.assert_array_equal(core.stack.observers[0].position, [9, 1, -1])
+
+
+@pytest.mark.slow
+def test_the_daemon_flies_the_sitl_out_of_the_sentrys_sight():
+    """The daemon's core on the simulator's clock (service/sitl_flight.py), the watched L-wall:
+    with sight cover the flight reaches with no collision, every MPC solve usable (the capped
+    exposure pull, guidance/fmpc/tactical.py), and is seen less, with fewer expected
+    detections, than the shortest and the wall-cover flights (exposure from the exact fields
+    of the flown track, guidance.visibility)."""
+    from dataclasses import replace
+
+    from guidance.stack import StackSettings
+    from guidance.visibility import DetectionModel, Visibility
+    from guidance.visibility.exposure import trajectory_exposure
+    from service.sitl_flight import fly_sitl
+
+    omap = ObstacleMap.from_world(WATCHED, resolution=0.1, vehicle_radius=0.35)
+    vis, model = Visibility.of(omap, WATCHED.observers), DetectionModel()
+    seen = {}
+    for mode in (CoverMode.NONE, CoverMode.WALL, CoverMode.SIGHT):
+        s = StackSettings(cover=mode)
+        if mode is CoverMode.NONE:
+            s = replace(s, w_obs=0.0, planner=s.planner.baseline())
+        f = fly_sitl(WATCHED, "north_east", s, observers=WATCHED.observers, max_time=25.0)
+        assert f.time_to_goal is not None and f.collisions == 0, mode
+        assert set(f.statuses) == {"ok"}, (mode, f.statuses)  # no tick without a usable solve
+        seen[mode] = trajectory_exposure(vis, model, f.time_s, f.pos_ned)
+    sight = seen[CoverMode.SIGHT]
+    for other in (CoverMode.NONE, CoverMode.WALL):
+        assert sight.time_visible < 0.5 * seen[other].time_visible, (other, seen)
+        assert sight.integrated_rate < 0.25 * seen[other].integrated_rate, (other, seen)
