@@ -30,17 +30,20 @@ Departures from the thesis
     - Replanning from a position the planner's conservative voxel clearance calls "in
       collision" (the corridor lets the centre within the radius + 1 cm of a surface sample,
       the planner wants half a voxel diagonal more) starts from the current plan point instead.
+
+Observers (issue 14): ``settings.cover``, ``observers=`` and ``set_observers``; their fields
+are made by the plan job (sight.py).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
 
-from common.world import World
+from common.world import Observer, World
 from guidance.corridor import (
     FailureReason,
     RegionKeeper,
@@ -75,7 +78,9 @@ from guidance.stack.output import (
 )
 from guidance.stack.planning import PlanJob
 from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
+from guidance.stack.sight import Sight
 from guidance.validate import as_array
+from guidance.visibility import SmoothRate
 
 _TRIGGER = {
     ReplanReason.MAP_CHANGED_NEAR_PLAN: PlanTrigger.MAP_CHANGED_NEAR_PLAN,
@@ -94,6 +99,8 @@ class GuidanceStack:
                changes what the stack does
     plan_inline  True: the tick runs the planner itself; False: it hands out PlanJobs
                (planning.py) for the caller to run off the tick and bring back
+    observers  whom to hide from (common.world.Observer, each inside the map's grid), used as
+               ``settings.cover`` says; change them with ``set_observers``
 
     Heading: the MPC's psi is kept relative to ``yaw_ned``, the heading the vehicle holds (its
     yaw at the first tick, or the one ``set_goal`` names), so the plan's yaw reference of 0 is
@@ -103,7 +110,7 @@ class GuidanceStack:
     def __init__(self, obstacles: World | ObstacleMap, settings: StackSettings | None = None,
                  params: VehicleParams = F450, *,
                  timer: Callable[[], float] | None = time.perf_counter,
-                 plan_inline: bool = True) -> None:
+                 plan_inline: bool = True, observers: Sequence[Observer] = ()) -> None:
         s = settings or StackSettings()
         if not isinstance(s, StackSettings):
             raise InvalidInputError(f"settings: expected StackSettings, got {type(s).__name__}")
@@ -115,6 +122,7 @@ class GuidanceStack:
         else:
             raise InvalidInputError(
                 f"obstacles: expected a World or an ObstacleMap, got {type(obstacles).__name__}")
+        self._sight = Sight(omap, s, observers)
         self.settings, self.omap = s, omap
         self.model = quadrotor_model(params, s.dt)
         self._bounds = (np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))
@@ -129,7 +137,7 @@ class GuidanceStack:
             w=self.model.w_bar, x_ref=np.zeros((T, N_STATE)),
             u_ref=np.tile(self.model.hover_input, (T, 1)),
             soft_weight=s.soft_weight, soft_rho=s.soft_rho)
-        self._tactical = TacticalCost(Q, Qf, s.tactical_weights(), omap)
+        self._tactical = self._tactical_cost()
         self._arrival = TacticalCost(Q, Qf, replace(s.tactical_weights(), w_obs=0.0))
         self._finished = False  # the reference is at the plan's end
         self._mpc: FastMPC | None = None
@@ -154,6 +162,18 @@ class GuidanceStack:
         self._job: PlanJob | None = None  # made by a tick, not yet taken
         self._job_out: PlanJob | None = None  # taken, not yet finished
         self._goal_serial = 0
+        if self._sight.make_inline(omap):
+            self._tactical = self._tactical_cost()
+
+    @property
+    def observers(self) -> tuple[Observer, ...]:
+        """Whom the stack hides from (with ``settings.cover`` SIGHT or BOTH)."""
+        return self._sight.observers
+
+    @property
+    def exposure(self) -> SmoothRate | None:
+        """The blurred rate field the MPC's exposure term follows (None: no term yet)."""
+        return self._sight.exposure
 
     @property
     def region_failure(self) -> RegionResult | None:
@@ -180,6 +200,14 @@ class GuidanceStack:
         self.hold_ned = as_array("pos_ned", pos_ned, (3,)).copy()
         self._goal_serial += 1
         self._job = None
+
+    def set_observers(self, observers: Sequence[Observer], now: float) -> None:
+        """Hide from ``observers`` (replacing the last set; () for none) from ``now`` (s) on:
+        the next tick replans (PlanTrigger.OBSERVERS_CHANGED) with a goal and the planner on;
+        the plan job makes the new fields. Each must be an Observer inside the map's grid."""
+        _finite_time(now)
+        if self._sight.replace(self.omap, observers, self.goal_ned is not None):
+            self._tactical = self._tactical_cost()
 
     def restart_solver(self) -> None:
         """Forget the MPC's warm start: the next solve starts cold (after a failed solve)."""
@@ -208,6 +236,8 @@ class GuidanceStack:
         """Take a finished job's result; False (dropped) if the goal changed meanwhile."""
         if self._job_out is job:
             self._job_out = None
+        if self._sight.take(job):
+            self._tactical = self._tactical_cost()
         if job.serial != self._goal_serial:
             return False
         self._apply_plan(result, job.made_at, job.starts[0][0])
@@ -268,7 +298,7 @@ class GuidanceStack:
         if self.hold_ned is None:
             self.hold_ned = pos.copy()
         if self._map_dirty:  # the cost holds the map's KD-tree of the time it was made
-            self._tactical = TacticalCost(self._Q, self._Qf, s.tactical_weights(), self.omap)
+            self._tactical = self._tactical_cost()
         changes, self._changes = self._changes, []
 
         t0 = clock()
@@ -316,12 +346,18 @@ class GuidanceStack:
                               mpc=t5 - t4))
 
     # ------------------------------------------------------------------ parts
+    def _tactical_cost(self) -> TacticalCost:
+        return TacticalCost(self._Q, self._Qf, self.settings.tactical_weights(), self.omap,
+                            exposure=self._sight.exposure)
+
     def _maybe_plan(self, x: np.ndarray, now: float, changes) -> PlanTrigger:
         s = self.settings
         if self.goal_ned is None or not s.use_planner:
             return PlanTrigger.NONE
         if self._need_plan:
             trigger = PlanTrigger.NEW_GOAL
+        elif self._sight.changed:
+            trigger = PlanTrigger.OBSERVERS_CHANGED
         elif self.plan is None:  # the last attempt failed
             if not changes and now - self._plan_made < s.replan.min_interval:
                 return PlanTrigger.NONE
@@ -334,12 +370,13 @@ class GuidanceStack:
             trigger = _TRIGGER[d.reason]
         if self._job is not None or self._job_out is not None:
             return PlanTrigger.NONE  # one plan at a time: the running one finishes first
-        self._need_plan = False
+        self._need_plan = self._sight.changed = False
         self._plan_from(x, now, trigger)
         return trigger
 
     def _plan_from(self, x: np.ndarray, now: float, trigger: PlanTrigger) -> None:
-        cfg = self.settings.planner
+        s = self.settings
+        cfg = s.planner_config(self._sight.observers)
         v = x[VEL].copy()
         speed = float(np.linalg.norm(v))
         if speed > 0.95 * cfg.limits.v_max:
@@ -350,9 +387,11 @@ class GuidanceStack:
             starts.append((p[0], pv[0]))
         self._plan_made = now
         job = PlanJob(self.omap, tuple(starts), self.goal_ned.copy(), cfg, now, trigger,
-                      self._goal_serial, self._clock)
+                      self._goal_serial, self._clock, exposure_blur=self._sight.job_blur())
         if self._plan_inline:
             self._apply_plan(job.run(), now, x[POS])
+            if self._sight.take(job):
+                self._tactical = self._tactical_cost()
         else:
             self._job = job
             if self.plan is None:
