@@ -10,6 +10,8 @@ session here is built from explicit endpoints with scouting off unless asked for
     settings_config    ZenohSettings -> zenoh.Config
     session_config     the one-shot form the commands use: a client of ``connect`` or a peer
                        listening on ``listen``
+    router_config      a router listening on ``listen`` (``tacguide zenoh-router``: no zenohd
+                       on PyPI, but the binding opens a session in mode router)
 
 Endpoints are zenoh locators such as ``tcp/127.0.0.1:7447``. Behaviour worth knowing (measured
 with eclipse-zenoh 1.x on loopback): a client's ``open`` fails at once when nothing listens, and
@@ -24,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 PROTOCOLS = ("tcp", "udp", "tls", "quic", "unixsock-stream")
-MODES = ("peer", "client")
+MODES = ("peer", "client", "router")  # the daemon's table allows peer and client
 DEFAULT_CONNECT = ("tcp/127.0.0.1:7447",)  # a zenoh router on this machine
 DEFAULT_LISTEN = ("tcp/127.0.0.1:0",)  # a peer listens, on loopback only, on any free port
 
@@ -112,3 +114,12 @@ def session_config(connect: list[str] | None = None, listen: list[str] | None = 
     if connect:
         return settings_config(ZenohSettings(mode="client", connect=connect, listen=()))
     return settings_config(ZenohSettings(mode="peer", connect=(), listen=listen))
+
+
+def router_config(listen: list[str], config_file: str | None = None):
+    """A zenoh.Config for a router listening on ``listen`` (the JSON5 file, if any, beneath:
+    TLS certificates, a user/password dictionary, access control), never scouting."""
+    if not listen:
+        raise ZenohConfigError("zenoh router: give at least one --listen endpoint")
+    return settings_config(ZenohSettings(mode="router", connect=(), listen=tuple(listen),
+                                         config_file=config_file))
