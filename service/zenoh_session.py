@@ -6,10 +6,13 @@ session here is built from explicit endpoints with scouting off unless asked for
     ZenohSettings      the ``[zenoh]`` table: mode (peer | client), connect and listen endpoints
                        (loopback by default), multicast scouting (off by default), an optional
                        zenoh JSON5 file for what we do not model (TLS, user/password, shared
-                       memory), passed through: our keys are set on top of it
+                       memory), passed through: our keys are set on top of it, and the files
+                       it names are found from its folder and checked before any open
     settings_config    ZenohSettings -> zenoh.Config
     session_config     the one-shot form the commands use: a client of ``connect`` or a peer
                        listening on ``listen``
+    explain_refusal    why a session could not be opened, found by probing each connect
+                       endpoint (zenoh itself says only "Unable to connect")
     router_config      a router listening on ``listen`` (``tacguide zenoh-router``: no zenohd
                        on PyPI, but the binding opens a session in mode router)
 
@@ -22,6 +25,8 @@ once open it reconnects by itself when its router comes back; a peer's ``open`` 
 from __future__ import annotations
 
 import json
+import socket
+import ssl
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -101,7 +106,95 @@ def settings_config(settings: ZenohSettings):
             cfg.insert_json5(key, json.dumps(value))
         except Exception as exc:
             raise ZenohConfigError(f"zenoh config {key}: {exc}") from None
+    _resolve_files(cfg, settings.config_file)
     return cfg
+
+
+TLS_FILES = ("root_ca_certificate", "listen_certificate", "listen_private_key",
+             "connect_certificate", "connect_private_key")
+
+
+def _security(cfg) -> tuple[dict, dict]:
+    """(transport.link.tls, transport.auth.usrpwd) of a zenoh.Config, as zenoh reads them."""
+    t = json.loads(str(cfg)).get("transport", {})
+    return t.get("link", {}).get("tls", {}) or {}, t.get("auth", {}).get("usrpwd", {}) or {}
+
+
+def _resolve_files(cfg, source: str | None) -> None:
+    """Files named by the TLS and user/password keys: a relative path is taken from the JSON5
+    file's folder (zenoh would take it from the working directory, / under systemd), and must
+    exist (zenoh finds out only at open, and then says "Unable to connect")."""
+    tls, usrpwd = _security(cfg)
+    named = {f"transport/link/tls/{k}": tls.get(k) for k in TLS_FILES}
+    named["transport/auth/usrpwd/dictionary_file"] = usrpwd.get("dictionary_file")
+    for key, path in named.items():
+        if not path:
+            continue
+        full = Path(source).parent / path if source else Path(path)
+        if not full.is_file():
+            raise ZenohConfigError(f"zenoh.config_file {source!r}: {key.replace('/', '.')} "
+                                   f"{path!r} is not a file")
+        cfg.insert_json5(key, json.dumps(str(full.resolve())))
+
+
+def _host_port(endpoint: str) -> tuple[str, int] | None:
+    try:
+        address = endpoint.split("/", 1)[1].split("?")[0].split("#")[0]
+        host, port = address.rsplit(":", 1)
+        return host.strip("[]"), int(port)
+    except (IndexError, ValueError):
+        return None
+
+
+def _tls_probe(host: str, port: int, tls: dict, timeout: float) -> str | None:
+    """None when a TLS handshake with ``tls``'s root CA (and client certificate, mTLS)
+    succeeds, else why not."""
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    ctx.check_hostname = tls.get("verify_name_on_connect") is not False
+    if tls.get("root_ca_certificate"):
+        ctx.load_verify_locations(tls["root_ca_certificate"])
+    else:
+        ctx.load_default_certs()
+    if tls.get("enable_mtls") and tls.get("connect_certificate"):
+        ctx.load_cert_chain(tls["connect_certificate"], tls.get("connect_private_key"))
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as raw:
+            with ctx.wrap_socket(raw, server_hostname=host):
+                return None
+    except ssl.SSLCertVerificationError as exc:
+        return (f"TLS: the router's certificate is not trusted ({exc.verify_message}; "
+                f"root_ca_certificate {tls.get('root_ca_certificate') or 'system CAs'!r})")
+    except (ssl.SSLError, OSError) as exc:
+        return f"TLS handshake failed ({getattr(exc, 'reason', None) or exc})"
+
+
+def explain_refusal(cfg, timeout: float = 1.0) -> str:
+    """Why ``cfg``'s connect endpoints gave no session, one clause per endpoint: nothing
+    listens, a TLS certificate the configured root CA does not trust, or a link that opened
+    but a session the other side refused (user/password). Blocks up to ``timeout`` s per
+    endpoint: call it off the event loop. Never names the password."""
+    conf = json.loads(str(cfg))
+    tls, usrpwd = _security(cfg)
+    out = []
+    for ep in conf.get("connect", {}).get("endpoints", []) or []:
+        proto, hp = ep.split("/", 1)[0], _host_port(ep)
+        if proto not in ("tcp", "tls") or hp is None:
+            out.append(f"{ep}: no session (zenoh says only 'Unable to connect')")
+            continue
+        try:
+            socket.create_connection(hp, timeout=timeout).close()
+        except OSError as exc:
+            out.append(f"{ep}: nothing answers ({exc.strerror or exc})")
+            continue
+        why = _tls_probe(*hp, tls, timeout) if proto == "tls" else None
+        if why is None and usrpwd.get("user"):
+            why = (f"reachable, but the session was refused: user {usrpwd['user']!r} not "
+                   "accepted (wrong password, or not in the router's dictionary)")
+        elif why is None:
+            why = ("reachable, but the session was refused (does it require user/password, "
+                   "transport.auth.usrpwd, or TLS?)")
+        out.append(f"{ep}: {why}")
+    return "; ".join(out) or "no connect endpoints"
 
 
 def session_config(connect: list[str] | None = None, listen: list[str] | None = None):

@@ -11,6 +11,11 @@ composed on the updater's thread (service/map_updater.py) and swapped in here, o
 one new object; publishing runs on a thread of its own that takes the newest snapshot, so the
 loop never waits for zenoh. The flight never waits for zenoh either: with no router, nothing
 arrives and nothing is sent, and the last map stays.
+
+Events noted in the daemon's log: ``zenoh_session`` (open or not), ``zenoh_links`` (peers and
+routers linked now: a router that goes away and comes back shows here), ``zenoh_refused`` (why
+no session or no link: explain_refusal's probe of the connect endpoints, found on the
+publisher's thread, which has nothing to publish while there is no session; never the password).
 """
 
 from __future__ import annotations
@@ -28,9 +33,11 @@ from protocol.map_payload import PayloadKind
 from service.daemon.config import DaemonConfig
 from service.map_updater import MapUpdater
 from service.zenoh_bridge import MapSubscription, ZenohBridge
-from service.zenoh_session import ZenohSettings, settings_config
+from service.zenoh_session import ZenohSettings, explain_refusal, settings_config
 
 PLAN_REPEAT_S = 2.0  # the plan goes out when it changes, and again this often for late joiners
+EXPLAIN_EVERY_S = 3.0  # a refused session is probed at most this often
+UNLINKED_S = 3.0  # a peer with connect endpoints and no link this long is explained too
 
 
 def subscriptions(cfg: DaemonConfig) -> list[MapSubscription]:
@@ -87,6 +94,12 @@ class DaemonZenoh:
         self.maps_applied = 0
         self._said_ready = False
         self._plan_again = -np.inf
+        self._zconfig = settings_config(settings)
+        self.refusal = ""  # why there is no session or link now ("" when there is)
+        self._said_refusal = ""
+        self._explained_at = -np.inf
+        self._unlinked_since: float | None = None
+        self._said_links: tuple[int, int] | None = None
 
     def start(self) -> None:
         self.updater.start()
@@ -99,6 +112,15 @@ class DaemonZenoh:
             self._said_ready = self.bridge.ready.is_set()
             core.note(now, "zenoh_session", open=self._said_ready,
                         subscriptions=[s.key for s in self.bridge.subscriptions])
+        if self.refusal != self._said_refusal:
+            self._said_refusal = self.refusal
+            if self.refusal:
+                core.note(now, "zenoh_refused", reason=self.refusal,
+                          attempts=self.bridge.stats.open_attempts)
+        links = (self.bridge.stats.peers, self.bridge.stats.routers)
+        if self._said_ready and links != self._said_links:
+            self._said_links = links
+            core.note(now, "zenoh_links", peers=links[0], routers=links[1])
         cm = self.updater.take()
         if cm is not None:
             omap = cm.map
@@ -157,6 +179,7 @@ class DaemonZenoh:
     def _publish_loop(self) -> None:
         b = self.bridge
         while not self._stop.is_set():
+            self._watch()
             try:
                 snap = self._outbox.get(timeout=0.2)
             except queue.Empty:
@@ -168,6 +191,24 @@ class DaemonZenoh:
                 b.publish_plan(*snap["plan"])
             if "corridor" in snap:
                 b.publish_corridor(*snap["corridor"])
+
+    def _watch(self) -> None:
+        """Explain a refused session (a client) or a session with no link (a peer whose connect
+        endpoints never answer); clear the explanation once linked."""
+        b, t = self.bridge, time.monotonic()
+        linked = b.ready.is_set() and b.stats.peers + b.stats.routers > 0
+        if linked or (b.ready.is_set() and not self.cfg.zenoh.connect):
+            self._unlinked_since, self.refusal = None, ""
+            return
+        if b.ready.is_set():
+            self._unlinked_since = self._unlinked_since or t
+            if t - self._unlinked_since < UNLINKED_S:
+                return
+        elif not b.stats.open_error:
+            return
+        if t - self._explained_at >= EXPLAIN_EVERY_S:
+            self._explained_at = t
+            self.refusal = explain_refusal(self._zconfig)
 
     def close(self) -> None:
         self._stop.set()

@@ -2,8 +2,8 @@
 route (a ROS 2 PointCloud2 serialised by rosbags, published on the daemon's map key); the daemon
 replans round it and reaches the goal with no contact, and its state key shows the new map; a
 goal published on the goal key redirects the flight, a malformed one gets a reply naming the
-problem. The two sessions are peers on 127.0.0.1 (no zenohd router ships on PyPI); every wait
-is bounded."""
+problem. The daemon and the test's publisher are zenoh clients of a router process
+(``tacguide zenoh-router`` on 127.0.0.1; no zenohd ships on PyPI); every wait is bounded."""
 
 from __future__ import annotations
 
@@ -13,77 +13,27 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import zenoh
-from rosbags.typesys import Stores, get_typestore
 
 from common.world import Box, box_clearance, load_world
-from service.zenoh_session import session_config
 from tests.service.test_daemon_process import Proc, events, free_port
+from tests.service.zenoh_fixtures import Bus, Router, box_surface, client_toml, ros_cloud
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
 WORLD = load_world("lwall_cage")
-TS = get_typestore(Stores.ROS2_HUMBLE)
-PC2 = "sensor_msgs/msg/PointCloud2"
 
 
-def ros_cloud(points: np.ndarray, frame_id: str = "tacguide_ned") -> bytes:
-    """A PointCloud2 (x, y, z float32) as rosbags serialises it, encapsulation header included."""
-    rec = points.astype("<f4")
-    PF, HEADER, TIME = (TS.types[k] for k in ("sensor_msgs/msg/PointField",
-                                              "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
-    msg = TS.types[PC2](
-        header=HEADER(stamp=TIME(sec=1, nanosec=0), frame_id=frame_id), height=1,
-        width=len(rec), fields=[PF(name=n, offset=4 * i, datatype=7, count=1)
-                                for i, n in enumerate("xyz")],
-        is_bigendian=False, point_step=12, row_step=12 * len(rec),
-        data=np.frombuffer(rec.tobytes(), np.uint8), is_dense=True)
-    return bytes(TS.serialize_cdr(msg, PC2))
-
-
-def box_surface(lo, hi, spacing=0.05) -> np.ndarray:
-    from guidance.obstacle_map import sample_box_surface
-
-    return sample_box_surface(np.asarray(lo, float), np.asarray(hi, float), spacing)
-
-
-class Bus:
-    """The test's zenoh session: a client of the daemon's listening peer."""
-
-    def __init__(self, port: int, vehicle: str):
-        self.s = zenoh.open(session_config(connect=[f"tcp/127.0.0.1:{port}"]))
-        self.v = vehicle
-        self.state: list[dict] = []
-        self.acks: list[dict] = []
-        self.plans: list[dict] = []
-        self._subs = [
-            self.s.declare_subscriber(f"tacguide/{vehicle}/plan", lambda smp: self.plans.append(
-                json.loads(smp.payload.to_bytes()))),
-            self.s.declare_subscriber(f"tacguide/{vehicle}/state", lambda smp: self.state.append(
-                json.loads(smp.payload.to_bytes()))),
-            self.s.declare_subscriber(f"tacguide/{vehicle}/goal/ack", lambda smp: self.acks.append(
-                json.loads(smp.payload.to_bytes())))]
-
-    def put(self, key: str, payload: bytes) -> None:
-        self.s.put(f"tacguide/{self.v}/{key}", payload)
-
-    def wait(self, cond, timeout: float, what: str):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            v = cond()
-            if v:
-                return v
-            time.sleep(0.02)
-        raise AssertionError(f"timed out waiting for {what}")
-
-    def close(self):
-        for s in self._subs:
-            s.undeclare()
-        self.s.close()
+def open_space(points: np.ndarray) -> np.ndarray:
+    """Horizontal room (m) round each point: to the nearest box and the cage's side walls. A
+    post put where it is above 0.9 m leaves a way round it (the vehicle's radius is 0.35 m)."""
+    lo, hi = WORLD.bounds.min[:2], WORLD.bounds.max[:2]
+    walls = np.minimum(points[:, :2] - lo, hi - points[:, :2]).min(axis=1)
+    return np.minimum(box_clearance(WORLD, points, 0.0), walls)
 
 
 def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
     port, zport = free_port(), free_port()
+    router = Router(zport)
     sitl = Proc(["sitl", "--world", "lwall_cage", "--mavlink", f"udpin:127.0.0.1:{port}"])
     daemon = bus = None
     first, second = WORLD.goal("hidden"), WORLD.goal("open")  # round the wall, then back out
@@ -91,31 +41,36 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
         sitl.wait_for(lambda s: "ready" in s, 120.0)
         daemon = Proc(["run", "--world", "lwall_cage", "--goal", ",".join(map(str, first)),
                        "--mavlink", f"udpout:127.0.0.1:{port}", "--log-dir", str(tmp_path),
-                       "--zenoh-listen", f"tcp/127.0.0.1:{zport}", "--vehicle", "t"],
+                       "--config", client_toml(tmp_path / "z.toml", zport, "t")],
                       stderr_to_stdout=False)
         daemon.wait_for(lambda s: (e := events(s)) is not None and
                         e.get("event") == "zenoh_session" and e["open"], 30.0)
-        bus = Bus(zport, "t")
-        # flying: the box goes on the global plan, 1.5 m of path ahead of the vehicle
-        st = bus.wait(lambda: next((s for s in reversed(bus.state) if s["state"] == "flying"
-                                    and s["pose_ned"] is not None), None), 90.0, "flying")
+        bus = Bus(router.endpoint, "t")
+        # flying: the box goes on the global plan, 3 m of path ahead of the vehicle (the map
+        # lands 0.3-1 s after the put on this loaded machine, at up to 2.5 m/s), where there is room
+        bus.wait(lambda: bus.latest(lambda s: s["state"] == "flying"), 90.0, "flying")
         plan = np.array(bus.wait(lambda: bus.plans[-1] if bus.plans else None, 5.0,
                                  "the plan")["p_ned"])
+        st = bus.latest()
         here = int(np.argmin(np.linalg.norm(plan - np.array(st["pose_ned"]), axis=1)))
         along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(plan, axis=0), axis=1))])
-        ahead = int(np.searchsorted(along, along[here] + 1.5))
+        ahead = int(np.searchsorted(along, along[here] + 3.0))
         assert ahead < len(plan) - 5, "the plan ends too soon for a box ahead"
-        centre = plan[ahead]
+        centre = plan[ahead + int(np.argmax(open_space(plan[ahead:-5]) > 0.9))]
         lo, hi = centre - [0.15, 0.15, 0.6], centre + [0.15, 0.15, 0.6]  # a post
         new_box = Box(name="dropped", min=lo, max=hi)
-        world_points = bus.state[-1]["map_points"]
+        before = bus.latest()
+        world_points = before["map_points"]
+        assert before["map_age_s"] is None  # no zenoh map yet: the world alone
         bus.put("map/replace", ros_cloud(box_surface(lo, hi)))
         t_put = time.monotonic()
-        after = bus.wait(lambda: next((s for s in reversed(bus.state)
-                                       if s["maps_applied"] >= 1), None), 10.0, "the new map")
+        after = bus.wait(lambda: bus.latest(lambda s: s["maps_applied"] >= 1), 10.0, "new map")
         assert after["map_age_s"] < time.monotonic() - t_put + 0.5  # the age dropped to now
+        assert np.linalg.norm(np.array(after["pose_ned"]) - centre) > 1.0  # it is still ahead
         daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "plan"
                         and e.get("trigger") == "map_changed_near_plan", 10.0)
+        bus.wait(lambda: bus.latest(lambda s: s["plans"] > before["plans"]), 5.0,
+                 "the replan on the state key")
         daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state" and
                         "mission done" in e.get("reason", ""), 40.0)
         # an empty cloud replaces the box (replace semantics: the world's walls stay)
@@ -146,6 +101,7 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
         for p in (daemon, sitl):
             if p is not None:
                 p.stop()
+        router.stop()
     from pymavlink import mavutil
 
     (tlog,) = tmp_path.glob("*.tlog")
