@@ -5,7 +5,9 @@ flies on, its state key's map age growing; then the router is SIGKILLed: the dae
 the goal on the last map (its point count unchanged) with no collision; the router restarted on
 the same port: the daemon's session reconnects by itself (a ``zenoh_links`` event with the
 router back) and takes a new map (the map age drops, maps applied +1). Judged from the daemon's
-log, the SITL's status line and the tlog against the world's boxes. Every wait is bounded."""
+log, the SITL's status line and the tlog against the world's boxes. The router command on its
+own: it routes between two clients, counts them, stops on SIGTERM; a port in use is one line
+and exit 2. Every wait is bounded."""
 
 from __future__ import annotations
 
@@ -19,7 +21,7 @@ from common.world import box_clearance, load_world
 from tests.service.test_daemon_process import Proc, events, free_port
 from tests.service.zenoh_fixtures import Bus, Router, box_surface, client_toml, ros_cloud
 
-pytestmark = [pytest.mark.network, pytest.mark.slow]
+pytestmark = pytest.mark.network
 
 WORLD = load_world("lwall_cage")
 HIDDEN = WORLD.goal("hidden")
@@ -34,6 +36,40 @@ def _event(name: str, **match):
     return pred
 
 
+def test_the_router_command_routes_counts_its_clients_and_stops_on_sigterm():
+    import zenoh
+
+    from service.zenoh_session import session_config
+
+    port = free_port()
+    router = Router(port)
+    got = []
+    try:
+        with zenoh.open(session_config(connect=[router.endpoint])) as a, \
+                zenoh.open(session_config(connect=[router.endpoint])) as b:
+            sub = b.declare_subscriber("t/x", lambda smp: got.append(smp.payload.to_bytes()))
+            router.proc.wait_for(lambda s: "clients=2" in s, 5.0)
+            pub = a.declare_publisher("t/x")
+            end = time.monotonic() + 5.0
+            while not pub.matching_status.matching and time.monotonic() < end:
+                time.sleep(0.02)
+            pub.put(b"through the router")
+            end = time.monotonic() + 5.0
+            while not got and time.monotonic() < end:
+                time.sleep(0.02)
+            sub.undeclare()
+        assert got == [b"through the router"]  # clients reach each other only via a router
+        second = Proc(["zenoh-router", "--listen", router.endpoint])
+        line = second.wait_for(lambda s: "error" in s, 20.0)
+        assert second.p.wait(timeout=5) == 2 and "cannot listen" in line and str(port) in line
+        t0 = time.monotonic()
+        assert router.stop() == 0 and time.monotonic() - t0 < 2.0
+        router.proc.wait_for(lambda s: "zenoh-router: stopped" in s, 2.0)
+    finally:
+        router.stop()
+
+
+@pytest.mark.slow
 def test_publisher_and_router_die_mid_flight_and_the_router_comes_back(tmp_path):
     port, zport = free_port(), free_port()
     np.save(tmp_path / "post.npy", box_surface(*POST))

@@ -33,6 +33,8 @@ from service.zenoh_session import (
 from tests.service.test_daemon_process import free_port
 from tests.service.zenoh_fixtures import certificates, json5
 
+pytestmark = pytest.mark.network
+
 USER, PASSWORD = "uav1", "correct horse battery"
 
 
@@ -142,3 +144,50 @@ def test_files_named_by_the_json5_are_checked_and_found_from_its_folder(tmp_path
                                                r"'missing.pem' is not a file"):
         settings_config(ZenohSettings(mode="client", connect=("tls/127.0.0.1:1",), listen=(),
                                       config_file=bad))
+
+
+@pytest.mark.slow
+def test_a_daemon_with_a_wrong_password_says_why_and_flies_all_the_same(tmp_path):
+    """The router as a process (``tacguide zenoh-router --config``), TLS and user/password;
+    the daemon trusts its CA but gives a wrong password: ``zenoh_refused`` names the user and
+    the cause (never the password), and the mission is flown to the goal on the world alone."""
+    from tests.service.test_daemon_process import HIDDEN, Proc, events
+    from tests.service.zenoh_fixtures import Router
+
+    certs = certificates(tmp_path / "c")
+    (tmp_path / "c" / "users.txt").write_text(f"{USER}:{PASSWORD}\n")
+    router_file = json5(tmp_path / "c" / "router.json5", {"transport": {
+        "link": {"tls": {"listen_certificate": "server.pem", "listen_private_key": "server.key"}},
+        "auth": {"usrpwd": {"dictionary_file": "users.txt"}}}})
+    wrong = "not-" + PASSWORD.replace(" ", "-")
+    daemon_file = json5(tmp_path / "daemon.json5", {"transport": {
+        "link": {"tls": {"root_ca_certificate": str(certs.ca)}},
+        "auth": {"usrpwd": {"user": USER, "password": wrong}}}})
+    zport, port = free_port(), free_port()
+    toml = tmp_path / "d.toml"
+    toml.write_text(f'[zenoh]\nenabled = true\nmode = "client"\nvehicle = "sec"\n'
+                    f'connect = ["tls/127.0.0.1:{zport}"]\nconfig_file = "{daemon_file}"\n')
+    router = Router(zport, router_file, endpoint=f"tls/127.0.0.1:{zport}")
+    sitl = Proc(["sitl", "--world", "lwall_cage", "--mavlink", f"udpin:127.0.0.1:{port}"])
+    daemon = None
+    try:
+        sitl.wait_for(lambda s: "ready" in s, 120.0)
+        daemon = Proc(["run", "--world", "lwall_cage", "--goal", ",".join(map(str, HIDDEN)),
+                       "--mavlink", f"udpout:127.0.0.1:{port}", "--config", str(toml)])
+        refused = events(daemon.wait_for(lambda s: (e := events(s)) is not None and
+                                         e.get("event") == "zenoh_refused", 30.0))
+        assert f"user '{USER}' not accepted" in refused["reason"], refused
+        daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state"
+                        and "mission done" in e.get("reason", ""), 90.0)
+        line = sitl.wait_for(lambda s: "collisions=" in s, 5.0)
+        assert "collisions=0" in line
+    finally:
+        for p in (daemon, sitl):
+            if p is not None:
+                p.stop()
+        router.stop()
+    daemon.drain()
+    log = "\n".join(daemon.all)
+    assert wrong not in log and PASSWORD not in log
+    assert not any(e and e.get("event") == "zenoh_session" and e.get("open")
+                   for e in map(events, daemon.all))
