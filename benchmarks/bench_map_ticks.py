@@ -13,7 +13,8 @@ swap. Phases in one run, side by side: no maps | 10k at 10 Hz | no maps | 100k a
     map -> tick    publish-map's send time (the PointCloud2 header stamp, time.time()) to the end
                    of the first tick flown on the map that includes it (median, p99); a message
                    a newer one superseded while a build ran is counted, not timed
-    build          the updater's compose() per map in flight (ComposedMap.build_s)
+    build          the updater's compose() per map in flight (ComposedMap.build_s; the apply
+                   before it, frame and per-voxel dedup, is not in it)
     tick           the DaemonCore tick compute (core.figures["compute"]) per phase, over the
                    ticks flown in state ``flying`` (a stale-pose tick brakes and computes nothing),
                    and every tick's start lateness (core.figures["late"]): a starved loop
@@ -262,20 +263,20 @@ def plot(result: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(16, 4.8),
+                                  gridspec_kw={"width_ratios": [1.2, 1.2, 0.8]})
     names = [p for p in dict.fromkeys(result["phases"])]
     data = [result["raw_tick_ms"][p] for p in names]
     a.boxplot(data, whis=(1, 99), showfliers=False)
-    a.set_xticks(range(1, len(names) + 1),
-                 [f"{'no maps' if p == 'none' else p + ' pts at 10 Hz'}\n(n={len(d)})"
-                  for p, d in zip(names, data, strict=True)])
-    for i, p in enumerate(names, 1):
+    labels = []
+    for p in names:
         t = result["tick"][p]
-        if t["n"]:
-            a.annotate(f"med {t['median_ms']:.1f}\np99 {t['p99_ms']:.1f}", (i, t["p99_ms"]),
-                       textcoords="offset points", xytext=(12, 0), fontsize=8)
-    a.set_ylabel("DaemonCore tick compute while flying, ms (whiskers 1-99 %)")
-    a.set_title("The tick while maps arrive, and without")
+        head = "no maps" if p == "none" else f"{p} points, 10 Hz"
+        labels.append(f"{head}\nmedian {t.get('median_ms', 0):.0f}, p99 "
+                      f"{t.get('p99_ms', 0):.0f} ms\n({t['n']} ticks)")
+    a.set_xticks(range(1, len(names) + 1), labels, fontsize=8)
+    a.set_ylabel("tick compute while flying, ms")
+    a.set_title("DaemonCore tick (whiskers 1-99 %)")
     for name, colour in (("10k", "tab:blue"), ("100k", "tab:red")):
         xs = np.sort(np.asarray(result["maps"][name]["raw_map_to_tick_s"]) * 1e3)
         if len(xs):
@@ -287,6 +288,22 @@ def plot(result: dict, path: Path) -> None:
     b.set_title("Map latency into the daemon (through a router)")
     b.legend(loc="lower right")
     b.grid(alpha=0.3)
+    st = result["stages_100k"]
+    parts = [("decode", st["decode_pointcloud2"]["median_ms"]),
+             ("apply", st["apply"]["median_ms"]), ("compose", st["compose"]["median_ms"])]
+    parts += [(f"compose\n{n}, flying", result["maps"][n]["build"].get("median_ms", 0))
+              for n in ("10k", "100k")]
+    c.bar(range(len(parts)), [v for _, v in parts],
+          color=["0.6", "0.6", "0.6", "tab:blue", "tab:red"])
+    c.set_xticks(range(len(parts)), [k for k, _ in parts], fontsize=8)
+    for i, (_, v) in enumerate(parts):
+        c.annotate(f"{v:.0f}", (i, v), ha="center", va="bottom", fontsize=8)
+    c.set_ylabel("ms (median)")
+    c.set_title("Per map: 100k out of flight (grey), in flight", fontsize=10)
+    load = result.get("load_average_1min")
+    if load:
+        fig.suptitle(f"Maps at 10 Hz into the flying daemon; machine load {load[0]:.0f}-"
+                     f"{load[1]:.0f} on 2 cores", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

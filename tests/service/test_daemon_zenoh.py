@@ -16,7 +16,15 @@ import pytest
 
 from common.world import Box, box_clearance, load_world
 from tests.service.test_daemon_process import Proc, events, free_port
-from tests.service.zenoh_fixtures import Bus, Router, box_surface, client_toml, ros_cloud
+from tests.service.zenoh_fixtures import (
+    Bus,
+    Router,
+    box_surface,
+    client_toml,
+    ros_cloud,
+    shut,
+    tlog_positions,
+)
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -93,23 +101,8 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
         line = sitl.wait_for(lambda s: "collisions=" in s, 5.0)
         assert "collisions=0" in line
     finally:
-        if daemon is not None:  # shown by pytest when the test fails
-            daemon.drain()
-            print("\n".join(x for x in daemon.all if "figures" not in x and "stall" not in x))
-        if bus is not None:
-            bus.close()
-        for p in (daemon, sitl):
-            if p is not None:
-                p.stop()
-        router.stop()
-    from pymavlink import mavutil
-
-    (tlog,) = tmp_path.glob("*.tlog")
-    log = mavutil.mavlink_connection(str(tlog))
-    pos = []
-    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
-        pos.append([m.x, m.y, m.z])
-    pos = np.array(pos)
+        shut(daemon, bus, sitl, router)
+    pos = tlog_positions(tmp_path)
     with_box = replace(WORLD, obstacles=(*WORLD.obstacles, new_box))
     gap = box_clearance(with_box, pos, 0.35).min()  # the body clear of every box, the new too
     assert gap > 0.0, f"the body came {-gap:.2f} m into a box"

@@ -15,11 +15,18 @@ import time
 
 import numpy as np
 import pytest
-from pymavlink import mavutil
 
 from common.world import box_clearance, load_world
 from tests.service.test_daemon_process import Proc, events, free_port
-from tests.service.zenoh_fixtures import Bus, Router, box_surface, client_toml, ros_cloud
+from tests.service.zenoh_fixtures import (
+    Bus,
+    Router,
+    box_surface,
+    client_toml,
+    ros_cloud,
+    shut,
+    tlog_positions,
+)
 
 pytestmark = pytest.mark.network
 
@@ -116,22 +123,9 @@ def test_publisher_and_router_die_mid_flight_and_the_router_comes_back(tmp_path)
         line = sitl.wait_for(lambda s: "collisions=" in s, 5.0)
         assert "collisions=0" in line
     finally:
-        if daemon is not None:  # shown by pytest when the test fails
-            daemon.drain()
-            print("\n".join(x for x in daemon.all if "figures" not in x and "stall" not in x))
-        if bus is not None:
-            bus.close()
-        for p in (publisher, daemon, sitl):
-            if p is not None:
-                p.stop()
-        router.stop()
+        shut(daemon, bus, publisher, sitl, router)
     seen = [e for e in map(events, daemon.all) if e and e.get("event") == "state"]
     assert not [e for e in seen if e["to"] in ("failsafe", "landing")], seen
-    (tlog,) = tmp_path.glob("*.tlog")
-    log = mavutil.mavlink_connection(str(tlog))
-    pos = []
-    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
-        pos.append([m.x, m.y, m.z])
-    pos = np.array(pos)
+    pos = tlog_positions(tmp_path)
     assert np.linalg.norm(pos[-1] - HIDDEN) < 0.25
     assert box_clearance(WORLD, pos, 0.35).min() > 0.0

@@ -10,6 +10,8 @@
     Bus(endpoint, vehicle)          the test's zenoh client: state, plan, acks recorded
     client_toml(path, port, vehicle) a daemon configuration: a zenoh client of the router
     ros_cloud, box_surface          a PointCloud2 as rosbags serialises it; a box's surface
+    tlog_positions(folder)          LOCAL_POSITION_NED (K, 3) of the daemon's tlog there
+    shut(daemon, bus, *procs)       print the daemon's log (pytest shows it on failure), close
 """
 
 from __future__ import annotations
@@ -162,3 +164,28 @@ class Bus:
         for s in self._subs:
             s.undeclare()
         self.s.close()
+
+
+def tlog_positions(folder: Path) -> np.ndarray:
+    """The vehicle's LOCAL_POSITION_NED stream (K, 3) from the one tlog in ``folder``."""
+    from pymavlink import mavutil
+
+    (tlog,) = Path(folder).glob("*.tlog")
+    log = mavutil.mavlink_connection(str(tlog))
+    pos = []
+    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        pos.append([m.x, m.y, m.z])
+    return np.array(pos).reshape(-1, 3)
+
+
+def shut(daemon, bus, *procs) -> None:
+    """End of a flight test: the daemon's log printed (shown when the test fails), the bus
+    closed, every process (Proc or Router) stopped."""
+    if daemon is not None:
+        daemon.drain()
+        print("\n".join(x for x in daemon.all if "figures" not in x and "stall" not in x))
+    if bus is not None:
+        bus.close()
+    for p in (daemon, *procs):
+        if p is not None:
+            p.stop()
