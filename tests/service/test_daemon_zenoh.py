@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -103,6 +102,5 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
     finally:
         shut(daemon, bus, sitl, router)
     pos = tlog_positions(tmp_path)
-    with_box = replace(WORLD, obstacles=(*WORLD.obstacles, new_box))
-    gap = box_clearance(with_box, pos, 0.35).min()  # the body clear of every box, the new too
-    assert gap > 0.0, f"the body came {-gap:.2f} m into a box"
+    gaps = {b.name: float(b.distance(pos).min()) - 0.35 for b in (*WORLD.obstacles, new_box)}
+    assert min(gaps.values()) > 0.0, f"the body came into a box: clearances {gaps}"
