@@ -73,7 +73,10 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
         t_put = time.monotonic()
         after = bus.wait(lambda: bus.latest(lambda s: s["maps_applied"] >= 1), 10.0, "new map")
         assert after["map_age_s"] < time.monotonic() - t_put + 0.5  # the age dropped to now
-        assert np.linalg.norm(np.array(after["pose_ned"]) - centre) > 1.0  # it is still ahead
+        assert np.linalg.norm(np.array(after["pose_ned"]) - centre) > 1.0, (  # still ahead
+            f"staged too late: pose {st['pose_ned']} at t={st['t']}, plan of t="
+            f"{bus.plans[-1]['stamp']}, box at {centre.tolist()}; map in at t={after['t']} "
+            f"with the vehicle at {after['pose_ned']}")
         daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "plan"
                         and e.get("trigger") == "map_changed_near_plan", 10.0)
         bus.wait(lambda: bus.latest(lambda s: s["plans"] > before["plans"]), 5.0,
