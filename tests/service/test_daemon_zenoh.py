@@ -19,7 +19,7 @@ from tests.service.zenoh_fixtures import (
     Bus,
     Router,
     box_surface,
-    client_toml,
+    daemon_client,
     ros_cloud,
     shut,
     tlog_positions,
@@ -46,10 +46,7 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
     first, second = WORLD.goal("hidden"), WORLD.goal("open")  # round the wall, then back out
     try:
         sitl.wait_for(lambda s: "ready" in s, 120.0)
-        daemon = Proc(["run", "--world", "lwall_cage", "--goal", ",".join(map(str, first)),
-                       "--mavlink", f"udpout:127.0.0.1:{port}", "--log-dir", str(tmp_path),
-                       "--config", client_toml(tmp_path / "z.toml", zport, "t")],
-                      stderr_to_stdout=False)
+        daemon = daemon_client(tmp_path, port, zport, "t", first)
         daemon.wait_for(lambda s: (e := events(s)) is not None and
                         e.get("event") == "zenoh_session" and e["open"], 30.0)
         bus = Bus(router.endpoint, "t")

@@ -22,7 +22,7 @@ from tests.service.zenoh_fixtures import (
     Bus,
     Router,
     box_surface,
-    client_toml,
+    daemon_client,
     ros_cloud,
     shut,
     tlog_positions,
@@ -85,10 +85,7 @@ def test_publisher_and_router_die_mid_flight_and_the_router_comes_back(tmp_path)
     daemon = publisher = bus = None
     try:
         sitl.wait_for(lambda s: "ready" in s, 120.0)
-        daemon = Proc(["run", "--world", "lwall_cage", "--goal", ",".join(map(str, HIDDEN)),
-                       "--mavlink", f"udpout:127.0.0.1:{port}", "--log-dir", str(tmp_path),
-                       "--config", client_toml(tmp_path / "z.toml", zport, "r")],
-                      stderr_to_stdout=False)
+        daemon = daemon_client(tmp_path, port, zport, "r", HIDDEN)
         daemon.wait_for(_event("zenoh_session", open=True), 30.0)
         bus = Bus(router.endpoint, "r")
         publisher = Proc(["publish-map", "--file", str(tmp_path / "post.npy"), "--connect",

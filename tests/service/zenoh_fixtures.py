@@ -9,6 +9,8 @@
                                     .kill() (SIGKILL), .stop() (SIGTERM, its exit code)
     Bus(endpoint, vehicle)          the test's zenoh client: state, plan, acks recorded
     client_toml(path, port, vehicle) a daemon configuration: a zenoh client of the router
+    daemon_client(tmp, mav, zport, vehicle, goal)  ``tacguide run`` so configured, flying the
+                                    SITL at udpin ``mav`` to ``goal``, its tlog in ``tmp``
     ros_cloud, box_surface          a PointCloud2 as rosbags serialises it; a box's surface
     tlog_positions(folder)          LOCAL_POSITION_NED (K, 3) of the daemon's tlog there
     shut(daemon, bus, *procs)       print the daemon's log (pytest shows it on failure), close
@@ -122,6 +124,13 @@ def client_toml(path: Path, port: int, vehicle: str, extra: str = "") -> str:
     path.write_text(f'[zenoh]\nenabled = true\nmode = "client"\nvehicle = "{vehicle}"\n'
                     f'connect = ["tcp/127.0.0.1:{port}"]\n{extra}')
     return str(path)
+
+
+def daemon_client(tmp: Path, mav_port: int, zport: int, vehicle: str, goal) -> Proc:
+    return Proc(["run", "--world", "lwall_cage", "--goal", ",".join(map(str, goal)),
+                 "--mavlink", f"udpout:127.0.0.1:{mav_port}", "--log-dir", str(tmp),
+                 "--config", client_toml(Path(tmp) / "z.toml", zport, vehicle)],
+                stderr_to_stdout=False)
 
 
 class Bus:
