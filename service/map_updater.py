@@ -13,7 +13,11 @@ ADD layer its newest ``pending_add`` clouds (older scans are dropped and counted
 bounded however fast maps arrive, and a burst pays for one build. Refused payloads (a
 ``MapMessage`` with an ``error``) and clouds MapLayers refuses are counted per layer with their
 reason; the last good map stays. ``on_ready(ComposedMap)`` (optional) is called on the worker
-thread after each build: hand over only (``loop.call_soon_threadsafe``).
+thread after each build: hand over only (``loop.call_soon_threadsafe``). ``min_interval`` s
+between the starts of two builds (messages arriving meanwhile coalesce as above): a mapping
+node at 10 Hz then costs at most one build per interval, so the updater cannot take the
+interpreter from the tick back to back (a build holds it for most of 0.2-0.3 s at 100k points,
+benchmarks/results/map_ticks.json).
 """
 
 from __future__ import annotations
@@ -46,9 +50,14 @@ class ComposedMap:
 class MapUpdater:
     """See the module docstring; ``take`` and ``stats`` from any thread."""
 
-    def __init__(self, layers: MapLayers, *, pending_add: int = 8,
+    def __init__(self, layers: MapLayers, *, pending_add: int = 8, min_interval: float = 0.0,
                  on_ready: Callable[[ComposedMap], None] | None = None) -> None:  # fmt: skip
+        if not min_interval >= 0.0:
+            raise ValueError(f"min_interval: expected >= 0 s, got {min_interval!r}")
         self.layers = layers
+        self.min_interval = float(min_interval)
+        self._last_build = -float("inf")
+        self.builds = 0
         self._modes = {n: layers.mode(n) for n in layers.names}
         self._pending: dict[str, deque] = {
             n: deque(maxlen=1 if m is LayerMode.REPLACE else pending_add)
@@ -126,6 +135,9 @@ class MapUpdater:
             with self._cond:
                 while not self._stop and not self._errors and not any(self._pending.values()):
                     self._cond.wait()
+                while not self._stop and (wait := self._last_build + self.min_interval -
+                                          time.monotonic()) > 0:
+                    self._cond.wait(wait)  # newer messages coalesce meanwhile
                 if self._stop:
                     return
                 clouds, errors = self._drain()
@@ -145,6 +157,7 @@ class MapUpdater:
                     self.handled += len(clouds) + len(errors)
                 continue
             t0 = time.perf_counter()
+            self._last_build, self.builds = time.monotonic(), self.builds + 1
             new = self.layers.compose()
             build_s = time.perf_counter() - t0
             composed = ComposedMap(new, self.layers.version, changed_box(self._previous, new),

@@ -194,6 +194,10 @@ class ZenohSection:
     config_file: str = _key(default="", doc="a zenoh JSON5 file passed through (TLS, "
                                             "user/password, shared memory); our keys go over it")
     publish_hz: float = _key(default=10.0, lo=0.5, hi=50.0, doc="state and pose publishing rate")
+    map_min_interval_s: float = _key(default=0.5, lo=0.0, hi=10.0,
+                                     doc="at most one map rebuild per this many seconds (maps "
+                                         "arriving meanwhile coalesce), so the tick keeps its "
+                                         "share of the interpreter")
     maps: tuple[MapSource, ...] = _key(default=(MapSource(mode="replace"), MapSource(mode="add")),
                                        doc="map subscriptions")
     frames: tuple[FrameTransformSection, ...] = _key(default=(), doc="transforms of cloud "

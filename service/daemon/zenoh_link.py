@@ -79,7 +79,7 @@ class DaemonZenoh:
         settings = zenoh_settings(cfg)
         subs = subscriptions(cfg)
         self.layers = MapLayers(base_map, [s.layer for s in subs], frames(cfg))
-        self.updater = MapUpdater(self.layers)
+        self.updater = MapUpdater(self.layers, min_interval=z.map_min_interval_s)
         self.goals: queue.SimpleQueue = queue.SimpleQueue()
         self.bridge = ZenohBridge(settings, z.vehicle, subs, on_map=self.updater.submit,
                                   on_goal=self.goals.put, goal_bounds=bounds)
