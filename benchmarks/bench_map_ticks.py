@@ -8,7 +8,8 @@ DaemonZenoh plugin, its map updater thread, a zenoh client session), flying ``ta
 (a process) on 127.0.0.1; ``tacguide publish-map --rate 10`` (a process) sends the world's own
 surfaces, resampled to 10k or 100k points, as PointCloud2 replacing the map: the obstacles do not
 move, every message still pays decode, compose (points, KD-tree, voxels, distance field) and the
-swap. Phases in one run, side by side: no maps | 10k at 10 Hz | no maps | 100k at 10 Hz | no maps.
+swap. Phases in one run, side by side: no maps | 10k at 10 Hz | no maps | 100k at 10 Hz | no maps
+| 100k at 10 Hz with the updater's pacing off (``[zenoh] map_min_interval_s`` 0) | no maps.
 
     map -> tick    publish-map's send time (the PointCloud2 header stamp, time.time()) to the end
                    of the first tick flown on the map that includes it (median, p99); a message
@@ -168,7 +169,8 @@ def run(phase_s: float, quick: bool, progress=print) -> dict:
         np.save(clouds[n], surface_cloud(world, n, rng))
     port, zport = _port(), _port()
     endpoint = f"tcp/127.0.0.1:{zport}"
-    phases = ["none", "10k", "none", "100k", "none"]
+    # "-unpaced": the same maps with the updater's pacing off (min_interval 0), side by side
+    phases = ["none", "10k", "none", "100k", "none", "100k-unpaced", "none"]
     legs = int(len(phases) * phase_s / 4.0) + 6  # a leg is ~4 s: flying all the way through
     cfg = DaemonConfig()
     wps = tuple(Waypoint(goal=WAYPOINTS[k % 2], hold_s=0.3) for k in range(1, legs + 1))
@@ -191,8 +193,11 @@ def run(phase_s: float, quick: bool, progress=print) -> dict:
                 time.sleep(0.1)
             for name in phases:
                 pub = None
+                rec.zen.updater.min_interval = 0.0 if name.endswith("-unpaced") else \
+                    cfg.zenoh.map_min_interval_s
                 if name != "none":
-                    pub = _spawn(["publish-map", "--file", str(clouds[int(name[:-1]) * 1000]),
+                    size = int(name.split("-")[0][:-1]) * 1000
+                    pub = _spawn(["publish-map", "--file", str(clouds[size]),
                                   "--connect", endpoint, "--vehicle", "bench", "--rate", "10",
                                   "--count", "0"])
                     publishers.append(pub)
@@ -237,7 +242,7 @@ def summarise(rec: Recorder, phases, world, rng, repeats: int) -> dict:
     ticks = {p: [c for ph, st, c, _ in rec.ticks if ph == p and st == "flying"] for p in names}
     late = {p: [x for ph, _, _, x in rec.ticks if ph == p] for p in names}
     by_size = {}
-    for name in ("10k", "100k"):
+    for name in ("10k", "100k", "100k-unpaced"):
         lat = [x for ph, x in rec.latency if ph == name]
         sent = rec.messages(name)
         by_size[name] = {"map_to_tick": _stats(lat), "messages": sent, "timed": len(lat),
@@ -271,13 +276,14 @@ def plot(result: dict, path: Path) -> None:
     labels = []
     for p in names:
         t = result["tick"][p]
-        head = "no maps" if p == "none" else f"{p} points, 10 Hz"
+        head = "no maps" if p == "none" else f"{p.replace('-', ' points, 10 Hz, ')}" \
+            if p.endswith("-unpaced") else f"{p} points, 10 Hz"
         labels.append(f"{head}\nmedian {t.get('median_ms', 0):.0f}, p99 "
                       f"{t.get('p99_ms', 0):.0f} ms\n({t['n']} ticks)")
     a.set_xticks(range(1, len(names) + 1), labels, fontsize=8)
     a.set_ylabel("tick compute while flying, ms")
     a.set_title("DaemonCore tick (whiskers 1-99 %)")
-    for name, colour in (("10k", "tab:blue"), ("100k", "tab:red")):
+    for name, colour in (("10k", "tab:blue"), ("100k", "tab:red"), ("100k-unpaced", "0.4")):
         xs = np.sort(np.asarray(result["maps"][name]["raw_map_to_tick_s"]) * 1e3)
         if len(xs):
             m = result["maps"][name]["map_to_tick"]
