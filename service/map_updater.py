@@ -14,6 +14,11 @@ bounded however fast maps arrive, and a burst pays for one build. Refused payloa
 ``MapMessage`` with an ``error``) and clouds MapLayers refuses are counted per layer with their
 reason; the last good map stays. ``on_ready(ComposedMap)`` (optional) is called on the worker
 thread after each build: hand over only (``loop.call_soon_threadsafe``).
+
+A REPLACE cloud equal to the last one its layer took (same frame, same points) changes nothing
+and is not built (counted in ``unchanged``): a mapper republishing its map once a second cost a
+100-350 ms build each time (the distance transform holds the GIL), and the tick waited for it
+(docs/decisions.md, demo tick misses). A build also makes the map's KD-tree here, off the tick.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+
+import numpy as np
 
 from guidance.map_layers import LayerMode, LayerStats, MapLayers, MapRefused, changed_box
 from guidance.obstacle_map import ObstacleMap, VoxelBox
@@ -62,6 +69,8 @@ class MapUpdater:
         self._previous: ObstacleMap = layers.compose()
         self.coalesced = 0  # messages dropped unapplied because newer ones replaced them
         self.unknown_layer = 0
+        self.unchanged = 0  # REPLACE clouds equal to their layer's last: not built
+        self._last_replace: dict[str, tuple[str, np.ndarray]] = {}
         self.handled = 0  # messages applied, refused or coalesced: all of them, once idle
         self._stats = layers.stats()
         self._on_ready = on_ready
@@ -121,6 +130,12 @@ class MapUpdater:
         self._errors.clear()
         return sorted(clouds, key=lambda m: m.received_at), errors
 
+    def _same_as_last(self, m: MapMessage) -> bool:
+        """A REPLACE cloud equal to the last one its layer took."""
+        last = self._last_replace.get(m.layer)
+        return last is not None and last[0] == m.cloud.frame_id and \
+            np.array_equal(last[1], m.cloud.points)
+
     def _run(self) -> None:
         while True:
             with self._cond:
@@ -134,9 +149,14 @@ class MapUpdater:
                 self.layers.refuse(m.layer, m.error, now)
             applied = []
             for m in clouds:
+                if self._same_as_last(m):
+                    self.unchanged += 1
+                    continue
                 try:
                     self.layers.apply(m.layer, m.cloud.points, m.cloud.frame_id, now)
                     applied.append(m)
+                    if self._modes[m.layer] is LayerMode.REPLACE:
+                        self._last_replace[m.layer] = (m.cloud.frame_id, m.cloud.points)
                 except MapRefused:
                     pass  # counted by MapLayers with its reason
             if not applied:
@@ -146,6 +166,7 @@ class MapUpdater:
                 continue
             t0 = time.perf_counter()
             new = self.layers.compose()
+            new.tree  # noqa: B018  (built here, not on the first tick that asks for it)
             build_s = time.perf_counter() - t0
             composed = ComposedMap(new, self.layers.version, changed_box(self._previous, new),
                                    time.monotonic(), build_s, max(m.received_at for m in applied),

@@ -109,7 +109,8 @@ class DaemonCore:
         self._stop_at: float | None = None
         self.finished = False
         self.events: list[dict] = []
-        self.figures = {k: Figures() for k in ("compute", "late", "stream_gap", "pose_age")}
+        self.figures = {k: Figures() for k in ("compute", "late", "stream_gap", "pose_age",
+                                                "corridor")}
         self._last_stream: float | None = None
         self.counts = {"ticks": 0, "setpoints": 0, "brakes": 0, "mpc_restarts": 0, "plans": 0,
                        "maps": 0}
@@ -204,8 +205,12 @@ class DaemonCore:
     def finish_plan(self, job, result) -> None:
         self.stack.finish_plan(job, result)
         self.counts["plans"] += 1
+        ms = [t for t in (result.heuristic_time, result.plan_time) if t is not None]
+        tr = result.trajectory
         self._event(job.made_at, "plan", status=result.status.value, trigger=job.trigger.value,
-                    ms=round(result.time * 1e3, 1) if getattr(result, "time", None) else None)
+                    ms=round(sum(ms) * 1e3, 1) if ms else None, expansions=result.expansions,
+                    segments=len(tr.segments) if tr is not None else 0,
+                    duration_s=round(tr.duration, 3) if tr is not None else None)
 
     # ------------------------------------------------------------------ timers
     def next_timer(self) -> float:
@@ -238,6 +243,7 @@ class DaemonCore:
                         compute=self.figures["compute"].summary(10),
                         late=self.figures["late"].summary(10),
                         pose_age=self.figures["pose_age"].summary(10),
+                        corridor=self.figures["corridor"].summary(10),
                         stream_gap=self.figures["stream_gap"].summary(50),
                         dropped={r.value: n for r, n in self.link.codec.stats.dropped.items()
                                  if n}, foreign=self.link.foreign,
@@ -378,6 +384,7 @@ class DaemonCore:
         x = state_from_pose(pose.pos_ned, pose.q_wxyz, pose.vel_ned, pose.omega_frd)
         out = self.stack.tick(x, now, measured_at=pose.time if self.predict else None)
         self.output = out
+        self.figures["corridor"].add(out.timing.region)  # the region's share of the tick
         if out.status is StackStatus.HOLDING and out.hold_reason is HoldReason.MPC_UNUSABLE or \
                 not np.all(np.isfinite(out.x_pred)):  # fmt: skip
             self.stack.restart_solver()

@@ -35,7 +35,9 @@ from service.demo.scenes import Scene
 
 REPO = Path(__file__).resolve().parents[2]
 VEHICLE = "demo"
-DEBUG_CONFIG = '[log]\nlevel = "debug"  # the per-second tick figures the metrics read\n'
+DEBUG_CONFIG = ('[log]\nlevel = "debug"  # the per-second tick figures the metrics read\n'
+                '[live]\nrecord = false  # the MCAP went with the tlog folder; its worker cost '
+                'ticks\n')
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,11 @@ Definitions (the numbers metrics.json carries):
                    the per-second medians, largest per-second p99, largest maximum (ms), misses
                    counted in the window (difference of the daemon's cumulative counter), and
                    the pose-stale brakes and plans logged in the window
+    planner        the daemon's ``plan`` events in the window: each plan's ms (goal field and
+                   search, on the planner's thread), expansions, segments and duration (s)
+    corridor       the region's share of each tick, from the ``figures`` events' ``corridor``
+                   summaries in the window: median of medians, largest p99, largest max (ms);
+                   None for a log from before the daemon reported it
 
 Why the side walls only: as guidance/scenarios/box.py, the floor and ceiling of the room are
 not cover (a point 1 m up would otherwise be "in cover" of the floor everywhere).
@@ -139,14 +144,42 @@ def _read(path: str | Path) -> str:
         raise MetricsError(f"{path}: cannot read ({exc.strerror})") from None
 
 
-def tick_figures(events: list[dict]) -> dict:
-    """The daemon's tick figures between the first ``flying`` state and the first arrival."""
+def _flight_window(events: list[dict]) -> tuple[float, float]:
+    """The daemon's clock from the first ``flying`` state to the first arrival (inf: none)."""
     t0 = next((e["t"] for e in events if e.get("event") == "state" and e.get("to") == "flying"),
               None)
     if t0 is None:
         raise MetricsError("the daemon's log has no change to the flying state")
     t1 = next((e["t"] for e in events if e.get("event") == "arrived"), None)
-    t1 = float("inf") if t1 is None else t1
+    return t0, float("inf") if t1 is None else t1
+
+
+def planner_figures(events: list[dict]) -> dict:
+    """The plans the daemon logged in the flight window (their ``ms``: None in an old log)."""
+    t0, t1 = _flight_window(events)
+    plans = [e for e in events if e.get("event") == "plan" and t0 <= e["t"] <= t1]
+    return {"plans": len(plans), "ms": [e.get("ms") for e in plans],
+            "expansions": [e.get("expansions") for e in plans],
+            "segments": [e.get("segments") for e in plans],
+            "duration_s": [e.get("duration_s") for e in plans],
+            "status": [e.get("status") for e in plans]}
+
+
+def corridor_figures(events: list[dict]) -> dict | None:
+    """The corridor's ms per tick in the flight window (None: the log does not carry it)."""
+    t0, t1 = _flight_window(events)
+    c = [e["corridor"] for e in events if e.get("event") == "figures"
+         and t0 < e["t"] <= t1 + 1.0 and e.get("corridor", {}).get("n")]
+    if not c:
+        return None
+    return {"median_ms": float(np.median([x["median_ms"] for x in c])),
+            "p99_ms": max(x["p99_ms"] for x in c), "max_ms": max(x["max_ms"] for x in c),
+            "ticks": sum(x["n"] for x in c)}
+
+
+def tick_figures(events: list[dict]) -> dict:
+    """The daemon's tick figures between the first ``flying`` state and the first arrival."""
+    t0, t1 = _flight_window(events)
     figs = [e for e in events if e.get("event") == "figures"]
     before = [e["misses"] for e in figs if e["t"] <= t0]
     inside = [e for e in figs if t0 < e["t"] <= t1 + 1.0]  # the window that holds the arrival
@@ -182,6 +215,7 @@ def flight_metrics(world: World, goal: np.ndarray, tlog: Path, sitl_log: Path,
     flight_s = float(t[-1] - t[0])
     cover_s = float(dt[dist <= COVER_M].sum())
     n_over, lowest = _over_wall(world, p)
+    events = daemon_events(daemon_log)
     return {
         "reached": i1 is not None,
         "time_to_goal_s": round(flight_s, 3) if i1 is not None else None,
@@ -200,5 +234,7 @@ def flight_metrics(world: World, goal: np.ndarray, tlog: Path, sitl_log: Path,
         "samples": int(len(tr.t)),
         "sample_rate_hz": round(float(1.0 / np.median(np.diff(tr.t))), 1),
         "collisions": sitl_collisions(sitl_log),
-        "ticks": tick_figures(daemon_events(daemon_log)),
+        "ticks": tick_figures(events),
+        "planner": planner_figures(events),
+        "corridor": corridor_figures(events),
     }

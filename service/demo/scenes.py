@@ -7,7 +7,9 @@
 
 Each scene is flown twice by the same stack: tactical (the cover terms on) and the baseline
 (``--cover none``: both cover terms off). The vehicle is the SITL's F450 with its 0.35 m radius
-in the guidance too; the box room is ``box_room_f450`` for that (its description says why).
+in the guidance too; the box room is ``box_room_f450`` for that, and the hidden goal is flown in
+``lwall_cage_hidden`` (the long leg to the net's ceiling: over the 1.5 m leg is the cheaper plan at
+that radius); their descriptions say why.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ SCENES = (
           "Box room corner to corner, capped cover cost (thesis fig. 4.3)"),
     Scene("lwall_open", "lwall_cage", "open", 30.0,
           "L-wall, open goal: along the wall (fig. 6.3, 7.1)"),
-    Scene("lwall_hidden", "lwall_cage", "hidden", 40.0,
+    Scene("lwall_hidden", "lwall_cage_hidden", "hidden", 40.0,
           "L-wall, hidden goal: round the wall (fig. 7.2)"),
     Scene("lwall_behind", "lwall_cage", "behind", 40.0,
           "L-wall, behind goal: over the wall (fig. 7.3)"),
