@@ -375,19 +375,25 @@ class GuidanceStack:
         ref = reference(self.plan.trajectory, self._plan_t0, now, s.T, s.dt, pos_ned=pos,
                         track_progress=s.track_progress, s_prev=self._s_prev)
         self._s_prev, self._finished = ref.plan_time, ref.finished
-        if ref.finished:
+        if ref.finished or self._near_goal(pos):
             # the plan ends anywhere in the planner's goal region (goal_tol_p, 0.3 m), which
-            # is wider than "arrived" (goal_tolerance): the last stretch aims at the goal
+            # is wider than "arrived" (goal_tolerance): the last stretch aims at the goal;
+            # so it does within arrive_radius, where a plan point that waits for a lagging
+            # vehicle (track_progress) only slowed the approach (docs/decisions.md, demo)
             return np.tile(self.goal_ned, (s.T, 1))
         return ref.pos_ned
+
+    def _near_goal(self, pos: np.ndarray) -> bool:
+        return self.goal_ned is not None and \
+            float(np.linalg.norm(pos - self.goal_ned)) <= self.settings.arrive_radius
 
     def _arriving(self, pos: np.ndarray) -> bool:
         """Near the goal (or at the plan's end) the cover pull is off, so the vehicle settles
         on the goal rather than between it and the nearest wall."""
         if self.goal_ned is None:
             return False
-        near = float(np.linalg.norm(pos - self.goal_ned)) <= self.settings.arrive_radius
-        return near or (self.settings.use_planner and self.plan is not None and self._finished)
+        return self._near_goal(pos) or (self.settings.use_planner and self.plan is not None
+                                        and self._finished)
 
     def _region(self, pos: np.ndarray) -> tuple[RegionResult | None, bool]:
         s = self.settings

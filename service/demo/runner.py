@@ -82,7 +82,7 @@ def _progress(scene, f) -> str:
 
 COLUMNS = (("scene", 13), ("flight", 9), ("reached", 7), ("time s", 6), ("path m", 6),
            ("clear m", 7), ("cover %", 7), ("cover s", 7), ("mean d m", 8), ("coll", 4),
-           ("tick med/p99/max ms", 19), ("miss", 4))
+           ("tick med/p99/max ms", 19), ("miss", 4), ("plan ms", 7), ("corr p99 ms", 11))
 
 
 def summary_table(results) -> str:
@@ -101,6 +101,13 @@ def summary_table(results) -> str:
                      f"{100 * m['cover_fraction']:.0f}", f"{m['cover_s']:.2f}",
                      f"{m['mean_obstacle_distance_m']:.2f}", str(m["collisions"]),
                      f"{tk['compute_median_ms']:.0f}/{tk['compute_p99_ms']:.0f}/"
-                     f"{tk['compute_max_ms']:.0f}", str(tk["misses"]))
+                     f"{tk['compute_max_ms']:.0f}", str(tk["misses"]), _plan_ms(m["planner"]),
+                     "-" if m["corridor"] is None else f"{m['corridor']['p99_ms']:.1f}")
             lines.append(" | ".join(c.ljust(w) for c, (_, w) in zip(cells, COLUMNS, strict=True)))
     return "\n".join(lines)
+
+
+def _plan_ms(planner: dict) -> str:
+    """The plans' ms, first to last ("-": none logged, or an old log without them)."""
+    ms = [f"{v:.0f}" for v in planner["ms"] if v is not None]
+    return "+".join(ms) if ms else "-"

@@ -85,21 +85,22 @@ def test_tactical_flights_have_at_least_the_baselines_cover(out):
 
 
 def test_scene_2_twice_the_cover_and_at_most_30_percent_longer(out):
-    c = meta(out, "lwall_open")["comparison"]
+    m = meta(out, "lwall_open")
+    c = m["comparison"]
     assert c["cover_time_ratio"] >= 2.0
     if c["time_to_goal_ratio"] > 1.3:
+        t, b = (m["flights"][k]["metrics"]["planner"]["duration_s"][0]
+                for k in ("tactical", "baseline"))
         pytest.xfail(f"the tactical flight to the open goal takes {c['time_to_goal_ratio']}x "
-                     "the baseline's time (issue 12 asks at most 1.3x)")
+                     f"the baseline's time (issue 12 asks at most 1.3x); its plan alone is "
+                     f"{t} s against {b} s (docs/decisions.md: the cover weights)")
 
 
 def test_scene_3_reached_round_the_wall(out):
+    # lwall_cage_hidden: the long leg reaches the net's ceiling (its description says why)
     m = meta(out, "lwall_hidden")["flights"]["tactical"]["metrics"]
     assert m["reached"] and m["collisions"] == 0 and m["min_clearance_m"] > 0.0
-    if m["over_wall_samples"]:
-        assert m["over_wall_min_height_above_top_m"] > RADIUS_M  # then the body is above it
-        pytest.xfail("the tactical flight to the hidden goal crosses over the long leg "
-                     f"({m['over_wall_min_height_above_top_m']} m above its top), not round it")
-    assert m["max_height_m"] < 1.5  # below the wall's top all the way: round it
+    assert m["over_wall_samples"] == 0 and m["max_height_m"] < 1.5  # round it, below the top
 
 
 def test_scene_4_over_the_wall(out):
@@ -118,6 +119,22 @@ def test_scene_1_hugs_the_walls_from_the_start(out):
         pytest.xfail(f"the capped-cost flight's mean wall distance {t['mean_obstacle_distance_m']}"
                      f" m is not well under the baseline's {b['mean_obstacle_distance_m']} m: it "
                      "cuts the diagonal instead of hugging the walls as figure 4.3")
+
+
+def test_every_flight_logged_its_plan_and_corridor_times(out):
+    for s, kind, m in flights(out):
+        p, c = m["planner"], m["corridor"]
+        assert p["plans"] >= 1 and p["status"][0] == "ok", (s, kind, p)
+        assert all(ms is not None and ms > 0 for ms in p["ms"]), (s, kind, p)
+        # the first plan starts from rest at the start: it cannot beat the straight line at
+        # the planner's 2 m/s (the goal region is 0.3 m round the goal)
+        world = load_world(out / s / "world.json")
+        goal = np.array(meta(out, s)["goal_ned"])
+        straight = max(np.linalg.norm(goal - world.start) - 0.3, 0.0)
+        assert p["duration_s"][0] >= straight / 2.0, (s, kind, p["duration_s"])
+        assert p["segments"][0] >= 1 and p["expansions"][0] >= p["segments"][0]
+        # the corridor is a part of the tick
+        assert c is not None and 0.0 < c["median_ms"] <= m["ticks"]["compute_max_ms"], (s, kind)
 
 
 def test_the_figures_agree_with_independent_references(out):
