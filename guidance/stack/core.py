@@ -252,7 +252,8 @@ class GuidanceStack:
             self.yaw_ned = _wrap(float(x[5]))
         x = x.copy()
         x[5] = _wrap(float(x[5]) - self.yaw_ned)  # the MPC's psi: relative to the held heading
-        if s.feedback is Feedback.POSITION_VELOCITY and self._previous is not None:
+        keep_attitude = s.feedback is Feedback.POSITION_VELOCITY and self._previous is not None
+        if keep_attitude:
             # the autopilot owns the attitude: keep the plan's own (Feedback)
             x[EULER] = self._previous.x[0][EULER]
             x[OMEGA] = self._previous.x[0][OMEGA]
@@ -264,6 +265,12 @@ class GuidanceStack:
             state_age = max(age, 0.0)
             u = self._previous.u[0] if self._previous is not None else self.model.params.hover_input
             x = predict_state(self.model.params, x, u, min(state_age, s.max_state_age))
+            if keep_attitude:
+                # the plan's attitude is already the one for now: predicted again over the
+                # pose's age under the plan's torques it ran away (0.3 s of 1 N m is radians of
+                # tilt) and the solve from it was unusable (docs/decisions.md, demo)
+                x[EULER] = self._previous.x[0][EULER]
+                x[OMEGA] = self._previous.x[0][OMEGA]
         pos = x[POS]
         if self.hold_ned is None:
             self.hold_ned = pos.copy()
