@@ -79,9 +79,13 @@ def test_no_tick_missed_in_flight(out):
 
 
 def test_tactical_flights_have_at_least_the_baselines_cover(out):
+    # cover as issue 12 defines it per flight: the fraction of the flight time within 1 m; in
+    # seconds a baseline slowed by brakes on a loaded machine collects more of it by waiting
     for s in SCENES:
         f = meta(out, s)["flights"]
-        assert f["tactical"]["metrics"]["cover_s"] >= f["baseline"]["metrics"]["cover_s"], s
+        t, b = f["tactical"]["metrics"], f["baseline"]["metrics"]
+        assert t["cover_fraction"] >= b["cover_fraction"], (s, t["cover_fraction"],
+                                                             b["cover_fraction"])
 
 
 def test_scene_2_twice_the_cover_and_at_most_30_percent_longer(out):
