@@ -25,8 +25,9 @@ Departures from the thesis
       horizon (up to 4 m at 2 m/s) may see past the 2 m local box, which only makes the plan
       stop at the box face; regenerating every 0.2 s keeps the box ahead of the vehicle.
     - Arrival: within ``arrive_radius`` of the goal, or once the reference sits at the plan's
-      end, the cover attraction is off; with it the vehicle settled w_obs / (q_pos + w_obs)
-      of the way from the goal to the nearest wall (0.3 m short of "open").
+      end, the cover attraction is off (with it the vehicle settled w_obs / (q_pos + w_obs)
+      of the way from the goal to the nearest wall, 0.3 m short of "open") and the reference
+      is the goal itself.
     - Replanning from a position the planner's conservative voxel clearance calls "in
       collision" (the corridor lets the centre within the radius + 1 cm of a surface sample,
       the planner wants half a voxel diagonal more) starts from the current plan point instead.
