@@ -25,8 +25,9 @@ Departures from the thesis
       horizon (up to 4 m at 2 m/s) may see past the 2 m local box, which only makes the plan
       stop at the box face; regenerating every 0.2 s keeps the box ahead of the vehicle.
     - Arrival: within ``arrive_radius`` of the goal, or once the reference sits at the plan's
-      end, the cover attraction is off; with it the vehicle settled w_obs / (q_pos + w_obs)
-      of the way from the goal to the nearest wall (0.3 m short of "open").
+      end, the cover attraction is off (with it the vehicle settled w_obs / (q_pos + w_obs)
+      of the way from the goal to the nearest wall, 0.3 m short of "open") and the reference
+      is the goal itself.
     - Replanning from a position the planner's conservative voxel clearance calls "in
       collision" (the corridor lets the centre within the radius + 1 cm of a surface sample,
       the planner wants half a voxel diagonal more) starts from the current plan point instead.
@@ -282,7 +283,8 @@ class GuidanceStack:
             self.yaw_ned = _wrap(float(x[5]))
         x = x.copy()
         x[5] = _wrap(float(x[5]) - self.yaw_ned)  # the MPC's psi: relative to the held heading
-        if s.feedback is Feedback.POSITION_VELOCITY and self._previous is not None:
+        keep_attitude = s.feedback is Feedback.POSITION_VELOCITY and self._previous is not None
+        if keep_attitude:
             # the autopilot owns the attitude: keep the plan's own (Feedback)
             x[EULER] = self._previous.x[0][EULER]
             x[OMEGA] = self._previous.x[0][OMEGA]
@@ -294,6 +296,12 @@ class GuidanceStack:
             state_age = max(age, 0.0)
             u = self._previous.u[0] if self._previous is not None else self.model.params.hover_input
             x = predict_state(self.model.params, x, u, min(state_age, s.max_state_age))
+            if keep_attitude:
+                # the plan's attitude is already the one for now: predicted again over the
+                # pose's age under the plan's torques it ran away (0.3 s of 1 N m is radians of
+                # tilt) and the solve from it was unusable (docs/decisions.md, demo)
+                x[EULER] = self._previous.x[0][EULER]
+                x[OMEGA] = self._previous.x[0][OMEGA]
         pos = x[POS]
         if self.hold_ned is None:
             self.hold_ned = pos.copy()
@@ -414,19 +422,25 @@ class GuidanceStack:
         ref = reference(self.plan.trajectory, self._plan_t0, now, s.T, s.dt, pos_ned=pos,
                         track_progress=s.track_progress, s_prev=self._s_prev)
         self._s_prev, self._finished = ref.plan_time, ref.finished
-        if ref.finished:
+        if ref.finished or self._near_goal(pos):
             # the plan ends anywhere in the planner's goal region (goal_tol_p, 0.3 m), which
-            # is wider than "arrived" (goal_tolerance): the last stretch aims at the goal
+            # is wider than "arrived" (goal_tolerance): the last stretch aims at the goal;
+            # so it does within arrive_radius, where a plan point that waits for a lagging
+            # vehicle (track_progress) only slowed the approach (docs/decisions.md, demo)
             return np.tile(self.goal_ned, (s.T, 1))
         return ref.pos_ned
+
+    def _near_goal(self, pos: np.ndarray) -> bool:
+        return self.goal_ned is not None and \
+            float(np.linalg.norm(pos - self.goal_ned)) <= self.settings.arrive_radius
 
     def _arriving(self, pos: np.ndarray) -> bool:
         """Near the goal (or at the plan's end) the cover pull is off, so the vehicle settles
         on the goal rather than between it and the nearest wall."""
         if self.goal_ned is None:
             return False
-        near = float(np.linalg.norm(pos - self.goal_ned)) <= self.settings.arrive_radius
-        return near or (self.settings.use_planner and self.plan is not None and self._finished)
+        return self._near_goal(pos) or (self.settings.use_planner and self.plan is not None
+                                        and self._finished)
 
     def _region(self, pos: np.ndarray) -> tuple[RegionResult | None, bool]:
         s = self.settings
