@@ -5,13 +5,14 @@
 The daemon as ``tacguide run`` runs it, in this process (service/daemon/runner.py's loop, the
 DaemonZenoh plugin, its map updater thread, a zenoh client session), flying ``tacguide sitl``
 (a process) back and forth between two waypoints of the L-wall cage; ``tacguide zenoh-router``
-(a process) on 127.0.0.1; ``tacguide publish-map --rate 10`` (a process) sends the world's own
-surfaces, resampled to 10k or 100k points, as PointCloud2 replacing the map: the obstacles do not
-move, every message still pays decode, compose (points, KD-tree, voxels, distance field) and the
-swap. Phases in one run, side by side: no maps | 10k at 10 Hz | no maps | 100k at 10 Hz | no maps
-| 100k at 10 Hz with the updater's pacing off (``[zenoh] map_min_interval_s`` 0) | no maps.
+(a process) on 127.0.0.1; a mapper process (``publish`` below) sends the world's own surfaces,
+resampled to 10k or 100k points and jittered by 2 mm per message, as PointCloud2 replacing the
+map at 10 Hz: the obstacles do not move, every message still pays decode, compose (points,
+KD-tree, voxels, distance field) and the swap. Phases in one run, side by side: no maps | 10k
+at 10 Hz | no maps | 100k at 10 Hz | no maps | 100k at 10 Hz with the updater's pacing off
+(``[zenoh] map_min_interval_s`` 0) | no maps.
 
-    map -> tick    publish-map's send time (the PointCloud2 header stamp, time.time()) to the end
+    map -> tick    the mapper's send time (the PointCloud2 header stamp, time.time()) to the end
                    of the first tick flown on the map that includes it (median, p99); a message
                    a newer one superseded while a build ran is counted, not timed
     build          the updater's compose() per map in flight (ComposedMap.build_s; the apply
@@ -197,9 +198,10 @@ def run(phase_s: float, quick: bool, progress=print) -> dict:
                     cfg.zenoh.map_min_interval_s
                 if name != "none":
                     size = int(name.split("-")[0][:-1]) * 1000
-                    pub = _spawn(["publish-map", "--file", str(clouds[size]),
-                                  "--connect", endpoint, "--vehicle", "bench", "--rate", "10",
-                                  "--count", "0"])
+                    pub = subprocess.Popen(
+                        [sys.executable, "-m", "benchmarks.bench_map_ticks", "--publish",
+                         str(clouds[size]), endpoint, "bench", "10"], cwd=REPO,
+                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
                     publishers.append(pub)
                     _wait_line(pub, "cloud 1:", 60)
                 rec.phase = name
@@ -315,11 +317,38 @@ def plot(result: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def publish(path: str, endpoint: str, vehicle: str, rate: float) -> int:
+    """The mapper of the benchmark (its own process): the cloud in ``path`` at ``rate`` Hz on
+    the daemon's replace key, each message jittered by a fresh 2 mm (seeded), as a real mapper's
+    scans differ, so that no message is the unchanged cloud the updater skips."""
+    import zenoh
+
+    from protocol.pointcloud import encode_pointcloud2
+    from service.zenoh_session import session_config
+
+    points, rng = np.load(path), np.random.default_rng(7)
+    encoding = zenoh.Encoding.APPLICATION_CDR.with_schema("sensor_msgs/msg/PointCloud2")
+    with zenoh.open(session_config([endpoint], [])) as session:
+        pub = session.declare_publisher(f"tacguide/{vehicle}/map/replace")
+        t0, k = time.monotonic(), 0
+        while True:
+            cloud = points + rng.normal(0.0, 0.002, points.shape)
+            pub.put(encode_pointcloud2(cloud, frame_id="tacguide_ned", stamp=time.time()),
+                    encoding=encoding)
+            k += 1
+            print(f"cloud {k}: {len(cloud)} points", flush=True)
+            time.sleep(max(0.0, t0 + k / rate - time.monotonic()))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_map_ticks", description=__doc__.splitlines()[0])
     ap.add_argument("--phase-s", type=float, default=10.0, help="s per phase")
     ap.add_argument("--quick", action="store_true", help="5 s phases, fewer repeats")
+    ap.add_argument("--publish", nargs=4, metavar=("FILE", "ENDPOINT", "VEHICLE", "HZ"),
+                    help=argparse.SUPPRESS)  # the benchmark's own mapper process
     args = ap.parse_args(argv or [])
+    if args.publish:
+        return publish(*args.publish[:3], float(args.publish[3]))
     phase_s = 5.0 if args.quick else args.phase_s
     result = run(phase_s, args.quick)
     RESULTS.mkdir(exist_ok=True)
