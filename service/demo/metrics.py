@@ -28,6 +28,11 @@ Definitions (the numbers metrics.json carries):
     corridor       the region's share of each tick, from the ``figures`` events' ``corridor``
                    summaries in the window: median of medians, largest p99, largest max (ms);
                    None for a log from before the daemon reported it
+    exposure       (worlds with observers only, issue 14) over the flight window, sampled from
+                   the observers' visibility fields of the world's own map with the vehicle's
+                   ball (guidance.visibility): seconds visible to at least one observer,
+                   fractions of time and path visible, the integrated detection rate and the
+                   probability of detection, the longest continuous exposure (s)
 
 Why the side walls only: as guidance/scenarios/box.py, the floor and ceiling of the room are
 not cover (a point 1 m up would otherwise be "in cover" of the floor everywhere).
@@ -201,6 +206,21 @@ def tick_figures(events: list[dict]) -> dict:
     }
 
 
+def exposure_figures(world: World, t: np.ndarray, p: np.ndarray) -> dict | None:
+    """The exposure of the samples (t, p) to the world's observers (None: it lists none)."""
+    if not world.observers:
+        return None
+    from guidance.obstacle_map import ObstacleMap
+    from guidance.visibility import DetectionModel, Visibility
+    from guidance.visibility.exposure import trajectory_exposure
+
+    omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=RADIUS_M)
+    e = trajectory_exposure(Visibility.of(omap, world.observers), DetectionModel(), t, p)
+    keep = ("time_visible", "fraction_time", "fraction_length", "integrated_rate", "p_detect",
+            "longest_exposure")
+    return {k: round(float(getattr(e, k)), 4) for k in keep}
+
+
 def flight_metrics(world: World, goal: np.ndarray, tlog: Path, sitl_log: Path,
                    daemon_log: Path, time_limit_s: float) -> dict:
     tr = Track.from_tlog(tlog)
@@ -216,7 +236,9 @@ def flight_metrics(world: World, goal: np.ndarray, tlog: Path, sitl_log: Path,
     cover_s = float(dt[dist <= COVER_M].sum())
     n_over, lowest = _over_wall(world, p)
     events = daemon_events(daemon_log)
+    exposure = exposure_figures(world, t, p)
     return {
+        **({} if exposure is None else {"exposure": exposure}),
         "reached": i1 is not None,
         "time_to_goal_s": round(flight_s, 3) if i1 is not None else None,
         "flight_s": round(flight_s, 3),

@@ -4,8 +4,8 @@
     overview(metas_and_dirs, path)            the four scenes' top views side by side
 
 Drawn: the world's boxes (a walled room's walls are the frame), the flown tactical path (blue)
-and the baseline's (orange), start and goal. The global plan is not drawn: the daemon's log
-records that a plan was made, not its path.
+and the baseline's (orange), start and goal, and the world's observers (purple). The global plan
+is not drawn: the daemon's log records that a plan was made, not its path.
 """
 
 from __future__ import annotations
@@ -26,13 +26,18 @@ def _tracks(meta: dict, scene_dir: Path) -> list[Drawn]:
         m = f.get("metrics", {})
         label = kind + (f": cover {100 * m['cover_fraction']:.0f} %, mean "
                         f"{m['mean_obstacle_distance_m']:.2f} m" if m else "")
+        if "exposure" in m:
+            label += f", seen {m['exposure']['time_visible']:.1f} s"
         out.append(Drawn(Track.from_tlog(scene_dir / f["tlog"]).pos_ned,
                          COLOURS.get(kind, "k"), label))
     return out
 
 
 def _markers(world, meta) -> list[Marker]:
-    return [Marker(world.start, "k", "start"), Marker(meta["goal_ned"], "tab:red", "goal")]
+    seen = [Marker(o.position, "tab:purple", "observer" if i == 0 else None)
+            for i, o in enumerate(world.observers)]
+    return [Marker(world.start, "k", "start"), Marker(meta["goal_ned"], "tab:red", "goal"),
+            *seen]
 
 
 def scene_picture(meta: dict, scene_dir: Path) -> Path:

@@ -7,7 +7,8 @@
 
 Layout of ``out/<scene>/``: world.json (the world the SITL flew, copied), {kind}.tlog (the
 baseline's is baseline.tlog), sitl-{kind}.log, daemon-{kind}.log, <scene>.png, metrics.json.
-The comparison is tactical over baseline: time in cover (s) and time to goal.
+The comparison is tactical over baseline: time in cover (s) and time to goal; with observers
+also the seconds seen and the integrated detection rate.
 """
 
 from __future__ import annotations
@@ -52,6 +53,11 @@ def recompute(meta: dict, scene_dir: Path) -> dict:
             "mean_distance_ratio": _ratio(t["mean_obstacle_distance_m"],
                                           b["mean_obstacle_distance_m"]),
         }
+        if "exposure" in t and "exposure" in b:
+            out["comparison"]["seen_time_ratio"] = _ratio(t["exposure"]["time_visible"],
+                                                          b["exposure"]["time_visible"])
+            out["comparison"]["detection_rate_ratio"] = _ratio(
+                t["exposure"]["integrated_rate"], b["exposure"]["integrated_rate"])
     return out
 
 

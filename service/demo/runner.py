@@ -20,13 +20,13 @@ from service.demo.flights import REPO, fly
 from service.demo.metrics import MetricsError
 from service.demo.picture import overview, scene_picture
 from service.demo.record import describe, merge, recompute
-from service.demo.scenes import FLIGHTS, REPO_WORLDS
+from service.demo.scenes import KINDS, REPO_WORLDS, flights
 
 SETUP_TIMEOUT_S = 90.0  # link, warm-up (cold numba cache: ~90 s here), takeoff, first plan
 
 
 def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=print):
-    flights = [(s, k, c) for s in scenes for k, c in FLIGHTS if baseline or k == "tactical"]
+    todo = [(s, k, c) for s in scenes for k, c in flights(s) if baseline or k == "tactical"]
     dirs = {}
     for s in scenes:
         d = out / s.name
@@ -37,17 +37,17 @@ def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=pri
     t0 = time.monotonic()
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
         futs = {pool.submit(fly, s, k, c, dirs[s.name], dirs[s.name] / "world.json",
-                            SETUP_TIMEOUT_S + s.time_limit_s): (s, k) for s, k, c in flights}
+                            SETUP_TIMEOUT_S + s.time_limit_s): (s, k) for s, k, c in todo}
         for n, fut in enumerate(concurrent.futures.as_completed(futs), 1):
             s, k = futs[fut]
             f = fut.result()
             flown[s.name][k] = f
-            say(f"[{n}/{len(flights)}] {s.name} {k}: {_progress(s, f)} "
+            say(f"[{n}/{len(todo)}] {s.name} {k}: {_progress(s, f)} "
                 f"(wall {f.wall_s:.0f} s, {time.monotonic() - t0:.0f} s in)", flush=True)
     results = []
     for s in scenes:
         d = dirs[s.name]
-        order = {k: flown[s.name][k] for k, _ in FLIGHTS if k in flown[s.name]}
+        order = {k: flown[s.name][k] for k in KINDS if k in flown[s.name]}
         meta = describe(s, f"{REPO_WORLDS}/{s.world}.json", order)
         try:
             meta = merge(meta, recompute(meta, d))
@@ -76,7 +76,8 @@ def _progress(scene, f) -> str:
     except MetricsError as exc:
         return f"done, but {exc}"
     got = f"reached in {m['time_to_goal_s']:.1f} s" if m["reached"] else "NOT reached"
-    return (f"{got}, path {m['path_m']:.1f} m, cover {100 * m['cover_fraction']:.0f} %, "
+    seen = "" if "exposure" not in m else f", seen {m['exposure']['time_visible']:.1f} s"
+    return (f"{got}, path {m['path_m']:.1f} m, cover {100 * m['cover_fraction']:.0f} %{seen}, "
             f"collisions {m['collisions']}")
 
 

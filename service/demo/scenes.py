@@ -1,15 +1,20 @@
 """The demo's four scenes (issue 12; thesis figures 4.3, 6.3/7.1, 7.2, 7.3).
 
-    Scene(name, world, goal_name, time_limit_s, title)
+    Scene(name, world, goal_name, time_limit_s, title, tactical_cover="wall")
     SCENES                      box_room, lwall_open, lwall_hidden, lwall_behind, in that order
+                                (``--scene all``)
+    EXTRA_SCENES                lwall_watched (issue 14: out of an observer's sight), by name
     scene_named(name) -> Scene  SceneError names the choices
-    FLIGHTS                     ("tactical", "wall"), ("baseline", "none"): name, --cover
+    flights(scene)              (("tactical", scene.tactical_cover), ("baseline", "none")):
+                                each flight's name and --cover
 
 Each scene is flown twice by the same stack: tactical (the cover terms on) and the baseline
 (``--cover none``: both cover terms off). The vehicle is the SITL's F450 with its 0.35 m radius
 in the guidance too; the box room is ``box_room_f450`` for that, and the hidden goal is flown in
 ``lwall_cage_hidden`` (the long leg to the net's ceiling: over the 1.5 m leg is the cheaper plan at
-that radius); their descriptions say why.
+that radius); their descriptions say why. ``lwall_watched`` is flown with ``--cover sight``
+against the world's sentry (the daemon takes the observers from the world file, the obstacles
+over zenoh), and its figures add the exposure (service/demo/metrics.py).
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ class Scene:
     goal_name: str
     time_limit_s: float  # departure to arrival, or not reached
     title: str
+    tactical_cover: str = "wall"  # the tactical flight's --cover
 
 
 SCENES = (
@@ -43,12 +49,21 @@ SCENES = (
           "L-wall, behind goal: over the wall (fig. 7.3)"),
 )
 
-FLIGHTS = (("tactical", "wall"), ("baseline", "none"))
+EXTRA_SCENES = (
+    Scene("lwall_watched", "lwall_watched", "north_east", 40.0,
+          "L-wall watched by a sentry: out of its sight (issue 14)", tactical_cover="sight"),
+)
+
+KINDS = ("tactical", "baseline")
+
+
+def flights(scene: Scene) -> tuple[tuple[str, str], ...]:
+    return (("tactical", scene.tactical_cover), ("baseline", "none"))
 
 
 def scene_named(name: str) -> Scene:
-    for s in SCENES:
+    for s in SCENES + EXTRA_SCENES:
         if s.name == name:
             return s
     raise SceneError(f"--scene {name!r}: expected all or one of "
-                     f"{', '.join(s.name for s in SCENES)}")
+                     f"{', '.join(s.name for s in SCENES + EXTRA_SCENES)}")
