@@ -15,8 +15,8 @@ import os
 import sys
 
 # Module names under service.commands, in the order --help lists them.
-COMMANDS = ("demo", "report", "run", "fly", "sitl", "plan", "corridor", "publish_map", "status",
-            "bench")
+COMMANDS = ("demo", "report", "run", "fly", "sitl", "plan", "tune", "corridor", "publish_map",
+            "status", "bench")
 # One-shot commands that leave through os._exit when run as the console script (argv None):
 # tearing down numba's and scipy's modules at interpreter exit costs 0.25-0.5 s, and these
 # commands hold nothing that needs it (their files are closed before they return).

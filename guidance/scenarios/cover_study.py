@@ -1,0 +1,428 @@
+"""The parameter study of the planner's cover weights (thesis ch. 8's Taguchi study; issue 14).
+
+    design(budget)                    -> [Candidate]  orthogonal array over the wall weights
+    evaluate(problem, costs, ...)     -> [PlanFigures] one plan per weight set, and the baseline
+    summarize(figures_per_scene, i)   -> Summary       the targets' figures of candidate i
+    taguchi_best(cands, summaries)    -> Candidate     the best level of each factor (main effects)
+    choose(summaries)                 -> int           the candidate with the widest target margin
+    pareto(x, y)                      -> bool mask     not dominated (x smaller, y larger better)
+
+Factors (CoverCost names, cost.py): rho_c, f_max, d_thr, and the time weight of the searched
+form rho_T' = rho_t - rho_c f_max (cost.py (b)); the array sets rho_T', so every row is a valid
+CoverCost (rho_t = rho_T' + rho_c f_max), k = 1. rho_c and f_max enter the cost only through
+their product (F = f_max (1 - d/d_thr)^k), so they are two factors of one product: the main
+effects show it. The arrays: L9 = rows (i, j, i+j, i+2j) mod 3 (strength 2); L27 = (a, b, c,
+a+b+c) mod 3 (strength 3: every pair and triple of factors at every level combination).
+
+Figures of a plan (``PlanFigures``): time to goal (the plan's duration, s), seconds and fraction
+within ``COVER_WITHIN`` m of an obstacle (planner.cover_time), and with observers the integrated
+detection rate (guidance.visibility.exposure). Targets (issue 14), each over a scene set:
+    cover    median over scenes of cover_s / cover_s(shortest) >= 2   (0/0 counts as 1, x/0 inf)
+    lwall    on every LWALL scene (route past a leg at 1.3 m) and every user scene
+             (``tacguide tune``; kinds ROUTE_KINDS): cover fraction >= 0.3 and time to goal
+             <= 1.3 x the shortest path's
+    search   every plan within EXPANSION_LIMIT expansions (deterministic, unlike its time)
+``margin`` is the smallest relative slack of the three (>= 0: all met); candidates with a failed
+plan get -inf. The choice maximises it on the training scenes only.
+
+Sans-I/O: ``now`` (the caller's clock, s) measures the planning time when given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from common.world import World
+from guidance.errors import InvalidInputError
+from guidance.obstacle_map import ObstacleMap
+from guidance.planner import CoverCost, PlannerConfig, cover_time, plan
+
+COVER_WITHIN = 1.0  # m, "in cover" (tacguide plan's figure)
+TARGET_COVER_RATIO = 2.0
+TARGET_LWALL_FRACTION = 0.3
+TARGET_LWALL_TIME_RATIO = 1.3
+ROUTE_KINDS = ("lwall", "user")
+EXPANSION_LIMIT = 50_000  # per plan: the stack plans off the tick, but not for seconds
+FACTORS = ("rho_c", "f_max", "d_thr", "rho_time")
+LEVELS = {
+    "rho_c": (36.0, 72.0, 144.0),
+    "f_max": (1.0, 1.5, 2.0),
+    "d_thr": (2.0, 3.0, 4.0),  # m
+    "rho_time": (0.5, 1.0, 2.0),
+}
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One weight set: ``levels`` (index per factor, None: not from the array), its cost."""
+
+    name: str
+    cost: CoverCost
+    levels: tuple[int, ...] | None = None
+
+    def to_dict(self) -> dict:
+        c = self.cost
+        return {"name": self.name, "rho_c": c.rho_c, "f_max": c.f_max, "d_thr": c.d_thr,
+                "rho_t": c.rho_t, "rho_time": c.rho_time, "k": c.k, "w_seen": c.w_seen,
+                "levels": None if self.levels is None else list(self.levels)}
+
+
+def l9() -> np.ndarray:
+    """The L9(3^4) orthogonal array, rows (i, j, i+j, i+2j) mod 3."""
+    return np.array([[i, j, (i + j) % 3, (i + 2 * j) % 3] for i in range(3) for j in range(3)])
+
+
+def l27() -> np.ndarray:
+    """A strength-3 OA(27, 4, 3): rows (a, b, c, a+b+c) mod 3."""
+    return np.array([[a, b, c, (a + b + c) % 3] for a in range(3) for b in range(3)
+                     for c in range(3)])
+
+
+def cost_of(levels: Sequence[int], base: CoverCost | None = None) -> CoverCost:
+    """The CoverCost at one level index per factor (rho_t = rho_T' + rho_c f_max)."""
+    v = {f: LEVELS[f][int(i)] for f, i in zip(FACTORS, levels, strict=True)}
+    base = base or CoverCost()
+    return replace(base, rho_c=v["rho_c"], f_max=v["f_max"], d_thr=v["d_thr"],
+                   rho_t=v["rho_time"] + v["rho_c"] * v["f_max"])
+
+
+def design(budget: int = 27) -> list[Candidate]:
+    """The array's candidates: L27 when budget >= 27, else the first ``budget`` rows of L9
+    (2 <= budget; a cut L9 is no longer orthogonal)."""
+    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 2:
+        raise InvalidInputError(f"budget: expected an integer >= 2, got {budget!r}")
+    rows = l27() if budget >= 27 else l9()[:budget]
+    tag = "L27" if budget >= 27 else "L9"
+    return [Candidate(f"{tag}-{n + 1:02d}", cost_of(r), tuple(int(x) for x in r))
+            for n, r in enumerate(rows)]
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One scene to plan on: map, start, goal, the world (for observers) and its kind."""
+
+    name: str
+    kind: str
+    world: World
+    omap: ObstacleMap
+    start: np.ndarray
+    goal: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlanFigures:
+    """One plan's figures; time_s None when the plan failed (status says why)."""
+
+    status: str
+    time_s: float | None = None
+    cover_s: float | None = None
+    cover_fraction: float | None = None
+    exposure: float | None = None  # integrated detection rate (expected detections)
+    seen_s: float | None = None
+    expansions: int = 0
+    plan_s: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.time_s is not None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def figures(problem: Problem, cost: CoverCost, config: PlannerConfig, vis=None,
+            now: Callable[[], float] | None = None) -> PlanFigures:
+    """Plan with ``cost`` and measure it."""
+    res = plan(problem.omap, problem.start, problem.goal, replace(config, cost=cost), now=now)
+    if not res.ok:
+        return PlanFigures(res.status.value, expansions=res.expansions, plan_s=res.plan_time)
+    tr = res.trajectory
+    sec, frac = cover_time(tr, problem.omap.distance_at, within=COVER_WITHIN)
+    expo = seen = None
+    if vis is not None:
+        from guidance.visibility import DetectionModel, trajectory_exposure
+
+        t = tr.times(0.05)
+        e = trajectory_exposure(vis, config.detection or DetectionModel(), t, tr.sample(t)[0])
+        expo, seen = e.integrated_rate, e.time_visible
+    total = None if res.plan_time is None else res.plan_time + (res.heuristic_time or 0.0)
+    return PlanFigures(res.status.value, tr.duration, sec, frac, expo, seen, res.expansions,
+                       total)
+
+
+def evaluate(problem: Problem, costs: Sequence[CoverCost], config: PlannerConfig | None = None,
+             now=None, progress: Callable[[str], None] | None = None) -> dict:
+    """{"baseline": PlanFigures, "plans": [PlanFigures per cost]} on one scene; the planner
+    sees the world's observers (they cost only where w_seen > 0)."""
+    config = replace(config or PlannerConfig(), observers=tuple(problem.world.observers))
+    vis = None
+    if problem.world.observers:
+        from guidance.visibility import Visibility
+
+        vis = Visibility.of(problem.omap, problem.world.observers)
+    base_cost = config.cost.baseline()
+    out = {"baseline": figures(problem, base_cost, config, vis, now), "plans": []}
+    for i, c in enumerate(costs):
+        out["plans"].append(figures(problem, c, config, vis, now))
+        if progress is not None and (i + 1) % 5 == 0:
+            progress(f"    {problem.name}: {i + 1}/{len(costs)} weight sets")
+    return out
+
+
+def cover_ratio(cover_s: float, base_s: float) -> float:
+    """cover_s / base_s, with 0/0 = 1 (as the shortest path) and x/0 = inf."""
+    if base_s > 1e-9:
+        return cover_s / base_s
+    return float("inf") if cover_s > 1e-9 else 1.0
+
+
+@dataclass(frozen=True)
+class Summary:
+    """A candidate's figures over a scene set (see the module doc)."""
+
+    n_scenes: int
+    all_ok: bool
+    median_cover_ratio: float
+    median_time_ratio: float
+    max_time_ratio: float
+    lwall_min_fraction: float | None
+    lwall_median_fraction: float | None
+    lwall_max_time_ratio: float | None
+    lwall_median_time_ratio: float | None
+    median_exposure_ratio: float | None
+    median_plan_s: float | None
+    max_plan_s: float | None
+    max_expansions: int
+    margin: float
+    per_scene: list = field(default_factory=list)
+
+    def meets(self) -> bool:
+        return self.margin >= 0.0
+
+    def to_dict(self) -> dict:
+        """Plain data; infinities as the strings "inf" / "-inf" (strict JSON has none)."""
+        return _finite(asdict(self))
+
+
+def _finite(x):
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return str(x)
+    return x
+
+
+def _med(xs):
+    xs = [x for x in xs if x is not None]
+    return float(np.median(xs)) if xs else None
+
+
+def summarize(results: Sequence[tuple[Problem, dict]], i: int) -> Summary:
+    """Candidate i's ``Summary`` over (problem, evaluate(...)) pairs."""
+    rows, ok = [], True
+    for prob, ev in results:
+        b, p = ev["baseline"], ev["plans"][i]
+        ok &= p.ok and b.ok
+        if not (p.ok and b.ok):
+            rows.append({"scene": prob.name, "kind": prob.kind, "status": p.status})
+            continue
+        expo = None
+        if p.exposure is not None and b.exposure is not None:
+            expo = p.exposure / b.exposure if b.exposure > 1e-12 else None
+        rows.append({"scene": prob.name, "kind": prob.kind, "status": p.status,
+                     "cover_ratio": cover_ratio(p.cover_s, b.cover_s),
+                     "time_ratio": p.time_s / b.time_s, "cover_fraction": p.cover_fraction,
+                     "cover_s": p.cover_s, "base_cover_s": b.cover_s, "time_s": p.time_s,
+                     "base_time_s": b.time_s, "exposure_ratio": expo, "plan_s": p.plan_s,
+                     "expansions": p.expansions})
+    good = [r for r in rows if "time_ratio" in r]
+    lw = [r for r in good if r["kind"] in ROUTE_KINDS]
+    cr = _med([r["cover_ratio"] for r in good]) if good else 0.0
+    lw_frac = min(r["cover_fraction"] for r in lw) if lw else None
+    lw_time = max(r["time_ratio"] for r in lw) if lw else None
+    max_exp = max((p_["expansions"] for p_ in rows if "expansions" in p_), default=0)
+    margins = [cr / TARGET_COVER_RATIO - 1.0, EXPANSION_LIMIT / max(max_exp, 1) - 1.0]
+    if lw:
+        margins += [lw_frac / TARGET_LWALL_FRACTION - 1.0,
+                    TARGET_LWALL_TIME_RATIO / lw_time - 1.0]
+    plan_s = [r["plan_s"] for r in good if r["plan_s"] is not None]
+    return Summary(
+        n_scenes=len(rows), all_ok=bool(ok), median_cover_ratio=cr,
+        median_time_ratio=_med([r["time_ratio"] for r in good]) or float("nan"),
+        max_time_ratio=max((r["time_ratio"] for r in good), default=float("nan")),
+        lwall_min_fraction=lw_frac,
+        lwall_median_fraction=_med([r["cover_fraction"] for r in lw]),
+        lwall_max_time_ratio=lw_time,
+        lwall_median_time_ratio=_med([r["time_ratio"] for r in lw]),
+        median_exposure_ratio=_med([r["exposure_ratio"] for r in good]),
+        median_plan_s=_med(plan_s), max_plan_s=max(plan_s) if plan_s else None,
+        max_expansions=int(max_exp),
+        margin=float(min(margins)) if ok else float("-inf"), per_scene=rows)
+
+
+def choose(summaries: Sequence[Summary]) -> int:
+    """The index with the largest margin (ties: the shorter median plan time, then the first)."""
+    if not summaries:
+        raise InvalidInputError("summaries: nothing to choose from")
+    key = [(s.margin, -(s.median_time_ratio if np.isfinite(s.median_time_ratio) else 9e9))
+           for s in summaries]
+    return max(range(len(key)), key=lambda j: key[j])
+
+
+def main_effects(cands: Sequence[Candidate], summaries: Sequence[Summary]) -> dict:
+    """Mean margin (clipped to [-1, 3], failed plans as -1) per level of each factor, over the
+    candidates that came from the array."""
+    out = {}
+    for f_i, f in enumerate(FACTORS):
+        means = []
+        for lev in range(3):
+            m = [float(np.clip(s.margin, -1.0, 3.0)) for c, s in zip(cands, summaries,
+                                                                     strict=True)
+                 if c.levels is not None and c.levels[f_i] == lev]
+            means.append(float(np.mean(m)) if m else None)
+        out[f] = means
+    return out
+
+
+def taguchi_best(cands: Sequence[Candidate], summaries: Sequence[Summary]) -> Candidate:
+    """The confirmation run: the best level of each factor by its main effect."""
+    eff = main_effects(cands, summaries)
+    levels = tuple(int(np.nanargmax([np.nan if m is None else m for m in eff[f]]))
+                   for f in FACTORS)
+    return Candidate("taguchi", cost_of(levels), levels)
+
+
+def pareto(x, y) -> np.ndarray:
+    """Mask of the points (x_i, y_i) no other point beats: x no larger and y no smaller, one of
+    them strictly (x: time ratio, lower is better; y: cover, higher is better)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    keep = np.ones(len(x), bool)
+    for i in range(len(x)):
+        better = (x <= x[i]) & (y >= y[i]) & ((x < x[i]) | (y > y[i]))
+        keep[i] = not better.any()
+    return keep
+
+
+def cage_checks(cost: CoverCost, config: PlannerConfig | None = None) -> dict:
+    """The shipped L-wall cage (common/worlds/lwall_cage.json, 0.25 m vehicle) with ``cost``:
+    per goal the time and cover against the shortest path and whether the plan rises above
+    the wall's top; "ok" when the scenes behave as their tests ask (tests/guidance/
+    test_planner_scenarios.py): open in cover >= 2 x the shortest path's and >= 1 s, within
+    TARGET_LWALL_TIME_RATIO of its time (issue 12); hidden round the wall; behind over it."""
+    from common.world import load_world
+
+    config = config or PlannerConfig()
+    world = load_world("lwall_cage")
+    omap = _cage_map(world)
+    top = min(b.min[2] for b in world.obstacles)
+    out, ok = {}, True
+    for goal in ("open", "hidden", "behind"):
+        g = world.goal(goal)
+        runs = [plan(omap, world.start, g, replace(config, cost=c))
+                for c in (cost.baseline(), cost)]
+        if not all(r.ok for r in runs):
+            out[goal] = {"status": [r.status.value for r in runs]}
+            ok = False
+            continue
+        (b_cov, _), (cov, _) = (cover_time(r.trajectory, omap.distance_at, COVER_WITHIN)
+                                for r in runs)
+        z = runs[1].trajectory.sample(runs[1].trajectory.times(0.02))[0][:, 2]
+        f = {"time_s": runs[1].trajectory.duration, "base_time_s": runs[0].trajectory.duration,
+             "cover_s": cov, "base_cover_s": b_cov,
+             "over_the_wall": bool(z.min() < top - omap.vehicle_radius),
+             "above_the_top": bool(z.min() <= top)}
+        f["time_ratio"] = f["time_s"] / f["base_time_s"]
+        if goal == "open":
+            ok &= cov >= 2 * b_cov and cov >= 1.0 and f["time_ratio"] <= TARGET_LWALL_TIME_RATIO
+        elif goal == "hidden":
+            ok &= not f["above_the_top"]
+        else:
+            ok &= f["over_the_wall"]
+        out[goal] = f
+    out["ok"] = bool(ok)
+    return out
+
+
+_CAGE: dict = {}
+
+
+def _cage_map(world: World) -> ObstacleMap:
+    if "map" not in _CAGE:  # built once per process: 0.1 m, the 0.25 m vehicle of the tests
+        _CAGE["map"] = ObstacleMap.from_world(world, resolution=0.1)
+    return _CAGE["map"]
+
+
+def make_problem(world: World, start, goal, kind: str = "user", vehicle_radius: float = 0.25,
+                 resolution: float = 0.1) -> Problem:
+    """A ``Problem`` on ``world``'s map (box surfaces at ``resolution``)."""
+    omap = ObstacleMap.from_world(world, resolution=resolution, vehicle_radius=vehicle_radius)
+    return Problem(world.name, kind, world, omap, np.asarray(start, float),
+                   np.asarray(goal, float))
+
+
+@dataclass
+class StudyResult:
+    """``train`` the candidates' summaries on the training scenes; ``held_out`` by name, of
+    the references and "chosen" only; ``chosen`` an index into candidates."""
+
+    candidates: list
+    train: list
+    effects: dict
+    chosen: int
+    held_out: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"candidates": [c.to_dict() for c in self.candidates],
+                "train": [s.to_dict() for s in self.train], "main_effects": self.effects,
+                "chosen": self.chosen, "chosen_weights": self.candidates[self.chosen].to_dict(),
+                "held_out": {k: s.to_dict() for k, s in self.held_out.items()}}
+
+
+def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget: int = 27,
+              config: PlannerConfig | None = None, now=None, progress=None,
+              references: Sequence[Candidate] = ()) -> StudyResult:
+    """The whole study: the references (default: the config's cost as "current") and the
+    array on ``train``, the Taguchi confirmation run, the choice on ``train``, then the
+    references and the chosen weights on ``held_out``."""
+    say = progress or (lambda _s: None)
+    config = config or PlannerConfig()
+    refs = list(references) or [Candidate("current", config.cost)]
+    cands = refs + design(budget)
+    results = []
+    for n, prob in enumerate(train):
+        say(f"  train {n + 1}/{len(train)}: {prob.name}, {len(cands)} weight sets")
+        results.append((prob, evaluate(prob, [c.cost for c in cands], config, now, say)))
+    sums = [summarize(results, i) for i in range(len(cands))]
+    n_ref = len(refs)
+    best = taguchi_best(cands[n_ref:], sums[n_ref:])
+    if all(best.levels != c.levels for c in cands):
+        say(f"  confirmation run (Taguchi levels {best.levels}) on {len(train)} scenes")
+        for prob, ev in results:
+            ev["plans"].append(figures(prob, best.cost, replace(
+                config, observers=tuple(prob.world.observers)), _vis(prob), now))
+        cands.append(best)
+        sums.append(summarize(results, len(cands) - 1))
+    chosen = choose(sums)
+    out = StudyResult(cands, sums, main_effects(cands[n_ref:], sums[n_ref:]), chosen)
+    if held_out:
+        pick = {c.name: c.cost for c in refs}
+        pick["chosen"] = cands[chosen].cost
+        held = []
+        for n, prob in enumerate(held_out):
+            say(f"  held-out {n + 1}/{len(held_out)}: {prob.name}")
+            held.append((prob, evaluate(prob, list(pick.values()), config, now)))
+        out.held_out = {k: summarize(held, i) for i, k in enumerate(pick)}
+    return out
+
+
+def _vis(prob: Problem):
+    if not prob.world.observers:
+        return None
+    from guidance.visibility import Visibility
+
+    return Visibility.of(prob.omap, prob.world.observers)
