@@ -72,7 +72,7 @@ def shipped(cands, say) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     from guidance.planner import CoverCost
-    from guidance.scenarios.cover_study import Candidate, run_study
+    from guidance.scenarios.cover_study import Candidate, cage_checks, run_study
     from service.commands.tune import draw_pareto, table
 
     ap = argparse.ArgumentParser(prog="bench_cover_study")
@@ -98,16 +98,20 @@ def main(argv: list[str] | None = None) -> int:
     if CoverCost() != refs[0].cost:
         refs.append(Candidate("default", CoverCost()))
     result = run_study(train, held, budget=budget, now=time.perf_counter, progress=say,
-                       references=refs)
+                       references=refs, gate=cage_checks)
     say("sight cost on the held-out scenes")
     sight = sight_study(held, say, time.perf_counter)
     chosen = result.candidates[result.chosen]
     say("shipped scenes")
     ship = shipped(refs + [Candidate("chosen", chosen.cost)], say)
 
-    print("training scenes:")
-    for line in table(result.candidates, result.train, result.chosen):
-        print(line)
+    print("training scenes (cage: the shipped L-wall goals open / hidden / behind that behave):")
+    cage = ["".join("ohb"[j] if g[goal].get("behaves") else "-"
+                    for j, goal in enumerate(("open", "hidden", "behind")))
+            for g in result.gate]
+    for line, tag in zip(table(result.candidates, result.train, result.chosen),
+                         ["cage"] + cage + [""], strict=False):
+        print(f"{line} {tag}")
     names = list(result.held_out)
     print("held-out scenes:")
     held_cands = [next(c for c in refs if c.name == k) if k != "chosen" else

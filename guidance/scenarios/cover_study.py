@@ -48,9 +48,9 @@ ROUTE_KINDS = ("lwall", "user")
 EXPANSION_LIMIT = 50_000  # per plan: the stack plans off the tick, but not for seconds
 FACTORS = ("rho_c", "f_max", "d_thr", "rho_time")
 LEVELS = {
-    "rho_c": (36.0, 72.0, 144.0),
+    "rho_c": (18.0, 36.0, 72.0),
     "f_max": (1.0, 1.5, 2.0),
-    "d_thr": (2.0, 3.0, 4.0),  # m
+    "d_thr": (1.5, 2.5, 3.5),  # m
     "rho_time": (0.5, 1.0, 2.0),
 }
 
@@ -265,12 +265,16 @@ def summarize(results: Sequence[tuple[Problem, dict]], i: int) -> Summary:
         margin=float(min(margins)) if ok else float("-inf"), per_scene=rows)
 
 
-def choose(summaries: Sequence[Summary]) -> int:
-    """The index with the largest margin (ties: the shorter median plan time, then the first)."""
+def choose(summaries: Sequence[Summary], gate_scores: Sequence[int] | None = None) -> int:
+    """The index that meets the targets (margin >= 0), then passes the most gate checks
+    (``gate_scores``, e.g. the shipped scenes' behaviours), then has the widest margin, then
+    the shorter median time to goal, then comes first."""
     if not summaries:
         raise InvalidInputError("summaries: nothing to choose from")
-    key = [(s.margin, -(s.median_time_ratio if np.isfinite(s.median_time_ratio) else 9e9))
-           for s in summaries]
+    gate_scores = list(gate_scores) if gate_scores is not None else [0] * len(summaries)
+    key = [(s.margin >= 0.0, g, s.margin,
+            -(s.median_time_ratio if np.isfinite(s.median_time_ratio) else 9e9))
+           for s, g in zip(summaries, gate_scores, strict=True)]
     return max(range(len(key)), key=lambda j: key[j])
 
 
@@ -338,13 +342,16 @@ def cage_checks(cost: CoverCost, config: PlannerConfig | None = None) -> dict:
              "above_the_top": bool(z.min() <= top)}
         f["time_ratio"] = f["time_s"] / f["base_time_s"]
         if goal == "open":
-            ok &= cov >= 2 * b_cov and cov >= 1.0 and f["time_ratio"] <= TARGET_LWALL_TIME_RATIO
+            f["behaves"] = bool(cov >= 2 * b_cov and cov >= 1.0
+                                and f["time_ratio"] <= TARGET_LWALL_TIME_RATIO)
         elif goal == "hidden":
-            ok &= not f["above_the_top"]
+            f["behaves"] = not f["above_the_top"]
         else:
-            ok &= f["over_the_wall"]
+            f["behaves"] = f["over_the_wall"]
+        ok &= f["behaves"]
         out[goal] = f
     out["ok"] = bool(ok)
+    out["score"] = sum(bool(out[g].get("behaves")) for g in ("open", "hidden", "behind"))
     return out
 
 
@@ -375,20 +382,23 @@ class StudyResult:
     effects: dict
     chosen: int
     held_out: dict = field(default_factory=dict)
+    gate: list | None = None  # per candidate, the gate's figures (cage_checks)
 
     def to_dict(self) -> dict:
         return {"candidates": [c.to_dict() for c in self.candidates],
                 "train": [s.to_dict() for s in self.train], "main_effects": self.effects,
                 "chosen": self.chosen, "chosen_weights": self.candidates[self.chosen].to_dict(),
-                "held_out": {k: s.to_dict() for k, s in self.held_out.items()}}
+                "held_out": {k: s.to_dict() for k, s in self.held_out.items()},
+                "gate": self.gate}
 
 
 def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget: int = 27,
               config: PlannerConfig | None = None, now=None, progress=None,
-              references: Sequence[Candidate] = ()) -> StudyResult:
+              references: Sequence[Candidate] = (), gate=None) -> StudyResult:
     """The whole study: the references (default: the config's cost as "current") and the
-    array on ``train``, the Taguchi confirmation run, the choice on ``train``, then the
-    references and the chosen weights on ``held_out``."""
+    array on ``train``, the Taguchi confirmation run, the choice on ``train`` (``gate(cost)``
+    -> {"score": checks passed, ...}, e.g. ``cage_checks``, breaks ties among the candidates
+    that meet the targets), then the references and the chosen weights on ``held_out``."""
     say = progress or (lambda _s: None)
     config = config or PlannerConfig()
     refs = list(references) or [Candidate("current", config.cost)]
@@ -407,8 +417,13 @@ def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget
                 config, observers=tuple(prob.world.observers)), _vis(prob), now))
         cands.append(best)
         sums.append(summarize(results, len(cands) - 1))
-    chosen = choose(sums)
-    out = StudyResult(cands, sums, main_effects(cands[n_ref:], sums[n_ref:]), chosen)
+    gates = None
+    if gate is not None:
+        say(f"  gate checks of {len(cands)} weight sets")
+        gates = [gate(c.cost) for c in cands]
+    chosen = choose(sums, None if gates is None else [g["score"] for g in gates])
+    out = StudyResult(cands, sums, main_effects(cands[n_ref:], sums[n_ref:]), chosen,
+                      gate=gates)
     if held_out:
         pick = {c.name: c.cost for c in refs}
         pick["chosen"] = cands[chosen].cost
