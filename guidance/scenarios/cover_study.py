@@ -48,11 +48,16 @@ ROUTE_KINDS = ("lwall", "user")
 EXPANSION_LIMIT = 50_000  # per plan: the stack plans off the tick, but not for seconds
 FACTORS = ("rho_c", "f_max", "d_thr", "rho_time")
 LEVELS = {
-    "rho_c": (18.0, 36.0, 72.0),
-    "f_max": (1.0, 1.5, 2.0),
-    "d_thr": (1.5, 2.5, 3.5),  # m
+    "rho_c": (9.0, 12.0, 18.0),
+    "f_max": (1.0, 1.25, 1.5),
+    "d_thr": (1.4, 2.0, 2.6),  # m
     "rho_time": (0.5, 1.0, 2.0),
 }
+
+# The study's choice (python -m benchmarks.run cover-study, L27-23; docs/decisions.md "Cover
+# weights for scenes nobody tuned for"). Not CoverCost's default: with it the shipped cage's
+# "hidden" goal is planned over the wall, not round it (thesis fig. 7.2; see the entry).
+RECOMMENDED_WALL = CoverCost(rho_t=23.5, rho_c=18.0, f_max=1.25, d_thr=2.0, k=1.0)
 
 
 @dataclass(frozen=True)
@@ -266,13 +271,13 @@ def summarize(results: Sequence[tuple[Problem, dict]], i: int) -> Summary:
 
 
 def choose(summaries: Sequence[Summary], gate_scores: Sequence[int] | None = None) -> int:
-    """The index that meets the targets (margin >= 0), then passes the most gate checks
-    (``gate_scores``, e.g. the shipped scenes' behaviours), then has the widest margin, then
-    the shorter median time to goal, then comes first."""
+    """The index that meets the targets (margin >= 0) and, among those, passes the most gate
+    checks (``gate_scores``, e.g. the shipped scenes' behaviours); then the widest margin, the
+    shorter median time to goal, the first. With none meeting them: the widest margin."""
     if not summaries:
         raise InvalidInputError("summaries: nothing to choose from")
     gate_scores = list(gate_scores) if gate_scores is not None else [0] * len(summaries)
-    key = [(s.margin >= 0.0, g, s.margin,
+    key = [(s.margin >= 0.0, g if s.margin >= 0.0 else 0, s.margin,
             -(s.median_time_ratio if np.isfinite(s.median_time_ratio) else 9e9))
            for s, g in zip(summaries, gate_scores, strict=True)]
     return max(range(len(key)), key=lambda j: key[j])

@@ -93,6 +93,23 @@ def parse_observer(text: str):
     return Observer(np.array(vals[:3]), range=rng, name=f"observer{text}")
 
 
+def endpoints(world, args, sole_goal: bool = False):
+    """(start, goal) from --start / --goal / --goal-name or the world's own (ValueError or
+    WorldError naming the flag); ``sole_goal``: a world with one goal needs no flag."""
+    start = parse_point("start", args.start) if args.start else world.start
+    if start is None:
+        raise ValueError(f"--start: world {world.name!r} has no start; give --start x,y,z")
+    if args.goal and args.goal_name:
+        raise ValueError("--goal and --goal-name: give one of them, not both")
+    if args.goal:
+        return start, parse_point("goal", args.goal)
+    if args.goal_name:
+        return start, world.goal(args.goal_name)
+    if sole_goal and len(world.goals) == 1:
+        return start, next(iter(world.goals.values()))
+    raise ValueError(f"--goal: required (or --goal-name, one of {sorted(world.goals)})")
+
+
 def _run(args) -> int:
     from service.compile_notice import compile_notice
 
@@ -112,17 +129,7 @@ def _plan(args) -> int:
     except WorldError as exc:
         return fail(str(exc))
     try:
-        start = parse_point("start", args.start) if args.start else world.start
-        if start is None:
-            raise ValueError(f"--start: world {world.name!r} has no start; give --start x,y,z")
-        if args.goal and args.goal_name:
-            raise ValueError("--goal and --goal-name: give one of them, not both")
-        if args.goal:
-            goal = parse_point("goal", args.goal)
-        elif args.goal_name:
-            goal = world.goal(args.goal_name)
-        else:
-            raise ValueError(f"--goal: required (or --goal-name, one of {sorted(world.goals)})")
+        start, goal = endpoints(world, args)
         observers = tuple(parse_observer(x) for x in args.observer) or tuple(world.observers)
         mode = CoverMode(args.cover or ("sight" if observers else "wall"))
         if mode in (CoverMode.SIGHT, CoverMode.BOTH) and not observers:

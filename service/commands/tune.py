@@ -62,24 +62,18 @@ def _tune(args) -> int:
     from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.planner import CoverCost, PlannerConfig
-    from guidance.scenarios.cover_study import Candidate, figures, make_problem, run_study
-    from service.commands.plan import parse_observer, parse_point
+    from guidance.scenarios.cover_study import (
+        RECOMMENDED_WALL,
+        Candidate,
+        figures,
+        make_problem,
+        run_study,
+    )
+    from service.commands.plan import endpoints, parse_observer
 
     try:
         world = load_world(args.world)
-        start = parse_point("start", args.start) if args.start else world.start
-        if start is None:
-            raise ValueError(f"--start: world {world.name!r} has no start; give --start x,y,z")
-        if args.goal and args.goal_name:
-            raise ValueError("--goal and --goal-name: give one of them, not both")
-        if args.goal:
-            goal = parse_point("goal", args.goal)
-        elif args.goal_name:
-            goal = world.goal(args.goal_name)
-        elif len(world.goals) == 1:
-            goal = next(iter(world.goals.values()))
-        else:
-            raise ValueError(f"--goal: required (or --goal-name, one of {sorted(world.goals)})")
+        start, goal = endpoints(world, args, sole_goal=True)
         if args.budget < 2:
             raise ValueError(f"--budget: at least 2 weight sets, got {args.budget}")
         if args.observer:
@@ -94,10 +88,12 @@ def _tune(args) -> int:
         if not base.ok:
             return fail(f"no plan ({base.status}) from {start.tolist()} to {goal.tolist()}",
                         code=1)
-        say(f"tune: {args.budget} weight sets of the study's array, and the default")
+        say(f"tune: {args.budget} weight sets of the study's array, the default and the "
+            "generated scenes' choice")
         result = run_study([prob], budget=args.budget, config=PlannerConfig(),
                            now=time.perf_counter, progress=say,
-                           references=[Candidate("default", CoverCost())])
+                           references=[Candidate("default", CoverCost()),
+                                       Candidate("study", RECOMMENDED_WALL)])
     except (GuidanceError, WorldError) as exc:
         return fail(str(exc))
     for line in table(result.candidates, result.train, result.chosen):
@@ -170,8 +166,8 @@ def draw_pareto(candidates, summaries, chosen, path, title, held=None, sight=Non
     n = 3 if sight else 2
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 4.4))
     panels = [
-        ("median time to goal / shortest", "median share of time within 1 m of cover",
-         lambda s: (s.median_time_ratio, _median_fraction(s))),
+        ("mean time to goal / shortest", "median share of time within 1 m of cover",
+         lambda s: (_per_scene(s, "time_ratio", np.mean), _per_scene(s, "cover_fraction"))),
         ("worst route time to goal / shortest", "least route share within 1 m of cover",
          lambda s: (s.lwall_max_time_ratio, s.lwall_min_fraction)),
     ]
@@ -219,6 +215,6 @@ def draw_pareto(candidates, summaries, chosen, path, title, held=None, sight=Non
     plt.close(fig)
 
 
-def _median_fraction(s):
-    fr = [r["cover_fraction"] for r in s.per_scene if "cover_fraction" in r]
-    return float(np.median(fr)) if fr else None
+def _per_scene(s, key, stat=np.median):
+    xs = [r[key] for r in s.per_scene if key in r]
+    return float(stat(xs)) if xs else None

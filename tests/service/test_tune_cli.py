@@ -45,7 +45,7 @@ def test_tune_prints_a_table_and_weights_that_its_figures_bear_out(tmp_path, sce
     assert png.stat().st_size > 10_000
     rep = json.loads(out_json.read_text())
     names = [c["name"] for c in rep["candidates"]]
-    assert names[:4] == ["default", "L9-01", "L9-02", "L9-03"]
+    assert names[:5] == ["default", "study", "L9-01", "L9-02", "L9-03"]
     w = rep["chosen_weights"]
     # the recommended weights, planned again here: their figures are the study's
     cost = CoverCost(rho_t=w["rho_t"], rho_c=w["rho_c"], f_max=w["f_max"], d_thr=w["d_thr"],

@@ -1,0 +1,129 @@
+"""The cover-weight study's pieces, and its chosen weights on held-out seeds (issue 14).
+
+The targets are computed by the planner on scenes the weights were not chosen on (seeds
+1000.., benchmarks/bench_cover_study.py trains on 0..3): the median plan with the wall cost
+spends >= 2 x the shortest path's time within 1 m of cover, and a route 1.3 m past a wall
+>= 30 % of its time within 1 m of it, at <= 1.3 x the shortest path's time to goal. The
+study's weights (``RECOMMENDED_WALL``) meet the second, not the first (xfail, strict), and are
+not CoverCost's default (docs/decisions.md: the shipped "hidden" goal would go over the wall).
+"""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from guidance.errors import InvalidInputError
+from guidance.planner import CoverCost, PlannerConfig, cover_time, plan
+from guidance.scenarios.cover_study import (
+    FACTORS,
+    LEVELS,
+    RECOMMENDED_WALL,
+    cover_ratio,
+    design,
+    l9,
+    l27,
+    make_problem,
+    pareto,
+)
+from guidance.scenarios.generator import SceneKind, SceneSpec, generate
+
+HELD_OUT = (1000, 1001, 1002, 1003)
+PREVIOUS = CoverCost(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0)  # = CoverCost()
+
+
+def _balanced(arr, strength):
+    """Every ``strength`` columns show every level combination equally often."""
+    for cols in itertools.combinations(range(arr.shape[1]), strength):
+        counts = {}
+        for row in arr[:, cols]:
+            counts[tuple(row)] = counts.get(tuple(row), 0) + 1
+        if len(counts) != 3**strength or len(set(counts.values())) != 1:
+            return False
+    return True
+
+
+def test_arrays_are_orthogonal():
+    assert l9().shape == (9, 4) and _balanced(l9(), 2)
+    assert l27().shape == (27, 4) and _balanced(l27(), 3)
+    assert len({tuple(r) for r in l27()}) == 27
+
+
+def test_design_rows_are_valid_costs_at_their_levels():
+    for cand in design(27):
+        c = cand.cost
+        vals = dict(zip(FACTORS, (c.rho_c, c.f_max, c.d_thr, c.rho_time), strict=True))
+        for f, lev in zip(FACTORS, cand.levels, strict=True):
+            assert vals[f] == pytest.approx(LEVELS[f][lev])
+        assert c.rho_t == pytest.approx(c.rho_time + c.rho_c * c.f_max)  # cost.py (b)
+    assert len(design(5)) == 5
+    with pytest.raises(InvalidInputError, match="budget"):
+        design(1)
+
+
+def test_pareto_against_brute_force():
+    rng = np.random.default_rng(3)
+    x, y = rng.integers(0, 5, 40).astype(float), rng.integers(0, 5, 40).astype(float)
+    want = [not any(x[j] <= x[i] and y[j] >= y[i] and (x[j], y[j]) != (x[i], y[i])
+                    for j in range(40)) for i in range(40)]
+    np.testing.assert_array_equal(pareto(x, y), want)
+
+
+def test_cover_ratio_edges():
+    assert cover_ratio(2.0, 1.0) == 2.0
+    assert cover_ratio(0.0, 0.0) == 1.0  # as the shortest path
+    assert cover_ratio(1.0, 0.0) == float("inf")
+
+
+def _figures(scene):
+    """Cover seconds and time to goal of the previous and the study's weights and of the
+    shortest path (the same baseline for both: rho_c = 0 at the previous rho_t)."""
+    prob = make_problem(scene.world, scene.start, scene.goal, scene.spec.kind.value)
+    out = {}
+    for name, cost in (("base", PREVIOUS.baseline()), ("previous", PREVIOUS),
+                       ("study", RECOMMENDED_WALL)):
+        res = plan(prob.omap, prob.start, prob.goal, PlannerConfig(cost=cost))
+        assert res.ok, (scene.name, name, res.message)
+        out[name] = (cover_time(res.trajectory, prob.omap.distance_at, 1.0)[0],
+                     res.trajectory.duration)
+    return out
+
+
+@pytest.fixture(scope="module")
+def held_out():
+    return {(k, s): _figures(generate(SceneSpec(k, s))) for k in SceneKind for s in HELD_OUT}
+
+
+def _median_ratio(held_out, name):
+    return float(np.median([cover_ratio(f[name][0], f["base"][0]) for f in held_out.values()]))
+
+
+def test_the_default_is_still_the_previous_weights():
+    assert CoverCost() == PREVIOUS
+
+
+@pytest.mark.xfail(strict=True, reason="median cover x 1.78 on held-out seeds: rooms and clutter "
+                   "whose shortest path already runs near walls (docs/decisions.md)")
+def test_study_weights_double_the_median_cover_on_held_out_seeds(held_out):
+    assert _median_ratio(held_out, "study") >= 2.0
+
+
+def test_study_weights_take_more_cover_than_the_previous_on_held_out_seeds(held_out):
+    assert _median_ratio(held_out, "study") > _median_ratio(held_out, "previous")
+
+
+def test_study_weights_take_cover_past_a_wall_1_3_m_away_on_held_out_seeds(held_out):
+    for seed in HELD_OUT:
+        f = held_out[(SceneKind.LWALL, seed)]
+        cover, time_to_goal = f["study"]
+        assert cover >= 0.3 * time_to_goal, seed
+        assert time_to_goal <= 1.3 * f["base"][1] + 1e-9, seed
+
+
+def test_previous_weights_missed_the_route_past_a_wall(held_out):
+    # the issue's finding: the weights fitted to the shipped scenes plan the straight line
+    # 1.3 m from the wall on some of these held-out L-walls, like the shortest path
+    missed = [seed for seed in HELD_OUT
+              if held_out[(SceneKind.LWALL, seed)]["previous"][0]
+              < 0.3 * held_out[(SceneKind.LWALL, seed)]["previous"][1]]
+    assert missed
