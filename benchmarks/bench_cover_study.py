@@ -31,7 +31,7 @@ PREVIOUS = dict(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0)
 
 
 def problems(seeds, say):
-    from guidance.scenarios.cover_study import make_problem
+    from guidance.scenarios.cover_runs import make_problem
     from guidance.scenarios.generator import scene_set
 
     scenes = scene_set(KINDS, seeds, observers=2)
@@ -41,7 +41,8 @@ def problems(seeds, say):
 
 def sight_study(held, say, now):
     from guidance.planner import CoverMode, PlannerConfig, cover_cost
-    from guidance.scenarios.cover_study import evaluate, summarize
+    from guidance.scenarios.cover_runs import evaluate
+    from guidance.scenarios.cover_study import summarize
 
     costs = [cover_cost(CoverMode.SIGHT, w) for w in W_SEENS]
     res = []
@@ -53,7 +54,7 @@ def sight_study(held, say, now):
 
 def shipped(cands, say) -> dict:
     """The L-wall cage's goals with each candidate (cover_study.cage_checks)."""
-    from guidance.scenarios.cover_study import cage_checks
+    from guidance.scenarios.cover_runs import cage_checks
 
     out = {}
     for c in cands:
@@ -72,7 +73,8 @@ def shipped(cands, say) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     from guidance.planner import CoverCost
-    from guidance.scenarios.cover_study import Candidate, cage_checks, run_study
+    from guidance.scenarios.cover_runs import cage_checks, run_study
+    from guidance.scenarios.cover_study import Candidate
     from service.commands.tune import draw_pareto, table
 
     ap = argparse.ArgumentParser(prog="bench_cover_study")

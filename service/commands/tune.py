@@ -62,13 +62,8 @@ def _tune(args) -> int:
     from common.world import WorldError, load_world
     from guidance.errors import GuidanceError
     from guidance.planner import CoverCost, PlannerConfig
-    from guidance.scenarios.cover_study import (
-        RECOMMENDED_WALL,
-        Candidate,
-        figures,
-        make_problem,
-        run_study,
-    )
+    from guidance.scenarios.cover_runs import figures, make_problem, run_study
+    from guidance.scenarios.cover_study import RECOMMENDED_WALL, Candidate
     from service.commands.plan import endpoints, parse_observer
 
     try:

@@ -15,6 +15,7 @@ import pytest
 
 from guidance.errors import InvalidInputError
 from guidance.planner import CoverCost, PlannerConfig, cover_time, plan
+from guidance.scenarios.cover_runs import make_problem
 from guidance.scenarios.cover_study import (
     FACTORS,
     LEVELS,
@@ -23,7 +24,6 @@ from guidance.scenarios.cover_study import (
     design,
     l9,
     l27,
-    make_problem,
     pareto,
 )
 from guidance.scenarios.generator import SceneKind, SceneSpec, generate
