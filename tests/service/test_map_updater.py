@@ -51,9 +51,9 @@ def test_builds_are_paced_and_the_newest_cloud_wins():
         assert updater.close()
     assert built and built[-1][1] == sent[-1][1]  # the last message's map is the last map
     starts = [b[0] for b in built]
-    assert all(b - a >= 0.4 - 0.02 for a, b in zip(starts, starts[1:])), np.diff(starts)
+    assert np.all(np.diff(starts) >= 0.4 - 0.02), np.diff(starts)
     assert len(built) <= 2.0 / 0.4 + 2 < len(sent)  # paced, far fewer builds than messages
-    for start, points, newest in built:  # each holds the newest message sent before it began
+    for _, points, newest in built:  # each holds the newest message sent before it began
         before = [n for t, n in sent if t <= newest]
         assert points == before[-1]
 

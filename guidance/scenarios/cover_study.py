@@ -1,0 +1,243 @@
+"""The parameter study of the planner's cover weights (thesis ch. 8's Taguchi study; issue 14).
+
+    design(budget)                    -> [Candidate]  orthogonal array over the wall weights
+    summarize(figures_per_scene, i)   -> Summary       the targets' figures of candidate i
+    taguchi_best(cands, summaries)    -> Candidate     the best level of each factor (main effects)
+    choose(summaries)                 -> int           the candidate with the widest target margin
+    pareto(x, y)                      -> bool mask     not dominated (x smaller, y larger better)
+
+Factors (CoverCost names, cost.py): rho_c, f_max, d_thr, and the time weight of the searched
+form rho_T' = rho_t - rho_c f_max (cost.py (b)); the array sets rho_T', so every row is a valid
+CoverCost (rho_t = rho_T' + rho_c f_max), k = 1. rho_c and f_max enter the cost only through
+their product (F = f_max (1 - d/d_thr)^k), so they are two factors of one product: the main
+effects show it. The arrays: L9 = rows (i, j, i+j, i+2j) mod 3 (strength 2); L27 = (a, b, c,
+a+b+c) mod 3 (strength 3: every pair and triple of factors at every level combination).
+
+The plans themselves are guidance.scenarios.cover_runs's (make_problem, evaluate, run_study).
+Figures of a plan (``cover_runs.PlanFigures``): time to goal (the plan's duration, s),
+seconds and fraction within ``COVER_WITHIN`` m of an obstacle (planner.cover_time), and with
+observers the integrated detection rate (guidance.visibility.exposure).
+Targets (issue 14), each over a scene set:
+    cover    median over scenes of cover_s / cover_s(shortest) >= 2   (0/0 counts as 1, x/0 inf)
+    lwall    on every LWALL scene (route past a leg at 1.3 m) and every user scene
+             (``tacguide tune``; kinds ROUTE_KINDS): cover fraction >= 0.3 and time to goal
+             <= 1.3 x the shortest path's
+    search   every plan within EXPANSION_LIMIT expansions (deterministic, unlike its time)
+``margin`` is the smallest relative slack of the three (>= 0: all met); candidates with a failed
+plan get -inf. The choice maximises it on the training scenes only.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from guidance.errors import InvalidInputError
+from guidance.planner import CoverCost
+
+COVER_WITHIN = 1.0  # m, "in cover" (tacguide plan's figure)
+TARGET_COVER_RATIO = 2.0
+TARGET_LWALL_FRACTION = 0.3
+TARGET_LWALL_TIME_RATIO = 1.3
+ROUTE_KINDS = ("lwall", "user")
+EXPANSION_LIMIT = 50_000  # per plan: the stack plans off the tick, but not for seconds
+FACTORS = ("rho_c", "f_max", "d_thr", "rho_time")
+LEVELS = {
+    "rho_c": (9.0, 12.0, 18.0),
+    "f_max": (1.0, 1.25, 1.5),
+    "d_thr": (1.4, 2.0, 2.6),  # m
+    "rho_time": (0.5, 1.0, 2.0),
+}
+
+# The study's choice (python -m benchmarks.run cover-study, L27-23; docs/decisions.md "Cover
+# weights for scenes nobody tuned for"). Not CoverCost's default: with it the shipped cage's
+# "hidden" goal is planned over the wall, not round it (thesis fig. 7.2; see the entry).
+RECOMMENDED_WALL = CoverCost(rho_t=23.5, rho_c=18.0, f_max=1.25, d_thr=2.0, k=1.0)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One weight set: ``levels`` (index per factor, None: not from the array), its cost."""
+
+    name: str
+    cost: CoverCost
+    levels: tuple[int, ...] | None = None
+
+    def to_dict(self) -> dict:
+        c = self.cost
+        return {"name": self.name, "rho_c": c.rho_c, "f_max": c.f_max, "d_thr": c.d_thr,
+                "rho_t": c.rho_t, "rho_time": c.rho_time, "k": c.k, "w_seen": c.w_seen,
+                "levels": None if self.levels is None else list(self.levels)}
+
+
+def l9() -> np.ndarray:
+    """The L9(3^4) orthogonal array, rows (i, j, i+j, i+2j) mod 3."""
+    return np.array([[i, j, (i + j) % 3, (i + 2 * j) % 3] for i in range(3) for j in range(3)])
+
+
+def l27() -> np.ndarray:
+    """A strength-3 OA(27, 4, 3): rows (a, b, c, a+b+c) mod 3."""
+    return np.array([[a, b, c, (a + b + c) % 3] for a in range(3) for b in range(3)
+                     for c in range(3)])
+
+
+def cost_of(levels: Sequence[int], base: CoverCost | None = None) -> CoverCost:
+    """The CoverCost at one level index per factor (rho_t = rho_T' + rho_c f_max)."""
+    v = {f: LEVELS[f][int(i)] for f, i in zip(FACTORS, levels, strict=True)}
+    base = base or CoverCost()
+    return replace(base, rho_c=v["rho_c"], f_max=v["f_max"], d_thr=v["d_thr"],
+                   rho_t=v["rho_time"] + v["rho_c"] * v["f_max"])
+
+
+def design(budget: int = 27) -> list[Candidate]:
+    """The array's candidates: L27 when budget >= 27, else the first ``budget`` rows of L9
+    (2 <= budget; a cut L9 is no longer orthogonal)."""
+    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 2:
+        raise InvalidInputError(f"budget: expected an integer >= 2, got {budget!r}")
+    rows = l27() if budget >= 27 else l9()[:budget]
+    tag = "L27" if budget >= 27 else "L9"
+    return [Candidate(f"{tag}-{n + 1:02d}", cost_of(r), tuple(int(x) for x in r))
+            for n, r in enumerate(rows)]
+
+
+def cover_ratio(cover_s: float, base_s: float) -> float:
+    """cover_s / base_s, with 0/0 = 1 (as the shortest path) and x/0 = inf."""
+    if base_s > 1e-9:
+        return cover_s / base_s
+    return float("inf") if cover_s > 1e-9 else 1.0
+
+
+@dataclass(frozen=True)
+class Summary:
+    """A candidate's figures over a scene set (see the module doc)."""
+
+    n_scenes: int
+    all_ok: bool
+    median_cover_ratio: float
+    median_time_ratio: float
+    max_time_ratio: float
+    lwall_min_fraction: float | None
+    lwall_median_fraction: float | None
+    lwall_max_time_ratio: float | None
+    lwall_median_time_ratio: float | None
+    median_exposure_ratio: float | None
+    median_plan_s: float | None
+    max_plan_s: float | None
+    max_expansions: int
+    margin: float
+    per_scene: list = field(default_factory=list)
+
+    def meets(self) -> bool:
+        return self.margin >= 0.0
+
+    def to_dict(self) -> dict:
+        """Plain data; infinities as the strings "inf" / "-inf" (strict JSON has none)."""
+        return _finite(asdict(self))
+
+
+def _finite(x):
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return str(x)
+    return x
+
+
+def _med(xs):
+    xs = [x for x in xs if x is not None]
+    return float(np.median(xs)) if xs else None
+
+
+def summarize(results: Sequence[tuple], i: int) -> Summary:
+    """Candidate i's ``Summary`` over (problem, evaluate(...)) pairs (guidance.scenarios.
+    cover_runs)."""
+    rows, ok = [], True
+    for prob, ev in results:
+        b, p = ev["baseline"], ev["plans"][i]
+        ok &= p.ok and b.ok
+        if not (p.ok and b.ok):
+            rows.append({"scene": prob.name, "kind": prob.kind, "status": p.status})
+            continue
+        expo = None
+        if p.exposure is not None and b.exposure is not None:
+            expo = p.exposure / b.exposure if b.exposure > 1e-12 else None
+        rows.append({"scene": prob.name, "kind": prob.kind, "status": p.status,
+                     "cover_ratio": cover_ratio(p.cover_s, b.cover_s),
+                     "time_ratio": p.time_s / b.time_s, "cover_fraction": p.cover_fraction,
+                     "cover_s": p.cover_s, "base_cover_s": b.cover_s, "time_s": p.time_s,
+                     "base_time_s": b.time_s, "exposure_ratio": expo, "plan_s": p.plan_s,
+                     "expansions": p.expansions})
+    good = [r for r in rows if "time_ratio" in r]
+    lw = [r for r in good if r["kind"] in ROUTE_KINDS]
+    cr = _med([r["cover_ratio"] for r in good]) if good else 0.0
+    lw_frac = min(r["cover_fraction"] for r in lw) if lw else None
+    lw_time = max(r["time_ratio"] for r in lw) if lw else None
+    max_exp = max((p_["expansions"] for p_ in rows if "expansions" in p_), default=0)
+    margins = [cr / TARGET_COVER_RATIO - 1.0, EXPANSION_LIMIT / max(max_exp, 1) - 1.0]
+    if lw:
+        margins += [lw_frac / TARGET_LWALL_FRACTION - 1.0,
+                    TARGET_LWALL_TIME_RATIO / lw_time - 1.0]
+    plan_s = [r["plan_s"] for r in good if r["plan_s"] is not None]
+    return Summary(
+        n_scenes=len(rows), all_ok=bool(ok), median_cover_ratio=cr,
+        median_time_ratio=_med([r["time_ratio"] for r in good]) or float("nan"),
+        max_time_ratio=max((r["time_ratio"] for r in good), default=float("nan")),
+        lwall_min_fraction=lw_frac,
+        lwall_median_fraction=_med([r["cover_fraction"] for r in lw]),
+        lwall_max_time_ratio=lw_time,
+        lwall_median_time_ratio=_med([r["time_ratio"] for r in lw]),
+        median_exposure_ratio=_med([r["exposure_ratio"] for r in good]),
+        median_plan_s=_med(plan_s), max_plan_s=max(plan_s) if plan_s else None,
+        max_expansions=int(max_exp),
+        margin=float(min(margins)) if ok else float("-inf"), per_scene=rows)
+
+
+def choose(summaries: Sequence[Summary], gate_scores: Sequence[int] | None = None) -> int:
+    """The index that meets the targets (margin >= 0) and, among those, passes the most gate
+    checks (``gate_scores``, e.g. the shipped scenes' behaviours); then the widest margin, the
+    shorter median time to goal, the first. With none meeting them: the widest margin."""
+    if not summaries:
+        raise InvalidInputError("summaries: nothing to choose from")
+    gate_scores = list(gate_scores) if gate_scores is not None else [0] * len(summaries)
+    key = [(s.margin >= 0.0, g if s.margin >= 0.0 else 0, s.margin,
+            -(s.median_time_ratio if np.isfinite(s.median_time_ratio) else 9e9))
+           for s, g in zip(summaries, gate_scores, strict=True)]
+    return max(range(len(key)), key=lambda j: key[j])
+
+
+def main_effects(cands: Sequence[Candidate], summaries: Sequence[Summary]) -> dict:
+    """Mean margin (clipped to [-1, 3], failed plans as -1) per level of each factor, over the
+    candidates that came from the array."""
+    out = {}
+    for f_i, f in enumerate(FACTORS):
+        means = []
+        for lev in range(3):
+            m = [float(np.clip(s.margin, -1.0, 3.0)) for c, s in zip(cands, summaries,
+                                                                     strict=True)
+                 if c.levels is not None and c.levels[f_i] == lev]
+            means.append(float(np.mean(m)) if m else None)
+        out[f] = means
+    return out
+
+
+def taguchi_best(cands: Sequence[Candidate], summaries: Sequence[Summary]) -> Candidate:
+    """The confirmation run: the best level of each factor by its main effect."""
+    eff = main_effects(cands, summaries)
+    levels = tuple(int(np.nanargmax([np.nan if m is None else m for m in eff[f]]))
+                   for f in FACTORS)
+    return Candidate("taguchi", cost_of(levels), levels)
+
+
+def pareto(x, y) -> np.ndarray:
+    """Mask of the points (x_i, y_i) no other point beats: x no larger and y no smaller, one of
+    them strictly (x: time ratio, lower is better; y: cover, higher is better)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    keep = np.ones(len(x), bool)
+    for i in range(len(x)):
+        better = (x <= x[i]) & (y >= y[i]) & ((x < x[i]) | (y > y[i]))
+        keep[i] = not better.any()
+    return keep
