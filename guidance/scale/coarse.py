@@ -2,6 +2,7 @@
 
     cmap = CoarseMap.from_counts(grid, counts, d_cap=8.0)
     cmap.add_cells(idx)          new occupied cells (K, 3): distances lowered in a padded block
+    cmap.add_flat(flat)          the same by flat cell index (what PointStore.add returns)
     cmap.lower_bound(p)          metres: no obstacle point is nearer than this to p (K,)
 
 Symbols
@@ -85,15 +86,13 @@ class CoarseMap:
         np.minimum(self.distance[sl], d_new.astype(np.float32), out=self.distance[sl])
         return box
 
-    def add_points(self, points: np.ndarray) -> VoxelBox:
-        """Occupy the cells of points (K, 3) inside the grid."""
-        idx = self.grid.index(np.asarray(points, float).reshape(-1, 3))
-        idx = idx[self.grid.inside(idx)]
-        idx = idx[~self.occupied[idx[:, 0], idx[:, 1], idx[:, 2]]]  # most of a scan is known
-        if len(idx) == 0:
+    def add_flat(self, flat: np.ndarray) -> VoxelBox:
+        """Occupy the cells of flat indices i ny nz + j nz + k (in range), as ``add_cells``."""
+        flat = np.asarray(flat, np.int64)
+        flat = flat[~self.occupied.ravel()[flat]]  # most of a scan lands in known cells
+        if len(flat) == 0:
             return VoxelBox.empty()
-        _, ny, nz = self.grid.shape
-        flat = np.unique((idx[:, 0] * ny + idx[:, 1]) * nz + idx[:, 2])
+        flat = np.unique(flat)
         return self.add_cells(np.stack(np.unravel_index(flat, self.grid.shape), axis=1))
 
     def cell_lower_bound(self) -> np.ndarray:

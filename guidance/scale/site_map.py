@@ -46,8 +46,7 @@ class SiteMap:
     def merge_scan(self, points) -> VoxelBox:
         """A scan (K, 3) NED m into the store and the coarse cells; the coarse cells' box whose
         distances may have fallen (empty when the scan only saw known cells)."""
-        kept = self.store.add(points)
-        box = self.coarse.add_points(kept)
+        box = self.coarse.add_flat(self.store.add(points))
         if not box.is_empty:
             self.version += 1
             self._rates.clear()

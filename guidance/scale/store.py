@@ -2,7 +2,7 @@
 
     store = PointStore(points, grid)     points (N, 3) NED m; grid a coarse ``Grid`` (1 m, say)
     store.in_box(lo, hi)                 (K, 3) float64: the points with lo <= p <= hi
-    store.add(points)                    a scan's points, appended (no sort: O(K))
+    store.add(points)                    a scan's points, appended (no sort: O(K)); their cells
     store.cell_counts()                  points per coarse cell (the coarse occupancy's source)
 
 Layout: ``sorted`` (N, 3) float32 ordered by the flat cell index i ny nz + j nz + k, and
@@ -19,6 +19,7 @@ Points outside the grid are dropped and counted (``dropped``).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import Grid
@@ -36,6 +37,26 @@ def _points(name: str, points) -> np.ndarray:
     return pts
 
 
+@njit(cache=True, nogil=True)
+def _cell_keys(pts, origin, res, shape):
+    """Flat cell index and inside flag per point, in one pass (Grid.index's arithmetic:
+    floor((p - origin) / res) in float64)."""
+    n = pts.shape[0]
+    keys = np.empty(n, np.int64)
+    inside = np.empty(n, np.bool_)
+    for r in range(n):
+        ok = True
+        key = 0
+        for a in range(3):
+            i = np.int64(np.floor((np.float64(pts[r, a]) - origin[a]) / res))
+            if i < 0 or i >= shape[a]:
+                ok = False
+            key = key * shape[a] + i
+        keys[r] = key if ok else -1
+        inside[r] = ok
+    return keys, inside
+
+
 class PointStore:
     """Points bucketed by the cells of ``grid`` (see the module docstring)."""
 
@@ -50,11 +71,9 @@ class PointStore:
         self._sort(_points("points", points))
 
     def _keys(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(flat cell index, inside mask) of points."""
-        idx = self.grid.index(pts)
-        inside = self.grid.inside(idx)
-        _, ny, nz = self.grid.shape
-        return (idx[:, 0] * ny + idx[:, 1]) * nz + idx[:, 2], inside
+        """(flat cell index (-1 outside), inside mask) of points."""
+        return _cell_keys(pts, self.grid.origin, self.grid.resolution,
+                          np.array(self.grid.shape, np.int64))
 
     def _sort(self, pts: np.ndarray) -> None:
         keys, inside = self._keys(pts)
@@ -74,16 +93,17 @@ class PointStore:
         return self.sorted.nbytes + self.starts.nbytes + sum(p.nbytes for p in self._pending)
 
     def add(self, points) -> np.ndarray:
-        """Append a scan (K, 3); return the points kept (inside the grid), float32."""
+        """Append a scan (K, 3); return the flat cell indices of the points kept (those inside
+        the grid)."""
         pts = _points("points", points)
-        _, inside = self._keys(pts)
+        keys, inside = self._keys(pts)
         self.dropped += int((~inside).sum())
-        pts = pts[inside]
+        pts, keys = pts[inside], keys[inside]
         if len(pts):
             self._pending.append(pts)
         if sum(len(p) for p in self._pending) >= self.compact_at:
             self.compact()
-        return pts
+        return keys
 
     def compact(self) -> None:
         """Sort the pending scans into the buckets."""

@@ -10,8 +10,9 @@ Geometry (NED: z down, the ground is the plane z = 0, the air is z < 0)
               walls (0.3 m thick, 1.5-3 m tall) along some streets' edges
     trees     (T, 4) crown spheres [centre, radius] on trunks (0.4 m square boxes in ``boxes``)
               along the streets
-    bounds    [0, 0, -height] .. [size, size, 1]: one metre below the ground so that ground
-              points lie inside every grid over the site
+    bounds    [0, 0, -height] .. [size, size, 0.5]: half a metre below the ground, so that the
+              ground points lie inside every grid over the site and mid-cell in 1 m cells (a
+              noisy ground return stays in its cell)
 A border of ``border`` m and the streets stay free of buildings, so a route across the site
 always exists at low altitude.
 
@@ -46,7 +47,7 @@ class Site:
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.array([0.0, 0.0, -self.height]), np.array([self.size, self.size, 1.0])
+        return np.array([0.0, 0.0, -self.height]), np.array([self.size, self.size, 0.5])
 
     def surface_area(self) -> float:
         """m^2 of every sampled surface: the ground, box faces but the bottom, crowns."""
