@@ -177,7 +177,8 @@ def plot(runs: list[dict], path: Path) -> None:
     a.legend(fontsize=8)
     for key, label in (("build_s", "global map build"), ("merge_s", "100k scan merge"),
                        ("scroll_s", "window scroll"), ("route_s", "coarse route"),
-                       ("plan_s", "plan (route + window)"), ("corridor_window_s", "corridor")):
+                       ("plan_s", "plan (route + window)"), ("corridor_window_s", "corridor"),
+                       ("corridor_cage_s", "corridor in the cage")):
         b.plot(size, [r.get(key) or np.nan for r in runs], "o-", label=label)
     b.axhline(1.0, color="r", lw=0.8, ls=":")
     b.axhline(0.02, color="r", lw=0.8, ls=":")

@@ -80,6 +80,22 @@ def test_store_box_query_equals_a_mask_before_and_after_scans(site, points):
             assert sorted(map(tuple, got)) == sorted(map(tuple, want.astype(float)))
 
 
+def test_store_cell_keys_match_the_grids_index(site, points):
+    grid = Grid.covering(*site.bounds, 1.0)
+    store = PointStore(np.zeros((0, 3)), grid)
+    rng = np.random.default_rng(6)
+    # points on cell faces and outside the grid too
+    pts = np.concatenate([points[:5000], np.round(points[5000:6000]),
+                          rng.uniform(site.bounds[0] - 3, site.bounds[1] + 3, (1000, 3))])
+    pts = pts.astype(np.float32)
+    keys, inside = store._keys(pts)
+    idx = grid.index(pts)
+    assert np.array_equal(inside, grid.inside(idx))
+    want = np.ravel_multi_index(tuple(idx[inside].T), grid.shape)
+    assert np.array_equal(keys[inside], want) and np.all(keys[~inside] == -1)
+    assert store.add(pts).tolist() == want.tolist() and store.dropped == int((~inside).sum())
+
+
 def _capped(occ, res, cap):
     return np.minimum(ndimage.distance_transform_edt(~occ, sampling=res), cap)
 
