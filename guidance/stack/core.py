@@ -191,6 +191,8 @@ class GuidanceStack:
         if not isinstance(omap, ObstacleMap):
             raise InvalidInputError(f"omap: expected an ObstacleMap, got {type(omap).__name__}")
         self.omap = omap
+        # the corridor is cut to the map's bounds: they move with a scrolling window (scale/)
+        self._bounds = (np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))
         if changed is None:
             changed = [(np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))]
         self._changes += list(changed)
