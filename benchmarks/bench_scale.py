@@ -14,8 +14,11 @@ own process (so its resident memory is its own) and reports:
   route             the coarse route start -> goal (150 m apart at 200 m, the far corner below)
   plan              route + local goal + the cover-seeking planner in the window: median of 3
   corridor          generate_region in the window at 20 points of the fine plan, against the
-                    same in the L-wall cage at 20 points of its plan (the tick's map-dependent
-                    work; the MPC itself never sees the map's size)
+                    same in the L-wall cage at 20 points of its plan: per point the least of 3
+                    calls, then median and p90 over the points
+  tick              GuidanceStack ticks (median, p90, max) over 20 s of a linear-model flight
+                    toward the goal on the scrolling window (scale/fly.py: window rebuilds and
+                    inline plans included), against the L-wall cage's "hidden" flight
 Writes benchmarks/results/scale.json and scale.png.
 """
 
@@ -35,6 +38,7 @@ SIZES = (25.0, 50.0, 100.0, 200.0)
 POINTS_AT_200 = 5_000_000
 START = np.array([4.0, 4.0, -3.0])
 ROUTE_M = 150.0
+FLIGHT_S = 20.0  # s of flight for the tick figures
 
 
 def _rss_mb(key: str = "VmHWM") -> float:
@@ -51,6 +55,19 @@ def _median_time(f, repeats: int) -> tuple[float, object]:
         out = f(i)
         times.append(time.perf_counter() - t0)
     return float(np.median(times)), out
+
+
+def _per_call(f, items, passes: int = 3) -> dict:
+    """Per item the least of ``passes`` calls (a loaded machine preempts single calls for
+    ~10 ms), then the median and p90 over the items (ms)."""
+    best = np.full(len(items), np.inf)
+    for _ in range(passes):
+        for i, item in enumerate(items):
+            t0 = time.perf_counter()
+            f(item)
+            best[i] = min(best[i], time.perf_counter() - t0)
+    ms = 1e3 * best
+    return {"median": float(np.median(ms)), "p90": float(np.percentile(ms, 90)), "n": len(ms)}
 
 
 def _goal(site, start: np.ndarray) -> np.ndarray:
@@ -86,9 +103,11 @@ def one(size: float) -> dict:
     from guidance.corridor import generate_region
     from guidance.obstacle_map import ObstacleMap
     from guidance.planner.plan import plan
+    from guidance.scale.fly import SiteFlightConfig, fly_site
     from guidance.scale.hierarchy import FarConfig, plan_far
     from guidance.scale.site_map import SiteMap
     from guidance.scale.window import LocalWindow
+    from guidance.scenarios.lwall import fly as fly_lwall
     from guidance.scenarios.site import generate_site
 
     out: dict = {"size_m": size, "rss_start_mb": _rss_mb("VmRSS")}
@@ -143,9 +162,8 @@ def one(size: float) -> dict:
         at = tr.sample(np.linspace(0, tr.duration, 20))[0]
         b = (win.omap.bounds_min, win.omap.bounds_max)
         generate_region(win.omap, at[0], bounds=b, timer=None)  # the KD-tree's lazy build
-        out["corridor_window_s"], _ = _median_time(
-            lambda i: [generate_region(win.omap, p, bounds=b, timer=None) for p in at], 1)
-        out["corridor_window_s"] /= len(at)
+        out["corridor_window_ms"] = _per_call(
+            lambda p: generate_region(win.omap, p, bounds=b, timer=None), at)
     world = load_world("lwall_cage")
     cage = ObstacleMap.from_world(world)
     cplan = plan(cage, world.start, world.goal("hidden"))
@@ -153,9 +171,14 @@ def one(size: float) -> dict:
     at = tr.sample(np.linspace(0, tr.duration, 20))[0]
     b = (cage.bounds_min, cage.bounds_max)
     generate_region(cage, at[0], bounds=b, timer=None)
-    out["corridor_cage_s"], _ = _median_time(
-        lambda i: [generate_region(cage, p, bounds=b, timer=None) for p in at], 1)
-    out["corridor_cage_s"] /= len(at)
+    out["corridor_cage_ms"] = _per_call(lambda p: generate_region(cage, p, bounds=b, timer=None),
+                                        at)
+    # the tick: 20 s of flight toward the goal on the window, against the L-wall cage's flight
+    run = fly_site(smap, START, goal, SiteFlightConfig(max_time=FLIGHT_S), timer=time.perf_counter)
+    out.update(tick_window_ms=vars(run.tick_stats), flight_windows=run.scrolls,
+               flight_m=float(np.linalg.norm(np.diff(run.pos_ned, axis=0), axis=1).sum()),
+               flight_clearance_m=float(site.distance(run.pos_ned).min() - 0.25))
+    out["tick_cage_ms"] = vars(fly_lwall("hidden").tick_stats)
     out["rss_mb"] = _rss_mb("VmHWM")
     return out
 
@@ -177,9 +200,13 @@ def plot(runs: list[dict], path: Path) -> None:
     a.legend(fontsize=8)
     for key, label in (("build_s", "global map build"), ("merge_s", "100k scan merge"),
                        ("scroll_s", "window scroll"), ("route_s", "coarse route"),
-                       ("plan_s", "plan (route + window)"), ("corridor_window_s", "corridor"),
-                       ("corridor_cage_s", "corridor in the cage")):
+                       ("plan_s", "plan (route + window)")):
         b.plot(size, [r.get(key) or np.nan for r in runs], "o-", label=label)
+    for key, label in (("corridor_window_ms", "corridor (median)"),
+                       ("corridor_cage_ms", "corridor in the cage"),
+                       ("tick_window_ms", "tick (median)"), ("tick_cage_ms", "tick in the cage")):
+        b.plot(size, [1e-3 * r[key]["median"] if key in r else np.nan for r in runs],
+               "^--" if "cage" in key else "^-", label=label)
     b.axhline(1.0, color="r", lw=0.8, ls=":")
     b.axhline(0.02, color="r", lw=0.8, ls=":")
     b.set(xlabel="site side (m)", ylabel="s", yscale="log", title="time")
@@ -209,12 +236,15 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         r = json.loads(proc.stdout.strip().splitlines()[-1])
         runs.append(r)
+        corridor = r.get("corridor_window_ms", {}).get("median", float("nan"))
         print(f"  scale: {size:4.0f} m  {r['points']:>9,} pts  rss {r['rss_mb']:7.1f} MB  "
               f"build {r['build_s']:.2f} s  merge {1e3 * r['merge_s']:.1f} ms  scroll "
               f"{1e3 * r['scroll_s']:.0f} ms  route {r['route_straight_m']:.0f} m "
               f"{1e3 * (r['route_s'] or 0):.0f} ms  plan {1e3 * r['plan_s']:.0f} ms "
-              f"({r['fine_status']})  corridor {1e3 * (r.get('corridor_window_s') or 0):.2f} "
-              f"vs cage {1e3 * r['corridor_cage_s']:.2f} ms", flush=True)
+              f"({r['fine_status']})  corridor median {corridor:.2f} "
+              f"vs cage {r['corridor_cage_ms']['median']:.2f} ms  tick median "
+              f"{r['tick_window_ms']['median']:.1f} vs cage {r['tick_cage_ms']['median']:.1f} ms",
+              flush=True)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"runs": runs}, indent=1))

@@ -6,20 +6,17 @@ import numpy as np
 import pytest
 
 from guidance.scale.fly import SiteFlightConfig, SiteGuidance, fly_site
-from guidance.scale.site_map import SiteMap
-from guidance.scenarios.site import generate_site
-
-N_POINTS = 200_000
+from tests.guidance.scale_site import N_POINTS, small_map, small_site
 
 
 @pytest.fixture(scope="module")
 def site():
-    return generate_site(4, 30.0, block=14.0, street=6.0, border=4.0)
+    return small_site()
 
 
 @pytest.fixture(scope="module")
-def smap(site):
-    return SiteMap(site.sample(N_POINTS, 4), *site.bounds)
+def smap():
+    return small_map()
 
 
 def test_the_stack_flies_across_the_site_on_a_scrolling_window(site, smap):
@@ -37,8 +34,8 @@ def test_the_stack_flies_across_the_site_on_a_scrolling_window(site, smap):
     assert run.statuses.get("ok", 0) > 0.8 * sum(run.statuses.values())
 
 
-def test_a_scan_reaches_the_site_map_and_the_stacks_window(smap):
-    guide = SiteGuidance(SiteMap(smap.store.in_box(*smap.bounds), *smap.bounds))
+def test_a_scan_reaches_the_site_map_and_the_stacks_window():
+    guide = SiteGuidance(small_map())  # its own map: the scan changes it
     pos = np.array([10.0, 3.0, -3.0])
     guide.set_goal([27.5, 27.5, -3.5], pos, 0.0)
     version = guide.window.omap.version

@@ -14,22 +14,21 @@ from guidance.scale.site_map import SiteMap
 from guidance.scale.store import PointStore
 from guidance.scale.window import LocalWindow
 from guidance.scenarios.site import generate_site
-
-N_POINTS = 150_000
+from tests.guidance.scale_site import N_POINTS, SEED, small_points, small_site
 
 
 @pytest.fixture(scope="module")
 def site():
-    return generate_site(4, 30.0, block=14.0, street=6.0, border=4.0)
+    return small_site()
 
 
 @pytest.fixture(scope="module")
-def points(site):
-    return site.sample(N_POINTS, 4)
+def points():
+    return small_points()
 
 
 def test_site_is_seeded_and_has_every_kind(site):
-    again = generate_site(4, 30.0, block=14.0, street=6.0, border=4.0)
+    again = generate_site(SEED, 30.0, block=14.0, street=6.0, border=4.0)
     assert np.array_equal(site.boxes, again.boxes) and np.array_equal(site.trees, again.trees)
     assert {"building", "wall", "trunk"} <= set(site.kinds)
     lo, hi = site.bounds

@@ -14,22 +14,20 @@ from scipy.sparse.csgraph import dijkstra
 from guidance.planner.plan import PlannerConfig, plan
 from guidance.scale.hierarchy import FarConfig, plan_far, sample_polyline
 from guidance.scale.route import RouteConfig, RouteStatus, cell_rates, coarse_route
-from guidance.scale.site_map import SiteMap
 from guidance.scale.window import LocalWindow
-from guidance.scenarios.site import generate_site
+from tests.guidance.scale_site import N_POINTS, small_map, small_site
 
-N_POINTS = 200_000
 START, GOAL = np.array([2.5, 2.5, -2.5]), np.array([27.5, 27.5, -3.5])
 
 
 @pytest.fixture(scope="module")
 def site():
-    return generate_site(4, 30.0, block=14.0, street=6.0, border=4.0)
+    return small_site()
 
 
 @pytest.fixture(scope="module")
-def smap(site):
-    return SiteMap(site.sample(N_POINTS, 4), *site.bounds)
+def smap():
+    return small_map()
 
 
 def _brute_force_cost(free, rate, res, s, t):
