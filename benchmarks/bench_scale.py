@@ -8,7 +8,8 @@ own process (so its resident memory is its own) and reports:
   rss_mb            peak resident memory of that process (VmHWM), and the maps' own bytes
   build             SiteMap: the points bucketed by 1 m cell, coarse occupancy and distances
   merge             a 100k-point scan into the SiteMap (80k re-seen points near the vehicle,
-                    jittered 2 cm, and 20k on a new 2 m object in the air): median of 5
+                    jittered 2 cm, and 20k on a new 2 m object in the air): median of 5, and
+                    the least (``*_least_s``: the machine's load shows in the median)
   window_scan       the part of that scan inside the window, into the window's ObstacleMap
   scroll            a window re-centred and refilled (one ObstacleMap build): median of 5
   route             the coarse route start -> goal (150 m apart at 200 m, the far corner below)
@@ -16,9 +17,11 @@ own process (so its resident memory is its own) and reports:
   corridor          generate_region in the window at 20 points of the fine plan, against the
                     same in the L-wall cage at 20 points of its plan: per point the least of 3
                     calls, then median and p90 over the points
-  tick              GuidanceStack ticks (median, p90, max) over 20 s of a linear-model flight
-                    toward the goal on the scrolling window (scale/fly.py: window rebuilds and
-                    inline plans included), against the L-wall cage's "hidden" flight
+  tick              GuidanceStack ticks over 20 s of a linear-model flight toward the goal on
+                    the scrolling window (scale/fly.py's SiteGuidance: window rebuilds and inline
+                    plans included), against 20 s of the L-wall cage's "hidden" flight, a tick
+                    of each in turn: wall median and p90, the parts' (plan, region, cost, mpc)
+                    median and mean
 Writes benchmarks/results/scale.json and scale.png.
 """
 
@@ -49,12 +52,18 @@ def _rss_mb(key: str = "VmHWM") -> float:
 
 
 def _median_time(f, repeats: int) -> tuple[float, object]:
+    """Median wall time of f(i), i = 0 .. repeats - 1 (the least goes to ``_LEAST``), and the
+    last result."""
     times, out = [], None
     for i in range(repeats):
         t0 = time.perf_counter()
         out = f(i)
         times.append(time.perf_counter() - t0)
+    _LEAST.append(float(np.min(times)))
     return float(np.median(times)), out
+
+
+_LEAST: list[float] = []  # the least time of each _median_time call, in call order
 
 
 def _per_call(f, items, passes: int = 3) -> dict:
@@ -68,6 +77,35 @@ def _per_call(f, items, passes: int = 3) -> dict:
             best[i] = min(best[i], time.perf_counter() - t0)
     ms = 1e3 * best
     return {"median": float(np.median(ms)), "p90": float(np.percentile(ms, 90)), "n": len(ms)}
+
+
+def _ticks(flights) -> list[dict]:
+    """FLIGHT_S of the linear model under each (tick, model, start) of ``flights``, their ticks
+    interleaved (so the machine's load falls on all alike): per flight the median and p90 ms of
+    the tick's wall time, and the median and mean of its parts (GuidanceOutput.timing)."""
+    from guidance.model import N_STATE, POS
+
+    xs, rows = [], [[] for _ in flights]
+    for _, _, start in flights:
+        x = np.zeros(N_STATE)
+        x[POS] = start
+        xs.append(x)
+    for k in range(int(round(FLIGHT_S / 0.1))):
+        for i, (tick, model, _) in enumerate(flights):
+            t0 = time.perf_counter()
+            out = tick(xs[i], k * 0.1)
+            tm = out.timing
+            rows[i].append((time.perf_counter() - t0, tm.plan, tm.region, tm.cost, tm.mpc))
+            xs[i] = model.Ad @ xs[i] + model.Bd @ out.u + model.w_bar
+    names = ("wall", "plan", "region", "cost", "mpc")
+    stats = []
+    for r in rows:
+        ms = 1e3 * np.array(r)
+        stats.append({"median": float(np.median(ms[:, 0])),
+                      "p90": float(np.percentile(ms[:, 0], 90)),
+                      "parts_median": dict(zip(names, np.median(ms, 0).tolist(), strict=True)),
+                      "parts_mean": dict(zip(names, ms.mean(0).tolist(), strict=True))})
+    return stats
 
 
 def _goal(site, start: np.ndarray) -> np.ndarray:
@@ -103,12 +141,13 @@ def one(size: float) -> dict:
     from guidance.corridor import generate_region
     from guidance.obstacle_map import ObstacleMap
     from guidance.planner.plan import plan
-    from guidance.scale.fly import SiteFlightConfig, fly_site
+    from guidance.scale.fly import SiteFlightConfig, SiteGuidance
     from guidance.scale.hierarchy import FarConfig, plan_far
     from guidance.scale.site_map import SiteMap
     from guidance.scale.window import LocalWindow
-    from guidance.scenarios.lwall import fly as fly_lwall
+    from guidance.scenarios.lwall import LwallConfig
     from guidance.scenarios.site import generate_site
+    from guidance.stack import GuidanceStack
 
     out: dict = {"size_m": size, "rss_start_mb": _rss_mb("VmRSS")}
     # warm the compiled kernels on a small site first (numba's cache load, not our time)
@@ -140,10 +179,12 @@ def one(size: float) -> dict:
     rng = np.random.default_rng(1)
     scans = [_scan(site, smap, START, k, rng) for k in range(5)]
     out["merge_s"], _ = _median_time(lambda i: smap.merge_scan(scans[i]), 5)
+    out["merge_least_s"] = _LEAST[-1]
     out["window_scan_s"], _ = _median_time(lambda i: win.add_points(scans[i]), 5)
     shifts = [np.r_[np.clip(START[:2] + [4.0 * (i + 1), 2.0 * i], 4.0, size - 4.0), START[2]]
               for i in range(5)]
     out["scroll_s"], _ = _median_time(lambda i: win.place(shifts[i]), 5)
+    out["scroll_least_s"] = _LEAST[-1]
 
     goal = _goal(site, START)
     out["route_straight_m"] = float(np.linalg.norm(goal - START))
@@ -153,6 +194,7 @@ def one(size: float) -> dict:
     out["plan_s"], far = _median_time(
         lambda i: plan_far(smap, win, START + [0, 0, -0.1 * i], goal, config,
                            now=time.perf_counter), 3)
+    out["plan_least_s"] = _LEAST[-1]
     out.update(route_s=far.route_time, fine_s=far.fine_time, route_m=far.route.length,
                route_expansions=far.route.expansions, route_status=far.route.status.value,
                fine_status=None if far.fine is None else far.fine.status.value,
@@ -174,11 +216,14 @@ def one(size: float) -> dict:
     out["corridor_cage_ms"] = _per_call(lambda p: generate_region(cage, p, bounds=b, timer=None),
                                         at)
     # the tick: 20 s of flight toward the goal on the window, against the L-wall cage's flight
-    run = fly_site(smap, START, goal, SiteFlightConfig(max_time=FLIGHT_S), timer=time.perf_counter)
-    out.update(tick_window_ms=vars(run.tick_stats), flight_windows=run.scrolls,
-               flight_m=float(np.linalg.norm(np.diff(run.pos_ned, axis=0), axis=1).sum()),
-               flight_clearance_m=float(site.distance(run.pos_ned).min() - 0.25))
-    out["tick_cage_ms"] = vars(fly_lwall("hidden").tick_stats)
+    guide = SiteGuidance(smap, SiteFlightConfig())
+    guide.set_goal(goal, START, 0.0)
+    world = load_world("lwall_cage")
+    stack = GuidanceStack(world, LwallConfig().stack)
+    stack.set_goal(world.goal("hidden"), 0.0)
+    out["tick_window_ms"], out["tick_cage_ms"] = _ticks(
+        [(guide.tick, guide.stack.model, START), (stack.tick, stack.model, world.start)])
+    out["flight_windows"] = guide.scrolls
     out["rss_mb"] = _rss_mb("VmHWM")
     return out
 
@@ -238,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
         runs.append(r)
         corridor = r.get("corridor_window_ms", {}).get("median", float("nan"))
         print(f"  scale: {size:4.0f} m  {r['points']:>9,} pts  rss {r['rss_mb']:7.1f} MB  "
-              f"build {r['build_s']:.2f} s  merge {1e3 * r['merge_s']:.1f} ms  scroll "
+              f"build {r['build_s']:.2f} s  merge {1e3 * r['merge_s']:.1f} "
+              f"(least {1e3 * r['merge_least_s']:.1f}) ms  scroll "
               f"{1e3 * r['scroll_s']:.0f} ms  route {r['route_straight_m']:.0f} m "
               f"{1e3 * (r['route_s'] or 0):.0f} ms  plan {1e3 * r['plan_s']:.0f} ms "
               f"({r['fine_status']})  corridor median {corridor:.2f} "

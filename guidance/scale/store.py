@@ -97,8 +97,9 @@ class PointStore:
         the grid)."""
         pts = _points("points", points)
         keys, inside = self._keys(pts)
-        self.dropped += int((~inside).sum())
-        pts, keys = pts[inside], keys[inside]
+        if not inside.all():  # the usual scan lies in the site: no copy
+            self.dropped += int((~inside).sum())
+            pts, keys = pts[inside], keys[inside]
         if len(pts):
             self._pending.append(pts)
         if sum(len(p) for p in self._pending) >= self.compact_at:

@@ -3,23 +3,13 @@ discrete linear model: it arrives, the window scrolled on the way, and the flown
 site's true geometry (not the sampled map)."""
 
 import numpy as np
-import pytest
 
 from guidance.scale.fly import SiteFlightConfig, SiteGuidance, fly_site
 from tests.guidance.scale_site import N_POINTS, small_map, small_site
 
 
-@pytest.fixture(scope="module")
-def site():
-    return small_site()
-
-
-@pytest.fixture(scope="module")
-def smap():
-    return small_map()
-
-
-def test_the_stack_flies_across_the_site_on_a_scrolling_window(site, smap):
+def test_the_stack_flies_across_the_site_on_a_scrolling_window():
+    site, smap = small_site(), small_map()
     start, goal = np.array([2.5, 2.5, -2.5]), np.array([27.5, 27.5, -3.5])
     config = SiteFlightConfig(max_time=90.0)
     run = fly_site(smap, start, goal, config)
