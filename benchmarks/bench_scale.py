@@ -176,20 +176,9 @@ def one(size: float) -> dict:
     win.place(START)
     out["window_points"] = len(win.omap.points)
     out["window_voxels"] = int(np.prod(win.omap.grid.shape))
-    rng = np.random.default_rng(1)
-    scans = [_scan(site, smap, START, k, rng) for k in range(5)]
-    out["merge_s"], _ = _median_time(lambda i: smap.merge_scan(scans[i]), 5)
-    out["merge_least_s"] = _LEAST[-1]
-    out["window_scan_s"], _ = _median_time(lambda i: win.add_points(scans[i]), 5)
-    shifts = [np.r_[np.clip(START[:2] + [4.0 * (i + 1), 2.0 * i], 4.0, size - 4.0), START[2]]
-              for i in range(5)]
-    out["scroll_s"], _ = _median_time(lambda i: win.place(shifts[i]), 5)
-    out["scroll_least_s"] = _LEAST[-1]
-
     goal = _goal(site, START)
     out["route_straight_m"] = float(np.linalg.norm(goal - START))
     config = FarConfig()
-    win.place(START)
     smap.free_rate(config.route)  # the per-map cell rates, kept until the next merge
     out["plan_s"], far = _median_time(
         lambda i: plan_far(smap, win, START + [0, 0, -0.1 * i], goal, config,
@@ -218,12 +207,21 @@ def one(size: float) -> dict:
     # the tick: 20 s of flight toward the goal on the window, against the L-wall cage's flight
     guide = SiteGuidance(smap, SiteFlightConfig())
     guide.set_goal(goal, START, 0.0)
-    world = load_world("lwall_cage")
     stack = GuidanceStack(world, LwallConfig().stack)
     stack.set_goal(world.goal("hidden"), 0.0)
     out["tick_window_ms"], out["tick_cage_ms"] = _ticks(
         [(guide.tick, guide.stack.model, START), (stack.tick, stack.model, world.start)])
     out["flight_windows"] = guide.scrolls
+    # the scans last: their new objects (dense clouds) would sit by the flights above
+    rng = np.random.default_rng(1)
+    scans = [_scan(site, smap, START, k, rng) for k in range(5)]
+    out["merge_s"], _ = _median_time(lambda i: smap.merge_scan(scans[i]), 5)
+    out["merge_least_s"] = _LEAST[-1]
+    out["window_scan_s"], _ = _median_time(lambda i: win.add_points(scans[i]), 5)
+    shifts = [np.r_[np.clip(START[:2] + [4.0 * (i + 1), 2.0 * i], 4.0, size - 4.0), START[2]]
+              for i in range(5)]
+    out["scroll_s"], _ = _median_time(lambda i: win.place(shifts[i]), 5)
+    out["scroll_least_s"] = _LEAST[-1]
     out["rss_mb"] = _rss_mb("VmHWM")
     return out
 
