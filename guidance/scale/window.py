@@ -12,7 +12,10 @@ Its centre snaps to ``snap`` m steps so the voxels of every window lie on one la
 point falls in the same voxel whichever window holds it. Its faces on the site's own bounds
 never trigger a scroll (there is nothing beyond). A scroll rebuilds the map (one EDT of the
 window): the previous window is kept untouched, so a consumer holding it keeps a consistent map
-(``version`` counts the windows built).
+(``version`` counts the windows built). With ``dedup`` (the default) the window keeps the newest
+point of each of its voxels, as MapLayers does for the daemon's maps: the occupancy and the
+distance field are the same, and a dense cloud (a scan of a near object: thousands of points a
+voxel) no longer reaches the KD-tree and the corridor's crop, whose cost grows with the points.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from guidance.errors import InvalidInputError
-from guidance.obstacle_map import ObstacleMap
+from guidance.obstacle_map import Grid, ObstacleMap
 from guidance.scale.store import PointStore
 from guidance.validate import as_array
 
@@ -30,7 +33,7 @@ class LocalWindow:
 
     def __init__(self, store: PointStore, bounds, *, half=(6.0, 6.0, 4.0),
                  resolution: float = 0.1, vehicle_radius: float = 0.25, edge: float = 2.0,
-                 snap: float = 1.0):
+                 snap: float = 1.0, dedup: bool = True):
         if not isinstance(store, PointStore):
             raise InvalidInputError(f"store: expected a PointStore, got {type(store).__name__}")
         self.store = store
@@ -43,7 +46,7 @@ class LocalWindow:
         if not 0 <= edge < float(self.half.min()):
             raise InvalidInputError(f"edge: expected 0 <= edge < min(half), got {edge!r}")
         self.resolution, self.vehicle_radius = float(resolution), float(vehicle_radius)
-        self.edge, self.snap = float(edge), float(snap)
+        self.edge, self.snap, self.dedup = float(edge), float(snap), bool(dedup)
         self.omap: ObstacleMap | None = None
         self.centre: np.ndarray | None = None
         self.version = 0
@@ -67,6 +70,8 @@ class LocalWindow:
             raise InvalidInputError(f"p {p.tolist()}: the window would be empty (site bounds "
                                     f"{self.site_lo.tolist()} .. {self.site_hi.tolist()})")
         points = self.store.in_box(lo, hi)
+        if self.dedup:
+            points = newest_per_voxel(points, lo, hi, self.resolution)
         self.omap = ObstacleMap(points, lo, hi, resolution=self.resolution,
                                 vehicle_radius=self.vehicle_radius)
         self.centre = centre
@@ -100,3 +105,16 @@ class LocalWindow:
         """Put a scan's points that lie in the window into its map; the changed ``VoxelBox``."""
         pts = np.asarray(points, float).reshape(-1, 3)
         return self.omap.add_points(pts[self.contains(pts)])
+
+
+def newest_per_voxel(points: np.ndarray, lo, hi, resolution: float) -> np.ndarray:
+    """The last point (in array order: the store's newest last) of each voxel of the grid over
+    [lo, hi] (the faces at hi count as one more layer), in their original order."""
+    if len(points) == 0:
+        return points
+    grid = Grid.covering(np.asarray(lo, float), np.asarray(hi, float), resolution)
+    dims = np.array(grid.shape) + 1
+    idx = np.clip(grid.index(points), 0, dims - 1)
+    keys = (idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2]
+    _, first_of_reversed = np.unique(keys[::-1], return_index=True)
+    return points[np.sort(len(keys) - 1 - first_of_reversed)]

@@ -167,3 +167,21 @@ def test_window_is_the_obstacle_map_of_its_points_and_scrolls(site, points):
     # a scan in the window lands in its map
     box = win.add_points([[1.5, 12.0, -3.0]])
     assert not box.is_empty and win.omap.clearance([1.5, 12.0, -3.0])[0] < 0
+
+
+def test_window_keeps_the_newest_point_of_each_voxel(site, points):
+    from guidance.scale.window import newest_per_voxel
+
+    rng = np.random.default_rng(7)
+    lo, hi = np.array([5.0, 5.0, -4.0]), np.array([9.0, 8.0, 0.5])
+    pts = np.concatenate([points[np.all((points >= lo) & (points <= hi), axis=1)],
+                          rng.uniform([6, 6, -3], [6.3, 6.3, -2.7], (3000, 3))]).astype(float)
+    got = newest_per_voxel(pts, lo, hi, 0.1)
+    newest = {}
+    for i, p in enumerate(pts):  # brute force: the last point of each voxel wins
+        key = tuple(np.minimum(np.floor((p - lo) / 0.1).astype(int), [40, 30, 45]))
+        newest[key] = i
+    assert np.array_equal(got, pts[sorted(newest.values())])
+    # the dense 0.3 m cube of 3000 points keeps one point in each voxel it touches (4^3 at most)
+    cube = np.all((got >= [6, 6, -3]) & (got <= [6.3, 6.3, -2.7]), axis=1)
+    assert cube.sum() <= 64
