@@ -110,12 +110,16 @@ class MavlinkCodec:
     # -- signing ---------------------------------------------------------------------------
     def setup_signing(self, key: bytes, now_unix: float, link_id: int = 0,
                       sign_outgoing: bool = True,
-                      allow_unsigned: Callable[[int], bool] | None = None) -> None:
+                      allow_unsigned: Callable[[int], bool] | None = None,
+                      streams: dict[tuple[int, int, int], int] | None = None) -> None:
         """Sign outgoing frames and accept only correctly signed, fresh incoming ones.
 
         ``now_unix`` seeds the outgoing timestamp (the receiver rejects a new stream more than
         a minute behind its own clock). ``allow_unsigned(msg_id)`` may let chosen unsigned
-        messages through (e.g. RADIO_STATUS); by default none are.
+        messages through (e.g. RADIO_STATUS); by default none are. ``streams``: a
+        (link_id, system, component) -> last timestamp table to share with other codecs (one
+        endpoint's links), so a frame accepted on one is a replay on every other; by default
+        the codec keeps its own.
         """
         if len(key) != 32:
             raise MavlinkError(f"signing key: expected 32 bytes, got {len(key)}")
@@ -126,6 +130,8 @@ class MavlinkCodec:
         s.link_id = link_id
         s.sign_outgoing = sign_outgoing
         s.timestamp = max(s.timestamp, signing_timestamp(now_unix))
+        if streams is not None:
+            s.stream_timestamps = streams
         s.allow_unsigned_callback = (
             (lambda _mav, msg_id: bool(allow_unsigned(msg_id))) if allow_unsigned
             else (lambda _mav, _msg_id: False))

@@ -17,7 +17,9 @@ every handler is); target 0 = broadcast; params list/read/set; MISSION_REQUEST_L
 TIMESYNC (tc1 == 0: reply tc1 = our boot clock [ns], ts1 = theirs; the same clock stamps
 ODOMETRY's time_usec, so a companion can estimate the offset); PING; REQUEST_MESSAGE;
 external-vision ODOMETRY checked and counted (sitl.external_vision); with signing, unsigned /
-badly signed / replayed frames are dropped before they reach any handler, and counted.
+badly signed / replayed frames are dropped before they reach any handler, and counted; the
+links share one signing-stream table (a replay from another address is ``replayed``) and each
+signs with its own link_id (0, 1, ... in the order the links were made).
 """
 
 from __future__ import annotations
@@ -72,6 +74,11 @@ class Endpoint:
         self.params = params
         self.signing = signing
         self.links: dict[object, _Link] = {}
+        # One signing-stream table for every link, as the MAVLink C library shares one
+        # mavlink_signing_streams_t across channels: a frame replayed from another address is
+        # then an old timestamp of a known stream (replayed), not a new stream.
+        self._signing_streams: dict[tuple[int, int, int], int] = {}
+        self._next_link_id = 0
         self.armed_time = 0.0
         self.vision = external_vision.VisionCounts()
         self.dropped: dict[DropReason, int] = {r: 0 for r in DropReason}
@@ -95,7 +102,11 @@ class Endpoint:
     def _codec(self, now: float) -> MavlinkCodec:
         codec = MavlinkCodec(SYSTEM_ID, COMPONENT_ID)
         if self.signing is not None:
-            codec.setup_signing(self.signing.key, self.signing.unix_time_at_boot + now)
+            # each link signs with its own link_id (the spec's "normally the channel"), so two
+            # links' outgoing streams are never one stream to a receiver that hears both
+            link_id, self._next_link_id = self._next_link_id, (self._next_link_id + 1) % 256
+            codec.setup_signing(self.signing.key, self.signing.unix_time_at_boot + now,
+                                link_id=link_id, streams=self._signing_streams)
         return codec
 
     def _link(self, peer, now: float) -> _Link:

@@ -130,10 +130,6 @@ def test_the_key_is_in_no_logged_event(flights):
     assert KEY.hex() not in text.lower() and KEY.hex().upper() not in text
 
 
-@pytest.mark.xfail(strict=True, reason="sitl/endpoint.py gives each peer address its own codec "
-                   "and so its own signing-stream table: a frame replayed from another address "
-                   "is a new stream there and is accepted (the MAVLink C library shares one "
-                   "mavlink_signing_streams_t across channels)")
 def test_a_frame_replayed_from_another_address_is_rejected_by_the_sitl():
     sim = Simulator(WORLD, mocap=None, signing=SigningSetup(KEY, UNIX0))
     companion = MavlinkCodec(1, 191)
@@ -145,3 +141,18 @@ def test_a_frame_replayed_from_another_address_is_rejected_by_the_sitl():
     assert sim.endpoint.dropped[DropReason.REPLAYED] == 1
     sim.receive_mavlink(frame, "attacker")  # captured and sent again from elsewhere
     assert sim.endpoint.dropped[DropReason.REPLAYED] == 2
+    # a fresh frame (a later timestamp) from the new address is the same stream moving on
+    fresh = companion.pack(companion.mav.command_long_encode(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+    sim.receive_mavlink(fresh, "attacker")
+    assert sum(sim.endpoint.dropped.values()) == 2
+    # each link signs with its own link_id (read back from the frames' signature blocks)
+    link_ids = {}
+    for data, peer in sim.mavlink_datagrams():
+        verifier = MavlinkCodec(255, 190)
+        verifier.setup_signing(KEY, UNIX0)
+        assert verifier.parse(data), peer  # correctly signed
+        link_ids.setdefault(peer, set()).add(data[-13])
+    assert set(link_ids) == {"companion", "attacker"}
+    assert all(len(ids) == 1 for ids in link_ids.values())
+    assert link_ids["companion"] != link_ids["attacker"]
