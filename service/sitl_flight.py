@@ -109,6 +109,7 @@ class SimulatedLink:
 def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
              vehicle: str = "f450", max_time: float = 20.0, hold_time: float = 1.0,
              wind=None, link_faults=None, seed: int = 0, predict: bool = True,
+             link_aware: bool = True,
              pose_source: str = "odometry", mocap: MocapConfig | None = None,
              yaw0: float = 0.0, setpoint_kind: str = "position",
              progress: Callable[[str], None] | None = None) -> SitlFlight:  # fmt: skip
@@ -117,7 +118,9 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
     s after the goal was set. ``wind`` (sitl.environment.Wind) and ``link_faults``
     (sitl.faults.FaultConfig: loss, latency, jitter of every MAVLink datagram, both ways)
     disturb the flight, seeded by ``seed``. ``predict``: each pose is predicted over its age
-    (``GuidanceStack.tick``'s ``measured_at``). ``pose_source`` "mocap": the daemon flies on the
+    (``GuidanceStack.tick``'s ``measured_at``). ``link_aware``: the daemon predicts each
+    setpoint over the measured way to the vehicle and slows down on a poor link (DaemonCore).
+    ``pose_source`` "mocap": the daemon flies on the
     Vicon stream (``mocap``: its rate, noise, latency, dropouts) instead of ODOMETRY. ``yaw0``:
     the vehicle's heading on the ground, rad. ``setpoint_kind``: position or attitude."""
     if pose_source not in ("odometry", "mocap"):
@@ -136,7 +139,8 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
                         setpoint_kind)
     omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
                                   collision_radius_m, surface_spacing=0.05)
-    core = DaemonCore(cfg, omap, plan_inline=True, settings=settings, predict=predict)
+    core = DaemonCore(cfg, omap, plan_inline=True, settings=settings, predict=predict,
+                      link_aware=link_aware)
     link = SimulatedLink(sim, core)
     advance = link.advance
 

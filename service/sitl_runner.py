@@ -206,8 +206,10 @@ async def run_sitl(sim: Simulator, mavlink: list[UdpUrl], mocap: UdpUrl | None =
             for data, (index, addr) in sim.mavlink_datagrams():
                 transports[index].sendto(data, addr)
                 counts["tx"] += 1
-            if mocap_t is not None:
-                for data in sim.mocap_datagrams():
+            # taken every turn, sent or not: frames left in the simulator's delay line with no
+            # --mocap destination grew it by ~21 kB/s for good (benchmarks/bench_soak.py)
+            for data in sim.mocap_datagrams():
+                if mocap_t is not None:
                     mocap_t.sendto(data, mocap_addr)
                     counts["mocap"] += 1
             now = loop.time()

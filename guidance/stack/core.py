@@ -123,6 +123,7 @@ class GuidanceStack:
         self._Q, self._Qf = Q, Qf
         Fx, Fu, f, state_rows = limit_rows(params, s.max_tilt, s.max_speed, s.max_torque)
         self._limits = (Fx, Fu, f, Fx[state_rows], f[state_rows])
+        self.speed_limit = s.max_speed  # m/s per velocity component (set_speed_limit)
         T = s.T
         self._base = MpcProblem(
             self.model.Ad, self.model.Bd, Q, R, Qf, T, Fx, Fu, f, Fx[state_rows], f[state_rows],
@@ -180,6 +181,25 @@ class GuidanceStack:
         self.hold_ned = as_array("pos_ned", pos_ned, (3,)).copy()
         self._goal_serial += 1
         self._job = None
+
+    def set_speed_limit(self, max_speed: float | None) -> None:
+        """Speed-limit hook: cap each velocity component of the MPC's plan at ``max_speed``
+        m/s from the next solve (None: ``settings.max_speed``; never above it). For a caller
+        that knows its link is poor (service/daemon/core.py slows down on a lossy, slow
+        MAVLink link); lower it gradually, as a cap below the speed flown makes the first
+        stages infeasible."""
+        s = self.settings
+        v = s.max_speed if max_speed is None else min(float(max_speed), s.max_speed)
+        if not v > 0.0:
+            raise InvalidInputError(f"max_speed: expected a positive speed in m/s, got "
+                                    f"{max_speed!r}")
+        if v == self.speed_limit:
+            return
+        Fx, Fu, f, state_rows = limit_rows(self.model.params, s.max_tilt, v, s.max_torque)
+        self._limits = (Fx, Fu, f, Fx[state_rows], f[state_rows])
+        self._base = self._base.replace(f=f, ff=f[state_rows])
+        self._rows_problem, self._rows_region = self._base, None  # the rows are rebuilt
+        self.speed_limit = v
 
     def restart_solver(self) -> None:
         """Forget the MPC's warm start: the next solve starts cold (after a failed solve)."""

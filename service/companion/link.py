@@ -6,6 +6,7 @@
     c.pose(now) -> Pose | None               the newest pose, on our clock (pose_sources.py)
     c.send_setpoint(setpoint, now)           a setpoint of the configured kind (counts the stream)
     c.command(cmd, *params, now=now)         a COMMAND_LONG, resent until acked -> Command
+    c.set_param(name, value, now)            a PARAM_SET, resent until echoed -> Command
     c.poll(now)                              what is due: heartbeat, OFFBOARD request, TIMESYNC,
                                              command resends
     c.datagrams_to_send() -> [bytes]         what to send, in order
@@ -14,9 +15,12 @@
 The rules it keeps: only the configured vehicle (system, component) is believed: another
 system's heartbeats, acks and poses are counted in ``foreign`` and change nothing (a udpin
 port cannot be hijacked by junk). Commands are resent every ``retry_s`` until acked, ``tries``
-times in all, as ground stations and SDKs do (shared/reference/px4-mavlink.md "Commands").
+times in all, as ground stations and SDKs do (shared/reference/px4-mavlink.md "Commands");
+a PARAM_SET the same way until the vehicle's PARAM_VALUE echoes the value (QGroundControl's
+rule: a lost PARAM_SET is otherwise a takeoff to the default height on a lossy link).
 OFFBOARD is the OffboardSession's business (protocol/offboard.py); the vehicle's clock is
-TIMESYNC's (protocol/timesync.py). No sockets, no clock: ``now`` is our monotonic time in s.
+TIMESYNC's (protocol/timesync.py); the link's loss and delay LinkQuality's (link_quality.py).
+No sockets, no clock: ``now`` is our monotonic time in s.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from pymavlink.dialects.v20 import common as M
 from protocol.mavlink import MavlinkCodec
 from protocol.offboard import OffboardPhase, OffboardSession
 from protocol.timesync import TimeSync
+from service.companion.link_quality import LinkQuality
 from service.companion.pose_sources import Pose, PoseSource
 from service.companion.setpoint_kinds import SetpointKind
 
@@ -42,10 +47,14 @@ class CommandState(Enum):
     NO_ANSWER = "no_answer"  # ``tries`` sends, no COMMAND_ACK
 
 
+PARAM_SET_COMMAND = -1  # Command.command of a PARAM_SET (params: the value; name: its id)
+
+
 @dataclass
 class Command:
     command: int
     params: tuple[float, ...]
+    name: bytes = b""  # a PARAM_SET's parameter id
     sent: int = 0
     next_at: float = float("-inf")
     state: CommandState = CommandState.PENDING
@@ -67,6 +76,7 @@ class Companion:
         self.offboard = OffboardSession(self.codec.mav, target=target,
                                         request_offboard=request_offboard)
         self.clock = TimeSync(target=target)
+        self.quality = LinkQuality()  # loss from the vehicle's seq, delay from TIMESYNC
         self.retry_s, self.tries = retry_s, tries
         self.commands: list[Command] = []
         self.landed_state: int | None = None  # EXTENDED_SYS_STATE's, once heard
@@ -84,12 +94,15 @@ class Companion:
             if (m.get_srcSystem(), m.get_srcComponent()) != self.target:
                 self.foreign += 1
                 continue
+            self.quality.on_frame(m.get_seq(), now)
             self.offboard.receive(m, now)
             self.clock.receive(m, now)
             self.pose_source.on_mavlink(m, now, self.clock)
             kind = m.get_type()
             if kind == "COMMAND_ACK":
                 self._ack(m, now)
+            elif kind == "PARAM_VALUE":
+                self._param_echo(m, now)
             elif kind == "EXTENDED_SYS_STATE":
                 self.landed_state = int(m.landed_state)
             elif kind == "STATUSTEXT":
@@ -104,6 +117,16 @@ class Companion:
                 c.result, c.answered_at = int(msg.result), now
                 c.state = (CommandState.ACCEPTED if msg.result == M.MAV_RESULT_ACCEPTED
                            else CommandState.REFUSED)  # fmt: skip
+
+    def _param_echo(self, msg, now: float) -> None:
+        name = msg.param_id.encode() if isinstance(msg.param_id, str) else bytes(msg.param_id)
+        name = name.split(b"\x00", 1)[0]
+        for c in self.commands:
+            if c.command == PARAM_SET_COMMAND and c.name == name and not c.done:
+                c.result, c.answered_at = 0, now
+                # the vehicle echoes the value in force: another one means it refused ours
+                c.state = (CommandState.ACCEPTED if abs(msg.param_value - c.params[0]) <=
+                           1e-6 * max(1.0, abs(c.params[0])) else CommandState.REFUSED)
 
     def receive_mocap(self, data: bytes, now: float) -> None:
         self.pose_source.on_mocap(data, now)
@@ -141,8 +164,24 @@ class Companion:
         self._resend(c, now)
         return c
 
+    def set_param(self, name: bytes, value: float, now: float) -> Command:
+        """Send PARAM_SET ``name`` = ``value`` (REAL32) now and until a PARAM_VALUE echoes it
+        (``Command.state`` ACCEPTED; REFUSED if the echo holds another value)."""
+        for c in self.commands:
+            if c.command == PARAM_SET_COMMAND and c.name == name and not c.done:
+                c.state = CommandState.NO_ANSWER
+        c = Command(PARAM_SET_COMMAND, (float(value),), name=bytes(name))
+        self.commands = [k for k in self.commands if not k.done][-8:] + [c]
+        self._resend(c, now)
+        return c
+
     def _resend(self, c: Command, now: float) -> None:
-        self._send(self.codec.mav.command_long_encode(*self.target, c.command, c.sent, *c.params))
+        if c.command == PARAM_SET_COMMAND:
+            self._send(self.codec.mav.param_set_encode(*self.target, c.name, c.params[0],
+                                                       M.MAV_PARAM_TYPE_REAL32))
+        else:
+            self._send(self.codec.mav.command_long_encode(*self.target, c.command, c.sent,
+                                                          *c.params))
         c.sent += 1
         c.next_at = now + self.retry_s
 

@@ -21,6 +21,7 @@ datagrams (``on_mocap``) with our clock's ``now`` and answers ``latest(now)``: t
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +49,16 @@ class Pose:
     synced: bool = True  # False: stamped at arrival (no clock offset known yet)
 
 
+_VALUES = re.compile(r"\[[^\]]*\]|[-+]?(\d+\.?\d*|\.\d+)(e[-+]?\d+)?|\b(nan|inf)\b")
+
+
+def refusal_kind(text: str) -> str:
+    """A refusal's message without its values ("q has norm #, expected # (within # %)"): the
+    ``refused`` counters are keyed by kind, so junk with a new value every frame cannot grow
+    them without bound."""
+    return _VALUES.sub("#", text)
+
+
 def _vehicle_time(clock: TimeSync, t_vehicle: float, now: float) -> tuple[float, bool]:
     local = clock.to_local(t_vehicle)
     if local is None:
@@ -73,7 +84,8 @@ class OdometryPose:
             try:
                 odo = decode_odometry(msg)
             except OdometryError as exc:
-                self.refused[str(exc)] = self.refused.get(str(exc), 0) + 1
+                kind = refusal_kind(str(exc))
+                self.refused[kind] = self.refused.get(kind, 0) + 1
                 return
             t, synced = _vehicle_time(clock, odo.time_s, now)
             omega = np.nan_to_num(odo.omega_frd)  # unmeasured rates: the stack takes its own

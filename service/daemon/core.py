@@ -47,6 +47,7 @@ from guidance.planner import PlanStatus
 from guidance.stack import GuidanceOutput, GuidanceStack, HoldReason, StackSettings, StackStatus
 from protocol.offboard import OffboardPhase
 from service.companion.link import CommandState, Companion
+from service.companion.link_quality import LinkQuality, SlowDown
 from service.daemon.build import companion_for, stack_settings
 from service.daemon.config import DaemonConfig
 from service.daemon.mission import AtEnd, Mission
@@ -54,6 +55,10 @@ from service.daemon.schedule import Figures, Periodic
 
 REFUSED_GOALS = (PlanStatus.GOAL_IN_COLLISION, PlanStatus.GOAL_OUT_OF_BOUNDS, PlanStatus.NO_PATH)
 STOP_HOLD_S = 0.2  # s of hold setpoints after SIGTERM before exiting
+MAX_DOWNLINK_S = 0.3  # s: the setpoint is predicted over the measured leg, at most this far
+MIN_DOWNLINK_S = 0.01  # s: a shorter leg (loopback, a wire) is within the lead's and the
+# round trip's own resolution: not predicted over (docs/decisions.md "A poor MAVLink link")
+SPEED_RAMP = 0.1  # m/s per tick the speed cap may fall (well inside a tilt-limited brake)
 OFFBOARD_ROUNDS = 3  # rounds of OFFBOARD requests (4 tries each) that may go unanswered
 TAKEOFF_TOLERANCE = 0.15  # m, and m/s: the climb is over
 ARRIVE_TOLERANCE_M = 0.25  # m: "reached" (the stack's own arrival is 0.2 m)
@@ -80,15 +85,18 @@ class DaemonCore:
     def __init__(self, cfg: DaemonConfig, omap: ObstacleMap, *,
                  timer: Callable[[], float] = time.perf_counter, plan_inline: bool = False,
                  start: float = 0.0, settings: StackSettings | None = None,
-                 predict: bool = True) -> None:
+                 predict: bool = True, link_aware: bool = True) -> None:
         """``settings``: the stack's, instead of those the configuration gives (experiments);
-        ``predict``: each pose is predicted over its age (False: taken as the state now)."""
+        ``predict``: each pose is predicted over its age (False: taken as the state now);
+        ``link_aware``: each setpoint is predicted over the measured way to the vehicle and
+        the speed is capped on a poor link (SlowDown); False: neither (experiments)."""
         self.cfg = cfg
         v = cfg.vehicle
         self.params = VehicleParams(mass=v.mass_kg, inertia=v.inertia_kg_m2)
         self.stack = GuidanceStack(omap, settings or stack_settings(cfg), self.params,
                                    timer=timer, plan_inline=plan_inline)
         self.predict = predict
+        self.slow_down = SlowDown() if link_aware else None
         self.link: Companion = companion_for(cfg)
         self.kind = self.link.kind
         self.mission = Mission([(np.asarray(w.goal, float), w.hold_s)
@@ -104,6 +112,7 @@ class DaemonCore:
         self._stale_since: float | None = None
         self._retry_at = -math.inf
         self._cmd = None
+        self._param = None  # a PARAM_SET in flight (MIS_TAKEOFF_ALT before NAV_TAKEOFF)
         self._takeoff_z: float | None = None
         self._takeoff_deadline = math.inf
         self._stop_at: float | None = None
@@ -239,9 +248,18 @@ class DaemonCore:
                         late=self.figures["late"].summary(10),
                         pose_age=self.figures["pose_age"].summary(10),
                         stream_gap=self.figures["stream_gap"].summary(50),
-                        dropped={r.value: n for r, n in self.link.codec.stats.dropped.items()
-                                 if n}, foreign=self.link.foreign,
-                        pose_refused=sum(self.link.pose_source.refused.values()), **self.counts)
+                        **self.link_figures(), **self.counts)
+
+    def link_figures(self) -> dict:
+        """What the link refused so far, by kind (the "figures" event carries it): frames the
+        codec dropped by DropReason, messages from another system or component (``foreign``),
+        poses the pose source refused by reason; and the link's measured quality (``link``:
+        loss, one_way_ms, frames received and lost, the stack's speed_cap m/s)."""
+        link = self.link
+        return {"dropped": {r.value: n for r, n in link.codec.stats.dropped.items() if n},
+                "foreign": link.foreign, "pose_refused": dict(link.pose_source.refused),
+                "link": {**link.quality.summary(link.clock),
+                         "speed_cap": round(self.stack.speed_limit, 2)}}
 
     def datagrams_to_send(self) -> list[bytes]:
         return self.link.datagrams_to_send()
@@ -251,7 +269,8 @@ class DaemonCore:
         if self._brake is not None:
             sp = self._brake
         elif self.output is not None:
-            sp = self.kind.setpoint(self.output, now)
+            # sampled where the plan has the vehicle when the setpoint lands, one leg later
+            sp = self.kind.setpoint(self.output, now + self._downlink_s())
         else:
             return
         self.link.send_setpoint(sp, now)
@@ -263,6 +282,24 @@ class DaemonCore:
                             state=self.state.value)
         self._last_stream = now
         self.counts["setpoints"] += 1
+
+    # ------------------------------------------------------------------ link quality
+    def _downlink_s(self) -> float:
+        """The way to the vehicle, s: half the median TIMESYNC round trip (0 unmeasured)."""
+        if self.slow_down is None:
+            return 0.0
+        d = LinkQuality.one_way_s(self.link.clock)
+        return 0.0 if d is None or d < MIN_DOWNLINK_S else min(d, MAX_DOWNLINK_S)
+
+    def _limit_speed(self) -> None:
+        """The stack's speed cap follows the link (SlowDown), falling at most SPEED_RAMP a
+        tick so the plan can always brake to it."""
+        if self.slow_down is None:
+            return
+        q, stack = self.link.quality, self.stack
+        want = self.slow_down.cap(stack.settings.max_speed, q.one_way_s(self.link.clock),
+                                  q.loss)
+        stack.set_speed_limit(max(want, stack.speed_limit - SPEED_RAMP))
 
     def _brake_at(self, pos, now: float, why: str) -> None:
         yaw = self.stack.yaw_ned or 0.0
@@ -337,12 +374,11 @@ class DaemonCore:
             self._takeoff_z = z
             if self.cfg.mission.takeoff == "command":
                 alt = max(float(pose.pos_ned[2]) - z, 0.5)
-                self.link.send(self.link.codec.mav.param_set_encode(
-                    *self.link.target, b"MIS_TAKEOFF_ALT", alt, M.MAV_PARAM_TYPE_REAL32))
-                # p7 NaN: PX4 climbs MIS_TAKEOFF_ALT above home (p7 would be AMSL)
-                self._cmd = self.link.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), now=now)
+                # NAV_TAKEOFF only once the vehicle echoed the height (a lost PARAM_SET would
+                # be a climb to the default height): _taking_off sends it
+                self._param = self.link.set_param(b"MIS_TAKEOFF_ALT", alt, now)
                 self._takeoff_deadline = now + self.cfg.mission.takeoff_timeout_s
-                self._to(State.TAKING_OFF, now, f"armed; NAV_TAKEOFF to {alt:.2f} m")
+                self._to(State.TAKING_OFF, now, f"armed; MIS_TAKEOFF_ALT {alt:.2f} m")
             else:
                 self._to(State.STREAMING, now, "armed; climbing under guidance")
         elif c.done and now >= self._retry_at:
@@ -353,6 +389,18 @@ class DaemonCore:
             self._retry_at = now + 1.0
 
     def _taking_off(self, pose, fresh: bool, now: float) -> None:
+        p = self._param
+        if p is not None:
+            if p.state is CommandState.PENDING:
+                return
+            self._param = None
+            if p.state is not CommandState.ACCEPTED:
+                self._to(State.FAILSAFE, now, f"MIS_TAKEOFF_ALT {p.state.value}")
+                return
+            # p7 NaN: PX4 climbs MIS_TAKEOFF_ALT above home (p7 would be AMSL)
+            self._cmd = self.link.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), now=now)
+            self._to(State.TAKING_OFF, now, f"MIS_TAKEOFF_ALT {p.params[0]:.2f} m echoed; "
+                     "NAV_TAKEOFF")
         c = self._cmd
         if c is not None and c.state in (CommandState.REFUSED, CommandState.NO_ANSWER):
             self._to(State.FAILSAFE, now, f"NAV_TAKEOFF {c.state.value} (result {c.result})")
@@ -376,6 +424,7 @@ class DaemonCore:
         age = max(now - pose.time, 0.0)
         self.figures["pose_age"].add(age)
         x = state_from_pose(pose.pos_ned, pose.q_wxyz, pose.vel_ned, pose.omega_frd)
+        self._limit_speed()
         out = self.stack.tick(x, now, measured_at=pose.time if self.predict else None)
         self.output = out
         if out.status is StackStatus.HOLDING and out.hold_reason is HoldReason.MPC_UNUSABLE or \

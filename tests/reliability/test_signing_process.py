@@ -3,8 +3,9 @@ given ``--signing-key FILE`` fly the L-wall hidden goal while a third socket sen
 both ports (unsigned and wrongly signed: the vehicle's heartbeat in another mode and an ODOMETRY
 elsewhere to the daemon; a disarm and a setpoint into the wall to the SITL) and replays frames
 the vehicle really sent the daemon a second or more before (read back from the daemon's tlog).
-The flight completes with no collision in OFFBOARD; the SITL counts every spoof by reason; the
-daemon never answers the spoofer; the key (hex or raw) is in no log: the daemon's stderr, the
+The flight completes with no collision in OFFBOARD; both ends count every spoof by reason (the
+SITL in its status line, the daemon in its "figures" event); the daemon never answers the
+spoofer; the key (hex or raw) is in no log: the daemon's stderr, the
 SITL's output, the tlog."""
 
 from __future__ import annotations
@@ -16,10 +17,11 @@ import time
 import pytest
 
 from protocol.mavlink import MavlinkCodec
-from tests.reliability.procs import Flight
+from tests.reliability.procs import Flight, events
 from tests.reliability.test_signing_sim import KEY, WRONG, spoofs
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
+DEBUG = '[log]\nlevel = "debug"\n'  # the daemon's "figures" events (one a second)
 
 
 def tlog_frames(path) -> list[tuple[float, bytes]]:
@@ -31,6 +33,8 @@ def tlog_frames(path) -> list[tuple[float, bytes]]:
         if f[0] != 0xFD:
             break
         n = 12 + f[1] + (13 if f[2] & 1 else 0)
+        if len(f) < n:
+            break  # the last record, still being written
         out.append((us * 1e-6, bytes(f[:n])))
         i += 8 + n
     return out
@@ -40,7 +44,7 @@ def test_signed_flight_rejects_unsigned_wrongly_signed_and_replayed_frames(tmp_p
     key_file = tmp_path / "key.hex"
     key_file.write_text(KEY.hex() + "\n")
     f = Flight(tmp_path, sitl_args=["--signing-key", str(key_file)],
-               run_args=["--signing-key", str(key_file)])
+               run_args=["--signing-key", str(key_file)], config=DEBUG)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 0))
     sock.setblocking(False)
@@ -83,15 +87,23 @@ def test_signed_flight_rejects_unsigned_wrongly_signed_and_replayed_frames(tmp_p
         assert done, "\n".join(f.daemon.all[-10:])
         time.sleep(1.5)  # one more status line after the last spoof
         status = f.sitl_line(timeout=5.0)
+        f.daemon.drain()
+        figures = [e for e in map(events, f.daemon.all) if e and e.get("event") == "figures"]
     finally:
         f.stop()
         sock.close()
     print(f"\nsent [to the daemon, to the SITL]: {sent}; SITL dropped {status['dropped']}; "
+          f"daemon dropped {figures[-1]['dropped']}; "
           f"datagrams from the daemon to the spoofer: {from_daemon}")
     assert status["collisions"] == 0 and status["mode"] == "OFFBOARD"
     assert status["dropped"].get("unsigned", 0) == sent["unsigned"][1] > 50
     assert status["dropped"].get("bad_signature", 0) == sent["bad_signature"][1] > 50
     assert sent["replayed"] > 50
+    daemon = figures[-1]["dropped"]  # one a second: the last came after the last spoof
+    assert daemon.get("unsigned", 0) == sent["unsigned"][0] > 50
+    assert daemon.get("bad_signature", 0) == sent["bad_signature"][0] > 50
+    assert daemon.get("replayed", 0) == sent["replayed"]
+    assert "corrupt" not in daemon and figures[-1]["pose_refused"] == {}
     assert from_daemon == 0  # spoofs and replays moved nothing
     f.daemon.drain()
     f.sitl.drain()
