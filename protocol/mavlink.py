@@ -7,8 +7,9 @@ so a link's frames carry consecutive ``seq`` values as the spec requires.
 Signing (MAVLink 2, shared/reference/px4-mavlink.md "MAVLink 2 signing"): pymavlink's own
 ``MAVLinkSigning`` state does the SHA-256 check and the per-(link_id, system, component)
 timestamp rule; this module only classifies each rejected frame as unsigned, badly signed or
-replayed (pymavlink counts the last two together) and starts the outgoing timestamp from a
-clock value the caller passes in (sans-I/O: no clock is read here).
+replayed (pymavlink counts the last two together; a replay is a frame signed with our key under
+an old timestamp, an old timestamp under another key is a bad signature) and starts the
+outgoing timestamp from a clock value the caller passes in (sans-I/O: no clock is read here).
 
 Not public pymavlink API, used here: the parser's ``buf``/``buf_index``/``expected_length``
 (reset after a bad frame) and ``signing.stream_timestamps``; pyproject.toml pins pymavlink to
@@ -17,6 +18,7 @@ the minor series this is tested with.
 
 from __future__ import annotations
 
+import hashlib
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -188,12 +190,21 @@ class MavlinkCodec:
             # pymavlink stored this stream's timestamp before checking the hash: put it back so
             # a replayed frame cannot move the stream forward.
             self.mav.signing.stream_timestamps[(link_id, sysid, compid)] = last
-            return DropReason.REPLAYED
+            # pymavlink refuses an old timestamp before it checks the hash: only a frame that
+            # was really signed with our key is a replay; an old timestamp under another key
+            # is a bad signature (a spoofer's clock behind the stream's)
+            return DropReason.REPLAYED if self._signature_ok(bytes(bad.data)) else \
+                DropReason.BAD_SIGNATURE
         if last is None:
             self.mav.signing.stream_timestamps.pop((link_id, sysid, compid), None)
         else:
             self.mav.signing.stream_timestamps[(link_id, sysid, compid)] = last
         return DropReason.BAD_SIGNATURE
+
+    def _signature_ok(self, frame: bytes) -> bool:
+        """The frame's 6-byte signature is SHA-256(key | frame up to it), as the spec says."""
+        digest = hashlib.sha256(self.mav.signing.secret_key + frame[:-6]).digest()
+        return digest[:6] == frame[-6:]
 
     # -- pack ------------------------------------------------------------------------------
     def pack(self, msg) -> bytes:

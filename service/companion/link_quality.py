@@ -85,16 +85,22 @@ class SlowDown:
 
     The loop's dead time is tau = 2 d + loss * gap_s: the round trip (a pose is d old when it
     is read, the setpoint d old when it lands: both are predicted, but every model error grows
-    over them) plus the extra age a lost frame costs, on average. The cap keeps the distance
-    flown over that dead time where the stack was tuned, v tau <= v_max tau_ok:
+    over them) plus the extra age a lost frame costs, on average. Beyond ``tau_ok_s`` the cap
+    keeps the distance flown over the dead time at what it was there, v tau <= v_max tau_ok:
 
-        cap = v_max                        tau <= tau_ok
-              max(v_max tau_ok / tau, v_min)   otherwise
-    """
+        cap = v_max                                  tau <= tau_ok
+              max(v_max tau_ok / tau, v_min)          otherwise, down to a 0.1 m/s step
 
-    tau_ok_s: float = 0.05  # s: the dead time the stack's margins were measured with
+    tau_ok is set past the issue's 20 % loss and 50 ms a leg (tau 0.12 s): there the setpoint
+    predicted over the way back holds the margin by itself, and capping at ~1 m/s only made
+    the flight 40 % longer and, slow, let the cover pull take the vehicle closer to the wall
+    (measured: docs/decisions.md). The step keeps the MPC's rows (and its loaded problem)
+    unchanged while the loss estimate wanders."""
+
+    tau_ok_s: float = 0.15  # s: the dead time the prediction covers on its own (measured)
     gap_s: float = 0.1  # s: the age one lost frame adds (a guidance tick)
-    v_min: float = 0.5  # m/s: never slower (the link may still be good enough to land by)
+    v_min: float = 1.0  # m/s: never slower (slow, the cover pull dominates the goal's)
+    step: float = 0.1  # m/s
 
     def cap(self, v_max: float, one_way_s: float | None, loss: float) -> float:
         if one_way_s is None:
@@ -102,4 +108,5 @@ class SlowDown:
         tau = 2.0 * one_way_s + loss * self.gap_s
         if tau <= self.tau_ok_s:
             return v_max
-        return min(v_max, max(v_max * self.tau_ok_s / tau, self.v_min))
+        v = max(v_max * self.tau_ok_s / tau, self.v_min)
+        return min(v_max, max(self.step * int(v / self.step), self.v_min))

@@ -20,6 +20,8 @@ from service.companion.link import CommandState, Companion
 from service.companion.link_quality import LinkQuality, SlowDown
 from service.companion.pose_sources import OdometryPose
 from service.companion.setpoint_kinds import PositionTarget
+from service.sitl_flight import fly_sitl
+from sitl.faults import FaultConfig
 from sitl.simulator import Simulator
 
 WORLD = load_world("lwall_cage")
@@ -61,7 +63,7 @@ def test_one_way_delay_is_half_the_median_round_trip():
 
 
 @pytest.mark.parametrize("one_way,loss", [(0.0, 0.0), (0.02, 0.0), (0.05, 0.2), (0.1, 0.3),
-                                          (1.0, 0.5)])
+                                          (0.15, 0.2), (1.0, 0.5)])
 def test_the_speed_cap_keeps_the_distance_flown_over_the_dead_time(one_way, loss):
     s, v_max = SlowDown(), 2.5
     cap = s.cap(v_max, one_way, loss)
@@ -69,10 +71,11 @@ def test_the_speed_cap_keeps_the_distance_flown_over_the_dead_time(one_way, loss
     assert s.v_min <= cap <= v_max
     if tau <= s.tau_ok_s:
         assert cap == v_max
-    elif cap > s.v_min:
-        assert cap * tau == pytest.approx(v_max * s.tau_ok_s)
+    elif cap > s.v_min:  # the largest step that keeps v tau within v_max tau_ok
+        assert cap * tau <= v_max * s.tau_ok_s + 1e-9
+        assert (cap + s.step) * tau > v_max * s.tau_ok_s
     else:
-        assert v_max * s.tau_ok_s / tau <= s.v_min
+        assert v_max * s.tau_ok_s / tau < s.v_min + s.step
     assert s.cap(v_max, None, 0.5) == v_max  # nothing measured yet: no cap
 
 
@@ -122,3 +125,24 @@ def test_a_lost_param_set_is_sent_again_until_the_vehicle_echoes_it():
     for data, _ in sim.mavlink_datagrams():
         c.receive_mavlink(data, t + 0.05)
     assert q.state is CommandState.REFUSED
+
+
+@pytest.mark.slow
+def test_twenty_percent_loss_and_50_ms_each_way_in_process_keeps_the_margin():
+    """Seed 0 failed its takeoff before PARAM_SET was resent (a climb to the default 2.5 m)."""
+    run = fly_sitl(WORLD, "hidden", link_faults=FaultConfig(loss=0.2, latency_s=0.05), seed=0)
+    assert run.reached and run.collisions == 0 and run.offboard_kept
+    assert run.min_clearance > 0.1
+
+
+@pytest.mark.slow
+def test_the_setpoint_predicted_over_the_way_back_widens_the_margin_at_100_ms():
+    faults = FaultConfig(loss=0.2, latency_s=0.1)
+    aware = fly_sitl(WORLD, "hidden", link_faults=faults, seed=0, max_time=30.0)
+    blind = fly_sitl(WORLD, "hidden", link_faults=faults, seed=0, max_time=30.0,
+                     link_aware=False)
+    print(f"\nmin clearance {aware.min_clearance:.3f} m (link-aware) against "
+          f"{blind.min_clearance:.3f} m; to the goal {aware.time_to_goal} s / "
+          f"{blind.time_to_goal} s")
+    assert aware.reached and aware.collisions == 0
+    assert aware.min_clearance > blind.min_clearance + 0.05

@@ -156,3 +156,19 @@ def test_a_frame_replayed_from_another_address_is_rejected_by_the_sitl():
     assert set(link_ids) == {"companion", "attacker"}
     assert all(len(ids) == 1 for ids in link_ids.values())
     assert link_ids["companion"] != link_ids["attacker"]
+
+
+def test_an_old_timestamp_is_a_replay_only_under_our_key():
+    """pymavlink refuses an old timestamp before it checks the hash; the codec tells a genuine
+    frame sent again (replayed) from a spoofer whose clock is behind (bad_signature)."""
+    rx, good, wrong = MavlinkCodec(1, 1), MavlinkCodec(1, 191), MavlinkCodec(1, 191)
+    rx.setup_signing(KEY, UNIX0)
+    good.setup_signing(KEY, UNIX0)
+    wrong.setup_signing(WRONG, UNIX0 - 10)  # behind the genuine stream
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    first = good.pack(hb)
+    assert len(rx.parse(first)) == 1
+    assert rx.parse(first) == [] and rx.stats.dropped[DropReason.REPLAYED] == 1
+    assert rx.parse(wrong.pack(hb)) == []
+    assert rx.stats.dropped[DropReason.BAD_SIGNATURE] == 1
+    assert len(rx.parse(good.pack(hb))) == 1  # the genuine stream goes on
