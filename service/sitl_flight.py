@@ -6,7 +6,7 @@ of the wall clock: its datagrams go to the SITL through the real MAVLink codecs 
 plant is the SITL's nonlinear physics under its PX4-like controller, and planning runs inside
 the tick (simulated time does not pass while it runs). No sockets and no wall clock:
 deterministic, so tests and figures can rely on it. Link-fault measurements are in
-docs/decisions.md ("SITL flights through link faults").
+docs/decisions.md ("A poor MAVLink link").
 """
 
 from __future__ import annotations
