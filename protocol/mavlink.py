@@ -7,8 +7,9 @@ so a link's frames carry consecutive ``seq`` values as the spec requires.
 Signing (MAVLink 2, shared/reference/px4-mavlink.md "MAVLink 2 signing"): pymavlink's own
 ``MAVLinkSigning`` state does the SHA-256 check and the per-(link_id, system, component)
 timestamp rule; this module only classifies each rejected frame as unsigned, badly signed or
-replayed (pymavlink counts the last two together) and starts the outgoing timestamp from a
-clock value the caller passes in (sans-I/O: no clock is read here).
+replayed (pymavlink counts the last two together; a replay is a frame signed with our key under
+an old timestamp, an old timestamp under another key is a bad signature) and starts the
+outgoing timestamp from a clock value the caller passes in (sans-I/O: no clock is read here).
 
 Not public pymavlink API, used here: the parser's ``buf``/``buf_index``/``expected_length``
 (reset after a bad frame) and ``signing.stream_timestamps``; pyproject.toml pins pymavlink to
@@ -17,6 +18,7 @@ the minor series this is tested with.
 
 from __future__ import annotations
 
+import hashlib
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -110,12 +112,16 @@ class MavlinkCodec:
     # -- signing ---------------------------------------------------------------------------
     def setup_signing(self, key: bytes, now_unix: float, link_id: int = 0,
                       sign_outgoing: bool = True,
-                      allow_unsigned: Callable[[int], bool] | None = None) -> None:
+                      allow_unsigned: Callable[[int], bool] | None = None,
+                      streams: dict[tuple[int, int, int], int] | None = None) -> None:
         """Sign outgoing frames and accept only correctly signed, fresh incoming ones.
 
         ``now_unix`` seeds the outgoing timestamp (the receiver rejects a new stream more than
         a minute behind its own clock). ``allow_unsigned(msg_id)`` may let chosen unsigned
-        messages through (e.g. RADIO_STATUS); by default none are.
+        messages through (e.g. RADIO_STATUS); by default none are. ``streams``: a
+        (link_id, system, component) -> last timestamp table to share with other codecs (one
+        endpoint's links), so a frame accepted on one is a replay on every other; by default
+        the codec keeps its own.
         """
         if len(key) != 32:
             raise MavlinkError(f"signing key: expected 32 bytes, got {len(key)}")
@@ -126,6 +132,8 @@ class MavlinkCodec:
         s.link_id = link_id
         s.sign_outgoing = sign_outgoing
         s.timestamp = max(s.timestamp, signing_timestamp(now_unix))
+        if streams is not None:
+            s.stream_timestamps = streams
         s.allow_unsigned_callback = (
             (lambda _mav, msg_id: bool(allow_unsigned(msg_id))) if allow_unsigned
             else (lambda _mav, _msg_id: False))
@@ -182,12 +190,21 @@ class MavlinkCodec:
             # pymavlink stored this stream's timestamp before checking the hash: put it back so
             # a replayed frame cannot move the stream forward.
             self.mav.signing.stream_timestamps[(link_id, sysid, compid)] = last
-            return DropReason.REPLAYED
+            # pymavlink refuses an old timestamp before it checks the hash: only a frame that
+            # was really signed with our key is a replay; an old timestamp under another key
+            # is a bad signature (a spoofer's clock behind the stream's)
+            return DropReason.REPLAYED if self._signature_ok(bytes(bad.data)) else \
+                DropReason.BAD_SIGNATURE
         if last is None:
             self.mav.signing.stream_timestamps.pop((link_id, sysid, compid), None)
         else:
             self.mav.signing.stream_timestamps[(link_id, sysid, compid)] = last
         return DropReason.BAD_SIGNATURE
+
+    def _signature_ok(self, frame: bytes) -> bool:
+        """The frame's 6-byte signature is SHA-256(key | frame up to it), as the spec says."""
+        digest = hashlib.sha256(self.mav.signing.secret_key + frame[:-6]).digest()
+        return digest[:6] == frame[-6:]
 
     # -- pack ------------------------------------------------------------------------------
     def pack(self, msg) -> bytes:

@@ -130,10 +130,6 @@ def test_the_key_is_in_no_logged_event(flights):
     assert KEY.hex() not in text.lower() and KEY.hex().upper() not in text
 
 
-@pytest.mark.xfail(strict=True, reason="sitl/endpoint.py gives each peer address its own codec "
-                   "and so its own signing-stream table: a frame replayed from another address "
-                   "is a new stream there and is accepted (the MAVLink C library shares one "
-                   "mavlink_signing_streams_t across channels)")
 def test_a_frame_replayed_from_another_address_is_rejected_by_the_sitl():
     sim = Simulator(WORLD, mocap=None, signing=SigningSetup(KEY, UNIX0))
     companion = MavlinkCodec(1, 191)
@@ -145,3 +141,34 @@ def test_a_frame_replayed_from_another_address_is_rejected_by_the_sitl():
     assert sim.endpoint.dropped[DropReason.REPLAYED] == 1
     sim.receive_mavlink(frame, "attacker")  # captured and sent again from elsewhere
     assert sim.endpoint.dropped[DropReason.REPLAYED] == 2
+    # a fresh frame (a later timestamp) from the new address is the same stream moving on
+    fresh = companion.pack(companion.mav.command_long_encode(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+    sim.receive_mavlink(fresh, "attacker")
+    assert sum(sim.endpoint.dropped.values()) == 2
+    # each link signs with its own link_id (read back from the frames' signature blocks)
+    link_ids = {}
+    for data, peer in sim.mavlink_datagrams():
+        verifier = MavlinkCodec(255, 190)
+        verifier.setup_signing(KEY, UNIX0)
+        assert verifier.parse(data), peer  # correctly signed
+        link_ids.setdefault(peer, set()).add(data[-13])
+    assert set(link_ids) == {"companion", "attacker"}
+    assert all(len(ids) == 1 for ids in link_ids.values())
+    assert link_ids["companion"] != link_ids["attacker"]
+
+
+def test_an_old_timestamp_is_a_replay_only_under_our_key():
+    """pymavlink refuses an old timestamp before it checks the hash; the codec tells a genuine
+    frame sent again (replayed) from a spoofer whose clock is behind (bad_signature)."""
+    rx, good, wrong = MavlinkCodec(1, 1), MavlinkCodec(1, 191), MavlinkCodec(1, 191)
+    rx.setup_signing(KEY, UNIX0)
+    good.setup_signing(KEY, UNIX0)
+    wrong.setup_signing(WRONG, UNIX0 - 10)  # behind the genuine stream
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    first = good.pack(hb)
+    assert len(rx.parse(first)) == 1
+    assert rx.parse(first) == [] and rx.stats.dropped[DropReason.REPLAYED] == 1
+    assert rx.parse(wrong.pack(hb)) == []
+    assert rx.stats.dropped[DropReason.BAD_SIGNATURE] == 1
+    assert len(rx.parse(good.pack(hb))) == 1  # the genuine stream goes on
