@@ -1,7 +1,8 @@
 """Run every benchmark module (``benchmarks/bench_*.py``) in turn.
 
 Usage: ``python -m benchmarks.run [NAME ...] [--OPTION ...]``; options after the names go to
-each named benchmark (e.g. ``python -m benchmarks.run fmpc --quick``).
+each named benchmark (e.g. ``python -m benchmarks.run fmpc --quick``). A dash in a name stands
+for an underscore (``threat-flights`` is ``bench_threat_flights``).
 
 Each module exposes ``main(argv) -> int``; results go to ``benchmarks/results/`` as JSON and PNG.
 """
@@ -27,6 +28,7 @@ def available() -> list[str]:
 def run(names: list[str], options: list[str] | None = None) -> int:
     status = 0
     for name in names:
+        name = name.replace("-", "_")  # `threat-flights` runs bench_threat_flights
         if name not in available():
             print(f"benchmarks: no benchmark {name!r}; available: {available()}", file=sys.stderr)
             return 2
