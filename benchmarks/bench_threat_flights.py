@@ -2,10 +2,11 @@
 
 Per scene (world / goal), side by side: the shortest path (no cover: the baseline planner,
 w_obs 0), wall cover (the thesis's proximity cost) and sight cover at several planner weights
-w_seen (and one with the MPC's exposure pull off), each flown by ``service.sitl_flight.
-fly_sitl`` (DaemonCore on the simulator's clock, the world's observers). Exposure of the flown
-track up to arrival (the whole flight if it never arrives), from the exact visibility fields
-(guidance.visibility.trajectory_exposure, DetectionModel defaults):
+w_seen (and the MPC's exposure weight w_exposure off, or at 50 against the default 200),
+each flown by ``service.sitl_flight.fly_sitl`` (DaemonCore on the simulator's clock, the
+world's observers). Exposure of the flown track up to arrival (the whole flight if it never
+arrives), from the exact visibility fields (guidance.visibility.trajectory_exposure,
+DetectionModel defaults):
 
     seen_s        seconds in sight of at least one observer     frac  of the flight time
     Lambda        integrated detection rate                      P     1 - exp(-Lambda)
@@ -66,6 +67,7 @@ MODES = (
     Mode("sight w30", "sight", w_seen=30.0),
     Mode("sight w100", "sight", w_seen=100.0),
     Mode("sight w30 no MPC pull", "sight", w_seen=30.0, w_exposure=0.0),
+    Mode("sight w10 MPC pull 50", "sight", w_seen=10.0, w_exposure=50.0),
 )
 
 
@@ -211,14 +213,19 @@ def _draw_pareto(scenes, rows, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(scenes), figsize=(4.2 * len(scenes), 4), squeeze=False)
-    for ax, (world_name, goal) in zip(axes[0], scenes, strict=True):
+    cols = min(3, len(scenes))
+    rows_n = -(-len(scenes) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(4.6 * cols, 4 * rows_n), squeeze=False)
+    for ax in axes.flat[len(scenes):]:
+        ax.axis("off")
+    for ax, (world_name, goal) in zip(axes.flat, scenes, strict=False):
         rs = [r for r in rows if r["scene"] == world_name and r["reached"]]
         for r in rs:
             marker = {"none": "s", "wall": "^"}.get(r["cover"], "o")
             ax.plot(r["time_to_goal_s"], r["seen_s"], marker, ms=8, label=r["mode"])
             ax.annotate(r["mode"], (r["time_to_goal_s"], r["seen_s"]), fontsize=7,
                         xytext=(4, 2), textcoords="offset points")  # fmt: skip
+        ax.set_ylim(bottom=0.0)
         ax.set_xlabel("time to goal (s)")
         ax.set_ylabel("seconds in sight up to arrival")
         ax.set_title(f"{world_name} / {goal}", fontsize=9)
