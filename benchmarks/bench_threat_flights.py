@@ -139,6 +139,12 @@ def table(rows) -> str:
     return "\n".join(out)
 
 
+def results_json(rows) -> str:
+    """The results file: one line per flight (its track makes a row long)."""
+    body = ",\n".join(json.dumps(r) for r in rows)
+    return (f'{{"max_time_s": {MAX_TIME}, "exposure": "up to arrival", "rows": [\n{body}\n]}}\n')
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_threat_flights")
     ap.add_argument("--quick", action="store_true", help=f"two scenes only: {', '.join(QUICK)}")
@@ -150,8 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     for world_name, goal in scenes:
         rows += fly_scene(world_name, goal, progress=lambda s: print(s, flush=True))
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / "threat_flights.json").write_text(json.dumps(
-        {"max_time_s": MAX_TIME, "exposure": "up to arrival", "rows": rows}, indent=1))
+    (RESULTS / "threat_flights.json").write_text(results_json(rows))
     for world_name, goal in scenes:
         _draw_scene(world_name, goal, [r for r in rows if r["scene"] == world_name],
                     RESULTS / f"threat_flights_{world_name}.png")  # fmt: skip
