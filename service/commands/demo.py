@@ -24,7 +24,8 @@ def register(sub) -> None:
         "DIR/<scene>/metrics.json, the tlogs, the logs and a picture per scene.")
     p.add_argument("--scene", default="all", metavar="NAME|all",
                    help="box_room, lwall_open, lwall_hidden, lwall_behind or all (default: "
-                   "those four); lwall_watched: out of an observer's sight (issue 14)")
+                   "those four); lwall_watched, lwall_open_side: out of an observer's sight "
+                   "(issue 14)")
     p.add_argument("--out", default="out", metavar="DIR", help="output directory (default: out)")
     p.add_argument("--no-baseline", action="store_true", help="fly the tactical flights only")
     p.add_argument("--jobs", type=int, default=2, metavar="N",
