@@ -60,6 +60,7 @@ MIN_DOWNLINK_S = 0.01  # s: a shorter leg (loopback, a wire) is within the lead'
 # round trip's own resolution: not predicted over (docs/decisions.md "A poor MAVLink link")
 SPEED_RAMP = 0.1  # m/s per tick the speed cap may fall (well inside a tilt-limited brake)
 OFFBOARD_ROUNDS = 3  # rounds of OFFBOARD requests (4 tries each) that may go unanswered
+TAKEOFF_ROUNDS = 3  # the same for MIS_TAKEOFF_ALT and NAV_TAKEOFF (both idempotent)
 TAKEOFF_TOLERANCE = 0.15  # m, and m/s: the climb is over
 ARRIVE_TOLERANCE_M = 0.25  # m: "reached" (the stack's own arrival is 0.2 m)
 
@@ -129,6 +130,7 @@ class DaemonCore:
         self.last_tick_at = -math.inf
         self._planned_goal = False  # the mission's current goal has had a plan
         self._offboard_rounds = 0
+        self._takeoff_rounds = 0
         self.warm = None  # an object with is_set() (the runner's warm-up); None: warm already
 
     # ------------------------------------------------------------------ events
@@ -327,6 +329,13 @@ class DaemonCore:
                                   q.loss)
         stack.set_speed_limit(max(want, stack.speed_limit - SPEED_RAMP))
 
+    def _where_now(self, pose, now: float) -> np.ndarray:
+        """The pose's position carried over its age at its velocity (at most stale_s): a brake
+        held at the last measured point of a vehicle moving at 1.5 m/s would pull it 0.45 m
+        back when the pose goes stale, where it is to stop in place."""
+        age = min(max(now - pose.time, 0.0), self.cfg.pose.stale_s)
+        return np.asarray(pose.pos_ned, float) + age * np.asarray(pose.vel_ned, float)
+
     def _brake_at(self, pos, now: float, why: str) -> None:
         yaw = self.stack.yaw_ned or 0.0
         self._brake = self.kind.brake(pos, yaw)
@@ -420,6 +429,12 @@ class DaemonCore:
             if p.state is CommandState.PENDING:
                 return
             self._param = None
+            if p.state is CommandState.NO_ANSWER and self._takeoff_rounds < TAKEOFF_ROUNDS:
+                self._takeoff_rounds += 1  # a lossy link, not a refusal: ask again
+                self._param = self.link.set_param(b"MIS_TAKEOFF_ALT", p.params[0], now)
+                self._event(now, "retry", what="MIS_TAKEOFF_ALT",
+                            round=f"{self._takeoff_rounds}/{TAKEOFF_ROUNDS}")
+                return
             if p.state is not CommandState.ACCEPTED:
                 self._to(State.FAILSAFE, now, f"MIS_TAKEOFF_ALT {p.state.value}")
                 return
@@ -428,6 +443,13 @@ class DaemonCore:
             self._to(State.TAKING_OFF, now, f"MIS_TAKEOFF_ALT {p.params[0]:.2f} m echoed; "
                      "NAV_TAKEOFF")
         c = self._cmd
+        if c is not None and c.state is CommandState.NO_ANSWER and \
+                self._takeoff_rounds < TAKEOFF_ROUNDS:  # fmt: skip
+            self._takeoff_rounds += 1  # a lossy link, not a refusal: ask again
+            self._cmd = self.link.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), now=now)
+            self._event(now, "retry", what="NAV_TAKEOFF",
+                        round=f"{self._takeoff_rounds}/{TAKEOFF_ROUNDS}")
+            return
         if c is not None and c.state in (CommandState.REFUSED, CommandState.NO_ANSWER):
             self._to(State.FAILSAFE, now, f"NAV_TAKEOFF {c.state.value} (result {c.result})")
             return
@@ -459,7 +481,7 @@ class DaemonCore:
             self.stack.restart_solver()
             self.counts["mpc_restarts"] += 1
             self.output = None
-            self._brake_at(pose.pos_ned, now, "MPC solution unusable: cold restart")
+            self._brake_at(self._where_now(pose, now), now, "MPC solution unusable: cold restart")
             return
         self._brake = None
         if self.state is State.STREAMING and self.link.offboard.phase is OffboardPhase.ACTIVE:
@@ -518,7 +540,7 @@ class DaemonCore:
     def _stale(self, pose, now: float) -> None:
         if self._stale_since is None:
             self._stale_since = now
-            last = pose.pos_ned if pose is not None else np.zeros(3)
+            last = self._where_now(pose, now) if pose is not None else np.zeros(3)
             self._brake_at(last, now, "pose stale")
             self._to(State.HOLDING, now, f"pose stale (older than {self.cfg.pose.stale_s:g} s)")
         elif now - self._stale_since > self.cfg.pose.land_after_s:

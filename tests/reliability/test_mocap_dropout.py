@@ -54,7 +54,10 @@ def test_half_a_second_of_mocap_lost_brakes_holds_and_resumes_to_the_goal():
     cut = sim.time
     run_until(link, lambda: core.state is State.HOLDING, 0.5)
     v_brake = float(np.linalg.norm(sim.state.vel_ned))
-    link.advance(cut + 0.5)
+    speeds = []  # after the brake, to the pose's return: the autopilot's lag, then slowing
+    while sim.time < cut + 0.5 - 1e-9:
+        link.advance(min(sim.time + 0.01, cut + 0.5))
+        speeds.append(float(np.linalg.norm(sim.state.vel_ned)))
     brake = [e for e in core.events if e["event"] == "brake"]
     assert brake and brake[-1]["reason"] == "pose stale"
     # within a tick (0.1 s at 10 Hz) of the pose going stale (0.3 s after the last frame)
@@ -65,11 +68,14 @@ def test_half_a_second_of_mocap_lost_brakes_holds_and_resumes_to_the_goal():
     run_until(link, lambda: core.state is State.HOLDING and "mission done" in core.reason, 25.0)
     back = [e for e in core.events if e["event"] == "pose_back"]
     assert back and 0.2 <= back[-1]["after_s"] <= 0.35
-    assert v_at_back < v_brake  # it was braking when the pose came back
+    # it was braking when the pose came back: slower than its peak since the brake (the
+    # vehicle may still have been speeding up at the cut: the tilt takes a moment to reverse)
+    assert v_at_back < max(speeds) and speeds[-1] < speeds[-2]
     assert sim.collisions.count == 0 and sim.autopilot.armed
     assert np.linalg.norm(sim.state.pos_ned - GOAL) < 0.25
     print(f"\n0.5 s dropout: braked {brake[-1]['t'] - cut:.3f} s after the cut, speed "
-          f"{v0:.2f} at the cut, {v_brake:.2f} at the brake, {v_at_back:.2f} m/s, resumed "
+          f"{v0:.2f} at the cut, {v_brake:.2f} at the brake, peak {max(speeds):.2f}, "
+          f"{v_at_back:.2f} m/s when the pose came back, resumed "
           f"after {back[-1]['after_s']} s stale")
 
 
