@@ -13,6 +13,7 @@ from guidance.errors import InvalidInputError, SolverError
 from guidance.fmpc.kernels import (
     add_barrier_gradient,
     add_soft_gradient,
+    barrier_weights,
     form_phi,
     linear_residual,
     mask_residual,
@@ -70,7 +71,9 @@ def newton_system(solver, x0, u, x, nu, kappa: float) -> NewtonSystem:
     add_soft_gradient(ss, np.zeros_like(ss), 0.0, soft, data.weight, data.rho, rd)
     mask_residual(rd, n)
     Phi = np.zeros((T + 1, n + m, n + m))
-    form_phi(data.cost.Hc, s, hard, kappa, ss, soft, data.weight, data.rho, Phi)
+    wrow = np.zeros_like(s)
+    barrier_weights(s, hard, kappa, wrow)
+    form_phi(data.cost.Hc, wrow, hard, ss, soft, data.weight, data.rho, Phi)
     nz = n + m
     ws = workspace(n, m, T, hard.h.shape[1], soft.h.shape[1])
     if not riccati_direction(Phi, rd, rp, data.dyn, ws):

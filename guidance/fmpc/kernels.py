@@ -148,8 +148,21 @@ def sum_squares(a):
 
 
 @njit(cache=True)
-def form_phi(Hc, s, hard, kappa, ss, soft, weight, rho, Phi):
-    """Phi~ = 2H + kappa P' diag(d)^2 P + weight rho P~' diag(d^) P~ (2.33), (2.50)-(2.53)."""
+def barrier_weights(s, rows, kappa, out):
+    """out = kappa d^2 = kappa / s^2 per hard row (2.33): the barrier's curvature on each row."""
+    nnz = rows.nnz
+    for t in range(s.shape[0]):
+        for i in range(s.shape[1]):
+            out[t, i] = kappa / (s[t, i] * s[t, i]) if nnz[t, i] > 0 else 0.0
+
+
+@njit(cache=True)
+def form_phi(Hc, wrow, hard, ss, soft, weight, rho, Phi):
+    """Phi~ = 2H + P' diag(wrow) P + weight rho P~' diag(d^) P~ (2.33), (2.50)-(2.53).
+
+    ``wrow`` is the curvature of each hard row: kappa / s^2 for the barrier (``barrier_weights``),
+    lambda / s for the primal-dual step (``primal_dual``).
+    """
     idx, val, nnz = hard.idx, hard.val, hard.nnz
     sidx, sval, snnz = soft.idx, soft.val, soft.nnz
     Phi[:] = Hc
@@ -158,7 +171,7 @@ def form_phi(Hc, s, hard, kappa, ss, soft, weight, rho, Phi):
             k = nnz[t, i]
             if k == 0:
                 continue
-            d2 = kappa / (s[t, i] * s[t, i])
+            d2 = wrow[t, i]
             for a in range(k):
                 va = d2 * val[t, i, a]
                 for b in range(k):

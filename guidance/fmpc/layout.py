@@ -92,7 +92,11 @@ class NewtonSettings(NamedTuple):
     feas_tol: float  # ||r_p|| above this: the first step restores the dynamics
     alpha: float  # line search: sufficient decrease
     beta: float  # line search: shrink factor
-    LAYOUT = {"tol": float, "feas_tol": float, "alpha": float, "beta": float}
+    primal_dual: bool  # the primal-dual step (``primal_dual``) instead of the barrier's
+    dual_floor: float  # a warm start's multipliers are at least dual_floor kappa / s
+    slack_floor: float  # a start's slack variables are at least this
+    LAYOUT = {"tol": float, "feas_tol": float, "alpha": float, "beta": float,
+              "primal_dual": bool, "dual_floor": float, "slack_floor": float}
 
 
 class NewtonOutcome(NamedTuple):
@@ -133,10 +137,19 @@ class Workspace(NamedTuple):
     dnu: np.ndarray  # (T, n) and dnu
     h: np.ndarray  # (T+1, L) the solve's copy of the hard right-hand sides (pull_inside relaxes)
     Y0: np.ndarray  # (T+1, nz) the initial iterate before the pull inside
+    wrow: np.ndarray  # (T+1, L) curvature of each hard row in Phi~ (kappa / s^2 or lambda / s)
+    lam: np.ndarray  # (T+1, L) multipliers of the hard rows (primal-dual; kept between solves)
+    sv: np.ndarray  # (T+1, L) slack variables of the hard rows (primal-dual; kept between solves)
+    dlam: np.ndarray  # (T+1, L) their step
+    dss_h: np.ndarray  # (T+1, L) the slack variables' step
+    rd_lin0: np.ndarray  # (T+1, nz) 2H z + g + C' nu at the iterate (primal-dual line search)
+    drd_nu: np.ndarray  # (T+1, nz) C' dnu
     LAYOUT = {"rd": _F2, "rp": _F2, "rd_lin": _F2, "rp_lin": _F2, "drd": _F2, "drp": _F2,
               "s": _F2, "ds": _F2, "ss": _F2, "dss": _F2, "Phi": _F3, "Ps": _F3, "ps": _F2,
               "Ks": _F3, "ks": _F2, "Qw": _F2, "Mw": _F2, "Lw": _F2, "qv": _F1, "a": _F1,
-              "dY": _F2, "dnu": _F2, "h": _F2, "Y0": _F2}
+              "dY": _F2, "dnu": _F2, "h": _F2, "Y0": _F2, "wrow": _F2, "lam": _F2,
+              "sv": _F2, "dlam": _F2,
+              "dss_h": _F2, "rd_lin0": _F2, "drd_nu": _F2}
 
 
 class Statics(NamedTuple):
@@ -157,7 +170,10 @@ def workspace(n: int, m: int, T: int, L: int, Ls: int) -> Workspace:
               "ss": (T + 1, Ls), "dss": (T + 1, Ls), "Phi": (T + 1, nz, nz),
               "Ps": (T + 1, n, n), "ps": (T + 1, n), "Ks": (T, m, n), "ks": (T, m),
               "Qw": (nz, nz), "Mw": (n, nz), "Lw": (m, m), "qv": (nz,), "a": (n,),
-              "dY": (T + 1, nz), "dnu": (T, n), "h": (T + 1, L), "Y0": (T + 1, nz)}
+              "dY": (T + 1, nz), "dnu": (T, n), "h": (T + 1, L), "Y0": (T + 1, nz),
+              "wrow": (T + 1, L), "lam": (T + 1, L), "sv": (T + 1, L),
+              "dlam": (T + 1, L), "dss_h": (T + 1, L),
+              "rd_lin0": (T + 1, nz), "drd_nu": (T + 1, nz)}
     return build(Workspace, {k: np.zeros(v) for k, v in shapes.items()})
 
 

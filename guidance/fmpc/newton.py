@@ -33,6 +33,7 @@ from guidance.fmpc.kernels import (
     CODE_POOR_START,
     add_barrier_gradient,
     add_soft_gradient,
+    barrier_weights,
     form_phi,
     linear_residual,
     mask_residual,
@@ -42,7 +43,8 @@ from guidance.fmpc.kernels import (
     sum_squares,
 )
 from guidance.fmpc.layout import NewtonData, NewtonOutcome, Schedule, StageRows, newton_data
-from guidance.fmpc.start import cold_start, pull_inside, shift_plan
+from guidance.fmpc.primal_dual import primal_dual_solve, seed_slacks
+from guidance.fmpc.start import cold_start, pull_inside, shift_duals, shift_plan
 
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
 FRACTION_TO_BOUNDARY = 0.99  # restoration steps stop at 99 % of the way to the nearest wall
@@ -113,7 +115,8 @@ def newton_solve(Y, nu, data, schedule, settings, start_limit, ws):
                 if last:
                     code = CODE_CONVERGED
                 break
-            form_phi(cost.Hc, s, hard, kappa, ss, soft, data.weight, data.rho, ws.Phi)
+            barrier_weights(s, hard, kappa, ws.wrow)
+            form_phi(cost.Hc, ws.wrow, hard, ss, soft, data.weight, data.rho, ws.Phi)
             restore = iterations == 0 and np.sqrt(np_) > feas_tol
             if restore:
                 drd[:] = 0.0  # r_d left out: the direction only restores C z = b
@@ -170,6 +173,7 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
     ws = st.ws
     if warm:
         shift_plan(Y, nu, data.dyn, x0)
+        shift_duals(ws.lam)
     else:
         cold_start(Y, nu, x0, data.cost.u_ref)
     ws.Y0[:] = Y
@@ -179,6 +183,19 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
     relaxed = pull_inside(Y, work, x0.shape[0], st.margin, st.sweeps)
     solve_data = NewtonData(cost=data.cost, dyn=data.dyn, hard=work, soft=data.soft,
                             weight=data.weight, rho=data.rho)
-    out = newton_solve(Y, nu, solve_data, Schedule(kappas=kappas, budgets=budgets), st.settings,
-                       start_limit, ws)
+    schedule = Schedule(kappas=kappas, budgets=budgets)
+    if not st.settings.primal_dual:
+        out = newton_solve(Y, nu, solve_data, schedule, st.settings, start_limit, ws)
+        # lambda = kappa / s: the barrier's multipliers, for a primal-dual solve warm from here
+        stage_slacks(Y, work, ws.s)
+        ws.lam[:] = 0.0
+        seed_slacks(ws.s, ws.sv, ws.lam, work, kappas[-1], st.settings.slack_floor, 1.0)
+        return relaxed, out
+    Y[:] = ws.Y0  # the primal-dual start is the plan itself; pull_inside only relaxed rows
+    stage_slacks(Y, work, ws.s)
+    if not warm:
+        ws.lam[:] = 0.0
+    seed_slacks(ws.s, ws.sv, ws.lam, work, kappas[0], st.settings.slack_floor,
+                st.settings.dual_floor if warm else 1.0)
+    out = primal_dual_solve(Y, nu, solve_data, schedule, st.settings, start_limit, ws)
     return relaxed, out

@@ -113,6 +113,9 @@ class FastMpcSettings:
     restart_ratio: float = 4.0
     restart_floor: float = 1e-2
     restart_iterations: int = 3
+    primal_dual: bool = True
+    dual_floor: float = 1.0
+    slack_floor: float = 1e-3
 
     def __post_init__(self) -> None:
         checked = {name: _count(name, getattr(self, name)) for name in
@@ -161,8 +164,10 @@ class FastMPC:
             raise InvalidInputError(
                 f"settings: expected a FastMpcSettings, got {type(settings).__name__}")
         self.settings = s = settings.replace(**changes) if changes else settings
-        self._newton_settings = build(NewtonSettings, {"tol": s.tol, "feas_tol": s.feas_tol,
-                                                       "alpha": s.alpha, "beta": s.beta})
+        self._newton_settings = build(NewtonSettings, {
+            "tol": s.tol, "feas_tol": s.feas_tol, "alpha": s.alpha, "beta": s.beta,
+            "primal_dual": s.primal_dual, "dual_floor": s.dual_floor,
+            "slack_floor": s.slack_floor})
         d = s.warm_decades
         # Warm solves: one step at each of kappa 10^d, ..., kappa 10, the rest at kappa.
         self._warm_schedule = _schedule([s.kappa * 10.0**k for k in range(d, 0, -1)] + [s.kappa],
@@ -228,6 +233,8 @@ class FastMPC:
                                       "margin": s.interior_margin, "sweeps": s.sweeps,
                                       "ws": self._ws})
             self._statics_box = carry(statics)
+            barrier = statics._replace(settings=self._newton_settings._replace(primal_dual=False))
+            self._barrier_box = carry(barrier) if s.primal_dual else self._statics_box
 
     # ------------------------------------------------------------------ solving
     def reset(self) -> None:
@@ -235,10 +242,12 @@ class FastMPC:
         self._warm = False
         self._restart = False
 
-    def _newton(self, x0, warm: bool, schedule: Schedule,
-                start_limit: float) -> tuple[int, NewtonOutcome]:
-        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome)."""
-        return solve_from(self._Y, self._nu, x0, warm, self._data_plain, self._statics_box,
+    def _newton(self, x0, warm: bool, schedule: Schedule, start_limit: float,
+                barrier: bool = False) -> tuple[int, NewtonOutcome]:
+        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome); ``barrier``:
+        the thesis's barrier step whatever the settings say."""
+        box = self._barrier_box if barrier else self._statics_box
+        return solve_from(self._Y, self._nu, x0, warm, self._data_plain, box,
                           schedule.kappas, schedule.budgets, start_limit)
 
     def warm_start(self, x0) -> tuple[np.ndarray, np.ndarray] | None:
@@ -284,14 +293,23 @@ class FastMPC:
         else:
             schedule = self._restart_schedule if restarted else self._cold_schedule
         relaxed, out = self._newton(x0, warm, schedule, start_limit)
-        crawled = s.restart and warm and relaxed == 0 and out.code != CODE_FAILED and \
-            not out.residual_primal <= s.feas_tol
+        # A warm solve that cannot be used (off the dynamics or the hard rows with no row
+        # relaxed, or a failed factorisation) is redone cold in the same tick.
+        unusable = warm and s.restart and (out.code == CODE_FAILED or (
+            relaxed == 0 and not out.residual_primal <= s.feas_tol))
         spent = 0  # Newton steps of a warm solve that is redone
-        if out.code == CODE_POOR_START or crawled:
+        if out.code == CODE_POOR_START or unusable:
             warm, restarted, spent = False, True, out.iterations
-            # A poor warm start (module docstring): restart cold with the short continuation.
             schedule = self._restart_schedule
             relaxed, out = self._newton(x0, False, schedule, np.inf)
+        if s.primal_dual and (out.code == CODE_FAILED or relaxed > 0
+                              or not out.residual_primal <= s.feas_tol):
+            # No usable primal-dual plan (an infeasible problem: its iterates cross the walls
+            # and its multipliers diverge): the barrier's plan, strictly inside the hard rows,
+            # is the one returned (a valid command that brakes; test_fmpc_solver).
+            spent += out.iterations
+            warm, restarted, schedule = False, True, self._restart_schedule
+            relaxed, out = self._newton(x0, False, schedule, np.inf, barrier=True)
         if warm:
             self._norm_warm = out.residual_start
         else:

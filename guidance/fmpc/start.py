@@ -47,6 +47,16 @@ def shift_plan(Y, nu, dyn, x0):
 
 
 @njit(cache=True)
+def shift_duals(lam):
+    """The hard rows' multipliers moved one stage earlier, as ``shift_plan`` moves the plan:
+    stage T-1 keeps its own (its rows repeat, as u_{T-1} does), the terminal rows theirs."""
+    T = lam.shape[0] - 1
+    for t in range(T - 1):
+        for i in range(lam.shape[1]):
+            lam[t, i] = lam[t + 1, i]
+
+
+@njit(cache=True)
 def pull_inside(Y, rows, n, margin, sweeps):
     """Make every active hard row strictly satisfied (module docstring); returns rows relaxed.
 
