@@ -18,6 +18,7 @@ from guidance.fmpc.kernels import (
     linear_residual,
     mask_residual,
     riccati_direction,
+    stage_products,
     stage_slacks,
 )
 from guidance.fmpc.layout import workspace
@@ -87,3 +88,56 @@ def newton_system(solver, x0, u, x, nu, kappa: float) -> NewtonSystem:
     sl = slice(n, n + N)
     return NewtonSystem(r_d=rd.ravel()[sl].copy(), r_p=rp.ravel().copy(), Phi=full[sl, sl].copy(),
                         dz=dY.ravel()[sl].copy(), dnu=dnu.ravel().copy(), slack=s[active].copy())
+
+
+@dataclass(frozen=True)
+class PrimalDualSystem:
+    """The primal-dual residuals and step (``primal_dual``) at one iterate; z order, rows of
+    the active hard rows stage by stage (as ``MpcProblem.stacked``)."""
+
+    r_d: np.ndarray  # 2H z + g + P' lambda + weight P~' d~ + C' nu
+    r_p: np.ndarray  # C z - b
+    r_i: np.ndarray  # P z + sv - h
+    r_c: np.ndarray  # sv o lambda - kappa
+    dz: np.ndarray
+    dnu: np.ndarray
+    dsv: np.ndarray
+    dlam: np.ndarray
+
+
+def primal_dual_system(solver, x0, u, x, nu, sv, lam, kappa: float) -> PrimalDualSystem:
+    """The primal-dual step of ``solver``'s current problem at (x0, u, x, nu, sv, lambda)."""
+    from guidance.fmpc.primal_dual import residuals, slack_step
+
+    p = solver.problem
+    n, m, T = p.n, p.m, p.T
+    Y = stage_array(p, x0, u, x)
+    data = solver._data
+    hard, soft = data.hard, data.soft
+    ws = workspace(n, m, T, hard.h.shape[1], soft.h.shape[1])
+    active = hard.nnz > 0
+    nu = as_array("nu", nu, (T, n)).copy()
+    ws.sv[active] = as_array("sv", sv, (int(active.sum()),))
+    ws.lam[active] = as_array("lam", lam, (int(active.sum()),))
+    ws.sv[~active] = 1.0
+    if np.any(ws.sv[active] <= 0.0) or np.any(ws.lam[active] <= 0.0):
+        raise InvalidInputError("sv, lam: expected positive slacks and multipliers")
+    stage_slacks(Y, hard, ws.s)
+    stage_slacks(Y, soft, ws.ss)
+    linear_residual(Y, nu, data.cost, data.dyn, ws.rd_lin, ws.rp_lin, False)
+    residuals(ws, data, kappa, n)
+    r_c = ws.sv[active] * ws.lam[active] - kappa
+    r_i = ws.sv[active] - ws.s[active]
+    r_d, r_p = ws.rd_lin.copy(), ws.rp.copy()
+    wrow = np.where(active, ws.lam / ws.sv, 0.0)
+    Phi = np.zeros((T + 1, n + m, n + m))
+    form_phi(data.cost.Hc, wrow, hard, ws.ss, soft, data.weight, data.rho, Phi)
+    if not riccati_direction(Phi, ws.rd, ws.rp, data.dyn, ws):
+        raise SolverError("primal_dual_system: the Riccati factorisation failed")
+    ds = np.zeros_like(ws.s)
+    stage_products(ws.dY, hard, ds)
+    slack_step(ws.s, ws.sv, ds, ws.lam, hard, kappa, ws.dss_h, ws.dlam)
+    sl = slice(n, n + T * (n + m))
+    return PrimalDualSystem(r_d=r_d.ravel()[sl].copy(), r_p=r_p.ravel().copy(), r_i=r_i,
+                            r_c=r_c, dz=ws.dY.ravel()[sl].copy(), dnu=ws.dnu.ravel().copy(),
+                            dsv=ws.dss_h[active].copy(), dlam=ws.dlam[active].copy())

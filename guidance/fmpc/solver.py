@@ -1,4 +1,4 @@
-"""FastMPC: Wang & Boyd's fixed-kappa, fixed-budget barrier method (thesis 2.23-2.33, 2.39-2.54).
+"""FastMPC: Wang & Boyd's fixed-kappa, fixed-budget barrier problem (thesis 2.23-2.33, 2.39-2.54).
 
 Symbols (thesis -> code)
     kappa (2.23)          ``kappa``: barrier weight (fixed real-time setting)
@@ -8,27 +8,33 @@ Symbols (thesis -> code)
     alpha, beta           line search constants (Boyd & Vandenberghe 9.2 / Wang & Boyd 2010)
 
 Departures from the thesis (one line of why each; measurements in docs/decisions.md)
+    - The Newton step is primal-dual by default (``primal_dual``): slack variables and
+      multipliers of the hard rows, so a start may cross a wall and the padded tail of a
+      shifted plan no longer traps the solve; it converges to the barrier's point at kappa.
+      The thesis's barrier step (``newton``) stays as ``primal_dual=False`` and as the
+      fallback when the primal-dual solve finds no usable plan (an infeasible problem).
     - Riccati recursion instead of the block Cholesky of Y = C Phi^-1 C': the same KKT
       solution with fewer flops (``kernels``).
     - The soft term's Hessian is the true one, soft_weight rho P~' diag(d^) P~ of
       (2.50)-(2.51), not (4.8)'s rho P~' diag(d~)^2 P~.
-    - The line search of (2.33) is written out: shrink by beta until strictly feasible, then
-      until ||r(z + s dz, nu + s dnu)|| <= (1 - alpha s) ||r||.
+    - Barrier step: the line search of (2.33) is written out (shrink by beta until strictly
+      feasible, then until ||r(z + s dz, nu + s dnu)|| <= (1 - alpha s) ||r||); a start
+      outside P z < h is pulled inside (``start``); a restoration step when the start misses
+      the dynamics (the plain infeasible-start step is pulled into the walls and crawls).
+    - Stage-0 rows without a u part are constants and dropped (``problem``); a stage-0 row no
+      u_0 can meet is relaxed for the solve and reported (``start.pull_inside``).
     - Cold starts continue kappa down in decades from ``cold_kappa``: from a poor point a
       small kappa crawls.
-    - A start outside P z < h is pulled inside (``start``); stage-0 rows without a u part are
-      constants and dropped (``problem``).
-    - Restoration step when the start misses the dynamics (||r_p|| > feas_tol): the plain
-      infeasible-start step is pulled into the walls and crawls (``newton``).
     - Optional ``warm_decades``: a short kappa continuation inside a warm budget (off).
     - Restart on a poor warm start: a warm solve whose initial ||r|| exceeds ``restart_ratio``
       times the previous warm solve's (and ``restart_floor`` times the last cold solve's) is
-      redone cold with ``restart_iterations`` steps a decade, as is a warm solve that ends off
-      the dynamics, and the solve after an unusable one: the shifted plan of a big change lies
-      against the old walls, where a fixed small kappa crawls for ten ticks or more.
+      redone cold with ``restart_iterations`` steps a decade (a reference jump: 5 steps from
+      the old plan leave the closed loop up to 1.4e-2 off the exact MPC). A warm solve that
+      cannot be used (off the dynamics or the hard rows, or failed) is redone cold in the
+      same tick, and the solve after an unusable one restarts too.
 
-Failures: bad x0 raises InvalidInputError; a failed factorisation returns status FAILED with the
-warm start (the previous plan shifted) as the plan and drops the warm start.
+Failures: bad x0 raises InvalidInputError; a failed factorisation (warm and cold) returns status
+FAILED with the warm start (the previous plan shifted) as the plan and drops the warm start.
 """
 
 from __future__ import annotations
@@ -81,8 +87,9 @@ class FastMpcSettings:
 
     kappa            barrier weight (2.23), in cost units
     iterations       Newton steps per warm-started solve
-    tol              stop early when ||[r~_d, r_p]|| <= tol
-    feas_tol         ||r_p|| above this at the end means the plan misses the dynamics (INFEASIBLE)
+    tol              stop early when ||r|| <= tol ([r~_d, r_p]; primal-dual: [r_d, r_p, r_i, r_c])
+    feas_tol         ||r_p|| (primal-dual: with the hard rows' violation) above this at the end
+                     means the plan misses the dynamics or the limits (INFEASIBLE)
     alpha, beta      line search: sufficient decrease and shrink factor
     cold_kappa       first kappa of the cold-start continuation (decades down to ``kappa``)
     cold_iterations  Newton steps per continuation level
@@ -95,7 +102,13 @@ class FastMpcSettings:
     restart_ratio    a warm start whose ||r|| exceeds this times the previous warm solve's
                      (and ``restart_floor`` times the last cold solve's) is poor: the solve
                      restarts cold with the short continuation (module docstring); inf: never
-    restart_iterations  Newton steps per kappa level above kappa in that restart (1 at kappa)
+    restart_iterations  Newton steps per kappa level above kappa in that restart (then the
+                     warm budget at kappa; barrier: one step at kappa)
+    primal_dual      True: the primal-dual step (``primal_dual``); False: the thesis's barrier
+                     step (``newton``), which the primal-dual solver also falls back to when it
+                     finds no usable plan
+    dual_floor       a warm start's multipliers are at least dual_floor kappa / s (primal-dual)
+    slack_floor      a start's slack variables are at least this (primal-dual)
     """
 
     kappa: float = 1e-3
@@ -112,7 +125,7 @@ class FastMpcSettings:
     restart: bool = True
     restart_ratio: float = 4.0
     restart_floor: float = 1e-2
-    restart_iterations: int = 3
+    restart_iterations: int = 2
     primal_dual: bool = True
     dual_floor: float = 1.0
     slack_floor: float = 1e-3
@@ -123,7 +136,10 @@ class FastMpcSettings:
                     "restart_iterations")}
         checked.update({name: positive(name, getattr(self, name)) for name in
                         ("kappa", "tol", "feas_tol", "cold_kappa", "interior_margin",
-                         "restart_floor")})
+                         "restart_floor", "slack_floor")})
+        if not float(self.dual_floor) >= 0.0:
+            raise InvalidInputError(f"dual_floor: expected a number >= 0, got {self.dual_floor!r}")
+        checked.update(dual_floor=float(self.dual_floor), primal_dual=bool(self.primal_dual))
         if not 0.0 < self.alpha < 0.5:
             raise InvalidInputError(f"alpha: expected 0 < alpha < 0.5, got {self.alpha!r}")
         if not 0.0 < self.beta < 1.0:
@@ -180,9 +196,12 @@ class FastMPC:
         self._cold_schedule = _schedule(levels + [s.kappa],
                                         [s.cold_iterations] * len(levels) + [s.iterations])
         # Restart after a poor warm start: restart_iterations steps at each decade from
-        # cold_kappa down to kappa 10, then one at kappa (the next warm solves continue there).
+        # cold_kappa down to kappa 10, then the warm budget at kappa (primal-dual; 15 steps at
+        # the defaults reach the long solve's cost within 5e-7 from a cold start, where one
+        # step at kappa left 4.9e-5 and 1.6e-2 on seed 4, T = 20) or one step (barrier).
+        final = s.iterations if s.primal_dual else 1
         self._restart_schedule = _schedule(levels + [s.kappa],
-                                           [s.restart_iterations] * len(levels) + [1])
+                                           [s.restart_iterations] * len(levels) + [final])
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
@@ -264,6 +283,19 @@ class FastMPC:
         n, T = self.problem.n, self.problem.T
         return Y[:T, n:].copy(), Y[1:, :n].copy()
 
+    def set_plan(self, u, x) -> None:
+        """Take (u (T, m), x (T, n)) as the previous plan: the next solve shifts it and starts
+        warm from it, as from its own (any finite plan; one it cannot use is redone cold)."""
+        p = self.problem
+        u = as_array("u", u, (p.T, p.m))
+        x = as_array("x", x, (p.T, p.n))
+        self._Y[:p.T, p.n:] = u
+        self._Y[1:, :p.n] = x
+        self._nu[:] = 0.0
+        self._ws.lam[:] = 0.0  # seeded at kappa / s by the next solve
+        self._warm, self._restart = True, False
+        self._norm_warm = np.inf
+
     def _check_x0(self, x0) -> np.ndarray:
         n = self.problem.n
         if isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.shape == (n,):
@@ -293,10 +325,12 @@ class FastMPC:
         else:
             schedule = self._restart_schedule if restarted else self._cold_schedule
         relaxed, out = self._newton(x0, warm, schedule, start_limit)
-        # A warm solve that cannot be used (off the dynamics or the hard rows with no row
-        # relaxed, or a failed factorisation) is redone cold in the same tick.
+        # A warm solve that cannot be used (off the dynamics or the hard rows, or a failed
+        # factorisation) is redone cold in the same tick (the barrier's only when no row was
+        # relaxed: its relaxed rows are stage-0 rows that a cold start cannot meet either).
         unusable = warm and s.restart and (out.code == CODE_FAILED or (
-            relaxed == 0 and not out.residual_primal <= s.feas_tol))
+            (relaxed == 0 or s.primal_dual) and not out.residual_primal <= s.feas_tol)
+            or (s.primal_dual and relaxed > 0))
         spent = 0  # Newton steps of a warm solve that is redone
         if out.code == CODE_POOR_START or unusable:
             warm, restarted, spent = False, True, out.iterations

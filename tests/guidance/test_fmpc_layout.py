@@ -8,18 +8,18 @@ import pytest
 from common.structs import StructFieldError, build
 from guidance.errors import InvalidInputError
 from guidance.fmpc import FastMPC, layout
-from guidance.fmpc.diagnostics import newton_system
+from guidance.fmpc.diagnostics import newton_system, primal_dual_system
 from guidance.fmpc.examples import random_quadrotor_problem
 from guidance.fmpc.newton import newton_solve, solve_from
 from guidance.fmpc.solver import FastMpcSettings
 from guidance.fmpc.start import pull_inside, shift_plan
 
 
-@pytest.fixture(scope="module")
-def flown():
+@pytest.fixture(scope="module", params=[True, False], ids=["primal_dual", "barrier"])
+def flown(request):
     """A solver after a few closed-loop ticks of a soft-row problem (warm start in place)."""
     problem, x0 = random_quadrotor_problem(2, T=8, soft_margin=0.3)
-    solver = FastMPC(problem)
+    solver = FastMPC(problem, primal_dual=request.param)
     x = x0.copy()
     for _ in range(4):
         sol = solver.solve(x)
@@ -71,6 +71,8 @@ def test_one_entry_call_equals_the_steps_called_by_name(flown):
     gives bit for bit what the three kernels give called one by one with the structures."""
     problem, solver, x = flown
     s = solver.settings
+    if s.primal_dual:
+        pytest.skip("the kernels by name below are the barrier's")
     Y0, nu0 = solver._Y.copy(), solver._nu.copy()
     kappas, budgets = solver._warm_schedule
     Y, nu = Y0.copy(), nu0.copy()
@@ -100,8 +102,14 @@ def test_the_outcome_read_by_name_is_the_residual_of_the_plan(flown):
     xs = np.vstack([x, sol.x])
     r_p = xs[1:] - (xs[:-1] @ problem.A.T + sol.u @ problem.B.T + problem.w)
     assert sol.residual_primal == pytest.approx(np.linalg.norm(r_p), rel=1e-6, abs=1e-12)
-    system = newton_system(solver, x, sol.u, sol.x, solver._nu, sol.kappa)
-    assert sol.residual_dual == pytest.approx(np.linalg.norm(system.r_d), rel=1e-6, abs=1e-12)
+    if solver.settings.primal_dual:
+        ws, active = solver._ws, solver._data.hard.nnz > 0
+        pd = primal_dual_system(solver, x, sol.u, sol.x, solver._nu, ws.sv[active],
+                                ws.lam[active], sol.kappa)
+        r_d = np.concatenate([pd.r_d, pd.r_i, pd.r_c])
+    else:
+        r_d = newton_system(solver, x, sol.u, sol.x, solver._nu, sol.kappa).r_d
+    assert sol.residual_dual == pytest.approx(np.linalg.norm(r_d), rel=1e-6, abs=1e-12)
     assert 0 < sol.iterations <= solver.settings.iterations
 
 

@@ -1,10 +1,11 @@
-"""The barrier method's Newton system: residuals (2.30)-(2.31), (2.54), Phi~ (2.53), step (2.52)."""
+"""The Newton systems: the barrier's residuals (2.30)-(2.31), (2.54), Phi~ (2.53), step (2.52), and
+the primal-dual step against the unreduced KKT system solved densely."""
 
 import numpy as np
 import pytest
 
 from guidance.fmpc import FastMPC
-from guidance.fmpc.diagnostics import newton_system
+from guidance.fmpc.diagnostics import newton_system, primal_dual_system
 from guidance.fmpc.examples import random_quadrotor_problem
 
 KAPPA = 0.05
@@ -101,9 +102,44 @@ def test_residuals_decrease_along_the_iterations():
     problem, x0 = random_quadrotor_problem(2)
     norms = []
     for k in range(1, 12):
-        s = FastMPC(problem, kappa=1e-2, iterations=k, cold_iterations=0, tol=1e-12)
+        s = FastMPC(problem, kappa=1e-2, iterations=k, cold_iterations=0, tol=1e-12,
+                    primal_dual=False)
         sol = s.solve(x0)
         norms.append((sol.residual_primal, sol.residual_dual))
     r = np.array([np.hypot(a, b) for a, b in norms])
     assert np.all(np.diff(r) <= 1e-12 * r[0])  # the line search never lets ||r|| grow
     assert norms[-1][0] < 1e-9 and norms[-1][1] < 1e-6 * max(1.0, norms[0][1])
+
+
+def test_primal_dual_step_solves_the_unreduced_kkt_system(case):
+    """[Phi C' P' 0; C 0 0 0; P 0 0 I; 0 0 SV LAM] [dz; dnu; dlam; dsv] = -[r_d; r_p; r_i; r_c],
+    Phi = 2H + the soft term's Hessian, at an iterate off the walls, the dynamics and the
+    central path (random positive slacks and multipliers)."""
+    problem, x0, solver, u, x, nu = case
+    S = problem.stacked(x0)
+    z = np.hstack([u, x]).ravel()
+    rng = np.random.default_rng(3)
+    k = S.P.shape[0]
+    sv = (S.h - S.P @ z) * rng.uniform(0.3, 2.0, k)  # r_i != 0
+    lam = rng.uniform(0.01, 2.0, k)
+    pd = primal_dual_system(solver, x0, u, x, nu, sv, lam, KAPPA)
+    sg = 1.0 / (1.0 + np.exp(-problem.soft_rho * (S.P_soft @ z - S.h_soft)))
+    Ps, P, H, C = (S.P_soft.toarray(), S.P.toarray(), S.H.toarray(), S.C.toarray())
+    Phi = 2 * H + Ps.T @ np.diag(S.soft_weight * problem.soft_rho * sg * (1 - sg)) @ Ps
+    r_d = 2 * H @ z + S.g + P.T @ lam + S.soft_weight * Ps.T @ sg + C.T @ nu.ravel()
+    np.testing.assert_allclose(pd.r_d, r_d, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(pd.r_p, C @ z - S.b, atol=1e-12)
+    np.testing.assert_allclose(pd.r_i, P @ z + sv - S.h, atol=1e-12)
+    np.testing.assert_allclose(pd.r_c, sv * lam - KAPPA, atol=1e-14)
+    N, M = z.size, C.shape[0]
+    Z = np.zeros
+    kkt = np.block([
+        [Phi, C.T, P.T, Z((N, k))],
+        [C, Z((M, M)), Z((M, k)), Z((M, k))],
+        [P, Z((k, M)), Z((k, k)), np.eye(k)],
+        [Z((k, N)), Z((k, M)), np.diag(sv), np.diag(lam)],
+    ])
+    sol = np.linalg.solve(kkt, -np.concatenate([pd.r_d, pd.r_p, pd.r_i, pd.r_c]))
+    parts = np.split(sol, np.cumsum([N, M, k]))
+    for got, want in zip((pd.dz, pd.dnu, pd.dlam, pd.dsv), parts, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-8 * np.abs(want).max())

@@ -70,8 +70,9 @@ def test_cold_start_continuation_reaches_the_long_solve():
         assert rel_err(cold.u[0], long.u[0]) < 1e-3
         assert problem.cost(x0, cold.u, cold.x) == pytest.approx(
             problem.cost(x0, long.u, long.x), rel=1e-4)
-        # Without the continuation the same number of steps at kappa crawls.
-        crawl = FastMPC(problem, iterations=cold.iterations, cold_iterations=0).solve(x0)
+        # Without the continuation the same number of barrier steps at kappa crawls.
+        crawl = FastMPC(problem, iterations=cold.iterations, cold_iterations=0,
+                        primal_dual=False).solve(x0)
         assert rel_err(crawl.u[0], long.u[0]) > 1e-2
         assert problem.cost(x0, crawl.u, crawl.x) > 1.02 * problem.cost(x0, long.u, long.x)
 

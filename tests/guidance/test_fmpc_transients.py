@@ -61,8 +61,8 @@ def test_reference_jump_stays_within_1e3_of_the_exact_mpc(seed, T):
 
 
 def test_without_the_restart_the_jump_is_the_cold_start_trap():
-    """The same loop without restarts (the thesis's method): unusable steps and a crawl."""
-    J, Je, sols = jump_loop(0, 10, 80, lambda p: FastMPC(p, restart=False))
+    """The same loop without restarts, the thesis's barrier step: unusable steps and a crawl."""
+    J, Je, sols = jump_loop(0, 10, 80, lambda p: FastMPC(p, restart=False, primal_dual=False))
     assert not any(s.restarted for s in sols)
     assert sum(not s.status.usable for s in sols) > 0
     # Ten times the 1e-3 of the exact MPC's cost that the restarting loop keeps (asserted in
@@ -71,8 +71,11 @@ def test_without_the_restart_the_jump_is_the_cold_start_trap():
 
 
 def test_a_warm_solve_that_ends_off_the_dynamics_is_redone_at_once():
-    """With the residual test off, the crawl at the jump is caught at the end of the solve."""
-    J, Je, sols = jump_loop(0, 10, 80, lambda p: FastMPC(p, restart_ratio=1e300))
+    """With the residual test off, the barrier's crawl at the jump is caught at the end of the
+    solve (the primal-dual fallback: test_fmpc_horizons)."""
+    J, Je, sols = jump_loop(0, 10, 80,
+                            lambda p: FastMPC(p, restart_ratio=1e300, primal_dual=False,
+                                              restart_iterations=3))
     assert [k for k, s in enumerate(sols) if s.restarted] == [40]
     assert sols[40].status.usable and sols[40].iterations > 5  # the warm steps are counted
     assert all(s.status.usable for s in sols)
