@@ -7,9 +7,16 @@ prediction model. Half-way through each run the reference jumps from the problem
 to the start position: a waypoint switch, so each run meets two transients with active limits
 (the second one is where a fixed-budget solver lags).
 
-Solvers: FastMPC (default kappa and iterations), OSQP warm-started (eps 1e-3, 1e-4), Clarabel
-(``update`` of the data, no rebuild), DAQP (condensed, ``daqp.Model`` kept warm), PIQP (sparse,
-``update``), and the exact MPC (Clarabel, eps 1e-10) whose closed-loop cost is the reference.
+Solvers (the issue's table by default, ``--solvers all`` for every one): FastMPC (default kappa
+and iterations), DAQP (condensed once, ``daqp.Model`` kept warm: ``update`` + ``solve``), HPIPM
+through CasADi's structured OCP interface (``reference_hpipm``; left out with a note when
+casadi or its hpipm plugin is missing), OSQP warm-started (eps 1e-3; 1e-4 on request), Clarabel
+(``update`` of the data), PIQP (sparse, ``update``), and the exact MPC (Clarabel, eps 1e-10,
+flown once) whose closed-loop cost is the reference.
+
+The process is pinned to one core (``os.sched_setaffinity``) so that every solver meets the
+same core; the table printed at the end is T | FastMPC median | DAQP | HPIPM | OSQP 1e-3 |
+DAQP / FastMPC, with FastMPC's tail and iterations beside it.
 
 Times are per solve, the minimum over ``repeats`` identical runs of the same step (the loop
 is deterministic, so a repeat replays the same solves; the minimum drops spikes from other
@@ -40,6 +47,31 @@ RESULTS = Path(__file__).resolve().parent / "results"
 HORIZONS = (10, 20, 30, 50)
 QUICK_HORIZONS = (10, 30)
 TARGETS = {"median_ms": 0.4, "max_ms": 1.5, "rel_cost": 1e-3, "t50_t10": 6.0}
+TABLE = ("fmpc", "daqp", "hpipm", "osqp_1e-3")  # the default solvers: the issue's table
+TABLE_NAMES = {"fmpc": "FastMPC median", "daqp": "DAQP", "hpipm": "HPIPM (CasADi)",
+               "osqp_1e-3": "OSQP 1e-3"}
+
+
+def hpipm_available() -> str | None:
+    """None when CasADi with its hpipm plugin imports, else why not."""
+    try:
+        import casadi
+    except ImportError as exc:
+        return f"casadi does not import ({exc})"
+    if not casadi.has_conic("hpipm"):
+        return "casadi has no hpipm plugin"
+    return None
+
+
+def pin_to_one_core() -> int | None:
+    """Pin this process to the last core it may run on; returns it (None where unsupported)."""
+    import os
+
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    core = max(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {core})
+    return core
 
 
 def solver_factories():
@@ -53,6 +85,7 @@ def solver_factories():
         "osqp_1e-4": lambda p: ExactMPC(p, "osqp", eps=1e-4),
         "clarabel": lambda p: ExactMPC(p, "clarabel", eps=1e-8),
         "daqp": lambda p: ExactMPC(p, "daqp"),
+        "hpipm": lambda p: ExactMPC(p, "hpipm", eps=1e-6),
         "piqp": lambda p: ExactMPC(p, "piqp", eps=1e-6),
         "exact": lambda p: ExactMPC(p, "clarabel", eps=1e-10),
     }
@@ -63,18 +96,20 @@ def closed_loop(make, problem, x0, steps: int, toggle: int) -> dict:
     refs = [problem.x_ref, np.tile(np.r_[x0[:3], np.zeros(problem.n - 3)], (problem.T, 1))]
     ctrl = make(problem)
     Q, R = problem.Q_stages()[1], problem.R_stages()[0]
-    x, cost, times, ticks, bad = x0.copy(), 0.0, [], [], 0
+    x, cost, times, ticks, bad, iters = x0.copy(), 0.0, [], [], 0, []
     for k in range(steps):
         pr = problem.replace(x_ref=refs[(k // toggle) % 2])
         sol = ctrl.solve(x, pr)
         times.append(sol.solve_time)
         ticks.append(getattr(ctrl, "last_tick_time", sol.solve_time))
         bad += int(not sol.status.usable)
+        iters.append(sol.iterations)
         u = sol.u[0]
         e, du = x - pr.x_ref[0], u - pr.u_ref[0]
         cost += float(e @ Q @ e + du @ R @ du)
         x = problem.A @ x + problem.B @ u + problem.w
-    return {"times": np.array(times), "ticks": np.array(ticks), "cost": cost, "unusable": bad}
+    return {"times": np.array(times), "ticks": np.array(ticks), "cost": cost, "unusable": bad,
+            "iterations": np.array(iters)}
 
 
 def stats(warm_s: np.ndarray, first_s: np.ndarray) -> dict:
@@ -95,13 +130,19 @@ def repeated_loop(make, problem, x0, steps: int, toggle: int, repeats: int) -> d
             "ticks": np.min([r["ticks"] for r in runs], axis=0), "deterministic": same}
 
 
-def run(horizons, steps: int, n_problems: int, seed: int, only=None, repeats: int = 2) -> dict:
+def run(horizons, steps: int, n_problems: int, seed: int, only=None, repeats: int = 9) -> dict:
     """Each T: ``n_problems`` problems (seeds seed, seed+1, ...) of steps // n_problems steps,
-    the reference toggled half-way through each (out to the goal, back to the start)."""
+    the reference toggled half-way through each (out to the goal, back to the start).
+    ``only``: solver names (None: the table's); the exact MPC always runs, once."""
     from guidance.fmpc.examples import random_quadrotor_problem
 
     factories = solver_factories()
-    names = [n for n in factories if only is None or n in only or n == "exact"]
+    only = TABLE if only is None else (tuple(factories) if "all" in only else tuple(only))
+    missing = hpipm_available()
+    if missing and "hpipm" in only:
+        print(f"  note: HPIPM left out: {missing}", flush=True)
+        only = tuple(n for n in only if n != "hpipm")
+    names = [n for n in factories if n in only or n == "exact"]
     per = max(steps // n_problems, 2)
     toggle = per // 2
     out = {"steps": per * n_problems, "steps_per_problem": per, "toggle": toggle,
@@ -114,7 +155,8 @@ def run(horizons, steps: int, n_problems: int, seed: int, only=None, repeats: in
         for name in ["exact"] + [n for n in names if n != "exact"]:
             t0 = time.perf_counter()
             make = factories[name]
-            res = [repeated_loop(make, p, x0, per, toggle, repeats) for p, x0 in problems]
+            reps = 1 if name == "exact" else repeats
+            res = [repeated_loop(make, p, x0, per, toggle, reps) for p, x0 in problems]
             warm = np.concatenate([r["times"][1:] for r in res])
             first = np.array([r["times"][0] for r in res])
             ticks = np.concatenate([r["ticks"][1:] for r in res])
@@ -122,6 +164,9 @@ def run(horizons, steps: int, n_problems: int, seed: int, only=None, repeats: in
             rows[name] = {**stats(warm, first), "cost": float(np.sum(costs)), "costs": costs,
                           "unusable": int(sum(r["unusable"] for r in res)),
                           "tick_median_ms": float(np.median(1e3 * ticks)),
+                          "iterations_median": float(np.median(np.concatenate(
+                              [r["iterations"][1:] for r in res]))),
+                          "iterations_max": int(max(r["iterations"][1:].max() for r in res)),
                           "times_ms": (1e3 * warm).round(5).tolist()}
             ref = rows["exact"]
             r = rows[name]
@@ -151,6 +196,30 @@ def summary(out: dict) -> dict:
         for name in out["solvers"]:
             s[f"{name}_t50_t10"] = by["50"][name]["median_ms"] / by["10"][name]["median_ms"]
     return s
+
+
+def table(out: dict) -> list[str]:
+    """The issue's table (medians, ms, per-step minimum over the repeats) with FastMPC's tail,
+    iterations and closed-loop cost beside it; columns of solvers not run are left out."""
+    cols = [n for n in TABLE if n in out["solvers"]]
+    head = ["T"] + [TABLE_NAMES[n] for n in cols]
+    if "fmpc" in cols and "daqp" in cols:
+        head.append("DAQP / FastMPC")
+    if "fmpc" in cols:
+        head += ["FastMPC max", "max / median", "iterations (median, max)", "cost vs exact"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for T in out["horizons"]:
+        rows = out["by_T"][str(T)]
+        cells = [str(T)] + [f"{rows[n]['median_ms']:.3f}" for n in cols]
+        if "fmpc" in cols:
+            f = rows["fmpc"]
+            if "daqp" in cols:
+                cells.append(f"{rows['daqp']['median_ms'] / f['median_ms']:.2f}")
+            cells += [f"{f['max_ms']:.3f}", f"{f['max_ms'] / f['median_ms']:.1f}",
+                      f"{f['iterations_median']:.0f}, {f['iterations_max']}",
+                      f"{f['rel_cost']:+.1e}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def plot(out: dict, path: Path) -> None:
@@ -195,25 +264,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--problems", type=int, default=None,
                     help="problems per horizon (default 2, quick 1)")
     ap.add_argument("--repeats", type=int, default=None,
-                    help="identical runs per solver, min time per step (default 2, quick 1)")
+                    help="identical runs per solver, min time per step (default 9, quick 3)")
     ap.add_argument("--solvers", nargs="*", default=None,
-                    help="subset of solvers (exact always runs)")
+                    help="solvers (default: the table's; 'all': every one; exact always runs)")
     ap.add_argument("--out", type=Path, default=RESULTS, help="results directory")
     args = ap.parse_args(argv if argv is not None else sys.argv[1:])
     horizons = QUICK_HORIZONS if args.quick else HORIZONS
     steps = args.steps or (60 if args.quick else 200)
     n_problems = args.problems or (1 if args.quick else 2)
-    repeats = args.repeats or (1 if args.quick else 2)
+    repeats = args.repeats or (3 if args.quick else 9)
+    core = pin_to_one_core()
     print(f"bench fmpc: T in {list(horizons)}, {steps} closed-loop steps over {n_problems} "
           f"problem(s) (seeds from {args.seed}), reference toggled half-way through each, "
-          f"{repeats} repeat(s)", flush=True)
+          f"{repeats} repeat(s), pinned to core {core}", flush=True)
     t0 = time.perf_counter()
     out = run(horizons, steps, n_problems, args.seed, args.solvers, repeats)
     out["summary"] = summary(out)
+    out["core"] = core
+    out["table"] = table(out)
     out["elapsed_s"] = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "fmpc.json").write_text(json.dumps(out, indent=1))
     plot(out, args.out / "fmpc.png")
+    print("\n".join(out["table"]))
     print("summary:")
     for k, v in out["summary"].items():
         print(f"  {k:34s} {v:.4g}")

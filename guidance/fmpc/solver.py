@@ -123,7 +123,7 @@ class FastMpcSettings:
     interior_margin: float = 1e-3
     sweeps: int = 50
     restart: bool = True
-    restart_ratio: float = 4.0
+    restart_ratio: float = 30.0
     restart_floor: float = 1e-2
     restart_iterations: int = 2
     primal_dual: bool = True
