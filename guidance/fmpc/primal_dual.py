@@ -53,6 +53,14 @@ FRACTION_TO_BOUNDARY = 0.99  # a step stops at 99 % of the way to the nearest s 
 
 
 @njit(cache=True)
+def axpy(a, x, y):
+    """y += a x in place, element by element (no temporary array)."""
+    xf, yf = x.ravel(), y.ravel()
+    for i in range(yf.shape[0]):
+        yf[i] += a * xf[i]
+
+
+@njit(cache=True)
 def seed_slacks(s, sv, lam, rows, kappa, slack_floor, dual_floor):
     """The start: slack variables sv = max(h - P z, slack_floor), multipliers at least
     dual_floor kappa / sv on every active row (0 on inactive rows)."""
@@ -75,9 +83,8 @@ def residuals(ws, data, kappa, n):
     hard = data.hard
     s, sv, lam, rd, rdl = ws.s, ws.sv, ws.lam, ws.rd, ws.rd_lin
     idx, val, nnz = hard.idx, hard.val, hard.nnz
-    zero_ss = np.zeros_like(ws.ss)
     ws.rp[:] = ws.rp_lin
-    add_soft_gradient(ws.ss, zero_ss, 0.0, data.soft, data.weight, data.rho, rdl)
+    add_soft_gradient(ws.ss, ws.ss, 0.0, data.soft, data.weight, data.rho, rdl)  # at step 0
     rd[:] = rdl
     nc = 0.0
     viol = 0.0
@@ -177,7 +184,7 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
     tol = settings.tol
     s, sv, lam, dsv, dlam = ws.s, ws.sv, ws.lam, ws.dss_h, ws.dlam
     n = nu.shape[1]
-    soft_rows = np.any(soft.nnz > 0)
+    soft_rows = soft.nnz.max() > 0 if soft.nnz.size else False
     iterations = 0
     code = CODE_OK
     r_start = np.nan
@@ -226,10 +233,10 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
                     step_p *= settings.beta
                     step_d *= settings.beta
                     halvings += 1
-            Y += step_p * ws.dY
-            sv += step_p * dsv
-            nu += step_d * ws.dnu
-            lam += step_d * dlam
+            axpy(step_p, ws.dY, Y)
+            axpy(step_p, dsv, sv)
+            axpy(step_d, ws.dnu, nu)
+            axpy(step_d, dlam, lam)
             iterations += 1
     kappa = kappas[kappas.shape[0] - 1]
     stage_slacks(Y, hard, s)

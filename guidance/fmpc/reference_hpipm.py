@@ -9,7 +9,9 @@ The stage blocks of the cost are ``layout.cost_hessian`` / ``cost_gradient`` (2H
 
 Only hard rows (a soft row is an InvalidInputError). ``casadi`` is a dev dependency, imported
 when the backend is built. ``INF`` stands for an infinite bound: CasADi's default 1e8 made
-HPIPM hit its iteration cap (shared/reference/mpc-side-by-side.md).
+HPIPM hit its iteration cap (shared/reference/mpc-side-by-side.md). HPIPM's "speed" mode: the
+fastest of its modes here (2.4 against 3.1 ms a solve at T = 10, 15 against 18 iterations, the
+same answer within its tolerance).
 """
 
 from __future__ import annotations
@@ -88,7 +90,7 @@ class Hpipm:
             self.Adm, self.Hdm = ca.DM(A), ca.DM(H)
             opts = {"N": T, "nx": [n] * (T + 1), "nu": [m] * T + [0], "ng": ng, "inf": INF,
                     "print_problem": False, "error_on_fail": False,
-                    "hpipm": {"mode": "robust", "res_g_max": self.owner.eps,
+                    "hpipm": {"mode": "speed", "res_g_max": self.owner.eps,
                               "res_b_max": self.owner.eps, "res_d_max": self.owner.eps,
                               "res_m_max": self.owner.eps, "iter_max": self.owner.max_iter}}
             self.solver = ca.conic("hpipm", "hpipm", {"h": self.Hdm.sparsity(),

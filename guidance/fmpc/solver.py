@@ -87,7 +87,9 @@ class FastMpcSettings:
 
     kappa            barrier weight (2.23), in cost units
     iterations       Newton steps per warm-started solve
-    tol              stop early when ||r|| <= tol ([r~_d, r_p]; primal-dual: [r_d, r_p, r_i, r_c])
+    tol              stop early when ||r|| <= tol ([r~_d, r_p]; primal-dual: [r_d, r_p, r_i, r_c]);
+                     at most feas_tol, so that a converged plan is a usable one (1e-6 against
+                     1e-9: the same closed-loop costs, 3.0-4.2 steps a tick instead of 4.1-5)
     feas_tol         ||r_p|| (primal-dual: with the hard rows' violation) above this at the end
                      means the plan misses the dynamics or the limits (INFEASIBLE)
     alpha, beta      line search: sufficient decrease and shrink factor
@@ -113,7 +115,7 @@ class FastMpcSettings:
 
     kappa: float = 1e-3
     iterations: int = 5
-    tol: float = 1e-9
+    tol: float = 1e-6
     feas_tol: float = 1e-6
     alpha: float = 0.01
     beta: float = 0.5
