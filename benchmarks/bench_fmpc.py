@@ -77,6 +77,7 @@ def pin_to_one_core() -> int | None:
 def solver_factories():
     """name -> (problem -> controller). Imported lazily so --help stays light."""
     from guidance.fmpc import FastMPC
+    from guidance.fmpc.reference_hpipm import HpipmMPC
     from guidance.fmpc.reference_mpc import ExactMPC
 
     return {
@@ -85,7 +86,7 @@ def solver_factories():
         "osqp_1e-4": lambda p: ExactMPC(p, "osqp", eps=1e-4),
         "clarabel": lambda p: ExactMPC(p, "clarabel", eps=1e-8),
         "daqp": lambda p: ExactMPC(p, "daqp"),
-        "hpipm": lambda p: ExactMPC(p, "hpipm", eps=1e-6),
+        "hpipm": lambda p: HpipmMPC(p, eps=1e-6),
         "piqp": lambda p: ExactMPC(p, "piqp", eps=1e-6),
         "exact": lambda p: ExactMPC(p, "clarabel", eps=1e-10),
     }

@@ -1,5 +1,6 @@
 """HPIPM through CasADi's structured OCP interface: a Riccati-based primal-dual interior point
-solver of the exact QP (2.14)-(2.16), the peer the fast MPC is measured against (benchmark).
+solver of the exact QP (2.14)-(2.16), the peer the fast MPC is measured against (benchmark),
+as a controller with ExactMPC's interface (``HpipmMPC``).
 
 CasADi's ``conic("hpipm")`` wants the variables in stage order [x_0 u_0 x_1 u_1 ... x_T] and
 the rows as [gap_0 lincon_0 gap_1 lincon_1 ... lincon_T], with gap_k: A x_k + B u_k - x_{k+1}
@@ -21,28 +22,63 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from guidance.errors import InvalidInputError
+from guidance.errors import InvalidInputError, SolverError
 from guidance.fmpc.layout import cost_gradient, cost_hessian
-from guidance.fmpc.solution import SolveStatus
+from guidance.fmpc.problem import MpcProblem
+from guidance.fmpc.solution import MpcSolution, SolveStatus
+from guidance.validate import as_array
 
 INF = 1e3
 
 
-class Hpipm:
-    """One CasADi HPIPM solver for the shape of ``owner.problem`` (an ExactMPC); ``solve(qp)``
-    returns (z, status, iterations, dual residual (NaN), seconds of the CasADi call)."""
+class HpipmMPC:
+    """MPC by HPIPM each tick, with ``ExactMPC``'s interface: ``solve(x0, problem=None) ->
+    MpcSolution``; ``solve_time`` is the CasADi call alone (its copies of the data included).
 
-    def __init__(self, owner) -> None:
+    eps: HPIPM's tolerance on each residual (stationarity, equalities, inequalities,
+    complementarity); max_iter its iteration cap. A CasADi error is a SolverError.
+    """
+
+    def __init__(self, problem: MpcProblem, eps: float = 1e-6, max_iter: int = 200) -> None:
         import casadi as ca
 
-        self.owner, self.ca = owner, ca
-        p = owner.problem
-        if p.f_soft is not None and np.size(p.f_soft) or p.ff_soft is not None and \
-                np.size(p.ff_soft):
-            raise InvalidInputError("hpipm: soft rows are not supported by this adapter")
+        if not isinstance(problem, MpcProblem):
+            raise InvalidInputError(f"problem: expected MpcProblem, got {type(problem).__name__}")
+        self._check_hard(problem)
+        self.ca, self.problem = ca, problem
+        self.eps, self.max_iter = float(eps), int(max_iter)
         self.key = None
         self.solver = None
         self.warm = None
+
+    @staticmethod
+    def _check_hard(p: MpcProblem) -> None:
+        if any(v is not None and np.size(v) for v in (p.f_soft, p.ff_soft)):
+            raise InvalidInputError("hpipm: soft rows are not supported by this adapter")
+
+    def solve(self, x0, problem: MpcProblem | None = None) -> MpcSolution:
+        if problem is not None:
+            if not isinstance(problem, MpcProblem):
+                kind = type(problem).__name__
+                raise InvalidInputError(f"problem: expected MpcProblem, got {kind}")
+            if (problem.T, problem.n, problem.m) != (self.problem.T, self.problem.n,
+                                                     self.problem.m):
+                raise InvalidInputError("problem: must keep T, n and m of the solver's problem")
+            self._check_hard(problem)
+            self.problem = problem
+        p = self.problem
+        x0 = as_array("x0", x0, (p.n,))
+        try:
+            z, status, iters, seconds = self._solve(x0)
+        except RuntimeError as exc:  # CasADi's errors
+            raise SolverError(f"hpipm: {exc}") from exc
+        rows = z.reshape(p.T, p.m + p.n)  # [u_t, x_{t+1}]: z of (2.13)
+        u, x = rows[:, :p.m], rows[:, p.m:]
+        xs = np.vstack([x0, x])
+        r_p = xs[1:] - (xs[:-1] @ p.A.T + u @ p.B.T + p.w)
+        return MpcSolution(u=u.copy(), x=x.copy(), status=status, iterations=iters,
+                           residual_primal=float(np.linalg.norm(r_p)), residual_dual=np.nan,
+                           solve_time=seconds)
 
     def _structure(self, p):
         """The constant parts: A (rows in stage order), bounds of its rows, ng per stage."""
@@ -76,9 +112,10 @@ class Hpipm:
         A = sp.csc_matrix(np.vstack(blocks))
         return A, np.concatenate(lo), np.concatenate(hi), ng
 
-    def solve(self, qp):
+    def _solve(self, x0):
+        """(x without x_0, status, iterations, seconds of the CasADi call) at state x0."""
         ca = self.ca
-        p = self.owner.problem
+        p = self.problem
         n, m, T = p.n, p.m, p.T
         key = (id(p.A), id(p.B), id(p.w), id(p.Fx), id(p.Fu), id(p.f), id(p.Ff), id(p.ff),
                id(p.Q), id(p.R), id(p.Qf))
@@ -90,15 +127,14 @@ class Hpipm:
             self.Adm, self.Hdm = ca.DM(A), ca.DM(H)
             opts = {"N": T, "nx": [n] * (T + 1), "nu": [m] * T + [0], "ng": ng, "inf": INF,
                     "print_problem": False, "error_on_fail": False,
-                    "hpipm": {"mode": "speed", "res_g_max": self.owner.eps,
-                              "res_b_max": self.owner.eps, "res_d_max": self.owner.eps,
-                              "res_m_max": self.owner.eps, "iter_max": self.owner.max_iter}}
+                    "hpipm": {"mode": "speed", "res_g_max": self.eps, "res_b_max": self.eps,
+                              "res_d_max": self.eps, "res_m_max": self.eps,
+                              "iter_max": self.max_iter}}
             self.solver = ca.conic("hpipm", "hpipm", {"h": self.Hdm.sparsity(),
                                                       "a": self.Adm.sparsity()}, opts)
             self.key, self.warm = key, None
         gc = cost_gradient(p, cost_hessian(p))
         g = np.concatenate([gc[:T].ravel(), gc[T, :n]])
-        x0 = self.owner.x0  # to_qp moved it into the first gap's right-hand side
         lbx = np.full(T * (n + m) + n, -INF)
         ubx = np.full(T * (n + m) + n, INF)
         lbx[:n] = ubx[:n] = x0
@@ -113,5 +149,5 @@ class Hpipm:
         x = np.asarray(out["x"]).ravel()
         self.warm = x
         status = SolveStatus.SOLVED if stats.get("success") else SolveStatus.ITERATION_LIMIT
-        return x[n:], status, int(stats.get("iter_count", -1)), np.nan, seconds
+        return x[n:], status, int(stats.get("iter_count", -1)), seconds
 

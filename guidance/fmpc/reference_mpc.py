@@ -16,8 +16,6 @@ Backends (``QpBackend``), each fed the OSQP form  min 1/2 z'Pz + q'z,  l <= A z 
               dynamics, z = M v + c, v = inputs and slacks), warm-started from the previous
               solution via ``primal_start`` (which seeds the active set). Dense, so best at
               small horizons; soft-constraint slacks become dense variables too (slow).
-    HPIPM     Riccati-based primal-dual interior point through CasADi's structured OCP
-              interface (``reference_hpipm``; hard rows only; casadi is a dev dependency).
 
 Symbols: z (2.13) = [u_0, x_1, ..., u_{T-1}, x_T] (+ slacks of the soft constraints, after
 z); C z = b (2.16) are the rows of A with l = u; P z <= h (2.15) and the soft rows the rest.
@@ -53,12 +51,11 @@ class QpBackend(Enum):
     OSQP = "osqp"
     PIQP = "piqp"
     DAQP = "daqp"
-    HPIPM = "hpipm"
 
 
 # Tight defaults: this is the reference. eps is the backend's absolute/relative tolerance.
 DEFAULT_EPS = {QpBackend.CLARABEL: 1e-9, QpBackend.OSQP: 1e-5, QpBackend.PIQP: 1e-9,
-               QpBackend.DAQP: 1e-9, QpBackend.HPIPM: 1e-8}
+               QpBackend.DAQP: 1e-9}
 
 
 class ExactMPC:
@@ -109,7 +106,6 @@ class ExactMPC:
                 raise InvalidInputError("problem: must keep T, n and m of the solver's problem")
             self.problem = problem
         x0 = as_array("x0", x0, (self.problem.n,))
-        self.x0 = x0  # the structured backend (HPIPM) takes x_0 as a fixed variable
         qp = self.problem.to_qp(x0)
         t_adapter = time.perf_counter()
         try:
@@ -324,11 +320,5 @@ class _Daqp:
         return M @ v + c, status, info["iterations"], np.nan, seconds
 
 
-def _hpipm(owner):
-    from guidance.fmpc.reference_hpipm import Hpipm  # casadi: a dev dependency
-
-    return Hpipm(owner)
-
-
 _BACKENDS = {QpBackend.CLARABEL: _Clarabel, QpBackend.OSQP: _Osqp, QpBackend.PIQP: _Piqp,
-             QpBackend.DAQP: _Daqp, QpBackend.HPIPM: _hpipm}
+             QpBackend.DAQP: _Daqp}
