@@ -1,8 +1,9 @@
 """The random quadrotor problems stay feasible in closed loop at short horizons.
 
-The short-horizon FastMPC gaps (seeds 4 and 5 at T = 10 and 20) are the solver's, not the
-generator's: the exact MPC flown on the same problems solves every tick, and every plant
-state it reaches satisfies the hard state rows (it rides the walls, it never leaves them).
+The short-horizon gaps the barrier step had (seeds 4 and 5 at T = 10 and 20, closed by the
+primal-dual step: test_fmpc_horizons) were the solver's, not the generator's: the exact MPC
+flown on the same problems solves every tick, and every plant state it reaches satisfies the
+hard state rows (it rides the walls, it never leaves them).
 """
 
 import numpy as np
