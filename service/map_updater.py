@@ -13,7 +13,16 @@ ADD layer its newest ``pending_add`` clouds (older scans are dropped and counted
 bounded however fast maps arrive, and a burst pays for one build. Refused payloads (a
 ``MapMessage`` with an ``error``) and clouds MapLayers refuses are counted per layer with their
 reason; the last good map stays. ``on_ready(ComposedMap)`` (optional) is called on the worker
-thread after each build: hand over only (``loop.call_soon_threadsafe``).
+thread after each build: hand over only (``loop.call_soon_threadsafe``). ``min_interval`` s
+between the starts of two builds (messages arriving meanwhile coalesce as above): a mapping
+node at 10 Hz then costs at most one build per interval, so the updater cannot take the
+interpreter from the tick back to back (a build holds it for most of 0.2-0.3 s at 100k points,
+benchmarks/results/map_ticks.json).
+
+A REPLACE cloud equal to the last one its layer took (same frame, same points) changes nothing
+and is not built (counted in ``unchanged``): a mapper republishing its map once a second cost a
+100-350 ms build each time (the distance transform holds the GIL), and the tick waited for it
+(docs/decisions.md, demo tick misses). A build also makes the map's KD-tree here, off the tick.
 """
 
 from __future__ import annotations
@@ -23,6 +32,8 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+
+import numpy as np
 
 from guidance.map_layers import LayerMode, LayerStats, MapLayers, MapRefused, changed_box
 from guidance.obstacle_map import ObstacleMap, VoxelBox
@@ -46,9 +57,14 @@ class ComposedMap:
 class MapUpdater:
     """See the module docstring; ``take`` and ``stats`` from any thread."""
 
-    def __init__(self, layers: MapLayers, *, pending_add: int = 8,
+    def __init__(self, layers: MapLayers, *, pending_add: int = 8, min_interval: float = 0.0,
                  on_ready: Callable[[ComposedMap], None] | None = None) -> None:  # fmt: skip
+        if not min_interval >= 0.0:
+            raise ValueError(f"min_interval: expected >= 0 s, got {min_interval!r}")
         self.layers = layers
+        self.min_interval = float(min_interval)
+        self._last_build = -float("inf")
+        self.builds = 0
         self._modes = {n: layers.mode(n) for n in layers.names}
         self._pending: dict[str, deque] = {
             n: deque(maxlen=1 if m is LayerMode.REPLACE else pending_add)
@@ -62,6 +78,8 @@ class MapUpdater:
         self._previous: ObstacleMap = layers.compose()
         self.coalesced = 0  # messages dropped unapplied because newer ones replaced them
         self.unknown_layer = 0
+        self.unchanged = 0  # REPLACE clouds equal to their layer's last: not built
+        self._last_replace: dict[str, tuple[str, np.ndarray]] = {}
         self.handled = 0  # messages applied, refused or coalesced: all of them, once idle
         self._stats = layers.stats()
         self._on_ready = on_ready
@@ -121,11 +139,20 @@ class MapUpdater:
         self._errors.clear()
         return sorted(clouds, key=lambda m: m.received_at), errors
 
+    def _same_as_last(self, m: MapMessage) -> bool:
+        """A REPLACE cloud equal to the last one its layer took."""
+        last = self._last_replace.get(m.layer)
+        return last is not None and last[0] == m.cloud.frame_id and \
+            np.array_equal(last[1], m.cloud.points)
+
     def _run(self) -> None:
         while True:
             with self._cond:
                 while not self._stop and not self._errors and not any(self._pending.values()):
                     self._cond.wait()
+                while not self._stop and (wait := self._last_build + self.min_interval -
+                                          time.monotonic()) > 0:
+                    self._cond.wait(wait)  # newer messages coalesce meanwhile
                 if self._stop:
                     return
                 clouds, errors = self._drain()
@@ -134,9 +161,14 @@ class MapUpdater:
                 self.layers.refuse(m.layer, m.error, now)
             applied = []
             for m in clouds:
+                if self._same_as_last(m):
+                    self.unchanged += 1
+                    continue
                 try:
                     self.layers.apply(m.layer, m.cloud.points, m.cloud.frame_id, now)
                     applied.append(m)
+                    if self._modes[m.layer] is LayerMode.REPLACE:
+                        self._last_replace[m.layer] = (m.cloud.frame_id, m.cloud.points)
                 except MapRefused:
                     pass  # counted by MapLayers with its reason
             if not applied:
@@ -145,7 +177,9 @@ class MapUpdater:
                     self.handled += len(clouds) + len(errors)
                 continue
             t0 = time.perf_counter()
+            self._last_build, self.builds = time.monotonic(), self.builds + 1
             new = self.layers.compose()
+            new.tree  # noqa: B018  (built here, not on the first tick that asks for it)
             build_s = time.perf_counter() - t0
             composed = ComposedMap(new, self.layers.version, changed_box(self._previous, new),
                                    time.monotonic(), build_s, max(m.received_at for m in applied),

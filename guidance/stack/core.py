@@ -25,22 +25,26 @@ Departures from the thesis
       horizon (up to 4 m at 2 m/s) may see past the 2 m local box, which only makes the plan
       stop at the box face; regenerating every 0.2 s keeps the box ahead of the vehicle.
     - Arrival: within ``arrive_radius`` of the goal, or once the reference sits at the plan's
-      end, the cover attraction is off; with it the vehicle settled w_obs / (q_pos + w_obs)
-      of the way from the goal to the nearest wall (0.3 m short of "open").
+      end, the cover attraction is off (with it the vehicle settled w_obs / (q_pos + w_obs)
+      of the way from the goal to the nearest wall, 0.3 m short of "open") and the reference
+      is the goal itself.
     - Replanning from a position the planner's conservative voxel clearance calls "in
       collision" (the corridor lets the centre within the radius + 1 cm of a surface sample,
       the planner wants half a voxel diagonal more) starts from the current plan point instead.
+
+Observers (issue 14): ``settings.cover``, ``observers=`` and ``set_observers``; their fields
+are made by the plan job (sight.py).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
 
-from common.world import World
+from common.world import Observer, World
 from guidance.corridor import (
     FailureReason,
     RegionKeeper,
@@ -75,7 +79,9 @@ from guidance.stack.output import (
 )
 from guidance.stack.planning import PlanJob
 from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
+from guidance.stack.sight import Sight
 from guidance.validate import as_array
+from guidance.visibility import SmoothRate
 
 _TRIGGER = {
     ReplanReason.MAP_CHANGED_NEAR_PLAN: PlanTrigger.MAP_CHANGED_NEAR_PLAN,
@@ -94,6 +100,8 @@ class GuidanceStack:
                changes what the stack does
     plan_inline  True: the tick runs the planner itself; False: it hands out PlanJobs
                (planning.py) for the caller to run off the tick and bring back
+    observers  whom to hide from (common.world.Observer, each inside the map's grid), used as
+               ``settings.cover`` says; change them with ``set_observers``
 
     Heading: the MPC's psi is kept relative to ``yaw_ned``, the heading the vehicle holds (its
     yaw at the first tick, or the one ``set_goal`` names), so the plan's yaw reference of 0 is
@@ -103,7 +111,7 @@ class GuidanceStack:
     def __init__(self, obstacles: World | ObstacleMap, settings: StackSettings | None = None,
                  params: VehicleParams = F450, *,
                  timer: Callable[[], float] | None = time.perf_counter,
-                 plan_inline: bool = True) -> None:
+                 plan_inline: bool = True, observers: Sequence[Observer] = ()) -> None:
         s = settings or StackSettings()
         if not isinstance(s, StackSettings):
             raise InvalidInputError(f"settings: expected StackSettings, got {type(s).__name__}")
@@ -115,6 +123,7 @@ class GuidanceStack:
         else:
             raise InvalidInputError(
                 f"obstacles: expected a World or an ObstacleMap, got {type(obstacles).__name__}")
+        self._sight = Sight(omap, s, observers)
         self.settings, self.omap = s, omap
         self.model = quadrotor_model(params, s.dt)
         self._bounds = (np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))
@@ -123,13 +132,14 @@ class GuidanceStack:
         self._Q, self._Qf = Q, Qf
         Fx, Fu, f, state_rows = limit_rows(params, s.max_tilt, s.max_speed, s.max_torque)
         self._limits = (Fx, Fu, f, Fx[state_rows], f[state_rows])
+        self.speed_limit = s.max_speed  # m/s per velocity component (set_speed_limit)
         T = s.T
         self._base = MpcProblem(
             self.model.Ad, self.model.Bd, Q, R, Qf, T, Fx, Fu, f, Fx[state_rows], f[state_rows],
             w=self.model.w_bar, x_ref=np.zeros((T, N_STATE)),
             u_ref=np.tile(self.model.hover_input, (T, 1)),
             soft_weight=s.soft_weight, soft_rho=s.soft_rho)
-        self._tactical = TacticalCost(Q, Qf, s.tactical_weights(), omap)
+        self._tactical = self._tactical_cost()
         self._arrival = TacticalCost(Q, Qf, replace(s.tactical_weights(), w_obs=0.0))
         self._finished = False  # the reference is at the plan's end
         self._mpc: FastMPC | None = None
@@ -154,6 +164,18 @@ class GuidanceStack:
         self._job: PlanJob | None = None  # made by a tick, not yet taken
         self._job_out: PlanJob | None = None  # taken, not yet finished
         self._goal_serial = 0
+        if self._sight.make_inline(omap):
+            self._tactical = self._tactical_cost()
+
+    @property
+    def observers(self) -> tuple[Observer, ...]:
+        """Whom the stack hides from (with ``settings.cover`` SIGHT or BOTH)."""
+        return self._sight.observers
+
+    @property
+    def exposure(self) -> SmoothRate | None:
+        """The blurred rate field the MPC's exposure term follows (None: no term yet)."""
+        return self._sight.exposure
 
     @property
     def region_failure(self) -> RegionResult | None:
@@ -181,6 +203,33 @@ class GuidanceStack:
         self._goal_serial += 1
         self._job = None
 
+    def set_observers(self, observers: Sequence[Observer], now: float) -> None:
+        """Hide from ``observers`` (replacing the last set; () for none) from ``now`` (s) on:
+        the next tick replans (PlanTrigger.OBSERVERS_CHANGED) with a goal and the planner on;
+        the plan job makes the new fields. Each must be an Observer inside the map's grid."""
+        _finite_time(now)
+        if self._sight.replace(self.omap, observers, self.goal_ned is not None):
+            self._tactical = self._tactical_cost()
+
+    def set_speed_limit(self, max_speed: float | None) -> None:
+        """Speed-limit hook: cap each velocity component of the MPC's plan at ``max_speed``
+        m/s from the next solve (None: ``settings.max_speed``; never above it). For a caller
+        that knows its link is poor (service/daemon/core.py slows down on a lossy, slow
+        MAVLink link); lower it gradually, as a cap below the speed flown makes the first
+        stages infeasible."""
+        s = self.settings
+        v = s.max_speed if max_speed is None else min(float(max_speed), s.max_speed)
+        if not v > 0.0:
+            raise InvalidInputError(f"max_speed: expected a positive speed in m/s, got "
+                                    f"{max_speed!r}")
+        if v == self.speed_limit:
+            return
+        Fx, Fu, f, state_rows = limit_rows(self.model.params, s.max_tilt, v, s.max_torque)
+        self._limits = (Fx, Fu, f, Fx[state_rows], f[state_rows])
+        self._base = self._base.replace(f=f, ff=f[state_rows])
+        self._rows_problem, self._rows_region = self._base, None  # the rows are rebuilt
+        self.speed_limit = v
+
     def restart_solver(self) -> None:
         """Forget the MPC's warm start: the next solve starts cold (after a failed solve)."""
         self._mpc, self._previous = None, None
@@ -191,6 +240,8 @@ class GuidanceStack:
         if not isinstance(omap, ObstacleMap):
             raise InvalidInputError(f"omap: expected an ObstacleMap, got {type(omap).__name__}")
         self.omap = omap
+        # the corridor is cut to the map's bounds: they move with a scrolling window (scale/)
+        self._bounds = (np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))
         if changed is None:
             changed = [(np.asarray(omap.bounds_min, float), np.asarray(omap.bounds_max, float))]
         self._changes += list(changed)
@@ -208,6 +259,8 @@ class GuidanceStack:
         """Take a finished job's result; False (dropped) if the goal changed meanwhile."""
         if self._job_out is job:
             self._job_out = None
+        if self._sight.take(job):
+            self._tactical = self._tactical_cost()
         if job.serial != self._goal_serial:
             return False
         self._apply_plan(result, job.made_at, job.starts[0][0])
@@ -252,7 +305,8 @@ class GuidanceStack:
             self.yaw_ned = _wrap(float(x[5]))
         x = x.copy()
         x[5] = _wrap(float(x[5]) - self.yaw_ned)  # the MPC's psi: relative to the held heading
-        if s.feedback is Feedback.POSITION_VELOCITY and self._previous is not None:
+        keep_attitude = s.feedback is Feedback.POSITION_VELOCITY and self._previous is not None
+        if keep_attitude:
             # the autopilot owns the attitude: keep the plan's own (Feedback)
             x[EULER] = self._previous.x[0][EULER]
             x[OMEGA] = self._previous.x[0][OMEGA]
@@ -264,11 +318,17 @@ class GuidanceStack:
             state_age = max(age, 0.0)
             u = self._previous.u[0] if self._previous is not None else self.model.params.hover_input
             x = predict_state(self.model.params, x, u, min(state_age, s.max_state_age))
+            if keep_attitude:
+                # the plan's attitude is already the one for now: predicted again over the
+                # pose's age under the plan's torques it ran away (0.3 s of 1 N m is radians of
+                # tilt) and the solve from it was unusable (docs/decisions.md, demo)
+                x[EULER] = self._previous.x[0][EULER]
+                x[OMEGA] = self._previous.x[0][OMEGA]
         pos = x[POS]
         if self.hold_ned is None:
             self.hold_ned = pos.copy()
         if self._map_dirty:  # the cost holds the map's KD-tree of the time it was made
-            self._tactical = TacticalCost(self._Q, self._Qf, s.tactical_weights(), self.omap)
+            self._tactical = self._tactical_cost()
         changes, self._changes = self._changes, []
 
         t0 = clock()
@@ -316,12 +376,18 @@ class GuidanceStack:
                               mpc=t5 - t4))
 
     # ------------------------------------------------------------------ parts
+    def _tactical_cost(self) -> TacticalCost:
+        return TacticalCost(self._Q, self._Qf, self.settings.tactical_weights(), self.omap,
+                            exposure=self._sight.exposure)
+
     def _maybe_plan(self, x: np.ndarray, now: float, changes) -> PlanTrigger:
         s = self.settings
         if self.goal_ned is None or not s.use_planner:
             return PlanTrigger.NONE
         if self._need_plan:
             trigger = PlanTrigger.NEW_GOAL
+        elif self._sight.changed:
+            trigger = PlanTrigger.OBSERVERS_CHANGED
         elif self.plan is None:  # the last attempt failed
             if not changes and now - self._plan_made < s.replan.min_interval:
                 return PlanTrigger.NONE
@@ -334,12 +400,13 @@ class GuidanceStack:
             trigger = _TRIGGER[d.reason]
         if self._job is not None or self._job_out is not None:
             return PlanTrigger.NONE  # one plan at a time: the running one finishes first
-        self._need_plan = False
+        self._need_plan = self._sight.changed = False
         self._plan_from(x, now, trigger)
         return trigger
 
     def _plan_from(self, x: np.ndarray, now: float, trigger: PlanTrigger) -> None:
-        cfg = self.settings.planner
+        s = self.settings
+        cfg = s.planner_config(self._sight.observers)
         v = x[VEL].copy()
         speed = float(np.linalg.norm(v))
         if speed > 0.95 * cfg.limits.v_max:
@@ -350,9 +417,11 @@ class GuidanceStack:
             starts.append((p[0], pv[0]))
         self._plan_made = now
         job = PlanJob(self.omap, tuple(starts), self.goal_ned.copy(), cfg, now, trigger,
-                      self._goal_serial, self._clock)
+                      self._goal_serial, self._clock, exposure_blur=self._sight.job_blur())
         if self._plan_inline:
             self._apply_plan(job.run(), now, x[POS])
+            if self._sight.take(job):
+                self._tactical = self._tactical_cost()
         else:
             self._job = job
             if self.plan is None:
@@ -375,19 +444,25 @@ class GuidanceStack:
         ref = reference(self.plan.trajectory, self._plan_t0, now, s.T, s.dt, pos_ned=pos,
                         track_progress=s.track_progress, s_prev=self._s_prev)
         self._s_prev, self._finished = ref.plan_time, ref.finished
-        if ref.finished:
+        if ref.finished or self._near_goal(pos):
             # the plan ends anywhere in the planner's goal region (goal_tol_p, 0.3 m), which
-            # is wider than "arrived" (goal_tolerance): the last stretch aims at the goal
+            # is wider than "arrived" (goal_tolerance): the last stretch aims at the goal;
+            # so it does within arrive_radius, where a plan point that waits for a lagging
+            # vehicle (track_progress) only slowed the approach (docs/decisions.md, demo)
             return np.tile(self.goal_ned, (s.T, 1))
         return ref.pos_ned
+
+    def _near_goal(self, pos: np.ndarray) -> bool:
+        return self.goal_ned is not None and \
+            float(np.linalg.norm(pos - self.goal_ned)) <= self.settings.arrive_radius
 
     def _arriving(self, pos: np.ndarray) -> bool:
         """Near the goal (or at the plan's end) the cover pull is off, so the vehicle settles
         on the goal rather than between it and the nearest wall."""
         if self.goal_ned is None:
             return False
-        near = float(np.linalg.norm(pos - self.goal_ned)) <= self.settings.arrive_radius
-        return near or (self.settings.use_planner and self.plan is not None and self._finished)
+        return self._near_goal(pos) or (self.settings.use_planner and self.plan is not None
+                                        and self._finished)
 
     def _region(self, pos: np.ndarray) -> tuple[RegionResult | None, bool]:
         s = self.settings

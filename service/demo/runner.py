@@ -20,13 +20,13 @@ from service.demo.flights import REPO, fly
 from service.demo.metrics import MetricsError
 from service.demo.picture import overview, scene_picture
 from service.demo.record import describe, merge, recompute
-from service.demo.scenes import FLIGHTS, REPO_WORLDS
+from service.demo.scenes import KINDS, REPO_WORLDS, flights
 
 SETUP_TIMEOUT_S = 90.0  # link, warm-up (cold numba cache: ~90 s here), takeoff, first plan
 
 
 def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=print):
-    flights = [(s, k, c) for s in scenes for k, c in FLIGHTS if baseline or k == "tactical"]
+    todo = [(s, k, c) for s in scenes for k, c in flights(s) if baseline or k == "tactical"]
     dirs = {}
     for s in scenes:
         d = out / s.name
@@ -37,17 +37,17 @@ def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=pri
     t0 = time.monotonic()
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
         futs = {pool.submit(fly, s, k, c, dirs[s.name], dirs[s.name] / "world.json",
-                            SETUP_TIMEOUT_S + s.time_limit_s): (s, k) for s, k, c in flights}
+                            SETUP_TIMEOUT_S + s.time_limit_s): (s, k) for s, k, c in todo}
         for n, fut in enumerate(concurrent.futures.as_completed(futs), 1):
             s, k = futs[fut]
             f = fut.result()
             flown[s.name][k] = f
-            say(f"[{n}/{len(flights)}] {s.name} {k}: {_progress(s, f)} "
+            say(f"[{n}/{len(todo)}] {s.name} {k}: {_progress(s, f)} "
                 f"(wall {f.wall_s:.0f} s, {time.monotonic() - t0:.0f} s in)", flush=True)
     results = []
     for s in scenes:
         d = dirs[s.name]
-        order = {k: flown[s.name][k] for k, _ in FLIGHTS if k in flown[s.name]}
+        order = {k: flown[s.name][k] for k in KINDS if k in flown[s.name]}
         meta = describe(s, f"{REPO_WORLDS}/{s.world}.json", order)
         try:
             meta = merge(meta, recompute(meta, d))
@@ -76,13 +76,14 @@ def _progress(scene, f) -> str:
     except MetricsError as exc:
         return f"done, but {exc}"
     got = f"reached in {m['time_to_goal_s']:.1f} s" if m["reached"] else "NOT reached"
-    return (f"{got}, path {m['path_m']:.1f} m, cover {100 * m['cover_fraction']:.0f} %, "
+    seen = "" if "exposure" not in m else f", seen {m['exposure']['time_visible']:.1f} s"
+    return (f"{got}, path {m['path_m']:.1f} m, cover {100 * m['cover_fraction']:.0f} %{seen}, "
             f"collisions {m['collisions']}")
 
 
 COLUMNS = (("scene", 13), ("flight", 9), ("reached", 7), ("time s", 6), ("path m", 6),
            ("clear m", 7), ("cover %", 7), ("cover s", 7), ("mean d m", 8), ("coll", 4),
-           ("tick med/p99/max ms", 19), ("miss", 4))
+           ("tick med/p99/max ms", 19), ("miss", 4), ("plan ms", 7), ("corr p99 ms", 11))
 
 
 def summary_table(results) -> str:
@@ -101,6 +102,13 @@ def summary_table(results) -> str:
                      f"{100 * m['cover_fraction']:.0f}", f"{m['cover_s']:.2f}",
                      f"{m['mean_obstacle_distance_m']:.2f}", str(m["collisions"]),
                      f"{tk['compute_median_ms']:.0f}/{tk['compute_p99_ms']:.0f}/"
-                     f"{tk['compute_max_ms']:.0f}", str(tk["misses"]))
+                     f"{tk['compute_max_ms']:.0f}", str(tk["misses"]), _plan_ms(m["planner"]),
+                     "-" if m["corridor"] is None else f"{m['corridor']['p99_ms']:.1f}")
             lines.append(" | ".join(c.ljust(w) for c, (_, w) in zip(cells, COLUMNS, strict=True)))
     return "\n".join(lines)
+
+
+def _plan_ms(planner: dict) -> str:
+    """The plans' ms, first to last ("-": none logged, or an old log without them)."""
+    ms = [f"{v:.0f}" for v in planner["ms"] if v is not None]
+    return "+".join(ms) if ms else "-"
