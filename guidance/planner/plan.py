@@ -3,6 +3,14 @@
 ``plan`` is what the command line, the benchmark and the guidance stack call. Every outcome
 (including a start or goal in collision or out of bounds) is a ``PlanResult``; only malformed
 arguments (wrong shapes, NaN, impossible weights) raise ``InvalidInputError``.
+
+Resting goals (ACC). The lattice comes to rest only at anchor + dp (q + 2 m) per axis (the
+parity q of k_p + k_v is kept by every step, and rest is k_v = 0): a 2 dp = 0.5 m grid whose
+covering radius, sqrt(3) dp = 0.43 m, exceeds goal_tol_p (0.3 m). From a start off the goal's
+grid (a daemon restarted over a hovering vehicle) no state could rest in the goal region and
+the search exhausted every state for NO_PATH (47k expansions, 1.6 s). ``resting_goal`` plans to
+the nearest free resting point of the eight around the goal instead when the goal's own region
+holds none; the stack's last stretch then aims at the goal itself.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from guidance.planner.cost import CoverCost
 from guidance.planner.heuristic import GoalRegion, HeuristicKind, build_heuristic
 from guidance.planner.kernels import COVER_SAMPLES
 from guidance.planner.lattice import LatticeGraph
-from guidance.planner.primitives import ControlSpace, Limits, make_primitives
+from guidance.planner.primitives import ControlSpace, Limits, make_primitives, start_step
 from guidance.planner.result import PlanResult, PlanStatus, SearchResult
 from guidance.planner.trajectory import CostTerms, Segment, Trajectory
 from guidance.validate import as_array
@@ -117,6 +125,27 @@ def check_endpoints(omap: ObstacleMap, start_p, goal_p, box_min=None, box_max=No
     return None
 
 
+def resting_goal(omap: ObstacleMap, config: PlannerConfig, start_p, start_v, goal_p):
+    """``goal_p``, or the nearest point where the lattice can rest when none lies within
+    goal_tol_p of it (module docstring); JRK: ``goal_p`` (its resting set is not a grid)."""
+    goal_p = np.asarray(goal_p, float)
+    if config.control is not ControlSpace.ACC:
+        return goal_p
+    prims = make_primitives(config.control, config.limits, config.tau, config.n_per_axis)
+    step = start_step(prims, start_p, np.zeros(3) if start_v is None else start_v)
+    q = (step.k_p[0] + step.k_v[0]) % 2  # per axis: every resting key has k_p = q (mod 2)
+    m = np.floor((goal_p - step.anchor - prims.dp * q) / (2.0 * prims.dp))
+    corners = np.array(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij")).reshape(3, -1).T
+    rest = step.anchor + prims.dp * (q + 2.0 * (m + corners))  # the 8 around the goal
+    rest = rest[np.argsort(np.linalg.norm(rest - goal_p, axis=1), kind="stable")]
+    if np.linalg.norm(rest[0] - goal_p) <= config.goal_tol_p:
+        return goal_p
+    lo, hi = omap.bounds_min, omap.bounds_max
+    inside = np.all((rest >= lo) & (rest <= hi), axis=1)
+    free = inside & (omap.clearance(np.where(inside[:, None], rest, lo)) > 0.0)
+    return rest[int(np.argmax(free))] if free.any() else goal_p
+
+
 def plan(
     omap: ObstacleMap,
     start_p,
@@ -138,6 +167,7 @@ def plan(
     bad = check_endpoints(omap, start_p, goal_p, config.box_min, config.box_max)
     if bad is not None:
         return bad
+    goal_p = resting_goal(omap, config, start_p, start_v, goal_p)
     t0 = now() if now is not None else None
     graph = make_graph(omap, start_p, goal_p, config, start_v, start_a)
     t_h = now() - t0 if now is not None else None
