@@ -50,10 +50,9 @@ from guidance.corridor import (
     RegionKeeper,
     RegionResult,
     generate_region,
-    stage_constraints,
 )
 from guidance.errors import InvalidInputError
-from guidance.fmpc import FastMPC, MpcProblem, MpcSolution
+from guidance.fmpc import FastMPC, MpcSolution
 from guidance.fmpc.tactical import TacticalCost
 from guidance.model import (
     EULER,
@@ -78,7 +77,8 @@ from guidance.stack.output import (
     TickTiming,
 )
 from guidance.stack.planning import PlanJob
-from guidance.stack.settings import Feedback, StackSettings, limit_rows, tracking_weights
+from guidance.stack.rows import MpcRows
+from guidance.stack.settings import Feedback, StackSettings, tracking_weights
 from guidance.stack.sight import Sight
 from guidance.validate import as_array
 from guidance.visibility import SmoothRate
@@ -130,22 +130,12 @@ class GuidanceStack:
         self._clock = timer or (lambda: 0.0)
         Q, Qf, R = tracking_weights(s)
         self._Q, self._Qf = Q, Qf
-        Fx, Fu, f, state_rows = limit_rows(params, s.max_tilt, s.max_speed, s.max_torque)
-        self._limits = (Fx, Fu, f, Fx[state_rows], f[state_rows])
-        self.speed_limit = s.max_speed  # m/s per velocity component (set_speed_limit)
-        T = s.T
-        self._base = MpcProblem(
-            self.model.Ad, self.model.Bd, Q, R, Qf, T, Fx, Fu, f, Fx[state_rows], f[state_rows],
-            w=self.model.w_bar, x_ref=np.zeros((T, N_STATE)),
-            u_ref=np.tile(self.model.hover_input, (T, 1)),
-            soft_weight=s.soft_weight, soft_rho=s.soft_rho)
+        self._rows = MpcRows(self.model, s, Q, R, Qf)  # limits and the corridor (rows.py)
         self._tactical = self._tactical_cost()
         self._arrival = TacticalCost(Q, Qf, replace(s.tactical_weights(), w_obs=0.0))
         self._finished = False  # the reference is at the plan's end
         self._mpc: FastMPC | None = None
         self._keeper = RegionKeeper()
-        self._rows_problem = self._base  # the base with the kept region's rows
-        self._rows_region: RegionResult | None = None
         self._ticks = 0
         self._last_now: float | None = None  # the previous tick's time: time must not go back
         self._map_dirty = False
@@ -222,13 +212,12 @@ class GuidanceStack:
         if not v > 0.0:
             raise InvalidInputError(f"max_speed: expected a positive speed in m/s, got "
                                     f"{max_speed!r}")
-        if v == self.speed_limit:
-            return
-        Fx, Fu, f, state_rows = limit_rows(self.model.params, s.max_tilt, v, s.max_torque)
-        self._limits = (Fx, Fu, f, Fx[state_rows], f[state_rows])
-        self._base = self._base.replace(f=f, ff=f[state_rows])
-        self._rows_problem, self._rows_region = self._base, None  # the rows are rebuilt
-        self.speed_limit = v
+        self._rows.set_speed(v)
+
+    @property
+    def speed_limit(self) -> float:
+        """m/s per velocity component: the MPC's speed cap in force (set_speed_limit)."""
+        return self._rows.speed_limit
 
     def restart_solver(self) -> None:
         """Forget the MPC's warm start: the next solve starts cold (after a failed solve)."""
@@ -338,7 +327,7 @@ class GuidanceStack:
         t2 = clock()
         region, fresh = self._region(pos)
         t3 = clock()
-        problem = self._problem(region)
+        problem = self._rows.problem(region)
         prev = self._previous.x if self._previous is not None else None
         cost = self._arrival if self._arriving(pos) else self._tactical
         problem, _ = cost.apply(problem, x, ref_ned, prev)
@@ -480,21 +469,6 @@ class GuidanceStack:
             self._keeper.update(res)
             fresh = res.ok
         return self._keeper.region, fresh
-
-    def _problem(self, region: RegionResult | None) -> MpcProblem:
-        """The base problem with the region's rows (rebuilt only when the region changes, so
-        the solver reloads only what changed)."""
-        if region is self._rows_region:
-            return self._rows_problem
-        Fx, Fu, f, Ff, ff = self._limits
-        c = stage_constraints(region)
-        self._rows_problem = self._base.replace(
-            Fx=np.vstack([c.Fx, Fx]), Fu=np.vstack([c.Fu, Fu]), f=np.concatenate([c.f, f]),
-            Ff=np.vstack([c.Ff, Ff]), ff=np.concatenate([c.ff, ff]),
-            Fx_soft=c.Fx_soft, Fu_soft=c.Fu_soft, f_soft=c.f_soft,
-            Ff_soft=c.Ff_soft, ff_soft=c.ff_soft)
-        self._rows_region = region
-        return self._rows_problem
 
 
 def _wrap(angle: float) -> float:

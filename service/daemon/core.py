@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from enum import Enum
 
 import numpy as np
 from pymavlink.dialects.v20 import common as M
@@ -46,12 +45,14 @@ from guidance.obstacle_map import ObstacleMap
 from guidance.planner import CoverMode, PlanStatus
 from guidance.stack import GuidanceOutput, GuidanceStack, HoldReason, StackSettings, StackStatus
 from protocol.offboard import OffboardPhase
-from service.companion.link import CommandState, Companion
+from service.companion.link import Companion
 from service.companion.link_quality import LinkQuality, SlowDown
 from service.daemon.build import companion_for, stack_settings
 from service.daemon.config import DaemonConfig
 from service.daemon.mission import AtEnd, Mission
 from service.daemon.schedule import Figures, Periodic
+from service.daemon.states import STREAMS, State
+from service.daemon.takeoff import Takeoff
 
 REFUSED_GOALS = (PlanStatus.GOAL_IN_COLLISION, PlanStatus.GOAL_OUT_OF_BOUNDS, PlanStatus.NO_PATH)
 STOP_HOLD_S = 0.2  # s of hold setpoints after SIGTERM before exiting
@@ -60,26 +61,7 @@ MIN_DOWNLINK_S = 0.01  # s: a shorter leg (loopback, a wire) is within the lead'
 # round trip's own resolution: not predicted over (docs/decisions.md "A poor MAVLink link")
 SPEED_RAMP = 0.1  # m/s per tick the speed cap may fall (well inside a tilt-limited brake)
 OFFBOARD_ROUNDS = 3  # rounds of OFFBOARD requests (4 tries each) that may go unanswered
-TAKEOFF_ROUNDS = 3  # the same for MIS_TAKEOFF_ALT and NAV_TAKEOFF (both idempotent)
-TAKEOFF_TOLERANCE = 0.15  # m, and m/s: the climb is over
 ARRIVE_TOLERANCE_M = 0.25  # m: "reached" (the stack's own arrival is 0.2 m)
-
-
-class State(Enum):
-    WAITING_FOR_LINK = "waiting_for_link"
-    WAITING_FOR_POSE = "waiting_for_pose"
-    ARMING = "arming"
-    TAKING_OFF = "taking_off"
-    STREAMING = "streaming"
-    OFFBOARD = "offboard"
-    FLYING = "flying"
-    HOLDING = "holding"
-    LANDING = "landing"
-    DONE = "done"
-    FAILSAFE = "failsafe"
-
-
-STREAMS = (State.STREAMING, State.OFFBOARD, State.FLYING, State.HOLDING)
 
 
 class DaemonCore:
@@ -114,11 +96,7 @@ class DaemonCore:
         self.output: GuidanceOutput | None = None
         self._brake = None  # a brake setpoint in force (stale pose, unusable solve)
         self._stale_since: float | None = None
-        self._retry_at = -math.inf
-        self._cmd = None
-        self._param = None  # a PARAM_SET in flight (MIS_TAKEOFF_ALT before NAV_TAKEOFF)
-        self._takeoff_z: float | None = None
-        self._takeoff_deadline = math.inf
+        self.takeoff = Takeoff()  # arming and the climb (service/daemon/takeoff.py)
         self._stop_at: float | None = None
         self.finished = False
         self.events: list[dict] = []
@@ -130,7 +108,6 @@ class DaemonCore:
         self.last_tick_at = -math.inf
         self._planned_goal = False  # the mission's current goal has had a plan
         self._offboard_rounds = 0
-        self._takeoff_rounds = 0
         self.warm = None  # an object with is_set() (the runner's warm-up); None: warm already
 
     # ------------------------------------------------------------------ events
@@ -375,9 +352,9 @@ class DaemonCore:
                 self._to(State.FAILSAFE, now, why)
             return
         if self.state is State.ARMING:
-            return self._arming(now)
+            return self.takeoff.arming(self, now)
         if self.state is State.TAKING_OFF:
-            return self._taking_off(pose, fresh, now)
+            return self.takeoff.taking_off(self, pose, fresh, now)
         if self.state is State.LANDING:
             if not link.offboard.armed:
                 self._to(State.DONE, now, "landed and disarmed")
@@ -395,70 +372,6 @@ class DaemonCore:
             self._to(State.STREAMING, now, "picked up in the air: streaming before OFFBOARD")
         else:
             self._to(State.ARMING, now, "pose live, on the ground")
-
-    def _arming(self, now: float) -> None:
-        c = self._cmd
-        if c is None or (c.done and c.state is not CommandState.ACCEPTED and now >= self._retry_at):
-            self._cmd = self.link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, now=now)
-            return
-        if c.state is CommandState.ACCEPTED or self.link.offboard.armed:
-            self._cmd = None
-            goal = self.mission.goal
-            pose = self.link.pose(now)
-            z = float(goal[2]) if goal is not None else float(pose.pos_ned[2]) - 1.0
-            self._takeoff_z = z
-            if self.cfg.mission.takeoff == "command":
-                alt = max(float(pose.pos_ned[2]) - z, 0.5)
-                # NAV_TAKEOFF only once the vehicle echoed the height (a lost PARAM_SET would
-                # be a climb to the default height): _taking_off sends it
-                self._param = self.link.set_param(b"MIS_TAKEOFF_ALT", alt, now)
-                self._takeoff_deadline = now + self.cfg.mission.takeoff_timeout_s
-                self._to(State.TAKING_OFF, now, f"armed; MIS_TAKEOFF_ALT {alt:.2f} m")
-            else:
-                self._to(State.STREAMING, now, "armed; climbing under guidance")
-        elif c.done and now >= self._retry_at:
-            why = f"arming {c.state.value} (result {c.result})"
-            if self.link.texts:
-                why += f": {self.link.texts[-1]}"
-            self._event(now, "refused", reason=why)
-            self._retry_at = now + 1.0
-
-    def _taking_off(self, pose, fresh: bool, now: float) -> None:
-        p = self._param
-        if p is not None:
-            if p.state is CommandState.PENDING:
-                return
-            self._param = None
-            if p.state is CommandState.NO_ANSWER and self._takeoff_rounds < TAKEOFF_ROUNDS:
-                self._takeoff_rounds += 1  # a lossy link, not a refusal: ask again
-                self._param = self.link.set_param(b"MIS_TAKEOFF_ALT", p.params[0], now)
-                self._event(now, "retry", what="MIS_TAKEOFF_ALT",
-                            round=f"{self._takeoff_rounds}/{TAKEOFF_ROUNDS}")
-                return
-            if p.state is not CommandState.ACCEPTED:
-                self._to(State.FAILSAFE, now, f"MIS_TAKEOFF_ALT {p.state.value}")
-                return
-            # p7 NaN: PX4 climbs MIS_TAKEOFF_ALT above home (p7 would be AMSL)
-            self._cmd = self.link.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), now=now)
-            self._to(State.TAKING_OFF, now, f"MIS_TAKEOFF_ALT {p.params[0]:.2f} m echoed; "
-                     "NAV_TAKEOFF")
-        c = self._cmd
-        if c is not None and c.state is CommandState.NO_ANSWER and \
-                self._takeoff_rounds < TAKEOFF_ROUNDS:  # fmt: skip
-            self._takeoff_rounds += 1  # a lossy link, not a refusal: ask again
-            self._cmd = self.link.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7), now=now)
-            self._event(now, "retry", what="NAV_TAKEOFF",
-                        round=f"{self._takeoff_rounds}/{TAKEOFF_ROUNDS}")
-            return
-        if c is not None and c.state in (CommandState.REFUSED, CommandState.NO_ANSWER):
-            self._to(State.FAILSAFE, now, f"NAV_TAKEOFF {c.state.value} (result {c.result})")
-            return
-        if fresh and abs(pose.pos_ned[2] - self._takeoff_z) < TAKEOFF_TOLERANCE and \
-                np.linalg.norm(pose.vel_ned) < TAKEOFF_TOLERANCE:  # fmt: skip
-            self._to(State.STREAMING, now, "takeoff height reached")
-        elif now > self._takeoff_deadline:
-            self._to(State.FAILSAFE, now, f"takeoff did not reach {self._takeoff_z:.2f} m NED "
-                     f"within {self.cfg.mission.takeoff_timeout_s:g} s")
 
     def _guide(self, pose, fresh: bool, now: float) -> None:
         if not fresh:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from common.world import load_world
-from service.demo.metrics import RADIUS_M, Track, _window
+from service.demo.metrics import Track, _window
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -84,4 +84,3 @@ def test_seconds_seen_agree_with_segments_against_the_boxes(out):
         reported = f["metrics"]["exposure"]["time_visible"]
         assert reported >= centre_seen - 0.3, (kind, reported, centre_seen)
         assert reported <= float(t[-1] - t[0]) + 1e-9
-        assert RADIUS_M > 0
