@@ -15,12 +15,16 @@ Format (every length in metres, NED: x north, y east, z down; the floor is z = 0
       "goals": {"open": [x, y, z], ...},   # optional: named goals
       "mocap": {"axes": "ENU", "origin_ned": [x, y, z]},  # optional: the mocap room frame
       "observers": [{"position": [x, y, z], "range": r,   # optional: who may see the vehicle
-                     "fov": {"direction": [x, y, z], "half_angle_deg": a}, "weight": w}]
+                     "fov": {"direction": [x, y, z], "half_angle_deg": a}, "weight": w,
+                     "group": "sentry"}]   # optional: one suspected observer's candidates
     }
 
 An observer (``Observer``) has a position, an optional detection range (m), an optional field of
-view (a cone: direction, half angle in degrees, 0 < a <= 180) and a weight (> 0: a suspected
-observer's probability, or its importance).
+view (a cone: direction, half angle in degrees, 0 < a <= 180) and a weight (> 0: its importance,
+a multiplier of its detection rate). Observers sharing a ``group`` are the candidate positions of
+one suspected observer: it stands at exactly one of them, candidate k with probability
+``weight`` p_k in [0, 1], and is absent with probability 1 - sum_k p_k (so the sum is <= 1;
+``check_groups``). Observers in different groups, and those without one, are independent.
 
 ``mocap.axes`` names the motion-capture room's axes: "NED" (identity), "ENU"
 ((x, y, z)_NED = (y, x, -z)_ENU), or "YUP" (x east... see ``MOCAP_AXES``); ``origin_ned``
@@ -230,8 +234,9 @@ class Observer:
     range           m, detection range (None: unlimited)
     fov_direction   (3,) unit vector the observer looks along (None: sees all round)
     fov_half_angle  rad, half angle of the view cone, 0 < a <= pi (with fov_direction)
-    weight          > 0, the observer's probability (a suspected one) or importance
+    weight          > 0, the observer's importance; with a group: its probability, [0, 1]
     name            a label for reports
+    group           None, or the suspected observer this is a candidate position of
     """
 
     position: np.ndarray
@@ -240,6 +245,7 @@ class Observer:
     fov_half_angle: float | None = None
     weight: float = 1.0
     name: str = ""
+    group: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _observer_vec("position", self.position))
@@ -257,7 +263,29 @@ class Observer:
             if a > np.pi + 1e-12:
                 raise ObserverError(f"fov half angle: must be <= 180 deg, got {np.degrees(a):g}")
             object.__setattr__(self, "fov_half_angle", a)
-        object.__setattr__(self, "weight", _observer_number("weight", self.weight, 0.0))
+        if self.group is None:
+            object.__setattr__(self, "weight", _observer_number("weight", self.weight, 0.0))
+            return
+        if not isinstance(self.group, str) or not self.group:
+            raise ObserverError(f"observer group: expected a non-empty string, got {self.group!r}")
+        p = _observer_number("weight", self.weight, -np.inf)
+        if not 0.0 <= p <= 1.0:
+            raise ObserverError(f"observer weight: a probability (group {self.group!r}) must "
+                                f"lie in [0, 1], got {self.weight!r}")
+        object.__setattr__(self, "weight", p)
+
+
+def check_groups(members, source: str = "observers") -> dict[str, float]:
+    """Each group's total probability from (group, weight) pairs (group None: not suspected);
+    ObserverError if a total exceeds 1 (the suspected observer is somewhere, or absent)."""
+    total: dict[str, float] = {}
+    for group, weight in members:
+        if group is not None:
+            total[group] = total.get(group, 0.0) + float(weight)
+    for group, p in total.items():
+        if p > 1.0 + 1e-9:
+            raise ObserverError(f"{source}: group {group!r}: the probabilities sum to {p:g} > 1")
+    return total
 
 
 def _observer_vec(what: str, value) -> np.ndarray:
@@ -285,11 +313,11 @@ def parse_observers(raw, source: str = "<world>") -> tuple[Observer, ...]:
         where = f"{source}: observers[{i}]"
         if not isinstance(obj, dict):
             raise ObserverError(f"{where}: expected an object with 'position', got {obj!r}")
-        unknown = set(obj) - {"name", "position", "range", "fov", "weight"}
+        unknown = set(obj) - {"name", "position", "range", "fov", "weight", "group"}
         if unknown:
             raise ObserverError(
                 f"{where}: unknown key(s) {sorted(unknown)}; "
-                "allowed: name, position, range, fov, weight"
+                "allowed: name, position, range, fov, weight, group"
             )
         if "position" not in obj:
             raise ObserverError(f"{where}: missing 'position'")
@@ -312,8 +340,10 @@ def parse_observers(raw, source: str = "<world>") -> tuple[Observer, ...]:
                     half,
                     obj.get("weight", 1.0),
                     str(obj.get("name", f"observer{i}")),
+                    obj.get("group"),
                 )
             )
         except ObserverError as exc:
             raise ObserverError(f"{where}: {exc}") from None
+    check_groups(((o.group, o.weight) for o in out), source)
     return tuple(out)

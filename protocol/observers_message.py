@@ -4,14 +4,16 @@
 A message is one JSON value, NED metres, the world file's observer schema (common/world.py):
 
     {"observers": [{"position": [n, e, d], "range": r, "weight": w, "name": "...",
-                    "fov": {"direction": [n, e, d], "half_angle_deg": a}}, ...],
+                    "fov": {"direction": [n, e, d], "half_angle_deg": a},
+                    "group": "g"}, ...],       (a suspected observer's candidates: weight = p)
      "id": "optional, echoed in the ack"}
     [{"position": ...}, ...]          the same list without an id
     {"observers": []}                 nobody is watching any more
 
 ``parse_observers_message(payload)`` returns an ``ObserversMessage`` or raises
 ``ObserversMessageError`` naming the problem (bad JSON, an unknown key, a malformed observer,
-more than MAX_OBSERVERS). The ack is goal_command's form with ``"command": "observers"``.
+a group's probabilities over 1, more than MAX_OBSERVERS). The ack is goal_command's form with
+``"command": "observers"``.
 """
 
 from __future__ import annotations
@@ -69,6 +71,8 @@ def encode_observers(observers, cid: str | int | None = None) -> bytes:
         d = {"position": [float(v) for v in o.position], "weight": o.weight, "name": o.name}
         if o.range is not None:
             d["range"] = o.range
+        if o.group is not None:
+            d["group"] = o.group
         if o.fov_direction is not None:
             d["fov"] = {"direction": [float(v) for v in o.fov_direction],
                         "half_angle_deg": math.degrees(o.fov_half_angle)}

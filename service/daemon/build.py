@@ -29,7 +29,8 @@ def configured_observers(cfg: DaemonConfig, world_observers=()) -> tuple[Observe
                             fov_direction=None if look is None else np.array(look),
                             fov_half_angle=None if look is None else
                             float(np.radians(o.fov_half_angle_deg)),
-                            weight=o.weight, name=o.name or f"observer{i}"))
+                            weight=o.weight, name=o.name or f"observer{i}",
+                            group=o.group or None))
     return tuple(out)
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, get_args, get_origin, get_type_hints
 
 from common.vehicle import load_vehicle
+from common.world import Observer, ObserverError, check_groups
 
 
 class ConfigError(ValueError):
@@ -103,9 +104,18 @@ class ObserverSection:
         doc="the direction it looks along, NED, any length ((0, 0, 0): it sees all round)")
     fov_half_angle_deg: float = _key(default=180.0, lo=0.1, hi=180.0,
                                      doc="half angle of its view cone, deg (with a direction)")
-    weight: float = _key(default=1.0, lo=1e-6, hi=1e6,
-                         doc="its probability (a suspected observer) or importance")
+    weight: float = _key(default=1.0, lo=0.0, hi=1e6,
+                         doc="its importance (> 0), or with a group its probability (0 .. 1)")
     name: str = _key(default="", doc="a label for logs and reports")
+    group: str = _key(default="", doc="a suspected observer's name: the observers sharing it "
+                                      "are its candidate positions, one of them (or none) "
+                                      "real; their probabilities sum to at most 1")
+
+    def __post_init__(self) -> None:
+        try:  # the world file's rules (common/world.py), one implementation
+            Observer(self.position_ned, weight=self.weight, group=self.group or None)
+        except ObserverError as exc:
+            raise ConfigError(f"guidance.observers: {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -121,6 +131,13 @@ class GuidanceSection:
     observers: tuple[ObserverSection, ...] = _key(
         default=(), doc="who the vehicle hides from (none here: the world file's; "
                         "tacguide/<vehicle>/observers over zenoh replaces them in flight)")
+
+    def __post_init__(self) -> None:
+        try:
+            check_groups(((o.group or None, o.weight) for o in self.observers),
+                         "guidance.observers")
+        except ObserverError as exc:
+            raise ConfigError(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -406,6 +423,7 @@ DEPLOY_FOOTER = """
 # range_m = 8.0                        # 0: unlimited
 # fov_direction_ned = [-1.0, 0.0, 0.0]  # (0, 0, 0): sees all round
 # fov_half_angle_deg = 30.0
+# group = "sentry"   # a suspected observer: its candidates share a group, weight = probability
 """
 
 
