@@ -212,7 +212,7 @@ def _draw_scene(world_name, goal, rows, path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle, Wedge
+    from matplotlib.patches import Circle, Rectangle, Wedge
 
     from common.world import load_world
 
@@ -229,8 +229,10 @@ def _draw_scene(world_name, goal, rows, path) -> None:
         if o.fov_direction is not None:
             mid = np.degrees(np.arctan2(o.fov_direction[0], o.fov_direction[1]))
             half = np.degrees(o.fov_half_angle)
-            ax.add_patch(Wedge((o.position[1], o.position[0]), 4.0, mid - half, mid + half,
-                               color="r", alpha=0.12))  # fmt: skip
+            ax.add_patch(Wedge((o.position[1], o.position[0]), o.range or 4.0, mid - half,
+                               mid + half, color="r", alpha=0.12))  # fmt: skip
+        elif o.range is not None:
+            ax.add_patch(Circle((o.position[1], o.position[0]), o.range, color="r", alpha=0.12))
     for r in rows:
         ne = np.array(r["track_ne"])
         ax.plot(ne[:, 1], ne[:, 0], lw=1.6 if r["cover"] == "sight" else 2.2,

@@ -3,8 +3,8 @@
     Scene(name, world, goal_name, time_limit_s, title, tactical_cover="wall")
     SCENES                      box_room, lwall_open, lwall_hidden, lwall_behind, in that order
                                 (``--scene all``)
-    EXTRA_SCENES                lwall_watched, lwall_open_side (issue 14: out of an observer's
-                                sight), by name
+    EXTRA_SCENES                lwall_watched, lwall_open_side, suspected (issue 14: out of an
+                                observer's sight), by name
     scene_named(name) -> Scene  SceneError names the choices
     flights(scene)              (("tactical", scene.tactical_cover), ("baseline", "none")):
                                 each flight's name and --cover
@@ -55,6 +55,9 @@ EXTRA_SCENES = (
           "L-wall watched by a sentry: out of its sight (issue 14)", tactical_cover="sight"),
     Scene("lwall_open_side", "lwall_open_side", "beyond", 40.0,
           "L-wall, its open side watched: behind the wall, out of sight (issue 14)",
+          tactical_cover="sight"),
+    Scene("suspected", "suspected", "beyond", 40.0,
+          "L-wall, a sentry suspected at three posts: the route that hedges (issue 14)",
           tactical_cover="sight"),
 )
 

@@ -76,7 +76,8 @@ def test_observers_must_be_a_list_and_errors_are_world_errors():
         Observer([0, 0, 0], fov_direction=[1, 0, 0])
 
 
-@pytest.mark.parametrize("name", ["lwall_watched", "crossfire", "doorway", "clutter_room"])
+@pytest.mark.parametrize(
+    "name", ["lwall_watched", "crossfire", "doorway", "clutter_room", "suspected"])
 def test_scenes_with_observers_load_and_observers_stand_in_free_space(name):
     world = load_world(name)
     assert world.observers
