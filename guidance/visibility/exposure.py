@@ -4,9 +4,8 @@ Input: samples t (N,) s strictly increasing, p (N, 3) NED m, and per observer k 
 its own (unweighted) rate lambda_ki (1/s, DetectionModel.hazards) and whether it sees the sample
 (seen_by); or, with no observers given, one certain observer's lambda_i and seen_i (N,).
 Weights and suspected observers' groups are the observers' (detection.py). Sample i stands for
-the time
-w_i = (t_{i+1} - t_{i-1}) / 2 around it (ends halved: the trapezoid weights, summing to the
-duration) and for the path length l_i, half of each adjacent segment. Then
+the time w_i = (t_{i+1} - t_{i-1}) / 2 around it (ends halved: the trapezoid weights, summing to
+the duration) and for the path length l_i, half of each adjacent segment. Then
 
     time_visible        sum_i w_i [seen_i]                  s, seen by at least one observer
                         (or candidate position of a suspected one)
