@@ -57,10 +57,8 @@ class Mode:
         """Whom the daemon hides from in this flight."""
         if self.only is None:
             return world.observers
-        from common.world import Observer
-
         (o,) = (o for o in world.observers if o.name == self.only)
-        return (Observer(o.position, o.range, o.fov_direction, o.fov_half_angle, 1.0, o.name),)
+        return (replace(o, weight=1.0, group=None),)
 
     def settings(self):
         from guidance.planner import CoverMode

@@ -10,6 +10,8 @@ standard errors of the Monte Carlo mean, sqrt(P (1 - P) / M) (and the sample sta
 deviation / sqrt(M) for the seconds seen): a false failure has probability below 1e-6.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -63,7 +65,7 @@ def scored():
 
 
 def _certain(o: Observer) -> Observer:
-    return Observer(o.position, o.range, o.fov_direction, o.fov_half_angle, 1.0, o.name)
+    return replace(o, weight=1.0, group=None)
 
 
 def _draw_present(rng) -> np.ndarray:
