@@ -21,7 +21,8 @@ candidate alone, weight 1), measured against the whole mixture: the hedge's valu
 Writes benchmarks/results/threat_flights.json, threat_flights_<scene>.png (top view: boxes,
 observers, the flown paths) and threat_flights_pareto.png (seconds seen against time to goal).
 
-    python -m benchmarks.run threat-flights    (--quick: two scenes)
+    python -m benchmarks.run threat-flights    (--quick: two scenes; --scene NAME: one, its rows
+                                                replacing its old ones in the results file)
 """
 
 from __future__ import annotations
