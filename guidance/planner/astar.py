@@ -10,6 +10,13 @@ Nodes are re-opened when a cheaper g is found after their expansion, so an admis
 exactly consistent h (the obstacle-aware one) keeps A* optimal at epsilon = 1. The goal test
 is applied when a node is popped. Ties in f go to the larger g (deeper nodes first).
 
+With the effort tables (effort.py; the exposure cost in force) h is much tighter, and
+f = g + h + (epsilon' - 1) h_field (search_kernel.py) with epsilon' = min(epsilon,
+EFFORT_EPSILON): at epsilon 2 the tight h made the search greedy enough to trade the exposure
+for time (crossfire, sight: 7.5 s seen against 2.9 s), at 1.25 every measured plan is as good
+as the weak heuristic's at 2 (docs/decisions.md, "Plan time with both cover costs"). The
+result stays within epsilon' <= epsilon of the optimum.
+
 Caps: ``max_expansions``; and ``deadline`` (s, on the caller's clock ``now``), checked between
 chunks of ``chunk`` expansions. The search never reads a clock of its own. The loop itself is
 compiled (search_kernel.py); this module owns the contract and the result.
@@ -26,6 +33,8 @@ from guidance.errors import InvalidInputError
 from guidance.planner import search_kernel as SK
 from guidance.planner.lattice import LatticeGraph
 from guidance.planner.result import PlanStatus, SearchResult
+
+EFFORT_EPSILON = 1.25  # the most the field's h is inflated by with the effort tables (above)
 
 
 def check_epsilon(epsilon: float) -> float:
@@ -51,6 +60,8 @@ def astar(
 ) -> SearchResult:
     """Search ``graph`` from its start to its goal region (loop: search_kernel.astar_run)."""
     eps = check_epsilon(epsilon)
+    if graph.ip[0]["effort"]:
+        eps = min(eps, EFFORT_EPSILON)
     t0 = now() if now is not None else None
     start = graph.start_key
     g, parent = SK.astar_init(start)
@@ -102,6 +113,7 @@ def astar(
             graph.rate,
             graph.field,
             graph.tube,
+            graph.effort,
         )
         if code == SK.GROW:
             hf, hg, ht, hk, hq = (

@@ -22,6 +22,10 @@ Symbols
               observer, so the slack is then split by its ends: the start's half diagonal at
               its own cell's rate, folded into the field (W(c) - hd r(c), hd = sqrt(3) res / 2),
               the goal's at the most any seed cell costs (``slack`` = hd max over seeds of r)
+    W_x(c)    with the exposure cost also: the same Dijkstra over the excess rate r(c) -
+              rate_min (``excess``, its slack split alike: ``excess_slack``); the time a path
+              spends, priced at rate_min, is left to the effort tables' bound (effort.py),
+              which the kernel adds: h = max(h above, (W_x - excess_slack) / ratio + D)
 
 Why it is a lower bound. |v| <= v_max, so a path of length L takes at least L / v_max seconds;
 a second spent at distance d costs at least rate(d). A point q the vehicle may occupy has
@@ -112,6 +116,8 @@ class Heuristic:
     ratio: float
     origin: np.ndarray
     resolution: float  # m, the field's voxel size (coarsen x the map's)
+    excess: np.ndarray | None = None  # W_x (module docstring), with the exposure cost only
+    excess_slack: float = 0.0
 
     def value(self, p) -> np.ndarray:
         """h at points p (K, 3), cost units; inf where the field shows no path."""
@@ -191,6 +197,7 @@ def build_heuristic(
     sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     slack = np.sqrt(3) * res_h * rate_max / v_max
+    excess, excess_slack = None, 0.0
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -238,10 +245,10 @@ def build_heuristic(
             else np.full(trav_c.shape, np.inf)
         )
         if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
-            hd = 0.5 * np.sqrt(3) * res_h
-            ok = np.isfinite(rate_c) & np.isfinite(field)
-            field[ok] -= hd * rate_c[ok]
-            slack = hd * float(rate_c[src_c[:, 0], src_c[:, 1], src_c[:, 2]].max())
+            field, slack = _split_slack(field, rate_c, src_c, res_h)
+            rate_x = rate_c - rate_min / v_max  # >= 0: r(c) >= rate(d_min) = rate_min
+            excess, excess_slack = _split_slack(
+                grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(
@@ -255,4 +262,15 @@ def build_heuristic(
         ratio=CHAMFER_RATIO,
         origin=g.origin,
         resolution=res_h,
+        excess=excess,
+        excess_slack=excess_slack,
     )
+
+
+def _split_slack(field: np.ndarray, rate_c: np.ndarray, src_c: np.ndarray, res_h: float):
+    """(field less the start's half diagonal at its own cell's rate, the goal's slack: half a
+    diagonal at the most any seed cell costs) (module docstring, lam_low)."""
+    hd = 0.5 * np.sqrt(3) * res_h
+    ok = np.isfinite(rate_c) & np.isfinite(field)
+    field[ok] -= hd * rate_c[ok]
+    return field, hd * float(rate_c[src_c[:, 0], src_c[:, 1], src_c[:, 2]].max())

@@ -18,7 +18,8 @@ or into one (``predecessors``). Lattice nodes are packed into one int64 (``encod
     keys       integer lattice keys of the end state (rounded; exact on the lattice)
     h          heuristic of the end state: max(rate (|p - goal| - tol) / v_max, (W(p) - slack) /
                ratio), W the cost-to-goal field (heuristic.py), or inf when W says the goal is
-               unreachable from there.
+               unreachable from there; with ``ip.effort`` also max'd with the effort tables'
+               bound D of the end keys (effort.py, ``effort_bound``).
 
 Numba's on-disk cache (cache=True) keys each function on its own source file only: after
 editing this module, delete guidance/planner/__pycache__/*.nbi and *.nbc, or the compiled
@@ -94,6 +95,7 @@ EDGE_PARAMS = np.dtype([  # ``fp``
     ("ratio", "f8"),
     ("h_rate", "f8"),  # the rate of the distance term,
     ("h_res", "f8"),  # and the field's voxel size
+    ("x_slack", "f8"),  # slack of the excess field (heuristic.py, W_x)
 ])
 LATTICE_BITS = np.dtype([  # ``ip``
     ("jerk", "i8"),  # 1: JRK control space (state p, v, a); 0: ACC (p, v)
@@ -102,6 +104,11 @@ LATTICE_BITS = np.dtype([  # ``ip``
     ("ba", "i8"),
     ("field", "i8"),  # 1: the heuristic reads the cost-to-goal field
     ("tube", "i8"),  # 1: every sample must lie in the tube (refine.py)
+    ("effort", "i8"),  # 1: h also holds the effort tables' bound (effort.py, ``effort``)
+    ("eff_kv", "i8"),  # their |k_v| range,
+    ("eff_lo", "i8", (3,)),  # first k_p per axis
+    ("eff_n", "i8", (3,)),  # and number of k_p per axis
+    ("excess", "i8"),  # 1: ``effort[1]`` is the excess field W_x (heuristic.py)
 ])
 GEOMETRY = np.dtype([  # ``geo``, each (3,) NED m
     ("origin", "f8", (3,)),  # the map grid's origin
@@ -327,6 +334,48 @@ def heuristic_at(p, fp, ip, geo, field):
 
 
 @njit(cache=True, nogil=True)
+def effort_bound(kp, kv, p, fp, ip, geo, effort):
+    """(W_x(p) - x_slack) / ratio (0 at least, and without the excess field) + D (effort.py:
+    min over n >= n_low of rate_min tau n + sum_x G_x(n) at keys (kp, kv)); ``effort`` =
+    (the tables, W_x). 0 without the tables or for keys outside them."""
+    if not ip[0].effort:
+        return 0.0
+    table = effort[0]
+    nkv = 2 * ip[0].eff_kv + 1
+    idx = np.empty(3, np.int64)
+    for ax in range(3):
+        i = kp[ax] - ip[0].eff_lo[ax]
+        if i < 0 or i >= ip[0].eff_n[ax] or abs(kv[ax]) > ip[0].eff_kv:
+            return 0.0
+        idx[ax] = i * nkv + kv[ax] + ip[0].eff_kv
+    g = geo[0].goal
+    dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
+    step = fp[0].v_max * fp[0].tau
+    n_low = max(int(np.ceil((dist - fp[0].tol_p) / step - 1e-9)), 0)
+    last = table.shape[2] - 1
+    per_s = fp[0].h_rate * fp[0].tau
+    g0, g1, g2 = table[0, idx[0]], table[1, idx[1]], table[2, idx[2]]
+    best = np.inf
+    for n in range(min(n_low, last), last + 1):
+        t = per_s * max(n, n_low)
+        if t >= best:
+            break  # the time term alone only grows from here
+        d = t + g0[n] + g1[n] + g2[n]
+        if d < best:
+            best = d
+    if ip[0].excess:
+        wx = effort[1]
+        nx, ny, nz = wx.shape
+        o = geo[0].origin
+        res = fp[0].h_res
+        ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
+        iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
+        iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
+        best += max((wx[ix, iy, iz] - fp[0].x_slack) / fp[0].ratio, 0.0)
+    return best
+
+
+@njit(cache=True, nogil=True)
 def in_goal(p, v, a, fp, geo):
     g = geo[0].goal
     dp2 = (p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2
@@ -336,7 +385,7 @@ def in_goal(p, v, a, fp, geo):
 
 
 @njit(cache=True, nogil=True)
-def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
+def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube, effort):
     """All edges out of state (p, v, a) under inputs U (M, 3).
 
     Returns (valid, keys, cost, j_q, far, h, goal, seen) per input; ``keys`` are the packed end
@@ -372,6 +421,8 @@ def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
         k = encode(kp, kv, ka, ip)
         if k < 0:
             continue
+        if ip[0].effort:
+            hm = max(hm, effort_bound(kp, kv, p1, fp, ip, geo, effort))
         valid[m] = True
         keys[m] = k
         jq[m], far[m], seen[m], h[m] = q, f, e, hm
@@ -381,10 +432,10 @@ def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
 
 
 @njit(cache=True, nogil=True)
-def expand_key(key, U, fp, ip, geo, dist, rate, field, tube):
+def expand_key(key, U, fp, ip, geo, dist, rate, field, tube, effort):
     """``expand`` from a packed lattice key."""
     p, v, a = key_state(key, fp, ip, geo)
-    return expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube)
+    return expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube, effort)
 
 
 @njit(cache=True, nogil=True)

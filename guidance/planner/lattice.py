@@ -5,7 +5,9 @@ or ``START`` (-2) for a start off the lattice. Edges are the primitives; their c
 goal flag and the end node's heuristic come from the kernels. The graph is implicit: nothing is
 stored but the map arrays, so A*, LPA* and brute-force Dijkstra all search the very same graph.
 With an exposure cost (cost.w_seen > 0) the map arrays include the observers' detection-rate
-field (guidance.visibility.rate_field), rebuilt with every new map.
+field (guidance.visibility.rate_field), rebuilt with every new map, and (ACC) the heuristic
+also holds the effort tables' bound (effort.py; ``effort``, kept off without the exposure
+term so that those plans stay what they were).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import kernels as K
 from guidance.planner.cost import CoverCost
+from guidance.planner.effort import effort_tables
 from guidance.planner.heuristic import GoalRegion, Heuristic, HeuristicKind
 from guidance.planner.primitives import ControlSpace, PrimitiveSet, start_step
 from guidance.visibility import DetectionModel, Observer, rate_field
@@ -77,6 +80,13 @@ class LatticeGraph:
         self.U = np.ascontiguousarray(prims.u, float)
         self.KU = np.ascontiguousarray(prims.k_u, np.int64)
         self._box = (box_min, box_max)
+        self._effort = None
+        if cost.w_seen > 0.0 and len(self.observers) > 0:
+            self._effort = effort_tables(
+                prims, self.anchor, goal.p, goal.tol_p, goal.tol_v,
+                omap.bounds_min if box_min is None else box_min,
+                omap.bounds_max if box_max is None else box_max,
+            )  # fmt: skip
         self.set_tube(None)
         self.set_heuristic(heuristic)
         self.set_map(omap)
@@ -122,10 +132,16 @@ class LatticeGraph:
             "rho_time": c.rho_time, "w_seen": c.w_seen if self._sight else 0.0, "dp": pr.dp,
             "dv": pr.dv, "da": pr.da if self.jerk else 1.0,
             "tol_p": goal.tol_p, "tol_v": goal.tol_v, "tol_a": goal.tol_a, "slack": hz.slack,
-            "ratio": hz.ratio, "h_rate": hz.rate, "h_res": hz.resolution})
+            "ratio": hz.ratio, "h_rate": hz.rate, "h_res": hz.resolution,
+            "x_slack": hz.excess_slack})
+        eff = self._effort
         self.ip = record(K.LATTICE_BITS, {
             "jerk": int(self.jerk), "bp": bp, "bv": bv, "ba": ba,
-            "field": int(hz.kind is HeuristicKind.OBSTACLE_AWARE), "tube": int(self._tubed)})
+            "field": int(hz.kind is HeuristicKind.OBSTACLE_AWARE), "tube": int(self._tubed),
+            "effort": int(eff is not None), "eff_kv": 0 if eff is None else eff.kv_max,
+            "eff_lo": np.zeros(3) if eff is None else eff.lo,
+            "eff_n": np.zeros(3) if eff is None else eff.n_kp,
+            "excess": int(eff is not None and hz.excess is not None)})
 
     def set_tube(self, tube: np.ndarray | None) -> None:
         """Restrict every sample to voxels set in ``tube`` (grid-shaped bool), or lift it (None)."""
@@ -139,6 +155,10 @@ class LatticeGraph:
     def set_heuristic(self, heuristic: Heuristic) -> None:
         self.heuristic = heuristic
         self.field = np.ascontiguousarray(heuristic.field, dtype=np.float64)
+        none = np.zeros((1, 1, 1))
+        self.effort = (  # kernels.effort_bound: (the effort tables, the excess field W_x)
+            none if self._effort is None else self._effort.table,
+            none if heuristic.excess is None else np.ascontiguousarray(heuristic.excess, float))
         if hasattr(self, "omap"):
             self._pack()
 
@@ -158,8 +178,13 @@ class LatticeGraph:
         return bool(K.in_goal(p, v, a, self.fp, self.geo))
 
     def h(self, key: int) -> float:
+        """h of a node: the kernels' (``expand``'s h of the edges into it)."""
         p, _, _ = self.state(key)
-        return float(K.heuristic_at(np.asarray(p, float), self.fp, self.ip, self.geo, self.field))
+        h = float(K.heuristic_at(np.asarray(p, float), self.fp, self.ip, self.geo, self.field))
+        if key != START and self._effort is not None and math.isfinite(h):
+            kp, kv, _ = K.decode(key, self.ip)
+            h = max(h, float(K.effort_bound(kp, kv, p, self.fp, self.ip, self.geo, self.effort)))
+        return h
 
     # ------------------------------------------------------------------ edges
     def expand(self, key: int):
@@ -178,10 +203,12 @@ class LatticeGraph:
                 self.rate,
                 self.field,
                 self.tube,
+                self.effort,
             )
         return K.expand_key(
-            key, self.U, self.fp, self.ip, self.geo, self.dist, self.rate, self.field, self.tube
-        )
+            key, self.U, self.fp, self.ip, self.geo, self.dist, self.rate, self.field, self.tube,
+            self.effort,
+        )  # fmt: skip
 
     def successors(self, key: int):
         """(keys, costs, h, goal flags, input indices) of the valid edges out of ``key``."""

@@ -236,6 +236,7 @@ class LPAStar:
                 gr.rate,
                 gr.field,
                 gr.tube,
+                gr.effort,
                 self.C,
                 self.D,
             )

@@ -236,13 +236,14 @@ def cache_init(rows, M):
 
 
 @njit(cache=True, nogil=True)
-def _expand_cached(u, C, U, fp, ip, geo, dist, rate, field, tube):
+def _expand_cached(u, C, U, fp, ip, geo, dist, rate, field, tube, effort):
     """(valid, keys, cost, goal flags) of the edges out of lattice node u, from the cache."""
     crow, CK, CC, CG, cn = C.rows, C.keys, C.cost, C.goal, C.used
     if u in crow:
         r = crow[u]
         return CK[r] >= 0, CK[r], CC[r], CG[r]
-    valid, keys, cost, _, _, _, isg, _ = expand_key(u, U, fp, ip, geo, dist, rate, field, tube)
+    valid, keys, cost, _, _, _, isg, _ = expand_key(
+        u, U, fp, ip, geo, dist, rate, field, tube, effort)
     r = cn[0]
     if r < CK.shape[0]:
         cn[0] += 1
@@ -306,7 +307,7 @@ def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, rate, tube, 
 @njit(cache=True, nogil=True)
 def lpa_run(
     start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, start_keys, start_cost,
-    start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, rate, field, tube, C, D,
+    start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, rate, field, tube, effort, C, D,
 ):  # fmt: skip
     """Up to ``n_max`` expansions; state = [heap size, expansions, dirty nodes settled].
     DONE when the goal is consistent and no live key is below its key (cost g[GOAL], inf
@@ -368,10 +369,11 @@ def lpa_run(
             continue
         if u == START:
             valid, keys, cost, _, _, _, isg, _ = expand(
-                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube, effort
             )
         else:
-            valid, keys, cost, isg = _expand_cached(u, C, U, fp, ip, geo, dist, rate, field, tube)
+            valid, keys, cost, isg = _expand_cached(
+                u, C, U, fp, ip, geo, dist, rate, field, tube, effort)
         if gu > ru:
             g[u] = ru
             for m in range(valid.shape[0]):

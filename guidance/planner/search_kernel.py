@@ -6,7 +6,10 @@ about as large as the edge kernel itself, so the whole loop runs compiled. It ru
 clock and the time cap, and the typed containers carry the search state across chunks.
 
 The open list is a binary heap on parallel arrays (f = g + epsilon h, -g, tie, node, goal
-flag), so nothing is converted between Python and numba between chunks. Status codes: RUNNING
+flag), so nothing is converted between Python and numba between chunks. With the effort tables
+(``ip.effort``) f = g + h + (epsilon - 1) h_field: h = max(h_field, W_x + D)
+(kernels.effort_bound) is not inflated beyond the field's h_field, and the result stays within
+epsilon of the optimum (h_field <= h <= h*; astar.py caps epsilon there). Status codes: RUNNING
 (chunk done), FOUND (goal popped; ``out[0]`` is the goal node), EMPTY (open list exhausted),
 GROW (the heap arrays are full).
 """
@@ -17,7 +20,7 @@ import numpy as np
 from numba import njit, types
 from numba.typed import Dict
 
-from guidance.planner.kernels import expand, expand_key
+from guidance.planner.kernels import expand, expand_key, heuristic_at, key_position
 
 RUNNING, FOUND, EMPTY, GROW = 0, 1, 2, 3
 START = -2
@@ -114,6 +117,7 @@ def astar_run(
     rate,
     field,
     tube,
+    effort,
 ):
     """Run up to ``n_max`` expansions on the array heap (hf f, hg -g, ht tie, hk node, hq goal
     flag). state = [heap size, expansions, generated, tie]. Returns a status code, or GROW when
@@ -139,11 +143,11 @@ def astar_run(
         state[1] += 1
         if key == START:
             valid, keys, cost, _, _, h, goal, _ = expand(
-                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube, effort
             )
         else:
             valid, keys, cost, _, _, h, goal, _ = expand_key(
-                key, U, fp, ip, geo, dist, rate, field, tube
+                key, U, fp, ip, geo, dist, rate, field, tube, effort
             )
         for m in range(valid.shape[0]):
             if not valid[m]:
@@ -156,8 +160,13 @@ def astar_run(
             parent[s] = (key, np.int64(m))
             state[2] += 1
             state[3] += 1
+            if ip[0].effort and eps != 1.0:  # D not inflated (module docstring)
+                hb = heuristic_at(key_position(s, fp, ip, geo), fp, ip, geo, field)
+                f = ng + h[m] + (eps - 1.0) * hb
+            else:
+                f = ng + eps * h[m]
             state[0] = heap_push(
-                hf, hg, ht, hk, hq, state[0], ng + eps * h[m], -ng, state[3], s, np.int64(goal[m])
+                hf, hg, ht, hk, hq, state[0], f, -ng, state[3], s, np.int64(goal[m])
             )
     return EMPTY
 
