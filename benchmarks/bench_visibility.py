@@ -20,7 +20,12 @@ wall search paying for the exposure samples, the term's cost per edge alone). Re
 interleaved so that the machine's load falls on all alike. Per mode: the search time (median,
 best), expansions, time per expansion, and the plan's exposure (trajectory_exposure at
 0.02 s, against the shortest path); and the rate field's build time on a fresh map (once per
-map and observer set, outside the search). Written under "planner" in visibility.json.
+map and observer set, outside the search); per mode also the graph's build (the heuristic
+field, the effort tables) apart from the search, ``heuristic_ms_median``. And ``worlds``: the
+four modes on lwall_watched, lwall_open_side, crossfire, doorway and clutter_room (first goal,
+median of min(repeats, 5)): expansions, search and build time, cost, time to goal, seen seconds
+and Lambda (docs/decisions.md, "Plan time with both cover costs"). Written under "planner" in
+visibility.json.
 The MPC with the exposure term (``--plan``): the stack's tick on the lwall_watched closed loop
 (guidance.scenarios.watched, sight cover) with w_exposure 0 and the default, and the tactical
 cost's build alone (T = 20, with and without the exposure field); under "mpc".
@@ -165,11 +170,13 @@ def plan_exposure(repeats: int) -> dict:
     # the per-edge price of the term alone
     cfgs["priced"] = PlannerConfig(cost=cover_cost(CoverMode.BOTH, 1e-9), observers=obs)
     times: dict = {m: [] for m in modes}
+    builds: dict = {m: [] for m in modes}
     res = {m: plan(omap, world.start, goal, cfgs[m]) for m in modes}  # warm-up (and compile)
     for r in range(repeats):
         for m in modes[r % len(modes) :] + modes[: r % len(modes)]:
             out = plan(omap, world.start, goal, cfgs[m], now=time.perf_counter)
             times[m].append(out.plan_time)
+            builds[m].append(out.heuristic_time)
     vis = Visibility.of(omap, obs)
     samples = {}
     for m in modes:
@@ -183,6 +190,7 @@ def plan_exposure(repeats: int) -> dict:
             "cover": getattr(m, "value", m), "w_seen": cfgs[m].cost.w_seen,
             "rho_c": cfgs[m].cost.rho_c,
             "plan_ms_median": 1e3 * med, "plan_ms_best": 1e3 * float(min(times[m])),
+            "heuristic_ms_median": 1e3 * float(np.median(builds[m])),
             "expansions": res[m].expansions, "us_per_expansion": 1e6 * med / res[m].expansions,
             "exposure": e.to_dict(),
         })  # fmt: skip
@@ -196,7 +204,45 @@ def plan_exposure(repeats: int) -> dict:
         / by["wall"]["us_per_expansion"],
         "priced_over_wall_plan_time": by["priced"]["plan_ms_median"]
         / by["wall"]["plan_ms_median"],
+        "worlds": plan_worlds(min(repeats, 5)),
     }  # fmt: skip
+
+
+PLAN_WORLDS = ("lwall_watched", "lwall_open_side", "crossfire", "doorway", "clutter_room")
+
+
+def plan_worlds(repeats: int) -> list[dict]:
+    """Per world and cover mode: search and build time, plan cost, time and exposure."""
+    modes = [CoverMode.NONE, CoverMode.WALL, CoverMode.SIGHT, CoverMode.BOTH]
+    rows = []
+    for name in PLAN_WORLDS:
+        world = load_world(name)
+        omap, obs = ObstacleMap.from_world(world), tuple(world.observers)
+        goal = world.goal(next(iter(world.goals)))
+        vis = Visibility.of(omap, obs)
+        cfgs = {m: PlannerConfig(cost=cover_cost(m), observers=obs) for m in modes}
+        res = {m: plan(omap, world.start, goal, cfgs[m]) for m in modes}
+        times: dict = {m: [] for m in modes}
+        builds: dict = {m: [] for m in modes}
+        for r in range(repeats):
+            for m in modes[r % 4 :] + modes[: r % 4]:
+                out = plan(omap, world.start, goal, cfgs[m], now=time.perf_counter)
+                times[m].append(out.plan_time)
+                builds[m].append(out.heuristic_time)
+        t = res[CoverMode.NONE].trajectory.times(0.02)
+        shortest = (t, res[CoverMode.NONE].trajectory.sample(t)[0])
+        for m in modes:
+            traj = res[m].trajectory
+            t = traj.times(0.02)
+            e = trajectory_exposure(vis, DetectionModel(), t, traj.sample(t)[0], shortest)
+            rows.append({
+                "world": name, "cover": m.value, "expansions": res[m].expansions,
+                "plan_ms_median": 1e3 * float(np.median(times[m])),
+                "heuristic_ms_median": 1e3 * float(np.median(builds[m])),
+                "cost": res[m].cost.total, "time_to_goal_s": res[m].cost.time,
+                "seen_s": e.time_visible, "integrated_rate": e.integrated_rate,
+            })  # fmt: skip
+    return rows
 
 
 def mpc_exposure(repeats: int) -> dict:
@@ -246,10 +292,18 @@ def print_planner(p: dict) -> None:
         e = r["exposure"]
         print(
             f"cover {r['cover']:6s} w_seen {r['w_seen']:5.1g} plan {r['plan_ms_median']:6.1f} ms "
-            f"median / {r['plan_ms_best']:6.1f} best, {r['expansions']:5d} expansions "
+            f"median / {r['plan_ms_best']:6.1f} best (build {r['heuristic_ms_median']:5.1f} ms), "
+            f"{r['expansions']:5d} expansions "
             f"({r['us_per_expansion']:5.1f} us each); T {e['duration']:.2f} s, seen "
             f"{e['time_visible']:.2f} s, Lambda {e['integrated_rate']:.3f}, "
             f"P {e['p_detect']:.2f}"
+        )
+    for r in p.get("worlds", []):
+        print(
+            f"{r['world']:15s} {r['cover']:5s} {r['expansions']:6d} expansions, search "
+            f"{r['plan_ms_median']:7.1f} ms, build {r['heuristic_ms_median']:5.1f} ms; cost "
+            f"{r['cost']:6.2f}, T {r['time_to_goal_s']:4.1f} s, seen {r['seen_s']:4.2f} s, "
+            f"Lambda {r['integrated_rate']:.3f}"
         )
     print(
         f"plan time sight / wall {p['sight_over_wall_plan_time']:.2f}, both / wall "

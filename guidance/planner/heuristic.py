@@ -47,6 +47,11 @@ stencil's voxels, so lam_low at the voxel of any point of the stretch bounds it 
 the exposure a flight pays is at least int w_seen lam_low(c(t)) dt, and the Dijkstra over
 r(c) relaxes that as it does the time and cover terms.
 
+Excess and effort. The searched cost is J_q + int rate dt = (J_q + rate_min T) + int (rate -
+rate_min) dt; the first bracket is bounded by the effort tables' D (effort.py), the second, as
+above, by the field of the excess rate, W_x: so (W_x - excess_slack) / ratio + D is a lower
+bound too, and the kernel takes the larger of it and the field's h.
+
 The obstacle-aware h is admissible but not exactly consistent (voxel quantisation lets it
 drop by a little more than an edge costs); the A* here re-opens nodes, so it stays optimal.
 LPA* is exact with the Euclidean h (consistent), see lpastar.py.
@@ -246,7 +251,7 @@ def build_heuristic(
         )
         if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
             field, slack = _split_slack(field, rate_c, src_c, res_h)
-            rate_x = rate_c - rate_min / v_max  # >= 0: r(c) >= rate(d_min) = rate_min
+            rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
             excess, excess_slack = _split_slack(
                 grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
     else:

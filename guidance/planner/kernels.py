@@ -311,6 +311,17 @@ def edge_cost(jq, far, seen, fp):
     return c
 
 
+@njit(cache=True, inline="always")
+def cell_value(field, p, o, res):
+    """The value of the heuristic's voxel (size ``res``, the field's own: it may be coarser
+    than the map's) that holds p, clamped to the grid."""
+    nx, ny, nz = field.shape
+    ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
+    iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
+    iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
+    return field[ix, iy, iz]
+
+
 @njit(cache=True, nogil=True)
 def heuristic_at(p, fp, ip, geo, field):
     """h(p) (heuristic.py): inf when the cost-to-goal field says unreachable."""
@@ -320,13 +331,7 @@ def heuristic_at(p, fp, ip, geo, field):
     )
     h = fp[0].h_rate * lb / fp[0].v_max
     if ip[0].field:
-        nx, ny, nz = field.shape
-        o = geo[0].origin
-        res = fp[0].h_res  # the field's own voxel size (it may be coarser than the map's)
-        ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
-        iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
-        iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
-        D = field[ix, iy, iz]
+        D = cell_value(field, p, geo[0].origin, fp[0].h_res)
         if not np.isfinite(D):
             return np.inf
         h = max(h, (D - fp[0].slack) / fp[0].ratio)
@@ -341,20 +346,20 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
     if not ip[0].effort:
         return 0.0
     table = effort[0]
-    nkv = 2 * ip[0].eff_kv + 1
-    idx = np.empty(3, np.int64)
-    for ax in range(3):
-        i = kp[ax] - ip[0].eff_lo[ax]
-        if i < 0 or i >= ip[0].eff_n[ax] or abs(kv[ax]) > ip[0].eff_kv:
-            return 0.0
-        idx[ax] = i * nkv + kv[ax] + ip[0].eff_kv
+    nkv, kv_max, lo, n_kp = 2 * ip[0].eff_kv + 1, ip[0].eff_kv, ip[0].eff_lo, ip[0].eff_n
+    i0, i1, i2 = kp[0] - lo[0], kp[1] - lo[1], kp[2] - lo[2]
+    if (i0 < 0 or i1 < 0 or i2 < 0 or i0 >= n_kp[0] or i1 >= n_kp[1] or i2 >= n_kp[2]
+            or abs(kv[0]) > kv_max or abs(kv[1]) > kv_max or abs(kv[2]) > kv_max):
+        return 0.0
+    g0 = table[0, i0 * nkv + kv[0] + kv_max]
+    g1 = table[1, i1 * nkv + kv[1] + kv_max]
+    g2 = table[2, i2 * nkv + kv[2] + kv_max]
     g = geo[0].goal
     dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
     step = fp[0].v_max * fp[0].tau
     n_low = max(int(np.ceil((dist - fp[0].tol_p) / step - 1e-9)), 0)
     last = table.shape[2] - 1
     per_s = fp[0].h_rate * fp[0].tau
-    g0, g1, g2 = table[0, idx[0]], table[1, idx[1]], table[2, idx[2]]
     best = np.inf
     for n in range(min(n_low, last), last + 1):
         t = per_s * max(n, n_low)
@@ -364,14 +369,8 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
         if d < best:
             best = d
     if ip[0].excess:
-        wx = effort[1]
-        nx, ny, nz = wx.shape
-        o = geo[0].origin
-        res = fp[0].h_res
-        ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
-        iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
-        iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
-        best += max((wx[ix, iy, iz] - fp[0].x_slack) / fp[0].ratio, 0.0)
+        wx = cell_value(effort[1], p, geo[0].origin, fp[0].h_res)
+        best += max((wx - fp[0].x_slack) / fp[0].ratio, 0.0)
     return best
 
 
