@@ -16,7 +16,9 @@ shadow edge and the disagreeing voxels).
 The planner with and without the exposure cost (``--plan``, or ``--plan-only``), side by side
 in one run on ``lwall_watched`` (start to ``north_east``, epsilon 2, 27 ACC primitives): cover
 none / wall / sight / both at the default w_seen, and "priced" (both at w_seen = 1e-9: the
-wall search paying for the exposure samples, the term's cost per edge alone). Repeats are
+wall search paying for the exposure samples, the term's cost per edge alone; since the effort
+tables join h with the exposure term it also searches with them: the wall plan in 102
+expansions, so compare it per expansion, not per plan). Repeats are
 interleaved so that the machine's load falls on all alike. Per mode: the search time (median,
 best), expansions, time per expansion, and the plan's exposure (trajectory_exposure at
 0.02 s, against the shortest path); and the rate field's build time on a fresh map (once per

@@ -1,8 +1,8 @@
 """The effort tables' bound (effort.py) and the search that uses it (astar.EFFORT_EPSILON).
 
-References: every input sequence of the one-axis lattice enumerated (the tables), brute-force
-Dijkstra cost-to-go over the same lattice (the bound stays below it, and is tighter than the
-field's alone), and brute-force Dijkstra's optimum (the weighted search's bound).
+References: every input sequence of the one-axis lattice enumerated (the tables) and brute-force
+Dijkstra's optimum (the weighted search's bound). That h with the tables stays below the
+brute-force cost-to-go, and above the field's alone: test_planner_exposure.py.
 """
 
 import itertools
@@ -11,13 +11,11 @@ import numpy as np
 import pytest
 
 from guidance.planner import PlanStatus, make_graph, plan
-from guidance.planner import kernels as K
 from guidance.planner.astar import EFFORT_EPSILON, astar
 from guidance.planner.effort import axis_levels, axis_table, effort_tables
 from guidance.planner.primitives import ControlSpace, Limits, make_primitives
 from tests.guidance.brute_force import dijkstra
 from tests.guidance.test_planner_exposure import SOUTH, sight
-from tests.guidance.test_planner_heuristic import generated_nodes
 from tests.guidance.test_planner_search import GOAL, START, config, small_map
 
 
@@ -66,25 +64,6 @@ def test_tables_are_for_acc_only_and_cover_the_flight_box():
                       np.array([-1.0, -1.0, -1.0]), np.array([2.0, 1.0, 1.0]))  # fmt: skip
     assert np.all(t.lo * acc.dp <= -1.0) and np.all((t.lo + t.n_kp - 1) * acc.dp >= [2, 1, 1])
     assert t.table.shape[1] == t.n_kp.max() * (2 * t.kv_max + 1)
-
-
-@pytest.mark.slow  # eight brute-force searches
-def test_the_bound_stays_below_the_cost_to_go_and_above_the_field():
-    omap = small_map()
-    cfg = config(cost=sight(w_seen=30.0, rho_c=9.0), observers=(SOUTH,))
-    graph = make_graph(omap, START, GOAL, cfg)
-    assert graph.ip[0]["effort"] == 1 and graph.ip[0]["excess"] == 1
-    rng = np.random.default_rng(7)
-    nodes = generated_nodes(graph, 300, rng)
-    gain = []
-    for key in rng.choice(nodes, size=8, replace=False):
-        p, v, _ = graph.state(int(key))
-        true, _ = dijkstra(make_graph(omap, p, GOAL, cfg, start_v=v))
-        h = graph.h(int(key))
-        field = float(K.heuristic_at(p, graph.fp, graph.ip, graph.geo, graph.field))
-        assert field <= h <= true + 1e-9, (p, v, field, h, true)
-        gain.append((h - field) / true)
-    assert np.mean(gain) > 0.05  # the tables add to the field's bound, on average
 
 
 def test_the_weighted_search_stays_within_its_capped_epsilon():

@@ -24,7 +24,7 @@ from guidance.planner import (
 )
 from guidance.planner.astar import astar
 from guidance.planner.heuristic import exposure_floor
-from guidance.planner.kernels import COVER_SAMPLES
+from guidance.planner.kernels import COVER_SAMPLES, heuristic_at
 from guidance.planner.lpastar import ExposureReplanError
 from guidance.visibility import DetectionModel, Visibility, rate_field
 from tests.guidance.brute_force import dijkstra
@@ -124,16 +124,20 @@ def test_heuristic_never_exceeds_the_cost_to_go_with_exposure():
     omap = small_map()
     cfg = config(cost=sight(w_seen=60.0, rho_c=9.0), observers=(SOUTH,))
     graph = make_graph(omap, START, GOAL, cfg)
+    assert graph.ip[0]["effort"] == 1 and graph.ip[0]["excess"] == 1  # effort.py's bound in h
     rng = np.random.default_rng(5)
     nodes = generated_nodes(graph, 300, rng)
-    ratios = []
+    ratios, gain = [], []
     for key in rng.choice(nodes, size=6, replace=False):
         p, v, _ = graph.state(int(key))
         true, _ = dijkstra(make_graph(omap, p, GOAL, cfg, start_v=v))
         h = graph.h(int(key))
-        assert h <= true + 1e-9, (p, v, h, true)
+        field = float(heuristic_at(p, graph.fp, graph.ip, graph.geo, graph.field))
+        assert field <= h <= true + 1e-9, (p, v, field, h, true)
         ratios.append(h / true if true > 0 else 1.0)
+        gain.append((h - field) / true if true > 0 else 0.0)
     assert max(ratios) > 0.05  # not the trivial h = 0
+    assert np.mean(gain) > 0.05  # and the effort tables add to the field's bound
 
 
 def test_the_heuristic_field_holds_a_lower_bound_of_the_exposure():
