@@ -77,3 +77,13 @@ def test_the_weighted_search_stays_within_its_capped_epsilon():
     # and plan() reports the same search
     out = plan(omap, START, GOAL, config(cost=cfg.cost, observers=(SOUTH,), epsilon=2.0))
     assert out.cost.total == pytest.approx(res.cost, rel=1e-12)
+
+
+def test_the_kernels_read_the_tables_they_were_built_with():
+    graph = make_graph(small_map(), START, GOAL, config(cost=sight(), observers=(SOUTH,)))
+    ip, eff = graph.ip[0], graph._effort
+    assert (ip["effort"], ip["excess"], ip["eff_kv"]) == (1, 1, eff.kv_max)
+    np.testing.assert_array_equal(ip["eff_lo"], eff.lo)
+    np.testing.assert_array_equal(ip["eff_n"], eff.n_kp)
+    assert graph.fp[0]["x_slack"] == graph.heuristic.excess_slack
+    assert graph.effort[0] is eff.table and graph.effort[1].shape == graph.field.shape

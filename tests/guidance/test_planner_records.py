@@ -26,7 +26,7 @@ def test_edge_params_are_their_sources(graph):
             "w_seen": c.w_seen, "dp": pr.dp,
             "dv": pr.dv, "da": 1.0, "tol_p": goal.tol_p, "tol_v": goal.tol_v,
             "tol_a": goal.tol_a, "slack": hz.slack, "ratio": hz.ratio, "h_rate": hz.rate,
-            "h_res": hz.resolution}
+            "h_res": hz.resolution, "x_slack": hz.excess_slack}
     assert set(want) == set(K.EDGE_PARAMS.names)
     for name, value in want.items():
         assert fp[name] == value, name
@@ -40,6 +40,7 @@ def test_geometry_and_bits_are_their_sources(graph):
                         "anchor": graph.anchor, "goal": GOAL}.items():
         np.testing.assert_array_equal(geo[name], value, err_msg=name)
     assert (ip["jerk"], ip["field"], ip["tube"]) == (0, 1, 0)
+    assert (ip["effort"], ip["excess"]) == (0, 0)  # no exposure term: no effort tables
     graph.set_tube(np.ones(om.distance.shape, bool))
     assert graph.ip[0]["tube"] == 1
     graph.set_tube(None)
