@@ -125,7 +125,8 @@ class Heuristic:
     excess_slack: float = 0.0
 
     def value(self, p) -> np.ndarray:
-        """h at points p (K, 3), cost units; inf where the field shows no path."""
+        """h at points p (K, 3), cost units; inf where the field shows no path. The field's h
+        only: the effort tables' bound needs the lattice keys (LatticeGraph.h has both)."""
         p = np.atleast_2d(np.asarray(p, float))
         h = (
             self.rate
