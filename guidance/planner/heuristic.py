@@ -22,6 +22,10 @@ Symbols
               observer, so the slack is then split by its ends: the start's half diagonal at
               its own cell's rate, folded into the field (W(c) - hd r(c), hd = sqrt(3) res / 2),
               the goal's at the most any seed cell costs (``slack`` = hd max over seeds of r)
+    W_x(c)    with the exposure cost also: the same Dijkstra over the excess rate r(c) -
+              rate_min (``excess``, its slack split alike: ``excess_slack``); the time a path
+              spends, priced at rate_min, is left to the effort tables' bound (effort.py),
+              which the kernel adds: h = max(h above, (W_x - excess_slack) / ratio + D)
 
 Why it is a lower bound. |v| <= v_max, so a path of length L takes at least L / v_max seconds;
 a second spent at distance d costs at least rate(d). A point q the vehicle may occupy has
@@ -42,6 +46,11 @@ a sample spacing of the sample; the sample's interpolated rate is a convex combi
 stencil's voxels, so lam_low at the voxel of any point of the stretch bounds it from below:
 the exposure a flight pays is at least int w_seen lam_low(c(t)) dt, and the Dijkstra over
 r(c) relaxes that as it does the time and cover terms.
+
+Excess and effort. The searched cost is J_q + int rate dt = (J_q + rate_min T) + int (rate -
+rate_min) dt; the first bracket is bounded by the effort tables' D (effort.py), the second, as
+above, by the field of the excess rate, W_x: so (W_x - excess_slack) / ratio + D is a lower
+bound too, and the kernel takes the larger of it and the field's h.
 
 The obstacle-aware h is admissible but not exactly consistent (voxel quantisation lets it
 drop by a little more than an edge costs); the A* here re-opens nodes, so it stays optimal.
@@ -112,9 +121,12 @@ class Heuristic:
     ratio: float
     origin: np.ndarray
     resolution: float  # m, the field's voxel size (coarsen x the map's)
+    excess: np.ndarray | None = None  # W_x (module docstring), with the exposure cost only
+    excess_slack: float = 0.0
 
     def value(self, p) -> np.ndarray:
-        """h at points p (K, 3), cost units; inf where the field shows no path."""
+        """h at points p (K, 3), cost units; inf where the field shows no path. The field's h
+        only: the effort tables' bound needs the lattice keys (LatticeGraph.h has both)."""
         p = np.atleast_2d(np.asarray(p, float))
         h = (
             self.rate
@@ -191,6 +203,7 @@ def build_heuristic(
     sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     slack = np.sqrt(3) * res_h * rate_max / v_max
+    excess, excess_slack = None, 0.0
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -238,10 +251,10 @@ def build_heuristic(
             else np.full(trav_c.shape, np.inf)
         )
         if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
-            hd = 0.5 * np.sqrt(3) * res_h
-            ok = np.isfinite(rate_c) & np.isfinite(field)
-            field[ok] -= hd * rate_c[ok]
-            slack = hd * float(rate_c[src_c[:, 0], src_c[:, 1], src_c[:, 2]].max())
+            field, slack = _split_slack(field, rate_c, src_c, res_h)
+            rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
+            excess, excess_slack = _split_slack(
+                grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(
@@ -255,4 +268,15 @@ def build_heuristic(
         ratio=CHAMFER_RATIO,
         origin=g.origin,
         resolution=res_h,
+        excess=excess,
+        excess_slack=excess_slack,
     )
+
+
+def _split_slack(field: np.ndarray, rate_c: np.ndarray, src_c: np.ndarray, res_h: float):
+    """(field less the start's half diagonal at its own cell's rate, the goal's slack: half a
+    diagonal at the most any seed cell costs) (module docstring, lam_low)."""
+    hd = 0.5 * np.sqrt(3) * res_h
+    ok = np.isfinite(rate_c) & np.isfinite(field)
+    field[ok] -= hd * rate_c[ok]
+    return field, hd * float(rate_c[src_c[:, 0], src_c[:, 1], src_c[:, 2]].max())

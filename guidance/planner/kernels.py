@@ -18,7 +18,8 @@ or into one (``predecessors``). Lattice nodes are packed into one int64 (``encod
     keys       integer lattice keys of the end state (rounded; exact on the lattice)
     h          heuristic of the end state: max(rate (|p - goal| - tol) / v_max, (W(p) - slack) /
                ratio), W the cost-to-goal field (heuristic.py), or inf when W says the goal is
-               unreachable from there.
+               unreachable from there; with ``ip.effort`` also max'd with the effort tables'
+               bound D of the end keys (effort.py, ``effort_bound``).
 
 Numba's on-disk cache (cache=True) keys each function on its own source file only: after
 editing this module, delete guidance/planner/__pycache__/*.nbi and *.nbc, or the compiled
@@ -94,6 +95,7 @@ EDGE_PARAMS = np.dtype([  # ``fp``
     ("ratio", "f8"),
     ("h_rate", "f8"),  # the rate of the distance term,
     ("h_res", "f8"),  # and the field's voxel size
+    ("x_slack", "f8"),  # slack of the excess field (heuristic.py, W_x)
 ])
 LATTICE_BITS = np.dtype([  # ``ip``
     ("jerk", "i8"),  # 1: JRK control space (state p, v, a); 0: ACC (p, v)
@@ -102,6 +104,11 @@ LATTICE_BITS = np.dtype([  # ``ip``
     ("ba", "i8"),
     ("field", "i8"),  # 1: the heuristic reads the cost-to-goal field
     ("tube", "i8"),  # 1: every sample must lie in the tube (refine.py)
+    ("effort", "i8"),  # 1: h also holds the effort tables' bound (effort.py, ``effort``)
+    ("eff_kv", "i8"),  # their |k_v| range,
+    ("eff_lo", "i8", (3,)),  # first k_p per axis
+    ("eff_n", "i8", (3,)),  # and number of k_p per axis
+    ("excess", "i8"),  # 1: ``effort[1]`` is the excess field W_x (heuristic.py)
 ])
 GEOMETRY = np.dtype([  # ``geo``, each (3,) NED m
     ("origin", "f8", (3,)),  # the map grid's origin
@@ -304,6 +311,17 @@ def edge_cost(jq, far, seen, fp):
     return c
 
 
+@njit(cache=True, inline="always")
+def cell_value(field, p, o, res):
+    """The value of the heuristic's voxel (size ``res``, the field's own: it may be coarser
+    than the map's) that holds p, clamped to the grid."""
+    nx, ny, nz = field.shape
+    ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
+    iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
+    iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
+    return field[ix, iy, iz]
+
+
 @njit(cache=True, nogil=True)
 def heuristic_at(p, fp, ip, geo, field):
     """h(p) (heuristic.py): inf when the cost-to-goal field says unreachable."""
@@ -313,17 +331,47 @@ def heuristic_at(p, fp, ip, geo, field):
     )
     h = fp[0].h_rate * lb / fp[0].v_max
     if ip[0].field:
-        nx, ny, nz = field.shape
-        o = geo[0].origin
-        res = fp[0].h_res  # the field's own voxel size (it may be coarser than the map's)
-        ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
-        iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
-        iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
-        D = field[ix, iy, iz]
+        D = cell_value(field, p, geo[0].origin, fp[0].h_res)
         if not np.isfinite(D):
             return np.inf
         h = max(h, (D - fp[0].slack) / fp[0].ratio)
     return h
+
+
+@njit(cache=True, nogil=True)
+def effort_bound(kp, kv, p, fp, ip, geo, effort):
+    """(W_x(p) - x_slack) / ratio (0 at least, and without the excess field) + D (effort.py:
+    min over n >= n_low of rate_min tau n + sum_x G_x(n) at keys (kp, kv)); ``effort`` =
+    (the tables, W_x). 0 without the tables or for keys outside them."""
+    if not ip[0].effort:
+        return 0.0
+    table = effort[0]
+    nkv, kv_max, lo, n_kp = 2 * ip[0].eff_kv + 1, ip[0].eff_kv, ip[0].eff_lo, ip[0].eff_n
+    i0, i1, i2 = kp[0] - lo[0], kp[1] - lo[1], kp[2] - lo[2]
+    if (i0 < 0 or i1 < 0 or i2 < 0 or i0 >= n_kp[0] or i1 >= n_kp[1] or i2 >= n_kp[2]
+            or abs(kv[0]) > kv_max or abs(kv[1]) > kv_max or abs(kv[2]) > kv_max):
+        return 0.0
+    g0 = table[0, i0 * nkv + kv[0] + kv_max]
+    g1 = table[1, i1 * nkv + kv[1] + kv_max]
+    g2 = table[2, i2 * nkv + kv[2] + kv_max]
+    g = geo[0].goal
+    dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
+    step = fp[0].v_max * fp[0].tau
+    n_low = max(int(np.ceil((dist - fp[0].tol_p) / step - 1e-9)), 0)
+    last = table.shape[2] - 1
+    per_s = fp[0].h_rate * fp[0].tau
+    best = np.inf
+    for n in range(min(n_low, last), last + 1):
+        t = per_s * max(n, n_low)
+        if t >= best:
+            break  # the time term alone only grows from here
+        d = t + g0[n] + g1[n] + g2[n]
+        if d < best:
+            best = d
+    if ip[0].excess:
+        wx = cell_value(effort[1], p, geo[0].origin, fp[0].h_res)
+        best += max((wx - fp[0].x_slack) / fp[0].ratio, 0.0)
+    return best
 
 
 @njit(cache=True, nogil=True)
@@ -336,7 +384,7 @@ def in_goal(p, v, a, fp, geo):
 
 
 @njit(cache=True, nogil=True)
-def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
+def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube, effort):
     """All edges out of state (p, v, a) under inputs U (M, 3).
 
     Returns (valid, keys, cost, j_q, far, h, goal, seen) per input; ``keys`` are the packed end
@@ -372,6 +420,8 @@ def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
         k = encode(kp, kv, ka, ip)
         if k < 0:
             continue
+        if ip[0].effort:
+            hm = max(hm, effort_bound(kp, kv, p1, fp, ip, geo, effort))
         valid[m] = True
         keys[m] = k
         jq[m], far[m], seen[m], h[m] = q, f, e, hm
@@ -381,10 +431,10 @@ def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
 
 
 @njit(cache=True, nogil=True)
-def expand_key(key, U, fp, ip, geo, dist, rate, field, tube):
+def expand_key(key, U, fp, ip, geo, dist, rate, field, tube, effort):
     """``expand`` from a packed lattice key."""
     p, v, a = key_state(key, fp, ip, geo)
-    return expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube)
+    return expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube, effort)
 
 
 @njit(cache=True, nogil=True)
