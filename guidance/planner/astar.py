@@ -99,6 +99,7 @@ def astar(
             graph.ip,
             graph.geo,
             graph.dist,
+            graph.cover,
             graph.rate,
             graph.field,
             graph.tube,

@@ -31,7 +31,15 @@ here is the time integral int F dt (a reward per second in cover, which is what 
 cover" means; the arc-length form would reward crawling fast past a wall as much as
 hovering at it). The integral is sampled as (6.12) with I points at dt = tau / (I - 1), with
 trapezoid weights (ends halved) so the weights sum to tau exactly and (b) = (a) holds sample
-for sample. F is applied to the distance field value d (metres to the nearest occupied voxel).
+for sample. F is applied to a distance field value d.
+
+Cover from a wall's sides (issue 14; a departure from (6.11)). The thesis's d is the 3D distance
+to the nearest obstacle, so flying over a wall's top earns as much cover as flying beside it:
+a reward strong enough to hug a wall 1.3 m away then planned the L-wall cage's hidden goal over
+the wall. With ``sides_only`` (the default) F of (6.11) reads d_s, the distance to obstacles in
+the vehicle's own altitude slice (guidance/planner/cover_field.py): a point above an obstacle's
+top gets no cover from it. Collisions still use the 3D field. d_s >= d everywhere, so
+F(d_s) <= F(d): every lower bound of (b) built on d (the heuristic) still bounds it.
 
 Exposure (issue 14). Hiding from observers adds w_seen int_0^T lambda(p(t)) dt, the expected
 number of detections (P(detect) = 1 - exp(-that integral)), sampled at the same I points with
@@ -65,6 +73,9 @@ class CoverCost:
     d_thr   m, distance beyond which F = 0
     k       exponent of (6.11), > 0
     w_seen  weight on exposure, per expected detection (int lambda dt), >= 0
+    sides_only  True: F of (6.11) reads the distance to obstacles in the vehicle's own altitude
+            slice (cover_field.py: a wall covers its sides, not its top); False: the thesis's
+            3D distance field d
     """
 
     rho_t: float = 10.0
@@ -73,12 +84,15 @@ class CoverCost:
     d_thr: float = 2.0
     k: float = 1.0
     w_seen: float = 0.0
+    sides_only: bool = True
 
     def __post_init__(self) -> None:
         # weights of (6.3) >= 0; the potential (6.11) needs F_max, d_thr, k > 0
         check_fields(
             self, non_negative=("rho_t", "rho_c", "w_seen"), positive=("f_max", "d_thr", "k")
         )
+        if not isinstance(self.sides_only, bool):
+            raise InvalidInputError(f"sides_only: expected True or False, got {self.sides_only!r}")
         if self.rho_time < -1e-12:
             raise InvalidInputError(
                 f"rho_t: must be >= rho_c * f_max = {self.rho_c * self.f_max:g} "
@@ -110,7 +124,8 @@ class CoverCost:
     def baseline(self) -> CoverCost:
         """The same weights without cover (rho_c = 0, w_seen = 0): the shortest-time
         baseline."""
-        return CoverCost(rho_t=self.rho_t, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr, k=self.k)
+        return CoverCost(rho_t=self.rho_t, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr, k=self.k,
+                         sides_only=self.sides_only)
 
 
 class CoverMode(Enum):

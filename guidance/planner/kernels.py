@@ -11,7 +11,9 @@ or into one (``predecessors``). Lattice nodes are packed into one int64 (``encod
     valid      every sample inside the flight box, clearance d(p_i) - d_min > 0, |v_i| <= v_max,
                and (JRK) |a| <= a_max per axis at the end (a is linear in t);
     j_q        |u|^2 tau                                              (6.8)
-    far        sum_i w_i (F_max - F(d(p_i))), trapezoid weights      (6.12), cost.py (b)
+    far        sum_i w_i (F_max - F(d(p_i))), trapezoid weights      (6.12), cost.py (b);
+               d read from ``cover`` (the side distance, cover_field.py) when ip.sides, else
+               from ``dist`` (the 3D field the clearance uses)
     seen       sum_i w_i max(lambda(p_i), 0), lambda the detection-rate field (``rate``,
                guidance.visibility; same grid and interpolation as d), only when w_seen > 0
     cost       j_q + rho_time tau + rho_c far + w_seen seen           cost.py (c)
@@ -102,6 +104,7 @@ LATTICE_BITS = np.dtype([  # ``ip``
     ("ba", "i8"),
     ("field", "i8"),  # 1: the heuristic reads the cost-to-goal field
     ("tube", "i8"),  # 1: every sample must lie in the tube (refine.py)
+    ("sides", "i8"),  # 1: the potential reads ``cover`` (cover_field.py), else ``dist``
 ])
 GEOMETRY = np.dtype([  # ``geo``, each (3,) NED m
     ("origin", "f8", (3,)),  # the map grid's origin
@@ -176,7 +179,7 @@ def key_state(key, fp, ip, geo):
 
 
 @njit(cache=True, nogil=True)
-def edge(p0, v0, a0, u, fp, ip, geo, dist, rate, tube, out_p, out_v, out_a):
+def edge(p0, v0, a0, u, fp, ip, geo, dist, cover, rate, tube, out_p, out_v, out_a):
     """One primitive from (p0, v0, a0) holding u for tau. Returns (valid, j_q, far, seen) and
     writes
     the end state. Collision samples are uniform in time, at most resolution / 2 apart along
@@ -236,9 +239,9 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, rate, tube, out_p, out_v, out_a):
     since = 0.0
     simple = not jerk and not ip[0].tube  # only the clearance and the box to check
     for i in range(n):
-        cover = i % m == 0
+        sample = i % m == 0
         since += step
-        if simple and not cover and since < safe:
+        if simple and not sample and since < safe:
             continue  # within the clearance (and box margin) of the last interpolated sample
         t = i * dt
         t2 = t * t / 2
@@ -260,7 +263,7 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, rate, tube, out_p, out_v, out_a):
             iz = min(max(int(np.floor((x2 - o2) / res)), 0), tube.shape[2] - 1)
             if not tube[ix, iy, iz]:
                 return False, 0.0, 0.0, 0.0
-        if not cover and since < safe:
+        if not sample and since < safe:
             continue
         d = trilinear_in(dist, o0, o1, o2, res, x0, x1, x2)
         if d - dmin <= 0.0:
@@ -269,8 +272,10 @@ def edge(p0, v0, a0, u, fp, ip, geo, dist, rate, tube, out_p, out_v, out_a):
         if simple:
             safe = min(safe, x0 - bl0, bh0 - x0, x1 - bl1, bh1 - x1, x2 - bl2, bh2 - x2)
         since = 0.0
-        if cover:
+        if sample:
             w = dt_c / 2 if (i == 0 or i == n - 1) else dt_c
+            if ip[0].sides:
+                d = trilinear_in(cover, o0, o1, o2, res, x0, x1, x2)
             if d >= dthr:
                 far += w * fmax
             elif kpow == 1.0:
@@ -336,7 +341,7 @@ def in_goal(p, v, a, fp, geo):
 
 
 @njit(cache=True, nogil=True)
-def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
+def expand(p, v, a, U, fp, ip, geo, dist, cover, rate, field, tube):
     """All edges out of state (p, v, a) under inputs U (M, 3).
 
     Returns (valid, keys, cost, j_q, far, h, goal, seen) per input; ``keys`` are the packed end
@@ -359,7 +364,7 @@ def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
     ka = np.empty(3, np.int64)
     anchor = geo[0].anchor
     for m in range(M):
-        ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, rate, tube, p1, v1, a1)
+        ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, cover, rate, tube, p1, v1, a1)
         if not ok:
             continue
         hm = heuristic_at(p1, fp, ip, geo, field)
@@ -381,14 +386,14 @@ def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
 
 
 @njit(cache=True, nogil=True)
-def expand_key(key, U, fp, ip, geo, dist, rate, field, tube):
+def expand_key(key, U, fp, ip, geo, dist, cover, rate, field, tube):
     """``expand`` from a packed lattice key."""
     p, v, a = key_state(key, fp, ip, geo)
-    return expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube)
+    return expand(p, v, a, U, fp, ip, geo, dist, cover, rate, field, tube)
 
 
 @njit(cache=True, nogil=True)
-def predecessors(key, KU, U, fp, ip, geo, dist, rate, field, tube):
+def predecessors(key, KU, U, fp, ip, geo, dist, cover, rate, field, tube):
     """Lattice predecessors of ``key``: under input m, pred m reaches key (inverse step).
 
     Returns (valid (M,), pred keys (M,), cost (M,)) of the edges pred -> key."""
@@ -419,7 +424,7 @@ def predecessors(key, KU, U, fp, ip, geo, dist, rate, field, tube):
         if k0 < 0:
             continue
         p, v, a = key_state(k0, fp, ip, geo)
-        ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, rate, tube, p1, v1, a1)
+        ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, cover, rate, tube, p1, v1, a1)
         if not ok:
             continue
         valid[m] = True

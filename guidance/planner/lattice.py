@@ -19,6 +19,7 @@ from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import kernels as K
 from guidance.planner.cost import CoverCost
+from guidance.planner.cover_field import side_distance
 from guidance.planner.heuristic import GoalRegion, Heuristic, HeuristicKind
 from guidance.planner.primitives import ControlSpace, PrimitiveSet, start_step
 from guidance.visibility import DetectionModel, Observer, rate_field
@@ -98,6 +99,9 @@ class LatticeGraph:
         self.omap = omap
         self.d_min = omap.vehicle_radius + omap.grid.half_diagonal
         self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
+        # the potential's distance: from obstacles' sides (cover_field.py), or D itself
+        self._sides = self.cost.sides_only and self.cost.rho_c > 0.0
+        self.cover = side_distance(omap) if self._sides else self.dist
         self._sight = self.cost.w_seen > 0.0 and len(self.observers) > 0
         self.rate = (
             rate_field(omap, self.observers, self.detection) if self._sight else np.zeros((1, 1, 1))
@@ -125,7 +129,8 @@ class LatticeGraph:
             "ratio": hz.ratio, "h_rate": hz.rate, "h_res": hz.resolution})
         self.ip = record(K.LATTICE_BITS, {
             "jerk": int(self.jerk), "bp": bp, "bv": bv, "ba": ba,
-            "field": int(hz.kind is HeuristicKind.OBSTACLE_AWARE), "tube": int(self._tubed)})
+            "field": int(hz.kind is HeuristicKind.OBSTACLE_AWARE), "tube": int(self._tubed),
+            "sides": int(self._sides)})
 
     def set_tube(self, tube: np.ndarray | None) -> None:
         """Restrict every sample to voxels set in ``tube`` (grid-shaped bool), or lift it (None)."""
@@ -175,12 +180,14 @@ class LatticeGraph:
                 self.ip,
                 self.geo,
                 self.dist,
+                self.cover,
                 self.rate,
                 self.field,
                 self.tube,
             )
         return K.expand_key(
-            key, self.U, self.fp, self.ip, self.geo, self.dist, self.rate, self.field, self.tube
+            key, self.U, self.fp, self.ip, self.geo, self.dist, self.cover, self.rate, self.field,
+            self.tube,
         )
 
     def successors(self, key: int):
@@ -200,7 +207,8 @@ class LatticeGraph:
         if key == START:
             return []  # nothing leads back into an off-lattice start
         valid, pk, cost = K.predecessors(
-            key, self.KU, self.U, self.fp, self.ip, self.geo, self.dist, self.rate, self.field,
+            key, self.KU, self.U, self.fp, self.ip, self.geo, self.dist, self.cover, self.rate,
+            self.field,
             self.tube,
         )  # fmt: skip
         idx = np.flatnonzero(valid)

@@ -233,6 +233,7 @@ class LPAStar:
                 gr.ip,
                 gr.geo,
                 gr.dist,
+                gr.cover,
                 gr.rate,
                 gr.field,
                 gr.tube,
@@ -266,7 +267,7 @@ class LPAStar:
             return None
         ub, steps = LK.lpa_chain_cost(
             gr.start_key, self.bp, self.start_cost, gr.U, gr.fp, gr.ip, gr.geo, gr.dist,
-            gr.rate, gr.tube, self.C, 100_000,
+            gr.cover, gr.rate, gr.tube, self.C, 100_000,
         )  # fmt: skip
         if not ub <= bound * lb:
             return None

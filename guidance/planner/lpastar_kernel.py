@@ -129,8 +129,8 @@ def _unstep(kp, kv, ka, ku, ip, kp0, kv0, ka0):
 
 @njit(cache=True, nogil=True)
 def _recompute(
-    s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist, rate, field,
-    tube, C,
+    s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U, fp, ip, geo, dist, cover, rate,
+    field, tube, C,
 ):  # fmt: skip
     if s == start_key:
         return
@@ -169,7 +169,8 @@ def _recompute(
                     c = CC[r, m] if CK[r, m] >= 0 else np.inf
                 else:
                     p, v, a = key_state(k0, fp, ip, geo)
-                    ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, rate, tube, p1, v1, a1)
+                    ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, cover, rate, tube,
+                                       p1, v1, a1)
                     c = edge_cost(q, f, e, fp) if ok else np.inf
                 if gp + c < best:
                     best = gp + c
@@ -236,13 +237,14 @@ def cache_init(rows, M):
 
 
 @njit(cache=True, nogil=True)
-def _expand_cached(u, C, U, fp, ip, geo, dist, rate, field, tube):
+def _expand_cached(u, C, U, fp, ip, geo, dist, cover, rate, field, tube):
     """(valid, keys, cost, goal flags) of the edges out of lattice node u, from the cache."""
     crow, CK, CC, CG, cn = C.rows, C.keys, C.cost, C.goal, C.used
     if u in crow:
         r = crow[u]
         return CK[r] >= 0, CK[r], CC[r], CG[r]
-    valid, keys, cost, _, _, _, isg, _ = expand_key(u, U, fp, ip, geo, dist, rate, field, tube)
+    valid, keys, cost, _, _, _, isg, _ = expand_key(u, U, fp, ip, geo, dist, cover, rate, field,
+                                                    tube)
     r = cn[0]
     if r < CK.shape[0]:
         cn[0] += 1
@@ -269,7 +271,8 @@ def lpa_live_top(queued, H, state):
 
 
 @njit(cache=True, nogil=True)
-def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, rate, tube, C, max_steps):
+def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, cover, rate, tube, C,
+                   max_steps):
     """Cost, on the current map, of the path the back pointers give from GOAL to the start
     (inf when the chain is broken, loops, or an edge on it is no longer flyable), and its
     number of edges."""
@@ -293,7 +296,7 @@ def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, rate, tube, 
             c = CC[r, m] if CK[r, m] == node else np.inf
         else:
             p, v, a = key_state(pred, fp, ip, geo)
-            ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, rate, tube, p1, v1, a1)
+            ok, q, f, e = edge(p, v, a, U[m], fp, ip, geo, dist, cover, rate, tube, p1, v1, a1)
             c = edge_cost(q, f, e, fp) if ok else np.inf
         if not np.isfinite(c):
             return np.inf, steps
@@ -306,7 +309,7 @@ def lpa_chain_cost(start_key, bp, start_cost, U, fp, ip, geo, dist, rate, tube, 
 @njit(cache=True, nogil=True)
 def lpa_run(
     start_key, g, rhs, bp, queued, goal, dirty, H, state, n_max, eps, start_keys, start_cost,
-    start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, rate, field, tube, C, D,
+    start_p, start_v, start_a, start_u, KU, U, fp, ip, geo, dist, cover, rate, field, tube, C, D,
 ):  # fmt: skip
     """Up to ``n_max`` expansions; state = [heap size, expansions, dirty nodes settled].
     DONE when the goal is consistent and no live key is below its key (cost g[GOAL], inf
@@ -346,7 +349,7 @@ def lpa_run(
             clean(u, dirty, D)
             state[2] += 1
             _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
-                       fp, ip, geo, dist, rate, field, tube, C)  # fmt: skip
+                       fp, ip, geo, dist, cover, rate, field, tube, C)  # fmt: skip
             if g.get(u, np.inf) == rhs.get(u, np.inf):
                 continue
             k = _key(u, g, rhs, eps, start_p, fp, ip, geo, field)
@@ -363,15 +366,16 @@ def lpa_run(
             else:
                 g[GOAL] = np.inf
                 _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
-                           fp, ip, geo, dist, rate, field, tube, C)  # fmt: skip
+                           fp, ip, geo, dist, cover, rate, field, tube, C)  # fmt: skip
             _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
             continue
         if u == START:
             valid, keys, cost, _, _, _, isg, _ = expand(
-                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, cover, rate, field, tube
             )
         else:
-            valid, keys, cost, isg = _expand_cached(u, C, U, fp, ip, geo, dist, rate, field, tube)
+            valid, keys, cost, isg = _expand_cached(u, C, U, fp, ip, geo, dist, cover, rate, field,
+                                                    tube)
         if gu > ru:
             g[u] = ru
             for m in range(valid.shape[0]):
@@ -414,12 +418,12 @@ def lpa_run(
                 if s in bp and bp[s][0] == u:
                     clean(s, dirty, D)
                     _recompute(s, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
-                               fp, ip, geo, dist, rate, field, tube, C)  # fmt: skip
+                               fp, ip, geo, dist, cover, rate, field, tube, C)  # fmt: skip
                     _update(s, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
             _recompute(u, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
-                       fp, ip, geo, dist, rate, field, tube, C)  # fmt: skip
+                       fp, ip, geo, dist, cover, rate, field, tube, C)  # fmt: skip
             _update(u, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)
             if u in goal and GOAL in bp and bp[GOAL][0] == u:
                 _recompute(GOAL, start_key, g, rhs, bp, goal, start_keys, start_cost, KU, U,
-                           fp, ip, geo, dist, rate, field, tube, C)  # fmt: skip
+                           fp, ip, geo, dist, cover, rate, field, tube, C)  # fmt: skip
                 _update(GOAL, g, rhs, queued, H, state, eps, start_p, fp, ip, geo, field)

@@ -111,25 +111,33 @@ def update_map(lpa, omap: ObstacleMap) -> int:
         raise InvalidInputError(
             f"omap: expected a map on the same grid {graph.dist.shape}, got {new.shape}"
         )
-    old = graph.dist
+    old, old_c, sides = graph.dist, graph.cover, graph.cover is not graph.dist
     # Capped at max(d_thr, d_min) + sqrt3 res: a trilinear sample mixes voxels up to
     # sqrt3 res apart, so voxels equal once capped there give samples that are equal or
     # all >= the cap (F = 0, clear) on both maps (the field is 1-Lipschitz); the goal
     # field's rates see d up to d_thr + sqrt3 res too (heuristic.py).
     cap_h = change_cap(graph)
     lo, hi = capped_change_box(old, new, cap_h)
-    box = None if np.any(hi <= lo) else tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
     graph.set_map(omap)
+    cover = (old_c, graph.cover) if sides else None
+    if sides:  # the potential reads the side distance (cover_field.py): its changes too
+        lo_s, hi_s = capped_change_box(old_c, graph.cover, cap_h)
+        if np.all(hi_s > lo_s):
+            lo, hi = (lo_s, hi_s) if np.any(hi <= lo) else (np.minimum(lo, lo_s),
+                                                             np.maximum(hi, hi_s))
+    box = None if np.any(hi <= lo) else tuple(slice(a, b) for a, b in zip(lo, hi, strict=True))
     lpa._start_edges()
     res = omap.resolution
     hd = omap.grid.half_diagonal
     off = (np.ones((1, 1, 1)), np.zeros(3, np.int64), 1.0, -1.0, np.ones(3, np.int64))
-    dmax, dlo, dscale, dcap = fall_bound(lpa, old, new, box, cap_h)
+    dmax, dlo, dscale, dcap = fall_bound(lpa, old, new, box, cap_h, cover)
     if dscale > 0:  # only added: dmax > 0 around every changed voxel (see fall_bound)
         a = (np.where(dmax > 0, 0.0, 1.0), dlo, res, 0.5, np.array(new.shape, np.int64))
     elif box is not None:
         changed = np.zeros(new.shape, bool)
         changed[box] = np.minimum(old[box], cap_h) != np.minimum(new[box], cap_h)
+        if cover is not None:
+            changed[box] |= np.minimum(old_c[box], cap_h) != np.minimum(cover[1][box], cap_h)
         a = _near_block(changed, res, graph.prims.reach + 2 * hd, stencil=True) or off
     else:
         a = off
@@ -214,7 +222,8 @@ def repair_field(lpa, old: np.ndarray, new: np.ndarray, box: tuple, cap_h: float
     return dataclasses.replace(heur, field=W)
 
 
-def fall_bound(lpa, old: np.ndarray, new: np.ndarray, box: tuple | None, cap_h: float):
+def fall_bound(lpa, old: np.ndarray, new: np.ndarray, box: tuple | None, cap_h: float,
+               cover: tuple[np.ndarray, np.ndarray] | None = None):
     """How much any edge's cost can have fallen, per voxel of the edge's end node, when
     obstacles were only added: (dmax, block start, scale, cap) for ``lpa_scan`` /
     ``lpa_touch``; scale 0 (use the predecessor bound) when space was freed or F is not
@@ -229,7 +238,9 @@ def fall_bound(lpa, old: np.ndarray, new: np.ndarray, box: tuple | None, cap_h: 
     > 0 wherever an edge may have been blocked); its max is taken over a cube covering
     every stencil of every sample of every edge into or out of the voxel's nodes (reach +
     half diagonal + sqrt3 res), so dmax > 0 marks every node whose edges may have
-    changed. ``box``: the slices holding every changed voxel (None: none)."""
+    changed. ``box``: the slices holding every changed voxel (None: none). ``cover``: (old,
+    new) side distance when the potential reads it (cover_field.py): Delta d is then the
+    larger of the two fields' falls (F reads the side distance, the clearance D)."""
     gr = lpa.graph
     c = gr.cost
     none = (np.zeros((1, 1, 1)), np.zeros(3, np.int64), 0.0, 0.0)
@@ -241,6 +252,9 @@ def fall_bound(lpa, old: np.ndarray, new: np.ndarray, box: tuple | None, cap_h: 
     res = gr.omap.resolution
     w = int(np.ceil((gr.prims.reach + gr.omap.grid.half_diagonal) / res + np.sqrt(3))) + 1
     fall = np.where(n < cap_h, np.maximum(o - n, 0.0), 0.0)
+    if cover is not None:
+        cs_o, cs_n = cover[0][box], cover[1][box]
+        fall = np.maximum(fall, np.where(cs_n < cap_h, np.maximum(cs_o - cs_n, 0.0), 0.0))
     start = np.array([sl.start for sl in box])
     lo = np.maximum(start - w, 0)
     hi = np.minimum(np.array([sl.stop for sl in box]) + w, new.shape)

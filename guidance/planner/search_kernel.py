@@ -111,6 +111,7 @@ def astar_run(
     ip,
     geo,
     dist,
+    cover,
     rate,
     field,
     tube,
@@ -139,11 +140,11 @@ def astar_run(
         state[1] += 1
         if key == START:
             valid, keys, cost, _, _, h, goal, _ = expand(
-                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, cover, rate, field, tube
             )
         else:
             valid, keys, cost, _, _, h, goal, _ = expand_key(
-                key, U, fp, ip, geo, dist, rate, field, tube
+                key, U, fp, ip, geo, dist, cover, rate, field, tube
             )
         for m in range(valid.shape[0]):
             if not valid[m]:

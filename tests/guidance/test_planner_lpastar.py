@@ -19,6 +19,7 @@ from guidance.planner import (
 from guidance.planner import grid_dijkstra as G
 from guidance.planner import kernels as K
 from guidance.planner.astar import astar
+from guidance.planner.cover_field import side_distance
 from guidance.planner.heuristic import build_heuristic
 from guidance.planner.lpastar_update import change_cap, fall_bound
 from guidance.planner.plan import finish
@@ -111,7 +112,8 @@ def test_edge_cost_falls_no_more_than_the_touch_bound():
     m1 = make_map([BOX, box_at(traj, 0.5, offset=(0.0, 0.45), half=0.1)])
     old, new = graph.dist.copy(), np.asarray(m1.distance, float)
     whole = tuple(slice(0, n) for n in old.shape)
-    dmax, dlo, dscale, dcap = fall_bound(lpa, old, new, whole, change_cap(graph))
+    sides = (graph.cover.copy(), side_distance(m1))  # the potential's field (cost.sides_only)
+    dmax, dlo, dscale, dcap = fall_bound(lpa, old, new, whole, change_cap(graph), sides)
     assert dscale > 0 and dmax.max() > 0
     nodes = [k for k, g in lpa.g.items() if k >= 0 and np.isfinite(g)]
     g1 = make_graph(m1, START, GOAL, cfg)

@@ -1,0 +1,72 @@
+"""The distance the cover potential (6.11) reads: from a wall's sides, not from its top.
+
+Symbols
+    occ(i, j, k)   the map's voxel occupancy (ObstacleMap.occupied), k the NED z index
+    D(p)           the map's 3D distance field: metres to the nearest occupied voxel (collisions)
+    D_s(i, j, k)   side distance: metres from voxel (i, j, k) to the nearest occupied voxel of
+                   the SAME z slice k (a 2D EDT per slice), capped at ``cap`` (= the grid's
+                   horizontal diagonal + one voxel) where the slice holds none
+    F(D_s)         the cover potential (6.11) on it (cost.CoverCost, ``sides_only``)
+
+Why. (6.11) on D rewards being near any obstacle, and the top of a wall is "near" too: a
+reward strong enough to take cover past a wall 1.3 m away also planned the L-wall cage's
+hidden goal over the 1.5 m leg instead of round it (docs/decisions.md, "Cover weights for
+scenes nobody tuned for"). A wall hides a vehicle beside it, not above it: D_s gives a point
+above an obstacle's top (or below an overhang, or over the ground) no cover from it.
+
+Properties the planner relies on:
+    D_s >= D voxel by voxel (the nearest obstacle in the slice is one of all obstacles), and
+    trilinear interpolation has non-negative weights, so D_s(p) >= D(p) at every point: F(D_s)
+    <= F(D) and the far term F_max - F(D_s) >= F_max - F(D). Every lower bound of the searched
+    cost built from D (heuristic.py's r(c) = rate(D(c) - sqrt3 res)) stays a lower bound:
+    the heuristic is admissible unchanged (weaker by the cover above obstacles it still
+    counts). Collisions keep using D.
+    D_s changes only in the slices of changed voxels, and only where it is below ``cap``
+    (the LPA* map update diffs it as it diffs D: lpastar_update.update_map).
+
+The altitude band is one voxel: between slice centres the trilinear interpolant blends a
+slice beside a wall's top with the free slice above it over one voxel (0.1 m).
+Computed off the tick, once per map (ObstacleMap.memo: kept until the map changes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+from guidance.obstacle_map import ObstacleMap
+
+
+def side_cap(omap: ObstacleMap) -> float:
+    """The side distance reported where a slice holds no obstacle (m): more than any distance
+    within a slice."""
+    span = omap.bounds_max[:2] - omap.bounds_min[:2]
+    return float(np.linalg.norm(span)) + omap.resolution
+
+
+def side_distance(omap: ObstacleMap) -> np.ndarray:
+    """D_s of the module docstring, float64, grid-shaped; computed once per map."""
+    return omap.memo(("cover_field.side_distance",), lambda: _side_distance(omap))
+
+
+def _side_distance(omap: ObstacleMap) -> np.ndarray:
+    occ = omap.occupied
+    cap = side_cap(omap)
+    out = np.full(occ.shape, cap)
+    for k in np.flatnonzero(occ.any(axis=(0, 1))):  # slices with an obstacle
+        out[:, :, k] = ndimage.distance_transform_edt(~occ[:, :, k], sampling=omap.resolution)
+    return out
+
+
+def side_distance_at(omap: ObstacleMap, p) -> np.ndarray:
+    """D_s at points (K, 3) by trilinear interpolation, as the planner's kernel samples it
+    (and as ObstacleMap.distance_at samples D); -inf outside the grid."""
+    p = np.atleast_2d(np.asarray(p, dtype=np.float64))
+    u = (p - omap.grid.origin) / omap.resolution - 0.5
+    out = np.full(len(p), -np.inf)
+    inside = np.all((p >= omap.bounds_min) & (p <= omap.bounds_max), axis=1)
+    if inside.any():
+        out[inside] = ndimage.map_coordinates(
+            side_distance(omap), u[inside].T, order=1, mode="nearest"
+        )
+    return out
