@@ -26,8 +26,9 @@ RESULTS = Path(__file__).resolve().parent / "results"
 KINDS = ("lwall", "room", "clutter")
 TRAIN_SEED0, HELD_SEED0 = 0, 1000
 W_SEENS = (3.0, 10.0, 30.0)
-# The defaults before this study (fitted to the shipped scenes; docs/decisions.md)
-PREVIOUS = dict(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0)
+# The defaults before the studies (fitted to the shipped scenes, on the 3D distance)
+PREVIOUS = dict(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0, sides_only=False)
+RHO_T_SCALE = 1.5
 
 
 def problems(seeds, say):
@@ -71,16 +72,30 @@ def shipped(cands, say) -> dict:
     return out
 
 
+def gate(cost) -> dict:
+    """The shipped cage's behaviours (cover_runs.cage_checks), and one check more: rho_t within
+    RHO_T_SCALE of the previous, so that the exposure weight (cost.W_SEEN, 30 per expected
+    detection against rho_t per second, the SIGHT and BOTH modes) keeps its trade."""
+    from guidance.scenarios.cover_runs import cage_checks
+
+    out = cage_checks(cost)
+    out["scale_kept"] = bool(cost.rho_t <= RHO_T_SCALE * PREVIOUS["rho_t"])
+    out["score"] += int(out["scale_kept"])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    from guidance.planner import CoverCost
-    from guidance.scenarios.cover_runs import cage_checks, run_study
-    from guidance.scenarios.cover_study import Candidate
+    from guidance.planner import CoverCost, PlannerConfig
+    from guidance.scenarios.cover_runs import run_study
+    from guidance.scenarios.cover_study import FEASIBLE_SHARE, LEVEL_SETS, Candidate
     from service.commands.tune import draw_pareto, table
 
     ap = argparse.ArgumentParser(prog="bench_cover_study")
     ap.add_argument("--quick", action="store_true", help="L9, one seed per kind each side")
     ap.add_argument("--budget", type=int, default=None, help="weight sets (27: L27)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds per kind, each side")
+    ap.add_argument("--levels", choices=sorted(LEVEL_SETS), default="base",
+                    help="the array's levels (cover_study.LEVELS / LEVELS_STRONG)")
     args = ap.parse_args(argv)
     budget = args.budget or (9 if args.quick else 27)
     n = args.seeds or (1 if args.quick else 4)
@@ -99,8 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     refs = [Candidate("previous", CoverCost(**PREVIOUS))]
     if CoverCost() != refs[0].cost:
         refs.append(Candidate("default", CoverCost()))
-    result = run_study(train, held, budget=budget, now=time.perf_counter, progress=say,
-                       references=refs, gate=cage_checks)
+    # the shortest path of every comparison: rho_c = 0 at the previous rho_t, whatever the
+    # defaults (the previous runs' baseline; a larger rho_t makes it more aggressive)
+    base_cfg = PlannerConfig(cost=CoverCost(**PREVIOUS))
+    result = run_study(train, held, budget=budget, config=base_cfg, now=time.perf_counter,
+                       progress=say,
+                       references=refs, gate=gate, levels=LEVEL_SETS[args.levels])
     say("sight cost on the held-out scenes")
     sight = sight_study(held, say, time.perf_counter)
     chosen = result.candidates[result.chosen]
@@ -130,17 +149,23 @@ def main(argv: list[str] | None = None) -> int:
           f"rho_t {c.rho_t:g}; held-out: cover x {h.median_cover_ratio:.2f} (target >= 2), "
           f"route share >= {h.lwall_min_fraction:.2f} (>= 0.3), route time x <= "
           f"{h.lwall_max_time_ratio:.2f} (<= 1.3): {'met' if h.meets() else 'NOT met'}")
+    for k, s in result.held_out.items():
+        print(f"held-out {k}: cover x {s.median_cover_ratio:.2f} over all, "
+              f"{s.median_cover_ratio_feasible:.2f} over the {s.n_feasible} scenes where the "
+              f"shortest path's share within 1 m is <= {FEASIBLE_SHARE:.2f}")
 
     RESULTS.mkdir(exist_ok=True)
     out = {"budget": budget, "train_seeds": list(train_seeds), "held_seeds": list(held_seeds),
            "kinds": list(KINDS), **result.to_dict(),
            "sight": [{"w_seen": w, **s.to_dict()} for w, s in sight], "shipped": ship,
            "elapsed_s": time.perf_counter() - t0}
-    (RESULTS / "cover_study.json").write_text(json.dumps(out, indent=1, default=_json))
-    draw_pareto(result.candidates, result.train, result.chosen, RESULTS / "cover_study.png",
+    tag = "" if args.levels == "base" else f"_{args.levels}"
+    out["levels"] = args.levels
+    (RESULTS / f"cover_study{tag}.json").write_text(json.dumps(out, indent=1, default=_json))
+    draw_pareto(result.candidates, result.train, result.chosen, RESULTS / f"cover_study{tag}.png",
                 "cover-weight study: training (array), held-out (diamonds)",
                 held=result.held_out, sight=sight)
-    say(f"wrote {RESULTS / 'cover_study.json'} and cover_study.png")
+    say(f"wrote {RESULTS / f'cover_study{tag}.json'} and cover_study{tag}.png")
     return 0
 
 

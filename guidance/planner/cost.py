@@ -67,7 +67,7 @@ from guidance.validate import check_fields
 class CoverCost:
     """Weights of (6.3) and the potential (6.11). rho_c = 0 is the shortest-time baseline.
 
-    rho_t   weight on time, per s (MPL's default w = 10)
+    rho_t   weight on time, per s (MPL's default w = 10; here rho_T' = rho_t - rho_c f_max = 1)
     rho_c   weight on cover (per s of F)
     f_max   F_max, peak of the potential (dimensionless)
     d_thr   m, distance beyond which F = 0
@@ -78,10 +78,12 @@ class CoverCost:
             3D distance field d
     """
 
-    rho_t: float = 10.0
+    # defaults: the cover study's choice on training scenes (docs/decisions.md, "Cover from a
+    # wall's sides, and defaults from held-out scenes"); MPL's and the thesis's were 10, 9, 1, 2
+    rho_t: float = 12.25
     rho_c: float = 9.0
-    f_max: float = 1.0
-    d_thr: float = 2.0
+    f_max: float = 1.25
+    d_thr: float = 1.4
     k: float = 1.0
     w_seen: float = 0.0
     sides_only: bool = True

@@ -186,7 +186,8 @@ class StudyResult:
 
 def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget: int = 27,
               config: PlannerConfig | None = None, now=None, progress=None,
-              references: Sequence[Candidate] = (), gate=None) -> StudyResult:
+              references: Sequence[Candidate] = (), gate=None,
+              levels: dict | None = None) -> StudyResult:
     """The whole study: the references (default: the config's cost as "current") and the
     array on ``train``, the Taguchi confirmation run, the choice on ``train`` (``gate(cost)``
     -> {"score": checks passed, ...}, e.g. ``cage_checks``, breaks ties among the candidates
@@ -194,14 +195,14 @@ def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget
     say = progress or (lambda _s: None)
     config = config or PlannerConfig()
     refs = list(references) or [Candidate("current", config.cost)]
-    cands = refs + design(budget)
+    cands = refs + design(budget, levels)
     results = []
     for n, prob in enumerate(train):
         say(f"  train {n + 1}/{len(train)}: {prob.name}, {len(cands)} weight sets")
         results.append((prob, evaluate(prob, [c.cost for c in cands], config, now, say)))
     sums = [summarize(results, i) for i in range(len(cands))]
     n_ref = len(refs)
-    best = taguchi_best(cands[n_ref:], sums[n_ref:])
+    best = taguchi_best(cands[n_ref:], sums[n_ref:], levels)
     if all(best.levels != c.levels for c in cands):
         say(f"  confirmation run (Taguchi levels {best.levels}) on {len(train)} scenes")
         for prob, ev in results:

@@ -42,6 +42,7 @@ TARGET_COVER_RATIO = 2.0
 TARGET_LWALL_FRACTION = 0.3
 TARGET_LWALL_TIME_RATIO = 1.3
 ROUTE_KINDS = ("lwall", "user")
+FEASIBLE_SHARE = TARGET_LWALL_TIME_RATIO / TARGET_COVER_RATIO  # 0.65: see Summary
 EXPANSION_LIMIT = 50_000  # per plan: the stack plans off the tick, but not for seconds
 FACTORS = ("rho_c", "f_max", "d_thr", "rho_time")
 LEVELS = {
@@ -50,11 +51,21 @@ LEVELS = {
     "d_thr": (1.4, 2.0, 2.6),  # m
     "rho_time": (0.5, 1.0, 2.0),
 }
+# With the side distance (cover_field.py) a strong reward no longer takes the cage's hidden goal
+# over the wall, so the study also spans stronger rewards (``--levels strong``)
+LEVELS_STRONG = {
+    "rho_c": (18.0, 36.0, 72.0),
+    "f_max": (1.0, 1.25, 1.5),
+    "d_thr": (1.2, 1.4, 1.7),  # m
+    "rho_time": (0.5, 1.0, 2.0),
+}
+LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG}
 
-# The study's choice (python -m benchmarks.run cover-study, L27-23; docs/decisions.md "Cover
-# weights for scenes nobody tuned for"). Not CoverCost's default: with it the shipped cage's
-# "hidden" goal is planned over the wall, not round it (thesis fig. 7.2; see the entry).
-RECOMMENDED_WALL = CoverCost(rho_t=23.5, rho_c=18.0, f_max=1.25, d_thr=2.0, k=1.0)
+# The study's choice with the side distance (python -m benchmarks.run cover-study, L27-04;
+# docs/decisions.md "Cover from a wall's sides, and defaults from held-out scenes"): CoverCost's
+# default. The 3D-distance study chose (23.5, 18, 1.25, 2), which took the shipped cage's hidden
+# goal over the wall; the strong array's best (47, 36, 1.25, 1.2) quadruples rho_t.
+RECOMMENDED_WALL = CoverCost(rho_t=12.25, rho_c=9.0, f_max=1.25, d_thr=1.4, k=1.0)
 
 
 @dataclass(frozen=True)
@@ -69,6 +80,7 @@ class Candidate:
         c = self.cost
         return {"name": self.name, "rho_c": c.rho_c, "f_max": c.f_max, "d_thr": c.d_thr,
                 "rho_t": c.rho_t, "rho_time": c.rho_time, "k": c.k, "w_seen": c.w_seen,
+                "sides_only": c.sides_only,
                 "levels": None if self.levels is None else list(self.levels)}
 
 
@@ -83,22 +95,25 @@ def l27() -> np.ndarray:
                      for c in range(3)])
 
 
-def cost_of(levels: Sequence[int], base: CoverCost | None = None) -> CoverCost:
-    """The CoverCost at one level index per factor (rho_t = rho_T' + rho_c f_max)."""
-    v = {f: LEVELS[f][int(i)] for f, i in zip(FACTORS, levels, strict=True)}
+def cost_of(levels: Sequence[int], base: CoverCost | None = None,
+            table: dict | None = None) -> CoverCost:
+    """The CoverCost at one level index per factor (rho_t = rho_T' + rho_c f_max) of ``table``
+    (default LEVELS)."""
+    table = table or LEVELS
+    v = {f: table[f][int(i)] for f, i in zip(FACTORS, levels, strict=True)}
     base = base or CoverCost()
     return replace(base, rho_c=v["rho_c"], f_max=v["f_max"], d_thr=v["d_thr"],
                    rho_t=v["rho_time"] + v["rho_c"] * v["f_max"])
 
 
-def design(budget: int = 27) -> list[Candidate]:
-    """The array's candidates: L27 when budget >= 27, else the first ``budget`` rows of L9
-    (2 <= budget; a cut L9 is no longer orthogonal)."""
+def design(budget: int = 27, table: dict | None = None) -> list[Candidate]:
+    """The array's candidates over ``table`` (default LEVELS): L27 when budget >= 27, else the
+    first ``budget`` rows of L9 (2 <= budget; a cut L9 is no longer orthogonal)."""
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 2:
         raise InvalidInputError(f"budget: expected an integer >= 2, got {budget!r}")
     rows = l27() if budget >= 27 else l9()[:budget]
     tag = "L27" if budget >= 27 else "L9"
-    return [Candidate(f"{tag}-{n + 1:02d}", cost_of(r), tuple(int(x) for x in r))
+    return [Candidate(f"{tag}-{n + 1:02d}", cost_of(r, table=table), tuple(int(x) for x in r))
             for n, r in enumerate(rows)]
 
 
@@ -128,6 +143,11 @@ class Summary:
     max_expansions: int
     margin: float
     per_scene: list = field(default_factory=list)
+    route_margin: float = float("-inf")  # the margin of every target but the cover ratio's
+    # the median cover ratio over the scenes where doubling fits in 1.3 x the time (the
+    # shortest path's share within COVER_WITHIN at most FEASIBLE_SHARE), and their count
+    median_cover_ratio_feasible: float | None = None
+    n_feasible: int = 0
 
     def meets(self) -> bool:
         return self.margin >= 0.0
@@ -177,10 +197,14 @@ def summarize(results: Sequence[tuple], i: int) -> Summary:
     lw_frac = min(r["cover_fraction"] for r in lw) if lw else None
     lw_time = max(r["time_ratio"] for r in lw) if lw else None
     max_exp = max((p_["expansions"] for p_ in rows if "expansions" in p_), default=0)
-    margins = [cr / TARGET_COVER_RATIO - 1.0, EXPANSION_LIMIT / max(max_exp, 1) - 1.0]
+    margins = [EXPANSION_LIMIT / max(max_exp, 1) - 1.0]
     if lw:
         margins += [lw_frac / TARGET_LWALL_FRACTION - 1.0,
                     TARGET_LWALL_TIME_RATIO / lw_time - 1.0]
+    route_margin = float(min(margins)) if ok else float("-inf")
+    margins.append(cr / TARGET_COVER_RATIO - 1.0)
+    feasible = [r["cover_ratio"] for r in good if r["base_cover_s"] <= FEASIBLE_SHARE
+                * r["base_time_s"]]
     plan_s = [r["plan_s"] for r in good if r["plan_s"] is not None]
     return Summary(
         n_scenes=len(rows), all_ok=bool(ok), median_cover_ratio=cr,
@@ -193,17 +217,20 @@ def summarize(results: Sequence[tuple], i: int) -> Summary:
         median_exposure_ratio=_med([r["exposure_ratio"] for r in good]),
         median_plan_s=_med(plan_s), max_plan_s=max(plan_s) if plan_s else None,
         max_expansions=int(max_exp),
-        margin=float(min(margins)) if ok else float("-inf"), per_scene=rows)
+        margin=float(min(margins)) if ok else float("-inf"), per_scene=rows,
+        route_margin=route_margin, median_cover_ratio_feasible=_med(feasible),
+        n_feasible=len(feasible))
 
 
 def choose(summaries: Sequence[Summary], gate_scores: Sequence[int] | None = None) -> int:
     """The index that meets the targets (margin >= 0) and, among those, passes the most gate
     checks (``gate_scores``, e.g. the shipped scenes' behaviours); then the widest margin, the
-    shorter median time to goal, the first. With none meeting them: the widest margin."""
+    shorter median time to goal, the first. With none meeting them all: those that meet every
+    target but the cover ratio (route_margin >= 0) first, by gate checks, then margin."""
     if not summaries:
         raise InvalidInputError("summaries: nothing to choose from")
     gate_scores = list(gate_scores) if gate_scores is not None else [0] * len(summaries)
-    key = [(s.margin >= 0.0, g if s.margin >= 0.0 else 0, s.margin,
+    key = [(s.margin >= 0.0, s.route_margin >= 0.0, g if s.route_margin >= 0.0 else 0, s.margin,
             -(s.median_time_ratio if np.isfinite(s.median_time_ratio) else 9e9))
            for s, g in zip(summaries, gate_scores, strict=True)]
     return max(range(len(key)), key=lambda j: key[j])
@@ -224,12 +251,14 @@ def main_effects(cands: Sequence[Candidate], summaries: Sequence[Summary]) -> di
     return out
 
 
-def taguchi_best(cands: Sequence[Candidate], summaries: Sequence[Summary]) -> Candidate:
-    """The confirmation run: the best level of each factor by its main effect."""
+def taguchi_best(cands: Sequence[Candidate], summaries: Sequence[Summary],
+                 table: dict | None = None) -> Candidate:
+    """The confirmation run: the best level of each factor (of ``table``) by its main
+    effect."""
     eff = main_effects(cands, summaries)
     levels = tuple(int(np.nanargmax([np.nan if m is None else m for m in eff[f]]))
                    for f in FACTORS)
-    return Candidate("taguchi", cost_of(levels), levels)
+    return Candidate("taguchi", cost_of(levels, table=table), levels)
 
 
 def pareto(x, y) -> np.ndarray:

@@ -88,8 +88,9 @@ def _tune(args) -> int:
             "generated scenes' choice")
         result = run_study([prob], budget=args.budget, config=PlannerConfig(),
                            now=time.perf_counter, progress=say,
-                           references=[Candidate("default", CoverCost()),
-                                       Candidate("study", RECOMMENDED_WALL)])
+                           references=[Candidate("default", CoverCost())] + (
+                               [] if RECOMMENDED_WALL == CoverCost()
+                               else [Candidate("study", RECOMMENDED_WALL)]))
     except (GuidanceError, WorldError) as exc:
         return fail(str(exc))
     for line in table(result.candidates, result.train, result.chosen):

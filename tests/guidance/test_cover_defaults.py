@@ -4,8 +4,9 @@ The targets are computed by the planner on scenes the weights were not chosen on
 1000.., benchmarks/bench_cover_study.py trains on 0..3): the median plan with the wall cost
 spends >= 2 x the shortest path's time within 1 m of cover, and a route 1.3 m past a wall
 >= 30 % of its time within 1 m of it, at <= 1.3 x the shortest path's time to goal. The
-study's weights (``RECOMMENDED_WALL``) meet the second, not the first (xfail, strict), and are
-not CoverCost's default (docs/decisions.md: the shipped "hidden" goal would go over the wall).
+study's weights (``RECOMMENDED_WALL``, with the side distance of cover_field.py) are
+CoverCost's default; they meet the second, not the first (xfail, strict; docs/decisions.md
+"Cover from a wall's sides, and defaults from held-out scenes").
 """
 
 import itertools
@@ -29,7 +30,8 @@ from guidance.scenarios.cover_study import (
 from guidance.scenarios.generator import SceneKind, SceneSpec, generate
 
 HELD_OUT = (1000, 1001, 1002, 1003)
-PREVIOUS = CoverCost(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0)  # = CoverCost()
+# the defaults before the study, on the 3D distance as they were fitted
+PREVIOUS = CoverCost(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0, sides_only=False)
 
 
 def _balanced(arr, strength):
@@ -98,8 +100,8 @@ def _median_ratio(held_out, name):
     return float(np.median([cover_ratio(f[name][0], f["base"][0]) for f in held_out.values()]))
 
 
-def test_the_default_is_still_the_previous_weights():
-    assert CoverCost() == PREVIOUS
+def test_the_default_is_the_study_choice_read_from_the_sides():
+    assert CoverCost() == RECOMMENDED_WALL and CoverCost().sides_only
 
 
 @pytest.mark.xfail(strict=True, reason="median cover x 1.78 on held-out seeds: rooms and clutter "

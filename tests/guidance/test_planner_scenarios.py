@@ -1,5 +1,7 @@
 """The thesis scenarios on the L-wall cage (figures 6.3, 7.1-7.3)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -27,6 +29,7 @@ def test_open_goal_keeps_near_the_wall(cage):
     t_cover, _ = cover_time(cover.trajectory, omap.distance_at, within=1.0)
     t_base, _ = cover_time(base.trajectory, omap.distance_at, within=1.0)
     assert t_cover >= 2.0 * t_base and t_cover >= 1.0
+    assert cover.trajectory.duration <= 1.3 * base.trajectory.duration + 1e-9  # issue 12
     # the detour takes longer but is cheaper in the tactical cost than the baseline's path
     # priced with the cover cost (both paths live on the same lattice)
     assert cover.cost.time >= base.cost.time
@@ -43,6 +46,22 @@ def test_hidden_goal_is_reached_around_the_wall(cage):
     assert np.all(omap.is_free(p))
     assert p[:, 2].min() > WALL_TOP  # never above the wall's top: around it
     assert np.linalg.norm(p[-1] - world.goal("hidden")) <= 0.3 + 1e-9
+
+
+def test_the_3d_distance_would_take_the_hidden_goal_over_the_wall(cage):
+    """Why the potential reads a wall's sides (cost.py, cover_field.py): with the same weights
+    and the thesis's 3D distance, flying over the top counts as cover and the hidden goal is
+    planned over the wall; with the side distance (the default) round it."""
+    world, omap = cage
+    cfg = PlannerConfig()
+    assert cfg.cost.sides_only
+    tops = {}
+    for sides in (True, False):
+        res = plan(omap, world.start, world.goal("hidden"),
+                   replace(cfg, cost=replace(cfg.cost, sides_only=sides)))
+        assert res.ok
+        tops[sides] = res.trajectory.sample(res.trajectory.times(0.02))[0][:, 2].min()
+    assert tops[True] > WALL_TOP > tops[False]
 
 
 def test_goal_behind_goes_over_the_wall_when_that_is_cheaper(cage):

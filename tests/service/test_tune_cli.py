@@ -8,6 +8,7 @@ import pytest
 from common.world import load_world
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import CoverCost, PlannerConfig, cover_time, plan
+from guidance.scenarios.cover_study import RECOMMENDED_WALL
 from guidance.scenarios.generator import SceneKind, SceneSpec, generate
 from service.cli import main
 
@@ -45,11 +46,12 @@ def test_tune_prints_a_table_and_weights_that_its_figures_bear_out(tmp_path, sce
     assert png.stat().st_size > 10_000
     rep = json.loads(out_json.read_text())
     names = [c["name"] for c in rep["candidates"]]
-    assert names[:5] == ["default", "study", "L9-01", "L9-02", "L9-03"]
+    refs = ["default"] + ([] if RECOMMENDED_WALL == CoverCost() else ["study"])
+    assert names[: len(refs) + 3] == refs + ["L9-01", "L9-02", "L9-03"]
     w = rep["chosen_weights"]
     # the recommended weights, planned again here: their figures are the study's
     cost = CoverCost(rho_t=w["rho_t"], rho_c=w["rho_c"], f_max=w["f_max"], d_thr=w["d_thr"],
-                     k=w["k"])
+                     k=w["k"], sides_only=w["sides_only"])
     wl = load_world(str(world))
     omap = ObstacleMap.from_world(wl, resolution=0.1, vehicle_radius=0.25)
     runs = [plan(omap, scene.start, scene.goal, PlannerConfig(cost=c))
@@ -58,9 +60,12 @@ def test_tune_prints_a_table_and_weights_that_its_figures_bear_out(tmp_path, sce
     assert row["time_s"] == pytest.approx(runs[0].trajectory.duration)
     assert row["base_time_s"] == pytest.approx(runs[1].trajectory.duration)
     assert row["cover_s"] == pytest.approx(cover_time(runs[0].trajectory, omap.distance_at)[0])
-    # the one it recommends has the widest margin on the targets among those tried
+    # the one it recommends has the widest margin on the targets among those tried that meet
+    # every target but the cover ratio (cover_study.choose), when any does
     margins = [float(s["margin"]) for s in rep["train"]]
-    assert margins[rep["chosen"]] == max(margins)
+    route_ok = [float(s["route_margin"]) >= 0 for s in rep["train"]]
+    pool = [m for m, ok in zip(margins, route_ok, strict=True) if ok] if any(route_ok) else margins
+    assert margins[rep["chosen"]] == max(pool)
     assert f"rho_c={w['rho_c']:g}" in text
 
 
