@@ -438,14 +438,17 @@ class ObstacleMap:
 
     def distance_at(self, p) -> np.ndarray:
         """Distance field at points (K, 3) by trilinear interpolation; -inf outside the grid."""
+        return self.field_at(self.distance, p)
+
+    def field_at(self, field: np.ndarray, p) -> np.ndarray:
+        """A grid-shaped ``field`` at points (K, 3) by trilinear interpolation between voxel
+        centres (as the planner's kernels sample it); -inf outside the grid."""
         p = np.atleast_2d(np.asarray(p, dtype=np.float64))
         u = (p - self.grid.origin) / self.resolution - 0.5
         out = np.full(len(p), -np.inf)
         inside = np.all((p >= self.bounds_min) & (p <= self.bounds_max), axis=1)
         if inside.any():
-            out[inside] = ndimage.map_coordinates(
-                self.distance, u[inside].T, order=1, mode="nearest"
-            )
+            out[inside] = ndimage.map_coordinates(field, u[inside].T, order=1, mode="nearest")
         return out
 
     def clearance(self, p) -> np.ndarray:

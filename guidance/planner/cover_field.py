@@ -61,12 +61,4 @@ def _side_distance(omap: ObstacleMap) -> np.ndarray:
 def side_distance_at(omap: ObstacleMap, p) -> np.ndarray:
     """D_s at points (K, 3) by trilinear interpolation, as the planner's kernel samples it
     (and as ObstacleMap.distance_at samples D); -inf outside the grid."""
-    p = np.atleast_2d(np.asarray(p, dtype=np.float64))
-    u = (p - omap.grid.origin) / omap.resolution - 0.5
-    out = np.full(len(p), -np.inf)
-    inside = np.all((p >= omap.bounds_min) & (p <= omap.bounds_max), axis=1)
-    if inside.any():
-        out[inside] = ndimage.map_coordinates(
-            side_distance(omap), u[inside].T, order=1, mode="nearest"
-        )
-    return out
+    return omap.field_at(side_distance(omap), p)

@@ -104,8 +104,9 @@ def test_the_default_is_the_study_choice_read_from_the_sides():
     assert CoverCost() == RECOMMENDED_WALL and CoverCost().sides_only
 
 
-@pytest.mark.xfail(strict=True, reason="median cover x 1.78 on held-out seeds: rooms and clutter "
-                   "whose shortest path already runs near walls (docs/decisions.md)")
+@pytest.mark.xfail(strict=True, reason="median cover x 1.76 on held-out seeds: the planner does "
+                   "not trade the time doubling needs in rooms and clutter at any weight that "
+                   "keeps the cage's goals (docs/decisions.md, 'Cover from a wall's sides')")
 def test_study_weights_double_the_median_cover_on_held_out_seeds(held_out):
     assert _median_ratio(held_out, "study") >= 2.0
 

@@ -53,7 +53,7 @@ def test_the_planned_cover_integral_reads_the_side_distance():
     omap = wall_map()
     start, goal = np.array([0.5, 1.7, -0.5]), np.array([2.5, 1.7, -0.5])
     cfg = PlannerConfig(limits=Limits(v_max=1.0, a_max=1.0), tau=0.5, epsilon=1.0,
-                        goal_tol_p=0.2, cost=CoverCost(rho_t=10, rho_c=9, d_thr=1.0))
+                        goal_tol_p=0.2, cost=CoverCost(rho_t=10, rho_c=9, f_max=1.0, d_thr=1.0))
     res = plan(omap, start, goal, cfg)
     assert res.ok
     w = cfg.cost
@@ -77,7 +77,7 @@ def test_the_3d_form_is_kept_behind_a_flag():
     omap = wall_map()
     start, goal = np.array([0.5, 1.7, -0.5]), np.array([2.5, 1.7, -0.5])
     base = dict(limits=Limits(v_max=1.0, a_max=1.0), tau=0.5, epsilon=1.0, goal_tol_p=0.2)
-    cost = CoverCost(rho_t=10, rho_c=9, d_thr=1.0, sides_only=False)
+    cost = CoverCost(rho_t=10, rho_c=9, f_max=1.0, d_thr=1.0, sides_only=False)
     res = plan(omap, start, goal, PlannerConfig(cost=cost, **base))
     assert res.ok
     j_c = 0.0

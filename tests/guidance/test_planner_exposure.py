@@ -37,7 +37,7 @@ NORTH = Observer(np.array([2.0, 2.75, -0.5]), name="north")
 
 
 def sight(w_seen=30.0, rho_c=0.0):
-    return CoverCost(rho_t=10, rho_c=rho_c, d_thr=1.0, w_seen=w_seen)
+    return CoverCost(rho_t=10, rho_c=rho_c, f_max=1.0, d_thr=1.0, w_seen=w_seen)
 
 
 def test_w_seen_zero_plans_exactly_what_the_planner_planned_without_observers():

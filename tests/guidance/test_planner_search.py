@@ -45,7 +45,7 @@ def config(**kw):
     base = dict(
         limits=Limits(v_max=1.0, a_max=1.0),
         tau=0.5,
-        cost=CoverCost(rho_t=10, rho_c=9, d_thr=1.0),
+        cost=CoverCost(rho_t=10, rho_c=9, f_max=1.0, d_thr=1.0),
         epsilon=1.0,
         goal_tol_p=0.2,
         **SLAB,
