@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     for k, s in result.held_out.items():
         print(f"held-out {k}: cover x {s.median_cover_ratio:.2f} over all, "
               f"{s.median_cover_ratio_feasible:.2f} over the {s.n_feasible} scenes where the "
-              f"shortest path's share within 1 m is <= {FEASIBLE_SHARE:.2f}")
+              f"shortest path's share within 1 m is <= {FEASIBLE_SHARE:.2f}; within 1 m of "
+              f"a wall's side: {s.median_side_ratio:.2f}")
 
     RESULTS.mkdir(exist_ok=True)
     out = {"budget": budget, "train_seeds": list(train_seeds), "held_seeds": list(held_seeds),

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
 from common.world import World
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import CoverCost, PlannerConfig, cover_time, plan
+from guidance.planner.cover_field import side_distance_at
 from guidance.scenarios.cover_study import (
     COVER_WITHIN,
     TARGET_LWALL_TIME_RATIO,
@@ -56,6 +58,7 @@ class PlanFigures:
     seen_s: float | None = None
     expansions: int = 0
     plan_s: float | None = None
+    side_s: float | None = None  # seconds within COVER_WITHIN of a wall's side (cover_field.py)
 
     @property
     def ok(self) -> bool:
@@ -73,6 +76,7 @@ def figures(problem: Problem, cost: CoverCost, config: PlannerConfig, vis=None,
         return PlanFigures(res.status.value, expansions=res.expansions, plan_s=res.plan_time)
     tr = res.trajectory
     sec, frac = cover_time(tr, problem.omap.distance_at, within=COVER_WITHIN)
+    side, _ = cover_time(tr, partial(side_distance_at, problem.omap), within=COVER_WITHIN)
     expo = seen = None
     if vis is not None:
         from guidance.visibility import DetectionModel, trajectory_exposure
@@ -82,7 +86,7 @@ def figures(problem: Problem, cost: CoverCost, config: PlannerConfig, vis=None,
         expo, seen = e.integrated_rate, e.time_visible
     total = None if res.plan_time is None else res.plan_time + (res.heuristic_time or 0.0)
     return PlanFigures(res.status.value, tr.duration, sec, frac, expo, seen, res.expansions,
-                       total)
+                       total, side)
 
 
 def evaluate(problem: Problem, costs: Sequence[CoverCost], config: PlannerConfig | None = None,

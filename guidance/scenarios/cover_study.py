@@ -24,7 +24,12 @@ Targets (issue 14), each over a scene set:
              <= 1.3 x the shortest path's
     search   every plan within EXPANSION_LIMIT expansions (deterministic, unlike its time)
 ``margin`` is the smallest relative slack of the three (>= 0: all met); candidates with a failed
-plan get -inf. The choice maximises it on the training scenes only.
+plan get -inf; ``route_margin`` the same without the cover ratio. The choice (training scenes
+only): those meeting all, else those meeting all but the cover ratio, then the gate's checks
+(the shipped cage), then the margin. The cover ratio is also reported over the scenes where
+doubling fits in TARGET_LWALL_TIME_RATIO x the time (the shortest path's share within
+COVER_WITHIN at most FEASIBLE_SHARE = 0.65) and with "in cover" read from a wall's sides
+(cover_field.py).
 """
 
 from __future__ import annotations
@@ -148,6 +153,9 @@ class Summary:
     # shortest path's share within COVER_WITHIN at most FEASIBLE_SHARE), and their count
     median_cover_ratio_feasible: float | None = None
     n_feasible: int = 0
+    # the same ratio with "in cover" as within COVER_WITHIN of a wall's SIDE (cover_field.py:
+    # a box's top below the vehicle does not count), for comparison; not a target
+    median_side_ratio: float | None = None
 
     def meets(self) -> bool:
         return self.margin >= 0.0
@@ -190,7 +198,9 @@ def summarize(results: Sequence[tuple], i: int) -> Summary:
                      "time_ratio": p.time_s / b.time_s, "cover_fraction": p.cover_fraction,
                      "cover_s": p.cover_s, "base_cover_s": b.cover_s, "time_s": p.time_s,
                      "base_time_s": b.time_s, "exposure_ratio": expo, "plan_s": p.plan_s,
-                     "expansions": p.expansions})
+                     "expansions": p.expansions,
+                     "side_ratio": None if p.side_s is None or b.side_s is None
+                     else cover_ratio(p.side_s, b.side_s)})
     good = [r for r in rows if "time_ratio" in r]
     lw = [r for r in good if r["kind"] in ROUTE_KINDS]
     cr = _med([r["cover_ratio"] for r in good]) if good else 0.0
@@ -219,7 +229,8 @@ def summarize(results: Sequence[tuple], i: int) -> Summary:
         max_expansions=int(max_exp),
         margin=float(min(margins)) if ok else float("-inf"), per_scene=rows,
         route_margin=route_margin, median_cover_ratio_feasible=_med(feasible),
-        n_feasible=len(feasible))
+        n_feasible=len(feasible),
+        median_side_ratio=_med([r["side_ratio"] for r in good]))
 
 
 def choose(summaries: Sequence[Summary], gate_scores: Sequence[int] | None = None) -> int:
