@@ -21,6 +21,8 @@ from guidance.scenarios.cover_study import (
     FACTORS,
     LEVELS,
     RECOMMENDED_WALL,
+    Summary,
+    choose,
     cover_ratio,
     design,
     l9,
@@ -130,3 +132,22 @@ def test_previous_weights_missed_the_route_past_a_wall(held_out):
               if held_out[(SceneKind.LWALL, seed)]["previous"][0]
               < 0.3 * held_out[(SceneKind.LWALL, seed)]["previous"][1]]
     assert missed
+
+
+def _summary(margin, route_margin, time_ratio=1.0):
+    nan = float("nan")
+    return Summary(n_scenes=1, all_ok=True, median_cover_ratio=nan, median_time_ratio=time_ratio,
+                   max_time_ratio=nan, lwall_min_fraction=None, lwall_median_fraction=None,
+                   lwall_max_time_ratio=None, lwall_median_time_ratio=None,
+                   median_exposure_ratio=None, median_plan_s=None, max_plan_s=None,
+                   max_expansions=0, margin=margin, route_margin=route_margin)
+
+
+def test_choice_puts_the_route_targets_and_the_gate_before_the_cover_margin():
+    # 0: widest margin but misses the route; 1, 2: meet all but the cover ratio, 2 passes more
+    # gate checks; 3: meets everything
+    s = [_summary(-0.1, -0.5), _summary(-0.3, 0.2), _summary(-0.4, 0.1), _summary(0.05, 0.05)]
+    assert choose(s[:3], [4, 3, 4]) == 2  # gate first among those meeting the route targets
+    assert choose(s[:3]) == 1  # no gate: the margin among them
+    assert choose(s[:1] + s[3:], [4, 0]) == 1  # meeting all wins whatever the gate
+    assert choose(s[:1]) == 0  # none meets the route targets: the widest margin
