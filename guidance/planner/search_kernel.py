@@ -114,6 +114,7 @@ def astar_run(
     ip,
     geo,
     dist,
+    cover,
     rate,
     field,
     tube,
@@ -143,11 +144,12 @@ def astar_run(
         state[1] += 1
         if key == START:
             valid, keys, cost, _, _, h, goal, _ = expand(
-                start_p, start_v, start_a, start_u, fp, ip, geo, dist, rate, field, tube, effort
+                start_p, start_v, start_a, start_u, fp, ip, geo, dist, cover, rate, field, tube,
+                effort,
             )
         else:
             valid, keys, cost, _, _, h, goal, _ = expand_key(
-                key, U, fp, ip, geo, dist, rate, field, tube, effort
+                key, U, fp, ip, geo, dist, cover, rate, field, tube, effort
             )
         for m in range(valid.shape[0]):
             if not valid[m]:

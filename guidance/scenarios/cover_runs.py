@@ -14,12 +14,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
 from common.world import World
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import CoverCost, PlannerConfig, cover_time, plan
+from guidance.planner.cover_field import side_distance_at
 from guidance.scenarios.cover_study import (
     COVER_WITHIN,
     TARGET_LWALL_TIME_RATIO,
@@ -56,6 +58,7 @@ class PlanFigures:
     seen_s: float | None = None
     expansions: int = 0
     plan_s: float | None = None
+    side_s: float | None = None  # seconds within COVER_WITHIN of a wall's side (cover_field.py)
 
     @property
     def ok(self) -> bool:
@@ -73,6 +76,7 @@ def figures(problem: Problem, cost: CoverCost, config: PlannerConfig, vis=None,
         return PlanFigures(res.status.value, expansions=res.expansions, plan_s=res.plan_time)
     tr = res.trajectory
     sec, frac = cover_time(tr, problem.omap.distance_at, within=COVER_WITHIN)
+    side, _ = cover_time(tr, partial(side_distance_at, problem.omap), within=COVER_WITHIN)
     expo = seen = None
     if vis is not None:
         from guidance.visibility import DetectionModel, trajectory_exposure
@@ -82,7 +86,7 @@ def figures(problem: Problem, cost: CoverCost, config: PlannerConfig, vis=None,
         expo, seen = e.integrated_rate, e.time_visible
     total = None if res.plan_time is None else res.plan_time + (res.heuristic_time or 0.0)
     return PlanFigures(res.status.value, tr.duration, sec, frac, expo, seen, res.expansions,
-                       total)
+                       total, side)
 
 
 def evaluate(problem: Problem, costs: Sequence[CoverCost], config: PlannerConfig | None = None,
@@ -186,7 +190,8 @@ class StudyResult:
 
 def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget: int = 27,
               config: PlannerConfig | None = None, now=None, progress=None,
-              references: Sequence[Candidate] = (), gate=None) -> StudyResult:
+              references: Sequence[Candidate] = (), gate=None,
+              levels: dict | None = None) -> StudyResult:
     """The whole study: the references (default: the config's cost as "current") and the
     array on ``train``, the Taguchi confirmation run, the choice on ``train`` (``gate(cost)``
     -> {"score": checks passed, ...}, e.g. ``cage_checks``, breaks ties among the candidates
@@ -194,14 +199,14 @@ def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget
     say = progress or (lambda _s: None)
     config = config or PlannerConfig()
     refs = list(references) or [Candidate("current", config.cost)]
-    cands = refs + design(budget)
+    cands = refs + design(budget, levels)
     results = []
     for n, prob in enumerate(train):
         say(f"  train {n + 1}/{len(train)}: {prob.name}, {len(cands)} weight sets")
         results.append((prob, evaluate(prob, [c.cost for c in cands], config, now, say)))
     sums = [summarize(results, i) for i in range(len(cands))]
     n_ref = len(refs)
-    best = taguchi_best(cands[n_ref:], sums[n_ref:])
+    best = taguchi_best(cands[n_ref:], sums[n_ref:], levels)
     if all(best.levels != c.levels for c in cands):
         say(f"  confirmation run (Taguchi levels {best.levels}) on {len(train)} scenes")
         for prob, ev in results:

@@ -4,8 +4,9 @@ The targets are computed by the planner on scenes the weights were not chosen on
 1000.., benchmarks/bench_cover_study.py trains on 0..3): the median plan with the wall cost
 spends >= 2 x the shortest path's time within 1 m of cover, and a route 1.3 m past a wall
 >= 30 % of its time within 1 m of it, at <= 1.3 x the shortest path's time to goal. The
-study's weights (``RECOMMENDED_WALL``) meet the second, not the first (xfail, strict), and are
-not CoverCost's default (docs/decisions.md: the shipped "hidden" goal would go over the wall).
+study's weights (``RECOMMENDED_WALL``, with the side distance of cover_field.py) are
+CoverCost's default; they meet the second, not the first (xfail, strict; docs/decisions.md
+"Cover from a wall's sides, and defaults from held-out scenes").
 """
 
 import itertools
@@ -20,6 +21,8 @@ from guidance.scenarios.cover_study import (
     FACTORS,
     LEVELS,
     RECOMMENDED_WALL,
+    Summary,
+    choose,
     cover_ratio,
     design,
     l9,
@@ -29,7 +32,8 @@ from guidance.scenarios.cover_study import (
 from guidance.scenarios.generator import SceneKind, SceneSpec, generate
 
 HELD_OUT = (1000, 1001, 1002, 1003)
-PREVIOUS = CoverCost(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0)  # = CoverCost()
+# the defaults before the study, on the 3D distance as they were fitted
+PREVIOUS = CoverCost(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0, sides_only=False)
 
 
 def _balanced(arr, strength):
@@ -98,12 +102,13 @@ def _median_ratio(held_out, name):
     return float(np.median([cover_ratio(f[name][0], f["base"][0]) for f in held_out.values()]))
 
 
-def test_the_default_is_still_the_previous_weights():
-    assert CoverCost() == PREVIOUS
+def test_the_default_is_the_study_choice_read_from_the_sides():
+    assert CoverCost() == RECOMMENDED_WALL and CoverCost().sides_only
 
 
-@pytest.mark.xfail(strict=True, reason="median cover x 1.78 on held-out seeds: rooms and clutter "
-                   "whose shortest path already runs near walls (docs/decisions.md)")
+@pytest.mark.xfail(strict=True, reason="median cover x 1.76 on held-out seeds: the planner does "
+                   "not trade the time doubling needs in rooms and clutter at any weight that "
+                   "keeps the cage's goals (docs/decisions.md, 'Cover from a wall's sides')")
 def test_study_weights_double_the_median_cover_on_held_out_seeds(held_out):
     assert _median_ratio(held_out, "study") >= 2.0
 
@@ -127,3 +132,22 @@ def test_previous_weights_missed_the_route_past_a_wall(held_out):
               if held_out[(SceneKind.LWALL, seed)]["previous"][0]
               < 0.3 * held_out[(SceneKind.LWALL, seed)]["previous"][1]]
     assert missed
+
+
+def _summary(margin, route_margin, time_ratio=1.0):
+    nan = float("nan")
+    return Summary(n_scenes=1, all_ok=True, median_cover_ratio=nan, median_time_ratio=time_ratio,
+                   max_time_ratio=nan, lwall_min_fraction=None, lwall_median_fraction=None,
+                   lwall_max_time_ratio=None, lwall_median_time_ratio=None,
+                   median_exposure_ratio=None, median_plan_s=None, max_plan_s=None,
+                   max_expansions=0, margin=margin, route_margin=route_margin)
+
+
+def test_choice_puts_the_route_targets_and_the_gate_before_the_cover_margin():
+    # 0: widest margin but misses the route; 1, 2: meet all but the cover ratio, 2 passes more
+    # gate checks; 3: meets everything
+    s = [_summary(-0.1, -0.5), _summary(-0.3, 0.2), _summary(-0.4, 0.1), _summary(0.05, 0.05)]
+    assert choose(s[:3], [4, 3, 4]) == 2  # gate first among those meeting the route targets
+    assert choose(s[:3]) == 1  # no gate: the margin among them
+    assert choose(s[:1] + s[3:], [4, 0]) == 1  # meeting all wins whatever the gate
+    assert choose(s[:1]) == 0  # none meets the route targets: the widest margin
