@@ -56,6 +56,7 @@ class SitlFlight(FlightOutcome):
     statuses: dict[str, int]
     offboard_kept: bool
     tick_stats: SolveStats  # ms per GuidanceStack.tick (its own timer)
+    site: dict | None = None  # site mode: the pilot's counts and window build times
 
     def to_json(self) -> dict:
         return {
@@ -111,7 +112,7 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
              wind=None, link_faults=None, seed: int = 0, predict: bool = True,
              link_aware: bool = True,
              pose_source: str = "odometry", mocap: MocapConfig | None = None,
-             yaw0: float = 0.0, setpoint_kind: str = "position", observers=(),
+             yaw0: float = 0.0, setpoint_kind: str = "position", observers=(), site=None,
              progress: Callable[[str], None] | None = None) -> SitlFlight:  # fmt: skip
     """Take off to the world's start, then fly to ``goal`` (a goal name of the world or a
     (3,) NED point) as the daemon does; stops ``hold_time`` after arriving or at ``max_time``
@@ -123,7 +124,9 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
     ``pose_source`` "mocap": the daemon flies on the
     Vicon stream (``mocap``: its rate, noise, latency, dropouts) instead of ODOMETRY. ``yaw0``:
     the vehicle's heading on the ground, rad. ``setpoint_kind``: position or attitude.
-    ``observers``: who the daemon hides from (with a sight or both cover in ``settings``)."""
+    ``observers``: who the daemon hides from (with a sight or both cover in ``settings``).
+    ``site``: a config.SiteSection: the world is flown as a site (service/daemon/site_source.py,
+    the window and its route built inside the tick)."""
     if pose_source not in ("odometry", "mocap"):
         raise FlightError(f"pose_source: expected 'odometry' or 'mocap', got {pose_source!r}")
     if isinstance(goal, str):
@@ -138,10 +141,17 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
                     seed=seed, yaw0=yaw0)
     cfg = flight_config(world, [(start, 0.0), (goal_ned, 0.0)], pose_source, mocap,
                         setpoint_kind)
-    omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
-                                  collision_radius_m, surface_spacing=0.05)
-    core = DaemonCore(cfg, omap, plan_inline=True, settings=settings, predict=predict,
-                      link_aware=link_aware, observers=tuple(observers))
+    if site is not None:
+        from service.daemon.site_source import site_core
+
+        cfg = replace(cfg, site=replace(site, enabled=True))
+        core = site_core(cfg, world, inline=True, plan_inline=True, settings=settings,
+                         predict=predict, link_aware=link_aware, observers=tuple(observers))
+    else:
+        omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
+                                      collision_radius_m, surface_spacing=0.05)
+        core = DaemonCore(cfg, omap, plan_inline=True, settings=settings, predict=predict,
+                          link_aware=link_aware, observers=tuple(observers))
     link = SimulatedLink(sim, core)
     advance = link.advance
 
@@ -197,6 +207,10 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
         statuses=statuses,
         offboard_kept=core.link.offboard.phase is OffboardPhase.ACTIVE,
         tick_stats=SolveStats.of(np.array(ticks)),
+        site=None if site is None else {**core.stack.counts, "failures": core.stack.failures,
+                                        "last_failure": core.stack.last_failure,
+                                        "build_ms": SolveStats.of(np.array(core.stack.build_s))
+                                        if core.stack.build_s else None},
     )
 
 

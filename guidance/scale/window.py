@@ -78,12 +78,14 @@ class LocalWindow:
         self.version += 1
         return self.omap
 
-    def near_edge(self, p) -> bool:
-        """True when p is within ``edge`` m of a window face that is not a site face."""
-        if self.omap is None:
+    def near_edge(self, p, omap: ObstacleMap | None = None) -> bool:
+        """True when p is within ``edge`` m of a window face that is not a site face (of
+        ``omap``, a window this one built: by default the latest)."""
+        omap = omap or self.omap
+        if omap is None:
             return True
         p = np.asarray(p, float)
-        lo, hi = self.omap.bounds_min, self.omap.bounds_max
+        lo, hi = omap.bounds_min, omap.bounds_max
         low = (p - lo < self.edge) & (lo > self.site_lo + 1e-9)
         high = (hi - p < self.edge) & (hi < self.site_hi - 1e-9)
         return bool(np.any(low | high) or np.any(p < lo) or np.any(p > hi))

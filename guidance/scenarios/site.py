@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from guidance.errors import InvalidInputError
+from guidance.obstacle_map import sample_box_surface
 
 TRUNK = 0.4  # m, square trunk side
 WALL_THICK = 0.3  # m
@@ -208,3 +209,64 @@ def generate_site(
         trees=np.array(trees, float).reshape(-1, 4),
         kinds=tuple(kinds),
     )
+
+
+# ---------------------------------------------------------------- the site as a world file
+def crowns_as_boxes(site: Site) -> Site:
+    """The site with each crown sphere replaced by its bounding cube (kind "crown"): a world
+    file holds boxes only, and the cube holds the sphere, so clearing it clears the tree."""
+    if not len(site.trees):
+        return site
+    c, r = site.trees[:, :3], site.trees[:, 3:4]
+    cubes = np.stack([c - r, c + r], axis=1)
+    return Site(size=site.size, height=site.height,
+                boxes=np.concatenate([site.boxes, cubes]), trees=np.zeros((0, 4)),
+                kinds=site.kinds + ("crown",) * len(cubes))
+
+
+def site_world(site: Site, name: str, start, goals: dict) -> dict:
+    """A world file (common/world.py's JSON) of the site: every box an obstacle (crowns as
+    cubes, ``crowns_as_boxes``), the floor z = 0 the bounds' max, ``start`` and named
+    ``goals`` (NED m). The SITL's collision check and the daemon's site map read the same."""
+    boxed = crowns_as_boxes(site)
+    counts = {k: boxed.kinds.count(k) for k in dict.fromkeys(boxed.kinds)}
+    return {
+        "name": name,
+        "description": f"generated site {site.size:g} x {site.size:g} x {site.height:g} m: "
+                       + ", ".join(f"{n} {k}s" for k, n in counts.items()),
+        "bounds": {"min": [0.0, 0.0, -site.height], "max": [site.size, site.size, 0.0]},
+        "obstacles": [{"name": f"{k}{i}", "min": [round(float(v), 4) for v in lo],
+                       "max": [round(float(v), 4) for v in hi]}
+                      for i, ((lo, hi), k) in enumerate(zip(boxed.boxes, boxed.kinds,
+                                                            strict=True))],
+        "start": [float(v) for v in start],
+        "goals": {k: [float(v) for v in g] for k, g in goals.items()},
+    }
+
+
+def world_site(world) -> Site:
+    """The ``Site`` of a site world (``site_world``): its boxes, no spheres, the floor at the
+    bounds' max z = 0 (a world whose floor is elsewhere is not a site)."""
+    lo, hi = world.bounds.min, world.bounds.max
+    if abs(float(hi[2])) > 1e-9 or np.any(lo[:2] != 0.0) or hi[0] != hi[1]:
+        raise InvalidInputError(f"world {world.name!r}: a site world has bounds [0, 0, -h] .. "
+                                f"[s, s, 0], got {lo.tolist()} .. {hi.tolist()}")
+    boxes = np.array([[b.min, b.max] for b in world.obstacles], float).reshape(-1, 2, 3)
+    return Site(size=float(hi[0]), height=float(-lo[2]), boxes=boxes, trees=np.zeros((0, 4)),
+                kinds=tuple(b.name.rstrip("0123456789") for b in world.obstacles))
+
+
+def site_points(site: Site, spacing: float) -> np.ndarray:
+    """Regular surface samples (N, 3) float32 at most ``spacing`` apart on every box (all six
+    faces, as ObstacleMap.from_world) and on the ground: no surface point is farther than
+    spacing / sqrt(2) from a sample, the bound a flight's true clearance can lose."""
+    if len(site.trees):
+        raise InvalidInputError("site_points: the crowns are spheres; crowns_as_boxes(site) first")
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise InvalidInputError(f"spacing: expected > 0 m, got {spacing!r}")
+    n = int(np.ceil(site.size / spacing)) + 1
+    g = np.linspace(0.0, site.size, n)
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    parts = [np.stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)], axis=1)]
+    parts += [sample_box_surface(lo, hi, spacing) for lo, hi in site.boxes]
+    return np.concatenate(parts).astype(np.float32)

@@ -173,14 +173,19 @@ class GuidanceStack:
         return self._keeper.last_failure
 
     # ------------------------------------------------------------------ inputs
-    def set_goal(self, goal_ned, now: float, yaw_ned: float | None = None) -> None:
+    def set_goal(self, goal_ned, now: float, yaw_ned: float | None = None, *,
+                 keep_plan: bool = False) -> None:
         """Fly to ``goal_ned`` (3,) NED m, holding heading ``yaw_ned`` rad (None: the one held
-        now); the next tick plans (with the planner on)."""
+        now); the next tick plans (with the planner on). ``keep_plan``: the plan in hand is
+        flown until the new goal's arrives (a goal moved on ahead of the vehicle, scale/pilot.py)
+        instead of holding meanwhile."""
         self.goal_ned = as_array("goal_ned", goal_ned, (3,)).copy()
         _finite_time(now)
         if yaw_ned is not None:
             self.yaw_ned = _wrap(float(yaw_ned))
-        self.plan, self.plan_failure, self._need_plan = None, None, True
+        if not (keep_plan and self.plan is not None):
+            self.plan = None
+        self.plan_failure, self._need_plan = None, True
         self._plan_made = -np.inf
         self._goal_serial += 1
         self._job = None

@@ -223,6 +223,47 @@ class LogSection:
 
 
 @dataclass(frozen=True)
+class SiteSection:
+    """An outdoor site (issue 15 part 3): a dense window that scrolls over a coarse site map
+    (guidance/scale/). Off: the one dense map of the world, as in the cage."""
+
+    enabled: bool = _key(default=False, doc="fly the world as a site: the window and the "
+                                            "coarse route instead of one dense map")
+    points: str = _key(default="", doc="a .npy file of (N, 3) NED m obstacle points as the "
+                                       "site map (empty: the world's boxes and the ground "
+                                       "sampled every spacing_m); zenoh scans are merged in")
+    spacing_m: float = _key(default=0.1, lo=0.02, hi=1.0, doc="surface sample spacing of the "
+                                                             "world's boxes and the ground, m")
+    coarse_m: float = _key(default=1.0, lo=0.25, hi=10.0, doc="coarse cell edge of the site "
+                                                             "map and the route, m")
+    window_half_m: tuple[float, float, float] = _key(
+        default=(6.0, 6.0, 4.0), lo=1.0, hi=50.0, doc="the dense window's half extents N, E, D, "
+                                                      "m (0.1 m voxels)")
+    window_edge_m: float = _key(default=1.5, lo=0.0, hi=20.0,
+                                doc="a new window when the vehicle is this near an inner face, m")
+    lookahead_m: float = _key(default=3.0, lo=0.0, hi=40.0,
+                              doc="the window's centre this far ahead of the vehicle, m (at "
+                                  "most min(half N, E) - edge - 1)")
+    rescroll_m: float = _key(default=2.5, lo=0.1, hi=40.0, doc="a new window and route every "
+                                                              "this many metres flown")
+    alt_min_m: float = _key(default=1.0, lo=0.0, hi=1000.0, doc="the route's lowest height "
+                                                               "above the ground, m")
+    alt_max_m: float = _key(default=12.0, lo=0.5, hi=1000.0, doc="the route's highest, m")
+
+    def __post_init__(self) -> None:
+        room = min(self.window_half_m[:2]) - self.window_edge_m - 1.0
+        if self.window_edge_m >= min(self.window_half_m):
+            raise ConfigError(f"site.window_edge_m: {self.window_edge_m:g} must be below the "
+                              f"smallest half extent ({min(self.window_half_m):g} m)")
+        if self.lookahead_m > room:
+            raise ConfigError(f"site.lookahead_m: {self.lookahead_m:g} is more than "
+                              f"min(window_half_m N, E) - window_edge_m - 1 = {room:g} m")
+        if self.alt_max_m <= self.alt_min_m:
+            raise ConfigError(f"site.alt_max_m: {self.alt_max_m:g} must exceed alt_min_m "
+                              f"{self.alt_min_m:g}")
+
+
+@dataclass(frozen=True)
 class DaemonConfig:
     vehicle: VehicleSection = _key(default_factory=VehicleSection, doc="the modelled vehicle")
     mavlink: MavlinkSection = _key(default_factory=MavlinkSection, doc="the autopilot link")
@@ -232,6 +273,8 @@ class DaemonConfig:
     mission: MissionSection = _key(default_factory=MissionSection, doc="what is flown")
     zenoh: ZenohSection = _key(default_factory=ZenohSection, doc="the robot's data bus")
     live: LiveSection = _key(default_factory=LiveSection, doc="the live view and recordings")
+    site: SiteSection = _key(default_factory=SiteSection, doc="an outdoor site on a scrolling "
+                                                             "window")
     log: LogSection = _key(default_factory=LogSection, doc="logs")
 
 

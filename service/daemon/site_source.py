@@ -1,0 +1,152 @@
+"""Site mode (``[site] enabled``): the daemon's stack on a scrolling window over a site map.
+
+    smap = site_map(cfg, world)                       the world's boxes and ground, or a points file
+    core = site_core(cfg, world, smap, inline=True)   a DaemonCore whose stack is a SitePilot
+    worker = SiteWorker(core.stack); worker.start()   inline=False: views built on this thread
+    worker.submit_scan(points_ned)                    from any thread (the map updater's hook)
+    worker.close()
+
+The core is unchanged: ``core.stack`` is a ``guidance.scale.pilot.SitePilot``, which takes the
+core's calls (set_goal, tick, hold, plan jobs through to the GuidanceStack inside) and turns the
+site goal into local goals on the coarse route. Built off the tick, on ``SiteWorker``'s thread:
+each window (0.2-0.6 s) with its route, and every scan's merge into the site map (the store and
+the coarse cells are touched by this one thread only); the tick adopts a finished view by a
+reference swap, as it takes the map updater's composed maps. In simulated time
+(service/sitl_flight.py) ``inline=True`` builds them in the tick instead: deterministic.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from common.world import World
+from guidance.scale.hierarchy import FarConfig
+from guidance.scale.pilot import PilotConfig, SitePilot
+from guidance.scale.route import RouteConfig
+from guidance.scale.site_map import SiteMap
+from guidance.scale.window import LocalWindow
+from guidance.scenarios.site import site_points, world_site
+from service.daemon.build import configured_observers, stack_settings
+from service.daemon.config import ConfigError, DaemonConfig
+from service.daemon.core import DaemonCore
+
+WINDOW_PLANNER = {"epsilon": 4.0, "max_expansions": 30_000}  # the window's planner (decisions.md,
+# "Scale: a site map": 2 at 12 m windows took seconds; 4 plans in 0.02-0.8 s)
+BIG = 1e6  # m: the planner's flight box is open but for its floor
+
+
+def site_map(cfg: DaemonConfig, world: World) -> SiteMap:
+    """The site map: ``site.points`` (a .npy of (N, 3) NED m), else the world's boxes and the
+    ground sampled every ``site.spacing_m``; over the world's bounds (0.5 m below the floor)."""
+    s = cfg.site
+    try:
+        site = world_site(world)
+    except ValueError as exc:
+        raise ConfigError(f"site.enabled: {exc}") from None
+    if s.points:
+        try:
+            points = np.load(Path(s.points), allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"site.points: cannot read {s.points!r} ({exc})") from None
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ConfigError(f"site.points: expected an (N, 3) array, got {points.shape}")
+    else:
+        points = site_points(site, s.spacing_m)
+    return SiteMap(points, *site.bounds, coarse_resolution=s.coarse_m)
+
+
+def pilot_config(cfg: DaemonConfig) -> PilotConfig:
+    s = cfg.site
+    route = RouteConfig(alt_min=s.alt_min_m, alt_max=s.alt_max_m,
+                        v_max=cfg.vehicle.max_speed_m_s)
+    return PilotConfig(half=s.window_half_m, edge=s.window_edge_m, lookahead=s.lookahead_m,
+                       rescroll=s.rescroll_m, far=FarConfig(route=route))
+
+
+def site_core(cfg: DaemonConfig, world: World, smap: SiteMap | None = None, *,
+              inline: bool = False, start_ned=None, timer=time.perf_counter,
+              **core_args) -> DaemonCore:
+    """A DaemonCore flying ``world`` as a site (``core.stack`` is the SitePilot); the first
+    window is around ``start_ned`` (default: the world's start). ``core_args`` go to
+    DaemonCore (plan_inline, predict, ...); its stack's planner is the window's."""
+    smap = smap or site_map(cfg, world)
+    observers = core_args.pop("observers", configured_observers(cfg, world.observers))
+    settings = core_args.pop("settings", None) or stack_settings(cfg, observers)
+    # the ground is cover to the cost (4.3): without a floor the plans hug it (decisions.md)
+    floor = (-BIG, -BIG, -BIG), (BIG, BIG, -cfg.site.alt_min_m)
+    settings = replace(settings, planner=replace(settings.planner, **WINDOW_PLANNER,
+                                                 box_min=floor[0], box_max=floor[1]))
+    config = pilot_config(cfg)
+    window = LocalWindow(smap.store, smap.bounds, half=config.half,
+                         vehicle_radius=settings.vehicle_radius, edge=config.edge)
+    start = world.start if start_ned is None else np.asarray(start_ned, float)
+    if start is None:
+        start = 0.5 * (smap.bounds_min + smap.bounds_max)
+    window.place(start)
+    core = DaemonCore(cfg, window.omap, settings=settings, observers=observers, timer=timer,
+                      **core_args)
+    core.stack = SitePilot(smap, core.stack, config, inline=inline, timer=timer, window=window)
+    return core
+
+
+class SiteWorker:
+    """The pilot's views and the scans' merges on one thread (see the module docstring)."""
+
+    def __init__(self, pilot: SitePilot, pending_scans: int = 8):
+        self.pilot = pilot
+        self._scans: deque = deque(maxlen=pending_scans)  # newest kept: bounded memory
+        self._cond = threading.Condition()
+        self._stop = False
+        self.merged = self.views = 0
+        self.errors: list[str] = []
+        pilot.on_request = self.wake
+        self._thread = threading.Thread(target=self._run, name="site-map", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def wake(self) -> None:
+        with self._cond:
+            self._cond.notify()
+
+    def submit_scan(self, points_ned) -> None:
+        """A scan (K, 3) NED m, merged before the next view (any thread, never blocks)."""
+        with self._cond:
+            self._scans.append(np.asarray(points_ned, np.float32))
+            self._cond.notify()
+
+    def close(self, timeout: float = 5.0) -> bool:
+        with self._cond:
+            self._stop = True
+            self._cond.notify()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    def _run(self) -> None:
+        pilot = self.pilot
+        while True:
+            with self._cond:
+                while not self._stop and not self._scans and not pilot.pending:
+                    self._cond.wait()
+                if self._stop:
+                    return
+                scans = list(self._scans)
+                self._scans.clear()
+            try:
+                for pts in scans:
+                    pilot.merge_scan(pts)
+                    self.merged += 1
+                request = pilot.take_request()
+                if request is not None:
+                    pilot.hand(pilot.build(*request))
+                    self.views += 1
+            except Exception as exc:  # a bug here must not end the flight: the tick holds on
+                self.errors.append(f"{type(exc).__name__}: {exc}")  # the last view
+                pilot.hand(None)
