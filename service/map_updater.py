@@ -23,6 +23,8 @@ A REPLACE cloud equal to the last one its layer took (same frame, same points) c
 and is not built (counted in ``unchanged``): a mapper republishing its map once a second cost a
 100-350 ms build each time (the distance transform holds the GIL), and the tick waited for it
 (docs/decisions.md, demo tick misses). A build also makes the map's KD-tree here, off the tick.
+``site`` (site mode): clouds are turned into NED and handed to it (the site map's worker)
+instead of being composed.
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ class MapUpdater:
     """See the module docstring; ``take`` and ``stats`` from any thread."""
 
     def __init__(self, layers: MapLayers, *, pending_add: int = 8, min_interval: float = 0.0,
-                 on_ready: Callable[[ComposedMap], None] | None = None) -> None:  # fmt: skip
+                 on_ready: Callable[[ComposedMap], None] | None = None,
+                 site: Callable[[np.ndarray], None] | None = None) -> None:  # fmt: skip
         if not min_interval >= 0.0:
             raise ValueError(f"min_interval: expected >= 0 s, got {min_interval!r}")
         self.layers = layers
@@ -83,6 +86,7 @@ class MapUpdater:
         self.handled = 0  # messages applied, refused or coalesced: all of them, once idle
         self._stats = layers.stats()
         self._on_ready = on_ready
+        self.site = site  # site mode: each cloud, in NED, goes to the site map instead
         self._thread = threading.Thread(target=self._run, name="map-updater", daemon=True)
 
     def start(self) -> None:
@@ -145,6 +149,23 @@ class MapUpdater:
         return last is not None and last[0] == m.cloud.frame_id and \
             np.array_equal(last[1], m.cloud.points)
 
+    def _to_site(self, clouds: list[MapMessage], n_errors: int, now: float) -> None:
+        """Site mode (service/daemon/site_source.py): every cloud, turned into NED, is handed to
+        the site map's worker (merged there, as a scan: the site map only adds); no compose."""
+        for m in clouds:
+            try:
+                pts = np.asarray(m.cloud.points, float).reshape(-1, 3)
+                if not np.all(np.isfinite(pts)):
+                    raise ValueError("points: NaN or infinite coordinates")
+                ned = self.layers.frames.to_ned(m.cloud.frame_id, pts)
+            except ValueError as exc:
+                self.layers.refuse(m.layer, str(exc), now)
+                continue
+            self.site(ned)
+        with self._cond:
+            self._stats = self.layers.stats()
+            self.handled += len(clouds) + n_errors
+
     def _run(self) -> None:
         while True:
             with self._cond:
@@ -159,6 +180,10 @@ class MapUpdater:
             now = time.monotonic()
             for m in errors:
                 self.layers.refuse(m.layer, m.error, now)
+            if self.site is not None:
+                self._last_build = time.monotonic()  # paced as the builds are
+                self._to_site(clouds, len(errors), now)
+                continue
             applied = []
             for m in clouds:
                 if self._same_as_last(m):

@@ -44,7 +44,6 @@ from guidance.scale.window import LocalWindow
 from guidance.stack import GuidanceStack
 from guidance.validate import as_array
 
-
 BACKOFF = 0.3  # m farther from the nearest obstacle point, held for
 BACKOFF_S = 1.0  # s, when a plan's start is in collision (_back_off)
 
@@ -132,9 +131,9 @@ class SitePilot:
         return self.goal
 
     @property
-    def omap(self) -> _SiteFace:
-        """The window's map, but ``is_free`` asks the site (a goal beyond the window)."""
-        return _SiteFace(self)
+    def omap(self) -> ObstacleMap:
+        """The window's map (the daemon's readers: warm-up, zenoh, the live view)."""
+        return self.stack.omap
 
     def set_goal(self, goal_ned, now: float, yaw_ned: float | None = None) -> None:
         """Fly to the site goal; until a view routed to it arrives the stack holds."""
@@ -147,8 +146,9 @@ class SitePilot:
         self.stack.hold(pos_ned, now)
 
     def is_free(self, p) -> np.ndarray:
-        """Per point (K, 3): a goal the route can reach (its coarse cell, or one within the
-        route's snap, is free for the vehicle); the window's map where it holds p."""
+        """Per point (K, 3), for a goal the daemon is given: the route can reach it (its coarse
+        cell, or one within the route's snap, is free for the vehicle), and the window's map
+        agrees where it holds p."""
         p = np.atleast_2d(np.asarray(p, float))
         free, _ = self.smap.free_rate(self.route_config)
         grid = self.smap.coarse.grid
@@ -302,15 +302,3 @@ class SitePilot:
             out = replace(out, plan_failure=None)
         return out
 
-
-class _SiteFace:
-    """The window's ObstacleMap for the daemon's readers, with the site's ``is_free``."""
-
-    def __init__(self, pilot: SitePilot):
-        self._pilot = pilot
-
-    def __getattr__(self, name):
-        return getattr(self._pilot.stack.omap, name)
-
-    def is_free(self, p) -> np.ndarray:
-        return self._pilot.is_free(p)

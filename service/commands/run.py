@@ -210,9 +210,14 @@ def build_core(cfg, world, key, start: float):
     from guidance.obstacle_map import ObstacleMap
     from service.daemon.core import DaemonCore
 
-    omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
-                                  collision_radius_m, surface_spacing=0.05)
-    core = DaemonCore(cfg, omap, start=start, observers=check_cover(cfg, world))
+    if cfg.site.enabled:  # the world as a site: a scrolling window (service/daemon/site_source.py)
+        from service.daemon.site_source import site_core
+
+        core = site_core(cfg, world, start=start, observers=check_cover(cfg, world))
+    else:
+        omap = ObstacleMap.from_world(world, resolution=0.1, vehicle_radius=cfg.vehicle.
+                                      collision_radius_m, surface_spacing=0.05)
+        core = DaemonCore(cfg, omap, start=start, observers=check_cover(cfg, world))
     if key is not None:
         core.link.codec.setup_signing(key, time.time())
     return core
@@ -240,10 +245,19 @@ async def _serve(cfg, world, mavlink, mocap, key, log) -> int:
     view = _live_view(core, cfg, world, log, loop.time())
     if view is not None:
         plugins.append(view)
+    site = None
+    if cfg.site.enabled:
+        from service.daemon.site_source import SiteWorker
+
+        site = SiteWorker(core.stack)
+        site.start()
+        plugins.append(site)
     if cfg.zenoh.enabled:
         from service.daemon.zenoh_link import DaemonZenoh, subscriptions
 
         bus = DaemonZenoh(cfg, core.stack.omap, (world.bounds.min, world.bounds.max))
+        if site is not None:
+            bus.updater.site = site.submit_scan  # scans to the site map, not composed
         bus.start()
         plugins.append(bus)
         log({"t": round(loop.time(), 4), "event": "zenoh", "vehicle": cfg.zenoh.vehicle,

@@ -195,7 +195,8 @@ class DaemonCore:
         goals = [(cmd.goal_ned, 0.0)] if kind == "goal" else \
             [(w.ned, w.hold_s) for w in cmd.waypoints]
         for i, (g, _) in enumerate(goals):
-            if not bool(self.stack.omap.is_free(np.asarray(g, float)[None])[0]):
+            is_free = getattr(self.stack, "is_free", self.stack.omap.is_free)  # a site: its own
+            if not bool(is_free(np.asarray(g, float)[None])[0]):
                 return False, f"goal {i} {np.round(g, 2).tolist()}: inside an obstacle (with " \
                     f"the vehicle's {self.stack.settings.vehicle_radius:g} m radius)"
         self.set_goals([(np.asarray(g, float), h) for g, h in goals], now)

@@ -2,7 +2,8 @@
 
     smap = site_map(cfg, world)                       the world's boxes and ground, or a points file
     core = site_core(cfg, world, smap, inline=True)   a DaemonCore whose stack is a SitePilot
-    worker = SiteWorker(core.stack); worker.start()   inline=False: views built on this thread
+    worker = SiteWorker(core.stack); worker.start()   inline=False: views built on its thread
+                                                      (a run_daemon plugin: poll, close)
     worker.submit_scan(points_ned)                    from any thread (the map updater's hook)
     worker.close()
 
@@ -105,6 +106,8 @@ class SiteWorker:
         self._stop = False
         self.merged = self.views = 0
         self.errors: list[str] = []
+        self._said = self._views_said = 0
+        self.last_build_s = 0.0
         pilot.on_request = self.wake
         self._thread = threading.Thread(target=self._run, name="site-map", daemon=True)
 
@@ -120,6 +123,18 @@ class SiteWorker:
         with self._cond:
             self._scans.append(np.asarray(points_ned, np.float32))
             self._cond.notify()
+
+    def poll(self, core, now: float, ticked: bool) -> None:
+        """A runner plugin (run_daemon's ``plugins``): a "site" event for each view built
+        (the window scrolled) and each error once; nothing else on the loop."""
+        if self.views != self._views_said:  # one event a view: the window scrolled
+            self._views_said = self.views
+            p = self.pilot
+            core.note(now, "site", views=self.views, merged=self.merged,
+                      build_ms=round(self.last_build_s * 1e3, 1), **p.counts)
+        while len(self.errors) > self._said:
+            core.note(now, "error", where="site map", error=self.errors[self._said])
+            self._said += 1
 
     def close(self, timeout: float = 5.0) -> bool:
         with self._cond:
@@ -145,7 +160,9 @@ class SiteWorker:
                     self.merged += 1
                 request = pilot.take_request()
                 if request is not None:
+                    t0 = time.perf_counter()
                     pilot.hand(pilot.build(*request))
+                    self.last_build_s = time.perf_counter() - t0
                     self.views += 1
             except Exception as exc:  # a bug here must not end the flight: the tick holds on
                 self.errors.append(f"{type(exc).__name__}: {exc}")  # the last view
