@@ -29,7 +29,6 @@ instead of being composed.
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -39,6 +38,7 @@ import numpy as np
 
 from guidance.map_layers import LayerMode, LayerStats, MapLayers, MapRefused, changed_box
 from guidance.obstacle_map import ObstacleMap, VoxelBox
+from service.worker_thread import WorkerThread
 from service.zenoh_bridge import MapMessage
 
 
@@ -56,7 +56,7 @@ class ComposedMap:
     layers: dict[str, LayerStats]
 
 
-class MapUpdater:
+class MapUpdater(WorkerThread):
     """See the module docstring; ``take`` and ``stats`` from any thread."""
 
     def __init__(self, layers: MapLayers, *, pending_add: int = 8, min_interval: float = 0.0,
@@ -74,8 +74,7 @@ class MapUpdater:
             for n, m in self._modes.items()
         }
         self._errors: deque = deque(maxlen=64)
-        self._cond = threading.Condition()
-        self._stop = False
+        super().__init__("map-updater")
         self._latest: ComposedMap | None = None
         self._taken = True
         self._previous: ObstacleMap = layers.compose()
@@ -87,10 +86,6 @@ class MapUpdater:
         self._stats = layers.stats()
         self._on_ready = on_ready
         self.site = site  # site mode: each cloud, in NED, goes to the site map instead
-        self._thread = threading.Thread(target=self._run, name="map-updater", daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
 
     def submit(self, msg: MapMessage) -> None:
         """Queue one message (any thread; never blocks on a build)."""
@@ -126,14 +121,6 @@ class MapUpdater:
         """Per-layer counters as of the worker's last pass (refusals included)."""
         with self._cond:
             return dict(self._stats)
-
-    def close(self, timeout: float = 5.0) -> bool:
-        with self._cond:
-            self._stop = True
-            self._cond.notify()
-        if self._thread.is_alive():
-            self._thread.join(timeout)
-        return not self._thread.is_alive()
 
     def _drain(self) -> tuple[list[MapMessage], list[MapMessage]]:
         clouds = [m for q in self._pending.values() for m in q]

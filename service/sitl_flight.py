@@ -165,6 +165,7 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
     times, truth, sent, statuses, ticks = [], [], [], {}, []
     plan_ned, arrived_at, next_report = np.zeros((0, 3)), None, 2.0
     ticked = core.counts["ticks"]
+    bare: list[float] = []
     while sim.time < t0 + max_time and core.state not in (State.FAILSAFE, State.DONE):
         advance(sim.time + STEP_S)
         if core.counts["ticks"] == ticked or core.output is None:
@@ -176,6 +177,8 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
             truth.append(sim.state.pos_ned.copy())
         sent.append(out.setpoint.pos_ned.copy())
         ticks.append(core.figures["compute"].values[-1])  # s: SolveStats reports ms
+        if site is not None:  # the tick less its inline view build (off the tick in the daemon)
+            bare.append(ticks[-1] - core.stack.tick_build_s)
         statuses[out.status.value] = statuses.get(out.status.value, 0) + 1
         if not len(plan_ned) and out.plan is not None:
             tr = out.plan.trajectory
@@ -210,7 +213,8 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
         site=None if site is None else {**core.stack.counts, "failures": core.stack.failures,
                                         "last_failure": core.stack.last_failure,
                                         "build_ms": SolveStats.of(np.array(core.stack.build_s))
-                                        if core.stack.build_s else None},
+                                        if core.stack.build_s else None,
+                                        "tick_ms_without_views": _percentiles(bare)},
     )
 
 
@@ -228,3 +232,12 @@ def flight_config(world: World, waypoints, pose_source: str, mocap: MocapConfig 
                         object=mocap.object_name, latency_s=mocap.faults.latency_s)
         cfg = replace(cfg, pose=replace(cfg.pose, source="vicon", vicon=vicon))
     return cfg
+
+
+def _percentiles(times_s: list[float]) -> dict | None:
+    """median, p99 and max in ms (None: no sample)."""
+    if not times_s:
+        return None
+    ms = 1e3 * np.asarray(times_s)
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
+            "max": float(ms.max()), "n": len(ms)}

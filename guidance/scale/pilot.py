@@ -118,6 +118,7 @@ class SitePilot:
         self.build_s: list[float] = []
         self.failures: dict[str, int] = {}
         self._backoff_until: float | None = None
+        self.tick_build_s = 0.0
         self.last_failure: str | None = None
 
     def __getattr__(self, name):  # everything else is the stack's (the daemon's calls)
@@ -267,6 +268,7 @@ class SitePilot:
 
     def tick(self, x_est, now: float, measured_at: float | None = None):
         pos = np.asarray(x_est, float)[POS]
+        self.tick_build_s = 0.0  # of this tick's time, the inline view build (inline only)
         while self._inbox:
             view = self._inbox.popleft()
             if view is not None:
@@ -276,7 +278,9 @@ class SitePilot:
             req = (pos.copy(), None if self.goal is None else self.goal.copy(),
                    self._heading(pos))
             if self.inline:
-                self._adopt(self.build(*req), now)
+                view = self.build(*req)
+                self.tick_build_s = view.build_s or 0.0
+                self._adopt(view, now)
             else:
                 self._request, self._outstanding = req, True
                 if self.on_request is not None:

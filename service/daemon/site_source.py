@@ -18,7 +18,6 @@ reference swap, as it takes the map updater's composed maps. In simulated time
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import deque
 from dataclasses import replace
@@ -36,6 +35,7 @@ from guidance.scenarios.site import site_points, world_site
 from service.daemon.build import configured_observers, stack_settings
 from service.daemon.config import ConfigError, DaemonConfig
 from service.daemon.core import DaemonCore
+from service.worker_thread import WorkerThread
 
 WINDOW_PLANNER = {"epsilon": 4.0, "max_expansions": 30_000}  # the window's planner (decisions.md,
 # "Scale: a site map": 2 at 12 m windows took seconds; 4 plans in 0.02-0.8 s)
@@ -96,23 +96,18 @@ def site_core(cfg: DaemonConfig, world: World, smap: SiteMap | None = None, *,
     return core
 
 
-class SiteWorker:
+class SiteWorker(WorkerThread):
     """The pilot's views and the scans' merges on one thread (see the module docstring)."""
 
     def __init__(self, pilot: SitePilot, pending_scans: int = 8):
         self.pilot = pilot
         self._scans: deque = deque(maxlen=pending_scans)  # newest kept: bounded memory
-        self._cond = threading.Condition()
-        self._stop = False
+        super().__init__("site-map")
         self.merged = self.views = 0
         self.errors: list[str] = []
         self._said = self._views_said = 0
         self.last_build_s = 0.0
         pilot.on_request = self.wake
-        self._thread = threading.Thread(target=self._run, name="site-map", daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
 
     def wake(self) -> None:
         with self._cond:
@@ -130,19 +125,11 @@ class SiteWorker:
         if self.views != self._views_said:  # one event a view: the window scrolled
             self._views_said = self.views
             p = self.pilot
-            core.note(now, "site", views=self.views, merged=self.merged,
+            core.note(now, "site", built=self.views, merged=self.merged,
                       build_ms=round(self.last_build_s * 1e3, 1), **p.counts)
         while len(self.errors) > self._said:
             core.note(now, "error", where="site map", error=self.errors[self._said])
             self._said += 1
-
-    def close(self, timeout: float = 5.0) -> bool:
-        with self._cond:
-            self._stop = True
-            self._cond.notify()
-        if self._thread.is_alive():
-            self._thread.join(timeout)
-        return not self._thread.is_alive()
 
     def _run(self) -> None:
         pilot = self.pilot
