@@ -177,8 +177,8 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
             truth.append(sim.state.pos_ned.copy())
         sent.append(out.setpoint.pos_ned.copy())
         ticks.append(core.figures["compute"].values[-1])  # s: SolveStats reports ms
-        if site is not None:  # the tick less its inline view build (off the tick in the daemon)
-            bare.append(ticks[-1] - core.stack.tick_build_s)
+        if site is not None:  # less the inline view build and plan (the daemon's are off it)
+            bare.append(ticks[-1] - core.stack.tick_build_s - out.timing.plan)
         statuses[out.status.value] = statuses.get(out.status.value, 0) + 1
         if not len(plan_ned) and out.plan is not None:
             tr = out.plan.trajectory
@@ -214,7 +214,7 @@ def fly_sitl(world: World, goal, settings: StackSettings | None = None, *,
                                         "last_failure": core.stack.last_failure,
                                         "build_ms": SolveStats.of(np.array(core.stack.build_s))
                                         if core.stack.build_s else None,
-                                        "tick_ms_without_views": _percentiles(bare)},
+                                        "tick_ms_daemon": _percentiles(bare)},
     )
 
 

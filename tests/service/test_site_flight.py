@@ -63,13 +63,13 @@ def test_a_flight_across_the_site_through_the_daemon_on_the_sitl():
     assert f.site["no_route"] == 0
     # every tick timed (the inline view builds included: in the daemon they run off the tick)
     assert np.isfinite(f.tick_stats.median) and f.tick_stats.max > 0
-    assert f.site["tick_ms_without_views"]["n"] == sum(f.statuses.values())
+    assert f.site["tick_ms_daemon"]["n"] == sum(f.statuses.values())
     rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\nsite flight: {path:.1f} m in {f.time_to_goal:.1f} s (sim), {views} windows, "
           f"{f.site['local_goals']} local goals, min clearance {truth.min():.3f} m, tick "
           f"median {f.tick_stats.median:.1f} / p90 {f.tick_stats.p90:.1f} / max "
-          f"{f.tick_stats.max:.0f} ms, without the inline view builds "
-          f"{f.site['tick_ms_without_views']}, view build {f.site['build_ms']}, "
+          f"{f.tick_stats.max:.0f} ms, less the inline view builds and plans "
+          f"{f.site['tick_ms_daemon']}, view build {f.site['build_ms']}, "
           f"RSS {rss_mb:.0f} MB, "
           f"{wall:.0f} s wall; {f.statuses}")
 
