@@ -1,7 +1,7 @@
 """Site mode through the daemon (issue 15 part 3): a generated site written as a world of boxes,
 flown by DaemonCore on the SITL in simulated time (service/sitl_flight.py), the stack on a
 scrolling window steered by the coarse route (guidance/scale/pilot.py); the view worker's
-thread; the [site] options' errors.
+thread; the map updater's hook handing scans to it; the [site] options' errors.
 
 References: the SITL's own collision count, and the exact distance to the site's solids and the
 ground (guidance/scenarios/site.py ``Site.distance``, the boxes the SITL checks), not the map
@@ -14,11 +14,17 @@ import numpy as np
 import pytest
 
 from common.world import parse_world
+from guidance.map_frames import Frames, FrameTransform
+from guidance.map_layers import LayerConfig, LayerMode, MapLayers
 from guidance.model import N_STATE, POS
+from guidance.obstacle_map import ObstacleMap
 from guidance.scenarios.site import crowns_as_boxes, generate_site, site_points, site_world
+from protocol.pointcloud import PointCloud
 from service.daemon.config import ConfigError, DaemonConfig, SiteSection, load_config
 from service.daemon.site_source import SiteWorker, site_core
+from service.map_updater import MapUpdater
 from service.sitl_flight import fly_sitl
+from service.zenoh_bridge import MapMessage
 
 SEED, SIZE = 7, 72.0
 START, GOAL = (3.0, 3.0, -2.5), (66.0, 36.0, -2.5)  # 71 m apart, across two streets
@@ -127,3 +133,27 @@ def test_site_options_are_refused_naming_the_key(tmp_path, table, key):
         load_config(path)
     msg = str(err.value)
     assert msg.startswith(key) and "\n" not in msg, msg
+
+
+def test_the_map_updater_hands_scans_to_the_site_in_ned_and_composes_nothing():
+    _, world = site_and_world()
+    base = ObstacleMap(np.zeros((0, 3)), world.bounds.min, world.bounds.max, resolution=1.0)
+    enu = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # ENU -> NED
+    frames = Frames({"map_enu": FrameTransform(enu, np.array([1.0, 2.0, 0.0]))})
+    layers = MapLayers(base, [LayerConfig("add", LayerMode.ADD)], frames)
+    got = []
+    updater = MapUpdater(layers, site=got.append)
+    updater.start()
+    pts = np.random.default_rng(2).uniform(0, 10, (50, 3))
+    try:
+        updater.submit(MapMessage("add", "k", time.monotonic(), PointCloud(points=pts, frame_id="map_enu")))
+        updater.submit(MapMessage("add", "k", time.monotonic(),
+                                  PointCloud(points=np.full((2, 3), np.nan), frame_id="tacguide_ned")))
+        deadline = time.monotonic() + 10.0
+        while updater.handled < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    finally:
+        assert updater.close()
+    assert len(got) == 1 and updater.builds == 0 and updater.latest is None
+    assert np.allclose(got[0], pts @ enu.T + [1.0, 2.0, 0.0])  # p_ned = R p + t
+    assert "NaN" in str(updater.layer_stats()["add"])  # the bad cloud refused, with its reason
