@@ -146,9 +146,8 @@ def test_the_map_updater_hands_scans_to_the_site_in_ned_and_composes_nothing():
     updater.start()
     pts = np.random.default_rng(2).uniform(0, 10, (50, 3))
     try:
-        updater.submit(MapMessage("add", "k", time.monotonic(), PointCloud(points=pts, frame_id="map_enu")))
-        updater.submit(MapMessage("add", "k", time.monotonic(),
-                                  PointCloud(points=np.full((2, 3), np.nan), frame_id="tacguide_ned")))
+        for p, frame in ((pts, "map_enu"), (np.full((2, 3), np.nan), "tacguide_ned")):
+            updater.submit(MapMessage("add", "k", time.monotonic(), PointCloud(p, frame)))
         deadline = time.monotonic() + 10.0
         while updater.handled < 2 and time.monotonic() < deadline:
             time.sleep(0.02)
