@@ -9,7 +9,10 @@
     pilot.hand(view) (any thread; the next tick adopts it); pilot.merge_scan(points) (the same
     thread as build: the store and the coarse cells are not locked)
 
-What differs from ``fly.SiteGuidance`` (which rebuilds on the tick, on the linear model):
+Used by the daemon (service/daemon/site_source.py, views off the tick) and by
+``fly.SiteGuidance`` (inline, the linear-model flights). How it flies (it replaces the first
+design of docs/decisions.md "Scale: the stack on a window", which rebuilt on the tick and
+planned each local goal to rest):
     - The window and its target are one ``SiteView``, built together off the tick (``build``:
       the window rebuild, 0.2-0.6 s, and the coarse route, 0.01-0.15 s) and adopted on the
       tick by a reference swap (``stack.replace_map``), as the daemon's composed maps are.
@@ -37,6 +40,7 @@ from guidance.errors import InvalidInputError
 from guidance.model import POS
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import PlanStatus
+from guidance.planner.plan import PlannerConfig
 from guidance.scale.hierarchy import FarConfig, local_goal
 from guidance.scale.route import CoarseRoute, coarse_route
 from guidance.scale.site_map import SiteMap
@@ -83,6 +87,23 @@ class SiteView:
     final: bool
     map_version: int
     build_s: float | None
+
+
+def window_planner(planner: PlannerConfig, floor_m: float) -> PlannerConfig:
+    """The window's planner: epsilon 4 and a 30k-expansion cap (decisions.md, "Scale: a site
+    map": epsilon 2 took seconds on 12 m windows), and a floor ``floor_m`` above the ground:
+    the cover cost counts the ground as cover, and plans hugged it ("the daemon flies a site")."""
+    big = 1e6  # m: the flight box is open but for its floor
+    return replace(planner, epsilon=4.0, max_expansions=30_000, box_min=(-big, -big, -big),
+                   box_max=(big, big, -float(floor_m)))
+
+
+def first_window(smap: SiteMap, config: PilotConfig, vehicle_radius: float, pos) -> LocalWindow:
+    """The pilot's window, placed around pos (the stack is built on its map)."""
+    window = LocalWindow(smap.store, smap.bounds, half=config.half,
+                         vehicle_radius=vehicle_radius, edge=config.edge)
+    window.place(as_array("pos", pos, (3,)))
+    return window
 
 
 def _same(a, b) -> bool:

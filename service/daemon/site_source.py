@@ -27,19 +27,14 @@ import numpy as np
 
 from common.world import World
 from guidance.scale.hierarchy import FarConfig
-from guidance.scale.pilot import PilotConfig, SitePilot
+from guidance.scale.pilot import PilotConfig, SitePilot, first_window, window_planner
 from guidance.scale.route import RouteConfig
 from guidance.scale.site_map import SiteMap
-from guidance.scale.window import LocalWindow
 from guidance.scenarios.site import site_points, world_site
 from service.daemon.build import configured_observers, stack_settings
 from service.daemon.config import ConfigError, DaemonConfig
 from service.daemon.core import DaemonCore
 from service.worker_thread import WorkerThread
-
-WINDOW_PLANNER = {"epsilon": 4.0, "max_expansions": 30_000}  # the window's planner (decisions.md,
-# "Scale: a site map": 2 at 12 m windows took seconds; 4 plans in 0.02-0.8 s)
-BIG = 1e6  # m: the planner's flight box is open but for its floor
 
 
 def site_map(cfg: DaemonConfig, world: World) -> SiteMap:
@@ -79,17 +74,12 @@ def site_core(cfg: DaemonConfig, world: World, smap: SiteMap | None = None, *,
     smap = smap or site_map(cfg, world)
     observers = core_args.pop("observers", configured_observers(cfg, world.observers))
     settings = core_args.pop("settings", None) or stack_settings(cfg, observers)
-    # the ground is cover to the cost (4.3): without a floor the plans hug it (decisions.md)
-    floor = (-BIG, -BIG, -BIG), (BIG, BIG, -cfg.site.alt_min_m)
-    settings = replace(settings, planner=replace(settings.planner, **WINDOW_PLANNER,
-                                                 box_min=floor[0], box_max=floor[1]))
+    settings = replace(settings, planner=window_planner(settings.planner, cfg.site.alt_min_m))
     config = pilot_config(cfg)
-    window = LocalWindow(smap.store, smap.bounds, half=config.half,
-                         vehicle_radius=settings.vehicle_radius, edge=config.edge)
     start = world.start if start_ned is None else np.asarray(start_ned, float)
     if start is None:
         start = 0.5 * (smap.bounds_min + smap.bounds_max)
-    window.place(start)
+    window = first_window(smap, config, settings.vehicle_radius, start)
     core = DaemonCore(cfg, window.omap, settings=settings, observers=observers, timer=timer,
                       **core_args)
     core.stack = SitePilot(smap, core.stack, config, inline=inline, timer=timer, window=window)

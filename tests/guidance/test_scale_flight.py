@@ -28,12 +28,14 @@ def test_a_scan_reaches_the_site_map_and_the_stacks_window():
     guide = SiteGuidance(small_map())  # its own map: the scan changes it
     pos = np.array([10.0, 3.0, -3.0])
     guide.set_goal([27.5, 27.5, -3.5], pos, 0.0)
-    version = guide.window.omap.version
-    routes = guide.routes
     x = np.zeros(12)
     x[:3] = pos
+    guide.tick(x, 0.0)  # the first window and route
+    version, routes = guide.window.version, guide.routes
+    assert routes == 1
     guide.merge_scan(pos + [1.5, 0.0, 0.0] + np.random.default_rng(0).uniform(-0.3, 0.3, (500, 3)))
-    assert guide.window.omap.version > version  # the stack's map (the window) has it
-    assert guide.window.omap.clearance([pos + [1.5, 0, 0]])[0] < 0
     guide.tick(x, 0.1)
-    assert guide.routes == routes + 1  # a coarse cell changed: the route was redone
+    assert guide.window.version > version  # a new window, with the scan
+    assert guide.stack.omap is guide.window.omap  # the stack's map
+    assert guide.stack.omap.clearance([pos + [1.5, 0, 0]])[0] < 0
+    assert guide.routes == routes + 1  # and the route redone from it
