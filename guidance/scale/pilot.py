@@ -211,6 +211,7 @@ class SitePilot:
         centre = pos.copy()
         centre[:2] += c.lookahead * np.asarray(heading, float)
         omap = self.window.place(centre)
+        omap.tree  # noqa: B018  (the KD-tree built here, not on the first tick that asks)
         version, route, target, final = self.merges, None, None, False
         if goal is not None:
             route = coarse_route(self.smap.coarse, pos, goal, self.route_config,
