@@ -23,11 +23,12 @@ A REPLACE cloud equal to the last one its layer took (same frame, same points) c
 and is not built (counted in ``unchanged``): a mapper republishing its map once a second cost a
 100-350 ms build each time (the distance transform holds the GIL), and the tick waited for it
 (docs/decisions.md, demo tick misses). A build also makes the map's KD-tree here, off the tick.
+``site`` (site mode): clouds are turned into NED and handed to it (the site map's worker)
+instead of being composed.
 """
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -37,6 +38,7 @@ import numpy as np
 
 from guidance.map_layers import LayerMode, LayerStats, MapLayers, MapRefused, changed_box
 from guidance.obstacle_map import ObstacleMap, VoxelBox
+from service.worker_thread import WorkerThread
 from service.zenoh_bridge import MapMessage
 
 
@@ -54,11 +56,12 @@ class ComposedMap:
     layers: dict[str, LayerStats]
 
 
-class MapUpdater:
+class MapUpdater(WorkerThread):
     """See the module docstring; ``take`` and ``stats`` from any thread."""
 
     def __init__(self, layers: MapLayers, *, pending_add: int = 8, min_interval: float = 0.0,
-                 on_ready: Callable[[ComposedMap], None] | None = None) -> None:  # fmt: skip
+                 on_ready: Callable[[ComposedMap], None] | None = None,
+                 site: Callable[[np.ndarray], None] | None = None) -> None:  # fmt: skip
         if not min_interval >= 0.0:
             raise ValueError(f"min_interval: expected >= 0 s, got {min_interval!r}")
         self.layers = layers
@@ -71,8 +74,7 @@ class MapUpdater:
             for n, m in self._modes.items()
         }
         self._errors: deque = deque(maxlen=64)
-        self._cond = threading.Condition()
-        self._stop = False
+        super().__init__("map-updater")
         self._latest: ComposedMap | None = None
         self._taken = True
         self._previous: ObstacleMap = layers.compose()
@@ -83,10 +85,7 @@ class MapUpdater:
         self.handled = 0  # messages applied, refused or coalesced: all of them, once idle
         self._stats = layers.stats()
         self._on_ready = on_ready
-        self._thread = threading.Thread(target=self._run, name="map-updater", daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
+        self.site = site  # site mode: each cloud, in NED, goes to the site map instead
 
     def submit(self, msg: MapMessage) -> None:
         """Queue one message (any thread; never blocks on a build)."""
@@ -123,14 +122,6 @@ class MapUpdater:
         with self._cond:
             return dict(self._stats)
 
-    def close(self, timeout: float = 5.0) -> bool:
-        with self._cond:
-            self._stop = True
-            self._cond.notify()
-        if self._thread.is_alive():
-            self._thread.join(timeout)
-        return not self._thread.is_alive()
-
     def _drain(self) -> tuple[list[MapMessage], list[MapMessage]]:
         clouds = [m for q in self._pending.values() for m in q]
         for q in self._pending.values():
@@ -144,6 +135,23 @@ class MapUpdater:
         last = self._last_replace.get(m.layer)
         return last is not None and last[0] == m.cloud.frame_id and \
             np.array_equal(last[1], m.cloud.points)
+
+    def _to_site(self, clouds: list[MapMessage], n_errors: int, now: float) -> None:
+        """Site mode (service/daemon/site_source.py): every cloud, turned into NED, is handed to
+        the site map's worker (merged there, as a scan: the site map only adds); no compose."""
+        for m in clouds:
+            try:
+                pts = np.asarray(m.cloud.points, float).reshape(-1, 3)
+                if not np.all(np.isfinite(pts)):
+                    raise ValueError("points: NaN or infinite coordinates")
+                ned = self.layers.frames.to_ned(m.cloud.frame_id, pts)
+            except ValueError as exc:
+                self.layers.refuse(m.layer, str(exc), now)
+                continue
+            self.site(ned)
+        with self._cond:
+            self._stats = self.layers.stats()
+            self.handled += len(clouds) + n_errors
 
     def _run(self) -> None:
         while True:
@@ -159,6 +167,10 @@ class MapUpdater:
             now = time.monotonic()
             for m in errors:
                 self.layers.refuse(m.layer, m.error, now)
+            if self.site is not None:
+                self._last_build = time.monotonic()  # paced as the builds are
+                self._to_site(clouds, len(errors), now)
+                continue
             applied = []
             for m in clouds:
                 if self._same_as_last(m):
