@@ -51,6 +51,16 @@ Departures from the thesis
     gradient as (4.3) at the plan's position (it is the squared distance to the tangent
     plane, as in point-to-plane ICP) and no tangential anchor. POINT stays the default.
 
+    Across the plan (``TacticalWeights.across``, our addition; the stack turns it on). When the
+    goal term follows a moving reference (a global plan that already seeks cover, section 6.4:
+    the MPC's attraction "refines" it), N_t becomes P_t N_t P_t, P_t = I - t_t t_t' with t_t the
+    unit direction the reference travels at stage t (central differences of the stage
+    references): the attraction pulls across the plan, never along it, so it shapes the route
+    and leaves the plan its timing. Measured (docs/decisions.md, opengoal): leaving the L-wall's
+    end for the open goal, the full pull held the SITL 0.85 s behind its plan; across, 0.15 s
+    (the baseline's 0.05 s). A reference that does not move (a fixed goal, the plain FMPC of chapter
+    4, a hold) has P_t = I: (4.3) as the thesis writes it.
+
     The thesis's (4.8) uses diag(d~)^2 for the soft term; that belongs to the solver
     (guidance.fmpc.solver), not to this cost.
 
@@ -115,6 +125,8 @@ class TacticalWeights:
                       of rate, 1/s); 0 or no exposure field disables it (module docstring (e))
     exposure_pull_max the largest pull w_e |grad lambda_b| a stage may feel (cost per m; inf:
                       uncapped)
+    across            True: the attraction acts across each stage reference's direction of
+                      travel only (module docstring, "Across the plan")
     """
 
     w_obs: float = 0.0
@@ -123,6 +135,7 @@ class TacticalWeights:
     attraction: Attraction = Attraction.POINT
     w_exposure: float = 0.0
     exposure_pull_max: float = float("inf")
+    across: bool = False
 
     def __post_init__(self) -> None:
         for name in ("w_obs", "w_exposure"):
@@ -184,6 +197,21 @@ def huber_goal_cost(e: np.ndarray, q: float, gamma: float) -> float:
     """
     r = float(np.linalg.norm(e))
     return q * r * r if r <= gamma else q * (2.0 * gamma * r - gamma * gamma)
+
+
+def across_projector(goal_ned: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) projectors I - t t' off each stage reference's direction of travel t (the
+    identity where the reference does not move)."""
+    T = len(goal_ned)
+    P = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
+    if T < 2:
+        return P
+    d = np.gradient(goal_ned, axis=0)
+    length = np.linalg.norm(d, axis=1)
+    moving = length > 1e-9
+    t = d[moving] / length[moving, None]
+    P[moving] -= t[:, :, None] * t[:, None, :]
+    return P
 
 
 def shift_plan(x_prev: np.ndarray) -> np.ndarray:
@@ -306,6 +334,9 @@ class TacticalCost:
             length = np.linalg.norm(normal, axis=1, keepdims=True)
             normal /= np.maximum(length, np.finfo(float).tiny)
             N[attracted] = normal[:, :, None] * normal[:, None, :]
+        if self.weights.across:
+            P = across_projector(goal)
+            N = P @ N @ P
         extra = w[:, None, None] * N  # attraction w S'NS
         gap = np.where(attracted[:, None], obs - goal, 0.0)
         rhs_p = w[:, None] * np.einsum("tij,tj->ti", N, gap)

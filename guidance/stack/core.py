@@ -20,7 +20,10 @@ InvalidInputError only for malformed input (x_est not (12,) finite, ``now`` not 
 Departures from the thesis
     - The thesis's FMPC chases waypoints; here its goal term follows the planner's moving
       reference (positions only: the goal state has zero velocity, so the q_vel weight damps),
-      with ``track_progress`` so the reference waits for a vehicle the cover pull holds back.
+      with ``track_progress`` so the reference waits for a vehicle held back (the corridor, the
+      limits). The cover attraction acts across the plan's direction of travel only
+      (``attraction_across``, tactical.py): the plan already seeks cover, and a pull along it
+      held the vehicle up to 0.85 s behind its plan's timing.
     - One region for all T stages (the thesis regenerates it periodically too); the MPC's
       horizon (up to 4 m at 2 m/s) may see past the 2 m local box, which only makes the plan
       stop at the box face; regenerating every 0.2 s keeps the box ahead of the vehicle.

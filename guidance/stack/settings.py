@@ -109,6 +109,9 @@ class StackSettings(MpcSettings):
     region_allowance: float = 0.01  # m
     attraction_range: float = 1.0  # m: only cover within this distance attracts
     arrive_radius: float = 0.5  # m: closer to the goal than this, no cover attraction
+    # True: the cover attraction pulls across the plan's direction of travel only, never
+    # along it, so it cannot hold the vehicle back behind the plan (docs/decisions.md, opengoal)
+    attraction_across: bool = True
     use_planner: bool = True  # False: the plain FMPC pulled straight at the goal
     planner: PlannerConfig = field(default_factory=lambda: PlannerConfig(limits=Limits()))
     replan: ReplanPolicy = field(default_factory=ReplanPolicy)
@@ -157,6 +160,7 @@ class StackSettings(MpcSettings):
         return TacticalWeights(w_obs=self.w_obs if self.wall_cover else 0.0, gamma=self.gamma,
                                attraction_range=self.attraction_range, attraction=self.attraction,
                                w_exposure=self.w_exposure * self.dt if self.sight_cover else 0.0,
+                               across=self.attraction_across,
                                exposure_pull_max=2.0 * self.q_pos * self.exposure_shift_max)
 
     def planner_config(self, observers: tuple[Observer, ...] = ()) -> PlannerConfig:

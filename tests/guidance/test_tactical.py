@@ -213,6 +213,56 @@ def test_moving_reference_and_first_tick():
     assert terms.Q.shape == (T - 1, n, n) and terms.Qf.shape == (n, n)
 
 
+@pytest.mark.parametrize("attraction", list(Attraction), ids=lambda a: a.value)
+def test_across_the_plan_the_attraction_never_pulls_along_the_reference(attraction):
+    """With ``across`` each stage's attraction is w (p - o)' P N P (p - o), P = I - u u' for a
+    reference travelling along u (here a straight line at an uneven pace); moving a state along
+    u changes the stage's cost exactly as the goal term alone does."""
+    rng = np.random.default_rng(3)
+    Q, T, w_obs = diag_Q(), 8, 2.0
+    u = np.array([2.0, -1.0, 0.5]) / np.linalg.norm([2.0, -1.0, 0.5])
+    s = np.cumsum(rng.uniform(0.05, 0.3, T))  # accelerating and slowing down
+    goal = np.array([0.5, 1.0, -1.0]) + s[:, None] * u
+    pts = rng.uniform(-3, 3, size=(40, 3))
+    prev = rng.normal(size=(T, n))
+    weights = TacticalWeights(w_obs=w_obs, attraction=attraction, across=True)
+    terms = TacticalCost(Q, 3.0 * Q, weights, pts).terms(np.zeros(n), goal, T, previous_x=prev)
+    P = np.eye(3) - np.outer(u, u)
+    plan = shift_plan(prev)[:, POS]
+    for t in range(T):
+        W_goal = Q if t < T - 1 else 3.0 * Q
+        x_goal = np.zeros(n)
+        x_goal[POS] = goal[t]
+        o = terms.obstacle_ned[t]
+        normal = (plan[t] - o) / np.linalg.norm(plan[t] - o)
+        N = np.eye(3) if attraction is Attraction.POINT else np.outer(normal, normal)
+        diffs = []
+        for _ in range(5):
+            x = rng.normal(scale=2.0, size=n)
+            e = P @ (x[POS] - o)
+            separate = quad(x, W_goal, x_goal) + w_obs * float(e @ N @ e)
+            combined = quad(x, terms.stage_weight(t), terms.x_ref[t])
+            diffs.append(combined - separate)
+            step = x.copy()
+            step[POS] += 0.7 * u
+            along = quad(step, terms.stage_weight(t), terms.x_ref[t]) - combined
+            np.testing.assert_allclose(along, quad(step, W_goal, x_goal) - quad(x, W_goal, x_goal),
+                                       atol=1e-8)
+        np.testing.assert_allclose(diffs, diffs[0], atol=1e-8 * max(1.0, abs(diffs[0])))
+
+
+def test_across_a_reference_that_does_not_move_is_the_thesis_attraction():
+    rng = np.random.default_rng(4)
+    Q, T = diag_Q(), 5
+    pts = rng.uniform(-3, 3, size=(30, 3))
+    prev = rng.normal(size=(T, n))
+    goal = np.array([0.2, -0.4, -1.0])
+    full, across = (TacticalCost(Q, Q, TacticalWeights(w_obs=2.0, across=a), pts)
+                    .terms(np.zeros(n), goal, T, previous_x=prev) for a in (False, True))
+    np.testing.assert_allclose(across.Q, full.Q)
+    np.testing.assert_allclose(across.x_ref, full.x_ref)
+
+
 def test_bad_inputs_are_named():
     Q = diag_Q()
     with pytest.raises(InvalidInputError, match="w_obs"):
