@@ -52,6 +52,14 @@ def test_combined_quadratic_equals_goal_plus_attraction_up_to_a_constant(Q, attr
     d_true = np.linalg.norm(plan[:, None, :] - pts[None], axis=2)
     np.testing.assert_allclose(terms.obstacle_distance, d_true.min(axis=1))
     np.testing.assert_allclose(terms.obstacle_ned, pts[d_true.argmin(axis=1)])
+    assert_goal_plus_attraction(terms, Q, goal, plan, w_obs, attraction, np.eye(3), rng)
+
+
+def assert_goal_plus_attraction(terms, Q, goal, plan, w_obs, attraction, P, rng, along=None):
+    """Each stage's combined quadratic is the goal term (Qf = 3 Q last) plus
+    w_obs (p - o)' P N P (p - o), N = I (POINT) or n n' (SURFACE), up to a constant; with
+    ``along`` (a unit vector) a step along it changes the stage as the goal term alone does."""
+    T = len(goal)
     for t in range(T):
         W_goal = Q if t < T - 1 else 3.0 * Q
         x_goal = np.zeros(n)
@@ -62,9 +70,16 @@ def test_combined_quadratic_equals_goal_plus_attraction_up_to_a_constant(Q, attr
         diffs = []
         for _ in range(5):
             x = rng.normal(scale=2.0, size=n)
-            separate = quad(x, W_goal, x_goal) + w_obs * float((x[POS] - o) @ N @ (x[POS] - o))
+            e = P @ (x[POS] - o)
+            separate = quad(x, W_goal, x_goal) + w_obs * float(e @ N @ e)
             combined = quad(x, terms.stage_weight(t), terms.x_ref[t])
             diffs.append(combined - separate)
+            if along is not None:
+                step = x.copy()
+                step[POS] += 0.7 * along
+                np.testing.assert_allclose(
+                    quad(step, terms.stage_weight(t), terms.x_ref[t]) - combined,
+                    quad(step, W_goal, x_goal) - quad(x, W_goal, x_goal), atol=1e-8)
         np.testing.assert_allclose(diffs, diffs[0], atol=1e-8 * max(1.0, abs(diffs[0])))
 
 
@@ -229,26 +244,7 @@ def test_across_the_plan_the_attraction_never_pulls_along_the_reference(attracti
     terms = TacticalCost(Q, 3.0 * Q, weights, pts).terms(np.zeros(n), goal, T, previous_x=prev)
     P = np.eye(3) - np.outer(u, u)
     plan = shift_plan(prev)[:, POS]
-    for t in range(T):
-        W_goal = Q if t < T - 1 else 3.0 * Q
-        x_goal = np.zeros(n)
-        x_goal[POS] = goal[t]
-        o = terms.obstacle_ned[t]
-        normal = (plan[t] - o) / np.linalg.norm(plan[t] - o)
-        N = np.eye(3) if attraction is Attraction.POINT else np.outer(normal, normal)
-        diffs = []
-        for _ in range(5):
-            x = rng.normal(scale=2.0, size=n)
-            e = P @ (x[POS] - o)
-            separate = quad(x, W_goal, x_goal) + w_obs * float(e @ N @ e)
-            combined = quad(x, terms.stage_weight(t), terms.x_ref[t])
-            diffs.append(combined - separate)
-            step = x.copy()
-            step[POS] += 0.7 * u
-            along = quad(step, terms.stage_weight(t), terms.x_ref[t]) - combined
-            np.testing.assert_allclose(along, quad(step, W_goal, x_goal) - quad(x, W_goal, x_goal),
-                                       atol=1e-8)
-        np.testing.assert_allclose(diffs, diffs[0], atol=1e-8 * max(1.0, abs(diffs[0])))
+    assert_goal_plus_attraction(terms, Q, goal, plan, w_obs, attraction, P, rng, along=u)
 
 
 def test_across_a_reference_that_does_not_move_is_the_thesis_attraction():
