@@ -9,11 +9,11 @@ Everything the core decides is sans-I/O; this loop only moves bytes and time:
     - ``loop.time()`` (monotonic) is the core's clock; the loop sleeps until the core's next
       timer or the next datagram, whichever is first.
     - Global planning runs in a worker thread (the tick takes the latest finished plan), so a
-      plan never delays a setpoint; the numba kernels release the GIL.
-    - The tick first: once the core is ready, every other Python thread of the daemon (the
-      planner's, the map updater, the publishers) runs ``BACKGROUND_NICE`` below the loop's
-      OS priority (Linux: each thread has its own nice), and the warm-up's long-lived objects
-      are frozen out of the garbage collector (a full collection scanned them in 0.1 s).
+      plan never delays a setpoint; the numba kernels release the GIL. The workers keep the
+      loop's OS priority: put 5 nice behind it, a tick waited 1.3 s as a slowed plan finished
+      (the interpreter held by a thread the OS ran last; docs/decisions.md, opengoal).
+    - Once ready (warmed up), the objects that exist are frozen out of the garbage collector:
+      a full collection scanned them for 0.1 s, on whichever thread it fell.
     - systemd: READY once the link and the pose are live, WATCHDOG only while ticks complete,
       STATUS once a second with the state and the tick figures, STOPPING on the way out.
     - A tlog of every frame sent and received, and one JSON event a line on stderr.
@@ -26,10 +26,7 @@ import asyncio
 import concurrent.futures
 import functools
 import gc
-import os
 import socket
-import sys
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,7 +37,6 @@ from service.sdnotify import Notifier, Watchdog, watchdog_period
 from service.sitl_runner import UdpUrl, UrlError, _Datagrams, _local_for, resolve
 
 MAX_SLEEP_S = 0.05
-BACKGROUND_NICE = 5  # the worker threads' nice above the loop's (docs/decisions.md, opengoal)
 
 
 @dataclass
@@ -69,10 +65,8 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
     woke = asyncio.Event()
     counts = {"rx": 0, "tx": 0, "mocap": 0}
     transports: list[asyncio.DatagramTransport] = []
-    executor = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="plan",
-                                                     initializer=background_thread)
+    executor = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="plan")
     jobs: set = set()
-    lowered: set[int] = set()  # native ids of the threads put behind the loop
 
     def handler(kind: str):
         def handle(data: bytes, addr: tuple) -> None:
@@ -163,8 +157,6 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
             if dog is not None and dog.due(now):
                 notifier.watchdog()
             if now >= next_status:
-                if ready_said:
-                    lower_workers(lowered)
                 notifier.status(status_text(core))
                 next_status = now + 1.0
                 if tlog is not None:
@@ -190,32 +182,6 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
         executor.shutdown(wait=False, cancel_futures=True)
         if tlog is not None:
             tlog.close()
-
-
-def background_thread() -> None:
-    """Put the calling thread ``BACKGROUND_NICE`` behind the process (the plan executor's
-    initializer)."""
-    _renice(threading.get_native_id())
-
-
-def lower_workers(done: set[int]) -> None:
-    """Put every Python thread but the main one, not yet in ``done``, behind the loop."""
-    for t in threading.enumerate():
-        if t is not threading.main_thread() and t.native_id is not None and \
-                t.native_id not in done:
-            _renice(t.native_id)
-            done.add(t.native_id)
-
-
-def _renice(tid: int) -> None:
-    # Linux only: there PRIO_PROCESS of a thread id is that one thread (elsewhere a process)
-    if not sys.platform.startswith("linux"):
-        return
-    try:  # relative to the main thread (its id is the process's): the same twice is harmless
-        nice = os.getpriority(os.PRIO_PROCESS, os.getpid())
-        os.setpriority(os.PRIO_PROCESS, tid, min(nice + BACKGROUND_NICE, 19))
-    except OSError:
-        pass  # gone meanwhile: nothing to lower
 
 
 LINK_SILENT_S = 3.0  # a vehicle silent this long may be heard again from another address
