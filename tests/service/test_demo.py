@@ -97,7 +97,8 @@ def test_scene_2_twice_the_cover_and_at_most_30_percent_longer(out):
                 for k in ("tactical", "baseline"))
         pytest.xfail(f"the tactical flight to the open goal takes {c['time_to_goal_ratio']}x "
                      f"the baseline's time (issue 12 asks at most 1.3x); its plan alone is "
-                     f"{t} s against {b} s (docs/decisions.md: the cover weights)")
+                     f"{t} s against {b} s, 1.38x in the figures' window, and the flight keeps "
+                     "its plan's pace (docs/decisions.md: the cover weights; opengoal)")
 
 
 def test_scene_3_reached_round_the_wall(out):
