@@ -14,6 +14,8 @@ Everything the core decides is sans-I/O; this loop only moves bytes and time:
       (the interpreter held by a thread the OS ran last; docs/decisions.md, opengoal).
     - Once ready (warmed up), the objects that exist are frozen out of the garbage collector:
       a full collection scanned them for 0.1 s, on whichever thread it fell.
+    - The interpreter changes hands every ``SWITCH_INTERVAL_S`` (CPython's default 5 ms): the
+      tick then waits at most that long each time a worker's Python holds it.
     - systemd: READY once the link and the pose are live, WATCHDOG only while ticks complete,
       STATUS once a second with the state and the tick figures, STOPPING on the way out.
     - A tlog of every frame sent and received, and one JSON event a line on stderr.
@@ -27,6 +29,7 @@ import concurrent.futures
 import functools
 import gc
 import socket
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,6 +40,7 @@ from service.sdnotify import Notifier, Watchdog, watchdog_period
 from service.sitl_runner import UdpUrl, UrlError, _Datagrams, _local_for, resolve
 
 MAX_SLEEP_S = 0.05
+SWITCH_INTERVAL_S = 0.001  # tick compute p99 39 -> 29 ms beside a planner (docs/decisions.md)
 
 
 @dataclass
@@ -97,6 +101,8 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
     t0 = loop.time()
     ready_said = False
     next_status = t0
+    switch_interval = sys.getswitchinterval()
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     try:
         addr = resolve(mavlink)
         if mavlink.mode == "udpout":
@@ -177,6 +183,7 @@ async def run_daemon(core: DaemonCore, mavlink: UdpUrl, mocap: UdpUrl | None = N
         return RunSummary(core.state.value, core.reason, loop.time() - t0, counts["rx"],
                           counts["tx"], counts["mocap"])
     finally:
+        sys.setswitchinterval(switch_interval)
         for t in transports:
             t.close()
         executor.shutdown(wait=False, cancel_futures=True)
