@@ -1,20 +1,30 @@
 """Visibility of the vehicle's whole body: a ball of radius r, hidden only if all of it is.
 
-    V_ball(x) = max over voxels y with |y - x| <= r + h of V(y),   h = half a voxel diagonal
+    V_ball(x) = 1 if some voxel y with |y - x| <= r + h is seen (V(y) >= SEEN), else 0,
+    h = half a voxel diagonal
 
 The margin h makes the footprint hold every voxel that any point of the ball at x's centre
 falls in, so a voxel is called hidden only if every voxel the ball touches is (the hidden set
-eroded by the ball, on the soft field a grey dilation). Computed for occupied voxels too, so
-that interpolating V_ball next to a wall does not fall toward the wall's zeros.
+eroded by the ball: the seen set dilated). Computed for occupied voxels too, so that
+interpolating V_ball next to a wall does not fall toward the wall's zeros. On a field of 0 and
+1 (field.raw_field) this is the grey dilation; on a soft field it is the grey dilation's
+"seen" (max >= SEEN exactly when some voxel >= SEEN), made 0 / 1.
 
-Cost: the ball as z-columns (dx, dy, half height h): running maxima along z for each h, then
-one max over the (dx, dy) shifts, skipping the columns seen all through (out >= V).
+Cost: binary, so each z-column of the grid is a bitset (64 voxels a word): the ball as
+z-columns (dx, dy, half height H), each column's bitset ORed with its shifts by -H..H, then
+one OR over the (dx, dy) offsets: about 40 word operations per column instead of 40 float
+maxima per voxel.
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numba import njit
+
+from guidance.errors import InvalidInputError
+from guidance.visibility.detection import SEEN
 
 
 def ball_columns(radius: float, resolution: float) -> np.ndarray:
@@ -31,55 +41,101 @@ def ball_columns(radius: float, resolution: float) -> np.ndarray:
     return np.array(rows, dtype=np.int64)
 
 
-@njit(cache=True, fastmath=True)
-def _dilate(V, cols):
-    """out[i, j, k] = max over columns (dx, dy, h) of max_{|dz| <= h} V[i+dx, j+dy, k+dz]
-    (outside the grid counts as 0)."""
+@njit(cache=True, nogil=True)
+def _pack(V, level):
+    """bits (nx, ny, words) uint64: bit k % 64 of word k // 64 is V[i, j, k] >= level."""
     nx, ny, nz = V.shape
-    H = 0
-    for n in range(cols.shape[0]):
-        H = max(H, cols[n, 2])
-    # M[h, i, j, k] = max of V over k-h..k+h, built from M[h-1]
-    M = np.empty((H + 1, nx, ny, nz), dtype=V.dtype)
-    M[0] = V
-    for h in range(1, H + 1):
-        for i in range(nx):
-            for j in range(ny):
-                for k in range(nz):
-                    m = M[h - 1, i, j, k]
-                    if k - h >= 0:
-                        m = max(m, V[i, j, k - h])
-                    if k + h < nz:
-                        m = max(m, V[i, j, k + h])
-                    M[h, i, j, k] = m
-    # out >= V, so a column (i, j) seen all through (V = 1) stays 1: skip it
-    ones = np.ones((nx, ny), dtype=np.bool_)
+    nw = (nz + 63) // 64
+    bits = np.empty((nx, ny, nw), dtype=np.uint64)
     for i in range(nx):
         for j in range(ny):
-            for k in range(nz):
-                if V[i, j, k] < 1.0:
-                    ones[i, j] = False
-                    break
-    out = np.zeros_like(V)
+            for w in range(nw):
+                word = np.uint64(0)
+                for b in range(min(64, nz - 64 * w)):
+                    seen = np.uint64(V[i, j, 64 * w + b] >= level)
+                    word |= seen << np.uint64(b)
+                bits[i, j, w] = word
+    return bits
+
+
+@njit(cache=True, nogil=True)
+def _zdilate(bits, h, nz):
+    """Each column's bitset ORed with its shifts by -h..h (0 < h < 64), clipped to nz bits."""
+    nx, ny, nw = bits.shape
+    out = bits.copy()
+    top = nz - 64 * (nw - 1)  # bits used in the last word
+    keep = (np.uint64(1) << np.uint64(top)) - np.uint64(1) if top < 64 else ~np.uint64(0)
     for i in range(nx):
         for j in range(ny):
-            if ones[i, j]:
-                out[i, j] = 1.0
-    for n in range(cols.shape[0]):
-        dx, dy, h = cols[n, 0], cols[n, 1], cols[n, 2]
-        for i in range(max(0, -dx), min(nx, nx - dx)):
-            for j in range(max(0, -dy), min(ny, ny - dy)):
-                if ones[i, j]:
-                    continue
-                for k in range(nz):
-                    a = M[h, i + dx, j + dy, k]
-                    if a > out[i, j, k]:
-                        out[i, j, k] = a
+            for w in range(nw):
+                x = bits[i, j, w]
+                lo = bits[i, j, w - 1] if w > 0 else np.uint64(0)
+                hi = bits[i, j, w + 1] if w + 1 < nw else np.uint64(0)
+                acc = x
+                for s in range(1, h + 1):
+                    up = (x << np.uint64(s)) | (lo >> np.uint64(64 - s))
+                    down = (x >> np.uint64(s)) | (hi << np.uint64(64 - s))
+                    acc |= up | down
+                out[i, j, w] = acc & keep if w == nw - 1 else acc
     return out
 
 
+@njit(cache=True, nogil=True)
+def _dilate(Z, cols):
+    """out[i, j] = OR over rows (dx, dy, h) of Z[h][i + dx, j + dy] (outside the grid: 0);
+    (j, word) flattened, so that a row is one contiguous run per i."""
+    H1, nx, ny, nw = Z.shape
+    P = ny * nw
+    Zf = Z.reshape(H1, nx, P)
+    out = np.zeros((nx, P), dtype=np.uint64)
+    for n in range(cols.shape[0]):
+        dx, off, h = cols[n, 0], cols[n, 1] * nw, cols[n, 2]
+        for i in range(max(0, -dx), min(nx, nx - dx)):
+            src = Zf[h, i + dx]
+            dst = out[i]
+            for q in range(max(0, -off), min(P, P - off)):
+                dst[q] |= src[q + off]
+    return out.reshape(nx, ny, nw)
+
+
+@njit(cache=True, nogil=True)
+def _unpack(bits, nz):
+    nx, ny, _ = bits.shape
+    V = np.empty((nx, ny, nz), dtype=np.float32)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                V[i, j, k] = np.float32((bits[i, j, k >> 6] >> np.uint64(k & 63)) & np.uint64(1))
+    return V
+
+
+@njit(cache=True, nogil=True)
+def _ball(V, level, cols):
+    nz = V.shape[2]
+    bits = _pack(V, level)
+    H = 0
+    for n in range(cols.shape[0]):
+        H = max(H, cols[n, 2])
+    Z = np.empty((H + 1, *bits.shape), dtype=np.uint64)
+    Z[0] = bits
+    for h in range(1, H + 1):
+        Z[h] = _zdilate(bits, h, nz)
+    return _unpack(_dilate(Z, cols), nz)
+
+
+@lru_cache(maxsize=8)
+def _columns(radius: float, resolution: float) -> np.ndarray:
+    cols = ball_columns(radius, resolution)
+    if cols[:, 2].max() >= 64:
+        raise InvalidInputError(
+            f"vehicle radius {radius} m is 64 voxels of {resolution} m or more: the ball's "
+            "z-shifts work within one 64-voxel word"
+        )
+    return cols
+
+
 def ball_visibility(V: np.ndarray, radius: float, resolution: float) -> np.ndarray:
-    """V_ball of the field V (float32) for a body of ``radius`` m; V itself when radius = 0."""
-    if radius <= 0.0:
-        return V.copy()
-    return _dilate(V, ball_columns(radius, resolution))
+    """V_ball (float32, 0 / 1) of the field V for a body of ``radius`` m; V's "seen" when
+    radius = 0."""
+    cols = _columns(float(max(radius, 0.0)), float(resolution))
+    return _ball(V, np.float32(SEEN), cols)

@@ -16,12 +16,16 @@ Numba's on-disk cache keys on this file only (see guidance/planner/kernels.py).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 _TIE = 1e-12  # crossings closer than this (in segment parameter) are one crossing
+_LEAP = 1.0  # voxels: a leap shorter than this is not worth the floor() it costs
+_LEAP_SLACK = 1e-3  # voxels kept short of reach: float32 distances, rounding of the leap
+_SQRT3 = np.sqrt(3.0)
+_NO_DIST = np.zeros((1, 1, 1), dtype=np.float32)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _occupied_at(occ, i, j, k):
     nx, ny, nz = occ.shape
     if i < 0 or j < 0 or k < 0 or i >= nx or j >= ny or k >= nz:
@@ -29,67 +33,105 @@ def _occupied_at(occ, i, j, k):
     return occ[i, j, k]
 
 
-@njit(cache=True)
-def segment_clear(occ, a0, a1, a2, b0, b1, b2):
-    """True when the segment a -> b (voxel units) touches no occupied voxel but a's own."""
-    c = np.array([np.floor(a0), np.floor(a1), np.floor(a2)], dtype=np.int64)
-    end = np.array([np.floor(b0), np.floor(b1), np.floor(b2)], dtype=np.int64)
-    d = np.array([b0 - a0, b1 - a1, b2 - a2])
-    start = np.array([a0, a1, a2])
-    step = np.zeros(3, dtype=np.int64)
-    t_max = np.full(3, np.inf)
-    t_delta = np.full(3, np.inf)
-    for ax in range(3):
-        if d[ax] > 0:
-            step[ax] = 1
-            t_max[ax] = (c[ax] + 1 - start[ax]) / d[ax]
-            t_delta[ax] = 1.0 / d[ax]
-        elif d[ax] < 0:
-            step[ax] = -1
-            t_max[ax] = (start[ax] - c[ax]) / -d[ax]
-            t_delta[ax] = -1.0 / d[ax]
-    budget = abs(end[0] - c[0]) + abs(end[1] - c[1]) + abs(end[2] - c[2]) + 3
+@njit(cache=True, inline="always")
+def _axis(a, b, c):
+    """(step, t_max, t_delta) of one axis of the segment a -> b from voxel c."""
+    d = b - a
+    if d > 0:
+        return 1, (c + 1 - a) / d, 1.0 / d
+    if d < 0:
+        return -1, (a - c) / -d, -1.0 / d
+    return 0, np.inf, np.inf
+
+
+@njit(cache=True, inline="always")
+def _clear(occ, dist, scale, skip, a0, a1, a2, b0, b1, b2):
+    """segment_clear; with ``skip``, leaping ahead where the reach of voxel c,
+    dist[c] * scale - sqrt(3), exceeds _LEAP (see segment_clear_leaping)."""
+    c0, c1, c2 = int(np.floor(a0)), int(np.floor(a1)), int(np.floor(a2))
+    e0, e1, e2 = int(np.floor(b0)), int(np.floor(b1)), int(np.floor(b2))
+    s0, m0, d0 = _axis(a0, b0, c0)
+    s1, m1, d1 = _axis(a1, b1, c1)
+    s2, m2, d2 = _axis(a2, b2, c2)
+    length = np.sqrt((b0 - a0) ** 2 + (b1 - a1) ** 2 + (b2 - a2) ** 2)
+    t_now = 0.0  # the parameter where the segment entered voxel c
+    budget = 2 * (abs(e0 - c0) + abs(e1 - c1) + abs(e2 - c2)) + 6
     for _ in range(budget):
-        if c[0] == end[0] and c[1] == end[1] and c[2] == end[2]:
+        if c0 == e0 and c1 == e1 and c2 == e2:
             return True
-        t = min(t_max[0], min(t_max[1], t_max[2]))
+        reach = dist[c0, c1, c2] * scale - _SQRT3 if skip else 0.0
+        if reach > _LEAP:
+            # the open ball of radius reach around any point of voxel c is free: leap inside it
+            t_now += (reach - _LEAP_SLACK) / length
+            if t_now >= 1.0:
+                return True
+            while m0 < t_now:  # the voxel holding the point at t_now (inside the free ball)
+                c0 += s0
+                m0 += d0
+            while m1 < t_now:
+                c1 += s1
+                m1 += d1
+            while m2 < t_now:
+                c2 += s2
+                m2 += d2
+            continue
+        t = min(m0, min(m1, m2))
         if t > 1.0 + _TIE:
             return True  # b lies in the current voxel up to rounding
-        tied0 = t_max[0] - t <= _TIE
-        tied1 = t_max[1] - t <= _TIE
-        tied2 = t_max[2] - t <= _TIE
-        # every voxel sharing the crossed face, edge or corner, nearer ones first
-        for m0 in range(2 if tied0 else 1):
-            for m1 in range(2 if tied1 else 1):
-                for m2 in range(2 if tied2 else 1):
-                    if m0 + m1 + m2 == 0:
-                        continue
-                    i = c[0] + m0 * step[0]
-                    j = c[1] + m1 * step[1]
-                    k = c[2] + m2 * step[2]
-                    if i == end[0] and j == end[1] and k == end[2]:
-                        continue
-                    if _occupied_at(occ, i, j, k):
-                        return False
-        if tied0:
-            c[0] += step[0]
-            t_max[0] += t_delta[0]
-        if tied1:
-            c[1] += step[1]
-            t_max[1] += t_delta[1]
-        if tied2:
-            c[2] += step[2]
-            t_max[2] += t_delta[2]
-    return c[0] == end[0] and c[1] == end[1] and c[2] == end[2]
+        q0, q1, q2 = m0 - t <= _TIE, m1 - t <= _TIE, m2 - t <= _TIE
+        if q0 + q1 + q2 == 1:  # a face: the one voxel beyond it
+            i, j, k = c0 + q0 * s0, c1 + q1 * s1, c2 + q2 * s2
+            if not (i == e0 and j == e1 and k == e2) and _occupied_at(occ, i, j, k):
+                return False
+        else:  # an edge or a corner: every voxel sharing it
+            for n0 in range(2 if q0 else 1):
+                for n1 in range(2 if q1 else 1):
+                    for n2 in range(2 if q2 else 1):
+                        if n0 + n1 + n2 == 0:
+                            continue
+                        i, j, k = c0 + n0 * s0, c1 + n1 * s1, c2 + n2 * s2
+                        if i == e0 and j == e1 and k == e2:
+                            continue
+                        if _occupied_at(occ, i, j, k):
+                            return False
+        if q0:
+            c0 += s0
+            m0 += d0
+        if q1:
+            c1 += s1
+            m1 += d1
+        if q2:
+            c2 += s2
+            m2 += d2
+        t_now = t
+    return c0 == e0 and c1 == e1 and c2 == e2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def segment_clear(occ, a0, a1, a2, b0, b1, b2):
+    """True when the segment a -> b (voxel units) touches no occupied voxel but a's own."""
+    return _clear(occ, _NO_DIST, 0.0, False, a0, a1, a2, b0, b1, b2)
+
+
+@njit(cache=True, nogil=True)
+def segment_clear_leaping(occ, dist, scale, a0, a1, a2, b0, b1, b2):
+    """segment_clear, the same answer in fewer steps. dist (float32, the map's distance field:
+    voxel centre to the nearest occupied voxel centre, in units of 1 / scale): every point of
+    voxel c is at least reach = dist[c] * scale - sqrt(3) voxels from every occupied voxel
+    (half a diagonal for the point's place in c, half for the occupied voxel's extent), so
+    where reach exceeds _LEAP the segment leaps reach ahead instead of stepping voxel by
+    voxel: what it leaps over touches nothing occupied."""
+    return _clear(occ, dist, scale, True, a0, a1, a2, b0, b1, b2)
+
+
+
+@njit(cache=True, nogil=True, parallel=True)
 def exact_visibility(occ, o0, o1, o2):
     """Per voxel (float32): 1 when its centre is in sight of the point o (voxel units), 0 when
-    it is occupied or hidden."""
+    it is occupied or hidden. Voxels are independent, so the threads do not change values."""
     nx, ny, nz = occ.shape
     V = np.zeros(occ.shape, dtype=np.float32)
-    for i in range(nx):
+    for i in prange(nx):
         for j in range(ny):
             for k in range(nz):
                 if not occ[i, j, k] and segment_clear(occ, o0, o1, o2, i + 0.5, j + 0.5, k + 0.5):
@@ -97,7 +139,7 @@ def exact_visibility(occ, o0, o1, o2):
     return V
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def points_visible(occ, o0, o1, o2, pts):
     """Per point of pts (K, 3), voxel units: the segment from o to it is clear."""
     out = np.zeros(pts.shape[0], dtype=np.bool_)
@@ -106,19 +148,24 @@ def points_visible(occ, o0, o1, o2, pts):
     return out
 
 
-@njit(cache=True)
-def refine_band(V, occ, o0, o1, o2, lo, hi):
-    """V (float32, the sweep's field) with every free voxel whose value lies strictly between
-    lo and hi replaced by the exact answer for its centre (1 seen, 0 hidden), in place; the
-    number of voxels cast."""
+@njit(cache=True, nogil=True)
+def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
+    """The sweep's field V made 0 / 1 (float32, a new array): every free voxel whose value lies
+    strictly between lo and hi gets the exact answer for its centre (1 seen, 0 hidden; by
+    ``segment_clear_leaping`` over the map's distance field ``dist``, in units of 1 / scale),
+    every other voxel V >= level; and the number of voxels cast."""
     nx, ny, nz = V.shape
+    out = np.empty(V.shape, dtype=np.float32)
     cast = 0
     for i in range(nx):
         for j in range(ny):
             for k in range(nz):
                 v = V[i, j, k]
                 if lo < v < hi and not occ[i, j, k]:
-                    seen = segment_clear(occ, o0, o1, o2, i + 0.5, j + 0.5, k + 0.5)
-                    V[i, j, k] = 1.0 if seen else 0.0
+                    c0, c1, c2 = i + 0.5, j + 0.5, k + 0.5
+                    seen = segment_clear_leaping(occ, dist, scale, o0, o1, o2, c0, c1, c2)
                     cast += 1
-    return cast
+                else:
+                    seen = v >= level
+                out[i, j, k] = 1.0 if seen else 0.0
+    return out, cast

@@ -3,9 +3,10 @@
 Contents:
     raw_field(omap, ob)             sweep (sweep.py), its shadow edges re-cast exactly: every
                                     free voxel the sweep leaves in EDGE_BAND gets the exact
-                                    traversal's answer (exact.refine_band)
+                                    traversal's answer (exact.refine_band), the rest the
+                                    sweep's "seen" (V >= SEEN): float32 0 / 1
     visibility_field(omap, ob)      raw_field then ball (ball.py, the map's vehicle
-                                    radius): float32 (nx, ny, nz) in [0, 1], kept in the map's
+                                    radius): float32 (nx, ny, nz) of 0 / 1, kept in the map's
                                     memo until the map changes
     exact_field(omap, ob)           the oracle: Amanatides-Woo per voxel centre, from the
                                     observer's true position, no ball (exact.py)
@@ -53,18 +54,23 @@ EDGE_BAND = (0.3, 0.7)
 
 
 def raw_field(omap: ObstacleMap, observer: Observer, band=EDGE_BAND) -> np.ndarray:
-    """Line of sight of the vehicle's centre (no ball), float32: the sweep, with the voxels it
-    leaves in ``band`` (lo, hi) re-cast exactly; ``band=None``: the sweep alone."""
+    """Line of sight of the vehicle's centre (no ball), float32: 1 seen, 0 hidden, by the
+    sweep's level set SEEN, the voxels it leaves in ``band`` (lo, hi) re-cast exactly;
+    ``band=None``: the sweep alone, soft (in [0, 1])."""
     observer_voxel(omap.grid, observer)
     u = (observer.position - omap.grid.origin) / omap.resolution
     V = sweep_visibility(~omap.occupied, u[0], u[1], u[2])
-    if band is not None:
-        refine_band(V, omap.occupied, u[0], u[1], u[2], float(band[0]), float(band[1]))
-    return V
+    if band is None:
+        return V
+    # 0 / 1 outside the band too: the sweep's tails far into shadow and light are its
+    # smearing, not partial sight
+    lo, hi, scale = float(band[0]), float(band[1]), 1.0 / omap.resolution
+    return refine_band(V, omap.occupied, omap.distance, scale, *u, lo, hi, SEEN)[0]
 
 
 def visibility_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
-    """Line of sight to the vehicle's whole ball (radius ``omap.vehicle_radius``), float32."""
+    """Line of sight to the vehicle's whole ball (radius ``omap.vehicle_radius``), float32
+    0 / 1 (about 3-4 ms on the L-wall cage: docs/decisions.md "Visibility field in 5 ms")."""
     key = ("visibility", tuple(observer.position.tolist()), omap.vehicle_radius)
     return omap.memo(
         key,
@@ -85,7 +91,8 @@ def disagreement(a: np.ndarray, b: np.ndarray, free: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class Visibility:
-    """Each observer's field on one grid: fields (K, nx, ny, nz) float32 in [0, 1]."""
+    """Each observer's field on one grid: fields (K, nx, ny, nz) float32, 0 / 1 at voxel
+    centres (``at`` interpolates between them)."""
 
     grid: Grid
     observers: tuple[Observer, ...]

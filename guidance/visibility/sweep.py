@@ -36,14 +36,22 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def _lateral(D, Da):
-    """(weight, step) of a lateral axis: the crossing lies |D / Da| voxels toward the eye."""
-    t = D / Da
+def _lateral(D, inv):
+    """(weight, step) of a lateral axis: the crossing lies |D inv| voxels toward the eye
+    (inv = 1 / |D_a|)."""
+    t = D * inv
     if t > 0.0:
         return min(t, 1.0), 1
     if t < 0.0:
         return min(-t, 1.0), -1
     return 0.0, 0
+
+
+@njit(cache=True, inline="always")
+def _lerp(a, b, w):
+    """(1 - w) a + w b, written so that a == b gives a exactly: seen stays exactly 1 (the
+    ball's skip of columns seen all through depends on it) and hidden exactly 0."""
+    return a + w * (b - a)
 
 
 @njit(cache=True, inline="always")
@@ -54,24 +62,27 @@ def _cell(V, free, i, j, k, a, u0, u1, u2):
         return
     D0, D1, D2 = i + 0.5 - u0, j + 0.5 - u1, k + 0.5 - u2
     if a == 0:
-        wb, sb = _lateral(D1, abs(D0))
-        wc, sc = _lateral(D2, abs(D0))
+        inv = 1.0 / abs(D0)
+        wb, sb = _lateral(D1, inv)
+        wc, sc = _lateral(D2, inv)
         p = i - (1 if D0 > 0 else -1)
-        lo = (1 - wc) * V[p, j, k] + wc * V[p, j, k - sc]
-        hi = (1 - wc) * V[p, j - sb, k] + wc * V[p, j - sb, k - sc]
+        lo = _lerp(V[p, j, k], V[p, j, k - sc], wc)
+        hi = _lerp(V[p, j - sb, k], V[p, j - sb, k - sc], wc)
     elif a == 1:
-        wb, sb = _lateral(D0, abs(D1))
-        wc, sc = _lateral(D2, abs(D1))
+        inv = 1.0 / abs(D1)
+        wb, sb = _lateral(D0, inv)
+        wc, sc = _lateral(D2, inv)
         p = j - (1 if D1 > 0 else -1)
-        lo = (1 - wc) * V[i, p, k] + wc * V[i, p, k - sc]
-        hi = (1 - wc) * V[i - sb, p, k] + wc * V[i - sb, p, k - sc]
+        lo = _lerp(V[i, p, k], V[i, p, k - sc], wc)
+        hi = _lerp(V[i - sb, p, k], V[i - sb, p, k - sc], wc)
     else:
-        wb, sb = _lateral(D0, abs(D2))
-        wc, sc = _lateral(D1, abs(D2))
+        inv = 1.0 / abs(D2)
+        wb, sb = _lateral(D0, inv)
+        wc, sc = _lateral(D1, inv)
         p = k - (1 if D2 > 0 else -1)
-        lo = (1 - wc) * V[i, j, p] + wc * V[i, j - sc, p]
-        hi = (1 - wc) * V[i - sb, j, p] + wc * V[i - sb, j - sc, p]
-    V[i, j, k] = (1 - wb) * lo + wb * hi
+        lo = _lerp(V[i, j, p], V[i, j - sc, p], wc)
+        hi = _lerp(V[i - sb, j, p], V[i - sb, j - sc, p], wc)
+    V[i, j, k] = _lerp(lo, hi, wb)
 
 
 @njit(cache=True, inline="always")

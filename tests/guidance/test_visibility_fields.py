@@ -1,6 +1,6 @@
 """Visibility fields: the sweep against the exact traversal, its shadow edges re-cast by the
-traversal, the traversal against dense sampling of the segment, the vehicle's ball against
-sampled points of the ball."""
+traversal, the traversal against dense sampling of the segment, the leaping traversal against
+the stepping one, the vehicle's ball against scipy's dilation and sampled points of the ball."""
 
 import numpy as np
 import pytest
@@ -18,7 +18,12 @@ from guidance.visibility import (
     visibility_field,
 )
 from guidance.visibility.ball import ball_columns, ball_visibility
-from guidance.visibility.exact import points_visible, segment_clear
+from guidance.visibility.exact import (
+    exact_visibility,
+    points_visible,
+    segment_clear,
+    segment_clear_leaping,
+)
 from guidance.visibility.field import EDGE_BAND
 
 
@@ -62,9 +67,48 @@ def test_exact_edges_take_the_traversal_where_the_sweep_is_unsure(lwall, positio
     band = free & (sweep > lo) & (sweep < hi)
     assert band.sum() > 100
     np.testing.assert_array_equal(field[band], exact[band])
-    np.testing.assert_array_equal(field[~band], sweep[~band])
+    np.testing.assert_array_equal(field[~band], (sweep[~band] >= SEEN).astype(np.float32))
     # measured 0.005 % for the sentry (first position) against 1.27 % for the sweep alone
     assert disagreement(field, exact, free) <= min(0.002, 0.3 * disagreement(sweep, exact, free))
+
+
+def random_occupancy(seed: int, shape, share: float) -> tuple[np.ndarray, np.ndarray]:
+    """A random occupancy grid and its distance field (voxel centres to the nearest occupied
+    centre, in units of 0.1: what ``ObstacleMap.distance`` holds at 0.1 m)."""
+    occ = np.random.default_rng(seed).random(shape) < share
+    if not occ.any():
+        return occ, np.full(shape, 1e3, np.float32)
+    return occ, ndimage.distance_transform_edt(~occ, sampling=0.1).astype(np.float32)
+
+
+@pytest.mark.parametrize("seed, share", [(0, 0.0), (1, 0.002), (2, 0.01), (3, 0.05)])
+def test_leaping_traversal_gives_the_stepping_traversals_answer(seed, share):
+    occ, dist = random_occupancy(seed, (40, 31, 23), share)
+    rng = np.random.default_rng(10 + seed)
+    hi = np.array(occ.shape, float)
+    leaped = 0
+    for n in range(3000):
+        if n % 2:  # from an eye to voxel centres, as the field casts them (ties included)
+            a = rng.integers(0, occ.shape, 3) + rng.choice([0.5, 0.0, 0.37])
+            b = rng.integers(0, occ.shape, 3) + 0.5
+        else:
+            a, b = rng.uniform(0, hi), rng.uniform(0, hi)
+        a = np.minimum(a, hi - 1e-9)
+        want = segment_clear(occ, *a, *b)
+        assert segment_clear_leaping(occ, dist, 10.0, *a, *b) == want, (a, b)
+        leaped += want
+    assert leaped > 300  # clear segments, the ones that leap farthest, are among them
+
+
+def test_leaping_traversal_on_the_lwall_map(lwall):
+    ob = Observer([7.1, 4.9, -1.1])
+    u = (ob.position - lwall.grid.origin) / lwall.resolution
+    idx = np.argwhere(~lwall.occupied)[::37]
+    for c in idx:
+        b = c + 0.5
+        assert segment_clear_leaping(
+            lwall.occupied, lwall.distance, 1.0 / lwall.resolution, *u, *b
+        ) == segment_clear(lwall.occupied, *u, *b)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -121,31 +165,48 @@ def test_traversal_treats_voxels_as_closed_cubes():
     assert not segment_clear(occ, *through_edge)
 
 
-def test_ball_dilation_equals_a_grey_dilation_with_the_same_footprint():
-    V = np.random.default_rng(3).random((17, 13, 11)).astype(np.float32)
-    cols = ball_columns(0.25, 0.1)
+def footprint(radius: float, resolution: float) -> np.ndarray:
+    """The ball's footprint as a boolean array, from its z-columns."""
+    cols = ball_columns(radius, resolution)
     n = int(np.abs(cols[:, :2]).max())
     h = int(cols[:, 2].max())
     foot = np.zeros((2 * n + 1, 2 * n + 1, 2 * h + 1), bool)
     for dx, dy, hh in cols:
         foot[dx + n, dy + n, h - hh : h + hh + 1] = True
-    # the footprint is the ball of radius r + half a voxel diagonal
-    off = np.argwhere(foot) - [n, n, h]
+    return foot
+
+
+def test_ball_footprint_is_the_ball_of_radius_plus_half_a_diagonal():
+    foot = footprint(0.25, 0.1)
+    off = np.argwhere(foot) - np.array(foot.shape) // 2
     reach = 2.5 + 0.5 * np.sqrt(3)
     assert np.all(np.linalg.norm(off, axis=1) <= reach + 1e-9)
     g = np.arange(-4, 5)
     all_off = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
     assert len(off) == int((np.linalg.norm(all_off, axis=1) <= reach).sum())
-    ref = ndimage.grey_dilation(V, footprint=foot, mode="constant", cval=0.0)
-    np.testing.assert_array_equal(ball_visibility(V, 0.25, 0.1), ref)
-    # mostly seen, with a few soft hidden blobs: the columns seen all through are skipped
-    W = np.ones((30, 25, 11), np.float32)
-    W[5:15, 4:14, 1:10] = 0.0
-    W[20:22, 15:22, :] = 0.3
-    W[12, 12, 10] = 0.6
-    ref = ndimage.grey_dilation(W, footprint=foot, mode="constant", cval=0.0)
-    np.testing.assert_array_equal(ball_visibility(W, 0.25, 0.1), ref)
-    assert ref.min() == 0.0
+
+
+@pytest.mark.parametrize(
+    "shape, radius", [((17, 13, 11), 0.25), ((20, 15, 64), 0.25), ((19, 14, 130), 0.4),
+                      ((12, 12, 5), 0.1)]
+)  # fmt: skip
+def test_ball_equals_scipys_dilation_of_the_seen_set(shape, radius):
+    rng = np.random.default_rng(3)
+    foot = footprint(radius, 0.1)
+    for share in (0.01, 0.1, 0.5):
+        V = (rng.random(shape) < share).astype(np.float32)
+        grey = ndimage.grey_dilation(V, footprint=foot, mode="constant", cval=0.0)
+        np.testing.assert_array_equal(ball_visibility(V, radius, 0.1), grey)
+    # on a soft field: the grey dilation's "seen"
+    W = rng.random(shape).astype(np.float32) ** 4
+    grey = ndimage.grey_dilation(W, footprint=foot, mode="constant", cval=0.0)
+    np.testing.assert_array_equal(ball_visibility(W, radius, 0.1), grey >= SEEN)
+    np.testing.assert_array_equal(ball_visibility(W, 0.0, 0.1), W >= SEEN)
+
+
+def test_a_ball_of_64_voxels_is_refused():
+    with pytest.raises(InvalidInputError, match="64 voxels"):
+        ball_visibility(np.zeros((3, 3, 3), np.float32), 6.5, 0.1)
 
 
 def sphere_points(n: int) -> np.ndarray:
@@ -188,3 +249,8 @@ def test_fields_are_memoised_until_the_map_changes():
     omap.add_points(np.array(wall))
     b = Visibility.of(omap, [ob]).fields[0]
     assert a.min() == 1.0 and b[-1].max() < SEEN  # behind the new wall, hidden
+    # the exact edges leap over free space by the map's distance field, updated in place by
+    # add_points: every voxel cast (a band holding all values) gives the traversal's answer
+    u = (ob.position - omap.grid.origin) / omap.resolution
+    everything = raw_field(omap, ob, band=(-1.0, 2.0))
+    np.testing.assert_array_equal(everything, exact_visibility(omap.occupied, *u))
