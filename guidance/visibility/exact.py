@@ -8,7 +8,10 @@ an edge or a corner exactly (a tie between axes), every voxel sharing it is chec
 diagonal wall of voxels that touch only along edges does not leak.
 
 Cost: one step per voxel boundary crossed, O(|b - a|) per segment; ``exact_visibility`` casts
-one segment per free voxel (about 0.1-0.3 s on the L-wall cage grid).
+one segment per free voxel (about 0.1-0.3 s on the L-wall cage grid, on numba's threads).
+``segment_clear_leaping`` gives the same answers in about a seventh of the steps, leaping over
+free space by the map's distance field (``refine_band``: the sweep's shadow edges, 4-15 k
+segments, 1-3 ms on the L-wall cage; docs/decisions.md "Visibility field in 5 ms").
 
 Numba's on-disk cache keys on this file only (see guidance/planner/kernels.py).
 """
@@ -19,7 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 _TIE = 1e-12  # crossings closer than this (in segment parameter) are one crossing
-_LEAP = 1.0  # voxels: a leap shorter than this is not worth the floor() it costs
+_LEAP = 1.0  # voxels: shorter leaps are not taken (0.5-3 measured alike)
 _LEAP_SLACK = 1e-3  # voxels kept short of reach: float32 distances, rounding of the leap
 _SQRT3 = np.sqrt(3.0)
 _NO_DIST = np.zeros((1, 1, 1), dtype=np.float32)
@@ -169,3 +172,4 @@ def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
                     seen = v >= level
                 out[i, j, k] = 1.0 if seen else 0.0
     return out, cast
+

@@ -48,13 +48,6 @@ def _lateral(D, inv):
 
 
 @njit(cache=True, inline="always")
-def _lerp(a, b, w):
-    """(1 - w) a + w b, written so that a == b gives a exactly: seen stays exactly 1 (the
-    ball's skip of columns seen all through depends on it) and hidden exactly 0."""
-    return a + w * (b - a)
-
-
-@njit(cache=True, inline="always")
 def _cell(V, free, i, j, k, a, u0, u1, u2):
     """V at voxel (i, j, k) from the plane one step nearer the eye along axis a."""
     if not free[i, j, k]:
@@ -66,23 +59,23 @@ def _cell(V, free, i, j, k, a, u0, u1, u2):
         wb, sb = _lateral(D1, inv)
         wc, sc = _lateral(D2, inv)
         p = i - (1 if D0 > 0 else -1)
-        lo = _lerp(V[p, j, k], V[p, j, k - sc], wc)
-        hi = _lerp(V[p, j - sb, k], V[p, j - sb, k - sc], wc)
+        lo = (1 - wc) * V[p, j, k] + wc * V[p, j, k - sc]
+        hi = (1 - wc) * V[p, j - sb, k] + wc * V[p, j - sb, k - sc]
     elif a == 1:
         inv = 1.0 / abs(D1)
         wb, sb = _lateral(D0, inv)
         wc, sc = _lateral(D2, inv)
         p = j - (1 if D1 > 0 else -1)
-        lo = _lerp(V[i, p, k], V[i, p, k - sc], wc)
-        hi = _lerp(V[i - sb, p, k], V[i - sb, p, k - sc], wc)
+        lo = (1 - wc) * V[i, p, k] + wc * V[i, p, k - sc]
+        hi = (1 - wc) * V[i - sb, p, k] + wc * V[i - sb, p, k - sc]
     else:
         inv = 1.0 / abs(D2)
         wb, sb = _lateral(D0, inv)
         wc, sc = _lateral(D1, inv)
         p = k - (1 if D2 > 0 else -1)
-        lo = _lerp(V[i, j, p], V[i, j - sc, p], wc)
-        hi = _lerp(V[i - sb, j, p], V[i - sb, j - sc, p], wc)
-    V[i, j, k] = _lerp(lo, hi, wb)
+        lo = (1 - wc) * V[i, j, p] + wc * V[i, j - sc, p]
+        hi = (1 - wc) * V[i - sb, j, p] + wc * V[i - sb, j - sc, p]
+    V[i, j, k] = (1 - wb) * lo + wb * hi
 
 
 @njit(cache=True, inline="always")
@@ -98,7 +91,7 @@ def _dominant(i, j, k, u0, u1, u2, t0, t1, t2):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # nogil: a plan worker computes fields beside the tick
 def sweep_visibility(free, u0, u1, u2):
     """V (float32, shape of ``free``) seen from the eye u (voxel units), inside the grid."""
     nx, ny, nz = free.shape
