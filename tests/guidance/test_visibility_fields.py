@@ -254,3 +254,20 @@ def test_fields_are_memoised_until_the_map_changes():
     u = (ob.position - omap.grid.origin) / omap.resolution
     everything = raw_field(omap, ob, band=(-1.0, 2.0))
     np.testing.assert_array_equal(everything, exact_visibility(omap.occupied, *u))
+
+
+def test_the_lwall_watched_start_is_hidden_as_its_whole_ball_is():
+    # the sweep's smear once had this start "seen" (docs/decisions.md "Exact shadow edges")
+    world = load_world("lwall_watched")
+    omap = ObstacleMap.from_world(world, vehicle_radius=0.25)
+    ob = world.observers[0]
+    u = (ob.position - omap.grid.origin) / omap.resolution
+    start = np.asarray(world.start, float)
+    for r in (0.0, 0.1, 0.25):  # the ball's surface and inside, by the exact traversal
+        pts = start + r * np.concatenate([sphere_points(400), np.zeros((1, 3))])
+        pts_vox = (pts - omap.grid.origin) / omap.resolution
+        assert not points_visible(omap.occupied, *u, pts_vox).any()
+    field = Visibility.of(omap, [ob]).at(start[None])[0, 0]
+    sweep = ball_visibility(raw_field(omap, ob, band=None), 0.25, 0.1)
+    alone = Visibility(omap.grid, (ob,), sweep[None]).at(start[None])[0, 0]
+    assert field < SEEN <= alone  # the exact edges hide it; the sweep alone would not
