@@ -48,9 +48,22 @@ def _axis(a, b, c):
 
 
 @njit(cache=True, inline="always")
-def _clear(occ, dist, scale, skip, a0, a1, a2, b0, b1, b2):
+def _land(a, b, s, c, m, d, t):
+    """(voxel, next crossing) of one axis after a leap to parameter t: stepped for a few
+    crossings, from floor() for more."""
+    if t - m > 4.0 * d:
+        c = int(np.floor(a + t * (b - a)))
+        return c, _axis(a, b, c)[1]
+    while m < t:
+        c += s
+        m += d
+    return c, m
+
+
+@njit(cache=True, inline="always")
+def _clear(occ, dist, scale, skip, r0, a0, a1, a2, b0, b1, b2):
     """segment_clear; with ``skip``, leaping ahead where the reach of voxel c,
-    dist[c] * scale - sqrt(3), exceeds _LEAP (see segment_clear_leaping)."""
+    dist[c] * scale - sqrt(3), exceeds _LEAP, and first by r0 (see segment_clear_leaping)."""
     c0, c1, c2 = int(np.floor(a0)), int(np.floor(a1)), int(np.floor(a2))
     e0, e1, e2 = int(np.floor(b0)), int(np.floor(b1)), int(np.floor(b2))
     s0, m0, d0 = _axis(a0, b0, c0)
@@ -59,6 +72,13 @@ def _clear(occ, dist, scale, skip, a0, a1, a2, b0, b1, b2):
     length = np.sqrt((b0 - a0) ** 2 + (b1 - a1) ** 2 + (b2 - a2) ** 2)
     t_now = 0.0  # the parameter where the segment entered voxel c
     budget = 2 * (abs(e0 - c0) + abs(e1 - c1) + abs(e2 - c2)) + 6
+    if skip and r0 > _LEAP:  # the open ball of radius r0 around a is free
+        t_now = (r0 - _LEAP_SLACK) / length
+        if t_now >= 1.0:
+            return True
+        c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
+        c1, m1 = _land(a1, b1, s1, c1, m1, d1, t_now)
+        c2, m2 = _land(a2, b2, s2, c2, m2, d2, t_now)
     for _ in range(budget):
         if c0 == e0 and c1 == e1 and c2 == e2:
             return True
@@ -68,15 +88,9 @@ def _clear(occ, dist, scale, skip, a0, a1, a2, b0, b1, b2):
             t_now += (reach - _LEAP_SLACK) / length
             if t_now >= 1.0:
                 return True
-            while m0 < t_now:  # the voxel holding the point at t_now (inside the free ball)
-                c0 += s0
-                m0 += d0
-            while m1 < t_now:
-                c1 += s1
-                m1 += d1
-            while m2 < t_now:
-                c2 += s2
-                m2 += d2
+            c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
+            c1, m1 = _land(a1, b1, s1, c1, m1, d1, t_now)
+            c2, m2 = _land(a2, b2, s2, c2, m2, d2, t_now)
             continue
         t = min(m0, min(m1, m2))
         if t > 1.0 + _TIE:
@@ -113,18 +127,43 @@ def _clear(occ, dist, scale, skip, a0, a1, a2, b0, b1, b2):
 @njit(cache=True, nogil=True)
 def segment_clear(occ, a0, a1, a2, b0, b1, b2):
     """True when the segment a -> b (voxel units) touches no occupied voxel but a's own."""
-    return _clear(occ, _NO_DIST, 0.0, False, a0, a1, a2, b0, b1, b2)
+    return _clear(occ, _NO_DIST, 0.0, False, 0.0, a0, a1, a2, b0, b1, b2)
 
 
 @njit(cache=True, nogil=True)
-def segment_clear_leaping(occ, dist, scale, a0, a1, a2, b0, b1, b2):
+def segment_clear_leaping(occ, dist, scale, r0, a0, a1, a2, b0, b1, b2):
     """segment_clear, the same answer in fewer steps. dist (float32, the map's distance field:
     voxel centre to the nearest occupied voxel centre, in units of 1 / scale): every point of
     voxel c is at least reach = dist[c] * scale - sqrt(3) voxels from every occupied voxel
     (half a diagonal for the point's place in c, half for the occupied voxel's extent), so
     where reach exceeds _LEAP the segment leaps reach ahead instead of stepping voxel by
-    voxel: what it leaps over touches nothing occupied."""
-    return _clear(occ, dist, scale, True, a0, a1, a2, b0, b1, b2)
+    voxel: what it leaps over touches nothing occupied. It starts with a leap of r0 (voxels,
+    ``clearance(occ, a)`` or less: no occupied voxel is nearer a), the same for every segment
+    from one eye."""
+    return _clear(occ, dist, scale, True, r0, a0, a1, a2, b0, b1, b2)
+
+
+@njit(cache=True, nogil=True)
+def clearance(occ, dist, scale, a0, a1, a2):
+    """Distance (voxels) from the point a to the nearest occupied voxel (closed cubes), exact
+    up to 8 voxels (a scan around a), else the distance field's bound: the first leap of
+    every segment cast from a."""
+    nx, ny, nz = occ.shape
+    i, j, k = int(np.floor(a0)), int(np.floor(a1)), int(np.floor(a2))
+    D = dist[i, j, k] * scale
+    if D > 8.0:
+        return D - _SQRT3
+    w = int(np.ceil(D)) + 2  # the nearest occupied centre is D from a's centre
+    best = np.inf
+    for p in range(max(i - w, 0), min(i + w + 1, nx)):
+        g0 = max(p - a0, 0.0, a0 - p - 1.0)
+        for q in range(max(j - w, 0), min(j + w + 1, ny)):
+            g1 = max(q - a1, 0.0, a1 - q - 1.0)
+            for r in range(max(k - w, 0), min(k + w + 1, nz)):
+                if occ[p, q, r]:
+                    g2 = max(r - a2, 0.0, a2 - r - 1.0)
+                    best = min(best, np.sqrt(g0 * g0 + g1 * g1 + g2 * g2))
+    return best
 
 
 
@@ -159,6 +198,7 @@ def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
     every other voxel V >= level; and the number of voxels cast."""
     nx, ny, nz = V.shape
     out = np.empty(V.shape, dtype=np.float32)
+    r0 = clearance(occ, dist, scale, o0, o1, o2)
     cast = 0
     for i in range(nx):
         for j in range(ny):
@@ -166,7 +206,7 @@ def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
                 v = V[i, j, k]
                 if lo < v < hi and not occ[i, j, k]:
                     c0, c1, c2 = i + 0.5, j + 0.5, k + 0.5
-                    seen = segment_clear_leaping(occ, dist, scale, o0, o1, o2, c0, c1, c2)
+                    seen = segment_clear_leaping(occ, dist, scale, r0, o0, o1, o2, c0, c1, c2)
                     cast += 1
                 else:
                     seen = v >= level

@@ -19,6 +19,7 @@ from guidance.visibility import (
 )
 from guidance.visibility.ball import ball_columns, ball_visibility
 from guidance.visibility.exact import (
+    clearance,
     exact_visibility,
     points_visible,
     segment_clear,
@@ -95,7 +96,9 @@ def test_leaping_traversal_gives_the_stepping_traversals_answer(seed, share):
             a, b = rng.uniform(0, hi), rng.uniform(0, hi)
         a = np.minimum(a, hi - 1e-9)
         want = segment_clear(occ, *a, *b)
-        assert segment_clear_leaping(occ, dist, 10.0, *a, *b) == want, (a, b)
+        r0 = clearance(occ, dist, 10.0, *a)
+        assert segment_clear_leaping(occ, dist, 10.0, r0, *a, *b) == want, (a, b)
+        assert segment_clear_leaping(occ, dist, 10.0, 0.0, *a, *b) == want, (a, b)
         leaped += want
     assert leaped > 300  # clear segments, the ones that leap farthest, are among them
 
@@ -103,12 +106,29 @@ def test_leaping_traversal_gives_the_stepping_traversals_answer(seed, share):
 def test_leaping_traversal_on_the_lwall_map(lwall):
     ob = Observer([7.1, 4.9, -1.1])
     u = (ob.position - lwall.grid.origin) / lwall.resolution
+    scale = 1.0 / lwall.resolution
+    r0 = clearance(lwall.occupied, lwall.distance, scale, *u)
     idx = np.argwhere(~lwall.occupied)[::37]
     for c in idx:
         b = c + 0.5
         assert segment_clear_leaping(
-            lwall.occupied, lwall.distance, 1.0 / lwall.resolution, *u, *b
+            lwall.occupied, lwall.distance, scale, r0, *u, *b
         ) == segment_clear(lwall.occupied, *u, *b)
+
+
+@pytest.mark.parametrize("seed, share", [(1, 0.002), (2, 0.01), (3, 0.05)])
+def test_clearance_is_the_distance_to_the_nearest_occupied_cube(seed, share):
+    occ, dist = random_occupancy(seed, (40, 31, 23), share)
+    lo = np.argwhere(occ).astype(float)  # cubes [lo, lo + 1]
+    rng = np.random.default_rng(seed)
+    for a in rng.uniform(0, np.array(occ.shape), (200, 3)):
+        gap = np.maximum(np.maximum(lo - a, 0.0), a - lo - 1.0)
+        exact = np.sqrt((gap**2).sum(1)).min()
+        got = clearance(occ, dist, 10.0, *a)
+        if exact <= 8.0 - np.sqrt(3):
+            assert got == pytest.approx(exact, abs=1e-9)
+        else:  # beyond the scan the distance field's bound, never more than the truth
+            assert got <= exact + 1e-9
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
