@@ -36,9 +36,10 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def _lateral(D, Da):
-    """(weight, step) of a lateral axis: the crossing lies |D / Da| voxels toward the eye."""
-    t = D / Da
+def _lateral(D, inv):
+    """(weight, step) of a lateral axis: the crossing lies |D inv| voxels toward the eye
+    (inv = 1 / |D_a|)."""
+    t = D * inv
     if t > 0.0:
         return min(t, 1.0), 1
     if t < 0.0:
@@ -54,20 +55,23 @@ def _cell(V, free, i, j, k, a, u0, u1, u2):
         return
     D0, D1, D2 = i + 0.5 - u0, j + 0.5 - u1, k + 0.5 - u2
     if a == 0:
-        wb, sb = _lateral(D1, abs(D0))
-        wc, sc = _lateral(D2, abs(D0))
+        inv = 1.0 / abs(D0)
+        wb, sb = _lateral(D1, inv)
+        wc, sc = _lateral(D2, inv)
         p = i - (1 if D0 > 0 else -1)
         lo = (1 - wc) * V[p, j, k] + wc * V[p, j, k - sc]
         hi = (1 - wc) * V[p, j - sb, k] + wc * V[p, j - sb, k - sc]
     elif a == 1:
-        wb, sb = _lateral(D0, abs(D1))
-        wc, sc = _lateral(D2, abs(D1))
+        inv = 1.0 / abs(D1)
+        wb, sb = _lateral(D0, inv)
+        wc, sc = _lateral(D2, inv)
         p = j - (1 if D1 > 0 else -1)
         lo = (1 - wc) * V[i, p, k] + wc * V[i, p, k - sc]
         hi = (1 - wc) * V[i - sb, p, k] + wc * V[i - sb, p, k - sc]
     else:
-        wb, sb = _lateral(D0, abs(D2))
-        wc, sc = _lateral(D1, abs(D2))
+        inv = 1.0 / abs(D2)
+        wb, sb = _lateral(D0, inv)
+        wc, sc = _lateral(D1, inv)
         p = k - (1 if D2 > 0 else -1)
         lo = (1 - wc) * V[i, j, p] + wc * V[i, j - sc, p]
         hi = (1 - wc) * V[i - sb, j, p] + wc * V[i - sb, j - sc, p]
@@ -87,7 +91,7 @@ def _dominant(i, j, k, u0, u1, u2, t0, t1, t2):
     return a
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)  # nogil: a plan worker computes fields beside the tick
 def sweep_visibility(free, u0, u1, u2):
     """V (float32, shape of ``free``) seen from the eye u (voxel units), inside the grid."""
     nx, ny, nz = free.shape
