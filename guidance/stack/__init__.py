@@ -20,6 +20,7 @@ from guidance.stack.planning import PlanJob
 from guidance.stack.settings import (
     Feedback,
     MpcSettings,
+    MpcSolver,
     StackSettings,
     limit_rows,
     tracking_weights,
@@ -32,6 +33,7 @@ __all__ = [
     "HoldReason",
     "PlanJob",
     "MpcSettings",
+    "MpcSolver",
     "PlanTrigger",
     "PlanSample",
     "StackSettings",
