@@ -20,7 +20,6 @@ from guidance.stack.planning import PlanJob
 from guidance.stack.settings import (
     Feedback,
     MpcSettings,
-    MpcSolver,
     StackSettings,
     limit_rows,
     tracking_weights,
@@ -33,7 +32,6 @@ __all__ = [
     "HoldReason",
     "PlanJob",
     "MpcSettings",
-    "MpcSolver",
     "PlanTrigger",
     "PlanSample",
     "StackSettings",

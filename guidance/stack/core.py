@@ -81,7 +81,7 @@ from guidance.stack.output import (
 )
 from guidance.stack.planning import PlanJob
 from guidance.stack.rows import MpcRows
-from guidance.stack.settings import Feedback, MpcSolver, StackSettings, tracking_weights
+from guidance.stack.settings import Feedback, StackSettings, tracking_weights
 from guidance.stack.sight import Sight
 from guidance.validate import as_array
 from guidance.visibility import SmoothRate
@@ -341,7 +341,8 @@ class GuidanceStack:
         problem, _ = cost.apply(problem, x, ref_ned, prev)
         t4 = clock()
         if self._mpc is None:
-            self._mpc = _mpc_solver(problem, s)
+            self._mpc = FastMPC(problem, iterations=s.mpc_iterations,
+                                restart_iterations=s.mpc_restart_iterations)
         sol = self._mpc.solve(x, problem)
         t5 = clock()
         self._previous = sol if sol.status.usable else None
@@ -491,13 +492,3 @@ def _finite_time(now) -> float:
     if not np.isfinite(t):
         raise InvalidInputError(f"now: expected a finite time in seconds, got {now!r}")
     return t
-
-
-def _mpc_solver(problem, s: StackSettings):
-    """The tick's QP solver, as ``s.mpc_solver`` names it (settings.MpcSolver)."""
-    if s.mpc_solver is MpcSolver.DAQP:
-        from guidance.fmpc.reference_mpc import ExactMPC, QpBackend
-
-        return ExactMPC(problem, QpBackend.DAQP)
-    return FastMPC(problem, iterations=s.mpc_iterations,
-                   restart_iterations=s.mpc_restart_iterations)

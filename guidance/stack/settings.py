@@ -86,22 +86,10 @@ class MpcSettings:
         )
 
 
-class MpcSolver(Enum):
-    """Who solves the MPC's QP each tick: FAST the fast MPC (guidance.fmpc.FastMPC, Wang and
-    Boyd with the primal-dual step); DAQP the exact QP (the soft rows as slack variables) by
-    DAQP's dual active set on the condensed problem (guidance.fmpc.reference_mpc). FAST is
-    the default: it flies the same and its worst tick is the lower (docs/decisions.md "The
-    stack on DAQP")."""
-
-    FAST = "fast"
-    DAQP = "daqp"
-
-
 @dataclass(frozen=True)
 class StackSettings(MpcSettings):
     """MpcSettings plus the stack's rates, corridor and planner settings."""
 
-    mpc_solver: MpcSolver = MpcSolver.FAST
     mpc_iterations: int = 10  # Newton steps per warm solve (FastMPC budget)
     mpc_restart_iterations: int = 5  # per kappa decade when a poor warm start restarts
     # Regions: regenerated every ``region_every`` ticks, and at once when the vehicle comes
@@ -150,8 +138,7 @@ class StackSettings(MpcSettings):
                       "arrive_radius", "goal_tolerance", "max_state_age", "exposure_shift_max"),
             non_negative=("region_allowance", "w_exposure", "exposure_blur"),
             integers={"mpc_iterations": 1, "mpc_restart_iterations": 1, "region_every": 1},
-            enums={"region_method": Method, "feedback": Feedback, "cover": CoverMode,
-                   "mpc_solver": MpcSolver},
+            enums={"region_method": Method, "feedback": Feedback, "cover": CoverMode},
             types={"planner": PlannerConfig, "replan": ReplanPolicy},
         )
 
