@@ -5,6 +5,8 @@ Frames are NED (world) and FRD (body), units SI.
 """
 
 import importlib
+import sys
+import types
 
 
 def lazy_attributes(package: str, table: dict[str, str]):
@@ -25,3 +27,17 @@ def lazy_attributes(package: str, table: dict[str, str]):
         return sorted(set(namespace) | set(table))
 
     return __getattr__, __dir__
+
+
+def keep_functions(package: str, names: tuple[str, ...]) -> None:
+    """Keep ``names`` the package's functions although submodules of the same names exist:
+    importing such a submodule would otherwise bind the module over the lazily resolved
+    function (the submodules stay reachable through sys.modules)."""
+
+    class _Package(types.ModuleType):
+        def __setattr__(self, name: str, value) -> None:
+            if name in names and isinstance(value, types.ModuleType):
+                return
+            super().__setattr__(name, value)
+
+    sys.modules[package].__class__ = _Package

@@ -6,8 +6,9 @@ One map holds:
                 (the MPC's attraction term (4.3), corridor cropping)
     occupied    a boolean voxel grid over the flight volume: a voxel is occupied when a point
                 falls in it (or, from a world file, when it lies inside a box)
-    distance    float32 Euclidean distance field (``scipy.ndimage.distance_transform_edt``):
-                metres from each voxel centre to the nearest occupied voxel centre
+    distance    float32 Euclidean distance field (``guidance.voxel_ops.feature_transform``,
+                scipy's EDT without scipy.ndimage's import): metres from each voxel centre to
+                the nearest occupied voxel centre
 
 The vehicle radius is applied in one place, ``clearance``: what the planner and the
 collision checks use is ``distance - radius - half_diagonal``, where half a voxel diagonal
@@ -43,7 +44,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import ndimage
 
 if TYPE_CHECKING:
     from scipy.spatial import cKDTree
@@ -51,6 +51,7 @@ if TYPE_CHECKING:
 from common.world import World
 from guidance.errors import InvalidInputError
 from guidance.validate import as_array, positive
+from guidance.voxel_ops import feature_transform, interpolate
 
 
 @dataclass(frozen=True)
@@ -224,10 +225,8 @@ class ObstacleMap:
                 np.full(self.grid.shape, self._empty_distance, dtype=np.float32),
                 np.full((3, *self.grid.shape), -1, dtype=np.int32),
             )
-        d, idx = ndimage.distance_transform_edt(
-            ~occupied, sampling=self.resolution, return_indices=True
-        )
-        return d.astype(np.float32), idx.astype(np.int32, copy=False)
+        d, idx = feature_transform(~occupied, self.resolution)
+        return d.astype(np.float32), idx
 
     @classmethod
     def from_world(
@@ -348,9 +347,7 @@ class ObstacleMap:
             feature = np.zeros(tuple(bhi - blo), dtype=bool)
             rel = new - blo
             feature[rel[:, 0], rel[:, 1], rel[:, 2]] = True
-            d_new, i_new = ndimage.distance_transform_edt(
-                ~feature, sampling=self.resolution, return_indices=True
-            )
+            d_new, i_new = feature_transform(~feature, self.resolution)
             sl = tuple(slice(a, b) for a, b in zip(blo, bhi, strict=True))
             old = self.distance[sl]
             if np.all(blo == 0) and np.all(bhi == shape):
@@ -396,9 +393,7 @@ class ObstacleMap:
             rel = stale_idx - blo
             whole = bool(np.all(blo == 0) and np.all(bhi == shape))
             if occ.any():
-                d_blk, i_blk = ndimage.distance_transform_edt(
-                    ~occ, sampling=self.resolution, return_indices=True
-                )
+                d_blk, i_blk = feature_transform(~occ, self.resolution)
                 d_s = d_blk[rel[:, 0], rel[:, 1], rel[:, 2]]
                 if whole or np.all(d_s <= self._way_out(stale_idx, blo, bhi)):
                     break
@@ -443,9 +438,7 @@ class ObstacleMap:
         out = np.full(len(p), -np.inf)
         inside = np.all((p >= self.bounds_min) & (p <= self.bounds_max), axis=1)
         if inside.any():
-            out[inside] = ndimage.map_coordinates(
-                self.distance, u[inside].T, order=1, mode="nearest"
-            )
+            out[inside] = interpolate(self.distance, u[inside])
         return out
 
     def clearance(self, p) -> np.ndarray:

@@ -9,10 +9,7 @@ Modules: primitives (6.7) -> cost (6.8)-(6.12) -> heuristic -> kernels (numba) -
 (the graph) -> astar / lpastar -> trajectory -> refine, follow; plan ties them together.
 """
 
-import sys
-import types
-
-from guidance import lazy_attributes
+from guidance import keep_functions, lazy_attributes
 
 # name -> defining module, imported on first use (guidance.lazy_attributes)
 _LAZY = {
@@ -47,17 +44,7 @@ _LAZY = {
 __getattr__, __dir__ = lazy_attributes(__name__, _LAZY)
 
 
-class _Package(types.ModuleType):
-    """Keeps ``plan`` and ``refine`` the functions: importing the submodules of the same names
-    would otherwise bind the modules over them (they stay reachable through sys.modules)."""
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in ("plan", "refine") and isinstance(value, types.ModuleType):
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package
+keep_functions(__name__, ("plan", "refine"))
 
 
 __all__ = [

@@ -54,7 +54,6 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from scipy import ndimage
 
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
@@ -62,6 +61,7 @@ from guidance.planner.cost import CoverCost
 from guidance.planner.grid_dijkstra import grid_dijkstra
 from guidance.visibility import DetectionModel, Observer, rate_field
 from guidance.visibility.field import observer_key
+from guidance.voxel_ops import label26
 
 
 class HeuristicKind(Enum):
@@ -149,13 +149,15 @@ def _coarsen(a: np.ndarray, c: int, fill, reduce) -> np.ndarray:
 def exposure_floor(rate: np.ndarray, gap: float) -> np.ndarray:
     """lam_low: per voxel, the least rate within ceil(gap) + 1 voxels in every axis (module
     docstring); ``gap`` in voxels."""
+    from scipy import ndimage  # with observers only (the plan without: no scipy.ndimage)
+
     size = 2 * (int(np.ceil(gap - 1e-9)) + 1) + 1
     return ndimage.minimum_filter(rate, size=size, mode="nearest")
 
 
 def _labels(trav: np.ndarray) -> np.ndarray:
     """26-connected components of the traversable voxels (0 outside them)."""
-    return ndimage.label(trav, structure=np.ones((3, 3, 3), bool))[0]
+    return label26(trav)
 
 
 def build_heuristic(

@@ -10,18 +10,33 @@ exposure.py (metrics of a trajectory), smooth.py (the blurred rate an optimiser 
 Observers are ``common.world.Observer`` (world files list them; their validation is there).
 """
 
-from common.world import Observer
-from guidance.visibility.detection import SEEN, DetectionModel, RangeLaw, seen_by
-from guidance.visibility.exposure import Exposure, exposure, trajectory_exposure
-from guidance.visibility.field import (
-    Visibility,
-    disagreement,
-    exact_field,
-    rate_field,
-    raw_field,
-    visibility_field,
-)
-from guidance.visibility.smooth import SmoothRate, smooth_rate
+from guidance import keep_functions, lazy_attributes
+
+# name -> defining module, imported on first use (guidance.lazy_attributes: the planner needs
+# DetectionModel and rate_field, not the exposure metrics or the smoothed field)
+_LAZY = {
+    "Observer": "common.world",
+    "SEEN": "guidance.visibility.detection",
+    "DetectionModel": "guidance.visibility.detection",
+    "RangeLaw": "guidance.visibility.detection",
+    "seen_by": "guidance.visibility.detection",
+    "Exposure": "guidance.visibility.exposure",
+    "exposure": "guidance.visibility.exposure",
+    "trajectory_exposure": "guidance.visibility.exposure",
+    "Visibility": "guidance.visibility.field",
+    "disagreement": "guidance.visibility.field",
+    "exact_field": "guidance.visibility.field",
+    "rate_field": "guidance.visibility.field",
+    "raw_field": "guidance.visibility.field",
+    "visibility_field": "guidance.visibility.field",
+    "SmoothRate": "guidance.visibility.smooth",
+    "smooth_rate": "guidance.visibility.smooth",
+}
+
+
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY)
+keep_functions(__name__, ("exposure",))
+
 
 __all__ = [
     "SEEN",

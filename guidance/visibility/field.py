@@ -23,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from common.world import Observer
 from guidance.errors import InvalidInputError
@@ -107,6 +106,8 @@ class Visibility:
     def at(self, p) -> np.ndarray:
         """(K, N) line of sight at points p (N, 3), NED m: trilinear between voxel centres
         (as ``ObstacleMap.distance_at``), nearest voxel beyond the grid's outer centres."""
+        from scipy import ndimage  # here: a plan without observers never imports it
+
         p = as_array("p", p, (None, 3))
         u = ((p - self.grid.origin) / self.grid.resolution - 0.5).T
         out = np.empty((len(self.observers), len(p)))

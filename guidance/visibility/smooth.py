@@ -21,7 +21,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from common.world import Observer
 from guidance.errors import InvalidInputError
@@ -89,6 +88,8 @@ def smooth_rate(
     key = ("rate.smooth", tuple(observer_key(ob) for ob in obs), model, omap.vehicle_radius, s)
 
     def make() -> SmoothRate:
+        from scipy import ndimage  # here: a plan without observers never imports it
+
         lam = rate_field(omap, obs, model)
         if s > 0.0:
             lam = ndimage.gaussian_filter(lam, s / omap.resolution, mode="nearest")

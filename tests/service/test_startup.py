@@ -69,14 +69,21 @@ def test_no_notice_without_compilation_or_before_the_delay():
     assert out.getvalue() == ""
 
 
+# Never on the way of a plan or a corridor: solvers, drawing, I/O stacks, the other commands.
+NEVER = ("cvxpy", "clarabel", "osqp", "matplotlib", "zenoh", "pymavlink", "service.commands.fly",
+         "service.commands.run", "guidance.fmpc", "guidance.stack")
+
+
 @pytest.mark.parametrize(
     ("argv", "never"),
     [
-        (PLAN, ("cvxpy", "clarabel", "osqp", "matplotlib", "scipy.spatial",
-                "guidance.planner.lpastar", "service.commands.fly")),
-        (CORRIDOR, ("cvxpy", "clarabel", "matplotlib", "guidance.planner.plan")),
+        (PLAN, (*NEVER, "scipy.ndimage", "scipy.spatial", "guidance.planner.lpastar",
+                "guidance.corridor", "guidance.visibility.exposure", "guidance.visibility.smooth")),
+        ([*PLAN, "--observer", "7,1,-1.5"], (*NEVER, "guidance.planner.lpastar",
+                                             "guidance.corridor")),
+        (CORRIDOR, (*NEVER, "scipy.ndimage", "guidance.planner.plan", "guidance.visibility")),
     ],
-    ids=["plan", "corridor"],
+    ids=["plan", "plan-observer", "corridor"],
 )  # fmt: skip
 def test_one_shot_commands_import_only_what_they_use(argv, never):
     code = (
@@ -89,13 +96,18 @@ def test_one_shot_commands_import_only_what_they_use(argv, never):
 
 
 def test_lazy_packages_give_the_same_objects_as_their_modules():
-    from guidance import corridor, planner
+    import guidance.visibility.exposure  # noqa: F401  the submodule first: the name stays the function
+    from guidance import corridor, planner, visibility
     from guidance.corridor.generate import generate_region
     from guidance.planner.plan import plan
     from guidance.planner.refine import refine
+    from guidance.visibility.exposure import exposure
+    from guidance.visibility.field import Visibility
 
     assert planner.plan is plan and planner.refine is refine  # not the submodules
+    assert visibility.exposure is exposure and visibility.Visibility is Visibility
     assert corridor.generate_region is generate_region
+    assert set(visibility.__all__) <= set(dir(visibility))
     assert set(planner.__all__) <= set(dir(planner))
     with pytest.raises(AttributeError):
         planner.no_such_name  # noqa: B018
