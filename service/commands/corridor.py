@@ -59,8 +59,9 @@ def _parse_position(text: str) -> np.ndarray:
 
 def run(args) -> int:
     from service.compile_notice import compile_notice
+    from service.lean_cache_load import lean_cache_loads
 
-    with compile_notice("corridor"):
+    with compile_notice("corridor"), lean_cache_loads():
         return _corridor(args)
 
 

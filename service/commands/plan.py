@@ -84,8 +84,9 @@ def endpoints(world, args, sole_goal: bool = False):
 
 def _run(args) -> int:
     from service.compile_notice import compile_notice
+    from service.lean_cache_load import lean_cache_loads
 
-    with compile_notice("plan"):
+    with compile_notice("plan"), lean_cache_loads():
         return _plan(args)
 
 
@@ -108,6 +109,9 @@ def _plan(args) -> int:
         return fail(str(exc))
     try:
         omap = ObstacleMap.from_world(world, resolution=args.resolution)
+        # The search kernel's stored code refers to numba.np.arraymath (and so scipy.linalg),
+        # which the lean cache load no longer imports up front: here, not in the timed plan.
+        import numba.np.arraymath  # noqa: F401
         config = PlannerConfig(
             epsilon=args.epsilon, cost=cover_cost(mode, w_seen), observers=observers
         )
