@@ -366,9 +366,9 @@ def expand(p, v, a, U, fp, ip, geo, dist, rate, field, tube):
         if not np.isfinite(hm):
             continue  # the relaxed voxel graph cannot reach the goal from there: prune
         for ax in range(3):
-            kp[ax] = int(np.round((p1[ax] - anchor[ax]) / fp[0].dp))
-            kv[ax] = int(np.round(v1[ax] / fp[0].dv))
-            ka[ax] = int(np.round(a1[ax] / fp[0].da)) if ip[0].jerk else 0
+            kp[ax] = int(np.rint((p1[ax] - anchor[ax]) / fp[0].dp))
+            kv[ax] = int(np.rint(v1[ax] / fp[0].dv))
+            ka[ax] = int(np.rint(a1[ax] / fp[0].da)) if ip[0].jerk else 0
         k = encode(kp, kv, ka, ip)
         if k < 0:
             continue

@@ -109,9 +109,6 @@ def _plan(args) -> int:
         return fail(str(exc))
     try:
         omap = ObstacleMap.from_world(world, resolution=args.resolution)
-        # The search kernel's stored code refers to numba.np.arraymath (and so scipy.linalg),
-        # which the lean cache load no longer imports up front: here, not in the timed plan.
-        import numba.np.arraymath  # noqa: F401
         config = PlannerConfig(
             epsilon=args.epsilon, cost=cover_cost(mode, w_seen), observers=observers
         )

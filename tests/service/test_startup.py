@@ -77,7 +77,8 @@ NEVER = ("cvxpy", "clarabel", "osqp", "matplotlib", "zenoh", "pymavlink", "servi
 @pytest.mark.parametrize(
     ("argv", "never"),
     [
-        (PLAN, (*NEVER, "scipy.ndimage", "scipy.spatial", "guidance.planner.lpastar",
+        (PLAN, (*NEVER, "scipy.ndimage", "scipy.spatial", "scipy.linalg", "numba.np.arraymath",
+                "numba.np.random.generator_methods", "guidance.planner.lpastar",
                 "guidance.corridor", "guidance.visibility.exposure", "guidance.visibility.smooth")),
         ([*PLAN, "--observer", "7,1,-1.5"], (*NEVER, "guidance.planner.lpastar",
                                              "guidance.corridor")),
