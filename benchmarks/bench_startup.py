@@ -4,11 +4,11 @@
                                           [--tree PATH] [--base PATH] [--out FILE])
 
 Commands (the shipped L-wall scene): ``--help``, ``plan --goal-name hidden``, the same with one
-``--observer``, ``corridor --position 6.8,3.8,-1``, ``sitl --help``; each run as ``python -m
-service.cli ...`` in a fresh process with ``PYTHONPATH`` = the tree under test (``--tree``:
-another checkout). ``--base PATH`` (a base commit exported with ``git archive``) is measured
-the same way, run by run alternating with the tree, each with its own numba cache, so that
-both see the same machine; the JSON then holds both and the ratio tree / base.
+``--observer``, ``corridor --position 6.8,3.8,-1``, ``sitl --help``, ``run --help``; each run as
+``python -m service.cli ...`` in a fresh process with ``PYTHONPATH`` = the tree under test
+(``--tree``: another checkout). ``--base PATH`` (a base commit exported with ``git archive``)
+is measured the same way, run by run alternating with the tree, each with its own numba
+cache, so that both see the same machine; the JSON then holds both and the ratio tree / base.
   cold      a fresh, empty ``NUMBA_CACHE_DIR`` per run: every kernel compiles
   warm      one shared ``NUMBA_CACHE_DIR`` per tree, filled by one untimed run first
   first_output_s  start -> the first line on stdout or stderr (the compile notice on a cold
@@ -47,6 +47,7 @@ COMMANDS = {
                       "7,1,-1.5"],
     "corridor": ["corridor", "--world", "lwall_cage", "--position", "6.8,3.8,-1"],
     "sitl_help": ["sitl", "--help"],
+    "run_help": ["run", "--help"],
 }
 ANCHORS = {"python_pass": ["-c", "pass"], "import_numpy": ["-c", "import numpy"]}
 MODULES = (
