@@ -84,8 +84,9 @@ def endpoints(world, args, sole_goal: bool = False):
 
 def _run(args) -> int:
     from service.compile_notice import compile_notice
+    from service.lean_cache_load import lean_cache_loads
 
-    with compile_notice("plan"):
+    with compile_notice("plan"), lean_cache_loads():
         return _plan(args)
 
 
