@@ -32,9 +32,9 @@ Computed off the tick, once per map (ObstacleMap.memo: kept until the map change
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from guidance.obstacle_map import ObstacleMap
+from guidance.voxel_ops import feature_transform
 
 
 def side_cap(omap: ObstacleMap) -> float:
@@ -54,7 +54,8 @@ def _side_distance(omap: ObstacleMap) -> np.ndarray:
     cap = side_cap(omap)
     out = np.full(occ.shape, cap)
     for k in np.flatnonzero(occ.any(axis=(0, 1))):  # slices with an obstacle
-        out[:, :, k] = ndimage.distance_transform_edt(~occ[:, :, k], sampling=omap.resolution)
+        # a slice as a grid one voxel tall: the transform's third pass has nothing to move
+        out[:, :, k] = feature_transform(~occ[:, :, k:k + 1], omap.resolution)[0][:, :, 0]
     return out
 
 

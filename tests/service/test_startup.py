@@ -91,8 +91,11 @@ def test_one_shot_commands_import_only_what_they_use(argv, never):
         f"import sys; from service.cli import main; rc = main({argv!r}); "
         f"print(rc, sorted(m for m in {never!r} if m in sys.modules))"
     )
-    res = _python(code)
-    assert res.returncode == 0, res.stderr
+    # what a warm command imports (a cold one also loads numba's compiler): run it once first,
+    # which fills the cache if this checkout's is cold
+    for _ in range(2):
+        res = _python(code)
+        assert res.returncode == 0, res.stderr
     assert res.stdout.splitlines()[-1] == "0 []"
 
 
