@@ -136,7 +136,7 @@ def primal_dual_system(solver, x0, u, x, nu, sv, lam, kappa: float) -> PrimalDua
         raise SolverError("primal_dual_system: the Riccati factorisation failed")
     ds = np.zeros_like(ws.s)
     stage_products(ws.dY, hard, ds)
-    slack_step(ws.s, ws.sv, ds, ws.lam, hard, kappa, ws.dss_h, ws.dlam)
+    slack_step(ws.s, ws.sv, ds, ws.lam, hard, kappa, ws.shift, ws.dss_h, ws.dlam)
     sl = slice(n, n + T * (n + m))
     return PrimalDualSystem(r_d=r_d.ravel()[sl].copy(), r_p=r_p.ravel().copy(), r_i=r_i,
                             r_c=r_c, dz=ws.dY.ravel()[sl].copy(), dnu=ws.dnu.ravel().copy(),

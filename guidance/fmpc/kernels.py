@@ -211,15 +211,16 @@ def cholesky_uu(Qw, n, L):
 @njit(cache=True)
 def riccati_direction(Phi, rd, rp, dyn, ws):
     """The Newton step (dz, dnu) of (2.32)/(2.52) into ws.dY, ws.dnu by the Riccati recursion
-    (module docstring); the other arrays of ``ws`` it uses are Ps, ps, Ks, ks, Qw, Mw, Lw, qv, a.
+    (module docstring); the other arrays of ``ws`` it uses are Ps, ps, Ks, ks, Qw, Mw, Lw (a
+    factor per stage, kept for ``riccati_resolve``), qv, a.
 
     G = [A B] dense (n, n+m) and as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over
     contiguous rows where they can, so that they vectorise.
     Returns False when a Quu factorisation fails (the direction is then undefined).
     """
-    G, Gi, Gj, Gv = dyn.G, dyn.Gi, dyn.Gj, dyn.Gv
-    Ps, ps, Ks, ks, Qw, Mw, Lw = ws.Ps, ws.ps, ws.Ks, ws.ks, ws.Qw, ws.Mw, ws.Lw
-    qv, a, dY, dnu = ws.qv, ws.a, ws.dY, ws.dnu
+    Gi, Gj, Gv = dyn.Gi, dyn.Gj, dyn.Gv
+    Ps, ps, Ks, ks, Qw, Mw = ws.Ps, ws.ps, ws.Ks, ws.ks, ws.Qw, ws.Mw
+    qv, a = ws.qv, ws.a
     T = rp.shape[0]
     n = rp.shape[1]
     nz = Phi.shape[1]
@@ -248,6 +249,7 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
             qv[gj] += gv * a[gi]
             for j in range(nz):
                 Qw[gj, j] += gv * Mw[gi, j]
+        Lw = ws.Lw[t]
         if not cholesky_uu(Qw, n, Lw):
             return False
         # [K_t k_t] = -Quu^-1 [Qux q_u]: forward then back substitution on the n + 1 columns.
@@ -283,7 +285,18 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
                     for j in range(n):
                         Ps[t, i, j] += qci * Ks[t, c, j]
                 ps[t, i] = acc
-    # Forward pass: du_t = K_t dx_t + k_t, dx_{t+1} = G dy_t + c_t, dnu_t = -(P dx + p)_{t+1}.
+    return riccati_forward(rp, dyn, ws)
+
+
+@njit(cache=True)
+def riccati_forward(rp, dyn, ws):
+    """The forward pass of the recursion from its gains (ws.Ks, ws.ks, ws.Ps, ws.ps): du_t =
+    K_t dx_t + k_t, dx_{t+1} = G dy_t + c_t, dnu_t = -(P dx + p)_{t+1}; False if not finite."""
+    G, Ps, ps, Ks, ks, dY, dnu = dyn.G, ws.Ps, ws.ps, ws.Ks, ws.ks, ws.dY, ws.dnu
+    T = rp.shape[0]
+    n = rp.shape[1]
+    nz = dY.shape[1]
+    m = nz - n
     for i in range(n):
         dY[0, i] = 0.0
     for t in range(T):
@@ -309,3 +322,45 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
             if not np.isfinite(dY[t, i]):
                 return False
     return True
+
+
+@njit(cache=True)
+def riccati_resolve(rd, rp, dyn, ws):
+    """The direction of ``riccati_direction``'s system for another r_d (same Phi~, same r_p),
+    from the factors it kept: only the vectors of the recursion (k_t = -Quu^-1 q_u with the
+    kept Cholesky factor, p_t = q_x + K_t' q_u) and the forward pass, about a quarter of its
+    flops. False when the direction is not finite."""
+    Gi, Gj, Gv = dyn.Gi, dyn.Gj, dyn.Gv
+    Ps, ps, Ks, ks, qv, a = ws.Ps, ws.ps, ws.Ks, ws.ks, ws.qv, ws.a
+    T = rp.shape[0]
+    n = rp.shape[1]
+    m = rd.shape[1] - n
+    ps[T] = rd[T, :n]
+    for t in range(T - 1, -1, -1):
+        P = Ps[t + 1]
+        for i in range(n):
+            acc = ps[t + 1, i]
+            for j in range(n):
+                acc -= P[i, j] * rp[t, j]
+            a[i] = acc
+        qv[:] = rd[t]
+        for k in range(Gv.shape[0]):
+            qv[Gj[k]] += Gv[k] * a[Gi[k]]
+        Lw = ws.Lw[t]
+        for i in range(m):
+            acc = -qv[n + i]
+            for c in range(i):
+                acc -= Lw[i, c] * ks[t, c]
+            ks[t, i] = acc / Lw[i, i]
+        for i in range(m - 1, -1, -1):
+            acc = ks[t, i]
+            for c in range(i + 1, m):
+                acc -= Lw[c, i] * ks[t, c]
+            ks[t, i] = acc / Lw[i, i]
+        if t > 0:
+            for i in range(n):
+                acc = qv[i]
+                for c in range(m):
+                    acc += Ks[t, c, i] * qv[n + c]
+                ps[t, i] = acc
+    return riccati_forward(rp, dyn, ws)

@@ -95,8 +95,9 @@ class NewtonSettings(NamedTuple):
     primal_dual: bool  # the primal-dual step (``primal_dual``) instead of the barrier's
     dual_floor: float  # a warm start's multipliers are at least dual_floor kappa / s
     slack_floor: float  # a start's slack variables are at least this
+    corrector: bool  # primal-dual: Mehrotra's corrector on each step (``primal_dual``)
     LAYOUT = {"tol": float, "feas_tol": float, "alpha": float, "beta": float,
-              "primal_dual": bool, "dual_floor": float, "slack_floor": float}
+              "primal_dual": bool, "dual_floor": float, "slack_floor": float, "corrector": bool}
 
 
 class NewtonOutcome(NamedTuple):
@@ -130,7 +131,7 @@ class Workspace(NamedTuple):
     ks: np.ndarray  # (T, m) and offsets
     Qw: np.ndarray  # (nz, nz) Q_t
     Mw: np.ndarray  # (n, nz) P_{t+1} G
-    Lw: np.ndarray  # (m, m) Cholesky factor of Quu
+    Lw: np.ndarray  # (T, m, m) Cholesky factors of Quu per stage (kept for a second solve)
     qv: np.ndarray  # (nz,) q_t
     a: np.ndarray  # (n,) P_{t+1} c_t + p_{t+1}
     dY: np.ndarray  # (T+1, nz) the direction dz
@@ -144,12 +145,13 @@ class Workspace(NamedTuple):
     dss_h: np.ndarray  # (T+1, L) the slack variables' step
     rd_lin0: np.ndarray  # (T+1, nz) 2H z + g + C' nu at the iterate (primal-dual line search)
     drd_nu: np.ndarray  # (T+1, nz) C' dnu
+    shift: np.ndarray  # (T+1, L) the corrector's change of each row's target sv lambda
     LAYOUT = {"rd": _F2, "rp": _F2, "rd_lin": _F2, "rp_lin": _F2, "drd": _F2, "drp": _F2,
               "s": _F2, "ds": _F2, "ss": _F2, "dss": _F2, "Phi": _F3, "Ps": _F3, "ps": _F2,
-              "Ks": _F3, "ks": _F2, "Qw": _F2, "Mw": _F2, "Lw": _F2, "qv": _F1, "a": _F1,
+              "Ks": _F3, "ks": _F2, "Qw": _F2, "Mw": _F2, "Lw": _F3, "qv": _F1, "a": _F1,
               "dY": _F2, "dnu": _F2, "h": _F2, "Y0": _F2, "wrow": _F2, "lam": _F2,
               "sv": _F2, "dlam": _F2,
-              "dss_h": _F2, "rd_lin0": _F2, "drd_nu": _F2}
+              "dss_h": _F2, "rd_lin0": _F2, "drd_nu": _F2, "shift": _F2}
 
 
 class Statics(NamedTuple):
@@ -169,11 +171,11 @@ def workspace(n: int, m: int, T: int, L: int, Ls: int) -> Workspace:
               "drd": (T + 1, nz), "drp": (T, n), "s": (T + 1, L), "ds": (T + 1, L),
               "ss": (T + 1, Ls), "dss": (T + 1, Ls), "Phi": (T + 1, nz, nz),
               "Ps": (T + 1, n, n), "ps": (T + 1, n), "Ks": (T, m, n), "ks": (T, m),
-              "Qw": (nz, nz), "Mw": (n, nz), "Lw": (m, m), "qv": (nz,), "a": (n,),
+              "Qw": (nz, nz), "Mw": (n, nz), "Lw": (T, m, m), "qv": (nz,), "a": (n,),
               "dY": (T + 1, nz), "dnu": (T, n), "h": (T + 1, L), "Y0": (T + 1, nz),
               "wrow": (T + 1, L), "lam": (T + 1, L), "sv": (T + 1, L),
               "dlam": (T + 1, L), "dss_h": (T + 1, L),
-              "rd_lin0": (T + 1, nz), "drd_nu": (T + 1, nz)}
+              "rd_lin0": (T + 1, nz), "drd_nu": (T + 1, nz), "shift": (T + 1, L)}
     return build(Workspace, {k: np.zeros(v) for k, v in shapes.items()})
 
 

@@ -46,6 +46,9 @@ from guidance.fmpc.layout import NewtonData, NewtonOutcome, Schedule, StageRows,
 from guidance.fmpc.primal_dual import primal_dual_solve, seed_slacks
 from guidance.fmpc.start import cold_start, pull_inside, shift_duals, shift_plan
 
+# solve_from's start: cold, the previous plan shifted, Y as it is with multipliers anew (a
+# restart from it), Y and the multipliers as they are (a solve continued)
+START_COLD, START_WARM, START_KEEP, START_CONTINUE = 0, 1, 2, 3
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
 FRACTION_TO_BOUNDARY = 0.99  # restoration steps stop at 99 % of the way to the nearest wall
 
@@ -171,10 +174,12 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
     """
     data, st = newton_data(*data_plain), statics_box[0]
     ws = st.ws
-    if warm:
+    if warm == START_KEEP:
+        ws.lam[:] = 0.0  # the plan in Y as it stands (a restart from it), multipliers anew
+    elif warm == START_WARM:
         shift_plan(Y, nu, data.dyn, x0)
         shift_duals(ws.lam)
-    else:
+    elif not warm:
         cold_start(Y, nu, x0, data.cost.u_ref)
     ws.Y0[:] = Y
     ws.h[:] = data.hard.h
@@ -196,6 +201,6 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
     if not warm:
         ws.lam[:] = 0.0
     seed_slacks(ws.s, ws.sv, ws.lam, work, kappas[0], st.settings.slack_floor,
-                st.settings.dual_floor if warm else 1.0)
+                st.settings.dual_floor if warm == START_WARM or warm == START_CONTINUE else 1.0)
     out = primal_dual_solve(Y, nu, solve_data, schedule, st.settings, start_limit, ws)
     return relaxed, out

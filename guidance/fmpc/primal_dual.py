@@ -42,6 +42,7 @@ from guidance.fmpc.kernels import (
     linear_residual,
     mask_residual,
     riccati_direction,
+    riccati_resolve,
     stage_products,
     stage_slacks,
     sum_squares,
@@ -109,9 +110,10 @@ def residuals(ws, data, kappa, n):
 
 
 @njit(cache=True)
-def slack_step(s, sv, pdz, lam, rows, kappa, dsv, dlam):
-    """dsv = -r_i - P dz, dlambda = (kappa - sv lambda - lambda dsv) / sv; returns the largest
-    steps keeping sv > 0 and lambda > 0 (inf where nothing tightens)."""
+def slack_step(s, sv, pdz, lam, rows, kappa, shift, dsv, dlam):
+    """dsv = -r_i - P dz, dlambda = (kappa + shift - sv lambda - lambda dsv) / sv (``shift``:
+    the corrector's, else 0); returns the largest steps keeping sv > 0 and lambda > 0 (inf
+    where nothing tightens)."""
     nnz = rows.nnz
     best = np.inf
     best_d = np.inf
@@ -123,7 +125,7 @@ def slack_step(s, sv, pdz, lam, rows, kappa, dsv, dlam):
                 continue
             vi, li = sv[t, i], lam[t, i]
             dv = s[t, i] - vi - pdz[t, i]
-            d = (kappa - vi * li - li * dv) / vi
+            d = (kappa + shift[t, i] - vi * li - li * dv) / vi
             dsv[t, i] = dv
             dlam[t, i] = d
             if dv < 0.0:
@@ -131,6 +133,42 @@ def slack_step(s, sv, pdz, lam, rows, kappa, dsv, dlam):
             if d < 0.0:
                 best_d = min(best_d, -li / d)
     return best, best_d
+
+
+@njit(cache=True)
+def corrector_shift(sv, lam, dsv, dlam, rows, kappa, step_p, step_d, shift):
+    """Mehrotra's corrector about the target kappa: with mu the mean sv lambda and mu_a its
+    value after the predictor's steps (step_p, step_d), sigma = ((mu_a - kappa) / (mu -
+    kappa))^3 in [0, 1] and each row's target moves by sigma (mu - kappa) - dsv dlambda."""
+    nnz = rows.nnz
+    mu = 0.0
+    mu_a = 0.0
+    count = 0
+    for t in range(sv.shape[0]):
+        for i in range(sv.shape[1]):
+            if nnz[t, i] > 0:
+                mu += sv[t, i] * lam[t, i]
+                mu_a += (sv[t, i] + step_p * dsv[t, i]) * (lam[t, i] + step_d * dlam[t, i])
+                count += 1
+    centre = 0.0
+    if count > 0 and mu > kappa * count:
+        mu /= count
+        ratio = min(max((mu_a / count - kappa) / (mu - kappa), 0.0), 1.0)
+        centre = ratio * ratio * ratio * (mu - kappa)
+    for t in range(sv.shape[0]):
+        for i in range(sv.shape[1]):
+            shift[t, i] = centre - dsv[t, i] * dlam[t, i] if nnz[t, i] > 0 else 0.0
+
+
+@njit(cache=True)
+def add_row_terms(rd, sv, shift, rows):
+    """rd += P' (shift / sv): the corrector's change of the reduced right-hand side."""
+    idx, val, nnz = rows.idx, rows.val, rows.nnz
+    for t in range(idx.shape[0]):
+        for i in range(idx.shape[1]):
+            c = shift[t, i] / sv[t, i]
+            for j in range(nnz[t, i]):
+                rd[t, idx[t, i, j]] += c * val[t, i, j]
 
 
 @njit(cache=True)
@@ -217,7 +255,17 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
             if not riccati_direction(ws.Phi, ws.rd, ws.rp, dyn, ws):
                 return NewtonOutcome(CODE_FAILED, iterations, np.nan, np.nan, r_start)
             stage_products(ws.dY, hard, ws.ds)
-            max_p, max_d = slack_step(s, sv, ws.ds, lam, hard, kappa, dsv, dlam)
+            ws.shift[:] = 0.0
+            max_p, max_d = slack_step(s, sv, ws.ds, lam, hard, kappa, ws.shift, dsv, dlam)
+            if settings.corrector:
+                corrector_shift(sv, lam, dsv, dlam, hard, kappa, min(1.0, max_p),
+                                min(1.0, max_d), ws.shift)
+                add_row_terms(ws.rd, sv, ws.shift, hard)
+                mask_residual(ws.rd, n)
+                if not riccati_resolve(ws.rd, ws.rp, dyn, ws):
+                    return NewtonOutcome(CODE_FAILED, iterations, np.nan, np.nan, r_start)
+                stage_products(ws.dY, hard, ws.ds)
+                max_p, max_d = slack_step(s, sv, ws.ds, lam, hard, kappa, ws.shift, dsv, dlam)
             step_p = min(1.0, FRACTION_TO_BOUNDARY * max_p)
             step_d = min(1.0, FRACTION_TO_BOUNDARY * max_d)
             if soft_rows:

@@ -50,7 +50,7 @@ from guidance.errors import InvalidInputError
 from guidance.fmpc import layout
 from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED, CODE_POOR_START
 from guidance.fmpc.layout import NewtonData, NewtonOutcome, NewtonSettings, Schedule, Statics
-from guidance.fmpc.newton import solve_from
+from guidance.fmpc.newton import START_COLD, START_CONTINUE, START_KEEP, START_WARM, solve_from
 from guidance.fmpc.problem import MpcProblem
 from guidance.fmpc.solution import MpcSolution, SolveStatus
 from guidance.fmpc.start import shift_plan
@@ -111,6 +111,14 @@ class FastMpcSettings:
                      finds no usable plan
     dual_floor       a warm start's multipliers are at least dual_floor kappa / s (primal-dual)
     slack_floor      a start's slack variables are at least this (primal-dual)
+    corrector        primal-dual: a restart takes Mehrotra predictor-corrector steps
+                     (``primal_dual``) from its multipliers seeded at restart_mu / sv, one step
+                     at restart_mu, then up to restart_budget - 1 at kappa; a restart after a
+                     poor warm start (a reference jump) starts from the shifted plan itself.
+                     False: the kappa continuation of restart_iterations steps a decade
+    restart_mu       the seed of those multipliers (cost units; 0.1 left seed 0, T = 30,
+                     1.5e-2 off the exact MPC, 10 took one more step than 1)
+    restart_budget   the Newton steps of such a restart
     """
 
     kappa: float = 1e-3
@@ -131,17 +139,21 @@ class FastMpcSettings:
     primal_dual: bool = True
     dual_floor: float = 1.0
     slack_floor: float = 1e-3
+    corrector: bool = True
+    restart_mu: float = 1.0
+    restart_budget: int = 10
 
     def __post_init__(self) -> None:
         checked = {name: _count(name, getattr(self, name)) for name in
                    ("iterations", "cold_iterations", "sweeps", "warm_decades",
-                    "restart_iterations")}
+                    "restart_iterations", "restart_budget")}
         checked.update({name: positive(name, getattr(self, name)) for name in
                         ("kappa", "tol", "feas_tol", "cold_kappa", "interior_margin",
-                         "restart_floor", "slack_floor")})
+                         "restart_floor", "slack_floor", "restart_mu")})
         if not float(self.dual_floor) >= 0.0:
             raise InvalidInputError(f"dual_floor: expected a number >= 0, got {self.dual_floor!r}")
-        checked.update(dual_floor=float(self.dual_floor), primal_dual=bool(self.primal_dual))
+        checked.update(dual_floor=float(self.dual_floor), primal_dual=bool(self.primal_dual),
+                       corrector=bool(self.corrector))
         if not 0.0 < self.alpha < 0.5:
             raise InvalidInputError(f"alpha: expected 0 < alpha < 0.5, got {self.alpha!r}")
         if not 0.0 < self.beta < 1.0:
@@ -185,7 +197,7 @@ class FastMPC:
         self._newton_settings = build(NewtonSettings, {
             "tol": s.tol, "feas_tol": s.feas_tol, "alpha": s.alpha, "beta": s.beta,
             "primal_dual": s.primal_dual, "dual_floor": s.dual_floor,
-            "slack_floor": s.slack_floor})
+            "slack_floor": s.slack_floor, "corrector": s.corrector})
         d = s.warm_decades
         # Warm solves: one step at each of kappa 10^d, ..., kappa 10, the rest at kappa.
         self._warm_schedule = _schedule([s.kappa * 10.0**k for k in range(d, 0, -1)] + [s.kappa],
@@ -204,6 +216,13 @@ class FastMPC:
         final = s.iterations if s.primal_dual else 1
         self._restart_schedule = _schedule(levels + [s.kappa],
                                            [s.restart_iterations] * len(levels) + [final])
+        # With the corrector: one step at restart_mu, the rest of restart_budget at kappa.
+        self._corrector = s.corrector and s.primal_dual
+        if self._corrector:
+            self._jump_schedule = _schedule([s.restart_mu, s.kappa],
+                                            [1, max(s.restart_budget - 1, 0)])
+        else:
+            self._jump_schedule = self._restart_schedule
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
@@ -254,6 +273,9 @@ class FastMPC:
                                       "margin": s.interior_margin, "sweeps": s.sweeps,
                                       "ws": self._ws})
             self._statics_box = carry(statics)
+            self._jump_box = carry(statics._replace(
+                settings=self._newton_settings._replace(corrector=True))) \
+                if self._corrector else self._statics_box
             barrier = statics._replace(settings=self._newton_settings._replace(primal_dual=False))
             self._barrier_box = carry(barrier) if s.primal_dual else self._statics_box
 
@@ -263,11 +285,11 @@ class FastMPC:
         self._warm = False
         self._restart = False
 
-    def _newton(self, x0, warm: bool, schedule: Schedule, start_limit: float,
-                barrier: bool = False) -> tuple[int, NewtonOutcome]:
-        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome); ``barrier``:
-        the thesis's barrier step whatever the settings say."""
-        box = self._barrier_box if barrier else self._statics_box
+    def _newton(self, x0, warm: int, schedule: Schedule, start_limit: float,
+                box=None) -> tuple[int, NewtonOutcome]:
+        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome); ``box``:
+        the statics to solve with (default the settings'; the barrier's, the restart's)."""
+        box = self._statics_box if box is None else box
         return solve_from(self._Y, self._nu, x0, warm, self._data_plain, box,
                           schedule.kappas, schedule.budgets, start_limit)
 
@@ -325,8 +347,9 @@ class FastMPC:
                 start_limit = max(s.restart_ratio * self._norm_warm,
                                   s.restart_floor * self._norm_cold)
         else:
-            schedule = self._restart_schedule if restarted else self._cold_schedule
-        relaxed, out = self._newton(x0, warm, schedule, start_limit)
+            schedule = self._jump_schedule if restarted else self._cold_schedule
+        relaxed, out = self._newton(x0, START_WARM if warm else START_COLD, schedule,
+                                    start_limit, self._jump_box if restarted else None)
         # A warm solve that cannot be used (off the dynamics or the hard rows, or a failed
         # factorisation) is redone cold in the same tick (the barrier's only when no row was
         # relaxed: its relaxed rows are stage-0 rows that a cold start cannot meet either).
@@ -334,10 +357,25 @@ class FastMPC:
             (relaxed == 0 or s.primal_dual) and not out.residual_primal <= s.feas_tol)
             or (s.primal_dual and relaxed > 0))
         spent = 0  # Newton steps of a warm solve that is redone
+        more = s.restart_budget - out.iterations
+        if self._corrector and unusable and out.code != CODE_FAILED and more > 0:
+            # Off the dynamics or the rows after the warm budget: the solve continues from
+            # where it is, to the tick's restart_budget (then cold, if that is not usable).
+            first = out.iterations
+            relaxed, out = self._newton(x0, START_CONTINUE, _schedule([s.kappa], [more]),
+                                        np.inf)
+            out = out._replace(iterations=first + out.iterations)
+            unusable = relaxed > 0 or not out.residual_primal <= s.feas_tol
         if out.code == CODE_POOR_START or unusable:
             warm, restarted, spent = False, True, out.iterations
-            schedule = self._restart_schedule
-            relaxed, out = self._newton(x0, False, schedule, np.inf)
+            schedule = self._jump_schedule
+            start = START_COLD
+            if self._corrector and out.code == CODE_POOR_START:
+                # A jump: restart from the shifted plan (it meets the dynamics and the rows)
+                # with multipliers anew; a plan that cannot be used restarts cold.
+                self._Y[:] = self._ws.Y0
+                start = START_KEEP
+            relaxed, out = self._newton(x0, start, schedule, np.inf, self._jump_box)
         if s.primal_dual and (out.code == CODE_FAILED or relaxed > 0
                               or not out.residual_primal <= s.feas_tol):
             # No usable primal-dual plan (an infeasible problem: its iterates cross the walls
@@ -345,7 +383,7 @@ class FastMPC:
             # is the one returned (a valid command that brakes; test_fmpc_solver).
             spent += out.iterations
             warm, restarted, schedule = False, True, self._restart_schedule
-            relaxed, out = self._newton(x0, False, schedule, np.inf, barrier=True)
+            relaxed, out = self._newton(x0, START_COLD, schedule, np.inf, self._barrier_box)
         if warm:
             self._norm_warm = out.residual_start
         else:
