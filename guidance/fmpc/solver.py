@@ -40,6 +40,7 @@ FAILED with the warm start (the previous plan shifted) as the plan and drops the
 from __future__ import annotations
 
 import dataclasses
+import operator
 from dataclasses import dataclass
 from time import perf_counter
 
@@ -62,6 +63,10 @@ _REFS = ("x_ref", "u_ref", "q", "r")
 _HARD = ("Fx", "Fu", "f", "Ff", "ff")
 _SOFT = ("Fx_soft", "Fu_soft", "f_soft", "Ff_soft", "ff_soft")
 _GROUPS = ("cost", "dyn", "hard", "soft")
+# Every field the kernel structures read: a problem that shares them all with the loaded one
+# is taken as it is (a per-tick ``replace`` of other fields: 1 us here instead of 6.6 us).
+_READ = operator.attrgetter(*_DYNAMICS, *_COST, *_REFS, *_HARD, *_SOFT, "soft_weight",
+                            "soft_rho", "n", "m", "T")
 
 
 def _ratio(name: str, value) -> float:
@@ -197,7 +202,7 @@ class FastMPC:
         self._newton_settings = build(NewtonSettings, {
             "tol": s.tol, "feas_tol": s.feas_tol, "alpha": s.alpha, "beta": s.beta,
             "primal_dual": s.primal_dual, "dual_floor": s.dual_floor,
-            "slack_floor": s.slack_floor, "corrector": s.corrector})
+            "slack_floor": s.slack_floor, "corrector": False})  # the restarts' box: True
         d = s.warm_decades
         # Warm solves: one step at each of kappa 10^d, ..., kappa 10, the rest at kappa.
         self._warm_schedule = _schedule([s.kappa * 10.0**k for k in range(d, 0, -1)] + [s.kappa],
@@ -238,6 +243,9 @@ class FastMPC:
     def _load(self, problem: MpcProblem) -> None:
         """Rebuild the kernel structures whose source fields changed (identity of the arrays)."""
         old = self.problem
+        if old is not None and not any(map(operator.is_not, _READ(problem), _READ(old))):
+            self.problem = problem
+            return
         if old is not None and (problem.n, problem.m, problem.T) != (old.n, old.m, old.T):
             raise InvalidInputError(
                 f"problem: expected the dimensions (n, m, T) = {(old.n, old.m, old.T)} of this "
