@@ -124,6 +124,9 @@ class FastMpcSettings:
     restart_mu       the seed of those multipliers (cost units; 0.1 left seed 0, T = 30,
                      1.5e-2 off the exact MPC, 10 took one more step than 1)
     restart_budget   the Newton steps of such a restart
+    restart_slack    the slack floor of such a restart's start (1: seed 0, T = 30, converged in 6
+                     steps at the jump, 13 with the 1e-3 of slack_floor: multipliers of 1e3 on
+                     the old plan's active rows pinned it to them, ||r_d|| fell by 0.75 a step)
     """
 
     kappa: float = 1e-3
@@ -147,6 +150,7 @@ class FastMpcSettings:
     corrector: bool = True
     restart_mu: float = 1.0
     restart_budget: int = 10
+    restart_slack: float = 1.0
 
     def __post_init__(self) -> None:
         checked = {name: _count(name, getattr(self, name)) for name in
@@ -154,7 +158,7 @@ class FastMpcSettings:
                     "restart_iterations", "restart_budget")}
         checked.update({name: positive(name, getattr(self, name)) for name in
                         ("kappa", "tol", "feas_tol", "cold_kappa", "interior_margin",
-                         "restart_floor", "slack_floor", "restart_mu")})
+                         "restart_floor", "slack_floor", "restart_mu", "restart_slack")})
         if not float(self.dual_floor) >= 0.0:
             raise InvalidInputError(f"dual_floor: expected a number >= 0, got {self.dual_floor!r}")
         checked.update(dual_floor=float(self.dual_floor), primal_dual=bool(self.primal_dual),
@@ -282,7 +286,8 @@ class FastMPC:
                                       "ws": self._ws})
             self._statics_box = carry(statics)
             self._jump_box = carry(statics._replace(
-                settings=self._newton_settings._replace(corrector=True))) \
+                settings=self._newton_settings._replace(corrector=True,
+                                                        slack_floor=s.restart_slack))) \
                 if self._corrector else self._statics_box
             barrier = statics._replace(settings=self._newton_settings._replace(primal_dual=False))
             self._barrier_box = carry(barrier) if s.primal_dual else self._statics_box

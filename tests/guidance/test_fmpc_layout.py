@@ -58,7 +58,7 @@ def test_the_workspace_has_the_documented_shapes():
     ws = layout.workspace(n, m, T, L, Ls)
     nz = n + m
     want = {"rd": (T + 1, nz), "rp": (T, n), "s": (T + 1, L), "ss": (T + 1, Ls),
-            "Phi": (T + 1, nz, nz), "Ps": (T + 1, n, n), "Ks": (T, m, n), "Lw": (m, m),
+            "Phi": (T + 1, nz, nz), "Ps": (T + 1, n, n), "Ks": (T, m, n), "Lw": (T, m, m),
             "dY": (T + 1, nz), "dnu": (T, n), "h": (T + 1, L), "Y0": (T + 1, nz)}
     for name, shape in want.items():
         assert getattr(ws, name).shape == shape, name
