@@ -103,11 +103,14 @@ class PrimalDualSystem:
     dnu: np.ndarray
     dsv: np.ndarray
     dlam: np.ndarray
+    shift: np.ndarray  # the corrector's change of each row's target sv lambda (0: predictor)
 
 
-def primal_dual_system(solver, x0, u, x, nu, sv, lam, kappa: float) -> PrimalDualSystem:
-    """The primal-dual step of ``solver``'s current problem at (x0, u, x, nu, sv, lambda)."""
-    from guidance.fmpc.primal_dual import residuals, slack_step
+def primal_dual_system(solver, x0, u, x, nu, sv, lam, kappa: float,
+                       corrector: bool = False) -> PrimalDualSystem:
+    """The primal-dual step of ``solver``'s current problem at (x0, u, x, nu, sv, lambda);
+    ``corrector``: Mehrotra's corrected step (``primal_dual.correct``), its shift in ``shift``."""
+    from guidance.fmpc.primal_dual import correct, residuals, slack_step
 
     p = solver.problem
     n, m, T = p.n, p.m, p.T
@@ -136,8 +139,12 @@ def primal_dual_system(solver, x0, u, x, nu, sv, lam, kappa: float) -> PrimalDua
         raise SolverError("primal_dual_system: the Riccati factorisation failed")
     ds = np.zeros_like(ws.s)
     stage_products(ws.dY, hard, ds)
-    slack_step(ws.s, ws.sv, ds, ws.lam, hard, kappa, ws.shift, ws.dss_h, ws.dlam)
+    ws.ds[:] = ds
+    max_p, max_d = slack_step(ws.s, ws.sv, ds, ws.lam, hard, kappa, ws.shift, ws.dss_h, ws.dlam)
+    if corrector and not correct(ws, hard, data.dyn, kappa, max_p, max_d)[0]:
+        raise SolverError("primal_dual_system: the corrected direction is not finite")
     sl = slice(n, n + T * (n + m))
     return PrimalDualSystem(r_d=r_d.ravel()[sl].copy(), r_p=r_p.ravel().copy(), r_i=r_i,
                             r_c=r_c, dz=ws.dY.ravel()[sl].copy(), dnu=ws.dnu.ravel().copy(),
-                            dsv=ws.dss_h[active].copy(), dlam=ws.dlam[active].copy())
+                            dsv=ws.dss_h[active].copy(), dlam=ws.dlam[active].copy(),
+                            shift=ws.shift[active].copy())

@@ -172,6 +172,23 @@ def add_row_terms(rd, sv, shift, rows):
 
 
 @njit(cache=True)
+def correct(ws, hard, dyn, kappa, max_p, max_d):
+    """Replace the predictor (ws.dY, ws.dnu, ws.dss_h, ws.dlam, its largest steps max_p, max_d)
+    by Mehrotra's corrected direction: the same system with each row's target sv lambda moved
+    by ``corrector_shift`` (r_d += P' shift / sv), solved on the kept factors
+    (``kernels.riccati_resolve``); returns (finite, its largest primal and dual steps)."""
+    sv, lam, dsv, dlam = ws.sv, ws.lam, ws.dss_h, ws.dlam
+    corrector_shift(sv, lam, dsv, dlam, hard, kappa, min(1.0, max_p), min(1.0, max_d), ws.shift)
+    add_row_terms(ws.rd, sv, ws.shift, hard)
+    mask_residual(ws.rd, ws.dnu.shape[1])
+    if not riccati_resolve(ws.rd, ws.rp, dyn, ws):
+        return False, 0.0, 0.0
+    stage_products(ws.dY, hard, ws.ds)
+    max_p, max_d = slack_step(ws.s, sv, ws.ds, lam, hard, kappa, ws.shift, dsv, dlam)
+    return True, max_p, max_d
+
+
+@njit(cache=True)
 def dual_product(dnu, dyn, out):
     """out = C' dnu (the change of r_d along dnu), per stage."""
     Gi, Gj, Gv = dyn.Gi, dyn.Gj, dyn.Gv
@@ -258,14 +275,9 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
             ws.shift[:] = 0.0
             max_p, max_d = slack_step(s, sv, ws.ds, lam, hard, kappa, ws.shift, dsv, dlam)
             if settings.corrector:
-                corrector_shift(sv, lam, dsv, dlam, hard, kappa, min(1.0, max_p),
-                                min(1.0, max_d), ws.shift)
-                add_row_terms(ws.rd, sv, ws.shift, hard)
-                mask_residual(ws.rd, n)
-                if not riccati_resolve(ws.rd, ws.rp, dyn, ws):
+                ok, max_p, max_d = correct(ws, hard, dyn, kappa, max_p, max_d)
+                if not ok:
                     return NewtonOutcome(CODE_FAILED, iterations, np.nan, np.nan, r_start)
-                stage_products(ws.dY, hard, ws.ds)
-                max_p, max_d = slack_step(s, sv, ws.ds, lam, hard, kappa, ws.shift, dsv, dlam)
             step_p = min(1.0, FRACTION_TO_BOUNDARY * max_p)
             step_d = min(1.0, FRACTION_TO_BOUNDARY * max_d)
             if soft_rows:

@@ -143,3 +143,47 @@ def test_primal_dual_step_solves_the_unreduced_kkt_system(case):
     parts = np.split(sol, np.cumsum([N, M, k]))
     for got, want in zip((pd.dz, pd.dnu, pd.dlam, pd.dsv), parts, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-8 * np.abs(want).max())
+
+
+def test_corrected_step_solves_the_kkt_system_with_the_shifted_targets(case):
+    """Mehrotra's corrector (the restarts' step): the shift of each row's target sv lambda is
+    sigma (mu - kappa) - dsv dlam of the predictor, sigma = ((mu_a - kappa) / (mu - kappa))^3
+    from the predictor's largest steps, and the corrected direction solves the unreduced KKT
+    system with r_c - shift on the right (dense solve; the kernel reuses the kept factors)."""
+    problem, x0, solver, u, x, nu = case
+    S = problem.stacked(x0)
+    z = np.hstack([u, x]).ravel()
+    rng = np.random.default_rng(4)
+    k = S.P.shape[0]
+    sv = (S.h - S.P @ z) * rng.uniform(0.3, 2.0, k)
+    lam = rng.uniform(0.01, 2.0, k)
+    pred = primal_dual_system(solver, x0, u, x, nu, sv, lam, KAPPA)
+    corr = primal_dual_system(solver, x0, u, x, nu, sv, lam, KAPPA, corrector=True)
+    np.testing.assert_array_equal(pred.shift, 0.0)
+
+    def largest(v, dv):
+        neg = dv < 0
+        return min(1.0, np.min(-v[neg] / dv[neg])) if neg.any() else 1.0
+
+    a_p, a_d = largest(sv, pred.dsv), largest(lam, pred.dlam)
+    mu, mu_a = np.mean(sv * lam), np.mean((sv + a_p * pred.dsv) * (lam + a_d * pred.dlam))
+    assert mu > KAPPA
+    sigma = np.clip((mu_a - KAPPA) / (mu - KAPPA), 0.0, 1.0) ** 3
+    want = sigma * (mu - KAPPA) - pred.dsv * pred.dlam
+    np.testing.assert_allclose(corr.shift, want, rtol=1e-9, atol=1e-12)
+    sg = 1.0 / (1.0 + np.exp(-problem.soft_rho * (S.P_soft @ z - S.h_soft)))
+    Ps, P, H, C = (S.P_soft.toarray(), S.P.toarray(), S.H.toarray(), S.C.toarray())
+    Phi = 2 * H + Ps.T @ np.diag(S.soft_weight * problem.soft_rho * sg * (1 - sg)) @ Ps
+    N, M = z.size, C.shape[0]
+    Z = np.zeros
+    kkt = np.block([
+        [Phi, C.T, P.T, Z((N, k))],
+        [C, Z((M, M)), Z((M, k)), Z((M, k))],
+        [P, Z((k, M)), Z((k, k)), np.eye(k)],
+        [Z((k, N)), Z((k, M)), np.diag(sv), np.diag(lam)],
+    ])
+    rhs = -np.concatenate([corr.r_d, corr.r_p, corr.r_i, corr.r_c - want])
+    parts = np.split(np.linalg.solve(kkt, rhs), np.cumsum([N, M, k]))
+    for got, w in zip((corr.dz, corr.dnu, corr.dlam, corr.dsv), parts, strict=True):
+        np.testing.assert_allclose(got, w, rtol=1e-7, atol=1e-8 * np.abs(w).max())
+    assert np.linalg.norm(corr.dz - pred.dz) > 1e-6 * np.linalg.norm(pred.dz)  # it moved
