@@ -123,7 +123,11 @@ class FastMpcSettings:
                      False: the kappa continuation of restart_iterations steps a decade
     restart_mu       the seed of those multipliers (cost units; 0.1 left seed 0, T = 30,
                      1.5e-2 off the exact MPC, 10 took one more step than 1)
-    restart_budget   the Newton steps of such a restart
+    restart_budget   the Newton steps of a restart from the shifted plan (4: the closed loop as
+                     with the restart solved to 1e-10; the next warm solves finish it)
+    tick_budget      primal-dual, with the corrector: the steps of a cold restart, and of a
+                     warm solve whose plan misses the dynamics or the rows after its budget and
+                     continues from where it is (then restarts cold if still unusable)
     restart_slack    the slack floor of such a restart's start (1: seed 0, T = 30, converged in 6
                      steps at the jump, 13 with the 1e-3 of slack_floor: multipliers of 1e3 on
                      the old plan's active rows pinned it to them, ||r_d|| fell by 0.75 a step)
@@ -149,13 +153,14 @@ class FastMpcSettings:
     slack_floor: float = 1e-3
     corrector: bool = True
     restart_mu: float = 1.0
-    restart_budget: int = 10
+    restart_budget: int = 4
+    tick_budget: int = 10
     restart_slack: float = 1.0
 
     def __post_init__(self) -> None:
         checked = {name: _count(name, getattr(self, name)) for name in
                    ("iterations", "cold_iterations", "sweeps", "warm_decades",
-                    "restart_iterations", "restart_budget")}
+                    "restart_iterations", "restart_budget", "tick_budget")}
         checked.update({name: positive(name, getattr(self, name)) for name in
                         ("kappa", "tol", "feas_tol", "cold_kappa", "interior_margin",
                          "restart_floor", "slack_floor", "restart_mu", "restart_slack")})
@@ -230,8 +235,9 @@ class FastMPC:
         if self._corrector:
             self._jump_schedule = _schedule([s.restart_mu, s.kappa],
                                             [1, max(s.restart_budget - 1, 0)])
+            self._cold_restart = _schedule([s.restart_mu, s.kappa], [1, max(s.tick_budget - 1, 0)])
         else:
-            self._jump_schedule = self._restart_schedule
+            self._jump_schedule = self._cold_restart = self._restart_schedule
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
@@ -360,7 +366,7 @@ class FastMPC:
                 start_limit = max(s.restart_ratio * self._norm_warm,
                                   s.restart_floor * self._norm_cold)
         else:
-            schedule = self._jump_schedule if restarted else self._cold_schedule
+            schedule = self._cold_restart if restarted else self._cold_schedule
         relaxed, out = self._newton(x0, START_WARM if warm else START_COLD, schedule,
                                     start_limit, self._jump_box if restarted else None)
         # A warm solve that cannot be used (off the dynamics or the hard rows, or a failed
@@ -370,10 +376,10 @@ class FastMPC:
             (relaxed == 0 or s.primal_dual) and not out.residual_primal <= s.feas_tol)
             or (s.primal_dual and relaxed > 0))
         spent = 0  # Newton steps of a warm solve that is redone
-        more = s.restart_budget - out.iterations
+        more = s.tick_budget - out.iterations
         if self._corrector and unusable and out.code != CODE_FAILED and more > 0:
             # Off the dynamics or the rows after the warm budget: the solve continues from
-            # where it is, to the tick's restart_budget (then cold, if that is not usable).
+            # where it is, to the tick's tick_budget (then cold, if that is not usable).
             first = out.iterations
             relaxed, out = self._newton(x0, START_CONTINUE, _schedule([s.kappa], [more]),
                                         np.inf)
@@ -381,13 +387,12 @@ class FastMPC:
             unusable = relaxed > 0 or not out.residual_primal <= s.feas_tol
         if out.code == CODE_POOR_START or unusable:
             warm, restarted, spent = False, True, out.iterations
-            schedule = self._jump_schedule
-            start = START_COLD
+            schedule, start = self._cold_restart, START_COLD
             if self._corrector and out.code == CODE_POOR_START:
                 # A jump: restart from the shifted plan (it meets the dynamics and the rows)
                 # with multipliers anew; a plan that cannot be used restarts cold.
                 self._Y[:] = self._ws.Y0
-                start = START_KEEP
+                schedule, start = self._jump_schedule, START_KEEP
             relaxed, out = self._newton(x0, start, schedule, np.inf, self._jump_box)
         if s.primal_dual and (out.code == CODE_FAILED or relaxed > 0
                               or not out.residual_primal <= s.feas_tol):
