@@ -31,7 +31,12 @@ Departures from the thesis (one line of why each; measurements in docs/decisions
       redone cold with ``restart_iterations`` steps a decade (a reference jump: 5 steps from
       the old plan leave the closed loop up to 1.4e-2 off the exact MPC). A warm solve that
       cannot be used (off the dynamics or the hard rows, or failed) is redone cold in the
-      same tick, and the solve after an unusable one restarts too.
+      same tick, and the solve after an unusable one restarts too. With ``corrector`` (the
+      default) a restart takes Mehrotra predictor-corrector steps from slacks of at least
+      ``restart_slack`` and multipliers restart_mu / sv: after a poor warm start from the
+      shifted plan itself, ``restart_budget`` steps (its plan meets the dynamics and the rows,
+      so a short restart is usable; the next ticks finish it); a warm plan off the dynamics is
+      first continued to ``tick_budget`` steps, a cold restart gets ``tick_budget``.
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation (warm and cold) returns status
 FAILED with the warm start (the previous plan shifted) as the plan and drops the warm start.
@@ -118,7 +123,8 @@ class FastMpcSettings:
     slack_floor      a start's slack variables are at least this (primal-dual)
     corrector        primal-dual: a restart takes Mehrotra predictor-corrector steps
                      (``primal_dual``) from its multipliers seeded at restart_mu / sv, one step
-                     at restart_mu, then up to restart_budget - 1 at kappa; a restart after a
+                     at restart_mu, then up to restart_budget - 1 at kappa (tick_budget - 1 from
+                     a cold start); a restart after a
                      poor warm start (a reference jump) starts from the shifted plan itself.
                      False: the kappa continuation of restart_iterations steps a decade
     restart_mu       the seed of those multipliers (cost units; 0.1 left seed 0, T = 30,
@@ -230,12 +236,13 @@ class FastMPC:
         final = s.iterations if s.primal_dual else 1
         self._restart_schedule = _schedule(levels + [s.kappa],
                                            [s.restart_iterations] * len(levels) + [final])
-        # With the corrector: one step at restart_mu, the rest of restart_budget at kappa.
+        # With the corrector: one step at restart_mu, the rest of the budget at kappa.
         self._corrector = s.corrector and s.primal_dual
         if self._corrector:
             self._jump_schedule = _schedule([s.restart_mu, s.kappa],
                                             [1, max(s.restart_budget - 1, 0)])
-            self._cold_restart = _schedule([s.restart_mu, s.kappa], [1, max(s.tick_budget - 1, 0)])
+            self._cold_restart = _schedule([s.restart_mu, s.kappa],
+                                           [1, max(s.tick_budget - 1, 0)])
         else:
             self._jump_schedule = self._cold_restart = self._restart_schedule
         self.problem: MpcProblem | None = None
