@@ -209,6 +209,33 @@ def cholesky_uu(Qw, n, L):
 
 
 @njit(cache=True)
+def offset_to_go(P, p, rp_t, a):
+    """a = P c + p with c = -r_p,t: the cost-to-go's gradient at the dynamics' offset."""
+    n = a.shape[0]
+    for i in range(n):
+        acc = p[i]
+        for j in range(n):
+            acc -= P[i, j] * rp_t[j]
+        a[i] = acc
+
+
+@njit(cache=True)
+def input_offset(Lw, qv, n, k):
+    """k = -Quu^-1 q_u from the Cholesky factor Lw of Quu (forward, then back substitution)."""
+    m = k.shape[0]
+    for i in range(m):
+        acc = -qv[n + i]
+        for c in range(i):
+            acc -= Lw[i, c] * k[c]
+        k[i] = acc / Lw[i, i]
+    for i in range(m - 1, -1, -1):
+        acc = k[i]
+        for c in range(i + 1, m):
+            acc -= Lw[c, i] * k[c]
+        k[i] = acc / Lw[i, i]
+
+
+@njit(cache=True)
 def riccati_direction(Phi, rd, rp, dyn, ws):
     """The Newton step (dz, dnu) of (2.32)/(2.52) into ws.dY, ws.dnu by the Riccati recursion
     (module docstring); the other arrays of ``ws`` it uses are Ps, ps, Ks, ks, Qw, Mw, Lw (a
@@ -229,12 +256,7 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
     ps[T] = rd[T, :n]
     for t in range(T - 1, -1, -1):
         P = Ps[t + 1]
-        # a = P c + p with c = -rp[t]
-        for i in range(n):
-            acc = ps[t + 1, i]
-            for j in range(n):
-                acc -= P[i, j] * rp[t, j]
-            a[i] = acc
+        offset_to_go(P, ps[t + 1], rp[t], a)
         # Mw = P G (n, nz) over the nonzeros of G (P is symmetric: column gj += g P[gi, :]).
         Mw[:] = 0.0
         for k in range(Gv.shape[0]):
@@ -252,27 +274,20 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
         Lw = ws.Lw[t]
         if not cholesky_uu(Qw, n, Lw):
             return False
-        # [K_t k_t] = -Quu^-1 [Qux q_u]: forward then back substitution on the n + 1 columns.
+        # [K_t k_t] = -Quu^-1 [Qux q_u]: forward then back substitution.
         for i in range(m):
             for j in range(n):
                 acc = -Qw[n + i, j]
                 for c in range(i):
                     acc -= Lw[i, c] * Ks[t, c, j]
                 Ks[t, i, j] = acc / Lw[i, i]
-            acc = -qv[n + i]
-            for c in range(i):
-                acc -= Lw[i, c] * ks[t, c]
-            ks[t, i] = acc / Lw[i, i]
         for i in range(m - 1, -1, -1):
             for j in range(n):
                 acc = Ks[t, i, j]
                 for c in range(i + 1, m):
                     acc -= Lw[c, i] * Ks[t, c, j]
                 Ks[t, i, j] = acc / Lw[i, i]
-            acc = ks[t, i]
-            for c in range(i + 1, m):
-                acc -= Lw[c, i] * ks[t, c]
-            ks[t, i] = acc / Lw[i, i]
+        input_offset(Lw, qv, n, ks[t])
         if t > 0:
             # P_t = Qxx + Qux' K_t, p_t = q_x + Qux' k_t
             for i in range(n):
@@ -337,26 +352,11 @@ def riccati_resolve(rd, rp, dyn, ws):
     m = rd.shape[1] - n
     ps[T] = rd[T, :n]
     for t in range(T - 1, -1, -1):
-        P = Ps[t + 1]
-        for i in range(n):
-            acc = ps[t + 1, i]
-            for j in range(n):
-                acc -= P[i, j] * rp[t, j]
-            a[i] = acc
+        offset_to_go(Ps[t + 1], ps[t + 1], rp[t], a)
         qv[:] = rd[t]
         for k in range(Gv.shape[0]):
             qv[Gj[k]] += Gv[k] * a[Gi[k]]
-        Lw = ws.Lw[t]
-        for i in range(m):
-            acc = -qv[n + i]
-            for c in range(i):
-                acc -= Lw[i, c] * ks[t, c]
-            ks[t, i] = acc / Lw[i, i]
-        for i in range(m - 1, -1, -1):
-            acc = ks[t, i]
-            for c in range(i + 1, m):
-                acc -= Lw[c, i] * ks[t, c]
-            ks[t, i] = acc / Lw[i, i]
+        input_offset(ws.Lw[t], qv, n, ks[t])
         if t > 0:
             for i in range(n):
                 acc = qv[i]

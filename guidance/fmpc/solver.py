@@ -45,6 +45,7 @@ FAILED with the warm start (the previous plan shifted) as the plan and drops the
 from __future__ import annotations
 
 import dataclasses
+import math
 import operator
 from dataclasses import dataclass
 from time import perf_counter
@@ -319,6 +320,24 @@ class FastMPC:
         return solve_from(self._Y, self._nu, x0, warm, self._data_plain, box,
                           schedule.kappas, schedule.budgets, start_limit)
 
+    def _usable(self, relaxed: int, out: NewtonOutcome) -> bool:
+        return out.code != CODE_FAILED and relaxed == 0 and \
+            out.residual_primal <= self.settings.feas_tol
+
+    def _continue(self, x0, relaxed: int, out: NewtonOutcome) -> tuple[int, NewtonOutcome, bool]:
+        """A primal-dual solve whose plan misses the dynamics or the rows after its budget (a
+        warm solve, a short restart) continues from where it is to ``tick_budget`` steps in
+        the tick (with the corrector; else, or after a failure, it is left as it is); returns
+        (rows relaxed, the outcome with every step counted, still unusable)."""
+        more = self.settings.tick_budget - out.iterations
+        if not self._corrector or out.code == CODE_FAILED or more <= 0:
+            return relaxed, out, not self._usable(relaxed, out)
+        relaxed, nxt = self._newton(x0, START_CONTINUE, _schedule([self.settings.kappa], [more]),
+                                    np.inf)
+        nxt = nxt._replace(iterations=out.iterations + nxt.iterations,
+                           residual_start=out.residual_start)
+        return relaxed, nxt, not self._usable(relaxed, nxt)
+
     def warm_start(self, x0) -> tuple[np.ndarray, np.ndarray] | None:
         """The (u, x) the next solve from x0 would start from before the pull inside, or None.
 
@@ -349,7 +368,8 @@ class FastMPC:
     def _check_x0(self, x0) -> np.ndarray:
         n = self.problem.n
         if isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.shape == (n,):
-            if not np.isfinite(x0).all():
+            # x0 x0 is finite unless an entry is not (or it overflows: then the full test)
+            if not math.isfinite(x0 @ x0) and not np.isfinite(x0).all():
                 raise InvalidInputError("x0: contains NaN or infinite values")
             return x0
         return as_array("x0", x0, (n,))
@@ -383,15 +403,8 @@ class FastMPC:
             (relaxed == 0 or s.primal_dual) and not out.residual_primal <= s.feas_tol)
             or (s.primal_dual and relaxed > 0))
         spent = 0  # Newton steps of a warm solve that is redone
-        more = s.tick_budget - out.iterations
-        if self._corrector and unusable and out.code != CODE_FAILED and more > 0:
-            # Off the dynamics or the rows after the warm budget: the solve continues from
-            # where it is, to the tick's tick_budget (then cold, if that is not usable).
-            first = out.iterations
-            relaxed, out = self._newton(x0, START_CONTINUE, _schedule([s.kappa], [more]),
-                                        np.inf)
-            out = out._replace(iterations=first + out.iterations)
-            unusable = relaxed > 0 or not out.residual_primal <= s.feas_tol
+        if unusable:
+            relaxed, out, unusable = self._continue(x0, relaxed, out)
         if out.code == CODE_POOR_START or unusable:
             warm, restarted, spent = False, True, out.iterations
             schedule, start = self._cold_restart, START_COLD
@@ -401,6 +414,8 @@ class FastMPC:
                 self._Y[:] = self._ws.Y0
                 schedule, start = self._jump_schedule, START_KEEP
             relaxed, out = self._newton(x0, start, schedule, np.inf, self._jump_box)
+            if start == START_KEEP and not self._usable(relaxed, out):
+                relaxed, out, _ = self._continue(x0, relaxed, out)
         if s.primal_dual and (out.code == CODE_FAILED or relaxed > 0
                               or not out.residual_primal <= s.feas_tol):
             # No usable primal-dual plan (an infeasible problem: its iterates cross the walls

@@ -111,6 +111,18 @@ def test_residuals_decrease_along_the_iterations():
     assert norms[-1][0] < 1e-9 and norms[-1][1] < 1e-6 * max(1.0, norms[0][1])
 
 
+def unreduced_kkt(Phi, C, P, sv, lam):
+    """[Phi C' P' 0; C 0 0 0; P 0 0 I; 0 0 SV LAM] (unknowns dz, dnu, dlam, dsv)."""
+    N, M, k = Phi.shape[0], C.shape[0], P.shape[0]
+    Z = np.zeros
+    return np.block([
+        [Phi, C.T, P.T, Z((N, k))],
+        [C, Z((M, M)), Z((M, k)), Z((M, k))],
+        [P, Z((k, M)), Z((k, k)), np.eye(k)],
+        [Z((k, N)), Z((k, M)), np.diag(sv), np.diag(lam)],
+    ])
+
+
 def test_primal_dual_step_solves_the_unreduced_kkt_system(case):
     """[Phi C' P' 0; C 0 0 0; P 0 0 I; 0 0 SV LAM] [dz; dnu; dlam; dsv] = -[r_d; r_p; r_i; r_c],
     Phi = 2H + the soft term's Hessian, at an iterate off the walls, the dynamics and the
@@ -132,13 +144,7 @@ def test_primal_dual_step_solves_the_unreduced_kkt_system(case):
     np.testing.assert_allclose(pd.r_i, P @ z + sv - S.h, atol=1e-12)
     np.testing.assert_allclose(pd.r_c, sv * lam - KAPPA, atol=1e-14)
     N, M = z.size, C.shape[0]
-    Z = np.zeros
-    kkt = np.block([
-        [Phi, C.T, P.T, Z((N, k))],
-        [C, Z((M, M)), Z((M, k)), Z((M, k))],
-        [P, Z((k, M)), Z((k, k)), np.eye(k)],
-        [Z((k, N)), Z((k, M)), np.diag(sv), np.diag(lam)],
-    ])
+    kkt = unreduced_kkt(Phi, C, P, sv, lam)
     sol = np.linalg.solve(kkt, -np.concatenate([pd.r_d, pd.r_p, pd.r_i, pd.r_c]))
     parts = np.split(sol, np.cumsum([N, M, k]))
     for got, want in zip((pd.dz, pd.dnu, pd.dlam, pd.dsv), parts, strict=True):
@@ -175,13 +181,7 @@ def test_corrected_step_solves_the_kkt_system_with_the_shifted_targets(case):
     Ps, P, H, C = (S.P_soft.toarray(), S.P.toarray(), S.H.toarray(), S.C.toarray())
     Phi = 2 * H + Ps.T @ np.diag(S.soft_weight * problem.soft_rho * sg * (1 - sg)) @ Ps
     N, M = z.size, C.shape[0]
-    Z = np.zeros
-    kkt = np.block([
-        [Phi, C.T, P.T, Z((N, k))],
-        [C, Z((M, M)), Z((M, k)), Z((M, k))],
-        [P, Z((k, M)), Z((k, k)), np.eye(k)],
-        [Z((k, N)), Z((k, M)), np.diag(sv), np.diag(lam)],
-    ])
+    kkt = unreduced_kkt(Phi, C, P, sv, lam)
     rhs = -np.concatenate([corr.r_d, corr.r_p, corr.r_i, corr.r_c - want])
     parts = np.split(np.linalg.solve(kkt, rhs), np.cumsum([N, M, k]))
     for got, w in zip((corr.dz, corr.dnu, corr.dlam, corr.dsv), parts, strict=True):

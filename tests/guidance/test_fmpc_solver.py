@@ -161,12 +161,20 @@ def test_failed_factorisation_returns_failed_with_the_start_plan():
 
 
 @pytest.mark.parametrize(
-    ("x0", "name"), [(np.zeros(11), "x0"), (np.full(12, np.nan), "x0"), ("abc", "x0")]
+    ("x0", "name"), [(np.zeros(11), "x0"), (np.full(12, np.nan), "x0"),
+                     (np.r_[np.inf, np.zeros(11)], "x0"), ("abc", "x0")]
 )
 def test_bad_x0_names_the_argument(x0, name):
     problem, _ = random_quadrotor_problem(1, T=5)
     with pytest.raises(InvalidInputError, match=name):
         FastMPC(problem).solve(x0)
+
+
+def test_a_finite_x0_whose_square_overflows_is_not_called_infinite():
+    """The finiteness test reads x0 x0 first: 1e160 overflows it but is a (hopeless) state."""
+    problem, x0 = random_quadrotor_problem(1, T=5)
+    sol = FastMPC(problem).solve(np.r_[1e160, x0[1:]])
+    assert not sol.status.usable
 
 
 @pytest.mark.parametrize(
