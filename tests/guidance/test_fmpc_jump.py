@@ -53,7 +53,8 @@ def test_the_jump_restart_stays_within_1e3_of_the_exact_mpc(seed, T):
     assert J - Je <= 1e-3 * Je
     assert abs(J - Jc) <= 1e-4 * Jc
     jump = sols[JUMP]
-    assert jump.restarted and jump.iterations <= solver.settings.restart_budget
+    # restart_budget steps, continued to tick_budget when that plan is not usable yet
+    assert jump.restarted and jump.iterations <= solver.settings.tick_budget
     # The jump tick's plan: its cost within 1e-3 of the exact plan's from the same state.
     pr = problem.replace(x_ref=references(problem, x0)[1])
     ref = ExactMPC(pr, "clarabel", eps=1e-10).solve(xs[JUMP])
