@@ -47,6 +47,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 HORIZONS = (10, 20, 30, 50)
 QUICK_HORIZONS = (10, 30)
 TARGETS = {"median_ms": 0.4, "max_ms": 1.5, "rel_cost": 1e-3, "t50_t10": 6.0}
+TAIL_MS, TAIL_RATIO = 1.5, 4.0  # FastMPC's max solve at every T (issues 13 and 15)
 TABLE = ("fmpc", "daqp", "hpipm", "osqp_1e-3")  # the default solvers: the issue's table
 TABLE_NAMES = {"fmpc": "FastMPC median", "daqp": "DAQP", "hpipm": "HPIPM (CasADi)",
                "osqp_1e-3": "OSQP 1e-3"}
@@ -199,6 +200,13 @@ def summary(out: dict) -> dict:
     return s
 
 
+def tail_met(row: dict) -> str:
+    """'met' when FastMPC's max solve is at most TAIL_MS and TAIL_RATIO times its median."""
+    ok = row["max_ms"] <= TAIL_MS and row["max_ms"] <= TAIL_RATIO * row["median_ms"]
+    ratio = row["max_ms"] / row["median_ms"]
+    return "met" if ok else f"MISSED ({row['max_ms']:.2f} ms, {ratio:.1f}x)"
+
+
 def table(out: dict) -> list[str]:
     """The issue's table (medians, ms, per-step minimum over the repeats) with FastMPC's tail,
     iterations and closed-loop cost beside it; columns of solvers not run are left out."""
@@ -300,6 +308,9 @@ def main(argv: list[str] | None = None) -> int:
             met["T50/T10"] = s["fmpc_t50_t10"] <= TARGETS["t50_t10"]
         verdict = ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in met.items())
         print(f"targets at T = 30: {verdict}")
+    if "fmpc" in out["solvers"]:
+        print("FastMPC tail (issues 13, 15: max <= 1.5 ms and <= 4x the median): " + ", ".join(
+            f"T={T} {tail_met(out['by_T'][str(T)]['fmpc'])}" for T in out["horizons"]))
     print(f"wrote {args.out / 'fmpc.json'} and {args.out / 'fmpc.png'} ({out['elapsed_s']:.0f} s)")
     return 0
 
