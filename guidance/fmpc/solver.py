@@ -130,8 +130,9 @@ class FastMpcSettings:
                      False: the kappa continuation of restart_iterations steps a decade
     restart_mu       the seed of those multipliers (cost units; 0.1 left seed 0, T = 30,
                      1.5e-2 off the exact MPC, 10 took one more step than 1)
-    restart_budget   the Newton steps of a restart from the shifted plan (4: the closed loop as
-                     with the restart solved to 1e-10; the next warm solves finish it)
+    restart_budget   the Newton steps of a restart from the shifted plan (5: the closed loop as
+                     with the restart solved to 1e-10, the next warm solves finish it; 4 left
+                     seed 7, T = 10's jump plan 5.8e-3 above the exact plan's cost)
     tick_budget      primal-dual, with the corrector: the steps of a cold restart, and of a
                      warm solve whose plan misses the dynamics or the rows after its budget and
                      continues from where it is (then restarts cold if still unusable)
@@ -160,7 +161,7 @@ class FastMpcSettings:
     slack_floor: float = 1e-3
     corrector: bool = True
     restart_mu: float = 1.0
-    restart_budget: int = 4
+    restart_budget: int = 5
     tick_budget: int = 10
     restart_slack: float = 1.0
 

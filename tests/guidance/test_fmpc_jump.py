@@ -40,9 +40,10 @@ def closed_loop(problem, x0, controller):
 @pytest.mark.parametrize("T", [10, 30])
 @pytest.mark.parametrize("seed", range(10))
 def test_the_jump_restart_stays_within_1e3_of_the_exact_mpc(seed, T):
-    """Never worse than the exact MPC by 1e-3 (seed 7, T = 10 is 1.3e-3 better: kappa's plans,
-    converged or not), the same as the converged barrier MPC's loop (every tick solved to 1e-10
-    at kappa), and the jump tick's plan within 1e-3 of the exact plan's cost."""
+    """Never worse than the exact MPC by 1e-3 (the converged barrier MPC of seed 7, T = 10 is
+    1.3e-3 better: kappa's plans), within 1e-4 of the converged barrier MPC's loop (every tick
+    solved to 1e-10 at kappa; a 4-step restart left seed 7, T = 10 1.5e-3 off it), and the
+    jump tick's plan within 1e-3 of the exact plan's cost."""
     problem, x0 = random_quadrotor_problem(seed, T=T)
     solver = FastMPC(problem)
     J, sols, xs = closed_loop(problem, x0, solver)

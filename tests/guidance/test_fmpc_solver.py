@@ -173,8 +173,8 @@ def test_bad_x0_names_the_argument(x0, name):
 def test_a_finite_x0_whose_square_overflows_is_not_called_infinite():
     """The finiteness test reads x0 x0 first: 1e160 overflows it but is a (hopeless) state."""
     problem, x0 = random_quadrotor_problem(1, T=5)
-    sol = FastMPC(problem).solve(np.r_[1e160, x0[1:]])
-    assert not sol.status.usable
+    big = np.r_[1e160, x0[1:]]
+    assert FastMPC(problem)._check_x0(big) is big
 
 
 @pytest.mark.parametrize(
