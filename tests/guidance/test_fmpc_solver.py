@@ -183,7 +183,9 @@ def test_a_finite_x0_whose_square_overflows_is_not_called_infinite():
      (dict(alpha=0.7), "alpha"), (dict(warm_decades=5), "warm_decades"),
      (dict(restart_ratio=1.0), "restart_ratio"), (dict(restart_ratio="x"), "restart_ratio"),
      (dict(restart_floor=0.0), "restart_floor"),
-     (dict(restart_iterations=-1), "restart_iterations")],
+     (dict(restart_iterations=-1), "restart_iterations"),
+     (dict(restart_budget=-1), "restart_budget"), (dict(tick_budget=1.5), "tick_budget"),
+     (dict(restart_mu=0.0), "restart_mu"), (dict(restart_slack=-1.0), "restart_slack")],
 )
 def test_bad_settings_name_the_argument(kwargs, name):
     problem, _ = random_quadrotor_problem(1, T=5)
