@@ -31,7 +31,12 @@ Departures from the thesis (one line of why each; measurements in docs/decisions
       redone cold with ``restart_iterations`` steps a decade (a reference jump: 5 steps from
       the old plan leave the closed loop up to 1.4e-2 off the exact MPC). A warm solve that
       cannot be used (off the dynamics or the hard rows, or failed) is redone cold in the
-      same tick, and the solve after an unusable one restarts too.
+      same tick, and the solve after an unusable one restarts too. With ``corrector`` (the
+      default) a restart takes Mehrotra predictor-corrector steps from slacks of at least
+      ``restart_slack`` and multipliers restart_mu / sv: after a poor warm start from the
+      shifted plan itself, ``restart_budget`` steps (its plan meets the dynamics and the rows,
+      so a short restart is usable; the next ticks finish it); a warm plan off the dynamics is
+      first continued to ``tick_budget`` steps, a cold restart gets ``tick_budget``.
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation (warm and cold) returns status
 FAILED with the warm start (the previous plan shifted) as the plan and drops the warm start.
@@ -39,8 +44,8 @@ FAILED with the warm start (the previous plan shifted) as the plan and drops the
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
+import math
+import operator
 from time import perf_counter
 
 import numpy as np
@@ -50,11 +55,12 @@ from guidance.errors import InvalidInputError
 from guidance.fmpc import layout
 from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED, CODE_POOR_START
 from guidance.fmpc.layout import NewtonData, NewtonOutcome, NewtonSettings, Schedule, Statics
-from guidance.fmpc.newton import solve_from
+from guidance.fmpc.newton import START_COLD, START_CONTINUE, START_KEEP, START_WARM, solve_from
 from guidance.fmpc.problem import MpcProblem
+from guidance.fmpc.settings import FastMpcSettings
 from guidance.fmpc.solution import MpcSolution, SolveStatus
 from guidance.fmpc.start import shift_plan
-from guidance.validate import as_array, positive
+from guidance.validate import as_array
 
 _DYNAMICS = ("A", "B", "w")
 _COST = ("Q", "R", "Qf")
@@ -62,105 +68,10 @@ _REFS = ("x_ref", "u_ref", "q", "r")
 _HARD = ("Fx", "Fu", "f", "Ff", "ff")
 _SOFT = ("Fx_soft", "Fu_soft", "f_soft", "Ff_soft", "ff_soft")
 _GROUPS = ("cost", "dyn", "hard", "soft")
-
-
-def _ratio(name: str, value) -> float:
-    """A ratio > 1 (inf allowed)."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(f"{name}: expected a number, got {value!r}") from exc
-    if not v > 1.0:
-        raise InvalidInputError(f"{name}: expected a number > 1 (inf: never), got {value!r}")
-    return v
-
-
-def _count(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-        raise InvalidInputError(f"{name}: expected an integer >= 0, got {value!r}")
-    return int(value)
-
-
-@dataclass(frozen=True)
-class FastMpcSettings:
-    """The real-time settings of ``FastMPC`` (the one source of their defaults).
-
-    kappa            barrier weight (2.23), in cost units
-    iterations       Newton steps per warm-started solve
-    tol              stop early when ||r|| <= tol ([r~_d, r_p]; primal-dual: [r_d, r_p, r_i, r_c]);
-                     at most feas_tol, so that a converged plan is a usable one (1e-6 against
-                     1e-9: the same closed-loop costs, 3.0-4.2 steps a tick instead of 4.1-5)
-    feas_tol         ||r_p|| (primal-dual: with the hard rows' violation) above this at the end
-                     means the plan misses the dynamics or the limits (INFEASIBLE)
-    alpha, beta      line search: sufficient decrease and shrink factor
-    cold_kappa       first kappa of the cold-start continuation (decades down to ``kappa``)
-    cold_iterations  Newton steps per continuation level
-    warm_decades     d > 0: warm solves take one step at each of kappa 10^d .. kappa 10 before
-                     the rest of the budget at kappa (same budget; walls are felt from farther,
-                     which helps after large reference jumps); 0 (default): kappa fixed
-    interior_margin  distance inside a violated hard row where the initial iterate is put
-    sweeps           cyclic projection sweeps per stage for that
-    restart          False: warm solves never restart (the thesis's method; for comparison)
-    restart_ratio    a warm start whose ||r|| exceeds this times the previous warm solve's
-                     (and ``restart_floor`` times the last cold solve's) is poor: the solve
-                     restarts cold with the short continuation (module docstring); inf: never
-    restart_iterations  Newton steps per kappa level above kappa in that restart (then the
-                     warm budget at kappa; barrier: one step at kappa)
-    primal_dual      True: the primal-dual step (``primal_dual``); False: the thesis's barrier
-                     step (``newton``), which the primal-dual solver also falls back to when it
-                     finds no usable plan
-    dual_floor       a warm start's multipliers are at least dual_floor kappa / s (primal-dual)
-    slack_floor      a start's slack variables are at least this (primal-dual)
-    """
-
-    kappa: float = 1e-3
-    iterations: int = 5
-    tol: float = 1e-6
-    feas_tol: float = 1e-6
-    alpha: float = 0.01
-    beta: float = 0.5
-    cold_kappa: float = 100.0
-    cold_iterations: int = 5
-    warm_decades: int = 0
-    interior_margin: float = 1e-3
-    sweeps: int = 50
-    restart: bool = True
-    restart_ratio: float = 30.0
-    restart_floor: float = 1e-2
-    restart_iterations: int = 2
-    primal_dual: bool = True
-    dual_floor: float = 1.0
-    slack_floor: float = 1e-3
-
-    def __post_init__(self) -> None:
-        checked = {name: _count(name, getattr(self, name)) for name in
-                   ("iterations", "cold_iterations", "sweeps", "warm_decades",
-                    "restart_iterations")}
-        checked.update({name: positive(name, getattr(self, name)) for name in
-                        ("kappa", "tol", "feas_tol", "cold_kappa", "interior_margin",
-                         "restart_floor", "slack_floor")})
-        if not float(self.dual_floor) >= 0.0:
-            raise InvalidInputError(f"dual_floor: expected a number >= 0, got {self.dual_floor!r}")
-        checked.update(dual_floor=float(self.dual_floor), primal_dual=bool(self.primal_dual))
-        if not 0.0 < self.alpha < 0.5:
-            raise InvalidInputError(f"alpha: expected 0 < alpha < 0.5, got {self.alpha!r}")
-        if not 0.0 < self.beta < 1.0:
-            raise InvalidInputError(f"beta: expected 0 < beta < 1, got {self.beta!r}")
-        checked.update(alpha=float(self.alpha), beta=float(self.beta), restart=bool(self.restart),
-                       restart_ratio=_ratio("restart_ratio", self.restart_ratio))
-        if checked["warm_decades"] and checked["warm_decades"] >= checked["iterations"]:
-            raise InvalidInputError(
-                f"warm_decades: expected < iterations = {self.iterations}, "
-                f"got {self.warm_decades}")
-        for name, value in checked.items():
-            object.__setattr__(self, name, value)
-
-    def replace(self, **changes) -> FastMpcSettings:
-        """A copy with ``changes``; an unknown name is an InvalidInputError."""
-        unknown = sorted(set(changes) - {f.name for f in dataclasses.fields(self)})
-        if unknown:
-            raise InvalidInputError(f"FastMpcSettings: unknown settings {unknown}")
-        return dataclasses.replace(self, **changes)
+# Every field the kernel structures read: a problem that shares them all with the loaded one
+# is taken as it is (a per-tick ``replace`` of other fields: 2.1 us here instead of 6.6).
+_READ = operator.attrgetter(*_DYNAMICS, *_COST, *_REFS, *_HARD, *_SOFT, "soft_weight",
+                            "soft_rho", "n", "m", "T")
 
 
 class FastMPC:
@@ -185,7 +96,7 @@ class FastMPC:
         self._newton_settings = build(NewtonSettings, {
             "tol": s.tol, "feas_tol": s.feas_tol, "alpha": s.alpha, "beta": s.beta,
             "primal_dual": s.primal_dual, "dual_floor": s.dual_floor,
-            "slack_floor": s.slack_floor})
+            "slack_floor": s.slack_floor, "corrector": False})  # the restarts' box: True
         d = s.warm_decades
         # Warm solves: one step at each of kappa 10^d, ..., kappa 10, the rest at kappa.
         self._warm_schedule = _schedule([s.kappa * 10.0**k for k in range(d, 0, -1)] + [s.kappa],
@@ -204,6 +115,15 @@ class FastMPC:
         final = s.iterations if s.primal_dual else 1
         self._restart_schedule = _schedule(levels + [s.kappa],
                                            [s.restart_iterations] * len(levels) + [final])
+        # With the corrector: one step at restart_mu, the rest of the budget at kappa.
+        self._corrector = s.corrector and s.primal_dual
+        if self._corrector:
+            self._jump_schedule = _schedule([s.restart_mu, s.kappa],
+                                            [1, max(s.restart_budget - 1, 0)])
+            self._cold_restart = _schedule([s.restart_mu, s.kappa],
+                                           [1, max(s.tick_budget - 1, 0)])
+        else:
+            self._jump_schedule = self._cold_restart = self._restart_schedule
         self.problem: MpcProblem | None = None
         self._load(problem)
         self._warm = False
@@ -219,6 +139,9 @@ class FastMPC:
     def _load(self, problem: MpcProblem) -> None:
         """Rebuild the kernel structures whose source fields changed (identity of the arrays)."""
         old = self.problem
+        if old is not None and not any(map(operator.is_not, _READ(problem), _READ(old))):
+            self.problem = problem
+            return
         if old is not None and (problem.n, problem.m, problem.T) != (old.n, old.m, old.T):
             raise InvalidInputError(
                 f"problem: expected the dimensions (n, m, T) = {(old.n, old.m, old.T)} of this "
@@ -254,6 +177,10 @@ class FastMPC:
                                       "margin": s.interior_margin, "sweeps": s.sweeps,
                                       "ws": self._ws})
             self._statics_box = carry(statics)
+            self._jump_box = carry(statics._replace(
+                settings=self._newton_settings._replace(corrector=True,
+                                                        slack_floor=s.restart_slack))) \
+                if self._corrector else self._statics_box
             barrier = statics._replace(settings=self._newton_settings._replace(primal_dual=False))
             self._barrier_box = carry(barrier) if s.primal_dual else self._statics_box
 
@@ -263,13 +190,31 @@ class FastMPC:
         self._warm = False
         self._restart = False
 
-    def _newton(self, x0, warm: bool, schedule: Schedule, start_limit: float,
-                barrier: bool = False) -> tuple[int, NewtonOutcome]:
-        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome); ``barrier``:
-        the thesis's barrier step whatever the settings say."""
-        box = self._barrier_box if barrier else self._statics_box
+    def _newton(self, x0, warm: int, schedule: Schedule, start_limit: float,
+                box=None) -> tuple[int, NewtonOutcome]:
+        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome); ``box``:
+        the statics to solve with (default the settings'; the barrier's, the restart's)."""
+        box = self._statics_box if box is None else box
         return solve_from(self._Y, self._nu, x0, warm, self._data_plain, box,
                           schedule.kappas, schedule.budgets, start_limit)
+
+    def _usable(self, relaxed: int, out: NewtonOutcome) -> bool:
+        return out.code != CODE_FAILED and relaxed == 0 and \
+            out.residual_primal <= self.settings.feas_tol
+
+    def _continue(self, x0, relaxed: int, out: NewtonOutcome) -> tuple[int, NewtonOutcome, bool]:
+        """A primal-dual solve whose plan misses the dynamics or the rows after its budget (a
+        warm solve, a short restart) continues from where it is to ``tick_budget`` steps in
+        the tick (with the corrector; else, or after a failure, it is left as it is); returns
+        (rows relaxed, the outcome with every step counted, still unusable)."""
+        more = self.settings.tick_budget - out.iterations
+        if not self._corrector or out.code == CODE_FAILED or more <= 0:
+            return relaxed, out, not self._usable(relaxed, out)
+        relaxed, nxt = self._newton(x0, START_CONTINUE, _schedule([self.settings.kappa], [more]),
+                                    np.inf)
+        nxt = nxt._replace(iterations=out.iterations + nxt.iterations,
+                           residual_start=out.residual_start)
+        return relaxed, nxt, not self._usable(relaxed, nxt)
 
     def warm_start(self, x0) -> tuple[np.ndarray, np.ndarray] | None:
         """The (u, x) the next solve from x0 would start from before the pull inside, or None.
@@ -301,7 +246,8 @@ class FastMPC:
     def _check_x0(self, x0) -> np.ndarray:
         n = self.problem.n
         if isinstance(x0, np.ndarray) and x0.dtype == np.float64 and x0.shape == (n,):
-            if not np.isfinite(x0).all():
+            # x0 x0 is finite unless an entry is not (or it overflows: then the full test)
+            if not math.isfinite(x0 @ x0) and not np.isfinite(x0).all():
                 raise InvalidInputError("x0: contains NaN or infinite values")
             return x0
         return as_array("x0", x0, (n,))
@@ -325,8 +271,9 @@ class FastMPC:
                 start_limit = max(s.restart_ratio * self._norm_warm,
                                   s.restart_floor * self._norm_cold)
         else:
-            schedule = self._restart_schedule if restarted else self._cold_schedule
-        relaxed, out = self._newton(x0, warm, schedule, start_limit)
+            schedule = self._cold_restart if restarted else self._cold_schedule
+        relaxed, out = self._newton(x0, START_WARM if warm else START_COLD, schedule,
+                                    start_limit, self._jump_box if restarted else None)
         # A warm solve that cannot be used (off the dynamics or the hard rows, or a failed
         # factorisation) is redone cold in the same tick (the barrier's only when no row was
         # relaxed: its relaxed rows are stage-0 rows that a cold start cannot meet either).
@@ -334,10 +281,19 @@ class FastMPC:
             (relaxed == 0 or s.primal_dual) and not out.residual_primal <= s.feas_tol)
             or (s.primal_dual and relaxed > 0))
         spent = 0  # Newton steps of a warm solve that is redone
+        if unusable:
+            relaxed, out, unusable = self._continue(x0, relaxed, out)
         if out.code == CODE_POOR_START or unusable:
             warm, restarted, spent = False, True, out.iterations
-            schedule = self._restart_schedule
-            relaxed, out = self._newton(x0, False, schedule, np.inf)
+            schedule, start = self._cold_restart, START_COLD
+            if self._corrector and out.code == CODE_POOR_START:
+                # A jump: restart from the shifted plan (it meets the dynamics and the rows)
+                # with multipliers anew; a plan that cannot be used restarts cold.
+                self._Y[:] = self._ws.Y0
+                schedule, start = self._jump_schedule, START_KEEP
+            relaxed, out = self._newton(x0, start, schedule, np.inf, self._jump_box)
+            if start == START_KEEP and not self._usable(relaxed, out):
+                relaxed, out, _ = self._continue(x0, relaxed, out)
         if s.primal_dual and (out.code == CODE_FAILED or relaxed > 0
                               or not out.residual_primal <= s.feas_tol):
             # No usable primal-dual plan (an infeasible problem: its iterates cross the walls
@@ -345,7 +301,7 @@ class FastMPC:
             # is the one returned (a valid command that brakes; test_fmpc_solver).
             spent += out.iterations
             warm, restarted, schedule = False, True, self._restart_schedule
-            relaxed, out = self._newton(x0, False, schedule, np.inf, barrier=True)
+            relaxed, out = self._newton(x0, START_COLD, schedule, np.inf, self._barrier_box)
         if warm:
             self._norm_warm = out.residual_start
         else:
