@@ -49,6 +49,7 @@ if TYPE_CHECKING:
     from scipy.spatial import cKDTree
 
 from common.world import World
+from guidance.edt import distance_transform
 from guidance.errors import InvalidInputError
 from guidance.validate import as_array, positive
 
@@ -224,9 +225,7 @@ class ObstacleMap:
                 np.full(self.grid.shape, self._empty_distance, dtype=np.float32),
                 np.full((3, *self.grid.shape), -1, dtype=np.int32),
             )
-        d, idx = ndimage.distance_transform_edt(
-            ~occupied, sampling=self.resolution, return_indices=True
-        )
+        d, idx = distance_transform(~occupied, self.resolution)  # scipy's values, nogil
         return d.astype(np.float32), idx.astype(np.int32, copy=False)
 
     @classmethod

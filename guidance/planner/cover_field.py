@@ -26,14 +26,15 @@ Properties the planner relies on:
 
 The altitude band is one voxel: between slice centres the trilinear interpolant blends a
 slice beside a wall's top with the free slice above it over one voxel (0.1 m).
-Computed off the tick, once per map (ObstacleMap.memo: kept until the map changes).
+Computed off the tick, once per map (ObstacleMap.memo: kept until the map changes), in a
+numba kernel that releases the GIL (guidance/edt.py: scipy's per-slice values, bit for bit).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
+from guidance.edt import slice_distance_transform
 from guidance.obstacle_map import ObstacleMap
 
 
@@ -50,11 +51,8 @@ def side_distance(omap: ObstacleMap) -> np.ndarray:
 
 
 def _side_distance(omap: ObstacleMap) -> np.ndarray:
-    occ = omap.occupied
-    cap = side_cap(omap)
-    out = np.full(occ.shape, cap)
-    for k in np.flatnonzero(occ.any(axis=(0, 1))):  # slices with an obstacle
-        out[:, :, k] = ndimage.distance_transform_edt(~occ[:, :, k], sampling=omap.resolution)
+    out = slice_distance_transform(~omap.occupied, omap.resolution)  # scipy's 2D values
+    out[out < 0.0] = side_cap(omap)  # the slices with no obstacle
     return out
 
 
