@@ -40,6 +40,7 @@ from guidance.errors import InvalidInputError
 from guidance.model import POS
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import PlanStatus
+from guidance.planner.cover_field import side_distance
 from guidance.planner.plan import PlannerConfig
 from guidance.scale.hierarchy import FarConfig, local_goal
 from guidance.scale.route import CoarseRoute, coarse_route
@@ -48,6 +49,9 @@ from guidance.scale.window import LocalWindow
 from guidance.stack import GuidanceStack
 from guidance.validate import as_array
 
+# m kept clear beyond the vehicle radius by the window's corridor (StackSettings.
+# region_allowance, 0.01 m in the cage): see docs/decisions.md "Site windows off the lock"
+SITE_ALLOWANCE = 0.1
 BACKOFF = 0.3  # m farther from the nearest obstacle point, held for
 BACKOFF_S = 1.0  # s, when a plan's start is in collision (_back_off)
 
@@ -87,6 +91,13 @@ class SiteView:
     final: bool
     map_version: int
     build_s: float | None
+
+
+def site_settings(settings, floor_m: float):
+    """A StackSettings for the window: its planner (``window_planner``) and a corridor kept
+    ``SITE_ALLOWANCE`` beyond the vehicle radius."""
+    return replace(settings, planner=window_planner(settings.planner, floor_m),
+                   region_allowance=max(settings.region_allowance, SITE_ALLOWANCE))
 
 
 def window_planner(planner: PlannerConfig, floor_m: float) -> PlannerConfig:
@@ -212,6 +223,7 @@ class SitePilot:
         centre[:2] += c.lookahead * np.asarray(heading, float)
         omap = self.window.place(centre)
         omap.tree  # noqa: B018  (the KD-tree built here, not on the first tick that asks)
+        side_distance(omap)  # and the planner's side distance (memo), not on its first plan
         version, route, target, final = self.merges, None, None, False
         if goal is not None:
             route = coarse_route(self.smap.coarse, pos, goal, self.route_config,

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from common.world import World
 from guidance.scale.hierarchy import FarConfig
-from guidance.scale.pilot import PilotConfig, SitePilot, first_window, window_planner
+from guidance.scale.pilot import PilotConfig, SitePilot, first_window, site_settings
 from guidance.scale.route import RouteConfig
 from guidance.scale.site_map import SiteMap
 from guidance.scenarios.site import site_points, world_site
@@ -74,7 +73,7 @@ def site_core(cfg: DaemonConfig, world: World, smap: SiteMap | None = None, *,
     smap = smap or site_map(cfg, world)
     observers = core_args.pop("observers", configured_observers(cfg, world.observers))
     settings = core_args.pop("settings", None) or stack_settings(cfg, observers)
-    settings = replace(settings, planner=window_planner(settings.planner, cfg.site.alt_min_m))
+    settings = site_settings(settings, cfg.site.alt_min_m)
     config = pilot_config(cfg)
     start = world.start if start_ned is None else np.asarray(start_ned, float)
     if start is None:

@@ -18,6 +18,7 @@ from guidance.map_frames import Frames, FrameTransform
 from guidance.map_layers import LayerConfig, LayerMode, MapLayers
 from guidance.model import N_STATE, POS
 from guidance.obstacle_map import ObstacleMap
+from guidance.scale.pilot import SITE_ALLOWANCE
 from guidance.scenarios.site import crowns_as_boxes, generate_site, site_points, site_world
 from protocol.pointcloud import PointCloud
 from service.daemon.config import ConfigError, DaemonConfig, SiteSection, load_config
@@ -156,3 +157,33 @@ def test_the_map_updater_hands_scans_to_the_site_in_ned_and_composes_nothing():
     assert len(got) == 1 and updater.builds == 0 and updater.latest is None
     assert np.allclose(got[0], pts @ enu.T + [1.0, 2.0, 0.0])  # p_ned = R p + t
     assert "NaN" in str(updater.layer_stats()["add"])  # the bad cloud refused, with its reason
+
+
+def test_the_windows_corridor_keeps_the_site_allowance_beyond_the_radius():
+    """Every point of the regions the site's stack flies in lies SITE_ALLOWANCE beyond the
+    vehicle radius from every point of the window's map (a KD-tree's distance, not the
+    corridor's): near a building's wall, where the corridor is cut."""
+    _, world = site_and_world()
+    cfg = DaemonConfig(site=SiteSection(enabled=True))
+    wall_side = np.array([6.0, 13.0, -2.5])  # 0.7 m from the first building's wall
+    core = site_core(cfg, world, inline=True, plan_inline=True, start_ned=wall_side)
+    stack = core.stack.stack
+    r = stack.settings.vehicle_radius
+    assert stack.settings.region_radius == pytest.approx(r + SITE_ALLOWANCE)
+    d0 = stack.omap.tree.query(wall_side)[0]
+    assert r + SITE_ALLOWANCE < d0 < 1.5  # a wall inside the region's box
+    x = np.zeros(N_STATE)
+    x[POS] = wall_side
+    core.stack.hold(wall_side, 0.0)
+    rng = np.random.default_rng(5)
+    checked = 0
+    for i in range(3):
+        out = stack.tick(x, 0.1 * i)
+        reg = out.region
+        assert reg is not None and reg.ok
+        p = wall_side + rng.uniform(-reg.box_half, reg.box_half, (20000, 3))
+        inside = p[reg.contains(p)]
+        d, _ = stack.omap.tree.query(inside)
+        assert d.min() >= r + SITE_ALLOWANCE - 1e-9, d.min() - r
+        checked += len(inside)
+    assert checked > 1000
