@@ -10,14 +10,19 @@
 The core is unchanged: ``core.stack`` is a ``guidance.scale.pilot.SitePilot``, which takes the
 core's calls (set_goal, tick, hold, plan jobs through to the GuidanceStack inside) and turns the
 site goal into local goals on the coarse route. Built off the tick, on ``SiteWorker``'s thread:
-each window (0.2-0.6 s) with its route, and every scan's merge into the site map (the store and
+each window (0.1-0.35 s) with its route, and every scan's merge into the site map (the store and
 the coarse cells are touched by this one thread only); the tick adopts a finished view by a
-reference swap, as it takes the map updater's composed maps. In simulated time
-(service/sitl_flight.py) ``inline=True`` builds them in the tick instead: deterministic.
+reference swap, as it takes the map updater's composed maps. The thread runs ``BUILD_NICE``
+above the process's nice value: the builds hold no interpreter lock for long (their distance
+transforms are guidance/edt.py's nogil kernels), so what they still take from the tick is CPU.
+In simulated time (service/sitl_flight.py) ``inline=True`` builds them in the tick instead:
+deterministic.
 """
 
 from __future__ import annotations
 
+import os
+import threading
 import time
 from collections import deque
 from pathlib import Path
@@ -85,6 +90,19 @@ def site_core(cfg: DaemonConfig, world: World, smap: SiteMap | None = None, *,
     return core
 
 
+BUILD_NICE = 5  # the worker's nice value above the process's (the tick's thread keeps its own)
+
+
+def lower_priority(by: int) -> None:
+    """Raise the calling thread's nice value by ``by`` (Linux: a thread's own; at most 19): a
+    build then yields the CPU to the tick's thread on a busy machine. Elsewhere, nothing."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + by))
+    except (AttributeError, OSError):  # no per-thread priorities here: the builds run as before
+        pass
+
+
 class SiteWorker(WorkerThread):
     """The pilot's views and the scans' merges on one thread (see the module docstring)."""
 
@@ -121,6 +139,7 @@ class SiteWorker(WorkerThread):
             self._said += 1
 
     def _run(self) -> None:
+        lower_priority(BUILD_NICE)
         pilot = self.pilot
         while True:
             with self._cond:

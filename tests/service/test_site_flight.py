@@ -7,7 +7,9 @@ References: the SITL's own collision count, and the exact distance to the site's
 ground (guidance/scenarios/site.py ``Site.distance``, the boxes the SITL checks), not the map
 the daemon flew on."""
 
+import os
 import resource
+import threading
 import time
 
 import numpy as np
@@ -104,6 +106,9 @@ def test_views_are_built_on_the_worker_thread_and_scans_ask_for_a_new_one():
                 time.sleep(0.01)
 
         tick_until(lambda: pilot.view is not None, "view")
+        nice = os.getpriority(os.PRIO_PROCESS, 0)  # the builds yield the CPU to the tick
+        assert os.getpriority(os.PRIO_PROCESS, worker._thread.native_id) == min(19, nice + 5)
+        assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == nice
         assert worker.views >= 1 and pilot.stack.omap is pilot.view.omap is not first_map
         assert pilot.stack.goal_ned is not None and pilot.goal_ned is not None
         assert np.array_equal(pilot.goal_ned, GOAL)  # the core sees the site goal
