@@ -16,6 +16,12 @@ the diagonal. Phases in one run, side by side, repeated ``--rounds`` times:
 
 Printed per phase: tick median / p99 / max ms, the sleep loop's wake-up gap p99 / max ms (a
 thread that holds the interpreter lock shows as a gap), builds done and their median ms.
+
+    python -m benchmarks.bench_site_window --stages
+
+Each part of a build alone on this thread (four windows), with the sleep loop's longest gap
+during it: store.in_box, newest_per_voxel, the ObstacleMap (raster and 3D EDT), the KD-tree,
+the side distance, the planner's connectivity labels; the EDTs as scipy and as the kernels.
 """
 
 from __future__ import annotations
@@ -31,6 +37,8 @@ from common.world import parse_world
 from guidance.model import N_STATE, POS
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import cover_field
+from guidance.planner.heuristic import _labels, traversable
+from guidance.scale.window import newest_per_voxel
 from guidance.scenarios.site import generate_site, site_world
 from service.daemon.config import DaemonConfig, SiteSection
 from service.daemon.site_source import BUILD_NICE, lower_priority, site_core
@@ -123,12 +131,59 @@ class Bench:
               f"{len(b):3d} builds, median {np.median(b) if len(b) else 0.0:4.0f} ms", flush=True)
 
 
+def stages(bench: Bench) -> None:
+    win, store = bench.pilot.window, bench.pilot.smap.store
+    rows: dict[str, list] = {}
+    gaps, stop = [], threading.Event()
+
+    def prober():
+        last = time.perf_counter()
+        while not stop.is_set():
+            time.sleep(0.001)
+            now = time.perf_counter()
+            gaps.append((now, now - last))
+            last = now
+
+    def stage(name, f, *args):
+        t0 = time.perf_counter()
+        out = f(*args)
+        t1 = time.perf_counter()
+        g = [d for t, d in gaps if t0 <= t <= t1 + 0.05 and t - d <= t1]
+        rows.setdefault(name, []).append(((t1 - t0) * 1e3, max(g, default=0.0) * 1e3))
+        return out
+
+    th = threading.Thread(target=prober)
+    th.start()
+    for p in PLACES[1:]:
+        lo, hi = win.box(win.snapped(np.array(p, float)))
+        pts = stage("store.in_box", store.in_box, lo, hi)
+        pts = stage("newest_per_voxel", newest_per_voxel, pts, lo, hi, 0.1)
+        om = stage("ObstacleMap", ObstacleMap, pts, lo, hi)
+        stage("3D EDT, kernels", NUMBA_FIELD, om, om.occupied)
+        stage("3D EDT, scipy", scipy_field, om, om.occupied)
+        stage("KD-tree", getattr, om, "tree")
+        stage("side distance, kernels", NUMBA_SIDE, om)
+        stage("side distance, scipy", scipy_side, om)
+        stage("planner labels", lambda m: _labels(traversable(m)), om)
+        time.sleep(0.05)
+    stop.set()
+    th.join()
+    for name, v in rows.items():
+        v = np.array(v)
+        print(f"{name:24s} median {np.median(v[:, 0]):6.1f} ms, max {v[:, 0].max():6.1f} | "
+              f"longest gap {v[:, 1].max():5.1f} ms", flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="bench_site_window", description=__doc__.splitlines()[0])
     ap.add_argument("--phase-s", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--stages", action="store_true", help="time each part of a build instead")
     args = ap.parse_args(argv)
     bench = Bench()
+    if args.stages:
+        stages(bench)
+        return
     for _ in range(args.rounds):
         for name in ("scipy", "numba", "numba+nice"):
             bench.phase(name, args.phase_s)
