@@ -14,7 +14,7 @@ Used by the daemon (service/daemon/site_source.py, views off the tick) and by
 design of docs/decisions.md "Scale: the stack on a window", which rebuilt on the tick and
 planned each local goal to rest):
     - The window and its target are one ``SiteView``, built together off the tick (``build``:
-      the window rebuild, 0.2-0.6 s, and the coarse route, 0.01-0.15 s) and adopted on the
+      the window rebuild, 0.1-0.4 s, and the coarse route, 0.01-0.15 s) and adopted on the
       tick by a reference swap (``stack.replace_map``), as the daemon's composed maps are.
       The route is made with the window it picks the local goal in, so the two agree.
     - The window is centred ``lookahead`` m ahead of the vehicle (toward the current local goal,
@@ -24,6 +24,8 @@ planned each local goal to rest):
       half + lookahead - margin ahead: the stack plans to rest there, but the next local goal
       replaces it (``set_goal(..., keep_plan=True)``: the old plan flies until the new one
       comes) long before the plan brakes. Only the real goal is flown to rest.
+    - ``site_settings``: the window's stack keeps its corridor ``SITE_ALLOWANCE`` (0.1 m)
+      beyond the vehicle radius: the cover pull flies it along the corridor's faces.
     - No route or no flyable local goal: the stack holds where the vehicle is (``no_route``
       says why) and asks again after ``rescroll`` m or a map change.
 """
@@ -50,7 +52,8 @@ from guidance.stack import GuidanceStack
 from guidance.validate import as_array
 
 # m kept clear beyond the vehicle radius by the window's corridor (StackSettings.
-# region_allowance, 0.01 m in the cage): see docs/decisions.md "Site windows off the lock"
+# region_allowance, 0.01 m in the cage): process flights came 0.026 m from walls without it
+# (docs/decisions.md "Site windows off the interpreter lock")
 SITE_ALLOWANCE = 0.1
 BACKOFF = 0.3  # m farther from the nearest obstacle point, held for
 BACKOFF_S = 1.0  # s, when a plan's start is in collision (_back_off)
