@@ -6,9 +6,9 @@ One map holds:
                 (the MPC's attraction term (4.3), corridor cropping)
     occupied    a boolean voxel grid over the flight volume: a voxel is occupied when a point
                 falls in it (or, from a world file, when it lies inside a box)
-    distance    float32 Euclidean distance field (``guidance.voxel_ops.feature_transform``,
-                scipy's EDT without scipy.ndimage's import): metres from each voxel centre to
-                the nearest occupied voxel centre
+    distance    float32 Euclidean distance field (``guidance.edt.distance_transform``,
+                scipy's EDT bit for bit, without scipy.ndimage's import): metres from each
+                voxel centre to the nearest occupied voxel centre
 
 The vehicle radius is applied in one place, ``clearance``: what the planner and the
 collision checks use is ``distance - radius - half_diagonal``, where half a voxel diagonal
@@ -49,9 +49,10 @@ if TYPE_CHECKING:
     from scipy.spatial import cKDTree
 
 from common.world import World
+from guidance.edt import distance_transform
 from guidance.errors import InvalidInputError
 from guidance.validate import as_array, positive
-from guidance.voxel_ops import feature_transform, interpolate
+from guidance.voxel_ops import interpolate
 
 
 @dataclass(frozen=True)
@@ -225,8 +226,8 @@ class ObstacleMap:
                 np.full(self.grid.shape, self._empty_distance, dtype=np.float32),
                 np.full((3, *self.grid.shape), -1, dtype=np.int32),
             )
-        d, idx = feature_transform(~occupied, self.resolution)
-        return d.astype(np.float32), idx
+        d, idx = distance_transform(~occupied, self.resolution)  # scipy's values, nogil
+        return d.astype(np.float32), idx.astype(np.int32, copy=False)
 
     @classmethod
     def from_world(
@@ -347,7 +348,7 @@ class ObstacleMap:
             feature = np.zeros(tuple(bhi - blo), dtype=bool)
             rel = new - blo
             feature[rel[:, 0], rel[:, 1], rel[:, 2]] = True
-            d_new, i_new = feature_transform(~feature, self.resolution)
+            d_new, i_new = distance_transform(~feature, self.resolution)
             sl = tuple(slice(a, b) for a, b in zip(blo, bhi, strict=True))
             old = self.distance[sl]
             if np.all(blo == 0) and np.all(bhi == shape):
@@ -393,7 +394,7 @@ class ObstacleMap:
             rel = stale_idx - blo
             whole = bool(np.all(blo == 0) and np.all(bhi == shape))
             if occ.any():
-                d_blk, i_blk = feature_transform(~occ, self.resolution)
+                d_blk, i_blk = distance_transform(~occ, self.resolution)
                 d_s = d_blk[rel[:, 0], rel[:, 1], rel[:, 2]]
                 if whole or np.all(d_s <= self._way_out(stale_idx, blo, bhi)):
                     break

@@ -26,15 +26,16 @@ Properties the planner relies on:
 
 The altitude band is one voxel: between slice centres the trilinear interpolant blends a
 slice beside a wall's top with the free slice above it over one voxel (0.1 m).
-Computed off the tick, once per map (ObstacleMap.memo: kept until the map changes).
+Computed off the tick, once per map (ObstacleMap.memo: kept until the map changes), in a
+numba kernel that releases the GIL (guidance/edt.py: scipy's per-slice values, bit for bit).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from guidance.edt import slice_distance_transform
 from guidance.obstacle_map import ObstacleMap
-from guidance.voxel_ops import feature_transform
 
 
 def side_cap(omap: ObstacleMap) -> float:
@@ -50,12 +51,8 @@ def side_distance(omap: ObstacleMap) -> np.ndarray:
 
 
 def _side_distance(omap: ObstacleMap) -> np.ndarray:
-    occ = omap.occupied
-    cap = side_cap(omap)
-    out = np.full(occ.shape, cap)
-    for k in np.flatnonzero(occ.any(axis=(0, 1))):  # slices with an obstacle
-        # a slice as a grid one voxel tall: the transform's third pass has nothing to move
-        out[:, :, k] = feature_transform(~occ[:, :, k:k + 1], omap.resolution)[0][:, :, 0]
+    out = slice_distance_transform(~omap.occupied, omap.resolution)  # scipy's 2D values
+    out[out < 0.0] = side_cap(omap)  # the slices with no obstacle
     return out
 
 

@@ -1,12 +1,12 @@
-"""guidance.voxel_ops against independent references: the distance transform against a brute
-force over every feature voxel, the labels and the interpolation against scipy.ndimage (whose
-import they replace on the plan path)."""
+"""guidance.voxel_ops against independent references: the labels and the interpolation against
+scipy.ndimage (whose import they replace on the plan path); the distance transform is
+tests/guidance/test_edt.py's."""
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
-from guidance.voxel_ops import feature_transform, interpolate, label26
+from guidance.voxel_ops import interpolate, label26
 
 
 def _grids(seed: int, n: int):
@@ -15,31 +15,6 @@ def _grids(seed: int, n: int):
         shape = tuple(int(s) for s in rng.integers(1, 14, 3))
         occ = rng.random(shape) < rng.choice([0.002, 0.03, 0.3, 0.8])
         yield rng, shape, occ
-
-
-def test_distance_transform_equals_a_brute_force_nearest_feature():
-    for rng, shape, occ in _grids(0, 40):
-        if not occ.any():
-            occ[tuple(int(rng.integers(0, s)) for s in shape)] = True
-        res = float(rng.uniform(0.05, 0.5))
-        d, idx = feature_transform(~occ, res)
-        cells = np.indices(shape).reshape(3, -1).T
-        feats = np.argwhere(occ)
-        brute = np.sqrt(((cells[:, None, :] - feats[None, :, :]) ** 2).sum(-1)).min(1) * res
-        np.testing.assert_allclose(d.ravel(), brute, rtol=0, atol=1e-12)
-        assert idx.dtype == np.int32 and np.all(occ[idx[0], idx[1], idx[2]])
-        # the index names a feature at exactly that distance (ties may pick another than scipy)
-        own = np.sqrt(((idx.reshape(3, -1).T - cells) ** 2).sum(1)) * res
-        np.testing.assert_allclose(own, brute, rtol=0, atol=1e-12)
-
-
-def test_distance_transform_without_features_is_infinite_and_matches_scipy_distances():
-    d, idx = feature_transform(np.ones((4, 3, 2), bool), 0.1)
-    assert np.all(np.isinf(d)) and np.all(idx == -1)
-    for _, _, occ in _grids(1, 10):
-        if occ.any():
-            ref = ndimage.distance_transform_edt(~occ, sampling=0.1)
-            np.testing.assert_array_equal(feature_transform(~occ, 0.1)[0], ref)
 
 
 def test_labels_equal_scipy_26_connected_labelling():
