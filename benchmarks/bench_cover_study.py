@@ -119,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     base_cfg = PlannerConfig(cost=CoverCost(**PREVIOUS))
     result = run_study(train, held, budget=budget, config=base_cfg, now=time.perf_counter,
                        progress=say,
-                       references=refs, gate=gate, levels=LEVEL_SETS[args.levels])
+                       references=refs, gate=gate, levels=LEVEL_SETS[args.levels], refine=True)
     say("sight cost on the held-out scenes")
     sight = sight_study(held, say, time.perf_counter)
     chosen = result.candidates[result.chosen]

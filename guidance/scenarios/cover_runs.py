@@ -4,7 +4,8 @@
     figures(problem, cost, config)           -> PlanFigures   plan once and measure it
     evaluate(problem, costs, config)         -> {"baseline", "plans"}
     cage_checks(cost)                        -> dict          the shipped L-wall cage's goals
-    run_study(train, held_out, budget, ...)  -> StudyResult   design, choice, held-out report
+    run_study(train, held_out, budget, ...)  -> StudyResult   design, choice, refinement,
+                                                              held-out report
 
 The design, the targets and the choice are guidance.scenarios.cover_study's. Sans-I/O:
 ``now`` (the caller's clock, s) measures the planning time when given.
@@ -29,9 +30,11 @@ from guidance.scenarios.cover_study import (
     choose,
     design,
     main_effects,
+    neighbours,
     summarize,
     taguchi_best,
 )
+from guidance.scenarios.window import plan_window_s
 
 
 @dataclass(frozen=True)
@@ -112,8 +115,10 @@ def cage_checks(cost: CoverCost, config: PlannerConfig | None = None) -> dict:
     """The shipped L-wall cage (common/worlds/lwall_cage.json, 0.25 m vehicle) with ``cost``:
     per goal the time and cover against the shortest path and whether the plan rises above
     the wall's top; "ok" when the scenes behave as their tests ask (tests/guidance/
-    test_planner_scenarios.py): open in cover >= 2 x the shortest path's and >= 1 s, within
-    TARGET_LWALL_TIME_RATIO of its time (issue 12); hidden round the wall; behind over it."""
+    test_planner_scenarios.py): open in cover >= 2 x the shortest path's and >= 1 s, its time
+    to goal within TARGET_LWALL_TIME_RATIO of the shortest path's as the demo measures it
+    (``window_ratio``: departure to arrival, guidance/scenarios/window.py; issue 12); hidden
+    round the wall; behind over it."""
     from common.world import load_world
 
     config = config or PlannerConfig()
@@ -137,9 +142,11 @@ def cage_checks(cost: CoverCost, config: PlannerConfig | None = None) -> dict:
              "over_the_wall": bool(z.min() < top - omap.vehicle_radius),
              "above_the_top": bool(z.min() <= top)}
         f["time_ratio"] = f["time_s"] / f["base_time_s"]
+        b_win, win = (plan_window_s(r.trajectory, world.start, g) for r in runs)
+        f["window_ratio"] = None if b_win is None or win is None else win / b_win
         if goal == "open":
-            f["behaves"] = bool(cov >= 2 * b_cov and cov >= 1.0
-                                and f["time_ratio"] <= TARGET_LWALL_TIME_RATIO)
+            f["behaves"] = bool(cov >= 2 * b_cov and cov >= 1.0 and f["window_ratio"] is not None
+                                and f["window_ratio"] <= TARGET_LWALL_TIME_RATIO)
         elif goal == "hidden":
             f["behaves"] = not f["above_the_top"]
         else:
@@ -191,11 +198,13 @@ class StudyResult:
 def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget: int = 27,
               config: PlannerConfig | None = None, now=None, progress=None,
               references: Sequence[Candidate] = (), gate=None,
-              levels: dict | None = None) -> StudyResult:
+              levels: dict | None = None, refine: bool = False) -> StudyResult:
     """The whole study: the references (default: the config's cost as "current") and the
     array on ``train``, the Taguchi confirmation run, the choice on ``train`` (``gate(cost)``
     -> {"score": checks passed, ...}, e.g. ``cage_checks``, breaks ties among the candidates
-    that meet the targets), then the references and the chosen weights on ``held_out``."""
+    that meet the targets); with ``refine`` the choice's neighbours (cover_study.neighbours)
+    on ``train`` and the gate, and the choice again over all; then the references and the
+    chosen weights on ``held_out``."""
     say = progress or (lambda _s: None)
     config = config or PlannerConfig()
     refs = list(references) or [Candidate("current", config.cost)]
@@ -219,6 +228,17 @@ def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget
         say(f"  gate checks of {len(cands)} weight sets")
         gates = [gate(c.cost) for c in cands]
     chosen = choose(sums, None if gates is None else [g["score"] for g in gates])
+    if refine:
+        more = neighbours(cands[chosen])
+        say(f"  refinement: {len(more)} neighbours of {cands[chosen].name} on {len(train)} scenes")
+        for prob, ev in results:
+            cfg = replace(config, observers=tuple(prob.world.observers))
+            ev["plans"] += [figures(prob, c.cost, cfg, _vis(prob), now) for c in more]
+        cands += more
+        sums += [summarize(results, i) for i in range(len(sums), len(cands))]
+        if gates is not None:
+            gates += [gate(c.cost) for c in more]
+        chosen = choose(sums, None if gates is None else [g["score"] for g in gates])
     out = StudyResult(cands, sums, main_effects(cands[n_ref:], sums[n_ref:]), chosen,
                       gate=gates)
     if held_out:

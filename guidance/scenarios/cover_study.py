@@ -1,6 +1,7 @@
 """The parameter study of the planner's cover weights (thesis ch. 8's Taguchi study; issue 14).
 
     design(budget)                    -> [Candidate]  orthogonal array over the wall weights
+    neighbours(cand)                  -> [Candidate]  the finer grid round a choice (d_thr, rho_T')
     summarize(figures_per_scene, i)   -> Summary       the targets' figures of candidate i
     taguchi_best(cands, summaries)    -> Candidate     the best level of each factor (main effects)
     choose(summaries)                 -> int           the candidate with the widest target margin
@@ -30,6 +31,12 @@ only): those meeting all, else those meeting all but the cover ratio, then the g
 doubling fits in TARGET_LWALL_TIME_RATIO x the time (the shortest path's share within
 COVER_WITHIN at most FEASIBLE_SHARE = 0.65) and with "in cover" read from a wall's sides
 (cover_field.py).
+
+Refinement (``neighbours``): the array's levels are 0.6 m apart in d_thr and 0.5-1 apart in
+rho_T', and the shipped cage's open goal has a 4.5 s plan (1.2 x the shortest, by the demo's
+window) only in a band between them (d_thr 1.5-1.8 m at rho_T' 2-2.5 with rho_c f_max 11.25;
+docs/decisions.md "Demo scene 2 under 1.3x"): the choice's neighbours on a finer grid, rho_c
+and f_max kept, are planned and judged as the array's rows, and the choice is made again.
 """
 
 from __future__ import annotations
@@ -65,6 +72,9 @@ LEVELS_STRONG = {
     "rho_time": (0.5, 1.0, 2.0),
 }
 LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG}
+# the refinement's offsets from the choice (``neighbours``): d_thr m, rho_T' per s
+REFINE_D_THR = (-0.1, 0.0, 0.1, 0.2)
+REFINE_RHO_TIME = (-0.5, 0.0, 0.5, 1.0, 1.5)
 
 # The study's choice with the side distance (python -m benchmarks.run cover-study, L27-04;
 # docs/decisions.md "Cover from a wall's sides, and defaults from held-out scenes"): CoverCost's
@@ -120,6 +130,23 @@ def design(budget: int = 27, table: dict | None = None) -> list[Candidate]:
     tag = "L27" if budget >= 27 else "L9"
     return [Candidate(f"{tag}-{n + 1:02d}", cost_of(r, table=table), tuple(int(x) for x in r))
             for n, r in enumerate(rows)]
+
+
+def neighbours(cand: Candidate, d_thr_steps: Sequence[float] = REFINE_D_THR,
+               rho_time_steps: Sequence[float] = REFINE_RHO_TIME) -> list[Candidate]:
+    """The finer grid round ``cand`` (module docstring, Refinement): d_thr + each d_thr step and
+    rho_T' + each rho_time step, rho_c, f_max and k kept; ``cand`` itself and grid points with
+    d_thr <= 0 or rho_T' < 0 left out."""
+    c = cand.cost
+    out = []
+    for dd in d_thr_steps:
+        for dr in rho_time_steps:
+            d_thr, rho_time = round(c.d_thr + dd, 6), round(c.rho_time + dr, 6)
+            if (dd == 0.0 and dr == 0.0) or d_thr <= 0.0 or rho_time < 0.0:
+                continue
+            cost = replace(c, d_thr=d_thr, rho_t=rho_time + c.rho_c * c.f_max)
+            out.append(Candidate(f"{cand.name}+d{dd:+g}+t{dr:+g}", cost))
+    return out
 
 
 def cover_ratio(cover_s: float, base_s: float) -> float:

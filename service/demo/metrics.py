@@ -48,11 +48,10 @@ from pathlib import Path
 import numpy as np
 
 from common.world import World
+from guidance.scenarios.window import ARRIVE_M, DEPART_M, flight_window  # noqa: F401 (re-export)
 
 RADIUS_M = 0.35  # the F450's collision radius (sitl/vehicles f450), in the guidance too
-ARRIVE_M = 0.25
 COVER_M = 1.0
-DEPART_M = 0.1
 VEHICLE = (1, 1)  # system, component of the autopilot: its frames, not ours, in the tlog
 
 
@@ -101,16 +100,8 @@ def obstacle_distance(world: World, p: np.ndarray) -> np.ndarray:
 
 
 def _window(world: World, goal: np.ndarray, tr: Track, limit: float):
-    horiz = np.linalg.norm(tr.pos_ned[:, :2] - world.start[:2], axis=1)
-    moved = np.flatnonzero(horiz > DEPART_M)
-    if not len(moved):
-        return None, None
-    i0 = int(moved[0])
-    near = np.flatnonzero(np.linalg.norm(tr.pos_ned[i0:] - goal, axis=1) <= ARRIVE_M)
-    i1 = i0 + int(near[0]) if len(near) else None
-    if i1 is not None and tr.t[i1] - tr.t[i0] > limit:
-        i1 = None
-    return i0, i1
+    """(departure, arrival) sample indices (guidance/scenarios/window.py)."""
+    return flight_window(tr.t, tr.pos_ned, world.start, goal, limit)
 
 
 def _over_wall(world: World, pos: np.ndarray) -> tuple[int, float | None]:

@@ -24,9 +24,11 @@ from guidance.scenarios.cover_study import (
     Summary,
     choose,
     cover_ratio,
+    Candidate,
     design,
     l9,
     l27,
+    neighbours,
     pareto,
 )
 from guidance.scenarios.generator import SceneKind, SceneSpec, generate
@@ -63,6 +65,18 @@ def test_design_rows_are_valid_costs_at_their_levels():
     assert len(design(5)) == 5
     with pytest.raises(InvalidInputError, match="budget"):
         design(1)
+
+
+def test_neighbours_are_the_finer_grid_round_a_choice_with_its_product_kept():
+    c = CoverCost(rho_t=12.25, rho_c=9.0, f_max=1.25, d_thr=1.4)
+    got = neighbours(Candidate("x", c), (-0.1, 0.0, 0.2), (-1.5, 0.0, 1.0))
+    want = {(round(1.4 + dd, 6), round(1.0 + dr, 6)) for dd in (-0.1, 0.0, 0.2)
+            for dr in (0.0, 1.0) if (dd, dr) != (0.0, 0.0)}  # rho_T' -0.5 < 0 left out
+    assert {(n.cost.d_thr, n.cost.rho_time) for n in got} == want and len(got) == len(want)
+    for n in got:
+        assert (n.cost.rho_c, n.cost.f_max, n.cost.k) == (9.0, 1.25, 1.0)
+        assert n.cost.rho_t == pytest.approx(n.cost.rho_time + 9.0 * 1.25)  # cost.py (b)
+        assert n.levels is None  # not an array row: main effects leave it out
 
 
 def test_pareto_against_brute_force():
