@@ -28,7 +28,7 @@ TRAIN_SEED0, HELD_SEED0 = 0, 1000
 W_SEENS = (3.0, 10.0, 30.0)
 # The defaults before the studies (fitted to the shipped scenes, on the 3D distance)
 PREVIOUS = dict(rho_t=10.0, rho_c=9.0, f_max=1.0, d_thr=2.0, k=1.0, sides_only=False)
-RHO_T_SCALE = 1.5
+RHO_T_SCALE = 1.4  # rho_t <= 14: see gate
 
 
 def problems(seeds, say):
@@ -73,14 +73,16 @@ def shipped(cands, say) -> dict:
 
 
 def gate(cost) -> dict:
-    """The shipped cage's behaviours (cover_runs.cage_checks), and one check more: rho_t within
-    RHO_T_SCALE of the previous, so that the exposure weight (cost.W_SEEN, 30 per expected
-    detection against rho_t per second, the SIGHT and BOTH modes) keeps its trade."""
+    """The shipped cage's behaviours (cover_runs.cage_checks), counted only when rho_t stays
+    within RHO_T_SCALE of the previous: the exposure weight (cost.W_SEEN, 30 per expected
+    detection against rho_t per second, the SIGHT and BOTH modes) keeps its trade only there
+    (the suspected scene's hedge holds at rho_t 13.75, not at 15; docs/decisions.md "Demo
+    scene 2 under 1.3x"), so a set past it scores nothing."""
     from guidance.scenarios.cover_runs import cage_checks
 
     out = cage_checks(cost)
     out["scale_kept"] = bool(cost.rho_t <= RHO_T_SCALE * PREVIOUS["rho_t"])
-    out["score"] += int(out["scale_kept"])
+    out["score"] = out["score"] + 1 if out["scale_kept"] else 0
     return out
 
 

@@ -78,12 +78,13 @@ class CoverCost:
             3D distance field d
     """
 
-    # defaults: the cover study's choice on training scenes (docs/decisions.md, "Cover from a
-    # wall's sides, and defaults from held-out scenes"); MPL's and the thesis's were 10, 9, 1, 2
-    rho_t: float = 12.25
+    # defaults: the cover study's choice on training scenes, refined round its array's row
+    # (docs/decisions.md, "Demo scene 2 under 1.3x"; before: 12.25, 9, 1.25, 1.4, "Cover from a
+    # wall's sides"); MPL's and the thesis's were 10, 9, 1, 2
+    rho_t: float = 13.75
     rho_c: float = 9.0
     f_max: float = 1.25
-    d_thr: float = 1.4
+    d_thr: float = 1.6
     k: float = 1.0
     w_seen: float = 0.0
     sides_only: bool = True

@@ -202,8 +202,9 @@ def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget
     """The whole study: the references (default: the config's cost as "current") and the
     array on ``train``, the Taguchi confirmation run, the choice on ``train`` (``gate(cost)``
     -> {"score": checks passed, ...}, e.g. ``cage_checks``, breaks ties among the candidates
-    that meet the targets); with ``refine`` the choice's neighbours (cover_study.neighbours)
-    on ``train`` and the gate, and the choice again over all; then the references and the
+    that meet the targets); with ``refine`` the neighbours (cover_study.neighbours) of the
+    array's own choice (the references left out, so that a default does not move its own
+    study) on ``train`` and the gate, and the choice again over all; then the references and the
     chosen weights on ``held_out``."""
     say = progress or (lambda _s: None)
     config = config or PlannerConfig()
@@ -228,9 +229,11 @@ def run_study(train: Sequence[Problem], held_out: Sequence[Problem] = (), budget
         say(f"  gate checks of {len(cands)} weight sets")
         gates = [gate(c.cost) for c in cands]
     chosen = choose(sums, None if gates is None else [g["score"] for g in gates])
-    if refine:
-        more = neighbours(cands[chosen])
-        say(f"  refinement: {len(more)} neighbours of {cands[chosen].name} on {len(train)} scenes")
+    if refine:  # round the array's own choice, so that the references do not move it
+        scores = None if gates is None else [g["score"] for g in gates[n_ref:]]
+        centre = cands[n_ref + choose(sums[n_ref:], scores)]
+        more = neighbours(centre)
+        say(f"  refinement: {len(more)} neighbours of {centre.name} on {len(train)} scenes")
         for prob, ev in results:
             cfg = replace(config, observers=tuple(prob.world.observers))
             ev["plans"] += [figures(prob, c.cost, cfg, _vis(prob), now) for c in more]

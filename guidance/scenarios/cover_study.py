@@ -76,11 +76,12 @@ LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG}
 REFINE_D_THR = (-0.1, 0.0, 0.1, 0.2)
 REFINE_RHO_TIME = (-0.5, 0.0, 0.5, 1.0, 1.5)
 
-# The study's choice with the side distance (python -m benchmarks.run cover-study, L27-04;
-# docs/decisions.md "Cover from a wall's sides, and defaults from held-out scenes"): CoverCost's
-# default. The 3D-distance study chose (23.5, 18, 1.25, 2), which took the shipped cage's hidden
-# goal over the wall; the strong array's best (47, 36, 1.25, 1.2) quadruples rho_t.
-RECOMMENDED_WALL = CoverCost(rho_t=12.25, rho_c=9.0, f_max=1.25, d_thr=1.4, k=1.0)
+# The study's choice with the side distance (python -m benchmarks.run cover-study: L27-04's
+# neighbour d_thr + 0.2, rho_T' + 1.5, the only set whose cage open goal is within 1.3 x by the
+# demo's window; docs/decisions.md "Demo scene 2 under 1.3x"): CoverCost's default. Before it,
+# L27-04 itself (12.25, 9, 1.25, 1.4: 1.37 x by the window); the 3D-distance study chose (23.5,
+# 18, 1.25, 2), which took the hidden goal over the wall; the strong array's best quadruples rho_t.
+RECOMMENDED_WALL = CoverCost(rho_t=13.75, rho_c=9.0, f_max=1.25, d_thr=1.6, k=1.0)
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ def make_map(boxes):
 def config(kind):
     return PlannerConfig(
         limits=Limits(v_max=1.0, a_max=1.0),
-        cost=CoverCost(rho_c=9.0, d_thr=0.6),
+        cost=CoverCost(rho_t=12.25, rho_c=9.0, d_thr=0.6),  # rho_t: the scene is sized for it
         heuristic=kind,
         epsilon=1.0,
         goal_tol_p=0.2,

@@ -8,6 +8,7 @@ import pytest
 from common.world import load_world
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import PlannerConfig, cover_time, make_graph, plan
+from guidance.scenarios.window import plan_window_s
 
 WALL_TOP = -1.5  # NED z of the L's top
 
@@ -30,6 +31,10 @@ def test_open_goal_keeps_near_the_wall(cage):
     t_base, _ = cover_time(base.trajectory, omap.distance_at, within=1.0)
     assert t_cover >= 2.0 * t_base and t_cover >= 1.0
     assert cover.trajectory.duration <= 1.3 * base.trajectory.duration + 1e-9  # issue 12
+    # and as the demo measures it: departure to within 0.25 m of the goal (the plans end
+    # anywhere within 0.3 m of it and come to rest slowly, so the two ratios differ)
+    windows = [plan_window_s(r.trajectory, world.start, goal) for r in (cover, base)]
+    assert windows[0] <= 1.3 * windows[1] + 1e-9, windows
     # the detour takes longer but is cheaper in the tactical cost than the baseline's path
     # priced with the cover cost (both paths live on the same lattice)
     assert cover.cost.time >= base.cost.time

@@ -29,6 +29,14 @@ def test_the_open_goal_keeps_twice_the_cover_and_its_clearance(open_goal):
     assert t["mean_obstacle_distance_m"] < b["mean_obstacle_distance_m"]
 
 
+def test_the_open_goal_is_reached_within_1_3_x_the_baseline_with_a_second_in_cover(open_goal):
+    # issue 12: time to goal (departure to within 0.25 m, metrics.py) at most 30 % longer; the
+    # baseline has no time in cover here, so "twice its cover" asks for some: a second of it
+    t, b = open_goal["tactical"], open_goal["baseline"]
+    assert t["time_to_goal_s"] <= 1.3 * b["time_to_goal_s"], (t, b)
+    assert t["cover_fraction"] * t["time_to_goal_s"] >= 1.0, t
+
+
 def test_the_box_room_still_hugs_the_walls():
     s = scene_named("box_room")
     t, b = fly_scene(s, "tactical"), fly_scene(s, "baseline")
