@@ -62,6 +62,8 @@ import numpy as np
 from guidance.errors import InvalidInputError
 from guidance.validate import check_fields
 
+SHORTEST_RHO_T = 10.0  # the baseline's time weight (CoverCost.baseline)
+
 
 @dataclass(frozen=True)
 class CoverCost:
@@ -125,10 +127,12 @@ class CoverCost:
         return self.rho_time + self.rho_c * (self.f_max - float(self.potential(d_min)))
 
     def baseline(self) -> CoverCost:
-        """The same weights without cover (rho_c = 0, w_seen = 0): the shortest-time
-        baseline."""
-        return CoverCost(rho_t=self.rho_t, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr, k=self.k,
-                         sides_only=self.sides_only)
+        """The shortest-time baseline: no cover (rho_c = 0, w_seen = 0) at the thesis's time
+        weight (SHORTEST_RHO_T, MPL's w = 10), whatever these weights' rho_t. The cover
+        weights' rho_t is fitted with rho_c (the study); a baseline that moved with it would not
+        be a fixed reference (at 13.75 the behind goal's shortest path climbs by the wall)."""
+        return CoverCost(rho_t=SHORTEST_RHO_T, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr,
+                         k=self.k, sides_only=self.sides_only)
 
 
 class CoverMode(Enum):
@@ -152,6 +156,8 @@ def cover_cost(mode: CoverMode, w_seen: float | None = None,
     base = base or CoverCost()
     if w_seen is None:
         w_seen = base.w_seen if base.w_seen > 0 else W_SEEN
+    if mode is CoverMode.NONE:
+        return base.baseline()
     wall = mode in (CoverMode.WALL, CoverMode.BOTH)
     sight = mode in (CoverMode.SIGHT, CoverMode.BOTH)
     return replace(base, rho_c=base.rho_c if wall else 0.0, w_seen=w_seen if sight else 0.0)
