@@ -23,6 +23,7 @@ from guidance.planner import (
     plan,
 )
 from guidance.planner.astar import astar
+from guidance.planner.cost import SHORTEST_RHO_T
 from guidance.planner.heuristic import exposure_floor
 from guidance.planner.kernels import COVER_SAMPLES, heuristic_at
 from guidance.planner.lpastar import ExposureReplanError
@@ -171,8 +172,10 @@ def test_w_seen_is_validated_and_modes_set_the_weights():
     assert cover_cost(CoverMode.WALL, 5.0) == base
     assert cover_cost(CoverMode.SIGHT, 5.0) == CoverCost(rho_c=0.0, w_seen=5.0)
     assert cover_cost(CoverMode.BOTH, 5.0) == CoverCost(w_seen=5.0)
-    assert cover_cost(CoverMode.NONE, 5.0) == CoverCost(rho_c=0.0)
-    assert CoverCost(w_seen=5.0).baseline().w_seen == 0.0
+    # the shortest-time baseline: no cover, at the thesis's time weight whatever base's rho_t
+    assert cover_cost(CoverMode.NONE, 5.0) == CoverCost(rho_t=SHORTEST_RHO_T, rho_c=0.0)
+    assert CoverCost(w_seen=5.0).baseline() == CoverCost(rho_t=SHORTEST_RHO_T, rho_c=0.0)
+    assert CoverCost(rho_t=20.0, rho_c=9.0).baseline().rho_t == SHORTEST_RHO_T
     with pytest.raises(InvalidInputError, match="mode"):
         cover_cost("sight")
 

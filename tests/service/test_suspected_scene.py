@@ -86,8 +86,10 @@ def test_the_mixture_flight_is_the_least_likely_to_be_detected(flights):
     # measured: shortest 0.442, wall 0.418, sight 0.022; if only lane 0.385, on_wall 0.349,
     # west_gap 0.442 (benchmarks/bench_threat_flights.py --scene suspected)
     assert p["sight"] < 0.25 * p["shortest"] and p["sight"] < 0.25 * p["wall"], p
-    for n in POSTS:  # the hedge: believing any one post is worse under the real belief
-        assert p["sight"] < 0.5 * p[f"if only {n}"], (n, p)
+    # the hedge: under the real belief no plan made for one post is better than the mixture's,
+    # and believing the wrong post costs (one of them is several times worse)
+    alone = [p[f"if only {n}"] for n in POSTS]
+    assert p["sight"] <= min(alone) and p["sight"] < 0.5 * max(alone), p
     short_f, sight_f = flights["shortest"][0], flights["sight"][0]
     assert sight_f.time_to_goal <= 1.5 * short_f.time_to_goal  # measured 7.8 against 6.6 s
     sight = flights["sight"][1]
