@@ -89,7 +89,11 @@ def test_seconds_of_mocap_lost_land_the_vehicle(land_after_s, gap_s):
     cut = sim.time
     run_until(link, lambda: core.state is State.LANDING, gap_s)
     landing_at = sim.time - cut
-    assert landing_at == pytest.approx(0.3 + land_after_s, abs=0.15)
+    # the last frame is up to a frame (plus its latency) before the cut; going stale and then
+    # landing are each decided at the next guidance tick after the moment: up to two ticks late
+    nominal, tick = core.cfg.pose.stale_s + land_after_s, 1.0 / core.cfg.guidance.rate_hz
+    frame = 1.0 / MocapConfig().rate_hz + MocapConfig().faults.latency_s
+    assert nominal - frame - 1e-9 <= landing_at <= nominal + 2 * tick + 0.01 + 1e-9  # 0.01: step
     link.cut_mocap = False  # the pose comes back: too late, the landing goes on
     run_until(link, lambda: core.state is State.DONE, 25.0)
     assert not sim.autopilot.armed and sim.collisions.count == 0
