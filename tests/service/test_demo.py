@@ -2,8 +2,8 @@
 over zenoh), judged from the recordings, and ``tacguide report`` agreeing with it and catching a
 tampered file. The figures are checked against references of their own: the obstacle distance
 against common.world.box_clearance and against sampled box surfaces, the tlog's last position
-against the SITL's own last status line. Where a property of issue 12 does not hold with today's
-guidance, the test asserts what is true and an xfail names the gap."""
+against the SITL's own last status line. Every property of issue 12 is asserted; a missed tick
+alone is an xfail naming the ticks, as it depends on the machine's load as much as on the code."""
 
 from __future__ import annotations
 
@@ -89,16 +89,9 @@ def test_tactical_flights_have_at_least_the_baselines_cover(out):
 
 
 def test_scene_2_twice_the_cover_and_at_most_30_percent_longer(out):
-    m = meta(out, "lwall_open")
-    c = m["comparison"]
+    c = meta(out, "lwall_open")["comparison"]
     assert c["cover_time_ratio"] >= 2.0
-    if c["time_to_goal_ratio"] > 1.3:
-        t, b = (m["flights"][k]["metrics"]["planner"]["duration_s"][0]
-                for k in ("tactical", "baseline"))
-        pytest.xfail(f"the tactical flight to the open goal takes {c['time_to_goal_ratio']}x "
-                     f"the baseline's time (issue 12 asks at most 1.3x); its plan alone is "
-                     f"{t} s against {b} s, 1.38x in the figures' window, and the flight keeps "
-                     "its plan's pace (docs/decisions.md: the cover weights; opengoal)")
+    assert c["time_to_goal_ratio"] <= 1.3, c  # issue 12 (1.22 simulated, 1.25-1.27 here)
 
 
 def test_scene_3_reached_round_the_wall(out):
@@ -111,19 +104,15 @@ def test_scene_3_reached_round_the_wall(out):
 def test_scene_4_over_the_wall(out):
     m = meta(out, "lwall_behind")["flights"]["tactical"]["metrics"]
     assert m["reached"]
-    if m["over_wall_samples"] == 0:
-        pytest.xfail("the tactical flight to the behind goal goes round the wall, not over it "
-                     f"(highest {m['max_height_m']} m)")
+    assert m["over_wall_samples"] > 0, m["max_height_m"]  # crossed above the wall
     assert m["over_wall_min_height_above_top_m"] > RADIUS_M  # the body above the wall's top
 
 
 def test_scene_1_hugs_the_walls_from_the_start(out):
     f = meta(out, "box_room")["flights"]
     t, b = f["tactical"]["metrics"], f["baseline"]["metrics"]
-    if not t["mean_obstacle_distance_m"] < 0.8 * b["mean_obstacle_distance_m"]:
-        pytest.xfail(f"the capped-cost flight's mean wall distance {t['mean_obstacle_distance_m']}"
-                     f" m is not well under the baseline's {b['mean_obstacle_distance_m']} m: it "
-                     "cuts the diagonal instead of hugging the walls as figure 4.3")
+    # figure 4.3: the capped cost keeps to the walls where the baseline cuts the diagonal
+    assert t["mean_obstacle_distance_m"] < 0.8 * b["mean_obstacle_distance_m"], (t, b)
 
 
 def test_every_flight_logged_its_plan_and_corridor_times(out):
