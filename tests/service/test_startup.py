@@ -55,6 +55,20 @@ def test_notice_printed_once_when_numba_compiles_inside_the_block():
     assert out.getvalue() == f"tacguide plan: {MESSAGE}\n"
 
 
+def test_after_the_notice_a_line_every_period_until_the_block_ends():
+    import numpy as np
+
+    out = io.StringIO()
+    f = _fresh_function()
+    with compile_notice("plan", after=0.0, stream=out, every=0.1):
+        f(np.arange(3.0))
+        time.sleep(0.45)  # a long block after the compile: never silent beyond ``every``
+    lines = out.getvalue().splitlines()
+    assert lines[0] == f"tacguide plan: {MESSAGE}"
+    assert len(lines) >= 3 and all("kernels compiled" in line for line in lines[1:])
+    assert MESSAGE not in "".join(lines[1:])  # the notice itself is said once
+
+
 def test_no_notice_without_compilation_or_before_the_delay():
     import numpy as np
 
