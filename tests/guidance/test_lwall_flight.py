@@ -53,9 +53,13 @@ def test_open_goal_flies_in_cover_longer_than_straight(world):
     straight = fly("open", Variant.STRAIGHT, world=world)
     assert full.reached and straight.reached
     assert full.min_clearance > 0.0 and straight.min_clearance > 0.0
-    # Longer in cover than the whole straight flight lasts: more than any flight along the
-    # straight line could spend in cover, so not an artefact of flying the same line slower.
-    assert full.cover_time > straight.cover_time + straight.time_to_goal
+    # Issue 12's criterion: twice the straight flight's time in cover, and at least a second.
+    assert full.cover_time >= max(1.0, 2.0 * straight.cover_time)
+    # Not an artefact of flying the same line slower: no point of that line is within cover's
+    # reach, so a flight along it at any speed has none; the cover flight left the line.
+    goal = world.goal("open")
+    line = world.start + np.linspace(0.0, 1.0, 400)[:, None] * (goal - world.start)
+    assert box_clearance(world, line, 0.0).min() > LwallConfig().cover_within
     # Cover costs time: the straight line is the faster one.
     assert straight.time_to_goal < full.time_to_goal
 
