@@ -121,7 +121,8 @@ def detection_probability(observers: Sequence[Observer], integrated) -> float:
     lam = as_array("integrated", integrated, (len(observers),))
     if np.any(lam < 0):
         raise InvalidInputError("integrated: an integrated rate cannot be negative")
-    return float(-np.expm1(_log_miss(observers, lambda k: np.exp(-lam[k]))))
+    # + 0.0: never seen gives -expm1(0) = -0.0, which prints as '-0.000'
+    return float(-np.expm1(_log_miss(observers, lambda k: np.exp(-lam[k])))) + 0.0
 
 
 def seen_probability(observers: Sequence[Observer], seen) -> np.ndarray:
