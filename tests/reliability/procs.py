@@ -15,7 +15,7 @@ import re
 import time
 from pathlib import Path
 
-from tests.service.test_daemon_process import HIDDEN, Proc, events, free_port
+from tests.service.test_daemon_process import HIDDEN, Proc, events, free_port, stop_all
 
 __all__ = ["HIDDEN", "Flight", "Proc", "events", "free_port", "proc_figures", "sitl_status"]
 
@@ -100,9 +100,7 @@ class Flight:
         return sitl_status([s for s in self.sitl.all[mark:] if sitl_status(s)][-1])
 
     def stop(self) -> None:
-        for p in (self.daemon, self.sitl):
-            if p is not None:
-                p.stop()
+        stop_all(self.daemon, self.sitl)
 
     def tlog(self) -> Path:
         logs = sorted(self.tmp.glob("*.tlog"), key=lambda p: p.stat().st_mtime)

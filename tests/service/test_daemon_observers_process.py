@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from common.world import load_world
-from tests.service.test_daemon_process import REPO, Proc, events, free_port
+from tests.service.test_daemon_process import REPO, Proc, events, free_port, stop_all
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -56,14 +56,11 @@ def test_a_flying_daemon_takes_new_observers_replans_and_reaches(tmp_path):
         bad = tacguide("observers", "--world", "lwall_cage", "--connect",
                        f"tcp/127.0.0.1:{zport}", "--vehicle", "w", "--timeout", "5")
         assert bad.returncode == 2 and "lists no observers" in bad.stderr
-        daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state" and
-                        "mission done" in e.get("reason", ""), 60.0)
+        daemon.wait_mission_done(60.0)
         line = sitl.wait_for(lambda s: "collisions=" in s, 5.0)
         assert "collisions=0" in line
     finally:
         if daemon is not None:  # shown by pytest when the test fails
             daemon.drain()
             print("\n".join(x for x in daemon.all if "figures" not in x))
-        for p in (daemon, sitl):
-            if p is not None:
-                p.stop()
+        stop_all(daemon, sitl)

@@ -69,6 +69,12 @@ class Proc:
         tail = "\n".join(self.all[-15:])
         raise AssertionError(f"no matching line in {timeout} s; last lines:\n{tail}")
 
+    def wait_mission_done(self, timeout: float) -> dict:
+        """The daemon's "mission done" state event (its JSON), within ``timeout`` seconds."""
+        line = self.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state"
+                             and "mission done" in e.get("reason", ""), timeout)  # fmt: skip
+        return events(line)
+
     def drain(self) -> None:
         while not self.lines.empty():
             self.all.append(self.lines.get())
@@ -77,6 +83,13 @@ class Proc:
         if self.p.poll() is None:
             self.p.kill()
         self.p.wait(timeout=5)
+
+
+def stop_all(*procs: Proc | None) -> None:
+    """Stop every process started (a test's ``finally``: ``None`` where one never started)."""
+    for p in procs:
+        if p is not None:
+            p.stop()
 
 
 def events(line: str) -> dict | None:
@@ -102,12 +115,7 @@ def fly(tmp_path: Path, pose: str) -> None:
                            f"room_origin_ned = {[float(v) for v in room.origin_ned]}\n")
             args += ["--pose", f"vicon:udpin:127.0.0.1:{mocap}", "--config", str(cfg)]
         daemon = Proc(args, stderr_to_stdout=False)
-
-        def done(line: str) -> bool:
-            e = events(line)
-            return bool(e and e.get("event") == "state" and "mission done" in e.get("reason", ""))
-
-        daemon.wait_for(done, FLIGHT_TIMEOUT_S)
+        daemon.wait_mission_done(FLIGHT_TIMEOUT_S)
         seen = [e["to"] for e in map(events, daemon.all) if e and e.get("event") == "state"]
         for state in ("arming", "taking_off", "streaming", "offboard", "flying", "holding"):
             assert state in seen, (state, seen)
@@ -123,9 +131,7 @@ def fly(tmp_path: Path, pose: str) -> None:
             ev = int(line.split(" ev=")[1].split()[0])
             assert ev > 300  # forwarded as external vision at the mocap rate (100 Hz)
     finally:
-        for p in (daemon, sitl):
-            if p is not None:
-                p.stop()
+        stop_all(daemon, sitl)
     (tlog,) = tmp_path.glob("*.tlog")
     log = mavutil.mavlink_connection(str(tlog))
     pos, stamps = [], []

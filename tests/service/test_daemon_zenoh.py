@@ -78,8 +78,7 @@ def test_a_box_on_the_route_is_avoided_and_a_published_goal_redirects(tmp_path):
                         and e.get("trigger") == "map_changed_near_plan", 10.0)
         bus.wait(lambda: bus.latest(lambda s: s["plans"] > before["plans"]), 5.0,
                  "the replan on the state key")
-        daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state" and
-                        "mission done" in e.get("reason", ""), 40.0)
+        daemon.wait_mission_done(40.0)
         # an empty cloud replaces the box (replace semantics: the world's walls stay)
         bus.put("map/replace", ros_cloud(np.zeros((0, 3))))
         cleared = bus.wait(lambda: next((s for s in reversed(bus.state)

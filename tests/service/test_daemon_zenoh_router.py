@@ -102,8 +102,7 @@ def test_publisher_and_router_die_mid_flight_and_the_router_comes_back(tmp_path)
         points_then, applied_then = last["map_points"], last["maps_applied"]
         router.kill()
         daemon.wait_for(_event("zenoh_links", routers=0), 5.0)
-        daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state"
-                        and "mission done" in e.get("reason", ""), 40.0)
+        daemon.wait_mission_done(40.0)
         assert time.monotonic() - t_dead > 1.0
         # the router back on the same port: the session reconnects by itself, a new map lands
         router = Router(zport)

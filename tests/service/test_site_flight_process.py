@@ -16,7 +16,7 @@ from pymavlink import mavutil
 
 from common.world import box_clearance, parse_world
 from guidance.scenarios.site import generate_site, site_world
-from tests.service.test_daemon_process import Proc, events, free_port
+from tests.service.test_daemon_process import Proc, events, free_port, stop_all
 
 pytestmark = [pytest.mark.network, pytest.mark.slow]
 
@@ -40,21 +40,14 @@ def test_the_daemon_flies_a_generated_site_on_the_sitl_through_two_processes(tmp
         daemon = Proc(["run", "--world", str(world_path), "--config", str(cfg), "--goal",
                        ",".join(map(str, GOAL)), "--mavlink", f"udpout:127.0.0.1:{port}",
                        "--log-dir", str(tmp_path)], stderr_to_stdout=False)
-
-        def done(line: str) -> bool:
-            e = events(line)
-            return bool(e and e.get("event") == "state" and "mission done" in e.get("reason", ""))
-
-        daemon.wait_for(done, FLIGHT_TIMEOUT_S)
+        daemon.wait_mission_done(FLIGHT_TIMEOUT_S)
         daemon.p.send_signal(signal.SIGTERM)
         assert daemon.p.wait(timeout=5) == 0
         daemon.drain()
         line = sitl.wait_for(lambda s: "FAILSAFE" in s, 5.0)
         assert "collisions=0" in line
     finally:
-        for p in (daemon, sitl):
-            if p is not None:
-                p.stop()
+        stop_all(daemon, sitl)
     evs = [e for e in map(events, daemon.all) if e]
     site_evs = [e for e in evs if e.get("event") == "site"]
     assert site_evs and site_evs[-1]["views"] >= 4, site_evs[-1:]  # scrolled on the way

@@ -30,7 +30,7 @@ from service.zenoh_session import (
     router_config,
     settings_config,
 )
-from tests.service.test_daemon_process import free_port
+from tests.service.test_daemon_process import free_port, stop_all
 from tests.service.zenoh_fixtures import certificates, json5
 
 pytestmark = pytest.mark.network
@@ -177,14 +177,11 @@ def test_a_daemon_with_a_wrong_password_says_why_and_flies_all_the_same(tmp_path
         refused = events(daemon.wait_for(lambda s: (e := events(s)) is not None and
                                          e.get("event") == "zenoh_refused", 30.0))
         assert f"user '{USER}' not accepted" in refused["reason"], refused
-        daemon.wait_for(lambda s: (e := events(s)) is not None and e.get("event") == "state"
-                        and "mission done" in e.get("reason", ""), 90.0)
+        daemon.wait_mission_done(90.0)
         line = sitl.wait_for(lambda s: "collisions=" in s, 5.0)
         assert "collisions=0" in line
     finally:
-        for p in (daemon, sitl):
-            if p is not None:
-                p.stop()
+        stop_all(daemon, sitl)
         router.stop()
     daemon.drain()
     log = "\n".join(daemon.all)

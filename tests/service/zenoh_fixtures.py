@@ -31,7 +31,7 @@ import pytest
 import zenoh
 from rosbags.typesys import Stores, get_typestore
 
-from tests.service.test_daemon_process import Proc
+from tests.service.test_daemon_process import Proc, stop_all
 
 TS = get_typestore(Stores.ROS2_HUMBLE)
 PC2 = "sensor_msgs/msg/PointCloud2"
@@ -195,6 +195,4 @@ def shut(daemon, bus, *procs) -> None:
         print("\n".join(x for x in daemon.all if "figures" not in x and "stall" not in x))
     if bus is not None:
         bus.close()
-    for p in (daemon, *procs):
-        if p is not None:
-            p.stop()
+    stop_all(daemon, *procs)
