@@ -25,7 +25,6 @@ _TIE = 1e-12  # crossings closer than this (in segment parameter) are one crossi
 _LEAP = 1.0  # voxels: shorter leaps are not taken (0.5-3 measured alike)
 _LEAP_SLACK = 1e-3  # voxels kept short of reach: float32 distances, rounding of the leap
 _SQRT3 = np.sqrt(3.0)
-_NO_DIST = np.zeros((1, 1, 1), dtype=np.float32)
 
 
 @njit(cache=True, inline="always")
@@ -53,7 +52,7 @@ def _land(a, b, s, c, m, d, t):
     crossings, from floor() for more."""
     if t - m > 4.0 * d:
         c = int(np.floor(a + t * (b - a)))
-        return c, _axis(a, b, c)[1]
+        return c, (c + 1 - a if s > 0 else a - c) * d  # _axis's crossing, d = 1 / |b - a|
     while m < t:
         c += s
         m += d
@@ -61,37 +60,34 @@ def _land(a, b, s, c, m, d, t):
 
 
 @njit(cache=True, inline="always")
-def _clear(occ, dist, scale, skip, r0, a0, a1, a2, b0, b1, b2):
-    """segment_clear; with ``skip``, leaping ahead where the reach of voxel c,
-    dist[c] * scale - sqrt(3), exceeds _LEAP, and first by r0 (see segment_clear_leaping)."""
+def _edge_blocked(occ, c0, c1, c2, s0, s1, s2, q0, q1, q2, e0, e1, e2):
+    """At an edge or corner crossing (two or three q): some voxel sharing it, other than the
+    current one and b's, is occupied."""
+    for n0 in range(2 if q0 else 1):
+        for n1 in range(2 if q1 else 1):
+            for n2 in range(2 if q2 else 1):
+                if n0 + n1 + n2 == 0:
+                    continue
+                i, j, k = c0 + n0 * s0, c1 + n1 * s1, c2 + n2 * s2
+                if i == e0 and j == e1 and k == e2:
+                    continue
+                if _occupied_at(occ, i, j, k):
+                    return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _clear(occ, a0, a1, a2, b0, b1, b2):
+    """segment_clear: Amanatides-Woo, one step per voxel boundary crossed."""
     c0, c1, c2 = int(np.floor(a0)), int(np.floor(a1)), int(np.floor(a2))
     e0, e1, e2 = int(np.floor(b0)), int(np.floor(b1)), int(np.floor(b2))
     s0, m0, d0 = _axis(a0, b0, c0)
     s1, m1, d1 = _axis(a1, b1, c1)
     s2, m2, d2 = _axis(a2, b2, c2)
-    length = np.sqrt((b0 - a0) ** 2 + (b1 - a1) ** 2 + (b2 - a2) ** 2)
-    t_now = 0.0  # the parameter where the segment entered voxel c
     budget = 2 * (abs(e0 - c0) + abs(e1 - c1) + abs(e2 - c2)) + 6
-    if skip and r0 > _LEAP:  # the open ball of radius r0 around a is free
-        t_now = (r0 - _LEAP_SLACK) / length
-        if t_now >= 1.0:
-            return True
-        c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
-        c1, m1 = _land(a1, b1, s1, c1, m1, d1, t_now)
-        c2, m2 = _land(a2, b2, s2, c2, m2, d2, t_now)
     for _ in range(budget):
         if c0 == e0 and c1 == e1 and c2 == e2:
             return True
-        reach = dist[c0, c1, c2] * scale - _SQRT3 if skip else 0.0
-        if reach > _LEAP:
-            # the open ball of radius reach around any point of voxel c is free: leap inside it
-            t_now += (reach - _LEAP_SLACK) / length
-            if t_now >= 1.0:
-                return True
-            c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
-            c1, m1 = _land(a1, b1, s1, c1, m1, d1, t_now)
-            c2, m2 = _land(a2, b2, s2, c2, m2, d2, t_now)
-            continue
         t = min(m0, min(m1, m2))
         if t > 1.0 + _TIE:
             return True  # b lies in the current voxel up to rounding
@@ -100,17 +96,8 @@ def _clear(occ, dist, scale, skip, r0, a0, a1, a2, b0, b1, b2):
             i, j, k = c0 + q0 * s0, c1 + q1 * s1, c2 + q2 * s2
             if not (i == e0 and j == e1 and k == e2) and _occupied_at(occ, i, j, k):
                 return False
-        else:  # an edge or a corner: every voxel sharing it
-            for n0 in range(2 if q0 else 1):
-                for n1 in range(2 if q1 else 1):
-                    for n2 in range(2 if q2 else 1):
-                        if n0 + n1 + n2 == 0:
-                            continue
-                        i, j, k = c0 + n0 * s0, c1 + n1 * s1, c2 + n2 * s2
-                        if i == e0 and j == e1 and k == e2:
-                            continue
-                        if _occupied_at(occ, i, j, k):
-                            return False
+        elif _edge_blocked(occ, c0, c1, c2, s0, s1, s2, q0, q1, q2, e0, e1, e2):
+            return False
         if q0:
             c0 += s0
             m0 += d0
@@ -120,14 +107,89 @@ def _clear(occ, dist, scale, skip, r0, a0, a1, a2, b0, b1, b2):
         if q2:
             c2 += s2
             m2 += d2
-        t_now = t
     return c0 == e0 and c1 == e1 and c2 == e2
+
+
+@njit(cache=True, inline="always")
+def _leaping(occ, occf, distf, scale, r0, a0, a1, a2, b0, b1, b2):
+    """segment_clear_leaping on occ and its flat views occf, distf (C order): _clear's
+    crossings, the voxel tracked by its flat index f, leaping where dist allows."""
+    nx, ny, nz = occ.shape
+    st0, st1 = ny * nz, nz
+    c0, c1, c2 = int(np.floor(a0)), int(np.floor(a1)), int(np.floor(a2))
+    e0, e1, e2 = int(np.floor(b0)), int(np.floor(b1)), int(np.floor(b2))
+    fe = e0 * st0 + e1 * st1 + e2
+    s0, m0, d0 = _axis(a0, b0, c0)
+    s1, m1, d1 = _axis(a1, b1, c1)
+    s2, m2, d2 = _axis(a2, b2, c2)
+    length = np.sqrt((b0 - a0) ** 2 + (b1 - a1) ** 2 + (b2 - a2) ** 2)
+    # the last stretch, within dist[b] - half a diagonal of b, touches no occupied cube
+    t_end = 1.0 - (distf[fe] * scale - 0.5 * _SQRT3 - _LEAP_SLACK) / length
+    t_now = 0.0  # the parameter where the segment entered voxel c
+    budget = 2 * (abs(e0 - c0) + abs(e1 - c1) + abs(e2 - c2)) + 6
+    if r0 > _LEAP:  # the open ball of radius r0 around a is free
+        t_now = (r0 - _LEAP_SLACK) / length
+        if t_now >= t_end:
+            return True
+        c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
+        c1, m1 = _land(a1, b1, s1, c1, m1, d1, t_now)
+        c2, m2 = _land(a2, b2, s2, c2, m2, d2, t_now)
+    f = c0 * st0 + c1 * st1 + c2
+    g0, g1, g2 = s0 * st0, s1 * st1, s2  # flat steps
+    for _ in range(budget):
+        if f == fe:
+            return True
+        reach = distf[f] * scale - _SQRT3
+        if reach > _LEAP:
+            # the open ball of radius reach around any point of voxel c is free: leap inside it
+            t_now += (reach - _LEAP_SLACK) / length
+            if t_now >= t_end:
+                return True
+            c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
+            c1, m1 = _land(a1, b1, s1, c1, m1, d1, t_now)
+            c2, m2 = _land(a2, b2, s2, c2, m2, d2, t_now)
+            f = c0 * st0 + c1 * st1 + c2
+            continue
+        t = min(m0, min(m1, m2))
+        if t > 1.0 + _TIE:
+            return True  # b lies in the current voxel up to rounding
+        q0, q1, q2 = m0 - t <= _TIE, m1 - t <= _TIE, m2 - t <= _TIE
+        if q0 + q1 + q2 == 1:  # a face: the one voxel beyond it (inside: a and b are)
+            if q0:
+                c0 += s0
+                m0 += d0
+                f += g0
+            elif q1:
+                c1 += s1
+                m1 += d1
+                f += g1
+            else:
+                c2 += s2
+                m2 += d2
+                f += g2
+            if f != fe and occf[f]:
+                return False
+        else:
+            if _edge_blocked(occ, c0, c1, c2, s0, s1, s2, q0, q1, q2, e0, e1, e2):
+                return False
+            if q0:
+                c0 += s0
+                m0 += d0
+            if q1:
+                c1 += s1
+                m1 += d1
+            if q2:
+                c2 += s2
+                m2 += d2
+            f = c0 * st0 + c1 * st1 + c2
+        t_now = t
+    return f == fe
 
 
 @njit(cache=True, nogil=True)
 def segment_clear(occ, a0, a1, a2, b0, b1, b2):
     """True when the segment a -> b (voxel units) touches no occupied voxel but a's own."""
-    return _clear(occ, _NO_DIST, 0.0, False, 0.0, a0, a1, a2, b0, b1, b2)
+    return _clear(occ, a0, a1, a2, b0, b1, b2)
 
 
 @njit(cache=True, nogil=True)
@@ -140,7 +202,7 @@ def segment_clear_leaping(occ, dist, scale, r0, a0, a1, a2, b0, b1, b2):
     voxel: what it leaps over touches nothing occupied. It starts with a leap of r0 (voxels,
     ``clearance(occ, a)`` or less: no occupied voxel is nearer a), the same for every segment
     from one eye."""
-    return _clear(occ, dist, scale, True, r0, a0, a1, a2, b0, b1, b2)
+    return _leaping(occ, occ.ravel(), dist.ravel(), scale, r0, a0, a1, a2, b0, b1, b2)
 
 
 @njit(cache=True, nogil=True)
@@ -199,6 +261,7 @@ def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
     nx, ny, nz = V.shape
     out = np.empty(V.shape, dtype=np.float32)
     r0 = clearance(occ, dist, scale, o0, o1, o2)
+    occf, distf = occ.ravel(), dist.ravel()
     cast = 0
     for i in range(nx):
         for j in range(ny):
@@ -206,7 +269,7 @@ def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
                 v = V[i, j, k]
                 if lo < v < hi and not occ[i, j, k]:
                     c0, c1, c2 = i + 0.5, j + 0.5, k + 0.5
-                    seen = segment_clear_leaping(occ, dist, scale, r0, o0, o1, o2, c0, c1, c2)
+                    seen = _leaping(occ, occf, distf, scale, r0, o0, o1, o2, c0, c1, c2)
                     cast += 1
                 else:
                     seen = v >= level

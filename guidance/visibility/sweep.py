@@ -79,6 +79,45 @@ def _cell(V, free, i, j, k, a, u0, u1, u2):
 
 
 @njit(cache=True, inline="always")
+def _weights(w, st, lo, hi, u, inv):
+    """_lateral of every voxel lo..hi of one lateral axis of a face (inv = 1 / |D_a| is the
+    face's): the weights depend on that axis's index only."""
+    for c in range(lo, hi + 1):
+        w[c], st[c] = _lateral(c + 0.5 - u, inv)
+
+
+@njit(cache=True, inline="always")
+def _face(V, free, f, p, a, b0, b1, c0, c1, wb, sb, wc, sc):
+    """_cell over the face at index f of axis a (lateral axes b < c, ranges b0..b1, c0..c1),
+    from the plane p one step nearer the eye; the same arithmetic, hoisted."""
+    for b in range(b0, b1 + 1):
+        w, t = wb[b], sb[b]
+        for c in range(c0, c1 + 1):
+            u, q = wc[c], sc[c]
+            if a == 0:
+                if not free[f, b, c]:
+                    V[f, b, c] = 0.0
+                    continue
+                lo = (1 - u) * V[p, b, c] + u * V[p, b, c - q]
+                hi = (1 - u) * V[p, b - t, c] + u * V[p, b - t, c - q]
+                V[f, b, c] = (1 - w) * lo + w * hi
+            elif a == 1:
+                if not free[b, f, c]:
+                    V[b, f, c] = 0.0
+                    continue
+                lo = (1 - u) * V[b, p, c] + u * V[b, p, c - q]
+                hi = (1 - u) * V[b - t, p, c] + u * V[b - t, p, c - q]
+                V[b, f, c] = (1 - w) * lo + w * hi
+            else:
+                if not free[b, c, f]:
+                    V[b, c, f] = 0.0
+                    continue
+                lo = (1 - u) * V[b, c, p] + u * V[b, c - q, p]
+                hi = (1 - u) * V[b - t, c, p] + u * V[b - t, c - q, p]
+                V[b, c, f] = (1 - w) * lo + w * hi
+
+
+@njit(cache=True, inline="always")
 def _dominant(i, j, k, u0, u1, u2, t0, t1, t2):
     """Among the tied axes (t0, t1, t2), the one with the largest true offset."""
     best, a = -1.0, 0
@@ -102,6 +141,9 @@ def sweep_visibility(free, u0, u1, u2):
             for k in range(max(ok - 1, 0), min(ok + 2, nz)):
                 V[i, j, k] = 1.0 if free[i, j, k] else 0.0
     V[oi, oj, ok] = 1.0
+    m = max(nx, ny, nz)
+    w0, w1, w2 = np.empty(m), np.empty(m), np.empty(m)  # a face's lateral weights and steps
+    s0, s1, s2 = np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m, np.int64)
     last = max(oi, nx - 1 - oi, oj, ny - 1 - oj, ok, nz - 1 - ok)
     for n in range(2, last + 1):
         i0, i1 = max(oi - n + 1, 0), min(oi + n - 1, nx - 1)
@@ -110,17 +152,20 @@ def sweep_visibility(free, u0, u1, u2):
         for s in (-1, 1):  # faces: one axis at distance n
             i, j, k = oi + s * n, oj + s * n, ok + s * n
             if 0 <= i < nx:
-                for jj in range(j0, j1 + 1):
-                    for kk in range(k0, k1 + 1):
-                        _cell(V, free, i, jj, kk, 0, u0, u1, u2)
+                inv = 1.0 / abs(i + 0.5 - u0)
+                _weights(w1, s1, j0, j1, u1, inv)
+                _weights(w2, s2, k0, k1, u2, inv)
+                _face(V, free, i, i - s, 0, j0, j1, k0, k1, w1, s1, w2, s2)
             if 0 <= j < ny:
-                for ii in range(i0, i1 + 1):
-                    for kk in range(k0, k1 + 1):
-                        _cell(V, free, ii, j, kk, 1, u0, u1, u2)
+                inv = 1.0 / abs(j + 0.5 - u1)
+                _weights(w0, s0, i0, i1, u0, inv)
+                _weights(w2, s2, k0, k1, u2, inv)
+                _face(V, free, j, j - s, 1, i0, i1, k0, k1, w0, s0, w2, s2)
             if 0 <= k < nz:
-                for ii in range(i0, i1 + 1):
-                    for jj in range(j0, j1 + 1):
-                        _cell(V, free, ii, jj, k, 2, u0, u1, u2)
+                inv = 1.0 / abs(k + 0.5 - u2)
+                _weights(w0, s0, i0, i1, u0, inv)
+                _weights(w1, s1, j0, j1, u1, inv)
+                _face(V, free, k, k - s, 2, i0, i1, j0, j1, w0, s0, w1, s1)
         for s in (-1, 1):  # edges: two axes at distance n
             for r in (-1, 1):
                 i, j, k = oi + s * n, oj + r * n, ok + r * n
