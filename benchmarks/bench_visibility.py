@@ -5,9 +5,10 @@
 Scenes: the L-wall cage (122 x 61 x 30 voxels at 0.1 m) with the ``lwall_watched`` sentry and
 seeded random free observers, and every shipped scene that lists observers. Per observer, side
 by side in one run: the sweep alone (``raw_field(..., band=None)``), the field as the planner
-gets it (``visibility_field`` without the memo: sweep, exact shadow edges, ball) now and before
-(``--before REV``, default main at 965dd41, run on a ``git archive`` of that commit in a
-subprocess), and the exact traversal (the oracle, every free voxel, on numba's threads);
+gets it (``ball_field``: ``visibility_field`` without the memo; sweep, exact shadow edges,
+ball) now and before (``--before REV``, default main at 4ad4c0b, run on a ``git archive`` of
+that commit in a subprocess), and the exact traversal (the oracle, every free voxel, on
+numba's threads);
 CPU time of the calling thread (best and median of ``--repeats`` after a warm-up; the wall
 time's median too, which the shared machine's load spreads), and the share of free voxels where
 the sweep, the old field's and the new field's centre line of sight (``raw_field``) disagree
@@ -36,15 +37,14 @@ import numpy as np
 from common.world import Observer, load_world, shipped_worlds
 from guidance.obstacle_map import ObstacleMap
 from guidance.visibility import SEEN, disagreement, exact_field, raw_field
-from guidance.visibility.ball import ball_visibility
-from guidance.visibility.field import EDGE_BAND
+from guidance.visibility.field import EDGE_BAND, ball_field
 
 from .visibility_plan import mpc_exposure, plan_exposure, print_mpc, print_planner
 
 RESULTS = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parents[1]
 RADIUS = 0.25
-BEFORE = "965dd41"  # main before the visfield branch: edges re-cast by stepping, a grey ball
+BEFORE = "4ad4c0b"  # main before the visfield2 branch (965dd41: before visfield, a grey ball)
 
 
 def random_observers(world, omap, n: int, seed: int) -> list[Observer]:
@@ -71,15 +71,10 @@ def cpu_timed(fn, repeats: int) -> tuple[dict, object]:
     return ms, out
 
 
-def fresh_field(omap: ObstacleMap, ob: Observer) -> np.ndarray:
-    """visibility_field as the planner gets it on a new map or observer (what it memoises)."""
-    return ball_visibility(raw_field(omap, ob), omap.vehicle_radius, omap.resolution)
-
-
 def measure(omap: ObstacleMap, ob: Observer, repeats: int) -> dict:
     free = ~omap.occupied
     sweep_ms, S = cpu_timed(lambda: raw_field(omap, ob, band=None), repeats)
-    field_ms, _ = cpu_timed(lambda: fresh_field(omap, ob), repeats)
+    field_ms, _ = cpu_timed(lambda: ball_field(omap, ob), repeats)
     V = raw_field(omap, ob)
     t0 = time.perf_counter()
     E = exact_field(omap, ob)

@@ -100,6 +100,7 @@ def _dilate(Z, cols):
 
 @njit(cache=True, nogil=True)
 def _unpack(bits, nz):
+    """_pack's inverse: float32 (nx, ny, nz) of 0 / 1."""
     nx, ny, _ = bits.shape
     V = np.empty((nx, ny, nz), dtype=np.float32)
     for i in range(nx):
@@ -110,9 +111,7 @@ def _unpack(bits, nz):
 
 
 @njit(cache=True, nogil=True)
-def _ball(V, level, cols):
-    nz = V.shape[2]
-    bits = _pack(V, level)
+def _ball_bits(bits, nz, cols):
     H = 0
     for n in range(cols.shape[0]):
         H = max(H, cols[n, 2])
@@ -121,6 +120,11 @@ def _ball(V, level, cols):
     for h in range(1, H + 1):
         Z[h] = _zdilate(bits, h, nz)
     return _unpack(_dilate(Z, cols), nz)
+
+
+@njit(cache=True, nogil=True)
+def _ball(V, level, cols):
+    return _ball_bits(_pack(V, level), V.shape[2], cols)
 
 
 @lru_cache(maxsize=8)
@@ -139,3 +143,15 @@ def ball_visibility(V: np.ndarray, radius: float, resolution: float) -> np.ndarr
     radius = 0."""
     cols = _columns(float(max(radius, 0.0)), float(resolution))
     return _ball(V, np.float32(SEEN), cols)
+
+
+def ball_of_bits(bits: np.ndarray, nz: int, radius: float, resolution: float) -> np.ndarray:
+    """ball_visibility of the field whose "seen" set is ``bits`` (uint64 (nx, ny, words): bit
+    k % 64 of word k // 64 of column (i, j) is voxel (i, j, k), as _pack lays it out)."""
+    cols = _columns(float(max(radius, 0.0)), float(resolution))
+    return _ball_bits(bits, int(nz), cols)
+
+
+def unpack_bits(bits: np.ndarray, nz: int) -> np.ndarray:
+    """The 0 / 1 float32 field (nx, ny, nz) of ``bits`` (ball_of_bits's layout)."""
+    return _unpack(bits, int(nz))

@@ -10,7 +10,7 @@ diagonal wall of voxels that touch only along edges does not leak.
 Cost: one step per voxel boundary crossed, O(|b - a|) per segment; ``exact_visibility`` casts
 one segment per free voxel (about 0.1-0.3 s on the L-wall cage grid, on numba's threads).
 ``segment_clear_leaping`` gives the same answers in about a seventh of the steps, leaping over
-free space by the map's distance field (``refine_band``: the sweep's shadow edges, 4-15 k
+free space by the map's distance field (``refine_bits``: the sweep's shadow edges, 4-15 k
 segments, 1-3 ms on the L-wall cage; docs/decisions.md "Visibility field in 5 ms").
 
 Numba's on-disk cache keys on this file only (see guidance/planner/kernels.py).
@@ -253,13 +253,15 @@ def points_visible(occ, o0, o1, o2, pts):
 
 
 @njit(cache=True, nogil=True)
-def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
-    """The sweep's field V made 0 / 1 (float32, a new array): every free voxel whose value lies
-    strictly between lo and hi gets the exact answer for its centre (1 seen, 0 hidden; by
+def refine_bits(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
+    """The sweep's field V made 0 / 1, as bits (uint64 (nx, ny, words), ball.py's layout: bit
+    k % 64 of word k // 64 of column (i, j) is voxel (i, j, k)): every free voxel whose value
+    lies strictly between lo and hi gets the exact answer for its centre (by
     ``segment_clear_leaping`` over the map's distance field ``dist``, in units of 1 / scale),
     every other voxel V >= level; and the number of voxels cast."""
     nx, ny, nz = V.shape
-    out = np.empty(V.shape, dtype=np.float32)
+    nw = (nz + 63) // 64
+    bits = np.zeros((nx, ny, nw), dtype=np.uint64)
     r0 = clearance(occ, dist, scale, o0, o1, o2)
     occf, distf = occ.ravel(), dist.ravel()
     cast = 0
@@ -273,6 +275,6 @@ def refine_band(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
                     cast += 1
                 else:
                     seen = v >= level
-                out[i, j, k] = 1.0 if seen else 0.0
-    return out, cast
-
+                if seen:
+                    bits[i, j, k >> 6] |= np.uint64(1) << np.uint64(k & 63)
+    return bits, cast

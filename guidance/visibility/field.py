@@ -3,11 +3,12 @@
 Contents:
     raw_field(omap, ob)             sweep (sweep.py), its shadow edges re-cast exactly: every
                                     free voxel the sweep leaves in EDGE_BAND gets the exact
-                                    traversal's answer (exact.refine_band), the rest the
+                                    traversal's answer (exact.refine_bits), the rest the
                                     sweep's "seen" (V >= SEEN): float32 0 / 1
-    visibility_field(omap, ob)      raw_field then ball (ball.py, the map's vehicle
-                                    radius): float32 (nx, ny, nz) of 0 / 1, kept in the map's
-                                    memo until the map changes
+    ball_field(omap, ob)            raw_field then ball (ball.py, the map's vehicle
+                                    radius), on the bits between them: float32 (nx, ny, nz)
+                                    of 0 / 1
+    visibility_field(omap, ob)      ball_field, kept in the map's memo until the map changes
     exact_field(omap, ob)           the oracle: Amanatides-Woo per voxel centre, from the
                                     observer's true position, no ball (exact.py)
     Visibility.at(p)                (K, N) trilinear samples of each observer's field at p
@@ -29,9 +30,9 @@ from common.world import Observer
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import Grid, ObstacleMap
 from guidance.validate import as_array
-from guidance.visibility.ball import ball_visibility
+from guidance.visibility.ball import ball_of_bits, unpack_bits
 from guidance.visibility.detection import SEEN, DetectionModel
-from guidance.visibility.exact import exact_visibility, refine_band
+from guidance.visibility.exact import exact_visibility, refine_bits
 from guidance.visibility.sweep import sweep_visibility
 
 
@@ -52,29 +53,43 @@ def observer_voxel(grid: Grid, observer: Observer) -> tuple[int, int, int]:
 EDGE_BAND = (0.3, 0.7)
 
 
+def _sweep(omap: ObstacleMap, observer: Observer) -> tuple[np.ndarray, np.ndarray]:
+    """(u, V): the observer's eye in voxel units and the sweep's soft field from it."""
+    observer_voxel(omap.grid, observer)
+    u = (observer.position - omap.grid.origin) / omap.resolution
+    return u, sweep_visibility(~omap.occupied, u[0], u[1], u[2])
+
+
+def _seen_bits(omap: ObstacleMap, observer: Observer, band) -> np.ndarray:
+    """raw_field's "seen" set as ball.py's bits."""
+    u, V = _sweep(omap, observer)
+    # 0 / 1 outside the band too: the sweep's tails far into shadow and light are its
+    # smearing, not partial sight
+    lo, hi, scale = float(band[0]), float(band[1]), 1.0 / omap.resolution
+    return refine_bits(V, omap.occupied, omap.distance, scale, *u, lo, hi, SEEN)[0]
+
+
 def raw_field(omap: ObstacleMap, observer: Observer, band=EDGE_BAND) -> np.ndarray:
     """Line of sight of the vehicle's centre (no ball), float32: 1 seen, 0 hidden, by the
     sweep's level set SEEN, the voxels it leaves in ``band`` (lo, hi) re-cast exactly;
     ``band=None``: the sweep alone, soft (in [0, 1])."""
-    observer_voxel(omap.grid, observer)
-    u = (observer.position - omap.grid.origin) / omap.resolution
-    V = sweep_visibility(~omap.occupied, u[0], u[1], u[2])
     if band is None:
-        return V
-    # 0 / 1 outside the band too: the sweep's tails far into shadow and light are its
-    # smearing, not partial sight
-    lo, hi, scale = float(band[0]), float(band[1]), 1.0 / omap.resolution
-    return refine_band(V, omap.occupied, omap.distance, scale, *u, lo, hi, SEEN)[0]
+        return _sweep(omap, observer)[1]
+    return unpack_bits(_seen_bits(omap, observer, band), omap.grid.shape[2])
+
+
+def ball_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
+    """Line of sight to the vehicle's whole ball (radius ``omap.vehicle_radius``), float32
+    0 / 1: ``ball_visibility(raw_field(omap, observer), ...)`` without unpacking between."""
+    bits = _seen_bits(omap, observer, EDGE_BAND)
+    return ball_of_bits(bits, omap.grid.shape[2], omap.vehicle_radius, omap.resolution)
 
 
 def visibility_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
-    """Line of sight to the vehicle's whole ball (radius ``omap.vehicle_radius``), float32
-    0 / 1 (about 3-4 ms on the L-wall cage: docs/decisions.md "Visibility field in 5 ms")."""
+    """ball_field, kept in the map's memo until the map changes (about 3-4 ms on the L-wall
+    cage: docs/decisions.md "Visibility field with margin")."""
     key = ("visibility", tuple(observer.position.tolist()), omap.vehicle_radius)
-    return omap.memo(
-        key,
-        lambda: ball_visibility(raw_field(omap, observer), omap.vehicle_radius, omap.resolution),
-    )
+    return omap.memo(key, lambda: ball_field(omap, observer))
 
 
 def exact_field(omap: ObstacleMap, observer: Observer) -> np.ndarray:
