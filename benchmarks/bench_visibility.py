@@ -8,14 +8,13 @@ by side in one run: the sweep alone (``raw_field(..., band=None)``), the field a
 gets it (``ball_field``: ``visibility_field`` without the memo; sweep, exact shadow edges,
 ball) now and before (``--before REV``, default main at 4ad4c0b, run on a ``git archive`` of
 that commit in a subprocess), and the exact traversal (the oracle, every free voxel, on
-numba's threads);
-CPU time of the calling thread (best and median of ``--repeats`` after a warm-up; the wall
-time's median too, which the shared machine's load spreads), and the share of free voxels where
-the sweep, the old field's and the new field's centre line of sight (``raw_field``) disagree
-with the exact traversal on "seen" (V >= 0.5), with the voxels re-cast exactly. Writes
-benchmarks/results/visibility.json, visibility_times.png (the times and disagreements per
-L-wall observer) and visibility.png (one horizontal slice of the sentry's sweep, field and
-exact traversal, with the disagreeing voxels).
+numba's threads); CPU time of the calling thread (best and median of ``--repeats`` after a
+warm-up; the wall time's median too, which the shared machine's load spreads), and the share
+of free voxels where the sweep, the old field's and the new field's centre line of sight
+(``raw_field``) disagree with the exact traversal on "seen" (V >= 0.5), with the voxels
+re-cast exactly. Writes benchmarks/results/visibility.json, visibility_times.png (the times
+and disagreements per L-wall observer) and visibility.png (one horizontal slice of the
+sentry's sweep, field and exact traversal, with the disagreeing voxels).
 
 The planner and the MPC with the exposure cost (``--plan``, ``--plan-only``): see
 benchmarks/visibility_plan.py; written under "planner" and "mpc" in visibility.json.
