@@ -261,20 +261,32 @@ def refine_bits(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
     every other voxel V >= level; and the number of voxels cast."""
     nx, ny, nz = V.shape
     nw = (nz + 63) // 64
-    bits = np.zeros((nx, ny, nw), dtype=np.uint64)
+    bits = np.empty((nx, ny, nw), dtype=np.uint64)
     r0 = clearance(occ, dist, scale, o0, o1, o2)
     occf, distf = occ.ravel(), dist.ravel()
     cast = 0
     for i in range(nx):
         for j in range(ny):
-            for k in range(nz):
-                v = V[i, j, k]
-                if lo < v < hi and not occ[i, j, k]:
-                    c0, c1, c2 = i + 0.5, j + 0.5, k + 0.5
-                    seen = _leaping(occ, occf, distf, scale, r0, o0, o1, o2, c0, c1, c2)
-                    cast += 1
-                else:
-                    seen = v >= level
-                if seen:
-                    bits[i, j, k >> 6] |= np.uint64(1) << np.uint64(k & 63)
+            for w in range(nw):
+                word = np.uint64(0)  # the sweep's "seen", then the band: branch-free loops
+                for b in range(min(64, nz - 64 * w)):
+                    word |= np.uint64(V[i, j, 64 * w + b] >= level) << np.uint64(b)
+                band = np.uint64(0)
+                for b in range(min(64, nz - 64 * w)):
+                    v, k = V[i, j, 64 * w + b], 64 * w + b
+                    band |= np.uint64((v > lo) & (v < hi) & (not occ[i, j, k])) << np.uint64(b)
+                b = 0
+                while band:  # then the exact answer there
+                    if band & np.uint64(1):
+                        k = 64 * w + b
+                        bit = np.uint64(1) << np.uint64(b)
+                        if _leaping(occ, occf, distf, scale, r0, o0, o1, o2, i + 0.5, j + 0.5,
+                                    k + 0.5):  # fmt: skip
+                            word |= bit
+                        else:
+                            word &= ~bit
+                        cast += 1
+                    band >>= np.uint64(1)
+                    b += 1
+                bits[i, j, w] = word
     return bits, cast

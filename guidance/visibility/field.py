@@ -66,7 +66,7 @@ def _seen_bits(omap: ObstacleMap, observer: Observer, band) -> np.ndarray:
     # 0 / 1 outside the band too: the sweep's tails far into shadow and light are its
     # smearing, not partial sight
     lo, hi, scale = float(band[0]), float(band[1]), 1.0 / omap.resolution
-    return refine_bits(V, omap.occupied, omap.distance, scale, *u, lo, hi, SEEN)[0]
+    return refine_bits(V, omap.occupied, omap.distance, scale, *u, lo, hi, np.float32(SEEN))[0]
 
 
 def raw_field(omap: ObstacleMap, observer: Observer, band=EDGE_BAND) -> np.ndarray:
