@@ -25,6 +25,12 @@ _TIE = 1e-12  # crossings closer than this (in segment parameter) are one crossi
 _LEAP = 1.0  # voxels: shorter leaps are not taken (0.5-3 measured alike)
 _LEAP_SLACK = 1e-3  # voxels kept short of reach: float32 distances, rounding of the leap
 _SQRT3 = np.sqrt(3.0)
+# a power of two's exponent: (2^n * _DEBRUIJN) >> 58 is distinct for n = 0..63 (a de Bruijn
+# sequence), _DEBRUIJN_INDEX maps it back to n
+_DEBRUIJN = np.uint64(0x03F79D71B4CB0A89)
+_DEBRUIJN_INDEX = np.zeros(64, dtype=np.int64)
+for _n in range(64):
+    _DEBRUIJN_INDEX[((1 << _n) * 0x03F79D71B4CB0A89 % (1 << 64)) >> 58] = _n
 
 
 @njit(cache=True, inline="always")
@@ -43,6 +49,19 @@ def _axis(a, b, c):
         return 1, (c + 1 - a) / d, 1.0 / d
     if d < 0:
         return -1, (a - c) / -d, -1.0 / d
+    return 0, np.inf, np.inf
+
+
+@njit(cache=True, inline="always")
+def _axis_once(a, b, c):
+    """_axis with one division (the crossing by t_delta): equal up to rounding."""
+    d = b - a
+    if d > 0:
+        inv = 1.0 / d
+        return 1, (c + 1 - a) * inv, inv
+    if d < 0:
+        inv = -1.0 / d
+        return -1, (a - c) * inv, inv
     return 0, np.inf, np.inf
 
 
@@ -119,16 +138,16 @@ def _leaping(occ, occf, distf, scale, r0, a0, a1, a2, b0, b1, b2):
     c0, c1, c2 = int(np.floor(a0)), int(np.floor(a1)), int(np.floor(a2))
     e0, e1, e2 = int(np.floor(b0)), int(np.floor(b1)), int(np.floor(b2))
     fe = e0 * st0 + e1 * st1 + e2
-    s0, m0, d0 = _axis(a0, b0, c0)
-    s1, m1, d1 = _axis(a1, b1, c1)
-    s2, m2, d2 = _axis(a2, b2, c2)
-    length = np.sqrt((b0 - a0) ** 2 + (b1 - a1) ** 2 + (b2 - a2) ** 2)
+    s0, m0, d0 = _axis_once(a0, b0, c0)
+    s1, m1, d1 = _axis_once(a1, b1, c1)
+    s2, m2, d2 = _axis_once(a2, b2, c2)
+    per = 1.0 / np.sqrt((b0 - a0) ** 2 + (b1 - a1) ** 2 + (b2 - a2) ** 2)  # t per voxel
     # the last stretch, within dist[b] - half a diagonal of b, touches no occupied cube
-    t_end = 1.0 - (distf[fe] * scale - 0.5 * _SQRT3 - _LEAP_SLACK) / length
+    t_end = 1.0 - (distf[fe] * scale - 0.5 * _SQRT3 - _LEAP_SLACK) * per
     t_now = 0.0  # the parameter where the segment entered voxel c
     budget = 2 * (abs(e0 - c0) + abs(e1 - c1) + abs(e2 - c2)) + 6
     if r0 > _LEAP:  # the open ball of radius r0 around a is free
-        t_now = (r0 - _LEAP_SLACK) / length
+        t_now = (r0 - _LEAP_SLACK) * per
         if t_now >= t_end:
             return True
         c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
@@ -142,7 +161,7 @@ def _leaping(occ, occf, distf, scale, r0, a0, a1, a2, b0, b1, b2):
         reach = distf[f] * scale - _SQRT3
         if reach > _LEAP:
             # the open ball of radius reach around any point of voxel c is free: leap inside it
-            t_now += (reach - _LEAP_SLACK) / length
+            t_now += (reach - _LEAP_SLACK) * per
             if t_now >= t_end:
                 return True
             c0, m0 = _land(a0, b0, s0, c0, m0, d0, t_now)
@@ -275,18 +294,14 @@ def refine_bits(V, occ, dist, scale, o0, o1, o2, lo, hi, level):
                 for b in range(min(64, nz - 64 * w)):
                     v, k = V[i, j, 64 * w + b], 64 * w + b
                     band |= np.uint64((v > lo) & (v < hi) & (not occ[i, j, k])) << np.uint64(b)
-                b = 0
-                while band:  # then the exact answer there
-                    if band & np.uint64(1):
-                        k = 64 * w + b
-                        bit = np.uint64(1) << np.uint64(b)
-                        if _leaping(occ, occf, distf, scale, r0, o0, o1, o2, i + 0.5, j + 0.5,
-                                    k + 0.5):  # fmt: skip
-                            word |= bit
-                        else:
-                            word &= ~bit
-                        cast += 1
-                    band >>= np.uint64(1)
-                    b += 1
+                while band:  # then the exact answer there, lowest bit first
+                    bit = band & (~band + np.uint64(1))
+                    band ^= bit
+                    k = 64 * w + _DEBRUIJN_INDEX[(bit * _DEBRUIJN) >> np.uint64(58)]
+                    if _leaping(occ, occf, distf, scale, r0, o0, o1, o2, i + 0.5, j + 0.5, k + 0.5):
+                        word |= bit
+                    else:
+                        word &= ~bit
+                    cast += 1
                 bits[i, j, w] = word
     return bits, cast
