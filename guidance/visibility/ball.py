@@ -90,23 +90,26 @@ def _dilate(Z, cols):
     out = np.zeros((nx, P), dtype=np.uint64)
     for n in range(cols.shape[0]):
         dx, off, h = cols[n, 0], cols[n, 1] * nw, cols[n, 2]
+        q0, q1 = max(0, -off), min(P, P - off)
         for i in range(max(0, -dx), min(nx, nx - dx)):
-            src = Zf[h, i + dx]
-            dst = out[i]
-            for q in range(max(0, -off), min(P, P - off)):
-                dst[q] |= src[q + off]
+            src = Zf[h, i + dx, q0 + off : q1 + off]  # views from 0: the loop vectorises
+            dst = out[i, q0:q1]
+            for q in range(q1 - q0):
+                dst[q] |= src[q]
     return out.reshape(nx, ny, nw)
 
 
 @njit(cache=True, nogil=True)
 def _unpack(bits, nz):
     """_pack's inverse: float32 (nx, ny, nz) of 0 / 1."""
-    nx, ny, _ = bits.shape
+    nx, ny, nw = bits.shape
     V = np.empty((nx, ny, nz), dtype=np.float32)
     for i in range(nx):
         for j in range(ny):
-            for k in range(nz):
-                V[i, j, k] = np.float32((bits[i, j, k >> 6] >> np.uint64(k & 63)) & np.uint64(1))
+            for w in range(nw):
+                x = bits[i, j, w]
+                for b in range(min(64, nz - 64 * w)):  # through int32: the loop vectorises
+                    V[i, j, 64 * w + b] = np.float32(np.int32((x >> np.uint64(b)) & np.uint64(1)))
     return V
 
 
