@@ -17,15 +17,16 @@ from guidance.visibility import (
     raw_field,
     visibility_field,
 )
-from guidance.visibility.ball import ball_columns, ball_visibility
+from guidance.visibility.ball import ball_columns, ball_visibility, unpack_bits
 from guidance.visibility.exact import (
     clearance,
     exact_visibility,
     points_visible,
+    refine_bits,
     segment_clear,
     segment_clear_leaping,
 )
-from guidance.visibility.field import EDGE_BAND
+from guidance.visibility.field import EDGE_BAND, ball_field
 
 
 @pytest.fixture(scope="module")
@@ -222,6 +223,33 @@ def test_ball_equals_scipys_dilation_of_the_seen_set(shape, radius):
     grey = ndimage.grey_dilation(W, footprint=foot, mode="constant", cval=0.0)
     np.testing.assert_array_equal(ball_visibility(W, radius, 0.1), grey >= SEEN)
     np.testing.assert_array_equal(ball_visibility(W, 0.0, 0.1), W >= SEEN)
+
+
+@pytest.mark.parametrize("position", [[7.1, 4.9, -1.1], [2.05, 1.05, -1.05], [10.3, 0.7, -2.6]])
+def test_ball_field_is_scipys_dilation_of_the_exact_edged_field(lwall, position):
+    # ball_field goes from the exact edges to the ball on bits, never unpacking between
+    ob = Observer(position)
+    grey = ndimage.grey_dilation(
+        raw_field(lwall, ob), footprint=footprint(0.25, 0.1), mode="constant", cval=0.0
+    )
+    np.testing.assert_array_equal(ball_field(lwall, ob), grey)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_exact_edges_as_bits_over_two_words_of_height(seed):
+    # a soft field over a random grid 70 voxels tall: every voxel strictly inside the band
+    # and free gets the stepping traversal's answer, every other one V >= level
+    occ, dist = random_occupancy(seed, (14, 11, 70), 0.03)
+    rng = np.random.default_rng(seed)
+    V = np.where(occ, 0.0, rng.random(occ.shape)).astype(np.float32)
+    o = np.array([6.3, 4.6, 33.2]) + rng.uniform(-2, 2, 3)
+    bits, cast = refine_bits(V, occ, dist, 10.0, *o, 0.3, 0.7, np.float32(SEEN))
+    band = (V > 0.3) & (V < 0.7) & ~occ
+    want = V >= SEEN
+    for c in np.argwhere(band):
+        want[tuple(c)] = segment_clear(occ, *o, *(c + 0.5))
+    assert cast == band.sum() > 1000
+    np.testing.assert_array_equal(unpack_bits(bits, occ.shape[2]), want.astype(np.float32))
 
 
 def test_a_ball_of_64_voxels_is_refused():
