@@ -96,6 +96,12 @@ def _edge_blocked(occ, c0, c1, c2, s0, s1, s2, q0, q1, q2, e0, e1, e2):
 
 
 @njit(cache=True, inline="always")
+def _cross(c, m, s, d, q):
+    """(voxel, next crossing) of one axis after a crossing that steps it when q."""
+    return (c + s, m + d) if q else (c, m)
+
+
+@njit(cache=True, inline="always")
 def _clear(occ, a0, a1, a2, b0, b1, b2):
     """segment_clear: Amanatides-Woo, one step per voxel boundary crossed."""
     c0, c1, c2 = int(np.floor(a0)), int(np.floor(a1)), int(np.floor(a2))
@@ -117,15 +123,9 @@ def _clear(occ, a0, a1, a2, b0, b1, b2):
                 return False
         elif _edge_blocked(occ, c0, c1, c2, s0, s1, s2, q0, q1, q2, e0, e1, e2):
             return False
-        if q0:
-            c0 += s0
-            m0 += d0
-        if q1:
-            c1 += s1
-            m1 += d1
-        if q2:
-            c2 += s2
-            m2 += d2
+        c0, m0 = _cross(c0, m0, s0, d0, q0)
+        c1, m1 = _cross(c1, m1, s1, d1, q1)
+        c2, m2 = _cross(c2, m2, s2, d2, q2)
     return c0 == e0 and c1 == e1 and c2 == e2
 
 
@@ -191,15 +191,9 @@ def _leaping(occ, occf, distf, scale, r0, a0, a1, a2, b0, b1, b2):
         else:
             if _edge_blocked(occ, c0, c1, c2, s0, s1, s2, q0, q1, q2, e0, e1, e2):
                 return False
-            if q0:
-                c0 += s0
-                m0 += d0
-            if q1:
-                c1 += s1
-                m1 += d1
-            if q2:
-                c2 += s2
-                m2 += d2
+            c0, m0 = _cross(c0, m0, s0, d0, q0)
+            c1, m1 = _cross(c1, m1, s1, d1, q1)
+            c2, m2 = _cross(c2, m2, s2, d2, q2)
             f = c0 * st0 + c1 * st1 + c2
         t_now = t
     return f == fe
