@@ -307,9 +307,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     print(json.dumps(summary, indent=1))
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "visibility.json").write_text(
-        json.dumps({"summary": summary, "rows": rows, "planner": planner, "mpc": mpc}, indent=1)
-    )
+    out = RESULTS / "visibility.json"
+    old = json.loads(out.read_text()) if out.exists() else {}
+    plans = {"planner": planner, "mpc": mpc} if planner is not None else {}  # else kept
+    out.write_text(json.dumps({**old, "summary": summary, "rows": rows, **plans}, indent=1))
     plot(omap, sentry, RESULTS / "visibility.png")
     plot_times(rows, RESULTS / "visibility_times.png")
     return 0

@@ -13,7 +13,8 @@ interpolating V_ball next to a wall does not fall toward the wall's zeros. On a 
 Cost: binary, so each z-column of the grid is a bitset (64 voxels a word): the ball as
 z-columns (dx, dy, half height H), each column's bitset ORed with its shifts by -H..H, then
 one OR over the (dx, dy) offsets: about 40 word operations per column instead of 40 float
-maxima per voxel.
+maxima per voxel. ``ball_of_bits`` starts from the bits themselves (exact.refine_bits writes
+them): 0.26 ms on the L-wall cage, of which unpacking to float32 0.06.
 """
 
 from __future__ import annotations

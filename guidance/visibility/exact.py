@@ -10,8 +10,10 @@ diagonal wall of voxels that touch only along edges does not leak.
 Cost: one step per voxel boundary crossed, O(|b - a|) per segment; ``exact_visibility`` casts
 one segment per free voxel (about 0.1-0.3 s on the L-wall cage grid, on numba's threads).
 ``segment_clear_leaping`` gives the same answers in about a seventh of the steps, leaping over
-free space by the map's distance field (``refine_bits``: the sweep's shadow edges, 4-15 k
-segments, 1-3 ms on the L-wall cage; docs/decisions.md "Visibility field in 5 ms").
+free space by the map's distance field and over the last stretch before b by dist[b], the voxel
+tracked by its flat index (``refine_bits``: the sweep's shadow edges as bits, 4-19 k segments,
+about 70-150 ns each, 1-2 ms on the L-wall cage; docs/decisions.md "Visibility field with
+margin").
 
 Numba's on-disk cache keys on this file only (see guidance/planner/kernels.py).
 """
@@ -239,7 +241,6 @@ def clearance(occ, dist, scale, a0, a1, a2):
                     g2 = max(r - a2, 0.0, a2 - r - 1.0)
                     best = min(best, np.sqrt(g0 * g0 + g1 * g1 + g2 * g2))
     return best
-
 
 
 @njit(cache=True, nogil=True, parallel=True)
