@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from guidance.errors import InvalidInputError
+
 _TIE = 1e-12  # crossings closer than this (in segment parameter) are one crossing
 _LEAP = 1.0  # voxels: shorter leaps are not taken (0.5-3 measured alike)
 _LEAP_SLACK = 1e-3  # voxels kept short of reach: float32 distances, rounding of the leap
@@ -216,7 +218,11 @@ def segment_clear_leaping(occ, dist, scale, r0, a0, a1, a2, b0, b1, b2):
     where reach exceeds _LEAP the segment leaps reach ahead instead of stepping voxel by
     voxel: what it leaps over touches nothing occupied. It starts with a leap of r0 (voxels,
     ``clearance(occ, a)`` or less: no occupied voxel is nearer a), the same for every segment
-    from one eye."""
+    from one eye. a and b lie inside the grid (its voxels are indexed unchecked)."""
+    nx, ny, nz = occ.shape
+    for x, n in ((a0, nx), (a1, ny), (a2, nz), (b0, nx), (b1, ny), (b2, nz)):
+        if not 0.0 <= x < n:
+            raise InvalidInputError("segment_clear_leaping: a segment end lies outside the grid")
     return _leaping(occ, occ.ravel(), dist.ravel(), scale, r0, a0, a1, a2, b0, b1, b2)
 
 

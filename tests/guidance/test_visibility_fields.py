@@ -117,6 +117,14 @@ def test_leaping_traversal_on_the_lwall_map(lwall):
         ) == segment_clear(lwall.occupied, *u, *b)
 
 
+def test_leaping_traversal_refuses_a_segment_leaving_the_grid():
+    occ, dist = random_occupancy(4, (6, 5, 4), 0.05)
+    with pytest.raises(InvalidInputError, match="outside the grid"):
+        segment_clear_leaping(occ, dist, 10.0, 0.0, 0.5, 0.5, 0.5, 6.5, 2.5, 2.5)
+    with pytest.raises(InvalidInputError, match="outside the grid"):
+        segment_clear_leaping(occ, dist, 10.0, 0.0, -0.1, 0.5, 0.5, 2.5, 2.5, 2.5)
+
+
 @pytest.mark.parametrize("seed, share", [(1, 0.002), (2, 0.01), (3, 0.05)])
 def test_clearance_is_the_distance_to_the_nearest_occupied_cube(seed, share):
     occ, dist = random_occupancy(seed, (40, 31, 23), share)
