@@ -13,7 +13,8 @@ interpolating V_ball next to a wall does not fall toward the wall's zeros. On a 
 Cost: binary, so each z-column of the grid is a bitset (64 voxels a word): the ball as
 z-columns (dx, dy, half height H), each column's bitset ORed with its shifts by -H..H, then
 one OR over the (dx, dy) offsets: about 40 word operations per column instead of 40 float
-maxima per voxel.
+maxima per voxel. ``ball_of_bits`` starts from the bits themselves (exact.refine_bits writes
+them): 0.26 ms on the L-wall cage, of which unpacking to float32 0.06.
 """
 
 from __future__ import annotations
@@ -90,29 +91,31 @@ def _dilate(Z, cols):
     out = np.zeros((nx, P), dtype=np.uint64)
     for n in range(cols.shape[0]):
         dx, off, h = cols[n, 0], cols[n, 1] * nw, cols[n, 2]
+        q0, q1 = max(0, -off), min(P, P - off)
         for i in range(max(0, -dx), min(nx, nx - dx)):
-            src = Zf[h, i + dx]
-            dst = out[i]
-            for q in range(max(0, -off), min(P, P - off)):
-                dst[q] |= src[q + off]
+            src = Zf[h, i + dx, q0 + off : q1 + off]  # views from 0: the loop vectorises
+            dst = out[i, q0:q1]
+            for q in range(q1 - q0):
+                dst[q] |= src[q]
     return out.reshape(nx, ny, nw)
 
 
 @njit(cache=True, nogil=True)
 def _unpack(bits, nz):
-    nx, ny, _ = bits.shape
+    """_pack's inverse: float32 (nx, ny, nz) of 0 / 1."""
+    nx, ny, nw = bits.shape
     V = np.empty((nx, ny, nz), dtype=np.float32)
     for i in range(nx):
         for j in range(ny):
-            for k in range(nz):
-                V[i, j, k] = np.float32((bits[i, j, k >> 6] >> np.uint64(k & 63)) & np.uint64(1))
+            for w in range(nw):
+                x = bits[i, j, w]
+                for b in range(min(64, nz - 64 * w)):  # through int32: the loop vectorises
+                    V[i, j, 64 * w + b] = np.float32(np.int32((x >> np.uint64(b)) & np.uint64(1)))
     return V
 
 
 @njit(cache=True, nogil=True)
-def _ball(V, level, cols):
-    nz = V.shape[2]
-    bits = _pack(V, level)
+def _ball_bits(bits, nz, cols):
     H = 0
     for n in range(cols.shape[0]):
         H = max(H, cols[n, 2])
@@ -121,6 +124,11 @@ def _ball(V, level, cols):
     for h in range(1, H + 1):
         Z[h] = _zdilate(bits, h, nz)
     return _unpack(_dilate(Z, cols), nz)
+
+
+@njit(cache=True, nogil=True)
+def _ball(V, level, cols):
+    return _ball_bits(_pack(V, level), V.shape[2], cols)
 
 
 @lru_cache(maxsize=8)
@@ -139,3 +147,15 @@ def ball_visibility(V: np.ndarray, radius: float, resolution: float) -> np.ndarr
     radius = 0."""
     cols = _columns(float(max(radius, 0.0)), float(resolution))
     return _ball(V, np.float32(SEEN), cols)
+
+
+def ball_of_bits(bits: np.ndarray, nz: int, radius: float, resolution: float) -> np.ndarray:
+    """ball_visibility of the field whose "seen" set is ``bits`` (uint64 (nx, ny, words): bit
+    k % 64 of word k // 64 of column (i, j) is voxel (i, j, k), as _pack lays it out)."""
+    cols = _columns(float(max(radius, 0.0)), float(resolution))
+    return _ball_bits(bits, int(nz), cols)
+
+
+def unpack_bits(bits: np.ndarray, nz: int) -> np.ndarray:
+    """The 0 / 1 float32 field (nx, ny, nz) of ``bits`` (ball_of_bits's layout)."""
+    return _unpack(bits, int(nz))
