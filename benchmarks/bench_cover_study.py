@@ -73,16 +73,14 @@ def shipped(cands, say) -> dict:
 
 
 def gate(cost) -> dict:
-    """The shipped cage's behaviours (cover_runs.cage_checks), counted only when rho_t stays
-    within RHO_T_SCALE of the previous: the exposure weight (cost.W_SEEN, 30 per expected
-    detection against rho_t per second, the SIGHT and BOTH modes) keeps its trade only there
-    (the suspected scene's hedge holds at rho_t 13.75, not at 15; docs/decisions.md "Demo
-    scene 2 under 1.3x"), so a set past it scores nothing."""
+    """The shipped cage's behaviours (cover_runs.cage_checks); ``scale_kept`` (rho_t within
+    RHO_T_SCALE of the previous) is reported, no longer required: it guarded the exposure
+    weight's trade against rho_t, which cost.cover_cost now keeps apart from the wall weights'
+    scale (SIGHT at SIGHT_RHO_T, BOTH's w_seen scaled by rho_t / SIGHT_RHO_T)."""
     from guidance.scenarios.cover_runs import cage_checks
 
     out = cage_checks(cost)
     out["scale_kept"] = bool(cost.rho_t <= RHO_T_SCALE * PREVIOUS["rho_t"])
-    out["score"] = out["score"] + 1 if out["scale_kept"] else 0
     return out
 
 

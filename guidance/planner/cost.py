@@ -78,6 +78,8 @@ class CoverCost:
     sides_only  True: F of (6.11) reads the distance to obstacles in the vehicle's own altitude
             slice (cover_field.py: a wall covers its sides, not its top); False: the thesis's
             3D distance field d
+    top_band    m (sides_only): an obstacle's top up to this far below the vehicle covers it
+            too, by the 3D distance to it (cover_field.py, D_b); 0: sides only
     """
 
     # defaults: the cover study's choice on training scenes, refined round its array's row
@@ -90,11 +92,13 @@ class CoverCost:
     k: float = 1.0
     w_seen: float = 0.0
     sides_only: bool = True
+    top_band: float = 0.0
 
     def __post_init__(self) -> None:
         # weights of (6.3) >= 0; the potential (6.11) needs F_max, d_thr, k > 0
         check_fields(
-            self, non_negative=("rho_t", "rho_c", "w_seen"), positive=("f_max", "d_thr", "k")
+            self, non_negative=("rho_t", "rho_c", "w_seen", "top_band"),
+            positive=("f_max", "d_thr", "k"),
         )
         if not isinstance(self.sides_only, bool):
             raise InvalidInputError(f"sides_only: expected True or False, got {self.sides_only!r}")
@@ -132,7 +136,7 @@ class CoverCost:
         weights' rho_t is fitted with rho_c (the study); a baseline that moved with it would not
         be a fixed reference (at 13.75 the behind goal's shortest path climbs by the wall)."""
         return CoverCost(rho_t=SHORTEST_RHO_T, rho_c=0.0, f_max=self.f_max, d_thr=self.d_thr,
-                         k=self.k, sides_only=self.sides_only)
+                         k=self.k, sides_only=self.sides_only, top_band=self.top_band)
 
 
 class CoverMode(Enum):
@@ -145,12 +149,21 @@ class CoverMode(Enum):
 
 
 W_SEEN = 30.0  # per expected detection: docs/decisions.md "Exposure in the planner", "W_SEEN 30"
+# Sight cover's own time weight: the one W_SEEN was weighed against (the suspected scene's hedge
+# holds at 13.75, not at 15: docs/decisions.md "Demo scene 2 under 1.3x"). The wall weights'
+# rho_t is fitted with rho_c (the study) and need not be it; exposure traded against time must.
+SIGHT_RHO_T = 13.75
 
 
 def cover_cost(mode: CoverMode, w_seen: float | None = None,
                base: CoverCost | None = None) -> CoverCost:
     """The ``CoverCost`` of a cover mode: ``base`` (default weights) with rho_c and w_seen kept
-    or zeroed as the mode says; ``w_seen`` None: the base's own when it has one, else W_SEEN."""
+    or zeroed as the mode says; ``w_seen`` None: the base's own when it has one, else W_SEEN.
+
+    SIGHT plans at SIGHT_RHO_T whatever the base's rho_t, and BOTH prices exposure at
+    w_seen rho_t / SIGHT_RHO_T: an expected detection weighs as many seconds of flight in every
+    mode (w_seen / rho_t, the trade W_SEEN was tuned as), while the wall weights keep their own
+    scale (the study's; at the default scale both are the base's as they were)."""
     if not isinstance(mode, CoverMode):
         raise InvalidInputError(f"mode: expected a CoverMode, got {mode!r}")
     base = base or CoverCost()
@@ -158,6 +171,8 @@ def cover_cost(mode: CoverMode, w_seen: float | None = None,
         w_seen = base.w_seen if base.w_seen > 0 else W_SEEN
     if mode is CoverMode.NONE:
         return base.baseline()
-    wall = mode in (CoverMode.WALL, CoverMode.BOTH)
-    sight = mode in (CoverMode.SIGHT, CoverMode.BOTH)
-    return replace(base, rho_c=base.rho_c if wall else 0.0, w_seen=w_seen if sight else 0.0)
+    if mode is CoverMode.SIGHT:
+        return replace(base, rho_c=0.0, rho_t=SIGHT_RHO_T, w_seen=w_seen)
+    if mode is CoverMode.BOTH:
+        return replace(base, w_seen=w_seen * base.rho_t / SIGHT_RHO_T)
+    return replace(base, w_seen=0.0)

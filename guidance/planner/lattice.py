@@ -21,7 +21,7 @@ from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner import kernels as K
 from guidance.planner.cost import CoverCost
-from guidance.planner.cover_field import side_distance
+from guidance.planner.cover_field import cover_distance
 from guidance.planner.effort import effort_tables
 from guidance.planner.heuristic import GoalRegion, Heuristic, HeuristicKind
 from guidance.planner.primitives import ControlSpace, PrimitiveSet, start_step
@@ -109,9 +109,9 @@ class LatticeGraph:
         self.omap = omap
         self.d_min = omap.vehicle_radius + omap.grid.half_diagonal
         self.dist = np.ascontiguousarray(omap.distance, dtype=np.float64)
-        # the potential's distance: from obstacles' sides (cover_field.py), or D itself
+        # the potential's distance: from obstacles' sides and low tops (cover_field.py), or D
         self._sides = self.cost.sides_only and self.cost.rho_c > 0.0
-        self.cover = side_distance(omap) if self._sides else self.dist
+        self.cover = cover_distance(omap, self.cost.top_band) if self._sides else self.dist
         self._sight = self.cost.w_seen > 0.0 and len(self.observers) > 0
         self.rate = (
             rate_field(omap, self.observers, self.detection) if self._sight else np.zeros((1, 1, 1))

@@ -57,11 +57,14 @@ ROUTE_KINDS = ("lwall", "user")
 FEASIBLE_SHARE = TARGET_LWALL_TIME_RATIO / TARGET_COVER_RATIO  # 0.65: see Summary
 EXPANSION_LIMIT = 50_000  # per plan: the stack plans off the tick, but not for seconds
 FACTORS = ("rho_c", "f_max", "d_thr", "rho_time")
+FIXED = ("k", "top_band")  # a level table's one value for all its rows, when it names one
 LEVELS = {
     "rho_c": (9.0, 12.0, 18.0),
     "f_max": (1.0, 1.25, 1.5),
     "d_thr": (1.4, 2.0, 2.6),  # m
     "rho_time": (0.5, 1.0, 2.0),
+    "k": 1.0,
+    "top_band": 0.0,
 }
 # With the side distance (cover_field.py) a strong reward no longer takes the cage's hidden goal
 # over the wall, so the study also spans stronger rewards (``--levels strong``)
@@ -70,8 +73,22 @@ LEVELS_STRONG = {
     "f_max": (1.0, 1.25, 1.5),
     "d_thr": (1.2, 1.4, 1.7),  # m
     "rho_time": (0.5, 1.0, 2.0),
+    "k": 1.0,
+    "top_band": 0.0,
 }
-LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG}
+# The held-out entry's shape (docs/decisions.md "Held-out cover x 2"): the potential flat within
+# about 1 m (k 0.3, d_thr 1-1.3 m: where "in cover" is counted) and a low top's cover up to
+# 0.5 m below (cover_field.py, D_b), over stronger rewards; ``k`` and ``top_band`` are fixed
+# entries of the table (cost_of), not factors of the array
+LEVELS_HELD = {
+    "rho_c": (18.0, 27.0, 36.0),
+    "f_max": (1.0, 1.25, 1.5),
+    "d_thr": (1.0, 1.1, 1.3),  # m
+    "rho_time": (0.5, 1.0, 2.0),
+    "k": 0.3,
+    "top_band": 0.5,  # m
+}
+LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG, "held": LEVELS_HELD}
 # the refinement's offsets from the choice (``neighbours``): d_thr m, rho_T' per s
 REFINE_D_THR = (-0.1, 0.0, 0.1, 0.2)
 REFINE_RHO_TIME = (-0.5, 0.0, 0.5, 1.0, 1.5)
@@ -96,7 +113,7 @@ class Candidate:
         c = self.cost
         return {"name": self.name, "rho_c": c.rho_c, "f_max": c.f_max, "d_thr": c.d_thr,
                 "rho_t": c.rho_t, "rho_time": c.rho_time, "k": c.k, "w_seen": c.w_seen,
-                "sides_only": c.sides_only,
+                "sides_only": c.sides_only, "top_band": c.top_band,
                 "levels": None if self.levels is None else list(self.levels)}
 
 
@@ -117,7 +134,7 @@ def cost_of(levels: Sequence[int], base: CoverCost | None = None,
     (default LEVELS)."""
     table = table or LEVELS
     v = {f: table[f][int(i)] for f, i in zip(FACTORS, levels, strict=True)}
-    base = base or CoverCost()
+    base = replace(base or CoverCost(), **{f: table[f] for f in FIXED if f in table})
     return replace(base, rho_c=v["rho_c"], f_max=v["f_max"], d_thr=v["d_thr"],
                    rho_t=v["rho_time"] + v["rho_c"] * v["f_max"])
 
