@@ -41,6 +41,14 @@ the vehicle's own altitude slice (guidance/planner/cover_field.py): a point abov
 top gets no cover from it. Collisions still use the 3D field. d_s >= d everywhere, so
 F(d_s) <= F(d): every lower bound of (b) built on d (the heuristic) still bounds it.
 
+Low tops (issue 14, held-out scenes). "In cover" as the study counts it is 3D nearness within 1 m,
+and a box top just below the vehicle is that; d_s gives it nothing, so on clutter floors the
+cover plan could earn less of it than the shortest path. With ``top_band`` h_b > 0, F of (6.11)
+reads d_b: the nearest obstacle of the vehicle's slice or of the slices up to h_b below it, 3D
+(cover_field.py). d_s >= d_b >= d: the heuristic's bound holds as above. The shape of F is the
+thesis's (6.11) throughout; k < 1 makes it flat near the wall and steep at d_thr (the "held"
+level set: k 0.3, d_thr 1-1.3 m, the reward within about the 1 m where cover is counted).
+
 Exposure (issue 14). Hiding from observers adds w_seen int_0^T lambda(p(t)) dt, the expected
 number of detections (P(detect) = 1 - exp(-that integral)), sampled at the same I points with
 the same weights and clipped at 0:

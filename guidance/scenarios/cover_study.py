@@ -32,6 +32,11 @@ doubling fits in TARGET_LWALL_TIME_RATIO x the time (the shortest path's share w
 COVER_WITHIN at most FEASIBLE_SHARE = 0.65) and with "in cover" read from a wall's sides
 (cover_field.py).
 
+Level sets (``LEVEL_SETS``): "base" and "strong" with the linear potential (k 1) on the side
+distance; "held" with F of (6.11) flat within about 1 m (k 0.3, d_thr 1-1.3 m) on the banded
+distance (``top_band`` 0.5 m, cover_field.py) over rewards 2-4 x the base's. A table's ``k`` and
+``top_band`` hold for all its rows.
+
 Refinement (``neighbours``): the array's levels are 0.6 m apart in d_thr and 0.5-1 apart in
 rho_T', and the shipped cage's open goal has a 4.5 s plan (1.2 x the shortest, by the demo's
 window) only in a band between them (d_thr 1.5-1.8 m at rho_T' 2-2.5 with rho_c f_max 11.25;
@@ -99,6 +104,11 @@ REFINE_RHO_TIME = (-0.5, 0.0, 0.5, 1.0, 1.5)
 # L27-04 itself (12.25, 9, 1.25, 1.4: 1.37 x by the window); the 3D-distance study chose (23.5,
 # 18, 1.25, 2), which took the hidden goal over the wall; the strong array's best quadruples rho_t.
 RECOMMENDED_WALL = CoverCost(rho_t=13.75, rho_c=9.0, f_max=1.25, d_thr=1.6, k=1.0)
+# The "held" array's choice (python -m benchmarks.run cover-study --levels held: L27-24): every
+# target met on the training scenes (cover x 2.36, route 62 % at 1.14 x, cage o/h/b), not on the
+# held-out ones (cover x 1.78); its rho_t is 3.4 x the default's, so it is not the default
+# (docs/decisions.md "Held-out cover x 2")
+HELD_STUDY_WALL = CoverCost(rho_t=47.0, rho_c=36.0, f_max=1.25, d_thr=1.3, k=0.3, top_band=0.5)
 
 
 @dataclass(frozen=True)

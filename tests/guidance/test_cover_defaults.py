@@ -15,10 +15,13 @@ import numpy as np
 import pytest
 
 from guidance.errors import InvalidInputError
-from guidance.planner import CoverCost, PlannerConfig, cover_time, plan
+from guidance.planner import CoverCost, CoverMode, PlannerConfig, cover_cost, cover_time, plan
+from guidance.planner.cost import SIGHT_RHO_T, W_SEEN
 from guidance.scenarios.cover_runs import make_problem
 from guidance.scenarios.cover_study import (
     FACTORS,
+    HELD_STUDY_WALL,
+    LEVEL_SETS,
     LEVELS,
     RECOMMENDED_WALL,
     Candidate,
@@ -65,6 +68,24 @@ def test_design_rows_are_valid_costs_at_their_levels():
     assert len(design(5)) == 5
     with pytest.raises(InvalidInputError, match="budget"):
         design(1)
+    for name, table in LEVEL_SETS.items():  # a table's fixed shape holds for all its rows
+        for cand in design(27, table):
+            assert (cand.cost.k, cand.cost.top_band) == (table["k"], table["top_band"]), name
+
+
+def test_sight_trades_exposure_against_its_own_time_weight_whatever_the_wall_scale():
+    # cost.cover_cost: SIGHT at SIGHT_RHO_T, BOTH's w_seen scaled with rho_t, so that an expected
+    # detection weighs the same seconds of flight (w_seen / rho_t) at any wall-weight scale
+    for base in (CoverCost(), HELD_STUDY_WALL):
+        sight = cover_cost(CoverMode.SIGHT, base=base)  # with rho_c 0 only these enter (c)
+        assert (sight.rho_c, sight.rho_time, sight.w_seen) == (0.0, SIGHT_RHO_T, W_SEEN)
+        both = cover_cost(CoverMode.BOTH, base=base)
+        assert both.w_seen / both.rho_t == pytest.approx(W_SEEN / SIGHT_RHO_T)
+        assert (both.rho_c, both.rho_t, both.k) == (base.rho_c, base.rho_t, base.k)
+        assert cover_cost(CoverMode.WALL, base=base) == base
+    # at the default's scale both modes are what they were (the base's rho_t, W_SEEN itself)
+    assert CoverCost().rho_t == SIGHT_RHO_T
+    assert cover_cost(CoverMode.BOTH) == CoverCost(w_seen=W_SEEN)
 
 
 def test_neighbours_are_the_finer_grid_round_a_choice_with_its_product_kept():
@@ -99,7 +120,7 @@ def _figures(scene):
     prob = make_problem(scene.world, scene.start, scene.goal, scene.spec.kind.value)
     out = {}
     for name, cost in (("base", PREVIOUS.baseline()), ("previous", PREVIOUS),
-                       ("study", RECOMMENDED_WALL)):
+                       ("study", RECOMMENDED_WALL), ("held", HELD_STUDY_WALL)):
         res = plan(prob.omap, prob.start, prob.goal, PlannerConfig(cost=cost))
         assert res.ok, (scene.name, name, res.message)
         out[name] = (cover_time(res.trajectory, prob.omap.distance_at, 1.0)[0],
@@ -122,9 +143,21 @@ def test_the_default_is_the_study_choice_read_from_the_sides():
 
 @pytest.mark.xfail(strict=True, reason="median cover x 1.76 on held-out seeds: the planner does "
                    "not trade the time doubling needs in rooms and clutter at any weight that "
-                   "keeps the cage's goals (docs/decisions.md, 'Cover from a wall's sides')")
+                   "keeps the cage's goals at the default's scale; the 'held' array's choice "
+                   "meets 2 on training, 1.78 here (docs/decisions.md, 'Held-out cover x 2')")
 def test_study_weights_double_the_median_cover_on_held_out_seeds(held_out):
     assert _median_ratio(held_out, "study") >= 2.0
+
+
+def test_a_low_top_keeps_the_cover_plan_above_the_shortest_path_on_clutter(held_out):
+    # the metric counts a box's top within 1 m; the side distance alone does not reward it, and
+    # the default's plan on clutter_1000 has none of the shortest path's 2.4 s; with the top band
+    # (HELD_STUDY_WALL) every held-out clutter plan has at least the shortest path's cover
+    ratios = {s: cover_ratio(held_out[(SceneKind.CLUTTER, s)]["held"][0],
+                             held_out[(SceneKind.CLUTTER, s)]["base"][0]) for s in HELD_OUT}
+    assert min(ratios.values()) >= 1.0, ratios
+    assert min(cover_ratio(held_out[(SceneKind.CLUTTER, s)]["study"][0],
+                           held_out[(SceneKind.CLUTTER, s)]["base"][0]) for s in HELD_OUT) < 1.0
 
 
 def test_study_weights_take_more_cover_than_the_previous_on_held_out_seeds(held_out):
