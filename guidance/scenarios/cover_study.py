@@ -93,7 +93,10 @@ LEVELS_HELD = {
     "k": 0.3,
     "top_band": 0.5,  # m
 }
-LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG, "held": LEVELS_HELD}
+# the held array's rho_c main effect rose to its top level (36): the same shape further up
+LEVELS_HELD_STRONG = {**LEVELS_HELD, "rho_c": (36.0, 54.0, 72.0)}
+LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG, "held": LEVELS_HELD,
+              "held_strong": LEVELS_HELD_STRONG}
 # the refinement's offsets from the choice (``neighbours``): d_thr m, rho_T' per s
 REFINE_D_THR = (-0.1, 0.0, 0.1, 0.2)
 REFINE_RHO_TIME = (-0.5, 0.0, 0.5, 1.0, 1.5)
