@@ -10,7 +10,8 @@ only, and the sight cost at three w_seen (exposure against time to goal). Then t
 L-wall cage's goals with the references and the chosen weights. Writes
 benchmarks/results/cover_study.json and cover_study.png.
 
-    python -m benchmarks.run cover-study [--quick] [--budget N] [--seeds N]
+    python -m benchmarks.run cover-study [--quick] [--budget N] [--seeds N] [--train-seeds N]
+        [--levels base|strong|held|held_strong]   (cover_study.LEVEL_SETS; results tagged)
 """
 
 from __future__ import annotations
@@ -94,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="L9, one seed per kind each side")
     ap.add_argument("--budget", type=int, default=None, help="weight sets (27: L27)")
     ap.add_argument("--seeds", type=int, default=None, help="seeds per kind, each side")
+    ap.add_argument("--train-seeds", type=int, default=None,
+                    help="training seeds per kind (default: --seeds); held-out keeps --seeds")
     ap.add_argument("--levels", choices=sorted(LEVEL_SETS), default="base",
                     help="the array's levels (cover_study.LEVELS / LEVELS_STRONG)")
     args = ap.parse_args(argv)
@@ -104,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     def say(msg: str) -> None:
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
-    train_seeds = range(TRAIN_SEED0, TRAIN_SEED0 + n)
+    train_seeds = range(TRAIN_SEED0, TRAIN_SEED0 + (args.train_seeds or n))
     held_seeds = range(HELD_SEED0, HELD_SEED0 + n)
     assert not set(train_seeds) & set(held_seeds)
     say("cover study: training scenes")
@@ -160,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
            "kinds": list(KINDS), **result.to_dict(),
            "sight": [{"w_seen": w, **s.to_dict()} for w, s in sight], "shipped": ship,
            "elapsed_s": time.perf_counter() - t0}
-    tag = "" if args.levels == "base" else f"_{args.levels}"
+    tag = ("" if args.levels == "base" else f"_{args.levels}") + (
+        f"_train{args.train_seeds}" if args.train_seeds else "")
     out["levels"] = args.levels
     (RESULTS / f"cover_study{tag}.json").write_text(json.dumps(out, indent=1, default=_json))
     draw_pareto(result.candidates, result.train, result.chosen, RESULTS / f"cover_study{tag}.png",

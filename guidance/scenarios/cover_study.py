@@ -85,14 +85,8 @@ LEVELS_STRONG = {
 # about 1 m (k 0.3, d_thr 1-1.3 m: where "in cover" is counted) and a low top's cover up to
 # 0.5 m below (cover_field.py, D_b), over stronger rewards; ``k`` and ``top_band`` are fixed
 # entries of the table (cost_of), not factors of the array
-LEVELS_HELD = {
-    "rho_c": (18.0, 27.0, 36.0),
-    "f_max": (1.0, 1.25, 1.5),
-    "d_thr": (1.0, 1.1, 1.3),  # m
-    "rho_time": (0.5, 1.0, 2.0),
-    "k": 0.3,
-    "top_band": 0.5,  # m
-}
+LEVELS_HELD = {**LEVELS, "rho_c": (18.0, 27.0, 36.0), "d_thr": (1.0, 1.1, 1.3),  # m
+               "k": 0.3, "top_band": 0.5}  # f_max and rho_T' the base's
 # the held array's rho_c main effect rose to its top level (36): the same shape further up
 LEVELS_HELD_STRONG = {**LEVELS_HELD, "rho_c": (36.0, 54.0, 72.0)}
 LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG, "held": LEVELS_HELD,
