@@ -32,6 +32,11 @@ doubling fits in TARGET_LWALL_TIME_RATIO x the time (the shortest path's share w
 COVER_WITHIN at most FEASIBLE_SHARE = 0.65) and with "in cover" read from a wall's sides
 (cover_field.py).
 
+Level sets (``LEVEL_SETS``): "base" and "strong" with the linear potential (k 1) on the side
+distance; "held" with F of (6.11) flat within about 1 m (k 0.3, d_thr 1-1.3 m) on the banded
+distance (``top_band`` 0.5 m, cover_field.py) over rewards 2-4 x the base's. A table's ``k`` and
+``top_band`` hold for all its rows.
+
 Refinement (``neighbours``): the array's levels are 0.6 m apart in d_thr and 0.5-1 apart in
 rho_T', and the shipped cage's open goal has a 4.5 s plan (1.2 x the shortest, by the demo's
 window) only in a band between them (d_thr 1.5-1.8 m at rho_T' 2-2.5 with rho_c f_max 11.25;
@@ -57,11 +62,14 @@ ROUTE_KINDS = ("lwall", "user")
 FEASIBLE_SHARE = TARGET_LWALL_TIME_RATIO / TARGET_COVER_RATIO  # 0.65: see Summary
 EXPANSION_LIMIT = 50_000  # per plan: the stack plans off the tick, but not for seconds
 FACTORS = ("rho_c", "f_max", "d_thr", "rho_time")
+FIXED = ("k", "top_band")  # a level table's one value for all its rows, when it names one
 LEVELS = {
     "rho_c": (9.0, 12.0, 18.0),
     "f_max": (1.0, 1.25, 1.5),
     "d_thr": (1.4, 2.0, 2.6),  # m
     "rho_time": (0.5, 1.0, 2.0),
+    "k": 1.0,
+    "top_band": 0.0,
 }
 # With the side distance (cover_field.py) a strong reward no longer takes the cage's hidden goal
 # over the wall, so the study also spans stronger rewards (``--levels strong``)
@@ -70,8 +78,19 @@ LEVELS_STRONG = {
     "f_max": (1.0, 1.25, 1.5),
     "d_thr": (1.2, 1.4, 1.7),  # m
     "rho_time": (0.5, 1.0, 2.0),
+    "k": 1.0,
+    "top_band": 0.0,
 }
-LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG}
+# The held-out entry's shape (docs/decisions.md "Held-out cover x 2"): the potential flat within
+# about 1 m (k 0.3, d_thr 1-1.3 m: where "in cover" is counted) and a low top's cover up to
+# 0.5 m below (cover_field.py, D_b), over stronger rewards; ``k`` and ``top_band`` are fixed
+# entries of the table (cost_of), not factors of the array
+LEVELS_HELD = {**LEVELS, "rho_c": (18.0, 27.0, 36.0), "d_thr": (1.0, 1.1, 1.3),  # m
+               "k": 0.3, "top_band": 0.5}  # f_max and rho_T' the base's
+# the held array's rho_c main effect rose to its top level (36): the same shape further up
+LEVELS_HELD_STRONG = {**LEVELS_HELD, "rho_c": (36.0, 54.0, 72.0)}
+LEVEL_SETS = {"base": LEVELS, "strong": LEVELS_STRONG, "held": LEVELS_HELD,
+              "held_strong": LEVELS_HELD_STRONG}
 # the refinement's offsets from the choice (``neighbours``): d_thr m, rho_T' per s
 REFINE_D_THR = (-0.1, 0.0, 0.1, 0.2)
 REFINE_RHO_TIME = (-0.5, 0.0, 0.5, 1.0, 1.5)
@@ -82,6 +101,11 @@ REFINE_RHO_TIME = (-0.5, 0.0, 0.5, 1.0, 1.5)
 # L27-04 itself (12.25, 9, 1.25, 1.4: 1.37 x by the window); the 3D-distance study chose (23.5,
 # 18, 1.25, 2), which took the hidden goal over the wall; the strong array's best quadruples rho_t.
 RECOMMENDED_WALL = CoverCost(rho_t=13.75, rho_c=9.0, f_max=1.25, d_thr=1.6, k=1.0)
+# The "held" array's choice (python -m benchmarks.run cover-study --levels held: L27-24): every
+# target met on the training scenes (cover x 2.36, route 62 % at 1.14 x, cage o/h/b), not on the
+# held-out ones (cover x 1.78); its rho_t is 3.4 x the default's, so it is not the default
+# (docs/decisions.md "Held-out cover x 2")
+HELD_STUDY_WALL = CoverCost(rho_t=47.0, rho_c=36.0, f_max=1.25, d_thr=1.3, k=0.3, top_band=0.5)
 
 
 @dataclass(frozen=True)
@@ -96,7 +120,7 @@ class Candidate:
         c = self.cost
         return {"name": self.name, "rho_c": c.rho_c, "f_max": c.f_max, "d_thr": c.d_thr,
                 "rho_t": c.rho_t, "rho_time": c.rho_time, "k": c.k, "w_seen": c.w_seen,
-                "sides_only": c.sides_only,
+                "sides_only": c.sides_only, "top_band": c.top_band,
                 "levels": None if self.levels is None else list(self.levels)}
 
 
@@ -117,7 +141,7 @@ def cost_of(levels: Sequence[int], base: CoverCost | None = None,
     (default LEVELS)."""
     table = table or LEVELS
     v = {f: table[f][int(i)] for f, i in zip(FACTORS, levels, strict=True)}
-    base = base or CoverCost()
+    base = replace(base or CoverCost(), **{f: table[f] for f in FIXED if f in table})
     return replace(base, rho_c=v["rho_c"], f_max=v["f_max"], d_thr=v["d_thr"],
                    rho_t=v["rho_time"] + v["rho_c"] * v["f_max"])
 
