@@ -67,6 +67,7 @@ import numpy as np
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
+from guidance.planner.cover_field import side_distance
 from guidance.planner.grid_dijkstra import grid_dijkstra
 from guidance.visibility import DetectionModel, Observer, rate_field
 from guidance.visibility.field import observer_key
@@ -123,6 +124,7 @@ class Heuristic:
     resolution: float  # m, the field's voxel size (coarsen x the map's)
     excess: np.ndarray | None = None  # W_x (module docstring), with the exposure cost only
     excess_slack: float = 0.0
+    cell_rate: np.ndarray | None = None  # r(c) / v_max per field cell, with the exposure cost
 
     def value(self, p) -> np.ndarray:
         """h at points p (K, 3), cost units; inf where the field shows no path. The field's h
@@ -158,12 +160,17 @@ def _coarsen(a: np.ndarray, c: int, fill, reduce) -> np.ndarray:
     return reduce(a.reshape(nx, c, ny, c, nz, c), axis=(1, 3, 5))
 
 
-def exposure_floor(rate: np.ndarray, gap: float) -> np.ndarray:
+def exposure_floor(rate: np.ndarray, gap: float, stencil: np.ndarray | None = None) -> np.ndarray:
     """lam_low: per voxel, the least rate within ceil(gap) + 1 voxels in every axis (module
-    docstring); ``gap`` in voxels."""
+    docstring); ``gap`` in voxels. ``stencil``: the voxels a cover sample's stencil can hold
+    (``traversable``: a sample has D > d_min, so every voxel of its stencil has D > d_min -
+    sqrt3 res = r - hd); the rest are left out of the minimum (inside a wall the rate is 0,
+    which made every voxel within reach of a wall look unseen)."""
     from scipy import ndimage  # with observers only (the plan without: no scipy.ndimage)
 
     size = 2 * (int(np.ceil(gap - 1e-9)) + 1) + 1
+    if stencil is not None:
+        rate = np.where(stencil, rate, np.inf)
     return ndimage.minimum_filter(rate, size=size, mode="nearest")
 
 
@@ -183,6 +190,7 @@ def build_heuristic(
     observers: tuple[Observer, ...] = (),
     detection: DetectionModel | None = None,
     sample_gap: float = 0.0,
+    lattice: bool = False,
 ) -> Heuristic:
     """The heuristic for one goal: computes the cost-to-goal field when obstacle-aware.
 
@@ -193,6 +201,8 @@ def build_heuristic(
     ``observers``, ``detection``: with cost.w_seen > 0, the exposure's lower bound joins the
     field (lam_low, module docstring); ``sample_gap`` (m): the most a flown point lies from
     the nearest cover sample (plan.make_graph: v_max tau / (2 (I - 1))).
+    ``lattice``: with the exposure cost, keep the cell rates for the lattice term
+    (``cell_rate``, relaxed_lattice.py; ACC) instead of building the excess field W_x.
     """
     res = omap.resolution
     g = omap.grid
@@ -205,7 +215,7 @@ def build_heuristic(
     sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     slack = np.sqrt(3) * res_h * rate_max / v_max
-    excess, excess_slack = None, 0.0
+    excess, excess_slack, cell_rate = None, 0.0, None
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -231,10 +241,14 @@ def build_heuristic(
         def coarse():
             t = trav & np.isin(labels, keep)
             d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
+            stencil = traversable(omap)
+            if sight and cost.sides_only and cost.rho_c > 0.0:  # D_s >= its floor (docstring)
+                d_low = np.maximum(d_low, exposure_floor(side_distance(omap), sample_gap / res,
+                                                         stencil))
             rate = cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))
             if sight:
                 rate = rate + cost.w_seen * exposure_floor(
-                    rate_field(omap, observers, det), sample_gap / res
+                    rate_field(omap, observers, det), sample_gap / res, stencil
                 )
             rate = np.where(t, rate / v_max, np.inf)
             return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
@@ -254,9 +268,12 @@ def build_heuristic(
         )
         if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
             field, slack = _split_slack(field, rate_c, src_c, res_h)
-            rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
-            excess, excess_slack = _split_slack(
-                grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
+            if lattice:  # the lattice term replaces W_x + D (relaxed_lattice.py)
+                cell_rate = rate_c
+            else:
+                rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
+                excess, excess_slack = _split_slack(
+                    grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(
@@ -272,6 +289,7 @@ def build_heuristic(
         resolution=res_h,
         excess=excess,
         excess_slack=excess_slack,
+        cell_rate=cell_rate,
     )
 
 

@@ -98,6 +98,10 @@ EDGE_PARAMS = np.dtype([  # ``fp``
     ("h_rate", "f8"),  # the rate of the distance term,
     ("h_res", "f8"),  # and the field's voxel size
     ("x_slack", "f8"),  # slack of the excess field (heuristic.py, W_x)
+    ("lat_floor", "f8"),  # the lattice term (relaxed_lattice.py): its stop value F,
+    ("lat_rate", "f8"),  # h_b's rate and reach,
+    ("lat_reach", "f8"),
+    ("lat_start", "f8", (3,)),  # and the start it aims at
 ])
 LATTICE_BITS = np.dtype([  # ``ip``
     ("jerk", "i8"),  # 1: JRK control space (state p, v, a); 0: ACC (p, v)
@@ -112,6 +116,8 @@ LATTICE_BITS = np.dtype([  # ``ip``
     ("eff_n", "i8", (3,)),  # and number of k_p per axis
     ("excess", "i8"),  # 1: ``effort[1]`` is the excess field W_x (heuristic.py)
     ("sides", "i8"),  # 1: the potential reads ``cover`` (cover_field.py), else ``dist``
+    ("lattice", "i8"),  # 1: ``effort[2]`` is the lattice term L (relaxed_lattice.py)
+    ("lat_d", "i8"),  # 1: its h_b also reads the start's tables ``effort[3]``
 ])
 GEOMETRY = np.dtype([  # ``geo``, each (3,) NED m
     ("origin", "f8", (3,)),  # the map grid's origin
@@ -344,27 +350,19 @@ def heuristic_at(p, fp, ip, geo, field):
 
 
 @njit(cache=True, nogil=True)
-def effort_bound(kp, kv, p, fp, ip, geo, effort):
-    """(W_x(p) - x_slack) / ratio (0 at least, and without the excess field) + D (effort.py:
-    min over n >= n_low of rate_min tau n + sum_x G_x(n) at keys (kp, kv)); ``effort`` =
-    (the tables, W_x). 0 without the tables or for keys outside them."""
-    if not ip[0].effort:
-        return 0.0
-    table = effort[0]
-    nkv, kv_max, lo, n_kp = 2 * ip[0].eff_kv + 1, ip[0].eff_kv, ip[0].eff_lo, ip[0].eff_n
-    i0, i1, i2 = kp[0] - lo[0], kp[1] - lo[1], kp[2] - lo[2]
+def table_bound(table, kp0, kp1, kp2, kv0, kv1, kv2, gap, step, per_s, lo, n_kp, kv_max):
+    """D of effort.py from ``table`` at keys (kp, kv): min over n >= n_low = ceil(gap / step)
+    of per_s max(n, n_low) + sum_x G_x(n); 0 for keys outside the table."""
+    nkv = 2 * kv_max + 1
+    i0, i1, i2 = kp0 - lo[0], kp1 - lo[1], kp2 - lo[2]
     if (i0 < 0 or i1 < 0 or i2 < 0 or i0 >= n_kp[0] or i1 >= n_kp[1] or i2 >= n_kp[2]
-            or abs(kv[0]) > kv_max or abs(kv[1]) > kv_max or abs(kv[2]) > kv_max):
+            or abs(kv0) > kv_max or abs(kv1) > kv_max or abs(kv2) > kv_max):
         return 0.0
-    g0 = table[0, i0 * nkv + kv[0] + kv_max]
-    g1 = table[1, i1 * nkv + kv[1] + kv_max]
-    g2 = table[2, i2 * nkv + kv[2] + kv_max]
-    g = geo[0].goal
-    dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
-    step = fp[0].v_max * fp[0].tau
-    n_low = max(int(np.ceil((dist - fp[0].tol_p) / step - 1e-9)), 0)
+    g0 = table[0, i0 * nkv + kv0 + kv_max]
+    g1 = table[1, i1 * nkv + kv1 + kv_max]
+    g2 = table[2, i2 * nkv + kv2 + kv_max]
+    n_low = max(int(np.ceil(gap / step - 1e-9)), 0)
     last = table.shape[2] - 1
-    per_s = fp[0].h_rate * fp[0].tau
     best = np.inf
     for n in range(min(n_low, last), last + 1):
         t = per_s * max(n, n_low)
@@ -373,9 +371,47 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
         d = t + g0[n] + g1[n] + g2[n]
         if d < best:
             best = d
+    return best
+
+
+@njit(cache=True, nogil=True)
+def effort_bound(kp, kv, p, fp, ip, geo, effort):
+    """(W_x(p) - x_slack) / ratio (0 at least, and without the excess field) + D (effort.py:
+    min over n >= n_low of rate_min tau n + sum_x G_x(n) at keys (kp, kv)), max'd with the
+    lattice term L (relaxed_lattice.py) when ip.lattice; ``effort`` = (the tables, W_x, L,
+    the start's tables). 0 without the tables or for keys outside them."""
+    if not ip[0].effort:
+        return 0.0
+    kv_max, lo, n_kp = ip[0].eff_kv, ip[0].eff_lo, ip[0].eff_n
+    nkv = 2 * kv_max + 1
+    i0, i1, i2 = kp[0] - lo[0], kp[1] - lo[1], kp[2] - lo[2]
+    if (i0 < 0 or i1 < 0 or i2 < 0 or i0 >= n_kp[0] or i1 >= n_kp[1] or i2 >= n_kp[2]
+            or abs(kv[0]) > kv_max or abs(kv[1]) > kv_max or abs(kv[2]) > kv_max):
+        return 0.0
+    g = geo[0].goal
+    dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
+    step = fp[0].v_max * fp[0].tau
+    per_s = fp[0].h_rate * fp[0].tau
+    best = table_bound(effort[0], kp[0], kp[1], kp[2], kv[0], kv[1], kv[2], dist - fp[0].tol_p,
+                       step, per_s, lo, n_kp, kv_max)
     if ip[0].excess:
         wx = cell_value(effort[1], p, geo[0].origin, fp[0].h_res)
         best += max((wx - fp[0].x_slack) / fp[0].ratio, 0.0)
+    if ip[0].lattice:  # L at the keys; F - h_b where left open (relaxed_lattice.py)
+        m1, m2 = (n_kp[1] * nkv + 1) // 2, (n_kp[2] * nkv + 1) // 2
+        s = (((i0 * nkv + kv[0] + kv_max) // 2) * m1 + (i1 * nkv + kv[1] + kv_max) // 2) * m2 \
+            + (i2 * nkv + kv[2] + kv_max) // 2
+        lv = effort[2][s, 0, 0]
+        if lv == np.inf:
+            st = fp[0].lat_start
+            r = np.sqrt((p[0] - st[0]) ** 2 + (p[1] - st[1]) ** 2 + (p[2] - st[2]) ** 2)
+            hb = fp[0].lat_rate * max(r - fp[0].lat_reach, 0.0)
+            if ip[0].lat_d:
+                hb = max(hb, table_bound(effort[3], kp[0], kp[1], kp[2], -kv[0], -kv[1],
+                                         -kv[2], r - fp[0].lat_reach, step, per_s, lo, n_kp,
+                                         kv_max))
+            lv = fp[0].lat_floor - hb
+        best = max(best, lv)
     return best
 
 
@@ -427,6 +463,8 @@ def expand(p, v, a, U, fp, ip, geo, dist, cover, rate, field, tube, effort):
             continue
         if ip[0].effort:
             hm = max(hm, effort_bound(kp, kv, p1, fp, ip, geo, effort))
+            if not np.isfinite(hm):
+                continue  # the relaxed lattice cannot reach the goal from there: prune
         valid[m] = True
         keys[m] = k
         jq[m], far[m], seen[m], h[m] = q, f, e, hm

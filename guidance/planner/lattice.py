@@ -25,6 +25,7 @@ from guidance.planner.cover_field import side_distance
 from guidance.planner.effort import effort_tables
 from guidance.planner.heuristic import GoalRegion, Heuristic, HeuristicKind
 from guidance.planner.primitives import ControlSpace, PrimitiveSet, start_step
+from guidance.planner.relaxed_lattice import graph_lattice_term, lattice_params
 from guidance.visibility import DetectionModel, Observer, rate_field
 
 START = -2
@@ -81,6 +82,7 @@ class LatticeGraph:
         self.U = np.ascontiguousarray(prims.u, float)
         self.KU = np.ascontiguousarray(prims.k_u, np.int64)
         self._box = (box_min, box_max)
+        self._bounds = (omap.bounds_min, omap.bounds_max)
         self._effort = None
         if cost.w_seen > 0.0 and len(self.observers) > 0:
             self._effort = effort_tables(
@@ -137,7 +139,8 @@ class LatticeGraph:
             "dv": pr.dv, "da": pr.da if self.jerk else 1.0,
             "tol_p": goal.tol_p, "tol_v": goal.tol_v, "tol_a": goal.tol_a, "slack": hz.slack,
             "ratio": hz.ratio, "h_rate": hz.rate, "h_res": hz.resolution,
-            "x_slack": hz.excess_slack})
+            "x_slack": hz.excess_slack,
+            **lattice_params(self._lattice, self.start_p)})
         eff = self._effort
         self.ip = record(K.LATTICE_BITS, {
             "jerk": int(self.jerk), "bp": bp, "bv": bv, "ba": ba,
@@ -146,7 +149,8 @@ class LatticeGraph:
             "eff_lo": np.zeros(3) if eff is None else eff.lo,
             "eff_n": np.zeros(3) if eff is None else eff.n_kp,
             "excess": int(eff is not None and hz.excess is not None),
-            "sides": int(self._sides)})
+            "sides": int(self._sides), "lattice": int(self._lattice is not None),
+            "lat_d": int(self._lattice is not None and self._lattice[4] is not None)})
 
     def set_tube(self, tube: np.ndarray | None) -> None:
         """Restrict every sample to voxels set in ``tube`` (grid-shaped bool), or lift it (None)."""
@@ -161,9 +165,12 @@ class LatticeGraph:
         self.heuristic = heuristic
         self.field = np.ascontiguousarray(heuristic.field, dtype=np.float64)
         none = np.zeros((1, 1, 1))
-        self.effort = (  # kernels.effort_bound: (the effort tables, the excess field W_x)
+        self._lattice = graph_lattice_term(self, heuristic)  # (L, F, rate, reach, start tables)
+        self.effort = (  # kernels.effort_bound: (the effort tables, the excess field W_x, L)
             none if self._effort is None else self._effort.table,
-            none if heuristic.excess is None else np.ascontiguousarray(heuristic.excess, float))
+            none if heuristic.excess is None else np.ascontiguousarray(heuristic.excess, float),
+            none if self._lattice is None else self._lattice[0],
+            none if self._lattice is None or self._lattice[4] is None else self._lattice[4])
         if hasattr(self, "omap"):
             self._pack()
 

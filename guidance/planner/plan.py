@@ -77,7 +77,7 @@ def make_graph(
     heur = build_heuristic(
         omap, goal, config.heuristic, config.cost, config.limits.v_max,
         observers=config.observers, detection=config.detection,
-        sample_gap=sample_gap(config),
+        sample_gap=sample_gap(config), lattice=config.control is ControlSpace.ACC,
     )  # fmt: skip
     return LatticeGraph(
         omap,

@@ -82,8 +82,11 @@ def test_the_weighted_search_stays_within_its_capped_epsilon():
 def test_the_kernels_read_the_tables_they_were_built_with():
     graph = make_graph(small_map(), START, GOAL, config(cost=sight(), observers=(SOUTH,)))
     ip, eff = graph.ip[0], graph._effort
-    assert (ip["effort"], ip["excess"], ip["eff_kv"]) == (1, 1, eff.kv_max)
+    # ACC: the lattice term (relaxed_lattice.py) in place of the excess field W_x
+    assert (ip["effort"], ip["excess"], ip["lattice"], ip["eff_kv"]) == (1, 0, 1, eff.kv_max)
     np.testing.assert_array_equal(ip["eff_lo"], eff.lo)
     np.testing.assert_array_equal(ip["eff_n"], eff.n_kp)
-    assert graph.fp[0]["x_slack"] == graph.heuristic.excess_slack
-    assert graph.effort[0] is eff.table and graph.effort[1].shape == graph.field.shape
+    assert graph.heuristic.excess is None and graph.heuristic.cell_rate is not None
+    nv = 2 * eff.kv_max + 1
+    assert graph.effort[0] is eff.table
+    assert graph.effort[2].shape[0] == np.prod((eff.n_kp * nv + 1) // 2)  # state_index's range

@@ -125,7 +125,7 @@ def test_heuristic_never_exceeds_the_cost_to_go_with_exposure():
     omap = small_map()
     cfg = config(cost=sight(w_seen=60.0, rho_c=9.0), observers=(SOUTH,))
     graph = make_graph(omap, START, GOAL, cfg)
-    assert graph.ip[0]["effort"] == 1 and graph.ip[0]["excess"] == 1  # effort.py's bound in h
+    assert graph.ip[0]["effort"] == 1 and graph.ip[0]["lattice"] == 1  # effort.py, L in h
     rng = np.random.default_rng(5)
     nodes = generated_nodes(graph, 300, rng)
     ratios, gain = [], []
