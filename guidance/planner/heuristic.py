@@ -26,6 +26,14 @@ Symbols
               rate_min (``excess``, its slack split alike: ``excess_slack``); the time a path
               spends, priced at rate_min, is left to the effort tables' bound (effort.py),
               which the kernel adds: h = max(h above, (W_x - excess_slack) / ratio + D)
+    cell_rate with the exposure cost on the ACC lattice (``lattice``): r(c) / v_max at no gap
+              (a sample's own cell), for the lattice term (relaxed_lattice.py), which then
+              takes W_x's place: h = max(h above, D, L)
+    D_s floor with the exposure cost and sides_only: the cover term reads the side distance
+              D_s >= D (cover_field.py), so d_low(c) also takes the least D_s within the
+              same reach as lam_low; both minima skip voxels no sample's stencil can hold
+              (not ``traversable``: a sample has D > d_min, so its stencil voxels have D >
+              d_min - sqrt3 res), where the rate field is 0 inside walls
 
 Why it is a lower bound. |v| <= v_max, so a path of length L takes at least L / v_max seconds;
 a second spent at distance d costs at least rate(d). A point q the vehicle may occupy has
@@ -238,28 +246,27 @@ def build_heuristic(
 
         det = DetectionModel() if detection is None else detection
 
-        def coarse():
+        def coarse(gap):
             t = trav & np.isin(labels, keep)
             d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
             stencil = traversable(omap)
             if sight and cost.sides_only and cost.rho_c > 0.0:  # D_s >= its floor (docstring)
-                d_low = np.maximum(d_low, exposure_floor(side_distance(omap), sample_gap / res,
-                                                         stencil))
+                d_low = np.maximum(d_low, exposure_floor(side_distance(omap), gap / res, stencil))
             rate = cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))
             if sight:
                 rate = rate + cost.w_seen * exposure_floor(
-                    rate_field(omap, observers, det), sample_gap / res, stencil
+                    rate_field(omap, observers, det), gap / res, stencil
                 )
             rate = np.where(t, rate / v_max, np.inf)
             return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
 
-        sight_key = (tuple(observer_key(o) for o in observers), det, float(sample_gap)) \
-            if sight else None  # fmt: skip
-        trav_c, rate_c = (
-            omap.memo(("heuristic.coarse", cost, float(v_max), c, keep, sight_key), coarse)
-            if cacheable
-            else coarse()
-        )
+        def blocks(gap):
+            sight_key = (tuple(observer_key(o) for o in observers), det, float(gap)) \
+                if sight else None  # fmt: skip
+            key = ("heuristic.coarse", cost, float(v_max), c, keep, sight_key)
+            return omap.memo(key, lambda: coarse(gap)) if cacheable else coarse(gap)
+
+        trav_c, rate_c = blocks(sample_gap)
         src_c = np.unique(sources // c, axis=0).astype(np.int64)
         field = (
             grid_dijkstra(trav_c, src_c, res_h, rate_c)
@@ -268,8 +275,8 @@ def build_heuristic(
         )
         if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
             field, slack = _split_slack(field, rate_c, src_c, res_h)
-            if lattice:  # the lattice term replaces W_x + D (relaxed_lattice.py)
-                cell_rate = rate_c
+            if lattice:  # the lattice term replaces W_x + D (relaxed_lattice.py); it reads
+                cell_rate = blocks(0.0)[1]  # the samples' own cells: no gap to bridge
             else:
                 rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
                 excess, excess_slack = _split_slack(
