@@ -6,13 +6,15 @@ The planner with and without the exposure cost (``--plan``, or ``--plan-only``),
 in one run on ``lwall_watched`` (start to ``north_east``, epsilon 2, 27 ACC primitives): cover
 none / wall / sight / both at the default w_seen, and "priced" (both at w_seen = 1e-9: the
 wall search paying for the exposure samples, the term's cost per edge alone; since the effort
-tables join h with the exposure term it also searches with them: the wall plan in 102
-expansions, so compare it per expansion, not per plan). Repeats are
+tables and the lattice term (relaxed_lattice.py) join h with the exposure term it also
+searches with them, so compare it per expansion, not per plan). Repeats are
 interleaved so that the machine's load falls on all alike. Per mode: the search time (median,
 best), expansions, time per expansion, and the plan's exposure (trajectory_exposure at
 0.02 s, against the shortest path); and the rate field's build time on a fresh map (once per
 map and observer set, outside the search); per mode also the graph's build (the heuristic
-field, the effort tables) apart from the search, ``heuristic_ms_median``. And ``worlds``: the
+field, the effort tables, the lattice term) apart from the search, ``heuristic_ms_median``,
+and their sum against the wall mode's (``*_over_wall_total``: the build is paid per plan).
+And ``worlds``: the
 four modes on lwall_watched, lwall_open_side, crossfire, doorway and clutter_room (first goal,
 median of min(repeats, 5)): expansions, search and build time, cost, time to goal, seen seconds
 and Lambda (docs/decisions.md, "Plan time with both cover costs"). Written under "planner" in
@@ -105,8 +107,14 @@ def plan_exposure(repeats: int) -> dict:
         / by["wall"]["us_per_expansion"],
         "priced_over_wall_plan_time": by["priced"]["plan_ms_median"]
         / by["wall"]["plan_ms_median"],
+        **{f"{m}_over_wall_total": total(by[m]) / total(by["wall"]) for m in ("sight", "both")},
         "worlds": plan_worlds(min(repeats, 5)),
     }  # fmt: skip
+
+
+def total(row: dict) -> float:
+    """ms of one plan: the search and the graph's build (heuristic, tables, lattice term)."""
+    return row["plan_ms_median"] + row["heuristic_ms_median"]
 
 
 PLAN_WORLDS = ("lwall_watched", "lwall_open_side", "crossfire", "doorway", "clutter_room")
@@ -212,6 +220,10 @@ def print_planner(p: dict) -> None:
             f"{r['cost']:6.2f}, T {r['time_to_goal_s']:4.1f} s, seen {r['seen_s']:4.2f} s, "
             f"Lambda {r['integrated_rate']:.3f}"
         )
+    print(
+        f"search + build sight / wall {p['sight_over_wall_total']:.2f}, both / wall "
+        f"{p['both_over_wall_total']:.2f}"
+    )
     print(
         f"plan time sight / wall {p['sight_over_wall_plan_time']:.2f}, both / wall "
         f"{p['both_over_wall_plan_time']:.2f}, per expansion sight / wall "
