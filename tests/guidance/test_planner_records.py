@@ -26,10 +26,24 @@ def test_edge_params_are_their_sources(graph):
             "w_seen": c.w_seen, "dp": pr.dp,
             "dv": pr.dv, "da": 1.0, "tol_p": goal.tol_p, "tol_v": goal.tol_v,
             "tol_a": goal.tol_a, "slack": hz.slack, "ratio": hz.ratio, "h_rate": hz.rate,
-            "h_res": hz.resolution, "x_slack": hz.excess_slack}
-    assert set(want) == set(K.EDGE_PARAMS.names)
+            "h_res": hz.resolution, "x_slack": hz.excess_slack,
+            "lat_floor": 0.0, "lat_rate": 0.0, "lat_reach": 0.0}  # no exposure: no lattice term
+    assert set(want) | {"lat_start"} == set(K.EDGE_PARAMS.names)
     for name, value in want.items():
         assert fp[name] == value, name
+
+
+def test_the_lattice_terms_params_are_its_own():
+    """With the exposure term: F, h_b's rate and reach and the start (relaxed_lattice.py)."""
+    from tests.guidance.test_planner_exposure import SOUTH, sight
+
+    g = make_graph(small_map(), START, GOAL, config(cost=sight(), observers=(SOUTH,)))
+    L, stop, rate, reach, stab = g._lattice
+    fp, ip = g.fp[0], g.ip[0]
+    assert (fp["lat_floor"], fp["lat_rate"], fp["lat_reach"]) == (stop, rate, reach)
+    np.testing.assert_array_equal(fp["lat_start"], START)
+    assert rate == g.heuristic.rate / g.heuristic.v_max and reach == 0.0  # at rest on it
+    assert (ip["lattice"], ip["lat_d"]) == (1, 1) and g.effort[2] is L and g.effort[3] is stab
 
 
 def test_geometry_and_bits_are_their_sources(graph):
@@ -40,7 +54,8 @@ def test_geometry_and_bits_are_their_sources(graph):
                         "anchor": graph.anchor, "goal": GOAL}.items():
         np.testing.assert_array_equal(geo[name], value, err_msg=name)
     assert (ip["jerk"], ip["field"], ip["tube"]) == (0, 1, 0)
-    assert (ip["effort"], ip["excess"]) == (0, 0)  # no exposure term: no effort tables
+    assert (ip["effort"], ip["excess"], ip["lattice"], ip["lat_d"]) == (0, 0, 0, 0)  # no
+    # exposure term: no effort tables, no lattice term
     graph.set_tube(np.ones(om.distance.shape, bool))
     assert graph.ip[0]["tube"] == 1
     graph.set_tube(None)
