@@ -15,7 +15,11 @@ f = g + h + (epsilon' - 1) h_field (search_kernel.py) with epsilon' = min(epsilo
 EFFORT_EPSILON): at epsilon 2 the tight h made the search greedy enough to trade the exposure
 for time (crossfire, sight: 7.5 s seen against 2.9 s), at 1.25 every measured plan is as good
 as the weak heuristic's at 2 (docs/decisions.md, "Plan time with both cover costs"). The
-result stays within epsilon' <= epsilon of the optimum.
+result stays within epsilon' <= epsilon of the optimum. With the lattice term in h as well
+(relaxed_lattice.py) epsilon' = min(epsilon, LATTICE_EPSILON): at 1.25 the tighter h changed
+the sight plans of lwall_watched and clutter_room (Lambda +1.6 % in clutter_room), at 1.1
+every plan of the five threat scenes is the one before or cheaper (docs/decisions.md, "Plan
+time with exposure under 1.25x").
 
 Caps: ``max_expansions``; and ``deadline`` (s, on the caller's clock ``now``), checked between
 chunks of ``chunk`` expansions. The search never reads a clock of its own. The loop itself is
@@ -35,6 +39,7 @@ from guidance.planner.lattice import LatticeGraph
 from guidance.planner.result import PlanStatus, SearchResult
 
 EFFORT_EPSILON = 1.25  # the most the field's h is inflated by with the effort tables (above)
+LATTICE_EPSILON = 1.1  # and with the lattice term too (relaxed_lattice.py; above)
 
 
 def check_epsilon(epsilon: float) -> float:
@@ -61,7 +66,7 @@ def astar(
     """Search ``graph`` from its start to its goal region (loop: search_kernel.astar_run)."""
     eps = check_epsilon(epsilon)
     if graph.ip[0]["effort"]:
-        eps = min(eps, EFFORT_EPSILON)
+        eps = min(eps, LATTICE_EPSILON if graph.ip[0]["lattice"] else EFFORT_EPSILON)
     t0 = now() if now is not None else None
     start = graph.start_key
     g, parent = SK.astar_init(start)

@@ -117,7 +117,6 @@ LATTICE_BITS = np.dtype([  # ``ip``
     ("excess", "i8"),  # 1: ``effort[1]`` is the excess field W_x (heuristic.py)
     ("sides", "i8"),  # 1: the potential reads ``cover`` (cover_field.py), else ``dist``
     ("lattice", "i8"),  # 1: ``effort[2]`` is the lattice term L (relaxed_lattice.py)
-    ("lat_d", "i8"),  # 1: its h_b also reads the start's tables ``effort[3]``
 ])
 GEOMETRY = np.dtype([  # ``geo``, each (3,) NED m
     ("origin", "f8", (3,)),  # the map grid's origin
@@ -378,8 +377,8 @@ def table_bound(table, kp0, kp1, kp2, kv0, kv1, kv2, gap, step, per_s, lo, n_kp,
 def effort_bound(kp, kv, p, fp, ip, geo, effort):
     """(W_x(p) - x_slack) / ratio (0 at least, and without the excess field) + D (effort.py:
     min over n >= n_low of rate_min tau n + sum_x G_x(n) at keys (kp, kv)), max'd with the
-    lattice term L (relaxed_lattice.py) when ip.lattice; ``effort`` = (the tables, W_x, L,
-    the start's tables). 0 without the tables or for keys outside them."""
+    lattice term L (relaxed_lattice.py) when ip.lattice; ``effort`` = (the tables, W_x, L).
+    0 without the tables or for keys outside them."""
     if not ip[0].effort:
         return 0.0
     kv_max, lo, n_kp = ip[0].eff_kv, ip[0].eff_lo, ip[0].eff_n
@@ -405,12 +404,7 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
         if lv == np.inf:
             st = fp[0].lat_start
             r = np.sqrt((p[0] - st[0]) ** 2 + (p[1] - st[1]) ** 2 + (p[2] - st[2]) ** 2)
-            hb = fp[0].lat_rate * max(r - fp[0].lat_reach, 0.0)
-            if ip[0].lat_d:
-                hb = max(hb, table_bound(effort[3], kp[0], kp[1], kp[2], -kv[0], -kv[1],
-                                         -kv[2], r - fp[0].lat_reach, step, per_s, lo, n_kp,
-                                         kv_max))
-            lv = fp[0].lat_floor - hb
+            lv = fp[0].lat_floor - fp[0].lat_rate * max(r - fp[0].lat_reach, 0.0)
         best = max(best, lv)
     return best
 

@@ -149,8 +149,7 @@ class LatticeGraph:
             "eff_lo": np.zeros(3) if eff is None else eff.lo,
             "eff_n": np.zeros(3) if eff is None else eff.n_kp,
             "excess": int(eff is not None and hz.excess is not None),
-            "sides": int(self._sides), "lattice": int(self._lattice is not None),
-            "lat_d": int(self._lattice is not None and self._lattice[4] is not None)})
+            "sides": int(self._sides), "lattice": int(self._lattice is not None)})
 
     def set_tube(self, tube: np.ndarray | None) -> None:
         """Restrict every sample to voxels set in ``tube`` (grid-shaped bool), or lift it (None)."""
@@ -165,12 +164,11 @@ class LatticeGraph:
         self.heuristic = heuristic
         self.field = np.ascontiguousarray(heuristic.field, dtype=np.float64)
         none = np.zeros((1, 1, 1))
-        self._lattice = graph_lattice_term(self, heuristic)  # (L, F, rate, reach, start tables)
+        self._lattice = graph_lattice_term(self, heuristic)  # (L, F, rate, reach), or None
         self.effort = (  # kernels.effort_bound: (the effort tables, the excess field W_x, L)
             none if self._effort is None else self._effort.table,
             none if heuristic.excess is None else np.ascontiguousarray(heuristic.excess, float),
-            none if self._lattice is None else self._lattice[0],
-            none if self._lattice is None or self._lattice[4] is None else self._lattice[4])
+            none if self._lattice is None else self._lattice[0])
         if hasattr(self, "omap"):
             self._pack()
 

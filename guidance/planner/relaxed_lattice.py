@@ -12,9 +12,12 @@ Symbols
     L(s)             min over relaxed paths from s into the goal states (|p - goal| <= tol_p,
                      |v| <= tol_v) of the sum of c'
     h_b(s)           a consistent lower bound of the cost from the start to s: rate_min (|p -
-                     start| - reach)+ / v_max, and (start at rest on the lattice) the start's
-                     effort tables D at (k_p, -k_v): a path reversed in time is a lattice path
-                     of the same cost (k_v -> -k_v, the same inputs and samples)
+                     start| - reach)+ / v_max (an edge costs >= rate_min tau and moves <= v_max
+                     tau; reach = v_max tau off the lattice, whose targets are the first step's
+                     states). The start's effort tables read at the reversed velocity (a path
+                     reversed in time is a lattice path of the same cost) close 4 x fewer
+                     states but leave F - h_b too weak: the search then expanded 893 nodes
+                     against 21 (lwall_watched, sight), so h_b stays this simple
     F                the f = L + h_b at which the search stops: the start (or, off the lattice,
                      the first of its first-step states) taken from the open list
 
@@ -42,8 +45,7 @@ import heapq
 import numpy as np
 from numba import njit
 
-from guidance.planner.effort import effort_tables
-from guidance.planner.kernels import COVER_SAMPLES, table_bound
+from guidance.planner.kernels import COVER_SAMPLES
 
 
 @njit(cache=True, nogil=True)
@@ -73,7 +75,7 @@ def state_index(k0, k1, k2, v0, v1, v2, lo, n_kp, kv_max):
 @njit(cache=True, nogil=True)
 def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, unit, lo, n_kp,
                      kv_max, goal, tol_p, tol_v, box_lo, box_hi, targets, cap, hb_rate, start,
-                     reach, stab, use_d):
+                     reach):
     """(L over ``state_index``, inf where unsettled; B). The states share the parity of the
     first target (the start). Stops at the first of the ``targets`` ((T, 6) int64 keys (k_p,
     k_v)) settled, or past ``cap``; B = inf when the search ran out (every reachable state
@@ -81,21 +83,15 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
     below) and the stop value F bounds the states left open by L >= F - h_b."""
     nv = 2 * kv_max + 1
     m0, m1, m2 = (n_kp[0] * nv + 1) // 2, (n_kp[1] * nv + 1) // 2, (n_kp[2] * nv + 1) // 2
-    step, per_s = v_max * tau, hb_rate * v_max * tau
 
-    def hb(k0, k1, k2, v0, v1, v2):
+    def hb(k0, k1, k2):
         """h_b: a consistent lower bound of the cost from the start (module docstring)."""
         if hb_rate <= 0.0:
             return 0.0
         x0 = anchor[0] + dp * k0 - start[0]
         x1 = anchor[1] + dp * k1 - start[1]
         x2 = anchor[2] + dp * k2 - start[2]
-        r = max(np.sqrt(x0 * x0 + x1 * x1 + x2 * x2) - reach, 0.0)
-        h = hb_rate * r
-        if use_d:  # the start's tables at the reversed velocity
-            h = max(h, table_bound(stab, k0, k1, k2, -v0, -v1, -v2, r, step, per_s, lo, n_kp,
-                                   kv_max))
-        return h
+        return hb_rate * max(np.sqrt(x0 * x0 + x1 * x1 + x2 * x2) - reach, 0.0)
 
     L = np.full(m0 * m1 * m2, np.inf)
     want = np.zeros(L.shape[0], np.bool_)
@@ -129,8 +125,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
                             s = state_index(lo[0] + i0, lo[1] + i1, lo[2] + i2, w0, w1, w2,
                                             lo, n_kp, kv_max)
                             L[s] = 0.0
-                            heap.append((hb(lo[0] + i0, lo[1] + i1, lo[2] + i2, w0, w1, w2),
-                                         np.int64(s)))
+                            heap.append((hb(lo[0] + i0, lo[1] + i1, lo[2] + i2), np.int64(s)))
     heapq.heapify(heap)
     n_c = COVER_SAMPLES
     dt_c = tau / (n_c - 1)
@@ -148,7 +143,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
         i0, i1, i2 = a0 // nv, a1 // nv, a2 // nv
         kv0, kv1, kv2 = a0 % nv - kv_max, a1 % nv - kv_max, a2 % nv - kv_max
         d = L[s]
-        if f > d + hb(lo[0] + i0, lo[1] + i1, lo[2] + i2, kv0, kv1, kv2) + 1e-9:
+        if f > d + hb(lo[0] + i0, lo[1] + i1, lo[2] + i2) + 1e-9:
             continue  # stale
         if want[s] or f > cap:
             stop = f  # every state still open has L + h_b >= f
@@ -186,7 +181,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
             q = state_index(lo[0] + j0, lo[1] + j1, lo[2] + j2, w0, w1, w2, lo, n_kp, kv_max)
             if nd < L[q]:
                 L[q] = nd
-                heapq.heappush(heap, (nd + hb(lo[0] + j0, lo[1] + j1, lo[2] + j2, w0, w1, w2),
+                heapq.heappush(heap, (nd + hb(lo[0] + j0, lo[1] + j1, lo[2] + j2),
                                       np.int64(q)))
     for s in range(L.shape[0]):
         if not closed[s]:
@@ -196,8 +191,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
 
 def lattice_term(prims, cell_rate: np.ndarray, origin, res: float, anchor, goal, tol_p: float,
                  tol_v: float, box_lo, box_hi, lo, n_kp, kv_max: int, targets, start,
-                 reach: float, hb_rate: float, stab: np.ndarray | None = None,
-                 cap: float = np.inf) -> tuple[np.ndarray, float]:
+                 reach: float, hb_rate: float, cap: float = np.inf) -> tuple[np.ndarray, float]:
     """(L as an (N, 1, 1) array for kernels.effort_bound, B) of one problem (module
     docstring); ``cell_rate`` the heuristic's r(c) / v_max, ``targets`` (T, 6) keys."""
     k = np.ascontiguousarray(prims.k_u, np.int64)
@@ -209,8 +203,7 @@ def lattice_term(prims, cell_rate: np.ndarray, origin, res: float, anchor, goal,
         int(kv_max), np.asarray(goal, float), float(tol_p), float(tol_v),
         np.asarray(box_lo, float), np.asarray(box_hi, float),
         np.ascontiguousarray(targets, np.int64).reshape(-1, 6), float(cap), float(hb_rate),
-        np.asarray(start, float), float(reach),
-        np.zeros((3, 1, 1)) if stab is None else stab, stab is not None)
+        np.asarray(start, float), float(reach))
     return L.reshape(-1, 1, 1), float(B)
 
 
@@ -235,21 +228,15 @@ def graph_lattice_term(graph, heuristic) -> tuple | None:
     box_hi = np.minimum(hi_b, hi_b if bmax is None else bmax)
     g, pr = graph.goal, graph.prims
     hb_rate = heuristic.rate / heuristic.v_max
-    stab = None
-    if step.on_lattice and not targets[0, 3:].any():
-        # the start's tables: D from every key to the start at rest, read at the reversed
-        # velocity (a lattice path reversed in time is a lattice path of the same cost)
-        stab = effort_tables(pr, graph.anchor, graph.start_p, 0.5 * pr.dp, 0.5 * pr.dv,
-                             lo_b if bmin is None else bmin, hi_b if bmax is None else bmax).table
     L, stop = lattice_term(pr, heuristic.cell_rate, heuristic.origin, heuristic.resolution,
                            graph.anchor, g.p, g.tol_p, g.tol_v, box_lo, box_hi, eff.lo,
-                           eff.n_kp, eff.kv_max, targets, graph.start_p, reach, hb_rate, stab)
-    return L, stop, hb_rate, reach, stab
+                           eff.n_kp, eff.kv_max, targets, graph.start_p, reach, hb_rate)
+    return L, stop, hb_rate, reach
 
 
 def lattice_params(term, start_p) -> dict:
     """The EDGE_PARAMS fields of the lattice term (kernels.py): F, h_b's rate, reach, start."""
     if term is None:
         return {"lat_floor": 0.0, "lat_rate": 0.0, "lat_reach": 0.0, "lat_start": np.zeros(3)}
-    _, stop, rate, reach, _ = term
+    _, stop, rate, reach = term
     return {"lat_floor": stop, "lat_rate": rate, "lat_reach": reach, "lat_start": start_p}

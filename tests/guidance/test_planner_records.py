@@ -38,12 +38,12 @@ def test_the_lattice_terms_params_are_its_own():
     from tests.guidance.test_planner_exposure import SOUTH, sight
 
     g = make_graph(small_map(), START, GOAL, config(cost=sight(), observers=(SOUTH,)))
-    L, stop, rate, reach, stab = g._lattice
+    L, stop, rate, reach = g._lattice
     fp, ip = g.fp[0], g.ip[0]
     assert (fp["lat_floor"], fp["lat_rate"], fp["lat_reach"]) == (stop, rate, reach)
     np.testing.assert_array_equal(fp["lat_start"], START)
     assert rate == g.heuristic.rate / g.heuristic.v_max and reach == 0.0  # at rest on it
-    assert (ip["lattice"], ip["lat_d"]) == (1, 1) and g.effort[2] is L and g.effort[3] is stab
+    assert ip["lattice"] == 1 and g.effort[2] is L
 
 
 def test_geometry_and_bits_are_their_sources(graph):
@@ -54,8 +54,8 @@ def test_geometry_and_bits_are_their_sources(graph):
                         "anchor": graph.anchor, "goal": GOAL}.items():
         np.testing.assert_array_equal(geo[name], value, err_msg=name)
     assert (ip["jerk"], ip["field"], ip["tube"]) == (0, 1, 0)
-    assert (ip["effort"], ip["excess"], ip["lattice"], ip["lat_d"]) == (0, 0, 0, 0)  # no
-    # exposure term: no effort tables, no lattice term
+    assert (ip["effort"], ip["excess"], ip["lattice"]) == (0, 0, 0)  # no exposure term: no
+    # effort tables, no lattice term
     graph.set_tube(np.ones(om.distance.shape, bool))
     assert graph.ip[0]["tube"] == 1
     graph.set_tube(None)
