@@ -49,11 +49,12 @@ from guidance.planner.kernels import COVER_SAMPLES
 
 
 @njit(cache=True, nogil=True)
-def _cell_rate(rate_c, o, res, x0, x1, x2):
+def _cell_rate(rate_c, o, inv, x0, x1, x2):
+    """r_c of the cell (size 1 / ``inv``) holding the point, clamped to the grid."""
     nx, ny, nz = rate_c.shape
-    i = min(max(int(np.floor((x0 - o[0]) / res)), 0), nx - 1)
-    j = min(max(int(np.floor((x1 - o[1]) / res)), 0), ny - 1)
-    k = min(max(int(np.floor((x2 - o[2]) / res)), 0), nz - 1)
+    i = min(max(int(np.floor((x0 - o[0]) * inv)), 0), nx - 1)
+    j = min(max(int(np.floor((x1 - o[1]) * inv)), 0), ny - 1)
+    k = min(max(int(np.floor((x2 - o[2]) * inv)), 0), nz - 1)
     return rate_c[i, j, k]
 
 
@@ -129,6 +130,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
     heapq.heapify(heap)
     n_c = COVER_SAMPLES
     dt_c = tau / (n_c - 1)
+    inv = 1.0 / c_res
     vmax2 = v_max * v_max * (1 + 1e-9)
     M = KU.shape[0]
     closed = np.zeros(L.shape[0], np.bool_)
@@ -159,6 +161,9 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
             j0, j1, j2 = i0 - 2 * w0 - u0, i1 - 2 * w1 - u1, i2 - 2 * w2 - u2
             if j0 < 0 or j1 < 0 or j2 < 0 or j0 >= n_kp[0] or j1 >= n_kp[1] or j2 >= n_kp[2]:
                 continue
+            q = state_index(lo[0] + j0, lo[1] + j1, lo[2] + j2, w0, w1, w2, lo, n_kp, kv_max)
+            if closed[q]:
+                continue  # h_b consistent: a closed state's L is final
             p0 = anchor[0] + dp * (lo[0] + j0)
             p1 = anchor[1] + dp * (lo[1] + j1)
             p2 = anchor[2] + dp * (lo[2] + j2)
@@ -174,11 +179,10 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
                     c = np.inf
                     break
                 w = dt_c / 2 if (i == 0 or i == n_c - 1) else dt_c
-                c += w * v_max * _cell_rate(rate_c, c_origin, c_res, x0, x1, x2)
+                c += w * v_max * _cell_rate(rate_c, c_origin, inv, x0, x1, x2)
             if not c < np.inf:
                 continue
             nd = d + c
-            q = state_index(lo[0] + j0, lo[1] + j1, lo[2] + j2, w0, w1, w2, lo, n_kp, kv_max)
             if nd < L[q]:
                 L[q] = nd
                 heapq.heappush(heap, (nd + hb(lo[0] + j0, lo[1] + j1, lo[2] + j2),
