@@ -35,7 +35,7 @@ admissible, and consistent (L(s) <= c'(s, u) + L(s') <= c(s, u) + L(s')).
 Why (docs/decisions.md, "Plan time with exposure under 1.25x"): the field's bounds (W, W_x + D)
 let the relaxed path hug walls at d_min, turn corners at v_max and start and stop at once;
 with both cover costs h(start) was 48 against a plan of 104 and A* expanded 16k nodes. L sees
-the dynamics and the rate together: L(start) 88.5 there, 641 expansions.
+the dynamics and the rate together: L(start) 93.2 there, 352 expansions.
 """
 
 from __future__ import annotations
