@@ -30,7 +30,8 @@ Symbols
               (a sample's own cell), for the lattice term (relaxed_lattice.py), which then
               takes W_x's place: h = max(h above, D, L)
     D_s floor with the exposure cost and sides_only: the cover term reads the side distance
-              D_s >= D (cover_field.py), so d_low(c) also takes the least D_s within the
+              D_s >= D, or the banded D_b >= D with a top band (cover_field.py: whichever
+              the lattice reads), so d_low(c) also takes the least of it within the
               same reach as lam_low; both minima skip voxels no sample's stencil can hold
               (not ``traversable``: a sample has D > d_min, so its stencil voxels have D >
               d_min - sqrt3 res), where the rate field is 0 inside walls
@@ -75,7 +76,7 @@ import numpy as np
 from guidance.errors import InvalidInputError
 from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
-from guidance.planner.cover_field import side_distance
+from guidance.planner.cover_field import cover_distance
 from guidance.planner.grid_dijkstra import grid_dijkstra
 from guidance.visibility import DetectionModel, Observer, rate_field
 from guidance.visibility.field import observer_key
@@ -251,7 +252,8 @@ def build_heuristic(
             d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
             stencil = traversable(omap)
             if sight and cost.sides_only and cost.rho_c > 0.0:  # D_s >= its floor (docstring)
-                d_low = np.maximum(d_low, exposure_floor(side_distance(omap), gap / res, stencil))
+                d_cover = cover_distance(omap, cost.top_band)
+                d_low = np.maximum(d_low, exposure_floor(d_cover, gap / res, stencil))
             rate = cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))
             if sight:
                 rate = rate + cost.w_seen * exposure_floor(

@@ -8,6 +8,7 @@ the search's optimality.
 
 import heapq
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -47,11 +48,17 @@ def cost_to_go(graph) -> dict:
     return {k: best.get(k, math.inf) for k in seen}
 
 
-@pytest.mark.parametrize("rho_c", [0.0, 9.0])  # sight, both
+# a box 0.2 m tall under the flight slab (0.5 m up): its top is cover with a top band
+LOW_BOX = (np.array([2.6, 2.2, -0.2]), np.array([3.0, 2.8, 0.0]))
+
+
+@pytest.mark.parametrize(("rho_c", "top_band"), [(0.0, 0.0), (9.0, 0.0), (9.0, 0.5)])
 @pytest.mark.parametrize("start_v", [None, (0.3, 0.1, 0.0)])  # at rest; off the lattice
-def test_the_lattice_term_is_a_lower_bound_of_every_nodes_cost_to_go(rho_c, start_v):
-    omap = small_map()
-    cfg = config(cost=sight(w_seen=60.0, rho_c=rho_c), observers=(SOUTH,))
+def test_the_lattice_term_is_a_lower_bound_of_every_nodes_cost_to_go(rho_c, top_band, start_v):
+    """sight, both, and both reading the banded cover distance (cover_field.py)."""
+    omap = small_map() if top_band == 0.0 else small_map(extra=[LOW_BOX])
+    cost = replace(sight(w_seen=60.0, rho_c=rho_c), top_band=top_band)
+    cfg = config(cost=cost, observers=(SOUTH,))
     graph = make_graph(omap, START, GOAL, cfg,
                        start_v=None if start_v is None else np.array(start_v))
     assert graph.ip[0]["lattice"] == 1 and graph.ip[0]["excess"] == 0
