@@ -192,7 +192,7 @@ def cost_rows(problem: MpcProblem, Hc: np.ndarray, rows: tuple | None = None) ->
     idx, val, nnz = sparse_rows(Hc) if rows is None else rows
     # by keyword, unchecked: every array is made here (per tick: build's checks cost 3 us)
     return CostRows(Hc=Hc, idx=idx, val=val, nnz=nnz, gc=cost_gradient(problem, Hc),
-                    u_ref=np.ascontiguousarray(problem.u_ref, dtype=np.float64))
+                    u_ref=np.array(problem.u_ref, dtype=np.float64))  # ours: refreshed in place
 
 
 def plain_data(data: NewtonData) -> tuple:
@@ -227,11 +227,39 @@ def cost_hessian(problem: MpcProblem) -> np.ndarray:
 
 def cost_gradient(problem: MpcProblem, Hc: np.ndarray) -> np.ndarray:
     """gc (T+1, n+m) = g of (2.20) with the references of (4.1): -2 Q xr + q, -2 R ur + r."""
-    n, T = problem.n, problem.T
-    gc = np.zeros((T + 1, Hc.shape[1]))
-    gc[1:, :n] = -np.einsum("tij,tj->ti", Hc[1:, :n, :n], problem.x_ref) + problem.q
-    gc[:T, n:] = -np.einsum("tij,tj->ti", Hc[:T, n:, n:], problem.u_ref) + problem.r
+    gc = np.zeros((problem.T + 1, Hc.shape[1]))
+    fold_references(Hc, problem.x_ref, problem.u_ref, problem.q, problem.r, gc)
     return gc
+
+
+def refresh_references(cost: CostRows, problem: MpcProblem) -> None:
+    """A problem whose references (x_ref, u_ref, q, r) alone changed, into ``cost`` in place:
+    gc refolded and u_ref copied (per tick: no new arrays, no structures rebuilt)."""
+    fold_references(cost.Hc, problem.x_ref, problem.u_ref, problem.q, problem.r, cost.gc)
+    cost.u_ref[:] = problem.u_ref
+
+
+@njit(cache=True)
+def fold_references(Hc, x_ref, u_ref, q, r, gc):
+    """gc[1:, :n] = -2Q_t x_ref,t + q_t and gc[:T, n:] = -2R_t u_ref,t + r_t (2.20), (4.1), in
+    place; the x_0 and u_T entries are zero."""
+    T, n = x_ref.shape
+    m = u_ref.shape[1]
+    for i in range(n):
+        gc[0, i] = 0.0
+    for i in range(m):
+        gc[T, n + i] = 0.0
+    for t in range(T):
+        for i in range(n):
+            acc = q[t, i]
+            for j in range(n):
+                acc -= Hc[t + 1, i, j] * x_ref[t, j]
+            gc[t + 1, i] = acc
+        for i in range(m):
+            acc = r[t, i]
+            for j in range(m):
+                acc -= Hc[t, n + i, n + j] * u_ref[t, j]
+            gc[t, n + i] = acc
 
 
 def stage_rows(problem: MpcProblem, soft: bool) -> StageRows:

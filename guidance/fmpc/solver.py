@@ -68,10 +68,13 @@ _REFS = ("x_ref", "u_ref", "q", "r")
 _HARD = ("Fx", "Fu", "f", "Ff", "ff")
 _SOFT = ("Fx_soft", "Fu_soft", "f_soft", "Ff_soft", "ff_soft")
 _GROUPS = ("cost", "dyn", "hard", "soft")
-# Every field the kernel structures read: a problem that shares them all with the loaded one
-# is taken as it is (a per-tick ``replace`` of other fields: 2.1 us here instead of 6.6).
-_READ = operator.attrgetter(*_DYNAMICS, *_COST, *_REFS, *_HARD, *_SOFT, "soft_weight",
-                            "soft_rho", "n", "m", "T")
+# Every field the kernel structures read but the references: a problem that shares them all
+# with the loaded one is taken as it is (a per-tick ``replace`` of other fields: 2.1 us here
+# instead of 6.6), its references, if new, refolded in place (the stack's and the benchmark's
+# tick: about 30 us a tick when the cost and the data structures were rebuilt).
+_FIXED = operator.attrgetter(*_DYNAMICS, *_COST, *_HARD, *_SOFT, "soft_weight", "soft_rho",
+                             "n", "m", "T")
+_REFS_OF = operator.attrgetter(*_REFS)
 
 
 class FastMPC:
@@ -139,7 +142,9 @@ class FastMPC:
     def _load(self, problem: MpcProblem) -> None:
         """Rebuild the kernel structures whose source fields changed (identity of the arrays)."""
         old = self.problem
-        if old is not None and not any(map(operator.is_not, _READ(problem), _READ(old))):
+        if old is not None and not any(map(operator.is_not, _FIXED(problem), _FIXED(old))):
+            if any(map(operator.is_not, _REFS_OF(problem), _REFS_OF(old))):
+                layout.refresh_references(self._cost, problem)
             self.problem = problem
             return
         if old is not None and (problem.n, problem.m, problem.T) != (old.n, old.m, old.T):
