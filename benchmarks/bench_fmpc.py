@@ -276,9 +276,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="identical runs per solver, min time per step (default 9, quick 3)")
     ap.add_argument("--solvers", nargs="*", default=None,
                     help="solvers (default: the table's; 'all': every one; exact always runs)")
+    ap.add_argument("--horizons", type=int, nargs="*", default=None,
+                    help="horizons T (default 10 20 30 50; quick 10 30)")
     ap.add_argument("--out", type=Path, default=RESULTS, help="results directory")
     args = ap.parse_args(argv if argv is not None else sys.argv[1:])
-    horizons = QUICK_HORIZONS if args.quick else HORIZONS
+    horizons = tuple(args.horizons) if args.horizons else (
+        QUICK_HORIZONS if args.quick else HORIZONS)
     steps = args.steps or (60 if args.quick else 200)
     n_problems = args.problems or (1 if args.quick else 2)
     repeats = args.repeats or (3 if args.quick else 9)

@@ -79,6 +79,16 @@ def max_feasible_step(s, ds, fnnz):
 
 
 @njit(cache=True)
+def strictly_inside(s, nnz):
+    """True when every active row has a slack s > 0."""
+    for t in range(s.shape[0]):
+        for i in range(s.shape[1]):
+            if nnz[t, i] > 0 and not s[t, i] > 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
 def newton_solve(Y, nu, data, schedule, settings, start_limit, ws):
     """Run the schedule from (Y, nu) (updated in place) on ``data`` (layout.NewtonData) with the
     work arrays ``ws`` (layout.Workspace); returns a layout.NewtonOutcome.
@@ -185,7 +195,10 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
     ws.h[:] = data.hard.h
     hard = data.hard
     work = StageRows(idx=hard.idx, val=hard.val, nnz=hard.nnz, h=ws.h)
-    relaxed = pull_inside(Y, work, x0.shape[0], st.margin, st.sweeps)
+    # The pull inside moves nothing and relaxes nothing when every active row holds strictly.
+    stage_slacks(Y, work, ws.s)
+    inside = strictly_inside(ws.s, work.nnz)
+    relaxed = 0 if inside else pull_inside(Y, work, x0.shape[0], st.margin, st.sweeps)
     solve_data = NewtonData(cost=data.cost, dyn=data.dyn, hard=work, soft=data.soft,
                             weight=data.weight, rho=data.rho)
     schedule = Schedule(kappas=kappas, budgets=budgets)
@@ -196,8 +209,9 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
         ws.lam[:] = 0.0
         seed_slacks(ws.s, ws.sv, ws.lam, work, kappas[-1], st.settings.slack_floor, 1.0)
         return relaxed, out
-    Y[:] = ws.Y0  # the primal-dual start is the plan itself; pull_inside only relaxed rows
-    stage_slacks(Y, work, ws.s)
+    if not inside:
+        Y[:] = ws.Y0  # the primal-dual start is the plan itself; pull_inside only relaxed rows
+        stage_slacks(Y, work, ws.s)
     if not warm:
         ws.lam[:] = 0.0
     seed_slacks(ws.s, ws.sv, ws.lam, work, kappas[0], st.settings.slack_floor,

@@ -252,7 +252,7 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
             linear_residual(Y, nu, cost, dyn, ws.rd_lin, ws.rp_lin, False)
             if soft_rows:
                 ws.rd_lin0[:] = ws.rd_lin
-            nd, np_, nc, _ = residuals(ws, data, kappa, n)
+            nd, np_, nc, viol = residuals(ws, data, kappa, n)
             norm0 = np.sqrt(nd + np_ + nc)
             if not np.isfinite(norm0):
                 break  # reported as a failure below
@@ -263,7 +263,7 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
                                          r_start)
             if norm0 <= tol:
                 if last:
-                    code = CODE_CONVERGED
+                    code = CODE_CONVERGED  # the residuals below are those of this iterate
                 break
             for t in range(s.shape[0]):
                 for i in range(s.shape[1]):
@@ -298,11 +298,12 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
             axpy(step_d, ws.dnu, nu)
             axpy(step_d, dlam, lam)
             iterations += 1
-    kappa = kappas[kappas.shape[0] - 1]
-    stage_slacks(Y, hard, s)
-    stage_slacks(Y, soft, ws.ss)
-    linear_residual(Y, nu, cost, dyn, ws.rd_lin, ws.rp_lin, False)
-    nd, np_, nc, viol = residuals(ws, data, kappa, n)
+    if code != CODE_CONVERGED:  # else the loop's last residuals are the iterate's, at kappa
+        kappa = kappas[kappas.shape[0] - 1]
+        stage_slacks(Y, hard, s)
+        stage_slacks(Y, soft, ws.ss)
+        linear_residual(Y, nu, cost, dyn, ws.rd_lin, ws.rp_lin, False)
+        nd, np_, nc, viol = residuals(ws, data, kappa, n)
     if not np.isfinite(nd + np_ + nc):
         code = CODE_FAILED
     return NewtonOutcome(code, iterations, np.sqrt(nd + nc), np.sqrt(np_ + viol), r_start)
