@@ -210,13 +210,15 @@ def cholesky_uu(Qw, n, L):
 
 @njit(cache=True)
 def offset_to_go(P, p, rp_t, a):
-    """a = P c + p with c = -r_p,t: the cost-to-go's gradient at the dynamics' offset."""
+    """a = P c + p with c = -r_p,t: the cost-to-go's gradient at the dynamics' offset (P is
+    symmetric: a sum of its rows, so the inner loop runs along a row and vectorises)."""
     n = a.shape[0]
     for i in range(n):
-        acc = p[i]
-        for j in range(n):
-            acc -= P[i, j] * rp_t[j]
-        a[i] = acc
+        a[i] = p[i]
+    for j in range(n):
+        c = rp_t[j]
+        for i in range(n):
+            a[i] -= c * P[j, i]
 
 
 @njit(cache=True)
@@ -252,6 +254,7 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
     n = rp.shape[1]
     nz = Phi.shape[1]
     m = nz - n
+    inv = np.empty(m)
     Ps[T] = Phi[T, :n, :n]
     ps[T] = rd[T, :n]
     for t in range(T - 1, -1, -1):
@@ -263,51 +266,78 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
             gi, gj, gv = Gi[k], Gj[k], Gv[k]
             for r in range(n):
                 Mw[r, gj] += gv * P[gi, r]
-        # Qw = Phi_t + G' Mw, qv = rd_t + G' a (row gj += g Mw[gi, :]).
-        Qw[:] = Phi[t]
+        # Qw = Phi_t + G' Mw, qv = rd_t + G' a (row gj += g Mw[gi, :]); of Qw only the blocks
+        # read below: Qxx, and the rows of u (Qux, Quu).
+        Pht = Phi[t]
+        for i in range(n):
+            for j in range(n):
+                Qw[i, j] = Pht[i, j]
+        for i in range(n, nz):
+            for j in range(nz):
+                Qw[i, j] = Pht[i, j]
         qv[:] = rd[t]
         for k in range(Gv.shape[0]):
             gi, gj, gv = Gi[k], Gj[k], Gv[k]
             qv[gj] += gv * a[gi]
-            for j in range(nz):
-                Qw[gj, j] += gv * Mw[gi, j]
+            Mg = Mw[gi]
+            Qg = Qw[gj]
+            for j in range(n if gj < n else nz):
+                Qg[j] += gv * Mg[j]
         Lw = ws.Lw[t]
         if not cholesky_uu(Qw, n, Lw):
             return False
-        # [K_t k_t] = -Quu^-1 [Qux q_u]: forward then back substitution.
+        # [K_t k_t] = -Quu^-1 [Qux q_u]: forward then back substitution, row by row (the
+        # inner loops run along the rows of K), on the pivots' reciprocals.
         for i in range(m):
+            inv[i] = 1.0 / Lw[i, i]
+        K, kk = Ks[t], ks[t]
+        for i in range(m):
+            kv = -qv[n + i]
             for j in range(n):
-                acc = -Qw[n + i, j]
-                for c in range(i):
-                    acc -= Lw[i, c] * Ks[t, c, j]
-                Ks[t, i, j] = acc / Lw[i, i]
+                K[i, j] = -Qw[n + i, j]
+            for c in range(i):
+                lic = Lw[i, c]
+                kv -= lic * kk[c]
+                for j in range(n):
+                    K[i, j] -= lic * K[c, j]
+            kk[i] = kv * inv[i]
+            for j in range(n):
+                K[i, j] *= inv[i]
         for i in range(m - 1, -1, -1):
+            kv = kk[i]
+            for c in range(i + 1, m):
+                lci = Lw[c, i]
+                kv -= lci * kk[c]
+                for j in range(n):
+                    K[i, j] -= lci * K[c, j]
+            kk[i] = kv * inv[i]
             for j in range(n):
-                acc = Ks[t, i, j]
-                for c in range(i + 1, m):
-                    acc -= Lw[c, i] * Ks[t, c, j]
-                Ks[t, i, j] = acc / Lw[i, i]
-        input_offset(Lw, qv, n, ks[t])
+                K[i, j] *= inv[i]
         if t > 0:
             # P_t = Qxx + Qux' K_t, p_t = q_x + Qux' k_t
+            Pt, pt = Ps[t], ps[t]
             for i in range(n):
-                acc = qv[i]
+                pt[i] = qv[i]
                 for j in range(n):
-                    Ps[t, i, j] = Qw[i, j]
-                for c in range(m):
+                    Pt[i, j] = Qw[i, j]
+            for c in range(m):
+                kc = kk[c]
+                Kc = K[c]
+                for i in range(n):
                     qci = Qw[n + c, i]
-                    acc += qci * ks[t, c]
+                    pt[i] += qci * kc
                     for j in range(n):
-                        Ps[t, i, j] += qci * Ks[t, c, j]
-                ps[t, i] = acc
+                        Pt[i, j] += qci * Kc[j]
     return riccati_forward(rp, dyn, ws)
 
 
 @njit(cache=True)
 def riccati_forward(rp, dyn, ws):
     """The forward pass of the recursion from its gains (ws.Ks, ws.ks, ws.Ps, ws.ps): du_t =
-    K_t dx_t + k_t, dx_{t+1} = G dy_t + c_t, dnu_t = -(P dx + p)_{t+1}; False if not finite."""
-    G, Ps, ps, Ks, ks, dY, dnu = dyn.G, ws.Ps, ws.ps, ws.Ks, ws.ks, ws.dY, ws.dnu
+    K_t dx_t + k_t, dx_{t+1} = G dy_t + c_t (over G's nonzeros), dnu_t = -(P dx + p)_{t+1}
+    (P symmetric: a sum of its rows); False if not finite."""
+    Gi, Gj, Gv, Ps, ps, Ks, ks = dyn.Gi, dyn.Gj, dyn.Gv, ws.Ps, ws.ps, ws.Ks, ws.ks
+    dY, dnu = ws.dY, ws.dnu
     T = rp.shape[0]
     n = rp.shape[1]
     nz = dY.shape[1]
@@ -315,21 +345,23 @@ def riccati_forward(rp, dyn, ws):
     for i in range(n):
         dY[0, i] = 0.0
     for t in range(T):
+        y, yn, K = dY[t], dY[t + 1], Ks[t]
         for i in range(m):
             acc = ks[t, i]
             for j in range(n):
-                acc += Ks[t, i, j] * dY[t, j]
-            dY[t, n + i] = acc
+                acc += K[i, j] * y[j]
+            y[n + i] = acc
         for i in range(n):
-            acc = -rp[t, i]
-            for j in range(nz):
-                acc += G[i, j] * dY[t, j]
-            dY[t + 1, i] = acc
+            yn[i] = -rp[t, i]
+        for k in range(Gv.shape[0]):
+            yn[Gi[k]] += Gv[k] * y[Gj[k]]
+        P = Ps[t + 1]
         for i in range(n):
-            acc = ps[t + 1, i]
-            for j in range(n):
-                acc += Ps[t + 1, i, j] * dY[t + 1, j]
-            dnu[t, i] = -acc
+            dnu[t, i] = -ps[t + 1, i]
+        for j in range(n):
+            c = yn[j]
+            for i in range(n):
+                dnu[t, i] -= c * P[j, i]
     for i in range(n, nz):
         dY[T, i] = 0.0
     for t in range(T + 1):
