@@ -228,23 +228,25 @@ def cost_hessian(problem: MpcProblem) -> np.ndarray:
 def cost_gradient(problem: MpcProblem, Hc: np.ndarray) -> np.ndarray:
     """gc (T+1, n+m) = g of (2.20) with the references of (4.1): -2 Q xr + q, -2 R ur + r."""
     gc = np.zeros((problem.T + 1, Hc.shape[1]))
-    fold_references(Hc, problem.x_ref, problem.u_ref, problem.q, problem.r, gc)
+    u_ref = np.array(problem.u_ref, dtype=np.float64)
+    fold_references(Hc, problem.x_ref, u_ref, problem.q, problem.r, gc, u_ref)
     return gc
 
 
 def refresh_references(cost: CostRows, problem: MpcProblem) -> None:
     """A problem whose references (x_ref, u_ref, q, r) alone changed, into ``cost`` in place:
     gc refolded and u_ref copied (per tick: no new arrays, no structures rebuilt)."""
-    fold_references(cost.Hc, problem.x_ref, problem.u_ref, problem.q, problem.r, cost.gc)
-    cost.u_ref[:] = problem.u_ref
+    fold_references(cost.Hc, problem.x_ref, problem.u_ref, problem.q, problem.r, cost.gc,
+                    cost.u_ref)
 
 
 @njit(cache=True)
-def fold_references(Hc, x_ref, u_ref, q, r, gc):
+def fold_references(Hc, x_ref, u_ref, q, r, gc, u_ref_out):
     """gc[1:, :n] = -2Q_t x_ref,t + q_t and gc[:T, n:] = -2R_t u_ref,t + r_t (2.20), (4.1), in
-    place; the x_0 and u_T entries are zero."""
+    place, the x_0 and u_T entries zero; u_ref copied into u_ref_out (may be u_ref itself)."""
     T, n = x_ref.shape
     m = u_ref.shape[1]
+    u_ref_out[:] = u_ref
     for i in range(n):
         gc[0, i] = 0.0
     for i in range(m):

@@ -142,7 +142,8 @@ class FastMPC:
     def _load(self, problem: MpcProblem) -> None:
         """Rebuild the kernel structures whose source fields changed (identity of the arrays)."""
         old = self.problem
-        if old is not None and not any(map(operator.is_not, _FIXED(problem), _FIXED(old))):
+        fixed = _FIXED(problem)
+        if old is not None and not any(map(operator.is_not, fixed, self._fixed)):
             if any(map(operator.is_not, _REFS_OF(problem), _REFS_OF(old))):
                 layout.refresh_references(self._cost, problem)
             self.problem = problem
@@ -170,7 +171,7 @@ class FastMPC:
                 or (d.weight, d.rho) != (fields["weight"], fields["rho"]):
             self._data = NewtonData(**fields)  # its groups are built and checked already
             self._data_plain = layout.plain_data(self._data)
-        self.problem = problem
+        self.problem, self._fixed = problem, fixed
         L, Ls = self._hard.h.shape[1], self._soft.h.shape[1]
         if old is None:
             self._Y = np.zeros((T + 1, n + m))
