@@ -243,8 +243,8 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
     (module docstring); the other arrays of ``ws`` it uses are Ps, ps, Ks, ks, Qw, Mw, Lw (a
     factor per stage, kept for ``riccati_resolve``), qv, a.
 
-    G = [A B] dense (n, n+m) and as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over
-    contiguous rows where they can, so that they vectorise.
+    G = [A B] as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over contiguous rows
+    where they can, so that they vectorise.
     Returns False when a Quu factorisation fails (the direction is then undefined).
     """
     Gi, Gj, Gv = dyn.Gi, dyn.Gj, dyn.Gv

@@ -2,7 +2,7 @@
 
     StageRows       idx, val, nnz, h          hard or soft rows, padded sparse, per stage
     CostRows        Hc, idx, val, nnz, gc, u_ref     2H per stage, its nonzero rows, g (2.20)
-    Dynamics        G, Gi, Gj, Gv, w          x_{t+1} = G [x_t; u_t] + w, G also as triplets
+    Dynamics        Gi, Gj, Gv, w             x_{t+1} = G [x_t; u_t] + w, G as triplets
     NewtonData      cost, dyn, hard, soft, weight, rho     everything of one problem
     Schedule        kappas, budgets           (kappa, Newton steps) per continuation level
     NewtonSettings  tol, feas_tol, alpha, beta
@@ -57,14 +57,13 @@ class CostRows(NamedTuple):
 
 
 class Dynamics(NamedTuple):
-    """x_{t+1} = G [x_t; u_t] + w; G dense and as (row, col, value) triplets of its nonzeros."""
+    """x_{t+1} = G [x_t; u_t] + w; G = [A B] as (row, col, value) triplets of its nonzeros."""
 
-    G: np.ndarray  # (n, n+m)
     Gi: np.ndarray  # (nnz,) int64
     Gj: np.ndarray  # (nnz,) int64
     Gv: np.ndarray  # (nnz,)
     w: np.ndarray  # (n,)
-    LAYOUT = {"G": _F2, "Gi": _I1, "Gj": _I1, "Gv": _F1, "w": _F1}
+    LAYOUT = {"Gi": _I1, "Gj": _I1, "Gv": _F1, "w": _F1}
 
 
 class NewtonData(NamedTuple):
@@ -180,9 +179,9 @@ def workspace(n: int, m: int, T: int, L: int, Ls: int) -> Workspace:
 
 
 def dynamics(problem: MpcProblem) -> Dynamics:
-    """G = [A B] dense and as triplets, and w."""
+    """G = [A B] as triplets, and w."""
     Gi, Gj, Gv = dynamics_triplets(problem)
-    return build(Dynamics, {"G": np.hstack([problem.A, problem.B]), "Gi": Gi, "Gj": Gj, "Gv": Gv,
+    return build(Dynamics, {"Gi": Gi, "Gj": Gj, "Gv": Gv,
                             "w": np.ascontiguousarray(problem.w, dtype=np.float64)})
 
 
