@@ -2,7 +2,7 @@
 
     StageRows       idx, val, nnz, h          hard or soft rows, padded sparse, per stage
     CostRows        Hc, idx, val, nnz, gc, u_ref     2H per stage, its nonzero rows, g (2.20)
-    Dynamics        G, Gi, Gj, Gv, w          x_{t+1} = G [x_t; u_t] + w, G also as triplets
+    Dynamics        Gi, Gj, Gv, w             x_{t+1} = G [x_t; u_t] + w, G as triplets
     NewtonData      cost, dyn, hard, soft, weight, rho     everything of one problem
     Schedule        kappas, budgets           (kappa, Newton steps) per continuation level
     NewtonSettings  tol, feas_tol, alpha, beta
@@ -57,14 +57,13 @@ class CostRows(NamedTuple):
 
 
 class Dynamics(NamedTuple):
-    """x_{t+1} = G [x_t; u_t] + w; G dense and as (row, col, value) triplets of its nonzeros."""
+    """x_{t+1} = G [x_t; u_t] + w; G = [A B] as (row, col, value) triplets of its nonzeros."""
 
-    G: np.ndarray  # (n, n+m)
     Gi: np.ndarray  # (nnz,) int64
     Gj: np.ndarray  # (nnz,) int64
     Gv: np.ndarray  # (nnz,)
     w: np.ndarray  # (n,)
-    LAYOUT = {"G": _F2, "Gi": _I1, "Gj": _I1, "Gv": _F1, "w": _F1}
+    LAYOUT = {"Gi": _I1, "Gj": _I1, "Gv": _F1, "w": _F1}
 
 
 class NewtonData(NamedTuple):
@@ -180,9 +179,9 @@ def workspace(n: int, m: int, T: int, L: int, Ls: int) -> Workspace:
 
 
 def dynamics(problem: MpcProblem) -> Dynamics:
-    """G = [A B] dense and as triplets, and w."""
+    """G = [A B] as triplets, and w."""
     Gi, Gj, Gv = dynamics_triplets(problem)
-    return build(Dynamics, {"G": np.hstack([problem.A, problem.B]), "Gi": Gi, "Gj": Gj, "Gv": Gv,
+    return build(Dynamics, {"Gi": Gi, "Gj": Gj, "Gv": Gv,
                             "w": np.ascontiguousarray(problem.w, dtype=np.float64)})
 
 
@@ -192,7 +191,7 @@ def cost_rows(problem: MpcProblem, Hc: np.ndarray, rows: tuple | None = None) ->
     idx, val, nnz = sparse_rows(Hc) if rows is None else rows
     # by keyword, unchecked: every array is made here (per tick: build's checks cost 3 us)
     return CostRows(Hc=Hc, idx=idx, val=val, nnz=nnz, gc=cost_gradient(problem, Hc),
-                    u_ref=np.ascontiguousarray(problem.u_ref, dtype=np.float64))
+                    u_ref=np.array(problem.u_ref, dtype=np.float64))  # ours: refreshed in place
 
 
 def plain_data(data: NewtonData) -> tuple:
@@ -227,11 +226,41 @@ def cost_hessian(problem: MpcProblem) -> np.ndarray:
 
 def cost_gradient(problem: MpcProblem, Hc: np.ndarray) -> np.ndarray:
     """gc (T+1, n+m) = g of (2.20) with the references of (4.1): -2 Q xr + q, -2 R ur + r."""
-    n, T = problem.n, problem.T
-    gc = np.zeros((T + 1, Hc.shape[1]))
-    gc[1:, :n] = -np.einsum("tij,tj->ti", Hc[1:, :n, :n], problem.x_ref) + problem.q
-    gc[:T, n:] = -np.einsum("tij,tj->ti", Hc[:T, n:, n:], problem.u_ref) + problem.r
+    gc = np.zeros((problem.T + 1, Hc.shape[1]))
+    u_ref = np.array(problem.u_ref, dtype=np.float64)
+    fold_references(Hc, problem.x_ref, u_ref, problem.q, problem.r, gc, u_ref)
     return gc
+
+
+def refresh_references(cost: CostRows, problem: MpcProblem) -> None:
+    """A problem whose references (x_ref, u_ref, q, r) alone changed, into ``cost`` in place:
+    gc refolded and u_ref copied (per tick: no new arrays, no structures rebuilt)."""
+    fold_references(cost.Hc, problem.x_ref, problem.u_ref, problem.q, problem.r, cost.gc,
+                    cost.u_ref)
+
+
+@njit(cache=True)
+def fold_references(Hc, x_ref, u_ref, q, r, gc, u_ref_out):
+    """gc[1:, :n] = -2Q_t x_ref,t + q_t and gc[:T, n:] = -2R_t u_ref,t + r_t (2.20), (4.1), in
+    place, the x_0 and u_T entries zero; u_ref copied into u_ref_out (may be u_ref itself)."""
+    T, n = x_ref.shape
+    m = u_ref.shape[1]
+    u_ref_out[:] = u_ref
+    for i in range(n):
+        gc[0, i] = 0.0
+    for i in range(m):
+        gc[T, n + i] = 0.0
+    for t in range(T):
+        for i in range(n):
+            acc = q[t, i]
+            for j in range(n):
+                acc -= Hc[t + 1, i, j] * x_ref[t, j]
+            gc[t + 1, i] = acc
+        for i in range(m):
+            acc = r[t, i]
+            for j in range(m):
+                acc -= Hc[t, n + i, n + j] * u_ref[t, j]
+            gc[t, n + i] = acc
 
 
 def stage_rows(problem: MpcProblem, soft: bool) -> StageRows:
