@@ -240,33 +240,38 @@ def build_heuristic(
         # alone is kept with it (ObstacleMap.memo): a new goal on a known map pays only for
         # its Dijkstra.
         cacheable = region is None
-        labels = omap.memo(("heuristic.labels",), lambda: _labels(trav)) if cacheable else \
-            _labels(trav)  # fmt: skip
+        labels = _memo(omap, ("labels",), lambda: _labels(trav)) if cacheable else _labels(trav)
         keep = np.unique(labels[sources[:, 0], sources[:, 1], sources[:, 2]])
         keep = tuple(int(k) for k in keep[keep > 0])
 
         det = DetectionModel() if detection is None else detection
+
+        obs_key = tuple(observer_key(o) for o in observers)
+
+        def floor(key, make):  # the minimum filters: per map, shared by every cost (_memo)
+            return _memo(omap, key, make) if cacheable else make()
 
         def coarse(gap):
             t = trav & np.isin(labels, keep)
             d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
             stencil = traversable(omap)
             if sight and cost.sides_only and cost.rho_c > 0.0:  # D_s >= its floor (docstring)
-                d_cover = cover_distance(omap, cost.top_band)
-                d_low = np.maximum(d_low, exposure_floor(d_cover, gap / res, stencil))
+                d_low = np.maximum(d_low, floor(
+                    ("cover_floor", cost.top_band, float(gap)),
+                    lambda: exposure_floor(cover_distance(omap, cost.top_band), gap / res,
+                                           stencil)))
             rate = cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))
             if sight:
-                rate = rate + cost.w_seen * exposure_floor(
-                    rate_field(omap, observers, det), gap / res, stencil
-                )
+                rate = rate + cost.w_seen * floor(
+                    ("rate_floor", obs_key, det, float(gap)),
+                    lambda: exposure_floor(rate_field(omap, observers, det), gap / res, stencil))
             rate = np.where(t, rate / v_max, np.inf)
             return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
 
         def blocks(gap):
-            sight_key = (tuple(observer_key(o) for o in observers), det, float(gap)) \
-                if sight else None  # fmt: skip
-            key = ("heuristic.coarse", cost, float(v_max), c, keep, sight_key)
-            return omap.memo(key, lambda: coarse(gap)) if cacheable else coarse(gap)
+            sight_key = (obs_key, det, float(gap)) if sight else None
+            key = ("coarse", cost, float(v_max), c, keep, sight_key)
+            return _memo(omap, key, lambda: coarse(gap)) if cacheable else coarse(gap)
 
         trav_c, rate_c = blocks(sample_gap)
         src_c = np.unique(sources // c, axis=0).astype(np.int64)
@@ -300,6 +305,23 @@ def build_heuristic(
         excess_slack=excess_slack,
         cell_rate=cell_rate,
     )
+
+
+MEMO_SIZE = 24  # values of this module kept per map (_memo)
+
+
+def _memo(omap: ObstacleMap, key, make):
+    """``make()`` kept with the map under ``key``: this module's values (labels, the minimum
+    filters, the coarse rates per cost) live in one ObstacleMap.memo entry of their own, at
+    most MEMO_SIZE of them, dropped with the map. Why: as separate entries they and the
+    visibility layers passed ObstacleMap.memo's 8 when the cover modes alternate (the
+    benchmark's five modes: 12), and each plan rebuilt its filters and rate field."""
+    store = omap.memo(("heuristic",), dict)
+    if key not in store:
+        if len(store) >= MEMO_SIZE:
+            store.pop(next(iter(store)))
+        store[key] = make()
+    return store[key]
 
 
 def _split_slack(field: np.ndarray, rate_c: np.ndarray, src_c: np.ndarray, res_h: float):

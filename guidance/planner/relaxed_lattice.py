@@ -40,8 +40,6 @@ the dynamics and the rate together: L(start) 93.2 there, 352 expansions.
 
 from __future__ import annotations
 
-import heapq
-
 import numpy as np
 from numba import njit
 
@@ -49,13 +47,128 @@ from guidance.planner.kernels import COVER_SAMPLES
 
 
 @njit(cache=True, nogil=True)
-def _cell_rate(rate_c, o, inv, x0, x1, x2):
-    """r_c of the cell (size 1 / ``inv``) holding the point, clamped to the grid."""
-    nx, ny, nz = rate_c.shape
-    i = min(max(int(np.floor((x0 - o[0]) * inv)), 0), nx - 1)
-    j = min(max(int(np.floor((x1 - o[1]) * inv)), 0), ny - 1)
-    k = min(max(int(np.floor((x2 - o[2]) * inv)), 0), nz - 1)
-    return rate_c[i, j, k]
+def _heap_set(hk, hv, pos, size, s, key):
+    """Queue s under ``key`` or lower its key (an indexed binary heap: one entry per state,
+    no stale entries); returns the new size."""
+    i = pos[s]
+    if i < 0:
+        i = size
+        size += 1
+        hv[i] = s
+    elif key >= hk[i]:
+        return size
+    hk[i] = key
+    while i > 0:
+        j = (i - 1) >> 1
+        if hk[j] <= key:
+            break
+        hk[i], hv[i] = hk[j], hv[j]
+        pos[hv[i]] = i
+        i = j
+    hk[i], hv[i] = key, s
+    pos[s] = i
+    return size
+
+
+@njit(cache=True, nogil=True)
+def _heap_pop(hk, hv, pos, size):
+    """Drop the least entry (hk[0], hv[0]); returns the new size."""
+    pos[hv[0]] = -1
+    size -= 1
+    if size == 0:
+        return 0
+    key, s = hk[size], hv[size]
+    i = 0
+    while True:
+        a = 2 * i + 1
+        if a >= size:
+            break
+        if a + 1 < size and hk[a + 1] < hk[a]:
+            a += 1
+        if hk[a] >= key:
+            break
+        hk[i], hv[i] = hk[a], hv[a]
+        pos[hv[i]] = i
+        i = a
+    hk[i], hv[i] = key, s
+    pos[s] = i
+    return size
+
+
+@njit(cache=True, nogil=True)
+def _predecessors(KU, kv_max, dv, vmax2, q_unit, m1, m2):
+    """The edges into a state, by its k_v (code ((k_v0 + kv_max) nv + k_v1 + kv_max) nv +
+    k_v2 + kv_max): edges first[c] .. first[c + 1] - 1, each with the predecessor's k_p less
+    the state's (-dj: k_p' = k_p - 2 w - u for the predecessor's k_v w = k_v - u), its
+    state_index less the state's (-dq: per axis a = (k_p - lo) nv + k_v + kv_max drops by
+    (2 w + u) nv + u, even, so a // 2 by half that), the effort |u|^2 tau (cq) and the cover
+    samples' offsets in dp / S from S k_p' (off: 2 w i (I - 1) + u i^2, ``_sample_cells``).
+    The predecessors keep |w| <= kv_max per axis and |dv w| <= v_max."""
+    nv = 2 * kv_max + 1
+    n1 = COVER_SAMPLES - 1
+    M = KU.shape[0]
+    nc = nv * nv * nv
+    first = np.zeros(nc + 1, np.int64)
+    dj = np.empty((nc * M, 3), np.int64)
+    dq = np.empty(nc * M, np.int64)
+    cq = np.empty(nc * M)
+    off = np.empty((nc * M, COVER_SAMPLES, 3), np.int64)
+    n = 0
+    for c in range(nc):
+        kv = (c // (nv * nv) - kv_max, (c // nv) % nv - kv_max, c % nv - kv_max)
+        for m in range(M):
+            u = (KU[m, 0], KU[m, 1], KU[m, 2])
+            w = (kv[0] - u[0], kv[1] - u[1], kv[2] - u[2])
+            if abs(w[0]) > kv_max or abs(w[1]) > kv_max or abs(w[2]) > kv_max:
+                continue
+            if dv * dv * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) > vmax2:
+                continue
+            da = np.empty(3, np.int64)
+            for ax in range(3):
+                dj[n, ax] = 2 * w[ax] + u[ax]
+                da[ax] = ((2 * w[ax] + u[ax]) * nv + u[ax]) // 2
+                for i in range(COVER_SAMPLES):
+                    off[n, i, ax] = 2 * w[ax] * i * n1 + u[ax] * i * i
+            dq[n] = (da[0] * m1 + da[1]) * m2 + da[2]
+            cq[n] = q_unit * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            n += 1
+        first[c + 1] = n
+    return first, dj, dq, cq, off
+
+
+@njit(cache=True, nogil=True)
+def _finite_min(a):
+    """The least finite value of ``a`` (0 when there is none)."""
+    m = np.inf
+    for x in a.ravel():
+        if x < m:
+            m = x
+    return m if m < np.inf else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _sample_cells(shape, o, inv, anchor, dp, lo, n_kp, kv_max, ku_max, box_lo, box_hi):
+    """(tab, m_lo): per axis, the cell (clamped to the grid) of the coordinate anchor + dp m /
+    S, S = (I - 1)^2, at tab[axis, m - m_lo[axis]], -1 outside the flight box. Every cover
+    sample of a lattice edge lies on these points (sample i of the edge from (k_p, k_v) with
+    input k_u: m = S k_p + 2 k_v i (I - 1) + k_u i^2, since dv = 2 dp / tau and unit tau^2 =
+    2 dp): the kernel reads its cell with three integer look-ups."""
+    n1 = COVER_SAMPLES - 1
+    S = n1 * n1
+    span = 2 * kv_max * n1 * n1 + ku_max * n1 * n1  # the most a sample lies off S k_p
+    m_lo = np.empty(3, np.int64)
+    width = 0
+    for ax in range(3):
+        m_lo[ax] = S * lo[ax] - span
+        width = max(width, S * (n_kp[ax] - 1) + 2 * span + 1)
+    tab = np.full((3, width), -1, np.int64)
+    for ax in range(3):
+        for m in range(S * (n_kp[ax] - 1) + 2 * span + 1):
+            x = anchor[ax] + dp * (m + m_lo[ax]) / S
+            if x < box_lo[ax] - 1e-9 or x > box_hi[ax] + 1e-9:
+                continue  # (the margin keeps every sample the search's own test admits)
+            tab[ax, m] = min(max(int(np.floor((x - o[ax]) * inv)), 0), shape[ax] - 1)
+    return tab, m_lo
 
 
 @njit(cache=True, inline="always")
@@ -104,8 +217,10 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
                         targets[t, 4], targets[t, 5], lo, n_kp, kv_max)
         if s >= 0:
             want[s] = True
-    heap = [(0.0, np.int64(0))]
-    heap.pop()
+    N = L.shape[0]
+    hk, hv = np.empty(N), np.empty(N, np.int64)  # the open list: an indexed heap
+    pos = np.full(N, -1, np.int32)  # s's place in it, -1 when not queued
+    size = 0
     for i0 in range(n_kp[0]):
         for i1 in range(n_kp[1]):
             for i2 in range(n_kp[2]):
@@ -126,67 +241,62 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
                             s = state_index(lo[0] + i0, lo[1] + i1, lo[2] + i2, w0, w1, w2,
                                             lo, n_kp, kv_max)
                             L[s] = 0.0
-                            heap.append((hb(lo[0] + i0, lo[1] + i1, lo[2] + i2), np.int64(s)))
-    heapq.heapify(heap)
+                            size = _heap_set(hk, hv, pos, size, s,
+                                             hb(lo[0] + i0, lo[1] + i1, lo[2] + i2))
     n_c = COVER_SAMPLES
     dt_c = tau / (n_c - 1)
-    inv = 1.0 / c_res
-    vmax2 = v_max * v_max * (1 + 1e-9)
-    M = KU.shape[0]
+    wts = np.full(n_c, dt_c * v_max)  # the trapezoid's weights, per metre of rate
+    wts[0] = wts[n_c - 1] = dt_c * v_max / 2
+    tab, m_lo = _sample_cells(rate_c.shape, c_origin, 1.0 / c_res, anchor, dp, lo, n_kp,
+                              kv_max, np.abs(KU).max(), box_lo, box_hi)
+    S = (n_c - 1) * (n_c - 1)
+    r_low = tau * v_max * _finite_min(rate_c)  # the least an edge's samples can cost
+    first, dj, dq, cq, off = _predecessors(KU, kv_max, dv, v_max * v_max * (1 + 1e-9),
+                                           unit * unit * tau, m1, m2)
     closed = np.zeros(L.shape[0], np.bool_)
     stop = np.inf
-    while len(heap) > 0:
-        f, s = heapq.heappop(heap)
-        if closed[s]:
-            continue
+    while size > 0:
+        f, s = hk[0], hv[0]
+        size = _heap_pop(hk, hv, pos, size)
         a2 = 2 * (s % m2) + par[2]
         a1 = 2 * ((s // m2) % m1) + par[1]
         a0 = 2 * (s // (m1 * m2)) + par[0]
         i0, i1, i2 = a0 // nv, a1 // nv, a2 // nv
         kv0, kv1, kv2 = a0 % nv - kv_max, a1 % nv - kv_max, a2 % nv - kv_max
         d = L[s]
-        if f > d + hb(lo[0] + i0, lo[1] + i1, lo[2] + i2) + 1e-9:
-            continue  # stale
         if want[s] or f > cap:
             stop = f  # every state still open has L + h_b >= f
             break
         closed[s] = True
-        for m in range(M):
-            u0, u1, u2 = KU[m, 0], KU[m, 1], KU[m, 2]
-            w0, w1, w2 = kv0 - u0, kv1 - u1, kv2 - u2  # the predecessor's k_v
-            if abs(w0) > kv_max or abs(w1) > kv_max or abs(w2) > kv_max:
-                continue
-            if dv * dv * (w0 * w0 + w1 * w1 + w2 * w2) > vmax2:
-                continue
-            j0, j1, j2 = i0 - 2 * w0 - u0, i1 - 2 * w1 - u1, i2 - 2 * w2 - u2
+        vc = ((kv0 + kv_max) * nv + kv1 + kv_max) * nv + kv2 + kv_max
+        for e in range(first[vc], first[vc + 1]):
+            j0, j1, j2 = i0 - dj[e, 0], i1 - dj[e, 1], i2 - dj[e, 2]
             if j0 < 0 or j1 < 0 or j2 < 0 or j0 >= n_kp[0] or j1 >= n_kp[1] or j2 >= n_kp[2]:
                 continue
-            q = state_index(lo[0] + j0, lo[1] + j1, lo[2] + j2, w0, w1, w2, lo, n_kp, kv_max)
+            q = s - dq[e]  # state_index of the predecessor
             if closed[q]:
                 continue  # h_b consistent: a closed state's L is final
-            p0 = anchor[0] + dp * (lo[0] + j0)
-            p1 = anchor[1] + dp * (lo[1] + j1)
-            p2 = anchor[2] + dp * (lo[2] + j2)
-            b0, b1, b2 = unit * u0, unit * u1, unit * u2
-            c = (b0 * b0 + b1 * b1 + b2 * b2) * tau
+            c = cq[e]
+            if d + c + r_low >= L[q]:
+                continue  # cannot improve q: its samples cost at least r_low
+            e0 = S * (lo[0] + j0) - m_lo[0]
+            e1 = S * (lo[1] + j1) - m_lo[1]
+            e2 = S * (lo[2] + j2) - m_lo[2]
             for i in range(n_c):
-                t = i * dt_c
-                x0 = p0 + dv * w0 * t + b0 * t * t / 2
-                x1 = p1 + dv * w1 * t + b1 * t * t / 2
-                x2 = p2 + dv * w2 * t + b2 * t * t / 2
-                if (x0 < box_lo[0] or x0 > box_hi[0] or x1 < box_lo[1] or x1 > box_hi[1]
-                        or x2 < box_lo[2] or x2 > box_hi[2]):
+                c0 = tab[0, e0 + off[e, i, 0]]
+                c1 = tab[1, e1 + off[e, i, 1]]
+                c2 = tab[2, e2 + off[e, i, 2]]
+                if c0 < 0 or c1 < 0 or c2 < 0:  # outside the flight box
                     c = np.inf
                     break
-                w = dt_c / 2 if (i == 0 or i == n_c - 1) else dt_c
-                c += w * v_max * _cell_rate(rate_c, c_origin, inv, x0, x1, x2)
+                c += wts[i] * rate_c[c0, c1, c2]
             if not c < np.inf:
                 continue
             nd = d + c
             if nd < L[q]:
                 L[q] = nd
-                heapq.heappush(heap, (nd + hb(lo[0] + j0, lo[1] + j1, lo[2] + j2),
-                                      np.int64(q)))
+                size = _heap_set(hk, hv, pos, size, q, nd + hb(lo[0] + j0, lo[1] + j1,
+                                                                lo[2] + j2))
     for s in range(L.shape[0]):
         if not closed[s]:
             L[s] = np.inf  # an open label is an upper bound, not a lower one
