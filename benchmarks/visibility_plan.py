@@ -109,6 +109,7 @@ def plan_exposure(repeats: int) -> dict:
         / by["wall"]["plan_ms_median"],
         **{f"{m}_over_wall_total": total(by[m]) / total(by["wall"]) for m in ("sight", "both")},
         "worlds": plan_worlds(min(repeats, 5)),
+        "cold_replan": plan_cold_replan(min(repeats, 5)),
     }  # fmt: skip
 
 
@@ -151,6 +152,56 @@ def plan_worlds(repeats: int) -> list[dict]:
                 "cost": res[m].cost.total, "time_to_goal_s": res[m].cost.time,
                 "seen_s": e.time_visible, "integrated_rate": e.integrated_rate,
             })  # fmt: skip
+    return rows
+
+
+COLD_WORLDS = (("lwall_watched", "north_east"), ("crossfire", None))
+
+
+def plan_cold_replan(repeats: int) -> list[dict]:
+    """Per world and cover mode (wall / sight / both), the whole ``plan`` call (build, search,
+    trajectory; median of ``repeats``, modes interleaved): ``cold``, the first plan on a fresh
+    map (its distance field built before the clock: the labels, side distance, rate field and
+    minimum filters are in the figure), and ``replan``, on the map of a plan already made, from
+    the wall plan's state at 1 s (moving) to the same goal: what the daemon pays as the vehicle
+    flies (the map's layers kept, ObstacleMap.memo; the lattice term and the search anew, the
+    lattice being anchored at the start)."""
+    modes = [CoverMode.WALL, CoverMode.SIGHT, CoverMode.BOTH]
+    rows = []
+    for name, gname in COLD_WORLDS:
+        world = load_world(name)
+        obs = tuple(world.observers)
+        goal = world.goal(gname or next(iter(world.goals)))
+        cfgs = {m: PlannerConfig(cost=cover_cost(m), observers=obs) for m in modes}
+        warm = ObstacleMap.from_world(world)
+        first = {m: plan(warm, world.start, goal, cfgs[m]) for m in modes}  # compile, layers
+        seg = first[CoverMode.WALL].trajectory.sample(np.array([1.0]))
+        p1, v1 = seg[0][0], seg[1][0]
+        cold: dict = {m: [] for m in modes}
+        replan: dict = {m: [] for m in modes}
+        exp: dict = {}
+        for r in range(repeats):
+            for m in modes[r % 3 :] + modes[: r % 3]:
+                fresh = ObstacleMap.from_world(world)
+                fresh.distance  # noqa: B018 (built before the clock starts)
+                t0 = time.perf_counter()
+                plan(fresh, world.start, goal, cfgs[m])
+                cold[m].append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                out = plan(warm, p1, goal, cfgs[m], start_v=v1)
+                replan[m].append(time.perf_counter() - t0)
+                exp[m] = out.expansions
+        for m in modes:
+            rows.append({
+                "world": name, "cover": m.value,
+                "cold_ms_median": 1e3 * float(np.median(cold[m])),
+                "replan_ms_median": 1e3 * float(np.median(replan[m])),
+                "replan_expansions": exp[m],
+            })  # fmt: skip
+        wall = rows[-3]
+        for row in rows[-3:]:
+            row["cold_over_wall"] = row["cold_ms_median"] / wall["cold_ms_median"]
+            row["replan_over_wall"] = row["replan_ms_median"] / wall["replan_ms_median"]
     return rows
 
 
@@ -219,6 +270,13 @@ def print_planner(p: dict) -> None:
             f"{r['plan_ms_median']:7.1f} ms, build {r['heuristic_ms_median']:5.1f} ms; cost "
             f"{r['cost']:6.2f}, T {r['time_to_goal_s']:4.1f} s, seen {r['seen_s']:4.2f} s, "
             f"Lambda {r['integrated_rate']:.3f}"
+        )
+    for r in p.get("cold_replan", []):
+        print(
+            f"{r['world']:15s} {r['cover']:5s} first plan on a fresh map {r['cold_ms_median']:6.1f}"
+            f" ms ({r['cold_over_wall']:.2f} x wall), replan from the state at 1 s "
+            f"{r['replan_ms_median']:6.1f} ms ({r['replan_over_wall']:.2f} x wall, "
+            f"{r['replan_expansions']} expansions)"
         )
     print(
         f"search + build sight / wall {p['sight_over_wall_total']:.2f}, both / wall "

@@ -28,7 +28,11 @@ Symbols
               which the kernel adds: h = max(h above, (W_x - excess_slack) / ratio + D)
     cell_rate with the exposure cost on the ACC lattice (``lattice``): r(c) / v_max at no gap
               (a sample's own cell), for the lattice term (relaxed_lattice.py), which then
-              takes W_x's place: h = max(h above, D, L)
+              takes W_x's place and W's: h = max(rate_min straight line, D, L). W is then
+              0 on the goal's component and inf off it (the reachability test): dropping
+              it left every plan of the five threat scenes as it was (cost, T, seen to the
+              last digit) for 0-9 % more expansions, and saves its Dijkstra (~10 ms of the
+              build; docs/decisions.md, "second pass (plantime2 branch)")
     D_s floor with the exposure cost and sides_only: the cover term reads the side distance
               D_s >= D, or the banded D_b >= D with a top band (cover_field.py: whichever
               the lattice reads), so d_low(c) also takes the least of it within the
@@ -273,21 +277,22 @@ def build_heuristic(
             key = ("coarse", cost, float(v_max), c, keep, sight_key)
             return _memo(omap, key, lambda: coarse(gap)) if cacheable else coarse(gap)
 
-        trav_c, rate_c = blocks(sample_gap)
+        # L reads the samples' own cells: no gap to bridge (relaxed_lattice.py)
+        trav_c, rate_c = blocks(0.0 if sight and lattice else sample_gap)
         src_c = np.unique(sources // c, axis=0).astype(np.int64)
-        field = (
-            grid_dijkstra(trav_c, src_c, res_h, rate_c)
-            if len(src_c)
-            else np.full(trav_c.shape, np.inf)
-        )
-        if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
+        if sight and lattice and len(src_c):  # L replaces W and W_x + D (relaxed_lattice.py)
+            # the field keeps only what W told apart: inf off the goal's component (W is
+            # finite exactly on trav_c: every kept voxel's block joins the goal's blocks)
+            field, cell_rate = np.where(trav_c, 0.0, np.inf), rate_c
+        elif len(src_c):
+            field = grid_dijkstra(trav_c, src_c, res_h, rate_c)
+        else:
+            field = np.full(trav_c.shape, np.inf)
+        if sight and len(src_c) and not lattice:  # the slack by its ends (docstring, lam_low)
             field, slack = _split_slack(field, rate_c, src_c, res_h)
-            if lattice:  # the lattice term replaces W_x + D (relaxed_lattice.py); it reads
-                cell_rate = blocks(0.0)[1]  # the samples' own cells: no gap to bridge
-            else:
-                rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
-                excess, excess_slack = _split_slack(
-                    grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
+            rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
+            excess, excess_slack = _split_slack(
+                grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(

@@ -26,6 +26,13 @@ closed state's L is exact, and every state not closed has L(s) + h_b(s) >= F (f 
 fall along a path), so the kernel reads L(s) where closed and F - h_b(s) elsewhere
 (kernels.effort_bound).
 
+How it runs (docs/decisions.md, "second pass (plantime2 branch)"): an indexed binary heap (one
+entry per state, its key lowered in place), the edges into a state tabulated by its k_v
+(``_predecessors``: the predecessor's index is the state's less a constant), the cover
+samples' cells read from per-axis integer tables (``_sample_cells``: every sample of a
+lattice edge lies on a dp / 16 grid), and an edge skipped when even its least sample cost
+cannot lower its end's label: the same L to the last bit, 2-3 x faster.
+
 Why it bounds the cost-to-go. Every searched edge costs j_q + sum_i w_i rate(p_i) (cost.py (c),
 kernels.edge) with rate(p_i) >= r_c(cell(p_i)) v_max, and is a lattice edge whose samples lie
 in the box: so c' <= c edge by edge, and a searched path is a relaxed path (the relaxed graph

@@ -24,9 +24,10 @@ from guidance.planner import (
 )
 from guidance.planner.astar import astar
 from guidance.planner.cost import SHORTEST_RHO_T
-from guidance.planner.heuristic import exposure_floor
+from guidance.planner.heuristic import GoalRegion, build_heuristic, exposure_floor
 from guidance.planner.kernels import COVER_SAMPLES, heuristic_at
 from guidance.planner.lpastar import ExposureReplanError
+from guidance.planner.plan import sample_gap
 from guidance.visibility import DetectionModel, Visibility, rate_field
 from tests.guidance.brute_force import dijkstra
 from tests.guidance.test_planner_heuristic import generated_nodes
@@ -144,8 +145,15 @@ def test_heuristic_never_exceeds_the_cost_to_go_with_exposure():
 def test_the_heuristic_field_holds_a_lower_bound_of_the_exposure():
     omap = small_map()
     cost = sight(w_seen=60.0, rho_c=9.0)
-    seen = make_graph(omap, START, GOAL, config(cost=cost, observers=(SOUTH,))).heuristic
-    blind = make_graph(omap, START, GOAL, config(cost=cost)).heuristic
+    cfg = config(cost=cost)
+    goal = GoalRegion(GOAL, tol_p=cfg.goal_tol_p, tol_v=cfg.goal_tol_v)
+
+    def field(observers):  # W as the JRK lattice builds it (on ACC the lattice term L holds
+        # the exposure and W is only the reachability test: heuristic.py, cell_rate)
+        return build_heuristic(omap, goal, HeuristicKind.OBSTACLE_AWARE, cost, cfg.limits.v_max,
+                               observers=observers, sample_gap=sample_gap(cfg), lattice=False)
+
+    seen, blind = field((SOUTH,)), field(())
     # the exposure bound raises h where the cheapest relaxed way to the goal crosses the
     # observer's view (that it stays below the cost-to-go: the brute-force test above)
     assert np.array_equal(np.isfinite(seen.field), np.isfinite(blind.field))
