@@ -53,6 +53,13 @@ from numba import njit
 from guidance.planner.kernels import COVER_SAMPLES
 
 
+@njit(cache=True, inline="always")
+def _place(hk, hv, pos, i, key, s):
+    """Entry i of the heap := (key, s)."""
+    hk[i], hv[i] = key, s
+    pos[s] = i
+
+
 @njit(cache=True, nogil=True)
 def _heap_set(hk, hv, pos, size, s, key):
     """Queue s under ``key`` or lower its key (an indexed binary heap: one entry per state,
@@ -69,11 +76,9 @@ def _heap_set(hk, hv, pos, size, s, key):
         j = (i - 1) >> 1
         if hk[j] <= key:
             break
-        hk[i], hv[i] = hk[j], hv[j]
-        pos[hv[i]] = i
+        _place(hk, hv, pos, i, hk[j], hv[j])
         i = j
-    hk[i], hv[i] = key, s
-    pos[s] = i
+    _place(hk, hv, pos, i, key, s)
     return size
 
 
@@ -94,11 +99,9 @@ def _heap_pop(hk, hv, pos, size):
             a += 1
         if hk[a] >= key:
             break
-        hk[i], hv[i] = hk[a], hv[a]
-        pos[hv[i]] = i
+        _place(hk, hv, pos, i, hk[a], hv[a])
         i = a
-    hk[i], hv[i] = key, s
-    pos[s] = i
+    _place(hk, hv, pos, i, key, s)
     return size
 
 
