@@ -260,7 +260,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
     tab, m_lo = _sample_cells(rate_c.shape, c_origin, 1.0 / c_res, anchor, dp, lo, n_kp,
                               kv_max, np.abs(KU).max(), box_lo, box_hi)
     S = (n_c - 1) * (n_c - 1)
-    r_low = tau * v_max * _finite_min(rate_c)  # the least an edge's samples can cost
+    r_low = (tau - dt_c / 2) * v_max * _finite_min(rate_c)  # the least samples 0..I-2 cost
     first, dj, dq, cq, off = _predecessors(KU, kv_max, dv, v_max * v_max * (1 + 1e-9),
                                            unit * unit * tau, m1, m2)
     closed = np.zeros(L.shape[0], np.bool_)
@@ -278,6 +278,13 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
             stop = f  # every state still open has L + h_b >= f
             break
         closed[s] = True
+        # every edge into s ends at s: its last sample's cell is s's own
+        t0 = tab[0, S * (lo[0] + i0) - m_lo[0]]
+        t1 = tab[1, S * (lo[1] + i1) - m_lo[1]]
+        t2 = tab[2, S * (lo[2] + i2) - m_lo[2]]
+        if t0 < 0 or t1 < 0 or t2 < 0:
+            continue  # s outside the flight box: no edge ends there
+        c_last = wts[n_c - 1] * rate_c[t0, t1, t2]
         vc = ((kv0 + kv_max) * nv + kv1 + kv_max) * nv + kv2 + kv_max
         for e in range(first[vc], first[vc + 1]):
             j0, j1, j2 = i0 - dj[e, 0], i1 - dj[e, 1], i2 - dj[e, 2]
@@ -287,12 +294,12 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
             if closed[q]:
                 continue  # h_b consistent: a closed state's L is final
             c = cq[e]
-            if d + c + r_low >= L[q]:
-                continue  # cannot improve q: its samples cost at least r_low
+            if d + c + c_last + r_low >= L[q]:
+                continue  # cannot improve q: its other samples cost at least r_low
             e0 = S * (lo[0] + j0) - m_lo[0]
             e1 = S * (lo[1] + j1) - m_lo[1]
             e2 = S * (lo[2] + j2) - m_lo[2]
-            for i in range(n_c):
+            for i in range(n_c - 1):
                 c0 = tab[0, e0 + off[e, i, 0]]
                 c1 = tab[1, e1 + off[e, i, 1]]
                 c2 = tab[2, e2 + off[e, i, 2]]
@@ -302,7 +309,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
                 c += wts[i] * rate_c[c0, c1, c2]
             if not c < np.inf:
                 continue
-            nd = d + c
+            nd = d + (c + c_last)
             if nd < L[q]:
                 L[q] = nd
                 size = _heap_set(hk, hv, pos, size, q, nd + hb(lo[0] + j0, lo[1] + j1,
