@@ -215,7 +215,8 @@ def build_heuristic(
     field (lam_low, module docstring); ``sample_gap`` (m): the most a flown point lies from
     the nearest cover sample (plan.make_graph: v_max tau / (2 (I - 1))).
     ``lattice``: with the exposure cost, keep the cell rates for the lattice term
-    (``cell_rate``, relaxed_lattice.py; ACC) instead of building the excess field W_x.
+    (``cell_rate``, relaxed_lattice.py; ACC) instead of building W's Dijkstra and the excess
+    field W_x (``field`` is then 0 on the goal's component, inf off it).
     """
     res = omap.resolution
     g = omap.grid
