@@ -17,8 +17,9 @@ and their sum against the wall mode's (``*_over_wall_total``: the build is paid 
 And ``worlds``: the
 four modes on lwall_watched, lwall_open_side, crossfire, doorway and clutter_room (first goal,
 median of min(repeats, 5)): expansions, search and build time, cost, time to goal, seen seconds
-and Lambda (docs/decisions.md, "Plan time with both cover costs"). Written under "planner" in
-visibility.json.
+and Lambda (docs/decisions.md, "Plan time with both cover costs"). And ``cold_replan``: the
+whole plan call for wall / sight / both, first on a fresh map and as a replan from a later
+moving start on a warm map (``plan_cold_replan``). Written under "planner" in visibility.json.
 The MPC with the exposure term (``--plan``): the stack's tick on the lwall_watched closed loop
 (guidance.scenarios.watched, sight cover) with w_exposure 0 and the default, and the tactical
 cost's build alone (T = 20, with and without the exposure field); under "mpc".
