@@ -28,7 +28,11 @@ Symbols
               which the kernel adds: h = max(h above, (W_x - excess_slack) / ratio + D)
     cell_rate with the exposure cost on the ACC lattice (``lattice``): r(c) / v_max at no gap
               (a sample's own cell), for the lattice term (relaxed_lattice.py), which then
-              takes W_x's place: h = max(h above, D, L)
+              takes W_x's place and W's: h = max(rate_min straight line, D, L). W is then
+              0 on the goal's component and inf off it (the reachability test): dropping
+              it left every plan of the five threat scenes as it was (cost, T, seen to the
+              last digit) for 0-9 % more expansions, and saves its Dijkstra (~10 ms of the
+              build; docs/decisions.md, "second pass (plantime2 branch)")
     D_s floor with the exposure cost and sides_only: the cover term reads the side distance
               D_s >= D, or the banded D_b >= D with a top band (cover_field.py: whichever
               the lattice reads), so d_low(c) also takes the least of it within the
@@ -211,7 +215,8 @@ def build_heuristic(
     field (lam_low, module docstring); ``sample_gap`` (m): the most a flown point lies from
     the nearest cover sample (plan.make_graph: v_max tau / (2 (I - 1))).
     ``lattice``: with the exposure cost, keep the cell rates for the lattice term
-    (``cell_rate``, relaxed_lattice.py; ACC) instead of building the excess field W_x.
+    (``cell_rate``, relaxed_lattice.py; ACC) instead of building W's Dijkstra and the excess
+    field W_x (``field`` is then 0 on the goal's component, inf off it).
     """
     res = omap.resolution
     g = omap.grid
@@ -240,49 +245,55 @@ def build_heuristic(
         # alone is kept with it (ObstacleMap.memo): a new goal on a known map pays only for
         # its Dijkstra.
         cacheable = region is None
-        labels = omap.memo(("heuristic.labels",), lambda: _labels(trav)) if cacheable else \
-            _labels(trav)  # fmt: skip
+        labels = _memo(omap, ("labels",), lambda: _labels(trav)) if cacheable else _labels(trav)
         keep = np.unique(labels[sources[:, 0], sources[:, 1], sources[:, 2]])
         keep = tuple(int(k) for k in keep[keep > 0])
 
         det = DetectionModel() if detection is None else detection
+
+        obs_key = tuple(observer_key(o) for o in observers)
+
+        def floor(key, make):  # the minimum filters: per map, shared by every cost (_memo)
+            return _memo(omap, key, make) if cacheable else make()
 
         def coarse(gap):
             t = trav & np.isin(labels, keep)
             d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
             stencil = traversable(omap)
             if sight and cost.sides_only and cost.rho_c > 0.0:  # D_s >= its floor (docstring)
-                d_cover = cover_distance(omap, cost.top_band)
-                d_low = np.maximum(d_low, exposure_floor(d_cover, gap / res, stencil))
+                d_low = np.maximum(d_low, floor(
+                    ("cover_floor", cost.top_band, float(gap)),
+                    lambda: exposure_floor(cover_distance(omap, cost.top_band), gap / res,
+                                           stencil)))
             rate = cost.rho_time + cost.rho_c * (cost.f_max - cost.potential(d_low))
             if sight:
-                rate = rate + cost.w_seen * exposure_floor(
-                    rate_field(omap, observers, det), gap / res, stencil
-                )
+                rate = rate + cost.w_seen * floor(
+                    ("rate_floor", obs_key, det, float(gap)),
+                    lambda: exposure_floor(rate_field(omap, observers, det), gap / res, stencil))
             rate = np.where(t, rate / v_max, np.inf)
             return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
 
         def blocks(gap):
-            sight_key = (tuple(observer_key(o) for o in observers), det, float(gap)) \
-                if sight else None  # fmt: skip
-            key = ("heuristic.coarse", cost, float(v_max), c, keep, sight_key)
-            return omap.memo(key, lambda: coarse(gap)) if cacheable else coarse(gap)
+            sight_key = (obs_key, det, float(gap)) if sight else None
+            key = ("coarse", cost, float(v_max), c, keep, sight_key)
+            return _memo(omap, key, lambda: coarse(gap)) if cacheable else coarse(gap)
 
-        trav_c, rate_c = blocks(sample_gap)
+        # L reads the samples' own cells: no gap to bridge (relaxed_lattice.py)
+        trav_c, rate_c = blocks(0.0 if sight and lattice else sample_gap)
         src_c = np.unique(sources // c, axis=0).astype(np.int64)
-        field = (
-            grid_dijkstra(trav_c, src_c, res_h, rate_c)
-            if len(src_c)
-            else np.full(trav_c.shape, np.inf)
-        )
-        if sight and len(src_c):  # the slack by its ends (module docstring, lam_low)
+        if sight and lattice and len(src_c):  # L replaces W and W_x + D (relaxed_lattice.py)
+            # the field keeps only what W told apart: inf off the goal's component (W is
+            # finite exactly on trav_c: every kept voxel's block joins the goal's blocks)
+            field, cell_rate = np.where(trav_c, 0.0, np.inf), rate_c
+        elif len(src_c):
+            field = grid_dijkstra(trav_c, src_c, res_h, rate_c)
+        else:
+            field = np.full(trav_c.shape, np.inf)
+        if sight and len(src_c) and not lattice:  # the slack by its ends (docstring, lam_low)
             field, slack = _split_slack(field, rate_c, src_c, res_h)
-            if lattice:  # the lattice term replaces W_x + D (relaxed_lattice.py); it reads
-                cell_rate = blocks(0.0)[1]  # the samples' own cells: no gap to bridge
-            else:
-                rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
-                excess, excess_slack = _split_slack(
-                    grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
+            rate_x = np.maximum(rate_c - rate_min / v_max, 0.0)  # r(c) >= rate(d_min)
+            excess, excess_slack = _split_slack(
+                grid_dijkstra(trav_c, src_c, res_h, rate_x), rate_x, src_c, res_h)
     else:
         field = np.zeros((1, 1, 1))
     return Heuristic(
@@ -300,6 +311,23 @@ def build_heuristic(
         excess_slack=excess_slack,
         cell_rate=cell_rate,
     )
+
+
+MEMO_SIZE = 24  # values of this module kept per map (_memo)
+
+
+def _memo(omap: ObstacleMap, key, make):
+    """``make()`` kept with the map under ``key``: this module's values (labels, the minimum
+    filters, the coarse rates per cost) live in one ObstacleMap.memo entry of their own, at
+    most MEMO_SIZE of them, dropped with the map. Why: as separate entries they and the
+    visibility layers passed ObstacleMap.memo's 8 when the cover modes alternate (the
+    benchmark's five modes: 12), and each plan rebuilt its filters and rate field."""
+    store = omap.memo(("heuristic",), dict)
+    if key not in store:
+        if len(store) >= MEMO_SIZE:
+            store.pop(next(iter(store)))
+        store[key] = make()
+    return store[key]
 
 
 def _split_slack(field: np.ndarray, rate_c: np.ndarray, src_c: np.ndarray, res_h: float):
