@@ -16,10 +16,11 @@ EFFORT_EPSILON): at epsilon 2 the tight h made the search greedy enough to trade
 for time (crossfire, sight: 7.5 s seen against 2.9 s), at 1.25 every measured plan is as good
 as the weak heuristic's at 2 (docs/decisions.md, "Plan time with both cover costs"). The
 result stays within epsilon' <= epsilon of the optimum. With the lattice term in h as well
-(relaxed_lattice.py) epsilon' = min(epsilon, LATTICE_EPSILON): at 1.25 the tighter h changed
-the sight plans of lwall_watched and clutter_room (Lambda +1.6 % in clutter_room), at 1.1
-every plan of the five threat scenes is the one before or cheaper (docs/decisions.md, "Plan
-time with exposure under 1.25x").
+(relaxed_lattice.py) the search is exact (LATTICE_EPSILON = 1): the term makes h tight enough
+that A* at 1 costs 1.0-1.6x the expansions of 1.1, and inflation picks among near ties of very
+different exposure: in `suspected` at the stack's 0.35 m radius the west-gap plan costs 112.89
+(P(detect) 0.02) and others 113.12 (P 0.18) and 115.19 (P 0.30); at 1.02 the search returned
+the second, at 1.1 the third (docs/decisions.md, "An exact search with the lattice term").
 
 Caps: ``max_expansions``; and ``deadline`` (s, on the caller's clock ``now``), checked between
 chunks of ``chunk`` expansions. The search never reads a clock of its own. The loop itself is
@@ -39,7 +40,7 @@ from guidance.planner.lattice import LatticeGraph
 from guidance.planner.result import PlanStatus, SearchResult
 
 EFFORT_EPSILON = 1.25  # the most the field's h is inflated by with the effort tables (above)
-LATTICE_EPSILON = 1.1  # and with the lattice term too (relaxed_lattice.py; above)
+LATTICE_EPSILON = 1.0  # with the lattice term too: exact (relaxed_lattice.py; above)
 
 
 def check_epsilon(epsilon: float) -> float:

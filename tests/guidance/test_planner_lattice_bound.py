@@ -101,3 +101,25 @@ def test_the_search_with_the_lattice_term_is_optimal_and_within_epsilon(rho_c):
     assert exact.status is PlanStatus.OK and exact.cost == pytest.approx(best, rel=1e-12)
     weighted = astar(graph, epsilon=2.0)  # capped at astar.LATTICE_EPSILON
     assert best - 1e-9 <= weighted.cost <= LATTICE_EPSILON * best + 1e-9
+
+
+def test_with_the_lattice_term_the_search_is_exact_among_near_ties():
+    """In ``suspected`` at the stack's 0.35 m radius plans of very different exposure lie within
+    0.2-2 % in cost (the west gap 112.89, others 113.12 and 115.19): the search at the
+    stack's epsilon 2 returns the optimum, the plan A* returns at epsilon 1."""
+    from dataclasses import replace as with_
+
+    from common.world import load_world
+    from guidance.obstacle_map import ObstacleMap
+    from guidance.planner import CoverMode, plan
+    from guidance.stack import StackSettings
+
+    world = load_world("suspected")
+    s = StackSettings(cover=CoverMode.SIGHT, vehicle_radius=0.35)
+    omap = ObstacleMap.from_world(world, vehicle_radius=s.vehicle_radius)
+    cfg = s.planner_config(tuple(world.observers))
+    assert cfg.epsilon == 2.0
+    fast = plan(omap, world.start, world.goal("beyond"), cfg)
+    exact = plan(omap, world.start, world.goal("beyond"), with_(cfg, epsilon=1.0))
+    assert fast.ok and exact.ok
+    assert fast.cost.total == pytest.approx(exact.cost.total, rel=1e-12)
