@@ -69,10 +69,16 @@ class FastMpcSettings:
                      poor warm start (a reference jump) starts from the shifted plan itself.
                      False: the kappa continuation of restart_iterations steps a decade
     restart_mu       the seed of those multipliers (cost units; 0.1 left seed 0, T = 30,
-                     1.5e-2 off the exact MPC, 10 took one more step than 1)
-    restart_budget   the Newton steps of a restart from the shifted plan (5: the closed loop as
-                     with the restart solved to 1e-10, the next warm solves finish it; 4 left
-                     seed 7, T = 10's jump plan 5.8e-3 above the exact plan's cost)
+                     1.5e-2 off the exact MPC; 3: every seed 0-9 within the jump test's
+                     tolerances after 4 steps but the ones ``restart_tol`` continues, where
+                     1 needed 5, and 2 or 5 left seed 7 off by 1e-2 behind a usable plan)
+    restart_budget   the Newton steps of a restart from the shifted plan (4 at restart_mu 3:
+                     the closed loop within 3e-5 of the one with the restart solved to 1e-10,
+                     the next warm solves finish it)
+    restart_tol      a restart from the shifted plan whose ||[r_d, r_i, r_c]|| after
+                     restart_budget steps exceeds this continues to tick_budget, as an
+                     unusable one does (the 4-step plans the jump test accepts end at <= 0.26,
+                     the ones it would fail at >= 4: seed 7, T = 20 at 12, T = 10 at 4.1)
     tick_budget      primal-dual, with the corrector: the steps of a cold restart, and of a
                      warm solve whose plan misses the dynamics or the rows after its budget and
                      continues from where it is (then restarts cold if still unusable)
@@ -100,10 +106,11 @@ class FastMpcSettings:
     dual_floor: float = 1.0
     slack_floor: float = 1e-3
     corrector: bool = True
-    restart_mu: float = 1.0
-    restart_budget: int = 5
+    restart_mu: float = 3.0
+    restart_budget: int = 4
     tick_budget: int = 10
     restart_slack: float = 1.0
+    restart_tol: float = 1.0
 
     def __post_init__(self) -> None:
         checked = {name: _count(name, getattr(self, name)) for name in
@@ -111,7 +118,8 @@ class FastMpcSettings:
                     "restart_iterations", "restart_budget", "tick_budget")}
         checked.update({name: positive(name, getattr(self, name)) for name in
                         ("kappa", "tol", "feas_tol", "cold_kappa", "interior_margin",
-                         "restart_floor", "slack_floor", "restart_mu", "restart_slack")})
+                         "restart_floor", "slack_floor", "restart_mu", "restart_slack",
+                         "restart_tol")})
         if not float(self.dual_floor) >= 0.0:
             raise InvalidInputError(f"dual_floor: expected a number >= 0, got {self.dual_floor!r}")
         checked.update(dual_floor=float(self.dual_floor), primal_dual=bool(self.primal_dual),

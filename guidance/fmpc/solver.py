@@ -35,7 +35,8 @@ Departures from the thesis (one line of why each; measurements in docs/decisions
       default) a restart takes Mehrotra predictor-corrector steps from slacks of at least
       ``restart_slack`` and multipliers restart_mu / sv: after a poor warm start from the
       shifted plan itself, ``restart_budget`` steps (its plan meets the dynamics and the rows,
-      so a short restart is usable; the next ticks finish it); a warm plan off the dynamics is
+      so a short restart is usable; the next ticks finish it), continued to ``tick_budget``
+      when its residual is still above ``restart_tol``; a warm plan off the dynamics is
       first continued to ``tick_budget`` steps, a cold restart gets ``tick_budget``.
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation (warm and cold) returns status
@@ -298,7 +299,8 @@ class FastMPC:
                 self._Y[:] = self._ws.Y0
                 schedule, start = self._jump_schedule, START_KEEP
             relaxed, out = self._newton(x0, start, schedule, np.inf, self._jump_box)
-            if start == START_KEEP and not self._usable(relaxed, out):
+            if start == START_KEEP and (not self._usable(relaxed, out)
+                                        or not out.residual_dual <= s.restart_tol):
                 relaxed, out, _ = self._continue(x0, relaxed, out)
         if s.primal_dual and (out.code == CODE_FAILED or relaxed > 0
                               or not out.residual_primal <= s.feas_tol):
