@@ -18,7 +18,6 @@ from guidance.fmpc.kernels import (
     linear_residual,
     mask_residual,
     riccati_direction,
-    stage_products,
     stage_slacks,
 )
 from guidance.fmpc.layout import workspace
@@ -137,10 +136,8 @@ def primal_dual_system(solver, x0, u, x, nu, sv, lam, kappa: float,
     form_phi(data.cost.Hc, wrow, hard, ws.ss, soft, data.weight, data.rho, Phi)
     if not riccati_direction(Phi, ws.rd, ws.rp, data.dyn, ws):
         raise SolverError("primal_dual_system: the Riccati factorisation failed")
-    ds = np.zeros_like(ws.s)
-    stage_products(ws.dY, hard, ds)
-    ws.ds[:] = ds
-    max_p, max_d = slack_step(ws.s, ws.sv, ds, ws.lam, hard, kappa, ws.shift, ws.dss_h, ws.dlam)
+    max_p, max_d = slack_step(ws.s, ws.sv, ws.dY, ws.lam, hard, kappa, ws.shift, ws.dss_h,
+                              ws.dlam, ws.ds)
     if corrector and not correct(ws, hard, data.dyn, kappa, max_p, max_d)[0]:
         raise SolverError("primal_dual_system: the corrected direction is not finite")
     sl = slice(n, n + T * (n + m))

@@ -238,10 +238,11 @@ def input_offset(Lw, qv, n, k):
 
 
 @njit(cache=True)
-def riccati_direction(Phi, rd, rp, dyn, ws):
+def riccati_direction(Phi, rd, rp, dyn, ws, duals=True):
     """The Newton step (dz, dnu) of (2.32)/(2.52) into ws.dY, ws.dnu by the Riccati recursion
     (module docstring); the other arrays of ``ws`` it uses are Ps, ps, Ks, ks, Qw, Mw, Lw (a
-    factor per stage, kept for ``riccati_resolve``), qv, a.
+    factor per stage, kept for ``riccati_resolve``), qv, a. ``duals`` False: dz only (a
+    predictor whose dnu the corrector replaces; half the forward pass).
 
     G = [A B] as triplets (Gi, Gj, Gv) of its nonzeros; inner loops run over contiguous rows
     where they can, so that they vectorise.
@@ -328,14 +329,14 @@ def riccati_direction(Phi, rd, rp, dyn, ws):
                     pt[i] += qci * kc
                     for j in range(n):
                         Pt[i, j] += qci * Kc[j]
-    return riccati_forward(rp, dyn, ws)
+    return riccati_forward(rp, dyn, ws, duals)
 
 
 @njit(cache=True)
-def riccati_forward(rp, dyn, ws):
+def riccati_forward(rp, dyn, ws, duals=True):
     """The forward pass of the recursion from its gains (ws.Ks, ws.ks, ws.Ps, ws.ps): du_t =
     K_t dx_t + k_t, dx_{t+1} = G dy_t + c_t (over G's nonzeros), dnu_t = -(P dx + p)_{t+1}
-    (P symmetric: a sum of its rows); False if not finite."""
+    (P symmetric: a sum of its rows; only when ``duals``); False if not finite."""
     Gi, Gj, Gv, Ps, ps, Ks, ks = dyn.Gi, dyn.Gj, dyn.Gv, ws.Ps, ws.ps, ws.Ks, ws.ks
     dY, dnu = ws.dY, ws.dnu
     T = rp.shape[0]
@@ -355,6 +356,8 @@ def riccati_forward(rp, dyn, ws):
             yn[i] = -rp[t, i]
         for k in range(Gv.shape[0]):
             yn[Gi[k]] += Gv[k] * y[Gj[k]]
+        if not duals:
+            continue
         P = Ps[t + 1]
         for i in range(n):
             dnu[t, i] = -ps[t + 1, i]

@@ -110,21 +110,27 @@ def residuals(ws, data, kappa, n):
 
 
 @njit(cache=True)
-def slack_step(s, sv, pdz, lam, rows, kappa, shift, dsv, dlam):
-    """dsv = -r_i - P dz, dlambda = (kappa + shift - sv lambda - lambda dsv) / sv (``shift``:
-    the corrector's, else 0); returns the largest steps keeping sv > 0 and lambda > 0 (inf
-    where nothing tightens)."""
-    nnz = rows.nnz
+def slack_step(s, sv, dY, lam, rows, kappa, shift, dsv, dlam, pdz):
+    """pdz = P dz (the rows' change along dY), dsv = -r_i - P dz, dlambda = (kappa + shift -
+    sv lambda - lambda dsv) / sv (``shift``: the corrector's, else 0); returns the largest
+    steps keeping sv > 0 and lambda > 0 (inf where nothing tightens)."""
+    idx, val, nnz = rows.idx, rows.val, rows.nnz
     best = np.inf
     best_d = np.inf
     for t in range(s.shape[0]):
         for i in range(s.shape[1]):
-            if nnz[t, i] == 0:
+            k = nnz[t, i]
+            if k == 0:
                 dlam[t, i] = 0.0
                 dsv[t, i] = 0.0
+                pdz[t, i] = 0.0
                 continue
+            acc = 0.0
+            for j in range(k):
+                acc += val[t, i, j] * dY[t, idx[t, i, j]]
+            pdz[t, i] = acc
             vi, li = sv[t, i], lam[t, i]
-            dv = s[t, i] - vi - pdz[t, i]
+            dv = s[t, i] - vi - acc
             d = (kappa + shift[t, i] - vi * li - li * dv) / vi
             dsv[t, i] = dv
             dlam[t, i] = d
@@ -136,11 +142,12 @@ def slack_step(s, sv, pdz, lam, rows, kappa, shift, dsv, dlam):
 
 
 @njit(cache=True)
-def corrector_shift(sv, lam, dsv, dlam, rows, kappa, step_p, step_d, shift):
+def corrector_shift(sv, lam, dsv, dlam, rows, kappa, step_p, step_d, shift, rd):
     """Mehrotra's corrector about the target kappa: with mu the mean sv lambda and mu_a its
     value after the predictor's steps (step_p, step_d), sigma = ((mu_a - kappa) / (mu -
-    kappa))^3 in [0, 1] and each row's target moves by sigma (mu - kappa) - dsv dlambda."""
-    nnz = rows.nnz
+    kappa))^3 in [0, 1] and each row's target moves by sigma (mu - kappa) - dsv dlambda;
+    rd += P' (shift / sv), the change of the reduced right-hand side, in the same pass."""
+    idx, val, nnz = rows.idx, rows.val, rows.nnz
     mu = 0.0
     mu_a = 0.0
     count = 0
@@ -157,17 +164,14 @@ def corrector_shift(sv, lam, dsv, dlam, rows, kappa, step_p, step_d, shift):
         centre = ratio * ratio * ratio * (mu - kappa)
     for t in range(sv.shape[0]):
         for i in range(sv.shape[1]):
-            shift[t, i] = centre - dsv[t, i] * dlam[t, i] if nnz[t, i] > 0 else 0.0
-
-
-@njit(cache=True)
-def add_row_terms(rd, sv, shift, rows):
-    """rd += P' (shift / sv): the corrector's change of the reduced right-hand side."""
-    idx, val, nnz = rows.idx, rows.val, rows.nnz
-    for t in range(idx.shape[0]):
-        for i in range(idx.shape[1]):
-            c = shift[t, i] / sv[t, i]
-            for j in range(nnz[t, i]):
+            k = nnz[t, i]
+            if k == 0:
+                shift[t, i] = 0.0
+                continue
+            sh = centre - dsv[t, i] * dlam[t, i]
+            shift[t, i] = sh
+            c = sh / sv[t, i]
+            for j in range(k):
                 rd[t, idx[t, i, j]] += c * val[t, i, j]
 
 
@@ -178,13 +182,12 @@ def correct(ws, hard, dyn, kappa, max_p, max_d):
     by ``corrector_shift`` (r_d += P' shift / sv), solved on the kept factors
     (``kernels.riccati_resolve``); returns (finite, its largest primal and dual steps)."""
     sv, lam, dsv, dlam = ws.sv, ws.lam, ws.dss_h, ws.dlam
-    corrector_shift(sv, lam, dsv, dlam, hard, kappa, min(1.0, max_p), min(1.0, max_d), ws.shift)
-    add_row_terms(ws.rd, sv, ws.shift, hard)
+    corrector_shift(sv, lam, dsv, dlam, hard, kappa, min(1.0, max_p), min(1.0, max_d), ws.shift,
+                    ws.rd)
     mask_residual(ws.rd, ws.dnu.shape[1])
     if not riccati_resolve(ws.rd, ws.rp, dyn, ws):
         return False, 0.0, 0.0
-    stage_products(ws.dY, hard, ws.ds)
-    max_p, max_d = slack_step(ws.s, sv, ws.ds, lam, hard, kappa, ws.shift, dsv, dlam)
+    max_p, max_d = slack_step(ws.s, sv, ws.dY, lam, hard, kappa, ws.shift, dsv, dlam, ws.ds)
     return True, max_p, max_d
 
 
@@ -269,11 +272,11 @@ def primal_dual_solve(Y, nu, data, schedule, settings, start_limit, ws):
                 for i in range(s.shape[1]):
                     ws.wrow[t, i] = lam[t, i] / sv[t, i] if hard.nnz[t, i] > 0 else 0.0
             form_phi(cost.Hc, ws.wrow, hard, ws.ss, soft, data.weight, data.rho, ws.Phi)
-            if not riccati_direction(ws.Phi, ws.rd, ws.rp, dyn, ws):
+            # the corrector replaces the predictor's dnu: its forward pass leaves dnu out
+            if not riccati_direction(ws.Phi, ws.rd, ws.rp, dyn, ws, not settings.corrector):
                 return NewtonOutcome(CODE_FAILED, iterations, np.nan, np.nan, r_start)
-            stage_products(ws.dY, hard, ws.ds)
             ws.shift[:] = 0.0
-            max_p, max_d = slack_step(s, sv, ws.ds, lam, hard, kappa, ws.shift, dsv, dlam)
+            max_p, max_d = slack_step(s, sv, ws.dY, lam, hard, kappa, ws.shift, dsv, dlam, ws.ds)
             if settings.corrector:
                 ok, max_p, max_d = correct(ws, hard, dyn, kappa, max_p, max_d)
                 if not ok:
