@@ -74,3 +74,22 @@ def test_the_restart_start_matters():
         _, sols, _ = closed_loop(problem, x0, solver)
         iters[slack] = sols[JUMP].iterations
     assert iters[1.0] + 3 <= iters[1e-3]
+
+
+def test_a_short_restart_far_from_its_fixed_point_continues():
+    """restart_tol: seed 7, T = 20's restart meets the dynamics and the rows after
+    restart_budget steps (a usable plan) with ||[r_d, r_i, r_c]|| far above restart_tol;
+    taken as it stands (restart_tol never binding) its loop ends more than 1e-3 off the
+    converged barrier MPC's, continued (the default) within 1e-4 of it."""
+    problem, x0 = random_quadrotor_problem(7, T=20)
+    Jc, _, _ = closed_loop(problem, x0, FastMPC(problem, iterations=300, cold_iterations=20,
+                                                tol=1e-10, restart_budget=300))
+    solver = FastMPC(problem)
+    J, sols, _ = closed_loop(problem, x0, solver)
+    Jo, taken, _ = closed_loop(problem, x0, FastMPC(problem, restart_tol=1e30))
+    budget, tol = solver.settings.restart_budget, solver.settings.restart_tol
+    assert taken[JUMP].restarted and taken[JUMP].iterations == budget
+    assert taken[JUMP].status.usable and taken[JUMP].residual_dual > 10 * tol
+    assert abs(Jo - Jc) > 1e-3 * Jc
+    assert budget < sols[JUMP].iterations <= solver.settings.tick_budget
+    assert abs(J - Jc) <= 1e-4 * Jc
