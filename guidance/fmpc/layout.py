@@ -7,7 +7,8 @@
     Schedule        kappas, budgets           (kappa, Newton steps) per continuation level
     NewtonSettings  tol, feas_tol, alpha, beta
     Workspace       the work arrays of a solve (``workspace`` sizes them)
-    Statics         settings, margin, sweeps, ws      what stays from solve to solve
+    Statics         settings, margin, sweeps, ws, jump, jump_settings   what stays from solve
+                    to solve (jump: the restart a poor warm start goes on to in the same call)
     NewtonOutcome   code, iterations, residual_dual, residual_primal, residual_start
 
 Each is built by name through ``common.structs.build`` (a missing, unknown or mistyped field is
@@ -160,6 +161,10 @@ class Statics(NamedTuple):
     margin: float  # interior_margin of the pull inside (``start``)
     sweeps: int  # its projection sweeps per stage
     ws: Workspace
+    # A warm solve with a poor start restarts at once from the shifted plan on this schedule
+    # and these settings (no second call: docs/decisions.md, fmpc10c); no levels: it returns
+    jump: Schedule
+    jump_settings: NewtonSettings
     LAYOUT = {"margin": float, "sweeps": int}
 
 

@@ -46,9 +46,9 @@ from guidance.fmpc.layout import NewtonData, NewtonOutcome, Schedule, StageRows,
 from guidance.fmpc.primal_dual import primal_dual_solve, seed_slacks
 from guidance.fmpc.start import cold_start, pull_inside, shift_duals, shift_plan
 
-# solve_from's start: cold, the previous plan shifted, Y as it is with multipliers anew (a
-# restart from it), Y and the multipliers as they are (a solve continued)
-START_COLD, START_WARM, START_KEEP, START_CONTINUE = 0, 1, 2, 3
+# solve_from's start: cold, the previous plan shifted, Y and the multipliers as they are (a
+# solve continued)
+START_COLD, START_WARM, START_CONTINUE = 0, 1, 2
 MAX_HALVINGS = 60  # the step never goes below beta^60 (about 1e-18 for beta = 0.5)
 FRACTION_TO_BOUNDARY = 0.99  # restoration steps stop at 99 % of the way to the nearest wall
 
@@ -179,14 +179,16 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
     shifted when ``warm``, else cold; kept in ws.Y0), the pull inside on the solve's copy
     ws.h of the hard right-hand sides, and ``newton_solve`` on the schedule (kappas, budgets).
 
+    A primal-dual warm solve whose start is poor (||r|| > start_limit: a reference jump) goes on
+    in the same call to the restart from the shifted plan itself, multipliers anew at the first
+    kappa of the statics' ``jump`` schedule, on ``jump_settings`` (when ``jump`` has levels).
+
     ``data_plain``: layout.plain_data(NewtonData); ``statics_box``: Statics in a carrier
-    (``layout``, module docstring). Returns (rows relaxed, NewtonOutcome).
+    (``layout``, module docstring). Returns (rows relaxed, NewtonOutcome, restarted at a jump).
     """
     data, st = newton_data(*data_plain), statics_box[0]
     ws = st.ws
-    if warm == START_KEEP:
-        ws.lam[:] = 0.0  # the plan in Y as it stands (a restart from it), multipliers anew
-    elif warm == START_WARM:
+    if warm == START_WARM:
         shift_plan(Y, nu, data.dyn, x0)
         shift_duals(ws.lam)
     elif not warm:
@@ -208,7 +210,7 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
         stage_slacks(Y, work, ws.s)
         ws.lam[:] = 0.0
         seed_slacks(ws.s, ws.sv, ws.lam, work, kappas[-1], st.settings.slack_floor, 1.0)
-        return relaxed, out
+        return relaxed, out, False
     if not inside:
         Y[:] = ws.Y0  # the primal-dual start is the plan itself; pull_inside only relaxed rows
         stage_slacks(Y, work, ws.s)
@@ -216,5 +218,15 @@ def solve_from(Y, nu, x0, warm, data_plain, statics_box, kappas, budgets, start_
         ws.lam[:] = 0.0
     seed_slacks(ws.s, ws.sv, ws.lam, work, kappas[0], st.settings.slack_floor,
                 st.settings.dual_floor if warm == START_WARM or warm == START_CONTINUE else 1.0)
-    out = primal_dual_solve(Y, nu, solve_data, schedule, st.settings, start_limit, ws)
-    return relaxed, out
+    # One call site of primal_dual_solve (a second one compiled the common path slower: 1-5 us)
+    jump, settings, jumped = st.jump, st.settings, False
+    while True:
+        out = primal_dual_solve(Y, nu, solve_data, schedule, settings, start_limit, ws)
+        if jumped or out.code != CODE_POOR_START or warm != START_WARM \
+                or jump.kappas.shape[0] == 0:
+            return relaxed, out, jumped
+        # Nothing moved (a poor start returns before its first step): Y is the shifted plan,
+        # ws.s its slacks, ws.h its pulled right-hand sides.
+        schedule, settings, start_limit, jumped = jump, st.jump_settings, np.inf, True
+        ws.lam[:] = 0.0
+        seed_slacks(ws.s, ws.sv, ws.lam, work, jump.kappas[0], settings.slack_floor, 1.0)

@@ -34,9 +34,10 @@ Departures from the thesis (one line of why each; measurements in docs/decisions
       same tick, and the solve after an unusable one restarts too. With ``corrector`` (the
       default) a restart takes Mehrotra predictor-corrector steps from slacks of at least
       ``restart_slack`` and multipliers restart_mu / sv: after a poor warm start from the
-      shifted plan itself, ``restart_budget`` steps (its plan meets the dynamics and the rows,
-      so a short restart is usable; the next ticks finish it), continued to ``tick_budget``
-      when its residual is still above ``restart_tol``; a warm plan off the dynamics is
+      shifted plan itself, in the warm solve's own call (``newton.solve_from``),
+      ``restart_budget`` steps (its plan meets the dynamics and the rows, so a short restart
+      is usable; the next ticks finish it), continued to ``tick_budget`` when its residual is
+      still above ``restart_tol``; a warm plan off the dynamics is
       first continued to ``tick_budget`` steps, a cold restart gets ``tick_budget``.
 
 Failures: bad x0 raises InvalidInputError; a failed factorisation (warm and cold) returns status
@@ -56,7 +57,7 @@ from guidance.errors import InvalidInputError
 from guidance.fmpc import layout
 from guidance.fmpc.kernels import CODE_CONVERGED, CODE_FAILED, CODE_POOR_START
 from guidance.fmpc.layout import NewtonData, NewtonOutcome, NewtonSettings, Schedule, Statics
-from guidance.fmpc.newton import START_COLD, START_CONTINUE, START_KEEP, START_WARM, solve_from
+from guidance.fmpc.newton import START_COLD, START_CONTINUE, START_WARM, solve_from
 from guidance.fmpc.problem import MpcProblem
 from guidance.fmpc.settings import FastMpcSettings
 from guidance.fmpc.solution import MpcSolution, SolveStatus
@@ -180,13 +181,17 @@ class FastMPC:
         if old is None or (self._ws.s.shape[1], self._ws.ss.shape[1]) != (L, Ls):
             s = self.settings
             self._ws = layout.workspace(n, m, T, L, Ls)
+            jump_settings = self._newton_settings._replace(corrector=True,
+                                                           slack_floor=s.restart_slack)
+            # A poor warm start restarts in its own call (``newton.solve_from``): the jump
+            # tick pays one call, one start and one first residual less (docs/decisions.md).
             statics = build(Statics, {"settings": self._newton_settings,
                                       "margin": s.interior_margin, "sweeps": s.sweeps,
-                                      "ws": self._ws})
+                                      "ws": self._ws, "jump_settings": jump_settings,
+                                      "jump": self._jump_schedule if self._corrector
+                                      else _schedule([], [])})
             self._statics_box = carry(statics)
-            self._jump_box = carry(statics._replace(
-                settings=self._newton_settings._replace(corrector=True,
-                                                        slack_floor=s.restart_slack))) \
+            self._jump_box = carry(statics._replace(settings=jump_settings)) \
                 if self._corrector else self._statics_box
             barrier = statics._replace(settings=self._newton_settings._replace(primal_dual=False))
             self._barrier_box = carry(barrier) if s.primal_dual else self._statics_box
@@ -198,9 +203,10 @@ class FastMPC:
         self._restart = False
 
     def _newton(self, x0, warm: int, schedule: Schedule, start_limit: float,
-                box=None) -> tuple[int, NewtonOutcome]:
-        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome); ``box``:
-        the statics to solve with (default the settings'; the barrier's, the restart's)."""
+                box=None) -> tuple[int, NewtonOutcome, bool]:
+        """One ``newton.solve_from`` on the loaded data: (rows relaxed, the outcome, restarted
+        at a jump); ``box``: the statics to solve with (default the settings'; the barrier's,
+        the restart's)."""
         box = self._statics_box if box is None else box
         return solve_from(self._Y, self._nu, x0, warm, self._data_plain, box,
                           schedule.kappas, schedule.budgets, start_limit)
@@ -217,7 +223,7 @@ class FastMPC:
         more = self.settings.tick_budget - out.iterations
         if not self._corrector or out.code == CODE_FAILED or more <= 0:
             return relaxed, out, not self._usable(relaxed, out)
-        relaxed, nxt = self._newton(x0, START_CONTINUE, _schedule([self.settings.kappa], [more]),
+        relaxed, nxt, _ = self._newton(x0, START_CONTINUE, _schedule([self.settings.kappa], [more]),
                                     np.inf)
         nxt = nxt._replace(iterations=out.iterations + nxt.iterations,
                            residual_start=out.residual_start)
@@ -279,29 +285,28 @@ class FastMPC:
                                   s.restart_floor * self._norm_cold)
         else:
             schedule = self._cold_restart if restarted else self._cold_schedule
-        relaxed, out = self._newton(x0, START_WARM if warm else START_COLD, schedule,
-                                    start_limit, self._jump_box if restarted else None)
+        relaxed, out, jumped = self._newton(x0, START_WARM if warm else START_COLD, schedule,
+                                            start_limit, self._jump_box if restarted else None)
+        spent = 0  # Newton steps of a warm solve that is redone
+        if jumped:
+            # A jump (the corrector's): restarted in that call from the shifted plan (it meets
+            # the dynamics and the rows) with multipliers anew; continued to tick_budget when
+            # unusable or still far from its fixed point.
+            warm, restarted, schedule = False, True, self._jump_schedule
+            if not self._usable(relaxed, out) or not out.residual_dual <= s.restart_tol:
+                relaxed, out, _ = self._continue(x0, relaxed, out)
         # A warm solve that cannot be used (off the dynamics or the hard rows, or a failed
         # factorisation) is redone cold in the same tick (the barrier's only when no row was
         # relaxed: its relaxed rows are stage-0 rows that a cold start cannot meet either).
         unusable = warm and s.restart and (out.code == CODE_FAILED or (
             (relaxed == 0 or s.primal_dual) and not out.residual_primal <= s.feas_tol)
             or (s.primal_dual and relaxed > 0))
-        spent = 0  # Newton steps of a warm solve that is redone
         if unusable:
             relaxed, out, unusable = self._continue(x0, relaxed, out)
         if out.code == CODE_POOR_START or unusable:
             warm, restarted, spent = False, True, out.iterations
-            schedule, start = self._cold_restart, START_COLD
-            if self._corrector and out.code == CODE_POOR_START:
-                # A jump: restart from the shifted plan (it meets the dynamics and the rows)
-                # with multipliers anew; a plan that cannot be used restarts cold.
-                self._Y[:] = self._ws.Y0
-                schedule, start = self._jump_schedule, START_KEEP
-            relaxed, out = self._newton(x0, start, schedule, np.inf, self._jump_box)
-            if start == START_KEEP and (not self._usable(relaxed, out)
-                                        or not out.residual_dual <= s.restart_tol):
-                relaxed, out, _ = self._continue(x0, relaxed, out)
+            schedule = self._cold_restart  # a plan that cannot be used restarts cold
+            relaxed, out, _ = self._newton(x0, START_COLD, schedule, np.inf, self._jump_box)
         if s.primal_dual and (out.code == CODE_FAILED or relaxed > 0
                               or not out.residual_primal <= s.feas_tol):
             # No usable primal-dual plan (an infeasible problem: its iterates cross the walls
@@ -309,7 +314,7 @@ class FastMPC:
             # is the one returned (a valid command that brakes; test_fmpc_solver).
             spent += out.iterations
             warm, restarted, schedule = False, True, self._restart_schedule
-            relaxed, out = self._newton(x0, START_COLD, schedule, np.inf, self._barrier_box)
+            relaxed, out, _ = self._newton(x0, START_COLD, schedule, np.inf, self._barrier_box)
         if warm:
             self._norm_warm = out.residual_start
         else:

@@ -76,7 +76,7 @@ def test_one_entry_call_equals_the_steps_called_by_name(flown):
     Y0, nu0 = solver._Y.copy(), solver._nu.copy()
     kappas, budgets = solver._warm_schedule
     Y, nu = Y0.copy(), nu0.copy()
-    relaxed, out = solve_from(Y, nu, x, True, solver._data_plain, solver._statics_box, kappas,
+    relaxed, out, _ = solve_from(Y, nu, x, True, solver._data_plain, solver._statics_box, kappas,
                               budgets, np.inf)
     Yb, nub = Y0.copy(), nu0.copy()
     data = solver._data
