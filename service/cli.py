@@ -16,7 +16,7 @@ import sys
 
 # Module names under service.commands, in the order --help lists them.
 COMMANDS = ("demo", "report", "run", "fly", "sitl", "plan", "tune", "corridor", "publish_map",
-            "status", "observers", "zenoh_router", "bench")
+            "status", "observers", "zenoh_router", "bench", "warm")
 # One-shot commands that leave through os._exit when run as the console script (argv None):
 # tearing down numba's and scipy's modules at interpreter exit costs 0.25-0.5 s, and these
 # commands hold nothing that needs it (their files are closed before they return).

@@ -47,9 +47,14 @@ def stack_settings(cfg: DaemonConfig, observers=()) -> StackSettings:
     ``none`` turns both cover terms off (the planner's rho_c and the MPC's w_obs): the
     baseline of the thesis flights."""
     v, g = cfg.vehicle, cfg.guidance
-    mode = cover_mode(cfg, observers)
     s = StackSettings(dt=1.0 / g.rate_hz, T=g.horizon, vehicle_radius=v.collision_radius_m,
-                      max_tilt=v.max_tilt_rad, max_speed=v.max_speed_m_s, cover=mode)
+                      max_tilt=v.max_tilt_rad, max_speed=v.max_speed_m_s)
+    return with_cover(s, cover_mode(cfg, observers))
+
+
+def with_cover(s: StackSettings, mode: CoverMode) -> StackSettings:
+    """``s`` flying cover ``mode``; ``none`` also turns the wall terms off (the baseline)."""
+    s = replace(s, cover=mode)
     if mode is CoverMode.NONE:
         s = replace(s, w_obs=0.0, planner=s.planner.baseline())
     return s

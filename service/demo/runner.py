@@ -4,7 +4,9 @@
     summary_table(results) -> str
 
 Flights are independent (own ports, own processes), so ``jobs`` of them fly side by side;
-two on this 2-core machine (docs/decisions.md has the measurement).
+two on this 2-core machine (docs/decisions.md has the measurement). ``tacguide warm`` runs
+first: on a fresh numba cache every daemon and SITL would otherwise compile the same kernels at
+once (over 2 min, past the setup bound here) and a kernel met first mid-flight stalls its ticks.
 """
 
 from __future__ import annotations
@@ -12,6 +14,8 @@ from __future__ import annotations
 import concurrent.futures
 import json
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -22,7 +26,8 @@ from service.demo.picture import overview, scene_picture
 from service.demo.record import describe, merge, recompute
 from service.demo.scenes import KINDS, REPO_WORLDS, flights
 
-SETUP_TIMEOUT_S = 90.0  # link, warm-up (cold numba cache: ~90 s here), takeoff, first plan
+SETUP_TIMEOUT_S = 90.0  # link, warm-up (from the cache `tacguide warm` filled), takeoff, plan
+WARM_TIMEOUT_S = 900.0  # a cold cache: ~105 s here alone, ~3 min beside another job
 
 
 def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=print):
@@ -35,6 +40,7 @@ def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=pri
         dirs[s.name] = d
     flown: dict[str, dict] = {s.name: {} for s in scenes}
     t0 = time.monotonic()
+    _warm(say)
     with concurrent.futures.ThreadPoolExecutor(max_workers=jobs) as pool:
         futs = {pool.submit(fly, s, k, c, dirs[s.name], dirs[s.name] / "world.json",
                             SETUP_TIMEOUT_S + s.time_limit_s): (s, k) for s, k, c in todo}
@@ -62,6 +68,22 @@ def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=pri
     if good:
         overview(good, out / "demo_overview.png")
     return results
+
+
+def _warm(say) -> None:
+    """``tacguide warm`` in a child process, its progress lines passed through."""
+    say("warming the kernels (tacguide warm; minutes on a fresh cache, seconds after)",
+        flush=True)
+    try:
+        run = subprocess.run([sys.executable, "-m", "service.cli", "warm"], cwd=REPO,
+                             timeout=WARM_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        say(f"tacguide warm: not done in {WARM_TIMEOUT_S:.0f} s; the flights compile what is "
+            "left", flush=True)
+        return
+    if run.returncode != 0:
+        say(f"tacguide warm: exit status {run.returncode}; the flights compile what is left",
+            flush=True)
 
 
 def _progress(scene, f) -> str:
