@@ -4,7 +4,8 @@
                                           [--tree PATH] [--base PATH] [--out FILE])
 
 Commands (the shipped L-wall scene): ``--help``, ``plan --goal-name hidden``, the same with one
-``--observer``, ``corridor --position 6.8,3.8,-1``, ``sitl --help``, ``run --help``; each run as
+``--observer``, ``corridor --position 6.8,3.8,-1``, ``sitl --help``, ``run --help``, ``warm``
+(every kernel of the daemon and the SITL: ~105 s cold here); each run as
 ``python -m service.cli ...`` in a fresh process with ``PYTHONPATH`` = the tree under test
 (``--tree``: another checkout). ``--base PATH`` (a base commit exported with ``git archive``)
 is measured the same way, run by run alternating with the tree, each with its own numba
@@ -48,6 +49,7 @@ COMMANDS = {
     "corridor": ["corridor", "--world", "lwall_cage", "--position", "6.8,3.8,-1"],
     "sitl_help": ["sitl", "--help"],
     "run_help": ["run", "--help"],
+    "warm": ["warm"],  # what a first flight needs compiled (the demo runs it first)
 }
 ANCHORS = {"python_pass": ["-c", "pass"], "import_numpy": ["-c", "import numpy"]}
 MODULES = (
