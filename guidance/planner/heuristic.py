@@ -27,7 +27,8 @@ Symbols
               spends, priced at rate_min, is left to the effort tables' bound (effort.py),
               which the kernel adds: h = max(h above, (W_x - excess_slack) / ratio + D)
     cell_rate with the exposure cost on the ACC lattice (``lattice``): r(c) / v_max at no gap
-              (a sample's own cell), for the lattice term (relaxed_lattice.py), which then
+              (a sample's own cell), per map voxel (not coarsened: ``cell_res``), for the
+              lattice term (relaxed_lattice.py), which then
               takes W_x's place and W's: h = max(rate_min straight line, D, L). W is then
               0 on the goal's component and inf off it (the reachability test): dropping
               it left every plan of the five threat scenes as it was (cost, T, seen to the
@@ -137,7 +138,8 @@ class Heuristic:
     resolution: float  # m, the field's voxel size (coarsen x the map's)
     excess: np.ndarray | None = None  # W_x (module docstring), with the exposure cost only
     excess_slack: float = 0.0
-    cell_rate: np.ndarray | None = None  # r(c) / v_max per field cell, with the exposure cost
+    cell_rate: np.ndarray | None = None  # r(c) / v_max per map voxel, with the lattice term
+    cell_res: float = 0.0  # m, its voxel size (the map's)
 
     def value(self, p) -> np.ndarray:
         """h at points p (K, 3), cost units; inf where the field shows no path. The field's h
@@ -229,7 +231,7 @@ def build_heuristic(
     sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     slack = np.sqrt(3) * res_h * rate_max / v_max
-    excess, excess_slack, cell_rate = None, 0.0, None
+    excess, excess_slack, cell_rate, cell_res = None, 0.0, None, 0.0
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -256,7 +258,7 @@ def build_heuristic(
         def floor(key, make):  # the minimum filters: per map, shared by every cost (_memo)
             return _memo(omap, key, make) if cacheable else make()
 
-        def coarse(gap):
+        def fine(gap):  # per map voxel: the goal's component and r(c) / v_max on it
             t = trav & np.isin(labels, keep)
             d_low = np.maximum(omap.distance.astype(np.float64) - np.sqrt(3) * res, d_min)
             stencil = traversable(omap)
@@ -270,21 +272,30 @@ def build_heuristic(
                 rate = rate + cost.w_seen * floor(
                     ("rate_floor", obs_key, det, float(gap)),
                     lambda: exposure_floor(rate_field(omap, observers, det), gap / res, stencil))
-            rate = np.where(t, rate / v_max, np.inf)
-            return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
+            return t, np.where(t, rate / v_max, np.inf)
+
+        def memo(kind, gap, make):
+            sight_key = (obs_key, det, float(gap)) if sight else None
+            key = (kind, cost, float(v_max), c, keep, sight_key)
+            return _memo(omap, key, make) if cacheable else make()
 
         def blocks(gap):
-            sight_key = (obs_key, det, float(gap)) if sight else None
-            key = ("coarse", cost, float(v_max), c, keep, sight_key)
-            return _memo(omap, key, lambda: coarse(gap)) if cacheable else coarse(gap)
+            def make():
+                t, rate = (memo("fine", gap, lambda: fine(gap)) if sight and lattice
+                           else fine(gap))
+                return _coarsen(t, c, False, np.any), _coarsen(rate, c, np.inf, np.min)
+            return memo("coarse", gap, make)
 
         # L reads the samples' own cells: no gap to bridge (relaxed_lattice.py)
         trav_c, rate_c = blocks(0.0 if sight and lattice else sample_gap)
         src_c = np.unique(sources // c, axis=0).astype(np.int64)
         if sight and lattice and len(src_c):  # L replaces W and W_x + D (relaxed_lattice.py)
             # the field keeps only what W told apart: inf off the goal's component (W is
-            # finite exactly on trav_c: every kept voxel's block joins the goal's blocks)
-            field, cell_rate = np.where(trav_c, 0.0, np.inf), rate_c
+            # finite exactly on trav_c: every kept voxel's block joins the goal's blocks).
+            # L reads the map's own voxels, not the blocks: a tighter L (docs/decisions.md,
+            # "third pass (plantime3 branch)")
+            field = np.where(trav_c, 0.0, np.inf)
+            cell_rate, cell_res = memo("fine", 0.0, lambda: fine(0.0))[1], res
         elif len(src_c):
             field = grid_dijkstra(trav_c, src_c, res_h, rate_c)
         else:
@@ -310,6 +321,7 @@ def build_heuristic(
         excess=excess,
         excess_slack=excess_slack,
         cell_rate=cell_rate,
+        cell_res=cell_res,
     )
 
 

@@ -21,11 +21,11 @@ or into one (``predecessors``). Lattice nodes are packed into one int64 (``encod
     h          heuristic of the end state: max(rate (|p - goal| - tol) / v_max, (W(p) - slack) /
                ratio), W the cost-to-goal field (heuristic.py), or inf when W says the goal is
                unreachable from there; with ``ip.effort`` also max'd with the effort tables'
-               bound D of the end keys (effort.py, ``effort_bound``).
+               bound D of the end keys (effort.py) and L: bound_kernels.py, re-exported here.
 
 Numba's on-disk cache (cache=True) keys each function on its own source file only: after
-editing this module, delete guidance/planner/__pycache__/*.nbi and *.nbc, or the compiled
-callers in search_kernel.py and lpastar_kernel.py keep the old inlined code.
+editing this module or bound_kernels.py, delete guidance/planner/__pycache__/*.nbi and *.nbc,
+or the compiled callers in search_kernel.py and lpastar_kernel.py keep the old inlined code.
 
 Parameters come in three records (EDGE_PARAMS ``fp``, LATTICE_BITS ``ip``, GEOMETRY ``geo``),
 built by LatticeGraph through common.structs.record and read by field name.
@@ -38,6 +38,13 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from guidance.planner.bound_kernels import (  # noqa: F401 (re-exported: the kernels' h)
+    cell_value,
+    effort_bound,
+    heuristic_at,
+    table_bound,
+)
 
 
 @njit(cache=True, nogil=True)
@@ -319,94 +326,6 @@ def edge_cost(jq, far, seen, fp):
     if fp[0].w_seen > 0.0:
         c += fp[0].w_seen * seen
     return c
-
-
-@njit(cache=True, inline="always")
-def cell_value(field, p, o, res):
-    """The value of the heuristic's voxel (size ``res``, the field's own: it may be coarser
-    than the map's) that holds p, clamped to the grid."""
-    nx, ny, nz = field.shape
-    ix = min(max(int(np.floor((p[0] - o[0]) / res)), 0), nx - 1)
-    iy = min(max(int(np.floor((p[1] - o[1]) / res)), 0), ny - 1)
-    iz = min(max(int(np.floor((p[2] - o[2]) / res)), 0), nz - 1)
-    return field[ix, iy, iz]
-
-
-@njit(cache=True, nogil=True)
-def heuristic_at(p, fp, ip, geo, field):
-    """h(p) (heuristic.py): inf when the cost-to-goal field says unreachable."""
-    g = geo[0].goal
-    lb = max(
-        np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2) - fp[0].tol_p, 0.0
-    )
-    h = fp[0].h_rate * lb / fp[0].v_max
-    if ip[0].field:
-        D = cell_value(field, p, geo[0].origin, fp[0].h_res)
-        if not np.isfinite(D):
-            return np.inf
-        h = max(h, (D - fp[0].slack) / fp[0].ratio)
-    return h
-
-
-@njit(cache=True, nogil=True)
-def table_bound(table, kp0, kp1, kp2, kv0, kv1, kv2, gap, step, per_s, lo, n_kp, kv_max):
-    """D of effort.py from ``table`` at keys (kp, kv): min over n >= n_low = ceil(gap / step)
-    of per_s max(n, n_low) + sum_x G_x(n); 0 for keys outside the table."""
-    nkv = 2 * kv_max + 1
-    i0, i1, i2 = kp0 - lo[0], kp1 - lo[1], kp2 - lo[2]
-    if (i0 < 0 or i1 < 0 or i2 < 0 or i0 >= n_kp[0] or i1 >= n_kp[1] or i2 >= n_kp[2]
-            or abs(kv0) > kv_max or abs(kv1) > kv_max or abs(kv2) > kv_max):
-        return 0.0
-    g0 = table[0, i0 * nkv + kv0 + kv_max]
-    g1 = table[1, i1 * nkv + kv1 + kv_max]
-    g2 = table[2, i2 * nkv + kv2 + kv_max]
-    n_low = max(int(np.ceil(gap / step - 1e-9)), 0)
-    last = table.shape[2] - 1
-    best = np.inf
-    for n in range(min(n_low, last), last + 1):
-        t = per_s * max(n, n_low)
-        if t >= best:
-            break  # the time term alone only grows from here
-        d = t + g0[n] + g1[n] + g2[n]
-        if d < best:
-            best = d
-    return best
-
-
-@njit(cache=True, nogil=True)
-def effort_bound(kp, kv, p, fp, ip, geo, effort):
-    """(W_x(p) - x_slack) / ratio (0 at least, and without the excess field) + D (effort.py:
-    min over n >= n_low of rate_min tau n + sum_x G_x(n) at keys (kp, kv)), max'd with the
-    lattice term L (relaxed_lattice.py) when ip.lattice; ``effort`` = (the tables, W_x, L).
-    0 without the tables or for keys outside them."""
-    if not ip[0].effort:
-        return 0.0
-    kv_max, lo, n_kp = ip[0].eff_kv, ip[0].eff_lo, ip[0].eff_n
-    nkv = 2 * kv_max + 1
-    i0, i1, i2 = kp[0] - lo[0], kp[1] - lo[1], kp[2] - lo[2]
-    if (i0 < 0 or i1 < 0 or i2 < 0 or i0 >= n_kp[0] or i1 >= n_kp[1] or i2 >= n_kp[2]
-            or abs(kv[0]) > kv_max or abs(kv[1]) > kv_max or abs(kv[2]) > kv_max):
-        return 0.0
-    g = geo[0].goal
-    dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
-    step = fp[0].v_max * fp[0].tau
-    per_s = fp[0].h_rate * fp[0].tau
-    best = table_bound(effort[0], kp[0], kp[1], kp[2], kv[0], kv[1], kv[2], dist - fp[0].tol_p,
-                       step, per_s, lo, n_kp, kv_max)
-    if ip[0].excess:
-        wx = cell_value(effort[1], p, geo[0].origin, fp[0].h_res)
-        best += max((wx - fp[0].x_slack) / fp[0].ratio, 0.0)
-    if ip[0].lattice:  # L at the keys; F - h_b where left open (relaxed_lattice.py)
-        m1, m2 = (n_kp[1] * nkv + 1) // 2, (n_kp[2] * nkv + 1) // 2
-        s = (((i0 * nkv + kv[0] + kv_max) // 2) * m1 + (i1 * nkv + kv[1] + kv_max) // 2) * m2 \
-            + (i2 * nkv + kv[2] + kv_max) // 2
-        lv = effort[2][s, 0, 0]
-        if lv == np.inf:
-            st = fp[0].lat_start
-            r = np.sqrt((p[0] - st[0]) ** 2 + (p[1] - st[1]) ** 2 + (p[2] - st[2]) ** 2)
-            lv = fp[0].lat_floor - fp[0].lat_rate * max(r - fp[0].lat_reach, 0.0)
-        best = max(best, lv)
-    return best
 
 
 @njit(cache=True, nogil=True)

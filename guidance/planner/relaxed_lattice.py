@@ -50,6 +50,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from guidance.planner.bound_kernels import start_bound, state_index
 from guidance.planner.kernels import COVER_SAMPLES
 
 
@@ -156,44 +157,35 @@ def _finite_min(a):
     return m if m < np.inf else 0.0
 
 
+OUT = -(1 << 40)  # ``_sample_cells``' entry outside the flight box: any sum with it is < 0
+
+
 @njit(cache=True, nogil=True)
 def _sample_cells(shape, o, inv, anchor, dp, lo, n_kp, kv_max, ku_max, box_lo, box_hi):
     """(tab, m_lo): per axis, the cell (clamped to the grid) of the coordinate anchor + dp m /
-    S, S = (I - 1)^2, at tab[axis, m - m_lo[axis]], -1 outside the flight box. Every cover
-    sample of a lattice edge lies on these points (sample i of the edge from (k_p, k_v) with
-    input k_u: m = S k_p + 2 k_v i (I - 1) + k_u i^2, since dv = 2 dp / tau and unit tau^2 =
-    2 dp): the kernel reads its cell with three integer look-ups."""
+    S, S = (I - 1)^2, times the axis's stride in the flattened rate array, at tab[axis, m -
+    m_lo[axis]]; OUT outside the flight box (so a sample's flat index t0 + t1 + t2 is < 0
+    outside it). Every cover sample of a lattice edge lies on these points (sample i of the
+    edge from (k_p, k_v) with input k_u: m = S k_p + 2 k_v i (I - 1) + k_u i^2, since dv = 2
+    dp / tau and unit tau^2 = 2 dp): the kernel reads its cell with three integer look-ups."""
     n1 = COVER_SAMPLES - 1
     S = n1 * n1
     span = 2 * kv_max * n1 * n1 + ku_max * n1 * n1  # the most a sample lies off S k_p
+    stride = (shape[1] * shape[2], shape[2], 1)
     m_lo = np.empty(3, np.int64)
     width = 0
     for ax in range(3):
         m_lo[ax] = S * lo[ax] - span
         width = max(width, S * (n_kp[ax] - 1) + 2 * span + 1)
-    tab = np.full((3, width), -1, np.int64)
+    tab = np.full((3, width), OUT, np.int64)
     for ax in range(3):
         for m in range(S * (n_kp[ax] - 1) + 2 * span + 1):
             x = anchor[ax] + dp * (m + m_lo[ax]) / S
             if x < box_lo[ax] - 1e-9 or x > box_hi[ax] + 1e-9:
                 continue  # (the margin keeps every sample the search's own test admits)
-            tab[ax, m] = min(max(int(np.floor((x - o[ax]) * inv)), 0), shape[ax] - 1)
+            c = min(max(int(np.floor((x - o[ax]) * inv)), 0), shape[ax] - 1)
+            tab[ax, m] = c * stride[ax]
     return tab, m_lo
-
-
-@njit(cache=True, inline="always")
-def state_index(k0, k1, k2, v0, v1, v2, lo, n_kp, kv_max):
-    """The compact index of keys (k_p, k_v), or -1 outside the key box. Per axis a = (k_p - lo)
-    nv + k_v + kv_max; every step keeps the parity of k_p + k_v (primitives.py), and nv is
-    odd, so one problem's states share the parity of a per axis and a // 2 numbers them."""
-    nv = 2 * kv_max + 1
-    i0, i1, i2 = k0 - lo[0], k1 - lo[1], k2 - lo[2]
-    if (i0 < 0 or i1 < 0 or i2 < 0 or i0 >= n_kp[0] or i1 >= n_kp[1] or i2 >= n_kp[2]
-            or abs(v0) > kv_max or abs(v1) > kv_max or abs(v2) > kv_max):
-        return -1
-    m1, m2 = (n_kp[1] * nv + 1) // 2, (n_kp[2] * nv + 1) // 2
-    a0, a1, a2 = i0 * nv + v0 + kv_max, i1 * nv + v1 + kv_max, i2 * nv + v2 + kv_max
-    return ((a0 // 2) * m1 + a1 // 2) * m2 + a2 // 2
 
 
 @njit(cache=True, nogil=True)
@@ -210,12 +202,8 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
 
     def hb(k0, k1, k2):
         """h_b: a consistent lower bound of the cost from the start (module docstring)."""
-        if hb_rate <= 0.0:
-            return 0.0
-        x0 = anchor[0] + dp * k0 - start[0]
-        x1 = anchor[1] + dp * k1 - start[1]
-        x2 = anchor[2] + dp * k2 - start[2]
-        return hb_rate * max(np.sqrt(x0 * x0 + x1 * x1 + x2 * x2) - reach, 0.0)
+        return start_bound(anchor[0] + dp * k0 - start[0], anchor[1] + dp * k1 - start[1],
+                           anchor[2] + dp * k2 - start[2], hb_rate, reach)
 
     L = np.full(m0 * m1 * m2, np.inf)
     want = np.zeros(L.shape[0], np.bool_)
@@ -230,6 +218,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
     N = L.shape[0]
     hk, hv = np.empty(N), np.empty(N, np.int64)  # the open list: an indexed heap
     pos = np.full(N, -1, np.int32)  # s's place in it, -1 when not queued
+    closed = np.zeros((N >> 6) + 1, np.uint64)  # a bit per state (fits the cache)
     size = 0
     for i0 in range(n_kp[0]):
         for i1 in range(n_kp[1]):
@@ -257,66 +246,71 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
     dt_c = tau / (n_c - 1)
     wts = np.full(n_c, dt_c * v_max)  # the trapezoid's weights, per metre of rate
     wts[0] = wts[n_c - 1] = dt_c * v_max / 2
+    rate = rate_c.ravel()
     tab, m_lo = _sample_cells(rate_c.shape, c_origin, 1.0 / c_res, anchor, dp, lo, n_kp,
                               kv_max, np.abs(KU).max(), box_lo, box_hi)
     S = (n_c - 1) * (n_c - 1)
-    r_low = (tau - dt_c / 2) * v_max * _finite_min(rate_c)  # the least samples 0..I-2 cost
+    r_min = _finite_min(rate_c)
+    rest = np.zeros(n_c)  # rest[i]: the least samples i..I-2 cost (the last is s's own cell)
+    for i in range(n_c - 2, -1, -1):
+        rest[i] = rest[i + 1] + wts[i] * r_min
     first, dj, dq, cq, off = _predecessors(KU, kv_max, dv, v_max * v_max * (1 + 1e-9),
                                            unit * unit * tau, m1, m2)
-    closed = np.zeros(L.shape[0], np.bool_)
     stop = np.inf
     while size > 0:
         f, s = hk[0], hv[0]
         size = _heap_pop(hk, hv, pos, size)
+        if want[s] or f > cap:
+            stop = f  # every state still open has L + h_b >= f
+            break
+        d = L[s]
+        closed[s >> 6] |= np.uint64(1) << np.uint64(s & 63)
         a2 = 2 * (s % m2) + par[2]
         a1 = 2 * ((s // m2) % m1) + par[1]
         a0 = 2 * (s // (m1 * m2)) + par[0]
         i0, i1, i2 = a0 // nv, a1 // nv, a2 // nv
         kv0, kv1, kv2 = a0 % nv - kv_max, a1 % nv - kv_max, a2 % nv - kv_max
-        d = L[s]
-        if want[s] or f > cap:
-            stop = f  # every state still open has L + h_b >= f
-            break
-        closed[s] = True
         # every edge into s ends at s: its last sample's cell is s's own
-        t0 = tab[0, S * (lo[0] + i0) - m_lo[0]]
-        t1 = tab[1, S * (lo[1] + i1) - m_lo[1]]
-        t2 = tab[2, S * (lo[2] + i2) - m_lo[2]]
-        if t0 < 0 or t1 < 0 or t2 < 0:
+        t = (tab[0, S * (lo[0] + i0) - m_lo[0]] + tab[1, S * (lo[1] + i1) - m_lo[1]]
+             + tab[2, S * (lo[2] + i2) - m_lo[2]])
+        if t < 0:
             continue  # s outside the flight box: no edge ends there
-        c_last = wts[n_c - 1] * rate_c[t0, t1, t2]
+        c_last = wts[n_c - 1] * rate[t]
         vc = ((kv0 + kv_max) * nv + kv1 + kv_max) * nv + kv2 + kv_max
         for e in range(first[vc], first[vc + 1]):
             j0, j1, j2 = i0 - dj[e, 0], i1 - dj[e, 1], i2 - dj[e, 2]
             if j0 < 0 or j1 < 0 or j2 < 0 or j0 >= n_kp[0] or j1 >= n_kp[1] or j2 >= n_kp[2]:
                 continue
             q = s - dq[e]  # state_index of the predecessor
-            if closed[q]:
-                continue  # h_b consistent: a closed state's L is final
+            if (closed[q >> 6] >> np.uint64(q & 63)) & np.uint64(1):
+                continue  # closed (h_b consistent: its L is final)
+            lq = L[q]
             c = cq[e]
-            if d + c + c_last + r_low >= L[q]:
-                continue  # cannot improve q: its other samples cost at least r_low
+            if d + c + c_last + rest[0] >= lq:
+                continue  # cannot improve q: its other samples cost at least rest[0]
             e0 = S * (lo[0] + j0) - m_lo[0]
             e1 = S * (lo[1] + j1) - m_lo[1]
             e2 = S * (lo[2] + j2) - m_lo[2]
             for i in range(n_c - 1):
-                c0 = tab[0, e0 + off[e, i, 0]]
-                c1 = tab[1, e1 + off[e, i, 1]]
-                c2 = tab[2, e2 + off[e, i, 2]]
-                if c0 < 0 or c1 < 0 or c2 < 0:  # outside the flight box
+                t = tab[0, e0 + off[e, i, 0]] + tab[1, e1 + off[e, i, 1]] \
+                    + tab[2, e2 + off[e, i, 2]]
+                if t < 0:  # outside the flight box
                     c = np.inf
                     break
-                c += wts[i] * rate_c[c0, c1, c2]
+                c += wts[i] * rate[t]
+                if d + c + c_last + rest[i + 1] >= lq:
+                    c = np.inf  # cannot improve q any more
+                    break
             if not c < np.inf:
                 continue
             nd = d + (c + c_last)
-            if nd < L[q]:
+            if nd < lq:
                 L[q] = nd
-                size = _heap_set(hk, hv, pos, size, q, nd + hb(lo[0] + j0, lo[1] + j1,
-                                                                lo[2] + j2))
-    for s in range(L.shape[0]):
-        if not closed[s]:
-            L[s] = np.inf  # an open label is an upper bound, not a lower one
+                size = _heap_set(hk, hv, pos, size, q,
+                                 nd + hb(lo[0] + j0, lo[1] + j1, lo[2] + j2))
+    for s in range(L.shape[0]):  # an open label is an upper bound, not a lower one
+        if not (closed[s >> 6] >> np.uint64(s & 63)) & np.uint64(1):
+            L[s] = np.inf
     return L, stop
 
 
@@ -324,7 +318,8 @@ def lattice_term(prims, cell_rate: np.ndarray, origin, res: float, anchor, goal,
                  tol_v: float, box_lo, box_hi, lo, n_kp, kv_max: int, targets, start,
                  reach: float, hb_rate: float, cap: float = np.inf) -> tuple[np.ndarray, float]:
     """(L as an (N, 1, 1) array for kernels.effort_bound, B) of one problem (module
-    docstring); ``cell_rate`` the heuristic's r(c) / v_max, ``targets`` (T, 6) keys."""
+    docstring); ``cell_rate`` the heuristic's r(c) / v_max on voxels of size ``res``,
+    ``targets`` (T, 6) keys."""
     k = np.ascontiguousarray(prims.k_u, np.int64)
     unit = float(prims.limits.a_max) / int(np.abs(k).max())
     L, B = relaxed_dijkstra(
@@ -338,11 +333,9 @@ def lattice_term(prims, cell_rate: np.ndarray, origin, res: float, anchor, goal,
     return L.reshape(-1, 1, 1), float(B)
 
 
-
-
 def graph_lattice_term(graph, heuristic) -> tuple | None:
     """The lattice term of a LatticeGraph (with the effort tables and the heuristic's cell
-    rates, i.e. the exposure cost in force), or None."""
+    rates, i.e. the exposure cost in force), or None: (L, F, h_b's rate, reach)."""
     eff = graph._effort
     if eff is None or heuristic.cell_rate is None:
         return None
@@ -359,7 +352,7 @@ def graph_lattice_term(graph, heuristic) -> tuple | None:
     box_hi = np.minimum(hi_b, hi_b if bmax is None else bmax)
     g, pr = graph.goal, graph.prims
     hb_rate = heuristic.rate / heuristic.v_max
-    L, stop = lattice_term(pr, heuristic.cell_rate, heuristic.origin, heuristic.resolution,
+    L, stop = lattice_term(pr, heuristic.cell_rate, heuristic.origin, heuristic.cell_res,
                            graph.anchor, g.p, g.tol_p, g.tol_v, box_lo, box_hi, eff.lo,
                            eff.n_kp, eff.kv_max, targets, graph.start_p, reach, hb_rate)
     return L, stop, hb_rate, reach

@@ -16,7 +16,7 @@ import pytest
 from guidance.planner import PlanStatus, make_graph
 from guidance.planner.astar import LATTICE_EPSILON, astar
 from guidance.planner.kernels import decode, heuristic_at
-from guidance.planner.relaxed_lattice import state_index
+from guidance.planner.bound_kernels import state_index
 from tests.guidance.brute_force import dijkstra
 from tests.guidance.test_planner_exposure import SOUTH, sight
 from tests.guidance.test_planner_search import GOAL, START, config, small_map

@@ -1,0 +1,165 @@
+"""The lattice term's backward search (relaxed_lattice.relaxed_dijkstra) and its numbering
+(bound_kernels.state_index) against plain references.
+
+References: a heapq Dijkstra written from the module docstring's definition of the relaxed
+graph (edges into (k_p, k_v) from (k_p - 2 w - u, w), w = k_v - u; cost |u|^2 tau plus the
+trapezoid sum of the cell rates at the five cover samples p + v t + u t^2 / 2; no sample
+outside the flight box), on keys (not on the kernel's compact index), and a direct
+enumeration of the key box for the numbering.
+"""
+
+import heapq
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from guidance.planner import make_graph
+from guidance.planner.bound_kernels import in_key_box, state_index
+from guidance.planner.kernels import COVER_SAMPLES
+from guidance.planner.relaxed_lattice import graph_lattice_term, relaxed_dijkstra
+from tests.guidance.test_planner_exposure import SOUTH, sight
+from tests.guidance.test_planner_search import GOAL, START, config, small_map
+
+
+def test_state_index_numbers_one_parity_class_of_the_key_box_without_gaps():
+    lo, n_kp, kv_max = np.array([-2, 1, 0]), np.array([4, 3, 2]), 2
+    nv = 2 * kv_max + 1
+    seen = {}
+    for k in itertools.product(*(range(a - 1, a + n + 1) for a, n in zip(lo, n_kp, strict=True))):
+        for v in itertools.product(range(-kv_max - 1, kv_max + 2), repeat=3):
+            inside = all(lo[i] <= k[i] < lo[i] + n_kp[i] and abs(v[i]) <= kv_max
+                         for i in range(3))
+            assert in_key_box(*k, *v, lo, n_kp, kv_max) == inside
+            s = state_index(*k, *v, lo, n_kp, kv_max)
+            assert (s >= 0) == inside
+            if inside:  # the parity class: of a = (k_p - lo) nv + k_v + kv_max per axis
+                cls = tuple(((k[i] - lo[i]) * nv + v[i] + kv_max) % 2 for i in range(3))
+                seen.setdefault(cls, []).append(s)
+    m = np.prod((n_kp * nv + 1) // 2)
+    for idx in seen.values():  # one-to-one within a class, and inside the array
+        assert len(set(idx)) == len(idx) and 0 <= min(idx) and max(idx) < m
+    assert len(seen[(0, 0, 0)]) == m  # the class of the even a fills it
+
+
+def reference_L(graph, cap):
+    """L(s) <= cap of every state, by Dijkstra over keys (module docstring)."""
+    h, pr, eff = graph.heuristic, graph.prims, graph._effort
+    rate, o, res = h.cell_rate, h.origin, h.cell_res
+    (bmin, bmax), (lo_b, hi_b) = graph._box, graph._bounds
+    box_lo = np.maximum(lo_b, lo_b if bmin is None else bmin)
+    box_hi = np.minimum(hi_b, hi_b if bmax is None else bmax)
+    kv_max, lo, n_kp = eff.kv_max, eff.lo, eff.n_kp
+    unit = pr.limits.a_max / int(np.abs(pr.k_u).max())
+    v_max, tau, dp, dv = pr.limits.v_max, pr.tau, pr.dp, pr.dv
+    ts = np.linspace(0.0, tau, COVER_SAMPLES)
+    wts = np.full(COVER_SAMPLES, tau / (COVER_SAMPLES - 1))
+    wts[0] = wts[-1] = wts[0] / 2
+    g = graph.goal
+
+    U = np.asarray(pr.k_u, np.int64)
+    eff_u = unit ** 2 * np.sum(U * U, axis=1) * tau
+    t1, t2 = ts[None, :, None], ts[None, :, None] ** 2 / 2
+
+    def edges_into(kp, kv):
+        """(predecessor keys, costs) of the edges into (kp, kv), all inputs at once."""
+        w = np.asarray(kv)[None, :] - U
+        kp0 = np.asarray(kp)[None, :] - 2 * w - U
+        ok = ((np.abs(w).max(axis=1) <= kv_max)
+              & (dv * dv * np.sum(w * w, axis=1) <= v_max * v_max * (1 + 1e-9))
+              & np.all(kp0 >= lo, axis=1) & np.all(kp0 < lo + n_kp, axis=1))
+        w, kp0, u, e = w[ok], kp0[ok], U[ok], eff_u[ok]
+        x = (graph.anchor + dp * kp0)[:, None, :] + dv * w[:, None, :] * t1 \
+            + unit * u[:, None, :] * t2
+        inside = np.all((x >= box_lo - 1e-9) & (x <= box_hi + 1e-9), axis=(1, 2))
+        c = np.clip(np.floor((x - o) / res).astype(int), 0, np.array(rate.shape) - 1)
+        r = rate[c[..., 0], c[..., 1], c[..., 2]] * v_max  # rate per second
+        cost = np.where(inside, e + np.sum(wts[None, :] * r, axis=1), math.inf)
+        return kp0, w, cost
+
+    start = graph.start_v  # at rest: the start's parity class is that of (0, 0)
+    assert not np.any(start)
+    nv = 2 * kv_max + 1
+    par = tuple((-lo[i] * nv + kv_max) % 2 for i in range(3))
+    best, heap = {}, []
+    for k in itertools.product(*(range(a, a + n) for a, n in zip(lo, n_kp, strict=True))):
+        if np.linalg.norm(graph.anchor + dp * np.array(k) - g.p) > g.tol_p:
+            continue
+        key = (k, (0, 0, 0))
+        if tuple(((k[i] - lo[i]) * nv + kv_max) % 2 for i in range(3)) == par:
+            best[key] = 0.0
+            heap.append((0.0, key))
+    heapq.heapify(heap)
+    done = {}
+    while heap:
+        d, key = heapq.heappop(heap)
+        if key in done or d > cap:
+            if d > cap:
+                break
+            continue
+        done[key] = d
+        kp0, w, cost = edges_into(*key)
+        for a, b, c in zip(kp0.tolist(), w.tolist(), cost.tolist(), strict=True):
+            q, nd = (tuple(a), tuple(b)), d + c
+            if nd < best.get(q, math.inf) and q not in done:
+                best[q] = nd
+                heapq.heappush(heap, (nd, q))
+    return done
+
+
+# the lattice anchored off the map's voxel faces: no cover sample on a cell boundary, where
+# the kernel's and the reference's rounding may pick either cell (both valid lower bounds)
+OFF_FACES = np.array([0.013, 0.017, 0.011])
+
+
+@pytest.mark.parametrize("rho_c", [0.0, 9.0])
+def test_the_backward_search_equals_a_plain_dijkstra_on_the_relaxed_graph(rho_c):
+    graph = make_graph(small_map(), START + OFF_FACES, GOAL,
+                       config(cost=sight(w_seen=60.0, rho_c=rho_c), observers=(SOUTH,)))
+    h, eff, pr = graph.heuristic, graph._effort, graph.prims
+    assert h.cell_rate.shape == graph.omap.grid.shape and h.cell_res == graph.omap.resolution
+    L, F, rate, reach = graph_lattice_term(graph, h)
+    L = L[:, 0, 0]
+    ref = reference_L(graph, F)
+    closed = 0
+    for (kp, kv), lr in ref.items():
+        s = state_index(*kp, *kv, eff.lo, eff.n_kp, eff.kv_max)
+        x = graph.anchor + pr.dp * np.array(kp) - graph.start_p
+        hb = rate * max(float(np.linalg.norm(x)) - reach, 0.0)
+        if math.isfinite(L[s]):  # closed: exact
+            closed += 1
+            assert L[s] == pytest.approx(lr, rel=1e-12, abs=1e-12)
+        else:  # left open: the reading F - h_b is a lower bound
+            assert F - hb <= lr + 1e-9
+    assert closed > 100
+    # every state the kernel closed has L <= F, so the reference found it too
+    assert np.sum(np.isfinite(L)) == closed
+    # and without h_b, capped, it is Dijkstra itself: the same states closed
+    args = graph_lattice_args(graph)
+    L0, B0 = relaxed_dijkstra(*args(cap=F / 3, hb_rate=0.0))
+    ref0 = {k: v for k, v in ref.items() if v <= F / 3}
+    assert np.sum(np.isfinite(L0)) == len(ref0)
+    for (kp, kv), lr in ref0.items():
+        s = state_index(*kp, *kv, eff.lo, eff.n_kp, eff.kv_max)
+        assert L0[s] == pytest.approx(lr, rel=1e-12, abs=1e-12)
+
+
+def graph_lattice_args(graph):
+    """relaxed_dijkstra's arguments for a graph started at rest (as graph_lattice_term)."""
+    h, eff, pr = graph.heuristic, graph._effort, graph.prims
+    (bmin, bmax), (lo_b, hi_b) = graph._box, graph._bounds
+    box_lo = np.maximum(lo_b, lo_b if bmin is None else bmin)
+    box_hi = np.minimum(hi_b, hi_b if bmax is None else bmax)
+    k = np.ascontiguousarray(pr.k_u, np.int64)
+    g = graph.goal
+
+    def args(cap, hb_rate):
+        return (np.ascontiguousarray(h.cell_rate, float), np.asarray(h.origin, float),
+                float(h.cell_res), float(pr.limits.v_max), np.asarray(graph.anchor, float),
+                float(pr.dp), float(pr.dv), float(pr.tau), k,
+                float(pr.limits.a_max) / int(np.abs(k).max()), np.asarray(eff.lo, np.int64),
+                np.asarray(eff.n_kp, np.int64), int(eff.kv_max), np.asarray(g.p, float),
+                float(g.tol_p), float(g.tol_v), box_lo, box_hi, np.zeros((1, 6), np.int64),
+                float(cap), float(hb_rate), np.asarray(graph.start_p, float), 0.0)
+    return args
