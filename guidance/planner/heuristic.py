@@ -138,7 +138,8 @@ class Heuristic:
     resolution: float  # m, the field's voxel size (coarsen x the map's)
     excess: np.ndarray | None = None  # W_x (module docstring), with the exposure cost only
     excess_slack: float = 0.0
-    cell_rate: np.ndarray | None = None  # r(c) / v_max per map voxel, with the lattice term
+    cell_rate: np.ndarray | None = None  # r(c) / v_max per map voxel (float32, rounded down),
+    # with the lattice term
     cell_res: float = 0.0  # m, its voxel size (the map's)
 
     def value(self, p) -> np.ndarray:
@@ -295,7 +296,9 @@ def build_heuristic(
             # L reads the map's own voxels, not the blocks: a tighter L (docs/decisions.md,
             # "third pass (plantime3 branch)")
             field = np.where(trav_c, 0.0, np.inf)
-            cell_rate, cell_res = memo("fine", 0.0, lambda: fine(0.0))[1], res
+            cell_rate = memo("cell32", 0.0,
+                             lambda: _below32(memo("fine", 0.0, lambda: fine(0.0))[1]))
+            cell_res = res
         elif len(src_c):
             field = grid_dijkstra(trav_c, src_c, res_h, rate_c)
         else:
@@ -340,6 +343,15 @@ def _memo(omap: ObstacleMap, key, make):
             store.pop(next(iter(store)))
         store[key] = make()
     return store[key]
+
+
+def _below32(a: np.ndarray) -> np.ndarray:
+    """``a`` in float32, each value rounded down (a lower bound stays one): half the bytes
+    for the lattice term's look-ups (docs/decisions.md, "third pass")."""
+    b = a.astype(np.float32)
+    up = b > a
+    b[up] = np.nextafter(b[up], np.float32(-np.inf))
+    return b
 
 
 def _split_slack(field: np.ndarray, rate_c: np.ndarray, src_c: np.ndarray, res_h: float):

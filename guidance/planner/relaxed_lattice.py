@@ -2,36 +2,40 @@
 
 Symbols
     s = (k_p, k_v)   a lattice state in the effort tables' key box (effort.py: lo, n_kp, kv_max),
-                     numbered by ``state_index`` (the parity of k_p + k_v halves each axis)
+                     numbered by bound_kernels.state_index (the parity of k_p + k_v halves
+                     each axis)
     c'(s, u)         relaxed edge cost: |u|^2 tau + sum_i w_i r_c(cell(p_i)) v_max, p_i the
                      edge's COVER_SAMPLES samples (trapezoid weights w_i, kernels.edge), r_c the
-                     heuristic's coarse rate per metre (heuristic.py ``cell_rate``: a lower
-                     bound of the searched rate at any collision-free sample in the cell,
-                     exposure included; inf where no voxel of the cell is traversable); edges
-                     with a sample outside the flight box are left out
+                     heuristic's rate per metre on the map's voxels (heuristic.py
+                     ``cell_rate``: a lower bound of the searched rate at any collision-free
+                     sample in the voxel, exposure included; inf where it is not traversable);
+                     edges with a sample outside the flight box are left out
     L(s)             min over relaxed paths from s into the goal states (|p - goal| <= tol_p,
                      |v| <= tol_v) of the sum of c'
     h_b(s)           a consistent lower bound of the cost from the start to s: rate_min (|p -
                      start| - reach)+ / v_max (an edge costs >= rate_min tau and moves <= v_max
                      tau; reach = v_max tau off the lattice, whose targets are the first step's
-                     states). The start's effort tables read at the reversed velocity (a path
-                     reversed in time is a lattice path of the same cost) close 4 x fewer
-                     states but leave F - h_b too weak: the search then expanded 893 nodes
-                     against 21 (lwall_watched, sight), so h_b stays this simple
+                     states; bound_kernels.start_bound). The start's effort tables read at the
+                     reversed velocity (a path reversed in time is a lattice path of the same
+                     cost), or a weight of them, close up to 4 x fewer states but leave F - h_b
+                     too weak and cost a table read per push: no weight paid (docs/decisions.md,
+                     "third pass"), so h_b stays this simple
     F                the f = L + h_b at which the search stops: the start (or, off the lattice,
                      the first of its first-step states) taken from the open list
 
 The search is A* from the goal states towards the start with h_b. With h_b consistent, every
 closed state's L is exact, and every state not closed has L(s) + h_b(s) >= F (f does not
 fall along a path), so the kernel reads L(s) where closed and F - h_b(s) elsewhere
-(kernels.effort_bound).
+(bound_kernels.effort_bound).
 
-How it runs (docs/decisions.md, "second pass (plantime2 branch)"): an indexed binary heap (one
-entry per state, its key lowered in place), the edges into a state tabulated by its k_v
-(``_predecessors``: the predecessor's index is the state's less a constant), the cover
-samples' cells read from per-axis integer tables (``_sample_cells``: every sample of a
-lattice edge lies on a dp / 16 grid), and an edge skipped when even its least sample cost
-cannot lower its end's label: the same L to the last bit, 2-3 x faster.
+How it runs (docs/decisions.md, "second pass (plantime2 branch)" and "third pass (plantime3
+branch)"): an indexed binary heap (one entry per state, its key lowered in place), a bit per
+state for closed, the edges into a state tabulated by its k_v (``_predecessors``: the
+predecessor's index is the state's less a constant), the cover samples' cells read from
+per-axis integer tables of flat offsets (``_sample_cells``: every sample of a lattice edge lies
+on a dp / 16 grid; one sign test for the box), and an edge dropped as soon as its samples so
+far and the least the rest can cost cannot lower its end's label. Against plain Dijkstra on
+keys: tests/guidance/test_relaxed_lattice_kernel.py.
 
 Why it bounds the cost-to-go. Every searched edge costs j_q + sum_i w_i rate(p_i) (cost.py (c),
 kernels.edge) with rate(p_i) >= r_c(cell(p_i)) v_max, and is a lattice edge whose samples lie
@@ -42,7 +46,8 @@ admissible, and consistent (L(s) <= c'(s, u) + L(s') <= c(s, u) + L(s')).
 Why (docs/decisions.md, "Plan time with exposure under 1.25x"): the field's bounds (W, W_x + D)
 let the relaxed path hug walls at d_min, turn corners at v_max and start and stop at once;
 with both cover costs h(start) was 48 against a plan of 104 and A* expanded 16k nodes. L sees
-the dynamics and the rate together: L(start) 93.2 there, 352 expansions.
+the dynamics and the rate together: L(start) 93.2 there, 352 expansions; on the map's own
+voxels (not the field's 2^3 blocks) L(start) 94.4 and 285 expansions (third pass).
 """
 
 from __future__ import annotations
@@ -323,7 +328,7 @@ def lattice_term(prims, cell_rate: np.ndarray, origin, res: float, anchor, goal,
     k = np.ascontiguousarray(prims.k_u, np.int64)
     unit = float(prims.limits.a_max) / int(np.abs(k).max())
     L, B = relaxed_dijkstra(
-        np.ascontiguousarray(cell_rate, float), np.asarray(origin, float), float(res),
+        np.ascontiguousarray(cell_rate), np.asarray(origin, float), float(res),
         float(prims.limits.v_max), np.asarray(anchor, float), float(prims.dp), float(prims.dv),
         float(prims.tau), k, unit, np.asarray(lo, np.int64), np.asarray(n_kp, np.int64),
         int(kv_max), np.asarray(goal, float), float(tol_p), float(tol_v),
