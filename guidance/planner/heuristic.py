@@ -27,9 +27,9 @@ Symbols
               spends, priced at rate_min, is left to the effort tables' bound (effort.py),
               which the kernel adds: h = max(h above, (W_x - excess_slack) / ratio + D)
     cell_rate with the exposure cost on the ACC lattice (``lattice``): r(c) / v_max at no gap
-              (a sample's own cell), per map voxel (not coarsened: ``cell_res``), for the
-              lattice term (relaxed_lattice.py), which then
-              takes W_x's place and W's: h = max(rate_min straight line, D, L). W is then
+              (a sample's own cell), per map voxel (not coarsened: ``cell_res``; float32
+              rounded down), for the lattice term (relaxed_lattice.py), which then takes
+              W_x's place and W's: h = max(rate_min straight line, D, L). W is then
               0 on the goal's component and inf off it (the reachability test): dropping
               it left every plan of the five threat scenes as it was (cost, T, seen to the
               last digit) for 0-9 % more expansions, and saves its Dijkstra (~10 ms of the

@@ -163,3 +163,15 @@ def graph_lattice_args(graph):
                 float(g.tol_p), float(g.tol_v), box_lo, box_hi, np.zeros((1, 6), np.int64),
                 float(cap), float(hb_rate), np.asarray(graph.start_p, float), 0.0)
     return args
+
+
+def test_the_cell_rates_in_float32_stay_lower_bounds():
+    from guidance.planner.heuristic import _below32
+
+    a = np.concatenate([np.random.default_rng(3).uniform(0.0, 50.0, 10_000), [0.0, np.inf]])
+    b = _below32(a)
+    assert b.dtype == np.float32 and np.all(b.astype(float) <= a)
+    fin = np.isfinite(a)
+    up = np.nextafter(b[fin], np.float32(np.inf)).astype(float)
+    assert np.all(up > a[fin])  # the largest float32 at or below each value
+    assert b[-1] == np.inf and b[-2] == 0.0
