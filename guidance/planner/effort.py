@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from guidance.planner.primitives import ControlSpace, PrimitiveSet
 
@@ -57,26 +58,42 @@ def axis_levels(prims: PrimitiveSet) -> tuple[np.ndarray, np.ndarray]:
 
 def axis_table(prims: PrimitiveSet, lo: int, hi: int, kv_max: int, goal_mask) -> np.ndarray:
     """G_x(n, k_p, k_v) for k_p in lo..hi, |k_v| <= kv_max: (N + 1, n_kp, n_kv)."""
-    kp = np.arange(lo, hi + 1)[:, None]
-    kv = np.arange(-kv_max, kv_max + 1)[None, :]
     levels, cost = axis_levels(prims)
-    nxt = []  # per level: (valid, k_p index, k_v index) of the successor
-    for ku in levels:
-        kp1, kv1 = kp + 2 * kv + ku, kv + ku
-        ok = (kp1 >= lo) & (kp1 <= hi) & (np.abs(kv1) <= kv_max)
-        nxt.append((ok, np.clip(kp1 - lo, 0, hi - lo), np.clip(kv1 + kv_max, 0, 2 * kv_max)))
-    G = np.where(goal_mask, 0.0, np.inf)
-    out = [G]
-    for _ in range(MAX_STEPS):
-        step = np.full(G.shape, np.inf)
-        for (ok, i, j), c in zip(nxt, cost, strict=True):
-            step = np.minimum(step, np.where(ok, c + G[i, j], np.inf))
-        new = np.where(goal_mask, 0.0, step)
-        if np.array_equal(new, G):
+    return _value_iteration(np.ascontiguousarray(goal_mask), levels.astype(np.int64),
+                            np.asarray(cost, float), int(lo), int(hi), int(kv_max), MAX_STEPS)
+
+
+@njit(cache=True, nogil=True)
+def _value_iteration(goal_mask, levels, cost, lo, hi, kv_max, max_steps):
+    """G_x(0..N) of ``axis_table``: G_0 = 0 on the goal keys, inf elsewhere; G_{n+1} = the
+    least cost[l] + G_n(successor by level l) over the successors inside the range (0 on the
+    goal keys), until it stops changing. Compiled: the numpy loop took ~2 ms of every plan
+    with the exposure term (docs/decisions.md, "fourth pass")."""
+    nk, nv = goal_mask.shape
+    out = np.empty((max_steps + 1, nk, nv))
+    for a in range(nk):
+        for b in range(nv):
+            out[0, a, b] = 0.0 if goal_mask[a, b] else np.inf
+    n = 0
+    for _ in range(max_steps):
+        changed = False
+        for a in range(nk):
+            for b in range(nv):
+                best = 0.0
+                if not goal_mask[a, b]:
+                    best = np.inf
+                    kv = b - kv_max
+                    for lv in range(levels.shape[0]):
+                        kp1, kv1 = lo + a + 2 * kv + levels[lv], kv + levels[lv]
+                        if lo <= kp1 <= hi and abs(kv1) <= kv_max:
+                            best = min(best, cost[lv] + out[n, kp1 - lo, kv1 + kv_max])
+                out[n + 1, a, b] = best
+                if best != out[n, a, b]:
+                    changed = True
+        if not changed:
             break
-        G = new
-        out.append(G)
-    return np.stack(out)
+        n += 1
+    return out[: n + 1].copy()
 
 
 def effort_tables(prims: PrimitiveSet, anchor, goal_p, tol_p: float, tol_v: float,

@@ -141,6 +141,7 @@ class Heuristic:
     cell_rate: np.ndarray | None = None  # r(c) / v_max per map voxel (float32, rounded down),
     # with the lattice term
     cell_res: float = 0.0  # m, its voxel size (the map's)
+    cell_rate_min: float = -1.0  # the least finite cell_rate (0 when none; -1: not known)
 
     def value(self, p) -> np.ndarray:
         """h at points p (K, 3), cost units; inf where the field shows no path. The field's h
@@ -232,7 +233,7 @@ def build_heuristic(
     sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     slack = np.sqrt(3) * res_h * rate_max / v_max
-    excess, excess_slack, cell_rate, cell_res = None, 0.0, None, 0.0
+    excess, excess_slack, cell_rate, cell_res, cell_min = None, 0.0, None, 0.0, -1.0
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -298,6 +299,7 @@ def build_heuristic(
             field = np.where(trav_c, 0.0, np.inf)
             cell_rate = memo("cell32", 0.0,
                              lambda: _below32(memo("fine", 0.0, lambda: fine(0.0))[1]))
+            cell_min = memo("cell32min", 0.0, lambda: _finite_min(cell_rate))
             cell_res = res
         elif len(src_c):
             field = grid_dijkstra(trav_c, src_c, res_h, rate_c)
@@ -325,6 +327,7 @@ def build_heuristic(
         excess_slack=excess_slack,
         cell_rate=cell_rate,
         cell_res=cell_res,
+        cell_rate_min=cell_min,
     )
 
 
@@ -352,6 +355,13 @@ def _below32(a: np.ndarray) -> np.ndarray:
     up = b > a
     b[up] = np.nextafter(b[up], np.float32(-np.inf))
     return b
+
+
+def _finite_min(a: np.ndarray) -> float:
+    """The least finite value of ``a`` as a float (0 when there is none): the lattice term's
+    least cell rate, kept with the rates (relaxed_lattice.relaxed_dijkstra's ``r_min``)."""
+    fin = a[np.isfinite(a)]
+    return float(fin.min()) if fin.size else 0.0
 
 
 def _split_slack(field: np.ndarray, rate_c: np.ndarray, src_c: np.ndarray, res_h: float):

@@ -196,12 +196,14 @@ def _sample_cells(shape, o, inv, anchor, dp, lo, n_kp, kv_max, ku_max, box_lo, b
 @njit(cache=True, nogil=True)
 def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, unit, lo, n_kp,
                      kv_max, goal, tol_p, tol_v, box_lo, box_hi, targets, cap, hb_rate, start,
-                     reach):
+                     reach, r_min=-1.0):
     """(L over ``state_index``, inf where unsettled; B). The states share the parity of the
     first target (the start). Stops at the first of the ``targets`` ((T, 6) int64 keys (k_p,
     k_v)) settled, or past ``cap``; B = inf when the search ran out (every reachable state
     settled: inf is then unreachable). With ``hb_rate`` > 0 it is A* towards ``start`` (h_b
-    below) and the stop value F bounds the states left open by L >= F - h_b."""
+    below) and the stop value F bounds the states left open by L >= F - h_b. ``r_min``: the
+    least finite rate of ``rate_c`` when known (heuristic.py keeps it with the rates; the scan
+    is ~0.3 ms a plan), else < 0."""
     nv = 2 * kv_max + 1
     m0, m1, m2 = (n_kp[0] * nv + 1) // 2, (n_kp[1] * nv + 1) // 2, (n_kp[2] * nv + 1) // 2
 
@@ -255,7 +257,8 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
     tab, m_lo = _sample_cells(rate_c.shape, c_origin, 1.0 / c_res, anchor, dp, lo, n_kp,
                               kv_max, np.abs(KU).max(), box_lo, box_hi)
     S = (n_c - 1) * (n_c - 1)
-    r_min = _finite_min(rate_c)
+    if r_min < 0.0:
+        r_min = _finite_min(rate_c)
     rest = np.zeros(n_c)  # rest[i]: the least samples i..I-2 cost (the last is s's own cell)
     for i in range(n_c - 2, -1, -1):
         rest[i] = rest[i + 1] + wts[i] * r_min
@@ -313,15 +316,19 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
                 L[q] = nd
                 size = _heap_set(hk, hv, pos, size, q,
                                  nd + hb(lo[0] + j0, lo[1] + j1, lo[2] + j2))
-    for s in range(L.shape[0]):  # an open label is an upper bound, not a lower one
-        if not (closed[s >> 6] >> np.uint64(s & 63)) & np.uint64(1):
-            L[s] = np.inf
+    # an open label is an upper bound, not a lower one: the open states are the heap's and
+    # the one taken last (stopped at), the rest of L is inf or closed
+    for i in range(size):
+        L[hv[i]] = np.inf
+    if stop < np.inf:
+        L[s] = np.inf
     return L, stop
 
 
 def lattice_term(prims, cell_rate: np.ndarray, origin, res: float, anchor, goal, tol_p: float,
                  tol_v: float, box_lo, box_hi, lo, n_kp, kv_max: int, targets, start,
-                 reach: float, hb_rate: float, cap: float = np.inf) -> tuple[np.ndarray, float]:
+                 reach: float, hb_rate: float, cap: float = np.inf,
+                 r_min: float = -1.0) -> tuple[np.ndarray, float]:
     """(L as an (N, 1, 1) array for kernels.effort_bound, B) of one problem (module
     docstring); ``cell_rate`` the heuristic's r(c) / v_max on voxels of size ``res``,
     ``targets`` (T, 6) keys."""
@@ -334,7 +341,7 @@ def lattice_term(prims, cell_rate: np.ndarray, origin, res: float, anchor, goal,
         int(kv_max), np.asarray(goal, float), float(tol_p), float(tol_v),
         np.asarray(box_lo, float), np.asarray(box_hi, float),
         np.ascontiguousarray(targets, np.int64).reshape(-1, 6), float(cap), float(hb_rate),
-        np.asarray(start, float), float(reach))
+        np.asarray(start, float), float(reach), float(r_min))
     return L.reshape(-1, 1, 1), float(B)
 
 
@@ -359,7 +366,8 @@ def graph_lattice_term(graph, heuristic) -> tuple | None:
     hb_rate = heuristic.rate / heuristic.v_max
     L, stop = lattice_term(pr, heuristic.cell_rate, heuristic.origin, heuristic.cell_res,
                            graph.anchor, g.p, g.tol_p, g.tol_v, box_lo, box_hi, eff.lo,
-                           eff.n_kp, eff.kv_max, targets, graph.start_p, reach, hb_rate)
+                           eff.n_kp, eff.kv_max, targets, graph.start_p, reach, hb_rate,
+                           r_min=heuristic.cell_rate_min)
     return L, stop, hb_rate, reach
 
 
