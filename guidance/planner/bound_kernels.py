@@ -115,6 +115,11 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
     s = state_index(kp[0], kp[1], kp[2], kv[0], kv[1], kv[2], lo, n_kp, kv_max)
     if s < 0:
         return 0.0
+    lv = np.inf
+    if ip[0].lattice and not ip[0].excess:
+        lv = effort[2][s, 0, 0]
+        if lv < np.inf:
+            return lv  # closed: L >= D (every relaxed path is one of D's, docstring)
     g = geo[0].goal
     dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
     step = fp[0].v_max * fp[0].tau
