@@ -175,3 +175,60 @@ def test_the_cell_rates_in_float32_stay_lower_bounds():
     up = np.nextafter(b[fin], np.float32(np.inf)).astype(float)
     assert np.all(up > a[fin])  # the largest float32 at or below each value
     assert b[-1] == np.inf and b[-2] == 0.0
+
+
+@pytest.mark.parametrize("rho_c", [0.0, 9.0])
+@pytest.mark.parametrize("start_v", [None, (0.3, 0.1, 0.0)])  # at rest; off the lattice
+def test_a_closed_label_bounds_the_effort_tables_so_the_kernel_reads_it_alone(rho_c, start_v):
+    """bound_kernels.effort_bound returns a closed L without D: every relaxed path is one of
+    D's (its samples cost >= rate_min tau an edge, its effort per axis >= G_x), so L >= D; and
+    the reading is then L itself, where an open state reads max(D, F - h_b)."""
+    from guidance.planner.bound_kernels import effort_bound, table_bound
+
+    graph = make_graph(small_map(), START, GOAL,
+                       config(cost=sight(w_seen=60.0, rho_c=rho_c), observers=(SOUTH,)),
+                       start_v=None if start_v is None else np.array(start_v))
+    eff, pr, g = graph._effort, graph.prims, graph.goal
+    L = graph.effort[2][:, 0, 0]
+    nv = 2 * eff.kv_max + 1
+    step, per_s = pr.limits.v_max * pr.tau, graph.heuristic.rate * pr.tau
+    if graph.step.on_lattice:  # the states' parity class: the first target's (the kernel's)
+        k0 = np.concatenate([np.zeros(3, int), np.round(graph.start_v / pr.dv).astype(int)])
+    else:
+        k0 = np.concatenate([graph.step.k_p[0], graph.step.k_v[0]])
+    par = [((k0[i] - eff.lo[i]) * nv + k0[3 + i] + eff.kv_max) % 2 for i in range(3)]
+    checked = opened = 0
+    for k in itertools.product(*(range(a, a + n) for a, n in zip(eff.lo, eff.n_kp, strict=True))):
+        p = graph.anchor + pr.dp * np.array(k)
+        gap = float(np.linalg.norm(p - g.p)) - g.tol_p
+        for v in itertools.product(range(-eff.kv_max, eff.kv_max + 1), repeat=3):
+            s = state_index(*k, *v, eff.lo, eff.n_kp, eff.kv_max)
+            if s < 0 or any(((k[i] - eff.lo[i]) * nv + v[i] + eff.kv_max) % 2 != par[i]
+                            for i in range(3)):
+                continue  # another parity class: no state of this problem
+            D = table_bound(eff.table, *k, *v, gap, step, per_s, eff.lo, eff.n_kp, eff.kv_max)
+            h = effort_bound(np.array(k), np.array(v), p, graph.fp, graph.ip, graph.geo,
+                             graph.effort)
+            if math.isfinite(L[s]):
+                checked += 1
+                assert D <= L[s] + 1e-9 * max(1.0, L[s])
+                assert h == L[s]
+            else:
+                opened += 1
+                assert h >= D
+    assert checked > 100 and opened > 100
+
+
+def test_the_least_cell_rate_is_kept_with_the_rates():
+    """Heuristic.cell_rate_min, which the kernel takes in place of its own scan, is that scan's
+    value: the least finite rate (0 when none is finite)."""
+    from guidance.planner.heuristic import _finite_min
+    from guidance.planner.relaxed_lattice import _finite_min as kernel_min
+
+    graph = make_graph(small_map(), START, GOAL,
+                       config(cost=sight(w_seen=60.0, rho_c=9.0), observers=(SOUTH,)))
+    h = graph.heuristic
+    assert h.cell_rate_min == kernel_min(np.ascontiguousarray(h.cell_rate)) > 0.0
+    rates = np.array([[[np.inf, 3.5], [2.25, np.inf]]], np.float32)
+    assert _finite_min(rates) == kernel_min(rates) == 2.25
+    assert _finite_min(np.full((1, 1, 2), np.inf)) == kernel_min(np.full((1, 1, 2), np.inf)) == 0
