@@ -83,6 +83,7 @@ from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
 from guidance.planner.cover_field import cover_distance
 from guidance.planner.grid_dijkstra import grid_dijkstra
+from guidance.planner.relaxed_lattice import _finite_min
 from guidance.visibility import DetectionModel, Observer, rate_field
 from guidance.visibility.field import observer_key
 from guidance.voxel_ops import label26
@@ -299,7 +300,8 @@ def build_heuristic(
             field = np.where(trav_c, 0.0, np.inf)
             cell_rate = memo("cell32", 0.0,
                              lambda: _below32(memo("fine", 0.0, lambda: fine(0.0))[1]))
-            cell_min = memo("cell32min", 0.0, lambda: _finite_min(cell_rate))
+            # its least rate: the kernel's scan of it, once per map (~0.3 ms a plan)
+            cell_min = memo("cell32min", 0.0, lambda: float(_finite_min(cell_rate)))
             cell_res = res
         elif len(src_c):
             field = grid_dijkstra(trav_c, src_c, res_h, rate_c)
@@ -355,13 +357,6 @@ def _below32(a: np.ndarray) -> np.ndarray:
     up = b > a
     b[up] = np.nextafter(b[up], np.float32(-np.inf))
     return b
-
-
-def _finite_min(a: np.ndarray) -> float:
-    """The least finite value of ``a`` as a float (0 when there is none): the lattice term's
-    least cell rate, kept with the rates (relaxed_lattice.relaxed_dijkstra's ``r_min``)."""
-    fin = a[np.isfinite(a)]
-    return float(fin.min()) if fin.size else 0.0
 
 
 def _split_slack(field: np.ndarray, rate_c: np.ndarray, src_c: np.ndarray, res_h: float):
