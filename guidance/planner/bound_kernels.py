@@ -108,7 +108,9 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
     """(W_x(p) - x_slack) / ratio (0 at least, and without the excess field) + D (effort.py:
     min over n >= n_low of rate_min tau n + sum_x G_x(n) at keys (kp, kv)), max'd with the
     lattice term L (relaxed_lattice.py) when ip.lattice; ``effort`` = (the tables, W_x, L).
-    0 without the tables or for keys outside them."""
+    0 without the tables or for keys outside them. A closed L (finite) is returned alone: L
+    >= D there (a relaxed path's samples cost >= rate_min tau an edge and its effort per axis
+    >= G_x; tests/guidance/test_relaxed_lattice_kernel.py), so the tables' loop is skipped."""
     if not ip[0].effort:
         return 0.0
     kv_max, lo, n_kp = ip[0].eff_kv, ip[0].eff_lo, ip[0].eff_n
@@ -119,7 +121,7 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
     if ip[0].lattice and not ip[0].excess:
         lv = effort[2][s, 0, 0]
         if lv < np.inf:
-            return lv  # closed: L >= D (every relaxed path is one of D's, docstring)
+            return lv  # closed: L >= D (docstring)
     g = geo[0].goal
     dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
     step = fp[0].v_max * fp[0].tau
