@@ -83,6 +83,7 @@ from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
 from guidance.planner.cover_field import cover_distance
 from guidance.planner.grid_dijkstra import grid_dijkstra
+from guidance.planner.relaxed_lattice import _finite_min
 from guidance.visibility import DetectionModel, Observer, rate_field
 from guidance.visibility.field import observer_key
 from guidance.voxel_ops import label26
@@ -141,6 +142,7 @@ class Heuristic:
     cell_rate: np.ndarray | None = None  # r(c) / v_max per map voxel (float32, rounded down),
     # with the lattice term
     cell_res: float = 0.0  # m, its voxel size (the map's)
+    cell_rate_min: float = -1.0  # the least finite cell_rate (0 when none; -1: not known)
 
     def value(self, p) -> np.ndarray:
         """h at points p (K, 3), cost units; inf where the field shows no path. The field's h
@@ -232,7 +234,7 @@ def build_heuristic(
     sight = cost.w_seen > 0.0 and len(observers) > 0 and kind is HeuristicKind.OBSTACLE_AWARE
     res_h = res * c if kind is HeuristicKind.OBSTACLE_AWARE else res
     slack = np.sqrt(3) * res_h * rate_max / v_max
-    excess, excess_slack, cell_rate, cell_res = None, 0.0, None, 0.0
+    excess, excess_slack, cell_rate, cell_res, cell_min = None, 0.0, None, 0.0, -1.0
     if kind is HeuristicKind.OBSTACLE_AWARE:
         trav = traversable(omap) if region is None else traversable(omap) & region
         lo = np.maximum(g.index(goal.p - goal.tol_p - res)[0], 0)
@@ -298,6 +300,8 @@ def build_heuristic(
             field = np.where(trav_c, 0.0, np.inf)
             cell_rate = memo("cell32", 0.0,
                              lambda: _below32(memo("fine", 0.0, lambda: fine(0.0))[1]))
+            # its least rate: the kernel's scan of it, once per map (~0.3 ms a plan)
+            cell_min = memo("cell32min", 0.0, lambda: float(_finite_min(cell_rate)))
             cell_res = res
         elif len(src_c):
             field = grid_dijkstra(trav_c, src_c, res_h, rate_c)
@@ -325,6 +329,7 @@ def build_heuristic(
         excess_slack=excess_slack,
         cell_rate=cell_rate,
         cell_res=cell_res,
+        cell_rate_min=cell_min,
     )
 
 
