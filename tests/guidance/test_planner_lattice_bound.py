@@ -15,8 +15,8 @@ import pytest
 
 from guidance.planner import PlanStatus, make_graph
 from guidance.planner.astar import LATTICE_EPSILON, astar
-from guidance.planner.kernels import decode, heuristic_at
 from guidance.planner.bound_kernels import state_index
+from guidance.planner.kernels import decode, heuristic_at
 from tests.guidance.brute_force import dijkstra
 from tests.guidance.test_planner_exposure import SOUTH, sight
 from tests.guidance.test_planner_search import GOAL, START, config, small_map
