@@ -71,7 +71,8 @@ def warm_up(core, done: threading.Event, log, progress_every: float = 1.0) -> No
     def progress() -> None:
         while not stop.wait(progress_every):
             log({"t": None, "event": "warming", "seconds": round(time.perf_counter() - t0, 1),
-                 "what": "compiling the guidance kernels (numba); cached after the first run"})
+                 "what": "compiling the guidance kernels (numba); cached after the first run "
+                 "(tacguide warm does it ahead)"})
 
     ticker = threading.Thread(target=progress, name="warm-up-progress", daemon=True)
     ticker.start()
