@@ -7,9 +7,10 @@ refuses to fly meanwhile: ~85 s for the guidance and ~13 s for the SITL here, al
 flights side by side compiling the same kernels take longer). This does it once, ahead: run it
 after installing (deploy/README.md); ``tacguide demo`` runs it before its flights. The guidance
 warms in this process (service/daemon/warmup.py: every cover mode on a scene with walls and an
-observer, then the configuration's own map) while a child process warms the SITL's kernels;
-a progress line each second while numba compiles, one summary line at the end. Exit status 0,
-1 when a part failed (its error named), 2 for a bad configuration.
+observer, the box room, then the configuration's own map) while a child process warms the
+SITL's kernels. Output: a line at once, one per throwaway flight, one a second while numba
+compiles, one at the end. Exit status 0, 1 when a part failed (its error named), 2 for a bad
+configuration.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ def _run(args) -> int:
     from service.compile_notice import compile_notice
 
     t0 = time.monotonic()
+    print(f"tacguide warm: loading or compiling every kernel of "
+          f"{'the daemon and the SITL' if args.only is None else 'the ' + args.only}", flush=True)
     child = None
     if args.only is None:
         child = subprocess.Popen([sys.executable, "-m", "service.cli", "warm", "--only", "sitl"],
@@ -69,15 +72,22 @@ def _guidance(args) -> int:
     from service.commands.run import build_core
     from service.daemon.config import ConfigError, load_config, with_overrides
 
+    t0 = time.monotonic()
+
+    def done(what: str) -> None:
+        print(f"tacguide warm: {what} ({time.monotonic() - t0:.1f} s)", flush=True)
+
     try:
         cfg = with_overrides(load_config(args.config), guidance__world=args.world)
-        core = build_core(cfg, load_world(cfg.guidance.world), None, 0.0)
+        world = load_world(cfg.guidance.world)
+        done(f"mapping the configuration's world ({world.name})")
+        core = build_core(cfg, world, None, 0.0)
     except (ConfigError, WorldError, ValueError) as exc:
         return fail(str(exc))
     from service.daemon.warmup import fly_throwaway_stacks
 
     try:
-        fly_throwaway_stacks(core.stack.settings, core.params, core.stack.omap)
+        fly_throwaway_stacks(core.stack.settings, core.params, core.stack.omap, done=done)
     except Exception as exc:  # a guidance fault found here would be met in flight: name it
         print(f"tacguide warm: the guidance failed: {type(exc).__name__}: {exc}",
               file=sys.stderr, flush=True)
@@ -91,6 +101,7 @@ def _sitl() -> int:
 
     try:
         Simulator(load_world("lwall_cage"), mocap=None).warm_up()
+        print("tacguide warm: the SITL's kernels are ready", flush=True)
     except Exception as exc:
         print(f"tacguide warm: the SITL failed: {type(exc).__name__}: {exc}", file=sys.stderr,
               flush=True)

@@ -37,24 +37,27 @@ def _free_points(omap, n: int = 2) -> list[np.ndarray]:
     return [free[0], far][:n]
 
 
-def fly_throwaway_stacks(s, params, omap, modes=tuple(CoverMode)) -> None:
+def fly_throwaway_stacks(s, params, omap, modes=tuple(CoverMode), done=None) -> None:
     """Plan, corridor and MPC ticks on a scene with walls (the daemon's own map may have none
     yet, with zenoh maps: an empty map leaves the corridor's and the cover cost's kernels
     uncompiled) and an observer, in each cover mode of ``modes`` (the daemon: its own, which
     observers arriving later do not change; ``tacguide warm``: every one); in the box room
-    (walls within reach of the start); then on ``omap`` with ``s``."""
+    (walls within reach of the start); then on ``omap`` with ``s``. ``done(what)`` after each
+    step."""
     def mapped(world):
         return ObstacleMap.from_world(world, resolution=omap.resolution,
                                       vehicle_radius=s.vehicle_radius, surface_spacing=0.05)
 
     watched, room = load_world("lwall_watched"), load_world("box_room_f450")
     scene = mapped(watched)
-    flights = [(scene, with_cover(s, mode), watched.observers, watched.start,
-                watched.goal("hidden")) for mode in modes]
+    if done is not None:
+        done(f"mapped {watched.name}")
+    flights = [(f"{watched.name}, cover {mode.value}", scene, with_cover(s, mode),
+                watched.observers, watched.start, watched.goal("hidden")) for mode in modes]
     # walls within reach from the start: the corridor's repair of planes that admit points
-    flights.append((mapped(room), s, (), room.start, room.goal("corner")))
-    flights.append((omap, s, (), *_free_points(omap)))
-    for m, settings, observers, a, b in flights:
+    flights.append((room.name, mapped(room), s, (), room.start, room.goal("corner")))
+    flights.append(("the configured map", omap, s, (), *_free_points(omap)))
+    for what, m, settings, observers, a, b in flights:
         stack = GuidanceStack(m, settings, params, timer=None, observers=observers)
         x = np.zeros(N_STATE)
         x[POS] = a
@@ -62,6 +65,8 @@ def fly_throwaway_stacks(s, params, omap, modes=tuple(CoverMode)) -> None:
         stack.set_goal(b, 0.0)
         for k in range(1, 4):
             stack.tick(x, 0.1 * k)
+        if done is not None:
+            done(f"flew the guidance on {what}")
 
 
 def warm_up(core, done: threading.Event, log, progress_every: float = 1.0) -> None:
