@@ -117,11 +117,9 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
     s = state_index(kp[0], kp[1], kp[2], kv[0], kv[1], kv[2], lo, n_kp, kv_max)
     if s < 0:
         return 0.0
-    lv = np.inf
-    if ip[0].lattice and not ip[0].excess:
-        lv = effort[2][s, 0, 0]
-        if lv < np.inf:
-            return lv  # closed: L >= D (docstring)
+    lv = effort[2][s, 0, 0] if ip[0].lattice else np.inf
+    if lv < np.inf and not ip[0].excess:
+        return lv  # closed: L >= D (docstring)
     g = geo[0].goal
     dist = np.sqrt((p[0] - g[0]) ** 2 + (p[1] - g[1]) ** 2 + (p[2] - g[2]) ** 2)
     step = fp[0].v_max * fp[0].tau
@@ -132,7 +130,6 @@ def effort_bound(kp, kv, p, fp, ip, geo, effort):
         wx = cell_value(effort[1], p, geo[0].origin, fp[0].h_res)
         best += max((wx - fp[0].x_slack) / fp[0].ratio, 0.0)
     if ip[0].lattice:  # L at the keys; F - h_b where left open (relaxed_lattice.py)
-        lv = effort[2][s, 0, 0]
         if lv == np.inf:
             st = fp[0].lat_start
             lv = fp[0].lat_floor - start_bound(p[0] - st[0], p[1] - st[1], p[2] - st[2],

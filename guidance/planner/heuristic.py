@@ -83,7 +83,7 @@ from guidance.obstacle_map import ObstacleMap
 from guidance.planner.cost import CoverCost
 from guidance.planner.cover_field import cover_distance
 from guidance.planner.grid_dijkstra import grid_dijkstra
-from guidance.planner.relaxed_lattice import _finite_min
+from guidance.planner.relaxed_lattice import finite_min
 from guidance.visibility import DetectionModel, Observer, rate_field
 from guidance.visibility.field import observer_key
 from guidance.voxel_ops import label26
@@ -298,10 +298,11 @@ def build_heuristic(
             # L reads the map's own voxels, not the blocks: a tighter L (docs/decisions.md,
             # "third pass (plantime3 branch)")
             field = np.where(trav_c, 0.0, np.inf)
-            cell_rate = memo("cell32", 0.0,
-                             lambda: _below32(memo("fine", 0.0, lambda: fine(0.0))[1]))
-            # its least rate: the kernel's scan of it, once per map (~0.3 ms a plan)
-            cell_min = memo("cell32min", 0.0, lambda: float(_finite_min(cell_rate)))
+            def cells():  # and their least rate: the kernel's scan, once per map (~0.3 ms)
+                r = _below32(memo("fine", 0.0, lambda: fine(0.0))[1])
+                return r, float(finite_min(r))
+
+            cell_rate, cell_min = memo("cell32", 0.0, cells)
             cell_res = res
         elif len(src_c):
             field = grid_dijkstra(trav_c, src_c, res_h, rate_c)

@@ -153,7 +153,7 @@ def _predecessors(KU, kv_max, dv, vmax2, q_unit, m1, m2):
 
 
 @njit(cache=True, nogil=True)
-def _finite_min(a):
+def finite_min(a):
     """The least finite value of ``a`` (0 when there is none)."""
     m = np.inf
     for x in a.ravel():
@@ -258,7 +258,7 @@ def relaxed_dijkstra(rate_c, c_origin, c_res, v_max, anchor, dp, dv, tau, KU, un
                               kv_max, np.abs(KU).max(), box_lo, box_hi)
     S = (n_c - 1) * (n_c - 1)
     if r_min < 0.0:
-        r_min = _finite_min(rate_c)
+        r_min = finite_min(rate_c)
     rest = np.zeros(n_c)  # rest[i]: the least samples i..I-2 cost (the last is s's own cell)
     for i in range(n_c - 2, -1, -1):
         rest[i] = rest[i + 1] + wts[i] * r_min

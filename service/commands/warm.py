@@ -45,14 +45,27 @@ def _run(args) -> int:
     t0 = time.monotonic()
     print(f"tacguide warm: loading or compiling every kernel of "
           f"{'the daemon and the SITL' if args.only is None else 'the ' + args.only}", flush=True)
+    setup = None
+    if args.only in (None, "guidance"):  # a bad configuration is named before any work
+        from common.world import WorldError, load_world
+        from service.commands.run import check_cover
+        from service.daemon.config import ConfigError, load_config, with_overrides
+
+        try:
+            cfg = with_overrides(load_config(args.config), guidance__world=args.world)
+            world = load_world(cfg.guidance.world)
+            check_cover(cfg, world)
+        except (ConfigError, WorldError, ValueError) as exc:
+            return fail(str(exc))
+        setup = cfg, world
     child = None
     if args.only is None:
         child = subprocess.Popen([sys.executable, "-m", "service.cli", "warm", "--only", "sitl"],
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     code = 0
     with compile_notice("warm"):
-        if args.only in (None, "guidance"):
-            code = _guidance(args)
+        if setup is not None:
+            code = _guidance(*setup)
         elif args.only == "sitl":
             code = _sitl()
     if child is not None:  # its progress lines are this one's; its failure is shown
@@ -67,31 +80,21 @@ def _run(args) -> int:
     return code
 
 
-def _guidance(args) -> int:
-    from common.world import WorldError, load_world
+def _guidance(cfg, world) -> int:
     from service.commands.run import build_core
-    from service.daemon.config import ConfigError, load_config, with_overrides
+    from service.daemon.warmup import fly_throwaway_stacks
 
     t0 = time.monotonic()
 
     def done(what: str) -> None:
         print(f"tacguide warm: {what} ({time.monotonic() - t0:.1f} s)", flush=True)
 
+    done(f"mapping the configuration's world ({world.name})")
     try:
-        cfg = with_overrides(load_config(args.config), guidance__world=args.world)
-        world = load_world(cfg.guidance.world)
-        done(f"mapping the configuration's world ({world.name})")
         core = build_core(cfg, world, None, 0.0)
-    except (ConfigError, WorldError, ValueError) as exc:
-        return fail(str(exc))
-    from service.daemon.warmup import fly_throwaway_stacks
-
-    try:
         fly_throwaway_stacks(core.stack.settings, core.params, core.stack.omap, done=done)
     except Exception as exc:  # a guidance fault found here would be met in flight: name it
-        print(f"tacguide warm: the guidance failed: {type(exc).__name__}: {exc}",
-              file=sys.stderr, flush=True)
-        return 1
+        return _failed("the guidance", exc)
     return 0
 
 
@@ -103,7 +106,11 @@ def _sitl() -> int:
         Simulator(load_world("lwall_cage"), mocap=None).warm_up()
         print("tacguide warm: the SITL's kernels are ready", flush=True)
     except Exception as exc:
-        print(f"tacguide warm: the SITL failed: {type(exc).__name__}: {exc}", file=sys.stderr,
-              flush=True)
-        return 1
+        return _failed("the SITL", exc)
     return 0
+
+
+def _failed(part: str, exc: Exception) -> int:
+    print(f"tacguide warm: {part} failed: {type(exc).__name__}: {exc}", file=sys.stderr,
+          flush=True)
+    return 1

@@ -71,9 +71,8 @@ def run_demo(scenes, out: Path, *, baseline: bool = True, jobs: int = 2, say=pri
 
 
 def _warm(say) -> None:
-    """``tacguide warm`` in a child process, its progress lines passed through."""
-    say("warming the kernels (tacguide warm; minutes on a fresh cache, seconds after)",
-        flush=True)
+    """``tacguide warm`` in a child process, its progress lines (its first at once) passed
+    through."""
     try:
         run = subprocess.run([sys.executable, "-m", "service.cli", "warm"], cwd=REPO,
                              timeout=WARM_TIMEOUT_S)

@@ -222,11 +222,11 @@ def test_a_closed_label_bounds_the_effort_tables_so_the_kernel_reads_it_alone(rh
 def test_the_least_cell_rate_is_kept_with_the_rates():
     """Heuristic.cell_rate_min, which the kernel takes in place of its own scan, is the least
     finite cell rate (0 when none is finite), as np.min finds it."""
-    from guidance.planner.relaxed_lattice import _finite_min
+    from guidance.planner.relaxed_lattice import finite_min
 
     graph = make_graph(small_map(), START, GOAL,
                        config(cost=sight(w_seen=60.0, rho_c=9.0), observers=(SOUTH,)))
     r = graph.heuristic.cell_rate
     assert graph.heuristic.cell_rate_min == float(np.min(r[np.isfinite(r)])) > 0.0
-    assert _finite_min(np.array([[[np.inf, 3.5], [2.25, np.inf]]], np.float32)) == 2.25
-    assert _finite_min(np.full((1, 1, 2), np.inf)) == 0.0
+    assert finite_min(np.array([[[np.inf, 3.5], [2.25, np.inf]]], np.float32)) == 2.25
+    assert finite_min(np.full((1, 1, 2), np.inf)) == 0.0
