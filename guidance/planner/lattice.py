@@ -106,6 +106,13 @@ class LatticeGraph:
         self._start_succ: dict[int, int] | None = None
 
     # ------------------------------------------------------------------ map and heuristic
+    def flight_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi), NED m: the flight box within the map's bounds, where every sample of a
+        searched edge lies (the lattice term's box, relaxed_lattice.py)."""
+        (bmin, bmax), (lo, hi) = self._box, self._bounds
+        return (np.maximum(lo, lo if bmin is None else bmin),
+                np.minimum(hi, hi if bmax is None else bmax))
+
     def set_map(self, omap: ObstacleMap) -> None:
         """Use a new map (same grid); edge costs are re-evaluated on demand from now on."""
         self.omap = omap

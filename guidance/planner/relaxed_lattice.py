@@ -359,9 +359,7 @@ def graph_lattice_term(graph, heuristic) -> tuple | None:
     else:
         targets = np.concatenate([step.k_p, step.k_v], axis=1)
         reach = graph.prims.limits.v_max * graph.prims.tau
-    (bmin, bmax), (lo_b, hi_b) = graph._box, graph._bounds
-    box_lo = np.maximum(lo_b, lo_b if bmin is None else bmin)
-    box_hi = np.minimum(hi_b, hi_b if bmax is None else bmax)
+    box_lo, box_hi = graph.flight_box()
     g, pr = graph.goal, graph.prims
     hb_rate = heuristic.rate / heuristic.v_max
     L, stop = lattice_term(pr, heuristic.cell_rate, heuristic.origin, heuristic.cell_res,

@@ -47,9 +47,7 @@ def reference_L(graph, cap):
     """L(s) <= cap of every state, by Dijkstra over keys (module docstring)."""
     h, pr, eff = graph.heuristic, graph.prims, graph._effort
     rate, o, res = h.cell_rate, h.origin, h.cell_res
-    (bmin, bmax), (lo_b, hi_b) = graph._box, graph._bounds
-    box_lo = np.maximum(lo_b, lo_b if bmin is None else bmin)
-    box_hi = np.minimum(hi_b, hi_b if bmax is None else bmax)
+    box_lo, box_hi = graph.flight_box()
     kv_max, lo, n_kp = eff.kv_max, eff.lo, eff.n_kp
     unit = pr.limits.a_max / int(np.abs(pr.k_u).max())
     v_max, tau, dp, dv = pr.limits.v_max, pr.tau, pr.dp, pr.dv
@@ -148,9 +146,7 @@ def test_the_backward_search_equals_a_plain_dijkstra_on_the_relaxed_graph(rho_c)
 def graph_lattice_args(graph):
     """relaxed_dijkstra's arguments for a graph started at rest (as graph_lattice_term)."""
     h, eff, pr = graph.heuristic, graph._effort, graph.prims
-    (bmin, bmax), (lo_b, hi_b) = graph._box, graph._bounds
-    box_lo = np.maximum(lo_b, lo_b if bmin is None else bmin)
-    box_hi = np.minimum(hi_b, hi_b if bmax is None else bmax)
+    box_lo, box_hi = graph.flight_box()
     k = np.ascontiguousarray(pr.k_u, np.int64)
     g = graph.goal
 
